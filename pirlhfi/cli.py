@@ -1,0 +1,53 @@
+"""The `pirlhfi` command line: one subcommand per module, imported only when it runs.
+
+Exit codes: 0 success; 1 a check failed (a budget, a bit-exactness comparison); 2 bad input
+(config, arguments); 3 a missing or corrupt model/checkpoint file; 4 a missing external tool;
+130 interrupted.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+# name -> (module with add_arguments(parser) and run(args) -> int, one-line help)
+COMMANDS: dict[str, tuple[str, str]] = {
+    "bench": ("pirlhfi.cmd_bench", "benchmarks; results as JSON"),
+}
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser with every subcommand registered."""
+    parser = argparse.ArgumentParser(prog="pirlhfi", description=__doc__.splitlines()[0])
+    from pirlhfi import __version__
+
+    parser.add_argument("--version", action="version", version=f"pirlhfi {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    for name, (module, help_text) in COMMANDS.items():
+        p = sub.add_parser(name, help=help_text, description=help_text)
+        mod = importlib.import_module(module)
+        mod.add_arguments(p)
+        p.set_defaults(_run=mod.run)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the console script; returns the exit code."""
+    from pirlhfi.sim.errors import PirlhfiError
+
+    args = build_parser().parse_args(argv)
+    try:
+        return int(args._run(args) or 0)
+    except PirlhfiError as e:
+        print(f"error: {e}", file=sys.stderr)
+        if e.hint:
+            print(f"hint: {e.hint}", file=sys.stderr)
+        return e.exit_code
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

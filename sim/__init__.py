@@ -1,0 +1,1 @@
+"""pirlhfi.sim: the PMSM plant, inverter, sensors, profiles and parameters (SI units)."""

@@ -1,0 +1,33 @@
+"""The error types every layer raises for bad input; the CLI prints them as one line + hint."""
+
+from __future__ import annotations
+
+
+class PirlhfiError(Exception):
+    """A user-facing failure: bad input, a missing or corrupt file, a missing tool.
+
+    ``hint`` says what to do about it; the CLI prints ``error: <message>`` and ``hint: <hint>``
+    and exits with ``exit_code``.
+    """
+
+    exit_code = 2
+
+    def __init__(self, message: str, hint: str = "") -> None:
+        super().__init__(message)
+        self.hint = hint
+
+
+class ParameterError(PirlhfiError, ValueError):
+    """A configuration value is missing, unknown, not finite or out of its allowed range."""
+
+
+class ModelFileError(PirlhfiError):
+    """A model, checkpoint or export file is missing, corrupt or of the wrong shape."""
+
+    exit_code = 3
+
+
+class ToolMissingError(PirlhfiError):
+    """An external tool (a compiler, an emulator) that this step needs is not installed."""
+
+    exit_code = 4

@@ -1,0 +1,191 @@
+"""Physical parameters of the simulated drive, in SI units, as frozen dataclasses.
+
+Table 1 of the paper is the default. Every value the paper leaves out is chosen here with a
+one-line reason in its field comment. `SimPars.from_dict` builds a validated set from a TOML
+section tree (``[motor]``, ``[inverter]``, ``[sensors]``, ``[timing]``), rejecting unknown keys,
+NaN and out-of-range values with an error that names the field.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, fields, replace
+from typing import Any
+
+from pirlhfi.sim.errors import ParameterError
+
+
+@dataclass(frozen=True)
+class SaturationPars:
+    """Simple flux-map saturation (off by default).
+
+    The q-axis flux saturates with the q current and (cross-saturation) with the d current:
+    ``psi_q = L_q * i_q / (1 + (a_qq * |i_q|)**2 + (a_qd * |i_d|)**2) ** 0.5`` and
+    ``psi_d = psi_f + L_d * i_d``; the plant integrates with the incremental inductances, so the
+    HF saliency ``L_q,inc / L_d`` falls with load. a_qq, a_qd in 1/A.
+    """
+
+    a_qq: float = 0.012  # 1/A: at rated 55.6 A the incremental L_q falls to about L_d
+    a_qd: float = 0.004  # 1/A: weaker cross-saturation from i_d
+
+
+@dataclass(frozen=True)
+class MotorPars:
+    """Salient PMSM in the rotor (dq) frame. Table 1 of the paper plus the mechanics."""
+
+    R_s: float = 0.4  # Ω, Table 1
+    L_d: float = 0.6e-3  # H, Table 1
+    L_q: float = 0.9e-3  # H, Table 1
+    psi_f: float = 0.03  # Wb, Table 1
+    n_p: int = 4  # pole pairs, Table 1
+    T_n: float = 10.0  # N·m rated torque, Table 1 (i_q = 55.6 A at i_d = 0)
+    J: float = 2.0e-3  # kg·m², not in the paper: rotor plus a small coupled load of a 10 N·m drive
+    B: float = 1.0e-3  # N·m·s/rad, not in the paper: bearing friction, 0.05 N·m at 500 rpm
+    saturation: SaturationPars | None = None  # None: linear magnetics (Table 1)
+
+    @property
+    def i_n(self) -> float:
+        """Rated q current at i_d = 0 (A): T_n / (1.5 n_p psi_f)."""
+        return self.T_n / (1.5 * self.n_p * self.psi_f)
+
+
+@dataclass(frozen=True)
+class InverterPars:
+    """Two-level inverter with SVPWM, the DC-bus hexagon limit and dead time."""
+
+    V_dc: float = 48.0  # V, Table 1
+    t_dead: float = 0.5e-6  # s, not in the paper: typical for 48 V MOSFET bridges
+    i_dead: float = 0.5  # A, dead-time error ramps linearly in |i| < i_dead (diode conduction)
+    delay_periods: int = 1  # control periods between computing and applying duties
+
+
+@dataclass(frozen=True)
+class SensorPars:
+    """Phase-current ADC, additive Gaussian noise and first-order IIR conditioning."""
+
+    adc_bits: int = 12  # bits, as in the open HFI simulator the issue quotes
+    adc_range: float = 100.0  # A, full scale is ±adc_range
+    sigma_i: float = 0.05  # A, std of the noise on i_d and i_q (isotropic, so also on αβ)
+    sigma_w: float = 0.5  # rad/s, std of the noise on measured ω_m (logged; HFI does not use it)
+    f_iir: float = 5000.0  # Hz, corner of the first-order IIR on measured currents
+
+
+@dataclass(frozen=True)
+class TimingPars:
+    """Discrete timing: current loop and carrier at T_s, speed loop and action every n_slow ticks."""
+
+    T_s: float = 100e-6  # s, Table 1 (PWM and control rate 1/T_s = 10 kHz)
+    f_h: float = 1200.0  # Hz, HF carrier, Table 1
+    n_slow: int = 10  # ticks per speed-loop / RL step (1 ms)
+    n_substeps: int = 4  # RK4 substeps of the plant per T_s (accuracy proven in tests)
+
+
+@dataclass(frozen=True)
+class SimPars:
+    """Everything the plant needs: motor, inverter, sensors, timing."""
+
+    motor: MotorPars = field(default_factory=MotorPars)
+    inverter: InverterPars = field(default_factory=InverterPars)
+    sensors: SensorPars = field(default_factory=SensorPars)
+    timing: TimingPars = field(default_factory=TimingPars)
+
+    SECTIONS = ("motor", "inverter", "sensors", "timing")
+
+    def __post_init__(self) -> None:
+        validate(self)
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> SimPars:
+        """Build from a parsed config: reads the sections in SECTIONS, ignores the others
+        (they belong to other layers); an unknown key inside a section is an error."""
+        sections = {"motor": MotorPars, "inverter": InverterPars}
+        sections |= {"sensors": SensorPars, "timing": TimingPars}
+        kwargs = {}
+        for name, klass in sections.items():
+            sub = dict(d.get(name, {}))
+            if name == "motor" and "saturation" in sub:
+                sat = sub.pop("saturation")
+                sub["saturation"] = (
+                    None if sat is False else _build(SaturationPars, sat, "motor.saturation")
+                )
+            kwargs[name] = _build(klass, sub, name)
+        return cls(**kwargs)
+
+    def with_changes(self, **sections: Any) -> SimPars:
+        """Copy with whole sections replaced, e.g. ``pars.with_changes(motor=new_motor)``."""
+        return replace(self, **sections)
+
+
+def _build(klass: type, d: dict[str, Any], where: str) -> Any:
+    names = {f.name for f in fields(klass)}
+    unknown = set(d) - names
+    if unknown:
+        raise ParameterError(f"{where}: unknown key(s) {sorted(unknown)}; allowed {sorted(names)}")
+    return klass(**d)
+
+
+def _check(cond: bool, where: str, what: str) -> None:
+    if not cond:
+        raise ParameterError(f"{where}: {what}")
+
+
+def _finite_fields(obj: Any, where: str) -> None:
+    for f in fields(obj):
+        v = getattr(obj, f.name)
+        if isinstance(v, bool) or v is None:
+            continue
+        if isinstance(v, int | float):
+            _check(math.isfinite(v), f"{where}.{f.name}", f"must be finite, got {v!r}")
+        elif hasattr(v, "__dataclass_fields__"):
+            _finite_fields(v, f"{where}.{f.name}")
+
+
+def validate(p: SimPars) -> None:
+    """Raise ParameterError naming the first field that is not finite or out of range."""
+    _finite_fields(p, "pars")
+    m, inv, s, t = p.motor, p.inverter, p.sensors, p.timing
+    for name in ("R_s", "L_d", "L_q", "psi_f", "T_n", "J"):
+        _check(getattr(m, name) > 0, f"motor.{name}", f"must be > 0, got {getattr(m, name)}")
+    _check(m.B >= 0, "motor.B", f"must be >= 0, got {m.B}")
+    _check(
+        isinstance(m.n_p, int) and m.n_p >= 1, "motor.n_p", f"must be an integer >= 1, got {m.n_p}"
+    )
+    _check(
+        m.L_d != m.L_q,
+        "motor.L_d/L_q",
+        "L_d == L_q: no saliency, so HF injection cannot see the rotor angle",
+    )
+    if m.saturation is not None:
+        for name in ("a_qq", "a_qd"):
+            v = getattr(m.saturation, name)
+            _check(v >= 0, f"motor.saturation.{name}", f"must be >= 0, got {v}")
+    _check(inv.V_dc > 0, "inverter.V_dc", f"must be > 0, got {inv.V_dc}")
+    _check(inv.t_dead >= 0, "inverter.t_dead", f"must be >= 0, got {inv.t_dead}")
+    _check(inv.t_dead < 0.1 * t.T_s, "inverter.t_dead", f"must be < 0.1 T_s, got {inv.t_dead}")
+    _check(inv.i_dead > 0, "inverter.i_dead", f"must be > 0, got {inv.i_dead}")
+    _check(
+        inv.delay_periods in (0, 1),
+        "inverter.delay_periods",
+        f"must be 0 or 1, got {inv.delay_periods}",
+    )
+    _check(8 <= s.adc_bits <= 16, "sensors.adc_bits", f"must be in 8..16, got {s.adc_bits}")
+    _check(s.adc_range > 0, "sensors.adc_range", f"must be > 0, got {s.adc_range}")
+    _check(s.sigma_i >= 0, "sensors.sigma_i", f"must be >= 0, got {s.sigma_i}")
+    _check(s.sigma_w >= 0, "sensors.sigma_w", f"must be >= 0, got {s.sigma_w}")
+    _check(
+        0 < s.f_iir,
+        "sensors.f_iir",
+        f"must be > 0, got {s.f_iir}",
+    )
+    _check(t.T_s > 0, "timing.T_s", f"must be > 0, got {t.T_s}")
+    _check(0 < t.f_h < 0.5 / t.T_s, "timing.f_h", f"must be in (0, 1/(2 T_s)), got {t.f_h}")
+    _check(
+        isinstance(t.n_slow, int) and t.n_slow >= 1,
+        "timing.n_slow",
+        f"must be an integer >= 1, got {t.n_slow}",
+    )
+    _check(
+        isinstance(t.n_substeps, int) and 1 <= t.n_substeps <= 64,
+        "timing.n_substeps",
+        f"must be an integer in 1..64, got {t.n_substeps}",
+    )

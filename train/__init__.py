@@ -1,0 +1,1 @@
+"""pirlhfi.train: environment, reward, DDPG, baselines, evaluation and report."""
