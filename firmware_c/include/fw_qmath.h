@@ -1,0 +1,76 @@
+/*
+ * fw_qmath.h - the fixed-point kit; Python twin: sim/fw_ref/qmath.py (same names, no fw_).
+ *
+ * Intermediates are int64_t; results are saturated to the stated width. The one rounding rule
+ * of the project is fw_rshift_round: (x + (1 << (n - 1))) >> n with an arithmetic shift of a
+ * signed value (round half up). C99 leaves right shifts of negative values
+ * implementation-defined; gcc and arm-none-eabi-gcc define them as arithmetic, checked below.
+ * Binary angles are uint32_t: 2^32 is one electrical turn, wrapping is well defined.
+ */
+#ifndef FW_QMATH_H
+#define FW_QMATH_H
+
+#include <stdint.h>
+
+/* Compile-time check that >> of a negative value is arithmetic on this compiler. */
+typedef char fw_qmath_arith_shift_check[((-8 >> 1) == -4) ? 1 : -1];
+
+/** Saturate to int16 [-32768, 32767]. */
+static inline int16_t fw_sat16(int64_t x)
+{
+    if (x > INT16_MAX) {
+        return INT16_MAX;
+    }
+    if (x < INT16_MIN) {
+        return INT16_MIN;
+    }
+    return (int16_t)x;
+}
+
+/** Saturate to int32 [-2^31, 2^31 - 1]. */
+static inline int32_t fw_sat32(int64_t x)
+{
+    if (x > INT32_MAX) {
+        return INT32_MAX;
+    }
+    if (x < INT32_MIN) {
+        return INT32_MIN;
+    }
+    return (int32_t)x;
+}
+
+/** Shift right by n >= 1 bits rounding half up; n == 0 returns x. Exact for |x| < 2^62. */
+static inline int64_t fw_rshift_round(int64_t x, int32_t n)
+{
+    if (n <= 0) {
+        return x;
+    }
+    return (x + ((int64_t)1 << (n - 1))) >> n;
+}
+
+/** a (Qa) * b (Qb) rounded to Q(a+b-n), saturated to int32. */
+static inline int32_t fw_mul_q(int32_t a, int32_t b, int32_t n)
+{
+    return fw_sat32(fw_rshift_round((int64_t)a * (int64_t)b, n));
+}
+
+/** Saturating int32 addition. */
+static inline int32_t fw_add_sat32(int32_t a, int32_t b)
+{
+    return fw_sat32((int64_t)a + (int64_t)b);
+}
+
+/** Saturating int32 subtraction. */
+static inline int32_t fw_sub_sat32(int32_t a, int32_t b)
+{
+    return fw_sat32((int64_t)a - (int64_t)b);
+}
+
+/** Signed difference a - b of two binary angles, in [-2^31, 2^31). */
+static inline int32_t fw_angle_diff(uint32_t a, uint32_t b)
+{
+    uint32_t d = a - b;
+    return (d >= 0x80000000u) ? (int32_t)(d - 0x80000000u) + INT32_MIN : (int32_t)d;
+}
+
+#endif /* FW_QMATH_H */
