@@ -1,0 +1,336 @@
+"""End to end export: checkpoint -> actor.onnx, generated C + runtime sources, manifest.json.
+
+Checkpoint format (what the trainer writes), a run folder ``runs/NAME/`` holding
+- ``actor.safetensors``: ``Actor.state_dict()`` as float32 tensors: ``obs_mean`` [n_obs],
+  ``obs_scale`` [n_obs], ``dv_max`` [] (V), ``net.0.weight`` [h1, n_obs], ``net.0.bias`` [h1],
+  ``net.2.weight``, ``net.2.bias``, …, the last Linear with 1 output;
+- ``actor.json``: ``{"n_obs": int, "hidden": [int, ...], "dv_max": float}``.
+A ``.safetensors`` file may be given directly; its JSON is the sibling with the same stem.
+``save_actor`` writes exactly this format.
+
+The export is built in a temporary folder beside ``out`` and renamed over it at the end, so a
+failure leaves no partial output (an existing export folder is replaced only on success).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import os
+import shutil
+import tempfile
+from dataclasses import asdict
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+
+from pirlhfi.sim.atomic import write_bytes_atomic, write_text_atomic
+from pirlhfi.sim.errors import ModelFileError, ParameterError
+
+RUNTIME_FILES = ("include/fw_mlp.h", "include/fw_qmath.h", "src/fw_mlp.c")
+N_CHECK = 10_000  # ONNX check inputs beyond the calibration set
+N_SYNTHETIC = 8192  # calibration states drawn when no recorded states are given
+
+
+def _paths(source: str | Path) -> tuple[Path, Path]:
+    p = Path(source)
+    if not p.exists():
+        raise ModelFileError(f"checkpoint {p} does not exist")
+    if p.is_dir():
+        return p / "actor.safetensors", p / "actor.json"
+    if p.suffix == ".safetensors":
+        return p, p.with_suffix(".json")
+    raise ModelFileError(f"{p}: expected a run folder or a .safetensors file")
+
+
+def load_actor(source: str | Path):
+    """Load an Actor from a run folder or a .safetensors file; returns (actor, sha256 of file).
+
+    Raises ModelFileError for a missing, corrupt, NaN/inf or wrongly shaped checkpoint.
+    """
+    import torch
+    from safetensors import SafetensorError
+    from safetensors.torch import load_file
+
+    from pirlhfi.train.networks import Actor
+
+    st, js = _paths(source)
+    for f in (st, js):
+        if not f.is_file():
+            raise ModelFileError(f"checkpoint file {f} does not exist")
+    try:
+        meta = json.loads(js.read_text(encoding="utf-8"))
+        n_obs, hidden, dv_max = int(meta["n_obs"]), [int(h) for h in meta["hidden"]], meta["dv_max"]
+        dv_max = float(dv_max)
+    except (ValueError, KeyError, TypeError) as e:
+        raise ModelFileError(
+            f"{js}: expected {{'n_obs': int, 'hidden': [int, ...], 'dv_max': float}}: {e}"
+        ) from e
+    raw = st.read_bytes()
+    try:
+        tensors = load_file(str(st))
+    except (SafetensorError, OSError, ValueError) as e:
+        raise ModelFileError(f"{st} is not a readable safetensors file: {e}") from e
+    for k, t in sorted(tensors.items()):
+        if not bool(torch.all(torch.isfinite(t))):
+            raise ModelFileError(f"{st}: tensor {k} has NaN or infinite values")
+    for k in ("obs_mean", "obs_scale", "dv_max"):
+        if k not in tensors:
+            raise ModelFileError(f"{st}: tensor {k} is missing")
+    if tensors["obs_mean"].shape != (n_obs,):
+        raise ModelFileError(
+            f"{st}: obs_mean has shape {tuple(tensors['obs_mean'].shape)}, actor.json says "
+            f"n_obs = {n_obs}"
+        )
+    if not math.isclose(float(tensors["dv_max"]), dv_max, rel_tol=1e-6):
+        raise ModelFileError(f"{st}: dv_max {float(tensors['dv_max'])} != {dv_max} in {js.name}")
+    try:
+        actor = Actor(tensors["obs_mean"], tensors["obs_scale"], dv_max, tuple(hidden))
+        actor.load_state_dict(tensors, strict=True)
+    except (ValueError, RuntimeError) as e:
+        raise ModelFileError(f"{st} does not match actor.json (hidden {hidden}): {e}") from e
+    return actor.eval(), hashlib.sha256(raw).hexdigest()
+
+
+def save_actor(actor, run_dir: str | Path) -> None:
+    """Write ``actor.safetensors`` + ``actor.json`` into run_dir (the format load_actor reads)."""
+    from safetensors.torch import save
+
+    run_dir = Path(run_dir)
+    state = {k: v.detach().contiguous() for k, v in actor.state_dict().items()}
+    write_bytes_atomic(run_dir / "actor.safetensors", save(state))
+    meta = {"n_obs": actor.n_obs, "hidden": list(actor.hidden), "dv_max": float(actor.dv_max)}
+    write_text_atomic(run_dir / "actor.json", json.dumps(meta, indent=2) + "\n")
+
+
+def default_in_lsb(actor) -> np.ndarray:
+    """Per entry the smallest power-of-two LSB whose int16 range holds |mean| + 8·scale."""
+    mean = actor.obs_mean.double().numpy()
+    scale = actor.obs_scale.double().numpy()
+    return np.exp2(np.ceil(np.log2((np.abs(mean) + 8.0 * scale) / 32767.0)))
+
+
+def synthetic_states(actor, n: int, seed: int) -> np.ndarray:
+    """n observations (SI) drawn from N(obs_mean, obs_scale²), seeded: the stand-in calibration
+    set when no recorded states are given."""
+    rng = np.random.default_rng(seed)
+    mean = actor.obs_mean.double().numpy()
+    scale = actor.obs_scale.double().numpy()
+    return mean + scale * rng.standard_normal((n, mean.shape[0]))
+
+
+def load_calibration(path: str | Path, n_obs: int) -> np.ndarray:
+    """Recorded observations [N, n_obs] in SI units from a .npy file (no pickle)."""
+    try:
+        arr = np.load(path, allow_pickle=False)
+    except (OSError, ValueError) as e:
+        raise ParameterError(f"calibration file {path} is not a readable .npy array: {e}") from e
+    if arr.ndim != 2 or arr.shape[1] != n_obs or arr.shape[0] < 1:
+        raise ParameterError(f"calibration file {path}: shape {arr.shape}, expected [N, {n_obs}]")
+    if not np.all(np.isfinite(arr)):
+        raise ParameterError(f"calibration file {path} contains NaN or infinite values")
+    return arr.astype(np.float64)
+
+
+def _error_stats(q, x_int) -> dict:
+    from pirlhfi.export.quantize import fixed_minus_float
+
+    d = fixed_minus_float(q, x_int)
+    return {
+        "n_inputs": len(x_int),
+        "max_abs_error_V": float(np.max(np.abs(d))),
+        "rms_error_V": float(np.sqrt(np.mean(d**2))),
+    }
+
+
+def _check_inputs(q, x_cal: np.ndarray, seed: int) -> np.ndarray:
+    """ONNX/fixed check set: calibration inputs plus uniform random inputs over the box."""
+    rng = np.random.default_rng(seed + 1)
+    lo, hi = q.model.in_lo.astype(np.int64), q.model.in_hi.astype(np.int64)
+    rand = rng.integers(lo, hi + 1, size=(N_CHECK, len(lo)))
+    return np.concatenate([x_cal.astype(np.int64), rand]).astype(np.int16)
+
+
+def manifest(
+    q, actor, src_name, src_sha, calib_name, calib, x_cal, x_check, onnx_check, onnx_ops, files
+):
+    """The manifest.json content (deterministic for the same inputs: no times, no paths)."""
+    from pirlhfi.export.codegen import GENERATOR, format_lines, model_sha256
+    from pirlhfi.export.onnx_export import OPSET
+    from pirlhfi.export.quantize import error_bound, tanh_max_error
+
+    m = q.model
+    n_layers = len(m.sizes) - 1
+    lo_si = (m.in_lo.astype(np.float64) * q.in_lsb).tolist()
+    hi_si = (m.in_hi.astype(np.float64) * q.in_lsb).tolist()
+    clipped = np.mean((calib < np.array(lo_si)) | (calib > np.array(hi_si)), axis=0)
+    return {
+        "generator": GENERATOR,
+        "source": {
+            "file": src_name,
+            "sha256": src_sha,
+            "n_obs": actor.n_obs,
+            "hidden": list(actor.hidden),
+            "dv_max_V": float(actor.dv_max),
+        },
+        "model_sha256": model_sha256(m),
+        "formats": format_lines(q),
+        "input": {
+            "type": "int16",
+            "lsb_SI": q.in_lsb,
+            "range_lsb": [m.in_lo.tolist(), m.in_hi.tolist()],
+            "range_SI": [lo_si, hi_si],
+        },
+        "output": {
+            "type": "int32",
+            "lsb_V": q.opts.out_lsb,
+            "out_mul": m.out_mul,
+            "out_shift": m.out_shift,
+            "out_max": m.out_max,
+        },
+        "layers": [
+            {
+                "n_in": int(m.sizes[li]),
+                "n_out": int(m.sizes[li + 1]),
+                "stride": int(m.stride[li]),
+                "input_q": q.act_frac[li],
+                "weight_q": q.weight_frac[li],
+                "output_q": q.act_frac[li + 1],
+                "activation": "relu" if li < n_layers - 1 else "tanh",
+                "dropped_weight_bits": q.dropped_bits[li],
+            }
+            for li in range(n_layers)
+        ],
+        "weight_scale": {"chosen": q.weight_scale, "max_error_V": q.variant_max_error},
+        "tanh": {
+            "input_q": q.opts.tanh_in_frac,
+            "entries": len(m.tanh_table),
+            "step": 2.0 ** -(q.opts.tanh_in_frac - m.tanh_frac_bits),
+            "max_error": tanh_max_error(m.tanh_table, m.tanh_frac_bits, q.opts.tanh_in_frac),
+        },
+        "overflow_proof": [asdict(p) for p in q.proof],
+        "calibration": {
+            "source": calib_name,
+            "n": len(calib),
+            "input_min_SI": calib.min(axis=0).tolist(),
+            "input_max_SI": calib.max(axis=0).tolist(),
+            "input_mean_SI": calib.mean(axis=0).tolist(),
+            "clipped_fraction": clipped.tolist(),
+            "activation_max": q.act_max,
+            "activation_range": [32767.0 * 2.0**-f for f in q.act_frac[1:]],
+        },
+        "fixed_vs_float": {
+            "calibration": {**_error_stats(q, x_cal), "bound_V": error_bound(q, x_cal)},
+            "check_set_incl_random_full_range": _error_stats(q, x_check),
+            "bound_note": "bound holds where float activations fit the formats (calibration)",
+        },
+        "onnx": {
+            **onnx_check,
+            "exporter": "torch.onnx.export(dynamo=True)",
+            "opset": OPSET,
+            "ops": onnx_ops,
+        },
+        "files_sha256": files,
+    }
+
+
+def _replace_dir(tmp: Path, out: Path) -> None:
+    """Rename tmp to out; an existing out (an earlier export) is swapped away and removed."""
+    if out.exists():
+        old = Path(tempfile.mkdtemp(prefix=f".{out.name}.old.", dir=out.parent))
+        os.replace(out, old / out.name)
+        os.replace(tmp, out)
+        shutil.rmtree(old)
+    else:
+        os.replace(tmp, out)
+
+
+def export(
+    source: str | Path,
+    out: str | Path,
+    calib: str | Path | None = None,
+    in_lsb=None,
+    in_range=None,
+    opts=None,
+    prefix: str = "actor",
+    seed: int = 0,
+    progress: bool = False,
+) -> dict:
+    """Export a checkpoint to folder ``out``; returns the manifest. See the module docstring.
+
+    calib: recorded observations (.npy [N, n_obs], SI); default: synthetic states (seed).
+    in_lsb: int16 observation LSBs (SI); default ``default_in_lsb``. in_range: declared input
+    range [2, n_obs] (SI); default the full int16 range. opts: quantize.QuantOptions.
+    """
+    from tqdm import tqdm
+
+    from pirlhfi.export import codegen, quantize
+
+    out = Path(out)
+    if out.exists() and (
+        not out.is_dir() or (any(out.iterdir()) and not (out / "manifest.json").is_file())
+    ):
+        raise ParameterError(f"{out} exists and is not an export folder; choose another --out")
+    codegen.check_prefix(prefix)
+    actor, src_sha = load_actor(source)
+    lsb = default_in_lsb(actor) if in_lsb is None else np.asarray(in_lsb, dtype=np.float64)
+    if calib is None:
+        states = synthetic_states(actor, N_SYNTHETIC, seed)
+        calib_name = f"synthetic: {N_SYNTHETIC} states from N(obs_mean, obs_scale^2), seed {seed}"
+    else:
+        states, calib_name = load_calibration(calib, actor.n_obs), Path(calib).name
+    with tqdm(total=3, desc="export", disable=not progress, unit="step") as bar:
+        q = quantize.quantize(actor, lsb, states, in_range, opts)
+        bar.update()
+        out.parent.mkdir(parents=True, exist_ok=True)
+        tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o777 & ~umask)  # mkdtemp makes it 0700; the export is an ordinary folder
+        try:
+            man = _write_export(
+                tmp, q, actor, Path(source).name, src_sha, states, calib_name, prefix, seed, bar
+            )
+            _replace_dir(tmp, out)
+        except BaseException:
+            shutil.rmtree(tmp, ignore_errors=True)
+            raise
+        bar.update()
+    return man
+
+
+def _write_export(tmp, q, actor, src_name, src_sha, states, calib_name, prefix, seed, bar):
+    """Write every export file into tmp; returns the manifest."""
+    from pirlhfi.export import codegen, onnx_export, quantize
+
+    x_cal = quantize.quantize_inputs(states, np.array(q.in_lsb), q.model.in_lo, q.model.in_hi)
+    onnx_path = tmp / "actor.onnx"
+    onnx_export.write_onnx(actor, onnx_path)
+    x_check = _check_inputs(q, x_cal, seed)
+    obs_check = x_check.astype(np.float64) * np.array(q.in_lsb)
+    onnx_check = onnx_export.compare_with_torch(actor, onnx_path, obs_check)
+    if not onnx_check["pass"]:
+        raise ModelFileError(
+            f"onnxruntime differs from torch by {onnx_check['max_abs_error_V']:.3g} V "
+            f"(bound {onnx_check['bound_V']:.3g} V)"
+        )
+    ops = [n.op_type for n in onnx_export.load_checked(onnx_path, actor.n_obs).graph.node]
+    bar.update()
+    made = (
+        f"weight scales {q.weight_scale}; calibration {calib_name} (N = {len(states)}); "
+        f"out_lsb {q.opts.out_lsb!r} V; act_headroom {q.opts.act_headroom!r}"
+    )
+    texts = codegen.generate(q, prefix, src_sha, made)
+    fw = resources.files("pirlhfi.firmware_c")
+    for rel in RUNTIME_FILES:
+        texts[Path(rel).name] = (fw / rel).read_text(encoding="utf-8")
+    for name, text in sorted(texts.items()):
+        write_text_atomic(tmp / name, text)
+    files = {p.name: hashlib.sha256(p.read_bytes()).hexdigest() for p in sorted(tmp.iterdir())}
+    man = manifest(
+        q, actor, src_name, src_sha, calib_name, states, x_cal, x_check, onnx_check, ops, files
+    )
+    write_text_atomic(tmp / "manifest.json", json.dumps(man, indent=2, sort_keys=True) + "\n")
+    return man

@@ -1,0 +1,91 @@
+/*
+ * fw_mlp.h - fixed-point MLP runtime of the embedded actor; Python twin: sim/fw_ref/mlp.py
+ * (fw_mlp_<verb> here is mlp.<verb> there; the Python is the specification, bit for bit).
+ *
+ * Number formats (the generated <prefix>_weights.h states the Q of every layer):
+ *   input      int16, entry j in LSBs of the firmware's observation format (Q0 here: the
+ *              normalization and the LSBs are folded into layer 1), clamped to [in_lo, in_hi].
+ *   weights    int16, row r of a layer in Q(fw_r); bias int32 in the accumulator format
+ *              Q(fw_r + fa), fa the Q of the layer input.
+ *   activation int16 Q(fa) per layer: y = sat16(rshift_round(acc, shift[r])), ReLU on hidden
+ *              layers; the last layer's output is the tanh input (Q12 by default).
+ *   tanh       table of Q15 values with linear interpolation over |z|, odd symmetric.
+ *   output     int32 dV_h in LSBs of the V_h format: rshift_round(y_Q15 * out_mul, out_shift),
+ *              clamped to +-out_max.
+ * Overflow: a layer with acc64 == 0 accumulates in int32 because the exporter proved
+ * |b| + sum |w| max|x| < 2^31 over the declared input box (the clamp guarantees the box);
+ * otherwise int64. Both are exact, so the result does not depend on the width.
+ *
+ * Weight layout: row-major int16 [n_out][stride], stride = n_in rounded up to even, the pad
+ * column zero; weight arrays are 4-byte aligned (FW_MLP_ALIGN4) and activation buffers are
+ * even-length with a zero pad, so a packed kernel can read (w[2k], w[2k+1]) and
+ * (x[2k], x[2k+1]) as one 32-bit word each (SMLAD / SMLALD on Cortex-M4). The caller's scratch
+ * buffer should be 4-byte aligned too (declare it with FW_MLP_ALIGN4).
+ */
+#ifndef FW_MLP_H
+#define FW_MLP_H
+
+#include <stdint.h>
+
+#if defined(__GNUC__)
+#define FW_MLP_ALIGN4 __attribute__((aligned(4)))
+#else
+#define FW_MLP_ALIGN4
+#endif
+
+/** int16 words of scratch fw_mlp_step needs for a widest layer width w (inputs included). */
+#define FW_MLP_SCRATCH_LEN(w) (2 * ((w) + ((w)&1)))
+
+/* cffi-begin */
+/** Status of fw_mlp_validate. */
+typedef enum {
+    FW_MLP_OK = 0,
+    FW_MLP_ERR_NULL = 1,    /* a required pointer is NULL */
+    FW_MLP_ERR_SHAPE = 2,   /* layer sizes do not chain, zero width, or odd/short stride */
+    FW_MLP_ERR_SHIFT = 3,   /* a requantization or output shift outside 0..62 */
+    FW_MLP_ERR_RANGE = 4,   /* in_lo > in_hi, out_max < 0 */
+    FW_MLP_ERR_SCRATCH = 5, /* scratch_len below FW_MLP_SCRATCH_LEN(widest layer) */
+    FW_MLP_ERR_TANH = 6     /* table length does not match tanh_frac_bits */
+} fw_mlp_status_t;
+
+/** One dense layer. */
+typedef struct {
+    uint16_t n_in;        /* inputs */
+    uint16_t n_out;       /* outputs (rows) */
+    uint16_t stride;      /* row length in int16 words: n_in rounded up to even */
+    uint8_t acc64;        /* 1: accumulate in int64; 0: int32 proven sufficient */
+    uint8_t relu;         /* 1: ReLU after requantization (hidden layers) */
+    const int16_t *w;     /* [n_out][stride], Q(fw_r) per row, pad column 0 */
+    const int32_t *b;     /* [n_out], Q(fw_r + fa) */
+    const uint8_t *shift; /* [n_out], accumulator Q(fw_r + fa) -> output Q(fo) */
+} fw_mlp_layer_t;
+
+/** A quantized MLP: layers, input clamp, tanh table, output scaling. */
+typedef struct {
+    uint16_t n_layers;
+    uint16_t n_in;                /* observation entries */
+    uint16_t n_out;               /* outputs (1 for the actor) */
+    uint16_t widest;              /* max width over the input and every layer */
+    const fw_mlp_layer_t *layers; /* [n_layers] */
+    const int16_t *in_lo;         /* [n_in] declared input range, input LSBs */
+    const int16_t *in_hi;         /* [n_in] */
+    const int16_t *tanh_table;    /* [tanh_len] Q15 */
+    uint16_t tanh_len;            /* (32767 >> tanh_frac_bits) + 2 */
+    uint8_t tanh_frac_bits;       /* bits of |z| below one table step */
+    uint8_t out_shift;            /* 1..62 */
+    int32_t out_mul;              /* output multiplier, see the header comment */
+    int32_t out_max;              /* |output| clamp, output LSBs */
+} fw_mlp_model_t;
+
+/** Check a model and a scratch length once, before the first fw_mlp_step. */
+fw_mlp_status_t fw_mlp_validate(const fw_mlp_model_t *m, uint32_t scratch_len);
+
+/**
+ * Run the MLP: in int16 [n_in] -> out int32 [n_out] (dV_h in V_h LSBs).
+ * scratch: caller-owned int16 [FW_MLP_SCRATCH_LEN(widest)]; the model must have passed
+ * fw_mlp_validate. No error branches, no heap, no globals.
+ */
+void fw_mlp_step(const fw_mlp_model_t *m, const int16_t *in, int16_t *scratch, int32_t *out);
+/* cffi-end */
+
+#endif /* FW_MLP_H */

@@ -1,0 +1,74 @@
+"""`pirlhfi export RUN_OR_CHECKPOINT --out DIR`: ONNX, quantized C actor and manifest.json."""
+
+from __future__ import annotations
+
+import argparse
+
+
+def _floats(text: str) -> list[float]:
+    try:
+        return [float(v) for v in text.split(",")]
+    except ValueError as e:
+        raise argparse.ArgumentTypeError(f"expected comma-separated numbers, got {text!r}") from e
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Register the export options."""
+    parser.add_argument(
+        "source", help="run folder (actor.safetensors + actor.json) or .safetensors"
+    )
+    parser.add_argument("--out", required=True, help="output folder (replaced only on success)")
+    parser.add_argument("--calib", default=None, help="recorded observations [N, n_obs] (.npy, SI)")
+    parser.add_argument(
+        "--in-lsb",
+        type=_floats,
+        default=None,
+        help="LSB of each int16 observation entry in SI units, comma-separated "
+        "(default: smallest power of two covering |mean| + 8 scale)",
+    )
+    parser.add_argument("--in-lo", type=_floats, default=None, help="declared input minimum (SI)")
+    parser.add_argument("--in-hi", type=_floats, default=None, help="declared input maximum (SI)")
+    parser.add_argument("--out-lsb", type=float, default=2.0**-12, help="V per output LSB")
+    parser.add_argument(
+        "--weight-scale",
+        choices=("auto", "per_layer", "per_channel"),
+        default="auto",
+        help="power-of-two weight scales per layer or per output row (auto: smaller max error)",
+    )
+    parser.add_argument("--prefix", default="actor", help="C name prefix of the generated files")
+    parser.add_argument("--seed", type=int, default=0, help="seed of synthetic calibration data")
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the export and print a one-screen summary."""
+    from pirlhfi.export.export_run import export
+    from pirlhfi.export.quantize import QuantOptions
+    from pirlhfi.sim.errors import ParameterError
+
+    if (args.in_lo is None) != (args.in_hi is None):
+        raise ParameterError("--in-lo and --in-hi go together")
+    in_range = None if args.in_lo is None else [args.in_lo, args.in_hi]
+    if in_range is not None and len(args.in_lo) != len(args.in_hi):
+        raise ParameterError("--in-lo and --in-hi need the same number of entries")
+    opts = QuantOptions(out_lsb=args.out_lsb, weight_scale=args.weight_scale)
+    man = export(
+        args.source,
+        args.out,
+        calib=args.calib,
+        in_lsb=args.in_lsb,
+        in_range=in_range,
+        opts=opts,
+        prefix=args.prefix,
+        seed=args.seed,
+        progress=True,
+    )
+    err = man["fixed_vs_float"]["calibration"]
+    print(f"wrote {args.out}: model sha256 {man['model_sha256'][:16]}")
+    for line in man["formats"]:
+        print(f"  {line}")
+    print(
+        f"  fixed vs float on calibration: max {err['max_abs_error_V']:.3g} V, "
+        f"RMS {err['rms_error_V']:.3g} V (bound {err['bound_V']:.3g} V); "
+        f"ONNX vs torch max {man['onnx']['max_abs_error_V']:.3g} V"
+    )
+    return 0

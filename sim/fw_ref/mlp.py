@@ -1,0 +1,193 @@
+"""Integer reference of the embedded actor, the Python twin of firmware_c/src/fw_mlp.c.
+
+The specification of the C, function by function (C ``fw_mlp_<verb>``, here ``mlp.<verb>``):
+
+1. ``clamp_input``: each int16 observation entry j is clamped to the declared range
+   ``[in_lo[j], in_hi[j]]`` (the overflow proof of the quantizer assumes that range) and copied
+   into the scratch buffer, zero-padded to an even length.
+2. ``layer`` for every layer: ``acc_r = b[r] + sum_j w[r][j] * x[j]`` (int32 weights-times-int16
+   products, accumulated in int32 where the proof says it cannot overflow, otherwise in int64;
+   both are exact, so the reference computes int64), then
+   ``y[r] = sat16(rshift_round(acc_r, shift[r]))`` and ``max(y, 0)`` on hidden layers.
+3. ``tanh`` on every output: input Q(tanh_in_frac) int16, output Q15, a table of
+   ``(32767 >> tanh_frac_bits) + 2`` entries (step ``2^-(tanh_in_frac - tanh_frac_bits)``)
+   over |z| (clamped to 32767) with linear interpolation, odd symmetry.
+4. ``scale_output``: ``out = rshift_round(y * out_mul, out_shift)`` clamped to ``±out_max``:
+   ΔV_h as int32 in the firmware's V_h format.
+
+Weights are row-major int16 ``[n_out][stride]`` with ``stride = n_in`` rounded up to even and
+zero padding, so a packed-int16 (SMLAD) kernel can read weight and activation pairs as 32-bit
+words. ``step`` / ``layer`` / ``tanh`` are numba ``njit`` scalar code on flat arrays, so the
+golden controller can call ``step`` every 1 ms per motor; ``step_batch`` runs many inputs.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numba
+import numpy as np
+
+from pirlhfi.sim.fw_ref.qmath import rshift_round, sat16, sat32
+
+_jit = numba.njit(cache=True, nogil=True)
+
+
+class MlpModel(NamedTuple):
+    """A quantized MLP in flat arrays (the fields of C ``fw_mlp_model_t``, flattened).
+
+    sizes: int32 [n_layers + 1], widths n_in, hidden..., n_out.
+    stride: int32 [n_layers], row length of layer l in int16 words (n_in of l rounded to even).
+    w: int16, all layers' rows concatenated; layer l starts at ``w_off[l]``.
+    b: int32 bias per row (Q of the accumulator), all layers; layer l starts at ``b_off[l]``.
+    shift: int32 per row: accumulator -> output format, right shift >= 0.
+    acc64: uint8 [n_layers], 1 if layer l needs 64-bit accumulation (informative here: the
+        reference is exact in int64 either way; the C chooses its loop by it).
+    in_lo, in_hi: int16 [n_in], the declared input range (integers in input LSBs).
+    tanh_table: int16, Q15 values of tanh at |z| = k * 2^-(tanh_in_frac - tanh_frac_bits).
+    tanh_frac_bits: int, bits of |z| below one table step.
+    out_mul, out_shift: ΔV_h = rshift_round(y_Q15 * out_mul, out_shift) in output LSBs.
+    out_max: int, output clamp ``±out_max`` (dv_max in output LSBs).
+    """
+
+    sizes: np.ndarray
+    stride: np.ndarray
+    w: np.ndarray
+    w_off: np.ndarray
+    b: np.ndarray
+    shift: np.ndarray
+    b_off: np.ndarray
+    acc64: np.ndarray
+    in_lo: np.ndarray
+    in_hi: np.ndarray
+    tanh_table: np.ndarray
+    tanh_frac_bits: int
+    out_mul: int
+    out_shift: int
+    out_max: int
+
+
+def scratch_len(sizes: np.ndarray) -> int:
+    """int16 words of scratch ``step`` needs: two activation buffers of the widest even width."""
+    widest = int(np.max(sizes))
+    return 2 * (widest + (widest & 1))
+
+
+@_jit
+def clamp_input(in_lo: np.ndarray, in_hi: np.ndarray, x: np.ndarray, buf: np.ndarray) -> None:
+    """buf[j] = x[j] clamped to [in_lo[j], in_hi[j]]; buf zero-padded to an even length."""
+    n = in_lo.shape[0]
+    for j in range(n):
+        v = np.int64(x[j])
+        if v < in_lo[j]:
+            v = np.int64(in_lo[j])
+        if v > in_hi[j]:
+            v = np.int64(in_hi[j])
+        buf[j] = v
+    if n & 1:
+        buf[n] = 0
+
+
+@_jit
+def layer(
+    w: np.ndarray,
+    b: np.ndarray,
+    shift: np.ndarray,
+    n_out: int,
+    stride: int,
+    relu: bool,
+    x: np.ndarray,
+    y: np.ndarray,
+) -> None:
+    """One dense layer: y[r] = sat16(rshift_round(b[r] + Σ w[r, j] x[j], shift[r])), ReLU if asked.
+
+    w: int16 [n_out * stride] row-major; x: int16 activations [stride] (padding zero);
+    y: int16 [n_out rounded up to even], the padding entry set to 0.
+    """
+    for r in range(n_out):
+        acc = np.int64(b[r])
+        row = r * stride
+        for j in range(stride):
+            acc += np.int64(w[row + j]) * np.int64(x[j])
+        v = sat16(rshift_round(acc, shift[r]))
+        if relu and v < 0:
+            v = np.int64(0)
+        y[r] = v
+    if n_out & 1:
+        y[n_out] = 0
+
+
+@_jit
+def tanh(table: np.ndarray, frac_bits: int, z: int) -> np.int64:
+    """tanh by table + linear interpolation: z int16 in Q(tanh_in_frac) -> Q15, odd symmetric."""
+    a = np.int64(z)
+    if a < 0:
+        a = -a
+    if a > 32767:
+        a = np.int64(32767)
+    i = a >> np.int64(frac_bits)
+    f = a & ((np.int64(1) << np.int64(frac_bits)) - np.int64(1))
+    t0 = np.int64(table[i])
+    t1 = np.int64(table[i + 1])
+    y = t0 + rshift_round((t1 - t0) * f, frac_bits)
+    if z < 0:
+        return -y
+    return y
+
+
+@_jit
+def scale_output(out_mul: int, out_shift: int, out_max: int, y: int) -> np.int64:
+    """Q15 tanh value -> ΔV_h in output LSBs: rshift_round(y * out_mul, out_shift), ±out_max."""
+    v = sat32(rshift_round(np.int64(y) * np.int64(out_mul), out_shift))
+    if v > out_max:
+        return np.int64(out_max)
+    if v < -out_max:
+        return np.int64(-out_max)
+    return v
+
+
+@_jit
+def step(m: MlpModel, x: np.ndarray, scratch: np.ndarray, out: np.ndarray) -> None:
+    """The whole actor: int16 observation x [n_in] -> out int32 [n_out] ΔV_h in output LSBs.
+
+    scratch: int16 [scratch_len(m.sizes)], caller-owned (two ping-pong activation buffers).
+    """
+    n_layers = m.sizes.shape[0] - 1
+    half = scratch.shape[0] // 2
+    a = scratch[:half]
+    c = scratch[half:]
+    clamp_input(m.in_lo, m.in_hi, x, a)
+    for li in range(n_layers):
+        n_out = m.sizes[li + 1]
+        stride = m.stride[li]
+        w0 = m.w_off[li]
+        b0 = m.b_off[li]
+        layer(
+            m.w[w0 : w0 + n_out * stride],
+            m.b[b0 : b0 + n_out],
+            m.shift[b0 : b0 + n_out],
+            n_out,
+            stride,
+            li < n_layers - 1,
+            a,
+            c,
+        )
+        a, c = c, a
+    for r in range(m.sizes[n_layers]):
+        y = tanh(m.tanh_table, m.tanh_frac_bits, a[r])
+        out[r] = scale_output(m.out_mul, m.out_shift, m.out_max, y)
+
+
+@_jit
+def step_batch(m: MlpModel, xs: np.ndarray) -> np.ndarray:
+    """``step`` on every row of xs (int16 [N, n_in]) -> int32 [N, n_out]."""
+    n = xs.shape[0]
+    n_out = m.sizes[m.sizes.shape[0] - 1]
+    out = np.zeros((n, n_out), dtype=np.int32)
+    widest = np.int64(0)
+    for k in range(m.sizes.shape[0]):
+        widest = max(widest, np.int64(m.sizes[k]))
+    scratch = np.zeros(2 * (widest + (widest & 1)), dtype=np.int16)
+    for k in range(n):
+        step(m, xs[k], scratch, out[k])
+    return out
