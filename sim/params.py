@@ -17,15 +17,16 @@ from pirlhfi.sim.errors import ParameterError
 
 @dataclass(frozen=True)
 class SaturationPars:
-    """Simple flux-map saturation (off by default).
+    """Simple flux-map saturation (off by default); the form is in sim/machine.py.
 
     The q-axis flux saturates with the q current and (cross-saturation) with the d current:
-    ``psi_q = L_q * i_q / (1 + (a_qq * |i_q|)**2 + (a_qd * |i_d|)**2) ** 0.5`` and
-    ``psi_d = psi_f + L_d * i_d``; the plant integrates with the incremental inductances, so the
-    HF saliency ``L_q,inc / L_d`` falls with load. a_qq, a_qd in 1/A.
+    ``psi_q = L_q i_q / sqrt(S)``, ``S = 1 + (a_qq i_q)² + (a_qd i_d)²``; psi_d follows from
+    the same co-energy, so the incremental inductance matrix is symmetric and energy is
+    conserved. The plant integrates with the incremental inductances, so the HF saliency
+    ``L_qq / L_dd`` falls with load. a_qq, a_qd in 1/A.
     """
 
-    a_qq: float = 0.012  # 1/A: at rated 55.6 A the incremental L_q falls to about L_d
+    a_qq: float = 0.0065  # 1/A: at rated 55.6 A the incremental L_q falls from 0.9 to 0.75 mH
     a_qd: float = 0.004  # 1/A: weaker cross-saturation from i_d
 
 
@@ -65,7 +66,9 @@ class SensorPars:
 
     adc_bits: int = 12  # bits, as in the open HFI simulator the issue quotes
     adc_range: float = 100.0  # A, full scale is ±adc_range
-    sigma_i: float = 0.05  # A, std of the noise on i_d and i_q (isotropic, so also on αβ)
+    sigma_i: float = 0.02  # A, std of the noise on i_d and i_q (isotropic, so also on αβ);
+    # calibrated (issue 3): the fixed 2 V golden controller then gives ≈ 2.9 °e RMS at 100 rpm,
+    # 0.5 T_n, the paper's Table 2 figure (2.93 °e mean over 4 seeds of 1.2 s, from 0.2 s)
     sigma_w: float = 0.5  # rad/s, std of the noise on measured ω_m (logged; HFI does not use it)
     f_iir: float = 5000.0  # Hz, corner of the first-order IIR on measured currents
 
@@ -77,7 +80,7 @@ class TimingPars:
     T_s: float = 100e-6  # s, Table 1 (PWM and control rate 1/T_s = 10 kHz)
     f_h: float = 1200.0  # Hz, HF carrier, Table 1
     n_slow: int = 10  # ticks per speed-loop / RL step (1 ms)
-    n_substeps: int = 4  # RK4 substeps of the plant per T_s (accuracy proven in tests)
+    n_substeps: int = 4  # RK4 substeps per T_s: 7e-9 A from solve_ivp at 500 rpm (2: 1e-7, 1: 2e-6)
 
 
 @dataclass(frozen=True)
@@ -144,6 +147,7 @@ def validate(p: SimPars) -> None:
     """Raise ParameterError naming the first field that is not finite or out of range."""
     _finite_fields(p, "pars")
     m, inv, s, t = p.motor, p.inverter, p.sensors, p.timing
+    _check(t.T_s > 0, "timing.T_s", f"must be > 0, got {t.T_s}")  # other checks divide by it
     for name in ("R_s", "L_d", "L_q", "psi_f", "T_n", "J"):
         _check(getattr(m, name) > 0, f"motor.{name}", f"must be > 0, got {getattr(m, name)}")
     _check(m.B >= 0, "motor.B", f"must be >= 0, got {m.B}")
@@ -158,7 +162,7 @@ def validate(p: SimPars) -> None:
     if m.saturation is not None:
         for name in ("a_qq", "a_qd"):
             v = getattr(m.saturation, name)
-            _check(v >= 0, f"motor.saturation.{name}", f"must be >= 0, got {v}")
+            _check(0 <= v < 0.1, f"motor.saturation.{name}", f"must be in [0, 0.1) 1/A, got {v}")
     _check(inv.V_dc > 0, "inverter.V_dc", f"must be > 0, got {inv.V_dc}")
     _check(inv.t_dead >= 0, "inverter.t_dead", f"must be >= 0, got {inv.t_dead}")
     _check(inv.t_dead < 0.1 * t.T_s, "inverter.t_dead", f"must be < 0.1 T_s, got {inv.t_dead}")
@@ -177,7 +181,6 @@ def validate(p: SimPars) -> None:
         "sensors.f_iir",
         f"must be > 0, got {s.f_iir}",
     )
-    _check(t.T_s > 0, "timing.T_s", f"must be > 0, got {t.T_s}")
     _check(0 < t.f_h < 0.5 / t.T_s, "timing.f_h", f"must be in (0, 1/(2 T_s)), got {t.f_h}")
     _check(
         isinstance(t.n_slow, int) and t.n_slow >= 1,

@@ -1,0 +1,481 @@
+"""N independent PMSM drives (machine + inverter + sensors) stepped one control period at a time.
+
+Per ``step`` (one T_s, one numba call over all motors):
+1. The inverter turns the applied duties (the ones given one step earlier when
+   ``inverter.delay_periods == 1``, the given ones when 0) and the phase currents at the start
+   of the period into a stationary-frame voltage (v_alpha, v_beta), held over the period.
+2. The machine (i_d, i_q, w_m, theta_m) is integrated over T_s by classic RK4 with
+   ``timing.n_substeps`` substeps. The held voltage is turned into the rotor frame at every
+   RK4 stage by the stage's angle: the cached cos/sin of theta_e at the period start, then a
+   rotation by the small in-period angle δ (Taylor series to δ⁹: error < 1e-14 for
+   |δ| <= 0.1 rad, i.e. ω_e h <= 0.1, 9500 rpm at h = 25 µs). The cache is turned by the
+   period's angle each step and recomputed with cos/sin every sensors.CHUNK steps.
+   Validated against scipy solve_ivp in tests/test_plant.py.
+3. The sensors sample the new state (see sim/sensors.py).
+
+Measurement arrays are views into buffers the next ``step``/``reset`` overwrites: copy what
+you keep. All quantities SI: A, V, rad/s, rad, N·m, s.
+
+Speed: the motor loops are branch-free so the compiler vectorizes them (AVX2); the sensor
+noise (3 normals per motor-step from per-motor numpy generators, drawn sensors.CHUNK steps at
+a time) costs about as much as the integration. Numbers: ``pirlhfi bench sim``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numba
+import numpy as np
+
+from pirlhfi.sim import inverter, machine, sensors
+from pirlhfi.sim.errors import ParameterError
+from pirlhfi.sim.params import SimPars
+
+# Rows of the per-motor float state array st (NROWS, n).
+I_D, I_Q, W_M, TH_M, COS_E, SIN_E, Y_AL, Y_BE, V_AL, V_BE, T_E, W_MEAS = range(12)
+R_S, L_D, L_Q, SIG_I = range(12, 16)
+V_D0, V_Q0, TH_REL = range(16, 19)  # scratch of one step: held voltage (rotor frame), turn
+NROWS = 19
+# Entries of the scalar parameter vector p.
+V_DC, DT_RATIO, I_DEAD, PSI_F, N_P, J_M, B_M, A_QQ, A_QD, H, A_IIR, SIG_W = range(12)
+LSB, ADC_MID, ADC_TOP = range(12, 15)
+NPARS = 15
+
+TWO_PI = 2.0 * math.pi
+SQRT3_2 = 0.5 * math.sqrt(3.0)
+
+
+@dataclass
+class Measurement:
+    """What the controller sees at one sample instant (views, overwritten by the next step).
+
+    adc: (n, 3) int32 phase-current codes (a, b, c), mid-scale 2^(bits−1) = 0 A.
+    w_m_meas: (n,) float64 measured mechanical speed in rad/s.
+    """
+
+    adc: np.ndarray
+    w_m_meas: np.ndarray
+
+
+_jit = numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+
+
+@_jit
+def _turn(x, y, delta):
+    """(x, y) turned by −delta (rad): (x cos δ + y sin δ, y cos δ − x sin δ), sin/cos by their
+    Taylor series to δ⁹/δ⁸ (error < 1e-14 for |δ| <= 0.1 rad, < 1e-11 at 0.5 rad), branch-free
+    so the motor loop vectorizes."""
+    d2 = delta * delta
+    sn = delta * (
+        1.0 - d2 * (1 / 6) * (1.0 - d2 * (1 / 20) * (1.0 - d2 * (1 / 42) * (1.0 - d2 * (1 / 72))))
+    )
+    cs = 1.0 - d2 * 0.5 * (1.0 - d2 * (1 / 12) * (1.0 - d2 * (1 / 30) * (1.0 - d2 * (1 / 56))))
+    return x * cs + y * sn, y * cs - x * sn
+
+
+@_jit
+def _deriv(st, p, k, i_d, i_q, w_m, v_d, v_q, T_L, saturated):
+    if saturated:
+        return machine.deriv_sat(
+            i_d, i_q, w_m, v_d, v_q, T_L, st[R_S, k], st[L_D, k], st[L_Q, k],
+            p[PSI_F], p[N_P], p[J_M], p[B_M], p[A_QQ], p[A_QD],
+        )  # fmt: skip
+    return machine.deriv_linear(
+        i_d, i_q, w_m, v_d, v_q, T_L, st[R_S, k], st[L_D, k], st[L_Q, k],
+        p[PSI_F], p[N_P], p[J_M], p[B_M],
+    )  # fmt: skip
+
+
+@_jit
+def _torque(st, p, k, saturated):
+    if saturated:
+        return machine.torque_sat(
+            st[I_D, k], st[I_Q, k], p[PSI_F], st[L_D, k], st[L_Q, k], p[N_P], p[A_QQ], p[A_QD]
+        )
+    return machine.torque_linear(st[I_D, k], st[I_Q, k], p[PSI_F], st[L_D, k], st[L_Q, k], p[N_P])
+
+
+@_jit
+def _sense(st, p, k, noise, j, adc):
+    """Sample motor k: true αβ current + noise -> IIR -> phase currents -> ADC codes."""
+    c, s = st[COS_E, k], st[SIN_E, k]
+    i_al = st[I_D, k] * c - st[I_Q, k] * s
+    i_be = st[I_D, k] * s + st[I_Q, k] * c
+    sig = st[SIG_I, k]
+    a = p[A_IIR]
+    y_al = st[Y_AL, k] + a * (i_al + sig * noise[k, j, 0] - st[Y_AL, k])
+    y_be = st[Y_BE, k] + a * (i_be + sig * noise[k, j, 1] - st[Y_BE, k])
+    st[Y_AL, k] = y_al
+    st[Y_BE, k] = y_be
+    lsb, mid, top = p[LSB], p[ADC_MID], p[ADC_TOP]
+    adc[k, 0] = np.int32(sensors.adc_code(y_al, lsb, mid, top))
+    adc[k, 1] = np.int32(sensors.adc_code(-0.5 * y_al + SQRT3_2 * y_be, lsb, mid, top))
+    adc[k, 2] = np.int32(sensors.adc_code(-0.5 * y_al - SQRT3_2 * y_be, lsb, mid, top))
+    st[W_MEAS, k] = st[W_M, k] + p[SIG_W] * noise[k, j, 2]
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _sample_all(st, p, noise, j, adc, saturated):
+    """Angle cache, torque and a sensor sample of every motor at the current state (reset)."""
+    for k in range(st.shape[1]):
+        th_e = p[N_P] * st[TH_M, k]
+        st[COS_E, k] = math.cos(th_e)
+        st[SIN_E, k] = math.sin(th_e)
+        st[T_E, k] = _torque(st, p, k, saturated)
+        _sense(st, p, k, noise, j, adc)
+
+
+@_jit
+def _inverter_all(st, pending, duty, p, delay):
+    """Held stationary-frame voltage of every motor for this period (delay, clamp, dead time
+    from the phase currents at the start of the period); also its rotor-frame value."""
+    dtr, idd, v_dc = p[DT_RATIO], p[I_DEAD], p[V_DC]
+    for k in range(st.shape[1]):
+        if delay:
+            d_a, d_b, d_c = pending[k, 0], pending[k, 1], pending[k, 2]
+            pending[k, 0], pending[k, 1], pending[k, 2] = duty[k, 0], duty[k, 1], duty[k, 2]
+        else:
+            d_a, d_b, d_c = duty[k, 0], duty[k, 1], duty[k, 2]
+        c, s = st[COS_E, k], st[SIN_E, k]
+        i_a = st[I_D, k] * c - st[I_Q, k] * s
+        i_be = st[I_D, k] * s + st[I_Q, k] * c
+        i_b = -0.5 * i_a + SQRT3_2 * i_be
+        i_c = -0.5 * i_a - SQRT3_2 * i_be
+        v_al, v_be = inverter.duties_to_alphabeta(
+            inverter.dead_time_duty(d_a, i_a, dtr, idd),
+            inverter.dead_time_duty(d_b, i_b, dtr, idd),
+            inverter.dead_time_duty(d_c, i_c, dtr, idd),
+            v_dc,
+        )
+        st[V_AL, k] = v_al
+        st[V_BE, k] = v_be
+        st[V_D0, k] = v_al * c + v_be * s
+        st[V_Q0, k] = v_be * c - v_al * s
+        st[TH_REL, k] = 0.0
+
+
+@_jit
+def _rk4_all(st, p, T_L, n_sub, saturated):
+    """n_sub classic RK4 substeps of (i_d, i_q, w_m, theta_m − theta_m at the period start) for
+    every motor; each stage's rotor-frame voltage is the held one turned by the stage angle."""
+    h = p[H]
+    h2, h6 = 0.5 * h, h * (1 / 6)
+    n_p = p[N_P]
+    for _ in range(n_sub):
+        for k in range(st.shape[1]):
+            i_d, i_q, w_m, th = st[I_D, k], st[I_Q, k], st[W_M, k], st[TH_REL, k]
+            vd0, vq0, tl = st[V_D0, k], st[V_Q0, k], T_L[k]
+            vd, vq = _turn(vd0, vq0, n_p * th)
+            a1, b1, c1, _t = _deriv(st, p, k, i_d, i_q, w_m, vd, vq, tl, saturated)
+            e1 = w_m
+            e2 = w_m + h2 * c1
+            vd, vq = _turn(vd0, vq0, n_p * (th + h2 * e1))
+            a2, b2, c2, _t = _deriv(
+                st, p, k, i_d + h2 * a1, i_q + h2 * b1, e2, vd, vq, tl, saturated
+            )
+            e3 = w_m + h2 * c2
+            vd, vq = _turn(vd0, vq0, n_p * (th + h2 * e2))
+            a3, b3, c3, _t = _deriv(
+                st, p, k, i_d + h2 * a2, i_q + h2 * b2, e3, vd, vq, tl, saturated
+            )
+            e4 = w_m + h * c3
+            vd, vq = _turn(vd0, vq0, n_p * (th + h * e3))
+            a4, b4, c4, _t = _deriv(st, p, k, i_d + h * a3, i_q + h * b3, e4, vd, vq, tl, saturated)
+            st[I_D, k] = i_d + h6 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
+            st[I_Q, k] = i_q + h6 * (b1 + 2.0 * b2 + 2.0 * b3 + b4)
+            st[W_M, k] = w_m + h6 * (c1 + 2.0 * c2 + 2.0 * c3 + c4)
+            st[TH_REL, k] = th + h6 * (e1 + 2.0 * e2 + 2.0 * e3 + e4)
+
+
+@_jit
+def _angle_all(st, p, exact):
+    """theta_m += the period's turn (wrapped to [0, 2π)); the cached cos/sin of theta_e turned
+    by the same angle, or recomputed exactly when ``exact`` (every CHUNK periods, so rounding
+    never accumulates)."""
+    n_p = p[N_P]
+    for k in range(st.shape[1]):
+        th = st[TH_M, k] + st[TH_REL, k]
+        st[TH_M, k] = th - TWO_PI * math.floor(th * (1 / TWO_PI))
+        c, s = _turn(st[COS_E, k], st[SIN_E, k], -n_p * st[TH_REL, k])
+        st[COS_E, k] = c
+        st[SIN_E, k] = s
+    if exact:
+        for k in range(st.shape[1]):
+            st[COS_E, k] = math.cos(n_p * st[TH_M, k])
+            st[SIN_E, k] = math.sin(n_p * st[TH_M, k])
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _step_all(st, pending, duty, T_L, p, noise, j, adc, n_sub, delay, saturated):
+    """Advance every motor by one T_s and sample it; returns the number of motors with a
+    non-finite duty or load (then nothing is changed)."""
+    n = st.shape[1]
+    bad = 0
+    for k in range(n):
+        x = duty[k, 0] + duty[k, 1] + duty[k, 2] + T_L[k]
+        bad += 0 if math.isfinite(x) else 1
+    if bad:
+        return bad
+    _inverter_all(st, pending, duty, p, delay)
+    _rk4_all(st, p, T_L, n_sub, saturated)
+    _angle_all(st, p, j == 0)
+    for k in range(n):
+        st[T_E, k] = _torque(st, p, k, saturated)
+        _sense(st, p, k, noise, j, adc)
+    return 0
+
+
+def _per_motor(name: str, value, default: float, n: int, sign: str | None) -> np.ndarray:
+    """A per-motor (n,) float array from None (default), a scalar or an array, checked finite
+    and, with sign "positive"/"nonneg", > 0 or >= 0."""
+    arr = np.full(n, default) if value is None else np.asarray(value, dtype=np.float64)
+    if arr.ndim == 0:
+        arr = np.full(n, float(arr))
+    if arr.shape != (n,):
+        raise ParameterError(f"per-motor {name}: expected shape ({n},), got {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ParameterError(f"per-motor {name}: must be finite")
+    if sign == "positive" and not np.all(arr > 0):
+        raise ParameterError(f"per-motor {name}: must be > 0, got min {arr.min()}")
+    if sign == "nonneg" and not np.all(arr >= 0):
+        raise ParameterError(f"per-motor {name}: must be >= 0, got min {arr.min()}")
+    return arr
+
+
+class Plant:
+    """N independent motors with inverter and sensors; see the module docstring.
+
+    ``Plant(pars, n, seed, R_s=..., L_d=..., L_q=..., sigma_i=...)``: the optional per-motor
+    values (scalars or (n,) arrays, SI units) override the ones in ``pars`` motor by motor,
+    e.g. R_s +15 % on some motors. Motor k's sensor noise depends on (seed, k) only.
+    """
+
+    def __init__(
+        self,
+        pars: SimPars,
+        n: int,
+        seed: int,
+        *,
+        R_s=None,
+        L_d=None,
+        L_q=None,
+        sigma_i=None,
+    ) -> None:
+        if not isinstance(n, int | np.integer) or n < 1:
+            raise ParameterError(f"plant: number of motors n must be an integer >= 1, got {n!r}")
+        if not isinstance(seed, int | np.integer) or seed < 0:
+            raise ParameterError(f"plant: seed must be an integer >= 0, got {seed!r}")
+        self.pars = pars
+        self.n = int(n)
+        self.seed = int(seed)
+        m, inv, sen, tim = pars.motor, pars.inverter, pars.sensors, pars.timing
+        self._st = np.zeros((NROWS, self.n))
+        self._st[R_S] = _per_motor("R_s", R_s, m.R_s, self.n, "positive")
+        self._st[L_D] = _per_motor("L_d", L_d, m.L_d, self.n, "positive")
+        self._st[L_Q] = _per_motor("L_q", L_q, m.L_q, self.n, "positive")
+        self._st[SIG_I] = _per_motor("sigma_i", sigma_i, sen.sigma_i, self.n, "nonneg")
+        if np.any(self._st[L_D] == self._st[L_Q]):
+            raise ParameterError("per-motor L_d/L_q: L_d == L_q on some motor (no saliency)")
+        a_qq, a_qd = (0.0, 0.0) if m.saturation is None else (m.saturation.a_qq, m.saturation.a_qd)
+        p = np.zeros(NPARS)
+        p[V_DC], p[DT_RATIO], p[I_DEAD] = inv.V_dc, inv.t_dead / tim.T_s, inv.i_dead
+        p[PSI_F], p[N_P], p[J_M], p[B_M] = m.psi_f, m.n_p, m.J, m.B
+        p[A_QQ], p[A_QD] = a_qq, a_qd
+        p[H] = tim.T_s / tim.n_substeps
+        p[A_IIR], p[SIG_W] = sensors.iir_coeff(pars), sen.sigma_w
+        p[LSB], p[ADC_MID] = sensors.adc_lsb(pars), float(1 << (sen.adc_bits - 1))
+        p[ADC_TOP] = float((1 << sen.adc_bits) - 1)
+        self._p = p
+        self._n_sub = tim.n_substeps
+        self._delay = inv.delay_periods
+        self._saturated = m.saturation is not None
+        self._pending = np.full((self.n, 3), 0.5)
+        self._adc = np.zeros((self.n, 3), dtype=np.int32)
+        self._T_L = np.zeros(self.n)
+        self._noise = sensors.NoiseStreams(self.seed, self.n)
+        self._meas = Measurement(adc=self._adc, w_m_meas=self._st[W_MEAS])
+        self._k = 0
+        self.reset()
+
+    @property
+    def t(self) -> float:
+        """Time in s since the last reset (ticks × T_s)."""
+        return self._k * self.pars.timing.T_s
+
+    # True state, rotor frame (views, SI units).
+    @property
+    def i_d(self) -> np.ndarray:
+        """True d current (n,) in A."""
+        return self._st[I_D]
+
+    @property
+    def i_q(self) -> np.ndarray:
+        """True q current (n,) in A."""
+        return self._st[I_Q]
+
+    @property
+    def w_m(self) -> np.ndarray:
+        """True mechanical speed (n,) in rad/s."""
+        return self._st[W_M]
+
+    @property
+    def theta_m(self) -> np.ndarray:
+        """True mechanical angle (n,) in rad, wrapped to [0, 2π)."""
+        return self._st[TH_M]
+
+    @property
+    def theta_e(self) -> np.ndarray:
+        """True electrical angle n_p theta_m (n,) in rad, wrapped to [0, 2π) (a new array)."""
+        return np.mod(self.pars.motor.n_p * self._st[TH_M], 2.0 * np.pi)
+
+    @property
+    def T_e(self) -> np.ndarray:
+        """True electromagnetic torque (n,) in N·m at the current state."""
+        return self._st[T_E]
+
+    @property
+    def v_alpha(self) -> np.ndarray:
+        """Stationary-frame voltage (n,) in V applied over the last period (after dead time)."""
+        return self._st[V_AL]
+
+    @property
+    def v_beta(self) -> np.ndarray:
+        """Stationary-frame voltage (n,) in V applied over the last period (after dead time)."""
+        return self._st[V_BE]
+
+    @property
+    def R_s(self) -> np.ndarray:
+        """Per-motor stator resistance (n,) in Ω."""
+        return self._st[R_S]
+
+    @property
+    def L_d(self) -> np.ndarray:
+        """Per-motor unsaturated d inductance (n,) in H."""
+        return self._st[L_D]
+
+    @property
+    def L_q(self) -> np.ndarray:
+        """Per-motor unsaturated q inductance (n,) in H."""
+        return self._st[L_Q]
+
+    @property
+    def state(self) -> dict[str, np.ndarray]:
+        """The true state as views: i_d, i_q (A), w_m (rad/s), theta_m (rad)."""
+        return {"i_d": self.i_d, "i_q": self.i_q, "w_m": self.w_m, "theta_m": self.theta_m}
+
+    def set_motor_pars(self, idx, *, R_s=None, L_d=None, L_q=None, sigma_i=None) -> None:
+        """Change per-motor R_s (Ω), L_d, L_q (H), sigma_i (A) of the motors ``idx`` (an index
+        array or mask; values scalars or one per selected motor), e.g. to re-randomize motors
+        at an episode start. Checked like the constructor's arrays."""
+        sel = np.arange(self.n)[idx]
+        new = self._st[R_S : SIG_I + 1].copy()
+        for row, name, v, sign in (
+            (R_S, "R_s", R_s, "positive"),
+            (L_D, "L_d", L_d, "positive"),
+            (L_Q, "L_q", L_q, "positive"),
+            (SIG_I, "sigma_i", sigma_i, "nonneg"),
+        ):
+            if v is not None:
+                new[row - R_S, sel] = _per_motor(name, v, 0.0, sel.size, sign)
+        if np.any(new[L_D - R_S] == new[L_Q - R_S]):
+            raise ParameterError("per-motor L_d/L_q: L_d == L_q on some motor (no saliency)")
+        self._st[R_S : SIG_I + 1] = new
+
+    def get_state(self) -> dict:
+        """Everything needed to continue exactly (arrays copied; noise generator states as
+        numpy's JSON-able dicts); restore with set_state."""
+        return {
+            "st": self._st.copy(),
+            "pending": self._pending.copy(),
+            "adc": self._adc.copy(),
+            "k": self._k,
+            "seed": self.seed,
+            "noise": [g.bit_generator.state for g in self._noise.generators],
+            "noise_buffer": self._noise.buffer.copy(),
+            "noise_index": self._noise.index,
+        }
+
+    def set_state(self, state: dict) -> None:
+        """Restore what get_state returned (from a plant of the same n and pars)."""
+        try:
+            arrays = {k: np.asarray(state[k]) for k in ("st", "pending", "adc", "noise_buffer")}
+            for key, mine in (
+                ("st", self._st),
+                ("pending", self._pending),
+                ("adc", self._adc),
+                ("noise_buffer", self._noise.buffer),
+            ):
+                if arrays[key].shape != mine.shape:
+                    raise ParameterError(
+                        f"plant.set_state: {key} has shape {arrays[key].shape}, expected "
+                        f"{mine.shape}"
+                    )
+            if len(state["noise"]) != self.n:
+                raise ParameterError(
+                    f"plant.set_state: {len(state['noise'])} noise streams, expected {self.n}"
+                )
+            self._st[:] = arrays["st"]
+            self._pending[:] = arrays["pending"]
+            self._adc[:] = arrays["adc"]
+            self._k = int(state["k"])
+            self.seed = int(state["seed"])
+            for g, s in zip(self._noise.generators, state["noise"], strict=True):
+                g.bit_generator.state = s
+            self._noise.buffer[:] = arrays["noise_buffer"]
+            self._noise.index = int(state["noise_index"])
+        except (KeyError, TypeError, ValueError) as e:
+            if isinstance(e, ParameterError):
+                raise
+            raise ParameterError(f"plant.set_state: bad state ({e!r})") from e
+
+    def reset(self, i_d=0.0, i_q=0.0, w_m=0.0, theta_m=0.0, seed: int | None = None) -> Measurement:
+        """Set the state (scalars or (n,) arrays, SI units) and t = 0; the sensor filter starts
+        settled on the true current, the pending duty is 0.5 on every phase (zero voltage).
+        ``seed`` restarts the noise streams from a new seed; otherwise they continue.
+        Returns the measurement at t = 0."""
+        for row, name, v in ((I_D, "i_d", i_d), (I_Q, "i_q", i_q), (W_M, "w_m", w_m)):
+            self._st[row] = _per_motor(name, v, 0.0, self.n, sign=None)
+        self._st[TH_M] = np.mod(_per_motor("theta_m", theta_m, 0.0, self.n, sign=None), 2 * np.pi)
+        if seed is not None:
+            self.seed = int(seed)
+            self._noise = sensors.NoiseStreams(self.seed, self.n)
+        th_e = self.pars.motor.n_p * self._st[TH_M]
+        self._st[Y_AL] = self._st[I_D] * np.cos(th_e) - self._st[I_Q] * np.sin(th_e)
+        self._st[Y_BE] = self._st[I_D] * np.sin(th_e) + self._st[I_Q] * np.cos(th_e)
+        self._st[V_AL] = 0.0
+        self._st[V_BE] = 0.0
+        self._pending[:] = 0.5
+        self._k = 0
+        j = self._noise.take()
+        _sample_all(self._st, self._p, self._noise.buffer, j, self._adc, self._saturated)
+        return self._meas
+
+    def step(self, duty_abc: np.ndarray, T_L) -> Measurement:
+        """Apply the (delayed) duties over one T_s with load torque T_L (scalar or (n,) N·m);
+        returns the measurement sampled at the new time. duty_abc: float64 (n, 3), clamped to
+        [0, 1]. Raises ParameterError on a wrong shape or a non-finite value."""
+        duty = np.ascontiguousarray(duty_abc, dtype=np.float64)
+        if duty.shape != (self.n, 3):
+            raise ParameterError(
+                f"plant.step: duty_abc must have shape ({self.n}, 3), got {duty.shape}"
+            )
+        if np.ndim(T_L) == 0:
+            self._T_L[:] = T_L
+            load = self._T_L
+        else:
+            load = np.ascontiguousarray(T_L, dtype=np.float64)
+            if load.shape != (self.n,):
+                raise ParameterError(
+                    f"plant.step: T_L must be a scalar or shape ({self.n},), got {load.shape}"
+                )
+        j = self._noise.take()
+        bad = _step_all(
+            self._st, self._pending, duty, load, self._p, self._noise.buffer, j, self._adc,
+            self._n_sub, self._delay, self._saturated,
+        )  # fmt: skip
+        if bad:
+            raise ParameterError(f"plant.step: non-finite duty or T_L on {bad} motor(s)")
+        self._k += 1
+        return self._meas

@@ -1,0 +1,176 @@
+"""Closed-loop trace files: one ``<name>.npz`` of arrays sampled at T_s plus a ``<name>.json``
+sidecar (format, units, every parameter, seed, controller), both written atomically.
+
+Arrays: ``t`` has shape (K,); every other key (K,) for one motor or (K, N) for N motors, row k
+being the sample at t[k]. Keys and units are TRACE_KEYS, SI throughout. The .npz holds plain
+float arrays (read with ``allow_pickle=False``).
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, is_dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from pirlhfi.sim.atomic import write_atomic, write_text_atomic
+from pirlhfi.sim.errors import ModelFileError, ParameterError
+
+FORMAT = "pirlhfi-trace"
+VERSION = 1
+
+# key -> (unit, meaning)
+TRACE_KEYS: dict[str, tuple[str, str]] = {
+    "t": ("s", "sample instant; row k holds the values at t[k]"),
+    "i_d": ("A", "true d current, rotor frame"),
+    "i_q": ("A", "true q current, rotor frame"),
+    "i_d_meas": ("A", "d current the controller sees (ADC, estimated frame)"),
+    "i_q_meas": ("A", "q current the controller sees (ADC, estimated frame)"),
+    "v_d": ("V", "commanded d voltage, estimated frame, carrier included"),
+    "v_q": ("V", "commanded q voltage, estimated frame"),
+    "v_alpha": ("V", "voltage the inverter applies over [t, t + T_s), stationary frame"),
+    "v_beta": ("V", "voltage the inverter applies over [t, t + T_s), stationary frame"),
+    "V_h": ("V", "HF carrier amplitude in use"),
+    "w_e": ("rad/s", "true electrical speed"),
+    "w_m": ("rad/s", "true mechanical speed"),
+    "theta_e": ("rad", "true electrical angle in [0, 2π)"),
+    "theta_e_hat": ("rad", "estimated electrical angle in [0, 2π)"),
+    "T_e": ("N·m", "true electromagnetic torque"),
+    "T_L": ("N·m", "load torque"),
+}
+META_REQUIRED = ("pars", "seed", "controller")
+
+
+def _paths(path: str | Path) -> tuple[Path, Path]:
+    p = Path(path)
+    if p.suffix in (".npz", ".json"):
+        p = p.with_suffix("")
+    return p.with_name(p.name + ".npz"), p.with_name(p.name + ".json")
+
+
+def _check_arrays(arrays: dict[str, np.ndarray], where: str, error: type) -> tuple[int, int]:
+    """Keys exactly TRACE_KEYS, float arrays, consistent shapes; returns (K, N)."""
+    missing = sorted(set(TRACE_KEYS) - set(arrays))
+    extra = sorted(set(arrays) - set(TRACE_KEYS))
+    if missing or extra:
+        raise error(f"{where}: trace keys wrong (missing {missing}, unknown {extra})")
+    t = np.asarray(arrays["t"])
+    if t.ndim != 1:
+        raise error(f"{where}: 't' must be 1-D, got shape {t.shape}")
+    K = t.shape[0]
+    shape = None
+    for key, a in arrays.items():
+        a = np.asarray(a)
+        if not np.issubdtype(a.dtype, np.floating):
+            raise error(f"{where}: {key!r} must be a float array, got {a.dtype}")
+        if key == "t":
+            continue
+        if a.ndim not in (1, 2) or a.shape[0] != K:
+            raise error(f"{where}: {key!r} must have shape ({K},) or ({K}, N), got {a.shape}")
+        if shape is not None and a.shape != shape:
+            raise error(f"{where}: {key!r} has shape {a.shape}, others {shape}")
+        shape = a.shape
+    return K, (1 if len(shape) == 1 else shape[1])
+
+
+def write_trace(path: str | Path, arrays: dict[str, np.ndarray], meta: dict[str, Any]) -> Path:
+    """Write ``<name>.npz`` and ``<name>.json`` (path with or without .npz); returns the .npz.
+
+    meta must hold ``pars`` (SimPars or a dict; stored via dataclasses.asdict), ``seed`` and
+    ``controller`` (a string or dict describing it); other JSON-able entries are kept too.
+    """
+    npz, side = _paths(path)
+    K, N = _check_arrays(arrays, f"write_trace {npz}", ParameterError)
+    missing = [k for k in META_REQUIRED if k not in meta]
+    if missing:
+        raise ParameterError(f"write_trace {npz}: meta needs {missing}")
+    meta = dict(meta)
+    if is_dataclass(meta["pars"]):
+        meta["pars"] = asdict(meta["pars"])
+    sidecar = {
+        "format": FORMAT,
+        "version": VERSION,
+        "n_ticks": K,
+        "n_motors": N,
+        "units": {k: u for k, (u, _) in TRACE_KEYS.items()},
+        **meta,
+    }
+    try:
+        text = json.dumps(sidecar, indent=2, sort_keys=True, allow_nan=False)
+    except (TypeError, ValueError) as e:
+        raise ParameterError(f"write_trace {npz}: meta is not JSON-able: {e}") from e
+    data = {k: np.ascontiguousarray(arrays[k], dtype=np.float64) for k in TRACE_KEYS}
+
+    def save(tmp: Path) -> None:
+        with open(tmp, "wb") as f:
+            np.savez(f, **data)
+
+    write_atomic(npz, save)
+    write_text_atomic(side, text + "\n")
+    return npz
+
+
+def read_trace(path: str | Path) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+    """Read a trace written by write_trace (path to the .npz, the .json or the bare name);
+    returns (arrays, sidecar). ModelFileError if a file is missing, corrupt or inconsistent."""
+    npz, side = _paths(path)
+    for f in (npz, side):
+        if not f.is_file():
+            raise ModelFileError(f"trace file {f} does not exist")
+    try:
+        meta = json.loads(side.read_text(encoding="utf-8"))
+    except (json.JSONDecodeError, UnicodeDecodeError) as e:
+        raise ModelFileError(f"trace sidecar {side}: not valid JSON: {e}") from e
+    if meta.get("format") != FORMAT or meta.get("version") != VERSION:
+        raise ModelFileError(
+            f"trace sidecar {side}: expected format {FORMAT!r} version {VERSION}, "
+            f"got {meta.get('format')!r} version {meta.get('version')!r}"
+        )
+    try:
+        with np.load(npz, allow_pickle=False) as z:
+            arrays = {k: z[k] for k in z.files}
+    except (OSError, ValueError) as e:
+        raise ModelFileError(f"trace file {npz}: cannot read: {e}") from e
+    K, N = _check_arrays(arrays, f"trace file {npz}", ModelFileError)
+    if (K, N) != (meta.get("n_ticks"), meta.get("n_motors")):
+        raise ModelFileError(
+            f"trace {npz}: arrays are {K} ticks × {N} motors, sidecar says "
+            f"{meta.get('n_ticks')} × {meta.get('n_motors')}"
+        )
+    return arrays, meta
+
+
+class TraceRecorder:
+    """Preallocated trace arrays for n_ticks samples of n_motors motors.
+
+    ``arrays[key]`` is (n_ticks,) for ``t`` and (n_ticks, n_motors) otherwise (NaN until
+    written); fill row k with ``record(k, t=..., i_d=..., ...)`` (every key, scalars or
+    (n_motors,) arrays; values are copied) or by writing ``arrays[key][k]`` directly.
+    ``trace()`` gives the arrays, squeezed to (n_ticks,) when n_motors == 1.
+    """
+
+    def __init__(self, n_ticks: int, n_motors: int = 1) -> None:
+        if n_ticks < 1 or n_motors < 1:
+            raise ParameterError(f"trace: need n_ticks, n_motors >= 1, got {n_ticks}, {n_motors}")
+        self.n_ticks, self.n_motors = int(n_ticks), int(n_motors)
+        self.arrays = {
+            k: np.full((self.n_ticks,) if k == "t" else (self.n_ticks, self.n_motors), np.nan)
+            for k in TRACE_KEYS
+        }
+
+    def record(self, k: int, **values: Any) -> None:
+        """Store every trace key for sample k."""
+        if values.keys() != TRACE_KEYS.keys():
+            missing = sorted(set(TRACE_KEYS) - set(values))
+            extra = sorted(set(values) - set(TRACE_KEYS))
+            raise ParameterError(f"trace.record: missing {missing}, unknown {extra}")
+        for key, v in values.items():
+            self.arrays[key][k] = v
+
+    def trace(self) -> dict[str, np.ndarray]:
+        """The arrays (views), (n_ticks,) per key when one motor."""
+        if self.n_motors == 1:
+            return {k: a if k == "t" else a[:, 0] for k, a in self.arrays.items()}
+        return dict(self.arrays)
