@@ -14,6 +14,7 @@ import sys
 # name -> (module with add_arguments(parser) and run(args) -> int, one-line help)
 COMMANDS: dict[str, tuple[str, str]] = {
     "bench": ("pirlhfi.cmd_bench", "benchmarks; results as JSON"),
+    "simulate": ("pirlhfi.cmd_simulate", "plant + golden controller: trace and metrics"),
     "export": ("pirlhfi.cmd_export", "actor -> ONNX, quantized C and manifest.json"),
 }
 

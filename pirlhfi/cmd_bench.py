@@ -14,6 +14,7 @@ import sys
 # name -> (module, one-line help)
 BENCHES: dict[str, tuple[str, str]] = {
     "sim": ("pirlhfi.sim.bench", "plant + inverter + sensors motor-steps per second"),
+    "closed-loop": ("pirlhfi.sim.bench_closed_loop", "plant + golden controller motor-steps/s"),
 }
 
 

@@ -1,0 +1,212 @@
+"""Controller tuning in SI units and its conversion to the integer cfg of the golden model.
+
+``CtrlPars`` holds what an engineer tunes (bandwidths, limits, the amplitude policy);
+``build_cfg(ctrl_pars, sim_pars, n)`` turns it, with the NOMINAL motor of ``sim_pars``, into
+``n`` records of ``fw_ref.ctrl.ctrl_cfg_t`` (the bytes the C gets). The plant may deviate from
+the nominal parameters (R_s +15 %, ...): the controller never sees the plant's true values.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+
+import numpy as np
+
+from pirlhfi.sim.errors import ParameterError
+from pirlhfi.sim.fw_ref import bpf, carrier, ctrl, vh_law
+from pirlhfi.sim.fw_ref.formats import Q_I, Q_V, speed_lsb
+from pirlhfi.sim.params import SimPars
+
+
+@dataclass(frozen=True)
+class CtrlPars:
+    """Tuning of the sensorless FOC + HFI controller (SI units)."""
+
+    policy: str = "fixed"  # amplitude policy: fixed | heuristic | vesc | external
+    vh_fixed: float = 2.0  # V, the fixed amplitude and the initial V_h of every policy
+    vh_min: float = 0.5  # V, lower clip of V_h (paper: exploration range 0.5-4 V)
+    vh_max: float = 4.0  # V, upper clip of V_h
+    heur_va: float = 1.5  # V, heuristic: amplitude at zero current and zero speed
+    heur_vi: float = 1.5  # V, heuristic: added at rated |i_q|
+    heur_vw: float = 0.5  # V, heuristic: removed at w_rated_rpm
+    vesc_v_run: float = 1.5  # V, VESC-style: amplitude at zero current
+    vesc_v_max: float = 3.0  # V, VESC-style: amplitude at rated current
+    w_rated_rpm: float = 500.0  # rpm (mechanical), speed normalization of the heuristic
+    cur_bw_hz: float = 200.0  # Hz, current-loop bandwidth (PI zero cancels the R-L pole)
+    speed_bw_hz: float = 10.0  # Hz, speed-loop bandwidth (PI, plus T_L_hat feed-forward)
+    obs_bw_hz: float = 30.0  # Hz, observer: triple pole at 2 pi obs_bw_hz
+    bpf_q: float = 1.0  # quality factor of the notch's band-pass at f_h (f_h / bandwidth)
+    bpf_h_q: float = 3.0  # quality factor of the demodulator's band-pass at f_h
+    demod_lpf_shift: int = 2  # demodulator low-pass coefficient 2^-shift per tick (~460 Hz)
+    i_max_pu: float = 1.2  # |i_q*| limit, per unit of the rated current T_n / (1.5 n_p psi_f)
+    w_max_rpm: float = 3000.0  # rpm, |w_hat| clamp of the observer
+    tl_max_pu: float = 3.0  # |T_L_hat| clamp, per unit of T_n
+    iq_filt_shift: int = 4  # i_q* smoothing per tick, 2^-shift (tau ~ 1.5 ms at 4): a step in
+    # i_q* would put 1.2 kHz content into i_q that the demodulator takes for an angle error
+    tl_ff: bool = False  # add T_L_hat / K_t to i_q*: faster load rejection, but it feeds the
+    # observer noise into the torque (6x the i_q noise at the default noise); off by default
+
+    def __post_init__(self) -> None:
+        if self.policy not in vh_law.POLICY_NAMES:
+            raise ParameterError(
+                f"ctrl.policy: {self.policy!r} unknown; allowed {sorted(vh_law.POLICY_NAMES)}"
+            )
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if isinstance(v, float) and not math.isfinite(v):
+                raise ParameterError(f"ctrl.{f.name}: must be finite, got {v!r}")
+        if not 0.0 < self.vh_min <= self.vh_max <= 16.0:
+            raise ParameterError(
+                f"ctrl.vh_min/vh_max: need 0 < vh_min <= vh_max <= 16 V, got "
+                f"{self.vh_min}, {self.vh_max}"
+            )
+        if not self.vh_min <= self.vh_fixed <= self.vh_max:
+            raise ParameterError(
+                f"ctrl.vh_fixed: must be within [vh_min, vh_max] = [{self.vh_min}, "
+                f"{self.vh_max}] V, got {self.vh_fixed}"
+            )
+        for name in ("heur_va", "heur_vi", "heur_vw", "vesc_v_run", "vesc_v_max"):
+            if not 0.0 <= getattr(self, name) <= 16.0:
+                raise ParameterError(
+                    f"ctrl.{name}: must be in [0, 16] V, got {getattr(self, name)}"
+                )
+        positive = ("w_rated_rpm", "cur_bw_hz", "speed_bw_hz", "obs_bw_hz", "bpf_q", "bpf_h_q")
+        positive += ("i_max_pu", "w_max_rpm", "tl_max_pu")
+        for name in positive:
+            if not getattr(self, name) > 0.0:
+                raise ParameterError(f"ctrl.{name}: must be > 0, got {getattr(self, name)}")
+        if not 0 <= self.iq_filt_shift <= 15:
+            raise ParameterError(f"ctrl.iq_filt_shift: must be in 0..15, got {self.iq_filt_shift}")
+        if not 1 <= self.demod_lpf_shift <= 15:
+            raise ParameterError(
+                f"ctrl.demod_lpf_shift: must be in 1..15, got {self.demod_lpf_shift}"
+            )
+
+    def with_changes(self, **kw) -> CtrlPars:
+        """Copy with some fields replaced (validated again)."""
+        from dataclasses import replace
+
+        return replace(self, **kw)
+
+
+def _q(x: float, where: str, lo: int = -(1 << 31), hi: int = (1 << 31) - 1) -> int:
+    """floor(x + 0.5) as int, checked against the field's integer range."""
+    v = math.floor(x + 0.5)
+    if not lo <= v <= hi:
+        raise ParameterError(f"ctrl cfg {where}: {x!r} does not fit the integer range [{lo}, {hi}]")
+    return v
+
+
+def carrier_transfer(pars: SimPars) -> complex:
+    """Complex gain (A/V) from the commanded d-axis carrier to the demodulator input (the
+    tick-to-tick difference of the measured q current) per unit of sin(2 theta_err)/2 at the
+    carrier frequency: (1 - z^-1) z^-delay (H_d - H_q) H_iir, where H_x is the exact
+    zero-order-hold response of 1/(R_s + s L_x) and H_iir the sensors' first-order IIR (the
+    band-pass has unity gain, zero phase there). Nominal parameters; linear magnetics."""
+    m, t, s = pars.motor, pars.timing, pars.sensors
+    z = np.exp(1j * 2.0 * math.pi * t.f_h * t.T_s)
+
+    def h(L: float) -> complex:
+        a = math.exp(-m.R_s * t.T_s / L)
+        return (1.0 - a) / m.R_s / (z - a)
+
+    a_iir = 1.0 - math.exp(-2.0 * math.pi * s.f_iir * t.T_s)
+    h_iir = a_iir * z / (z - (1.0 - a_iir))
+    delay = z ** (-pars.inverter.delay_periods)
+    return complex((1.0 - 1.0 / z) * delay * (h(m.L_d) - h(m.L_q)) * h_iir)
+
+
+def build_cfg(cp: CtrlPars, pars: SimPars, n: int = 1) -> np.ndarray:
+    """n records of ctrl_cfg_t for tuning cp and the nominal drive pars."""
+    m, t, inv, sen = pars.motor, pars.timing, pars.inverter, pars.sensors
+    T_s = t.T_s
+    bapt = 1.0 / speed_lsb(T_s)  # BAPT per rad/s (electrical)
+    i_n = m.i_n
+    k_torque = 1.5 * m.n_p * m.psi_f  # N·m/A at i_d = 0
+    v_lim = inv.V_dc / math.sqrt(3.0)
+
+    c = np.zeros(n, dtype=ctrl.ctrl_cfg_t)
+    # current PIs: kp = w_c L, ki = w_c R_s (the zero cancels the R-L pole)
+    w_c = 2.0 * math.pi * cp.cur_bw_hz
+    for name, L in (("id_pi", m.L_d), ("iq_pi", m.L_q)):
+        c[name]["kp"] = _q(w_c * L * 4096.0, f"{name}.kp")
+        c[name]["ki"] = _q(w_c * m.R_s * T_s * 2.0**20, f"{name}.ki")
+        c[name]["kp_shift"] = 12
+        c[name]["ki_shift"] = 20
+        c[name]["out_min"] = -_q(v_lim * 2**Q_V, "v_lim")
+        c[name]["out_max"] = _q(v_lim * 2**Q_V, "v_lim")
+    # speed PI on the electrical speed: plant gain n_p K_t / J (rad/s^2 per A)
+    w_s = 2.0 * math.pi * cp.speed_bw_hz
+    kp_w = w_s * m.J / (m.n_p * k_torque)  # A per rad/s
+    ki_w = kp_w * w_s / 4.0  # A per rad/s per s
+    T_slow = t.n_slow * T_s
+    i_max = cp.i_max_pu * i_n
+    c["w_pi"]["kp"] = _q(kp_w * 2**Q_I / bapt * 2.0**24, "w_pi.kp")
+    c["w_pi"]["ki"] = _q(ki_w * T_slow * 2**Q_I / bapt * 2.0**30, "w_pi.ki")
+    c["w_pi"]["kp_shift"] = 24
+    c["w_pi"]["ki_shift"] = 30
+    c["w_pi"]["out_min"] = -_q(i_max * 2**Q_I, "i_max")
+    c["w_pi"]["out_max"] = _q(i_max * 2**Q_I, "i_max")
+    # band-pass and carrier
+    b0, a1, a2 = bpf.coefficients(t.f_h, cp.bpf_q, T_s)
+    c["bpf"]["b0"], c["bpf"]["a1"], c["bpf"]["a2"] = b0, a1, a2
+    b0, a1, a2 = bpf.coefficients(t.f_h, cp.bpf_h_q, T_s)
+    c["bpf_h"]["b0"], c["bpf_h"]["a1"], c["bpf_h"]["a2"] = b0, a1, a2
+    c["carrier"]["inc"] = carrier.increment(t.f_h, T_s)
+    # demodulator: reference phase and 1/|H| normalization
+    h = carrier_transfer(pars)
+    c["demod"]["k_norm"] = _q(2.0**17 / abs(h), "demod.k_norm", 1, (1 << 62))
+    c["demod"]["phase_off"] = math.floor(np.angle(h) / (2 * math.pi) * 2.0**32 + 0.5) % (1 << 32)
+    c["demod"]["lpf_shift"] = cp.demod_lpf_shift
+    # observer, triple pole at -alpha
+    al = 2.0 * math.pi * cp.obs_bw_hz
+    c["obs"]["k_theta"] = _q(3.0 * al * T_s * 2.0**32 / (2.0 * math.pi), "obs.k_theta")
+    c["obs"]["k_w"] = _q(3.0 * al**2 * T_s * bapt * 2.0, "obs.k_w")
+    c["obs"]["k_acc"] = _q(m.n_p / m.J * T_s * bapt * 2.0**6, "obs.k_acc")
+    c["obs"]["k_tl"] = _q(m.J / m.n_p * al**3 * T_s * 2.0**11, "obs.k_tl")
+    c["obs"]["w_max"] = _q(cp.w_max_rpm * 2 * math.pi / 60 * m.n_p * bapt, "obs.w_max")
+    c["obs"]["tl_max"] = _q(cp.tl_max_pu * m.T_n * 2**10, "obs.tl_max")
+    # SVPWM
+    c["svpwm"]["v_dc"] = _q(inv.V_dc * 2**Q_V, "svpwm.v_dc")
+    c["svpwm"]["k_duty"] = _q(2.0**21 / inv.V_dc, "svpwm.k_duty")
+    # amplitude law
+    vq = 2.0**Q_V
+    pol = vh_law.POLICY_NAMES[cp.policy]
+    c["vh"]["policy"] = pol
+    c["vh"]["vh_min"] = _q(cp.vh_min * vq, "vh_min")
+    c["vh"]["vh_max"] = _q(cp.vh_max * vq, "vh_max")
+    c["vh"]["vh_fixed"] = _q(cp.vh_fixed * vq, "vh_fixed")
+    if pol == vh_law.VESC:
+        c["vh"]["va"] = _q(cp.vesc_v_run * vq, "vesc_v_run")
+        c["vh"]["vi"] = _q((cp.vesc_v_max - cp.vesc_v_run) * vq, "vesc_v_max")
+    else:
+        c["vh"]["va"] = _q(cp.heur_va * vq, "heur_va")
+        c["vh"]["vi"] = _q(cp.heur_vi * vq, "heur_vi")
+        c["vh"]["vw"] = _q(cp.heur_vw * vq, "heur_vw")
+    c["vh"]["k_i"] = _q(2.0**30 / i_n, "vh.k_i")
+    w_rated = cp.w_rated_rpm * 2 * math.pi / 60 * m.n_p * bapt
+    c["vh"]["k_w"] = _q(2.0**40 / w_rated, "vh.k_w")
+    # ADC, timing, feed-forward constants
+    lsb = 2.0 * sen.adc_range / 2**sen.adc_bits
+    c["adc_offset"] = 1 << (sen.adc_bits - 1)
+    c["adc_gain"] = _q(lsb * 2**Q_I * 2.0**16, "adc_gain")
+    c["n_slow"] = t.n_slow
+    c["k_avg"] = _q(2.0**16 / t.n_slow, "k_avg")
+    c["v_lim"] = _q(v_lim * vq, "v_lim")
+    c["k_ld"] = _q(m.L_d / bapt * 2.0**40, "k_ld")
+    c["k_lq"] = _q(m.L_q / bapt * 2.0**40, "k_lq")
+    c["k_psi"] = _q(m.psi_f / bapt * 2.0**34, "k_psi")
+    c["k_t"] = _q(k_torque * 2.0**16, "k_t")
+    c["k_rel"] = _q(1.5 * m.n_p * (m.L_d - m.L_q) * 2.0**24, "k_rel")
+    c["k_tl_iq"] = _q(2.0**16 / k_torque, "k_tl_iq") if cp.tl_ff else 0
+    c["iq_filt_shift"] = cp.iq_filt_shift
+    c["k_adv"] = _q((inv.delay_periods + 0.5) * 256.0, "k_adv")
+    c["k_obs_w"] = _q(speed_lsb(T_s) * 2.0**6 * 2.0**30, "k_obs_w")
+    return c
+
+
+def rpm_to_bapt(rpm, pars: SimPars) -> np.ndarray:
+    """Mechanical rpm -> electrical speed in BAPT (int32 array, rounded)."""
+    w_e = np.asarray(rpm, dtype=np.float64) * (2.0 * math.pi / 60.0) * pars.motor.n_p
+    return np.floor(w_e / speed_lsb(pars.timing.T_s) + 0.5).astype(np.int32)

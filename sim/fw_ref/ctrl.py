@@ -1,0 +1,323 @@
+"""The golden controller: one 100 µs tick of sensorless FOC with HFI; C twin ``fw_ctrl.c``.
+
+Per tick (``step``): ADC codes -> currents (Q10 A) -> Clarke -> Park at theta_hat -> band-pass
+at f_h (bpf) splits each axis into its carrier part and the rest (x - bpf(x), a notch: the
+current PI never sees the carrier, so it does not cancel the injection) -> the demodulator's
+input is the tick-to-tick difference of i_q through a narrower band-pass (bpf_h): the
+difference suppresses the slow load current 17x more than the carrier (2 sin(pi f T_s)), so
+current-loop transients do not read as angle error -> torque estimate from the notched
+currents -> every n_slow-th tick the slow task (below) -> demodulate the HF
+q current (demod) -> current PIs with decoupling from w_hat -> add V_h sin(carrier) to v_d ->
+inverse Park at theta_hat + k_adv w_hat (delay compensation) -> SVPWM duties -> observer
+update to the next tick's theta_hat, w_hat, T_L_hat.
+
+Slow task (first tick of every block of n_slow ticks, i.e. every 1 ms): the observation
+obs[6] = block means of [i_d, i_q, w_hat, T_e_hat] and the current T_L_hat and V_h, from the
+block that just ended (``form_obs``); speed PI on the block-mean w_hat -> i_q* (+ T_L_hat / K_t
+feed-forward), i_d* = 0; amplitude law V_h = clip(V_h + dV_h) with dV_h from the policy (an
+external action is read from the input of this tick) and the demodulator's 1/V_h update.
+
+Start-up: theta_hat starts at 0 and the rotor's electrical angle must be within ±45° e of it
+(no polarity detection: the HF signal locks at theta or theta + pi).
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+from pirlhfi.sim.fw_ref import bpf, carrier, demod, observer, pi, svpwm, transforms, vh_law
+from pirlhfi.sim.fw_ref.qmath import div_trunc, isqrt, rshift_round, sat16, sat32, sin_q15
+
+STATUS_NAMES = {
+    0: "ok",
+    1: "current or speed PI cfg",
+    2: "band-pass cfg",
+    3: "carrier cfg",
+    4: "demodulator cfg",
+    5: "observer cfg",
+    6: "amplitude law cfg",
+    7: "controller cfg (n_slow, ADC gain, voltage limit, SVPWM)",
+}
+
+ctrl_cfg_t = np.dtype(
+    [
+        ("id_pi", pi.pi_cfg_t),  # d current PI: Q10 A in, Q10 V out
+        ("iq_pi", pi.pi_cfg_t),  # q current PI: Q10 A in, Q10 V out
+        ("w_pi", pi.pi_cfg_t),  # speed PI: BAPT in, Q10 A out (i_q*), called every n_slow ticks
+        ("bpf", bpf.bpf_cfg_t),  # band-pass at f_h of the notch, shared by the d and q axes
+        ("bpf_h", bpf.bpf_cfg_t),  # narrower band-pass at f_h of the demodulator input
+        ("carrier", carrier.carrier_cfg_t),
+        ("demod", demod.demod_cfg_t),
+        ("obs", observer.observer_cfg_t),
+        ("svpwm", svpwm.svpwm_cfg_t),
+        ("vh", vh_law.vh_cfg_t),
+        ("adc_offset", np.int32, (3,)),  # ADC code of 0 A per phase
+        ("adc_gain", np.int32),  # Q10 A per ADC code, Q16
+        ("n_slow", np.int32),  # ticks per slow task (10: 1 ms)
+        ("k_avg", np.int32),  # 1 / n_slow, Q16
+        ("v_lim", np.int32),  # |v_dq| limit incl. the carrier (V_dc/sqrt3, linear SVPWM), Q10 V
+        ("k_ld", np.int32),  # L_d per BAPT of speed: w * k_ld >> 24 = w L_d in Q16 ohm
+        ("k_lq", np.int32),  # L_q per BAPT, same format
+        ("k_psi", np.int32),  # psi_f per BAPT: w * k_psi >> 24 = w psi_f in Q10 V
+        ("k_t", np.int32),  # 1.5 n_p psi_f, Q16 N·m/A (Q10 A -> Q10 N·m)
+        ("k_rel", np.int32),  # 1.5 n_p (L_d - L_q): (i_d i_q >> 10) * k_rel >> 24, Q10 N·m
+        ("k_tl_iq", np.int32),  # 1 / K_t = 1 / (1.5 n_p psi_f), Q16 (Q10 N·m -> Q10 A)
+        ("k_adv", np.int32),  # angle advance in ticks of w_hat for the inverse Park, Q8 (1.5)
+        ("k_obs_w", np.int32),  # BAPT -> obs Q6 rad/s, Q30
+        ("iq_filt_shift", np.int32),  # per-tick low-pass of i_q* -> i_q_cmd: 2^-shift (0..15)
+    ],
+    align=True,
+)
+
+ctrl_state_t = np.dtype(
+    [
+        ("id_pi", pi.pi_state_t),
+        ("iq_pi", pi.pi_state_t),
+        ("w_pi", pi.pi_state_t),
+        ("acc_id", np.int64),  # block sum of i_d (notched), Q10 A
+        ("acc_iq", np.int64),  # block sum of i_q (notched), Q10 A
+        ("acc_w", np.int64),  # block sum of w_hat, BAPT
+        ("acc_te", np.int64),  # block sum of T_e_hat, Q10 N·m
+        ("bpf_d", bpf.bpf_state_t),
+        ("bpf_q", bpf.bpf_state_t),
+        ("bpf_h", bpf.bpf_state_t),
+        ("carrier", carrier.carrier_state_t),
+        ("demod", demod.demod_state_t),
+        ("obs", observer.observer_state_t),
+        ("vh", vh_law.vh_state_t),
+        ("i_alpha", np.int32),  # measured alpha current, Q10 A
+        ("i_beta", np.int32),  # measured beta current, Q10 A
+        ("i_d", np.int32),  # measured d current in the estimated frame (incl. carrier), Q10 A
+        ("i_q", np.int32),  # measured q current in the estimated frame (incl. carrier), Q10 A
+        ("i_d_lf", np.int32),  # i_d with the carrier notched out (PI feedback), Q10 A
+        ("i_q_lf", np.int32),  # i_q with the carrier notched out (PI feedback), Q10 A
+        ("i_qh", np.int32),  # band-passed q-current difference (demodulator input), Q10 A
+        ("id_ref", np.int32),  # i_d*, Q10 A
+        ("iq_ref", np.int32),  # i_q* from the speed loop (every n_slow ticks), Q10 A
+        ("iq_cmd", np.int32),  # i_q* low-passed per tick (PI reference), Q10 A
+        ("v_d", np.int32),  # commanded v_d incl. the carrier, Q10 V (estimated frame)
+        ("v_q", np.int32),  # commanded v_q, Q10 V
+        ("v_alpha", np.int32),  # commanded v_alpha, Q10 V
+        ("v_beta", np.int32),  # commanded v_beta, Q10 V
+        ("te_hat", np.int32),  # torque estimate from the notched currents, Q10 N·m
+        ("slow_count", np.int32),  # ticks until the next slow task (0: this tick)
+        ("acc_n", np.int32),  # ticks summed in the acc_* fields
+        ("obs_vec", np.int16, (6,)),  # actor observation, formats.Q_OBS
+    ],
+    align=True,
+)
+
+ctrl_in_t = np.dtype(
+    [
+        ("adc", np.int32, (3,)),  # phase-current ADC codes a, b, c
+        ("w_ref", np.int32),  # electrical speed reference, BAPT
+        ("dvh_ext", np.int32),  # external dV_h (policy EXTERNAL), Q10 V per slow task
+    ],
+    align=True,
+)
+
+ctrl_out_t = np.dtype(
+    [
+        ("duty", np.uint16, (3,)),  # duties of phases a, b, c, Q15 unsigned (32768 = 1.0)
+    ],
+    align=True,
+)
+
+_jit = numba.njit(cache=True, nogil=True)
+
+
+@_jit
+def init(s, c) -> np.int64:
+    """Reset every state field and validate cfg; returns a status (0 ok, see STATUS_NAMES)."""
+    st = np.int64(0)
+    bad_pi = pi.init(s.id_pi, c.id_pi) + pi.init(s.iq_pi, c.iq_pi) + pi.init(s.w_pi, c.w_pi)
+    if bad_pi != 0:
+        st = np.int64(1)
+    bad_bpf = bpf.init(s.bpf_d, c.bpf) + bpf.init(s.bpf_q, c.bpf) + bpf.init(s.bpf_h, c.bpf_h)
+    if bad_bpf != 0 and st == 0:
+        st = np.int64(2)
+    if carrier.init(s.carrier, c.carrier) != 0 and st == 0:
+        st = np.int64(3)
+    if demod.init(s.demod, c.demod) != 0 and st == 0:
+        st = np.int64(4)
+    if observer.init(s.obs, c.obs) != 0 and st == 0:
+        st = np.int64(5)
+    if vh_law.init(s.vh, c.vh) != 0 and st == 0:
+        st = np.int64(6)
+    bad = c.n_slow < 1 or c.adc_gain <= 0 or c.k_avg <= 0 or c.v_lim <= 0
+    bad = bad or c.iq_filt_shift < 0 or c.iq_filt_shift > 15
+    if (bad or c.svpwm.v_dc <= 0 or c.svpwm.k_duty <= 0) and st == 0:
+        st = np.int64(7)
+    demod.set_vh(s.demod, c.demod, s.vh.vh)
+    s.acc_id = 0
+    s.acc_iq = 0
+    s.acc_w = 0
+    s.acc_te = 0
+    s.i_alpha = 0
+    s.i_beta = 0
+    s.i_d = 0
+    s.i_q = 0
+    s.i_d_lf = 0
+    s.i_q_lf = 0
+    s.i_qh = 0
+    s.id_ref = 0
+    s.iq_ref = 0
+    s.iq_cmd = 0
+    s.v_d = 0
+    s.v_q = 0
+    s.v_alpha = 0
+    s.v_beta = 0
+    s.te_hat = 0
+    s.slow_count = 0
+    s.acc_n = 0
+    for k in range(6):
+        s.obs_vec[k] = 0
+    return st
+
+
+@_jit
+def torque_estimate(c, i_d, i_q) -> np.int64:
+    """T_e_hat = 1.5 n_p (psi_f i_q + (L_d - L_q) i_d i_q) with nominal parameters, Q10 N·m."""
+    t = rshift_round(np.int64(i_q) * np.int64(c.k_t), 16)
+    t += rshift_round(rshift_round(np.int64(i_d) * np.int64(i_q), 10) * np.int64(c.k_rel), 24)
+    return sat32(t)
+
+
+@_jit
+def form_obs(s, c, out) -> None:
+    """Write the observation int16[6] (formats.Q_OBS) from the block sums into out (no state
+    change; the slow task stores it in s.obs_vec, an environment may call it to peek)."""
+    k = np.int64(c.k_avg)
+    i_d = rshift_round(s.acc_id * k, 16)
+    i_q = rshift_round(s.acc_iq * k, 16)
+    w = rshift_round(s.acc_w * k, 16)
+    te = rshift_round(s.acc_te * k, 16)
+    out[0] = sat16(rshift_round(i_d, 2))
+    out[1] = sat16(rshift_round(i_q, 2))
+    out[2] = sat16(rshift_round(w * np.int64(c.k_obs_w), 30))
+    out[3] = sat16(te)
+    out[4] = sat16(np.int64(s.obs.tl))
+    out[5] = sat16(np.int64(s.vh.vh) << np.int64(2))
+
+
+@_jit
+def slow_step(s, c, w_ref, dvh_ext) -> None:
+    """The 1 ms task: observation, speed PI -> i_q*, amplitude law, demodulator 1/V_h."""
+    form_obs(s, c, s.obs_vec)
+    k = np.int64(c.k_avg)
+    w_avg = rshift_round(s.acc_w * k, 16)
+    iq_avg = rshift_round(s.acc_iq * k, 16)
+    if s.acc_n == 0:
+        w_avg = np.int64(s.obs.w)
+    s.acc_id = 0
+    s.acc_iq = 0
+    s.acc_w = 0
+    s.acc_te = 0
+    s.acc_n = 0
+    iq = pi.step(s.w_pi, c.w_pi, np.int64(w_ref) - w_avg)
+    iq += rshift_round(np.int64(s.obs.tl) * np.int64(c.k_tl_iq), 16)
+    lim = np.int64(c.w_pi.out_max)
+    s.iq_ref = min(max(iq, -lim), lim)
+    s.id_ref = 0
+    dvh = vh_law.target_dvh(s.vh, c.vh, iq_avg, w_avg, dvh_ext)
+    vh = vh_law.step(s.vh, c.vh, dvh)
+    demod.set_vh(s.demod, c.demod, vh)
+
+
+@_jit
+def _clamp(x, lim):
+    if x > lim:
+        return lim
+    if x < -lim:
+        return -lim
+    return x
+
+
+@_jit
+def step(s, c, inp, out) -> None:
+    """One control tick: inp (ctrl_in_t record) -> out.duty; every estimate stays in s."""
+    g = np.int64(c.adc_gain)
+    ia = rshift_round((np.int64(inp.adc[0]) - c.adc_offset[0]) * g, 16)
+    ib = rshift_round((np.int64(inp.adc[1]) - c.adc_offset[1]) * g, 16)
+    ic = rshift_round((np.int64(inp.adc[2]) - c.adc_offset[2]) * g, 16)
+    al, be = transforms.clarke(ia, ib, ic)
+    theta = np.int64(s.obs.theta)
+    i_d, i_q = transforms.park(al, be, theta)
+    i_d_lf = i_d - bpf.step(s.bpf_d, c.bpf, i_d)
+    i_q_lf = i_q - bpf.step(s.bpf_q, c.bpf, i_q)
+    i_qh = bpf.step(s.bpf_h, c.bpf_h, i_q - np.int64(s.i_q))
+    te = torque_estimate(c, i_d_lf, i_q_lf)
+    s.i_alpha = al
+    s.i_beta = be
+    s.i_d = i_d
+    s.i_q = i_q
+    s.i_d_lf = i_d_lf
+    s.i_q_lf = i_q_lf
+    s.i_qh = i_qh
+    s.te_hat = te
+
+    if s.slow_count == 0:
+        slow_step(s, c, inp.w_ref, inp.dvh_ext)
+        s.slow_count = c.n_slow - 1
+    else:
+        s.slow_count = s.slow_count - 1
+    s.acc_id += i_d_lf
+    s.acc_iq += i_q_lf
+    s.acc_w += s.obs.w
+    s.acc_te += te
+    s.acc_n += 1
+
+    s.iq_cmd = s.iq_cmd + rshift_round(np.int64(s.iq_ref) - s.iq_cmd, c.iq_filt_shift)
+    phase = carrier.step(s.carrier, c.carrier)
+    e = demod.step(s.demod, c.demod, i_qh, phase)
+
+    w = np.int64(s.obs.w)
+    wld = rshift_round(w * np.int64(c.k_ld), 24)
+    wlq = rshift_round(w * np.int64(c.k_lq), 24)
+    ff_d = -rshift_round(wlq * i_q_lf, 16)
+    ff_q = rshift_round(wld * i_d_lf, 16) + rshift_round(w * np.int64(c.k_psi), 24)
+    # voltage limit: a circle of radius v_lim - V_h for (v_d*, v_q*), so the carrier always
+    # fits; each PI is limited to what its axis may use after its decoupling term (anti-windup)
+    # and a vector outside the circle is scaled back, keeping its angle
+    vmax = max(np.int64(c.v_lim) - np.int64(s.vh.vh), np.int64(1))
+    pd = pi.step_lim(s.id_pi, c.id_pi, np.int64(s.id_ref) - i_d_lf, -vmax - ff_d, vmax - ff_d)
+    pq = pi.step_lim(s.iq_pi, c.iq_pi, np.int64(s.iq_cmd) - i_q_lf, -vmax - ff_q, vmax - ff_q)
+    v_d = _clamp(pd + ff_d, vmax)
+    v_q = _clamp(pq + ff_q, vmax)
+    mag = isqrt(v_d * v_d + v_q * v_q)
+    if mag > vmax:
+        v_d = div_trunc(v_d * vmax, mag)
+        v_q = div_trunc(v_q * vmax, mag)
+    v_d += rshift_round(np.int64(s.vh.vh) * sin_q15(phase), 15)
+    s.v_d = v_d
+    s.v_q = v_q
+
+    adv = rshift_round(w * np.int64(c.k_adv), 8)
+    v_al, v_be = transforms.inv_park(v_d, v_q, theta + adv)
+    s.v_alpha = v_al
+    s.v_beta = v_be
+    svpwm.step(c.svpwm, v_al, v_be, out.duty)
+
+    observer.step(s.obs, c.obs, e, te)
+
+
+@_jit
+def step_all(states, cfgs, inps, outs) -> None:
+    """step() for every motor: states, cfgs, inps, outs are arrays of the record types."""
+    for k in range(states.shape[0]):
+        step(states[k], cfgs[k], inps[k], outs[k])
+
+
+@_jit
+def init_all(states, cfgs, status) -> None:
+    """init() for every motor; status (int32 array) receives each motor's status."""
+    for k in range(states.shape[0]):
+        status[k] = init(states[k], cfgs[k])
+
+
+@_jit
+def form_obs_all(states, cfgs, out) -> None:
+    """form_obs() for every motor into out (int16 (n, 6)); no state change."""
+    for k in range(states.shape[0]):
+        form_obs(states[k], cfgs[k], out[k])

@@ -1,0 +1,67 @@
+"""HFI demodulator: heterodyne, low-pass, normalize by V_h; C twin ``fw_demod.c``.
+
+Input: the band-passed estimated-frame q current i_qh (Q10 A) and the carrier phase of the
+tick. The reference sin(phase + phase_off) is in phase with the HF current the carrier
+produces at the sampling instant (phase_off corrects the computation delay, the zero-order
+hold, the R-L lag and the sensor IIR; ctrl_pars computes it). Then
+    y += rshift_round(i_qh * sin_q15(phase + phase_off) - y, lpf_shift)    (Q25 A)
+is the mean of i_qh * sin, which is V_h |H| sin(2 theta_err) / 4 for the carrier transfer |H|
+(A/V), and the normalized error
+    e = sat16(rshift_round(y * gain, 16)),  gain = k_norm / V_h   (set every 1 ms)
+is sin(2 theta_err) / 2 ~ theta_err in Q15 rad, whatever V_h.
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+from pirlhfi.sim.fw_ref.qmath import div_trunc, rshift_round, sat16, sat32, sin_q15
+
+demod_cfg_t = np.dtype(
+    [
+        ("k_norm", np.int64),  # 2^17 / |H| with |H| in A/V (so gain = k_norm / V_h[Q10 V]), Q0
+        ("phase_off", np.uint32),  # reference phase advance, binary angle of the carrier
+        ("lpf_shift", np.int32),  # first-order low-pass: coefficient 2^-lpf_shift per tick
+    ],
+    align=True,
+)
+
+demod_state_t = np.dtype(
+    [
+        ("y", np.int64),  # low-passed i_qh * sin(ref), Q25 A
+        ("gain", np.int32),  # k_norm / V_h, Q16 (Q15 rad per Q25 A)
+        ("e", np.int32),  # normalized angle error ~ theta - theta_hat, Q15 rad
+    ],
+    align=True,
+)
+
+_jit = numba.njit(cache=True, nogil=True)
+
+
+@_jit
+def init(s, c) -> np.int64:
+    """Zero the filter; return 1 if lpf_shift is outside 1..15 or k_norm <= 0, else 0."""
+    s.y = 0
+    s.gain = 0
+    s.e = 0
+    if c.lpf_shift < 1 or c.lpf_shift > 15 or c.k_norm <= 0:
+        return np.int64(1)
+    return np.int64(0)
+
+
+@_jit
+def set_vh(s, c, v_h) -> None:
+    """Update the normalization for the carrier amplitude v_h (Q10 V, > 0)."""
+    s.gain = sat32(div_trunc(c.k_norm, max(np.int64(v_h), np.int64(1))))
+
+
+@_jit
+def step(s, c, i_qh, phase) -> np.int64:
+    """Demodulate one sample; returns (and stores) the normalized error in Q15 rad."""
+    ref = sin_q15(np.int64(phase) + np.int64(c.phase_off))
+    x = np.int64(i_qh) * ref
+    s.y = s.y + rshift_round(x - s.y, c.lpf_shift)
+    e = sat16(rshift_round(s.y * np.int64(s.gain), 16))
+    s.e = e
+    return e

@@ -1,0 +1,92 @@
+"""Carrier amplitude law V_h = clip(V_h + dV_h, V_h_min, V_h_max), run every 1 ms; C twin
+``fw_vh_law.c``.
+
+dV_h comes from the selected policy (cfg.policy):
+- FIXED: dV_h = V_fixed - V_h (V_h stays at V_fixed).
+- HEURISTIC: a target V_a + V_i |i_q|/I_n - V_w |w|/w_n, and dV_h = target - V_h. More
+  amplitude under load (the q-axis saturates and the current loop's disturbance on the HF
+  signal grows with current, so the same angle SNR needs a larger signal, and the added
+  copper loss is small against the load loss), less at speed (the carrier eats voltage
+  headroom and the inertia filters more of the angle noise into small speed ripple).
+- VESC: target = V_run + (V_max_vesc - V_run) min(|i_q|/I_n, 1), the open-loop linear load
+  schedule of the VESC firmware (utils_map(|iq|, 0, I_max, voltage_run, voltage_max)).
+- EXTERNAL: dV_h = dvh_ext from the controller input (the RL agent during training).
+The embedded actor (export issue) gives dV_h from the observation through the same
+``step(s, c, dvh)`` entry: ctrl.step selects the source, this module only clips.
+All voltages Q10 V; |i_q| in Q10 A; |w| in BAPT.
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+from pirlhfi.sim.fw_ref.qmath import rshift_round
+
+FIXED = 0
+HEURISTIC = 1
+VESC = 2
+EXTERNAL = 3
+POLICY_NAMES = {"fixed": FIXED, "heuristic": HEURISTIC, "vesc": VESC, "external": EXTERNAL}
+
+vh_cfg_t = np.dtype(
+    [
+        ("policy", np.int32),  # FIXED, HEURISTIC, VESC or EXTERNAL
+        ("vh_min", np.int32),  # Q10 V, > 0
+        ("vh_max", np.int32),  # Q10 V, >= vh_min
+        ("vh_fixed", np.int32),  # Q10 V: FIXED amplitude and the initial V_h of every policy
+        ("va", np.int32),  # Q10 V: heuristic / VESC base amplitude (V_a, V_run)
+        ("vi", np.int32),  # Q10 V: heuristic / VESC amplitude added at rated |i_q|
+        ("vw", np.int32),  # Q10 V: heuristic amplitude removed at rated speed
+        ("k_i", np.int32),  # 1 / I_n, Q30 per Q10 A: |i_q| -> fraction of rated current, Q20
+        ("k_w", np.int32),  # 1 / w_n, Q20 per BAPT: speed -> fraction of rated speed, Q20
+    ],
+    align=True,
+)
+
+vh_state_t = np.dtype(
+    [
+        ("vh", np.int32),  # carrier amplitude in use, Q10 V
+    ],
+    align=True,
+)
+
+_jit = numba.njit(cache=True, nogil=True)
+
+
+@_jit
+def init(s, c) -> np.int64:
+    """V_h = clip(vh_fixed); return 1 if the policy or the limits are invalid, else 0."""
+    s.vh = min(max(c.vh_fixed, c.vh_min), c.vh_max)
+    if c.policy < FIXED or c.policy > EXTERNAL:
+        return np.int64(1)
+    if c.vh_min <= 0 or c.vh_max < c.vh_min:
+        return np.int64(1)
+    if c.k_i < 0 or c.k_w < 0:
+        return np.int64(1)
+    return np.int64(0)
+
+
+@_jit
+def target_dvh(s, c, i_q, w, dvh_ext) -> np.int64:
+    """dV_h (Q10 V) of the configured policy from |i_q| (Q10 A) and |w| (BAPT) or dvh_ext."""
+    if c.policy == EXTERNAL:
+        return np.int64(dvh_ext)
+    if c.policy == FIXED:
+        return np.int64(c.vh_fixed) - np.int64(s.vh)
+    one = np.int64(1) << np.int64(20)
+    fi = min(rshift_round(abs(np.int64(i_q)) * np.int64(c.k_i), 20), one)
+    target = np.int64(c.va) + rshift_round(np.int64(c.vi) * fi, 20)
+    if c.policy == HEURISTIC:
+        fw = min(rshift_round(abs(np.int64(w)) * np.int64(c.k_w), 20), one)
+        target -= rshift_round(np.int64(c.vw) * fw, 20)
+    return target - np.int64(s.vh)
+
+
+@_jit
+def step(s, c, dvh) -> np.int64:
+    """V_h = clip(V_h + dvh, vh_min, vh_max); returns the new V_h (Q10 V)."""
+    v = np.int64(s.vh) + np.int64(dvh)
+    v = min(max(v, np.int64(c.vh_min)), np.int64(c.vh_max))
+    s.vh = v
+    return v
