@@ -1,12 +1,9 @@
-"""End to end export: checkpoint -> actor.onnx, generated C + runtime sources, manifest.json.
+"""End to end export: checkpoint -> actor.onnx, generated C + runtime sources, the integer model
+(actor_model.safetensors, what the golden controller runs), manifest.json.
 
-Checkpoint format (what the trainer writes), a run folder ``runs/NAME/`` holding
-- ``actor.safetensors``: ``Actor.state_dict()`` as float32 tensors: ``obs_mean`` [n_obs],
-  ``obs_scale`` [n_obs], ``dv_max`` [] (V), ``net.0.weight`` [h1, n_obs], ``net.0.bias`` [h1],
-  ``net.2.weight``, ``net.2.bias``, …, the last Linear with 1 output;
-- ``actor.json``: ``{"n_obs": int, "hidden": [int, ...], "dv_max": float}``.
-A ``.safetensors`` file may be given directly; its JSON is the sibling with the same stem.
-``save_actor`` writes exactly this format.
+Checkpoint format: train/actor_io.py (``load_actor``/``save_actor``, re-exported here).
+Defaults fit the golden controller: input LSBs formats.OBS_LSB (its int16 observation, first
+n_obs entries), output LSB 2^-Q_V V (its V_h format, so it adds the output unshifted).
 
 The export is built in a temporary folder beside ``out`` and renamed over it at the end, so a
 failure leaves no partial output (an existing export folder is replaced only on success).
@@ -16,7 +13,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import math
 import os
 import shutil
 import tempfile
@@ -28,88 +24,32 @@ import numpy as np
 
 from pirlhfi.sim.atomic import write_bytes_atomic, write_text_atomic
 from pirlhfi.sim.errors import ModelFileError, ParameterError
+from pirlhfi.sim.fw_ref.formats import OBS_LSB, Q_V
+from pirlhfi.train.actor_io import MODEL_FILE, load_actor, model_bytes, save_actor
+
+__all__ = ["export", "load_actor", "save_actor"]
 
 RUNTIME_FILES = ("include/fw_mlp.h", "include/fw_qmath.h", "src/fw_mlp.c")
 N_CHECK = 10_000  # ONNX check inputs beyond the calibration set
 N_SYNTHETIC = 8192  # calibration states drawn when no recorded states are given
 
 
-def _paths(source: str | Path) -> tuple[Path, Path]:
-    p = Path(source)
-    if not p.exists():
-        raise ModelFileError(f"checkpoint {p} does not exist")
-    if p.is_dir():
-        return p / "actor.safetensors", p / "actor.json"
-    if p.suffix == ".safetensors":
-        return p, p.with_suffix(".json")
-    raise ModelFileError(f"{p}: expected a run folder or a .safetensors file")
-
-
-def load_actor(source: str | Path):
-    """Load an Actor from a run folder or a .safetensors file; returns (actor, sha256 of file).
-
-    Raises ModelFileError for a missing, corrupt, NaN/inf or wrongly shaped checkpoint.
-    """
-    import torch
-    from safetensors import SafetensorError
-    from safetensors.torch import load_file
-
-    from pirlhfi.train.networks import Actor
-
-    st, js = _paths(source)
-    for f in (st, js):
-        if not f.is_file():
-            raise ModelFileError(f"checkpoint file {f} does not exist")
-    try:
-        meta = json.loads(js.read_text(encoding="utf-8"))
-        n_obs, hidden, dv_max = int(meta["n_obs"]), [int(h) for h in meta["hidden"]], meta["dv_max"]
-        dv_max = float(dv_max)
-    except (ValueError, KeyError, TypeError) as e:
-        raise ModelFileError(
-            f"{js}: expected {{'n_obs': int, 'hidden': [int, ...], 'dv_max': float}}: {e}"
-        ) from e
-    raw = st.read_bytes()
-    try:
-        tensors = load_file(str(st))
-    except (SafetensorError, OSError, ValueError) as e:
-        raise ModelFileError(f"{st} is not a readable safetensors file: {e}") from e
-    for k, t in sorted(tensors.items()):
-        if not bool(torch.all(torch.isfinite(t))):
-            raise ModelFileError(f"{st}: tensor {k} has NaN or infinite values")
-    for k in ("obs_mean", "obs_scale", "dv_max"):
-        if k not in tensors:
-            raise ModelFileError(f"{st}: tensor {k} is missing")
-    if tensors["obs_mean"].shape != (n_obs,):
-        raise ModelFileError(
-            f"{st}: obs_mean has shape {tuple(tensors['obs_mean'].shape)}, actor.json says "
-            f"n_obs = {n_obs}"
-        )
-    if not math.isclose(float(tensors["dv_max"]), dv_max, rel_tol=1e-6):
-        raise ModelFileError(f"{st}: dv_max {float(tensors['dv_max'])} != {dv_max} in {js.name}")
-    try:
-        actor = Actor(tensors["obs_mean"], tensors["obs_scale"], dv_max, tuple(hidden))
-        actor.load_state_dict(tensors, strict=True)
-    except (ValueError, RuntimeError) as e:
-        raise ModelFileError(f"{st} does not match actor.json (hidden {hidden}): {e}") from e
-    return actor.eval(), hashlib.sha256(raw).hexdigest()
-
-
-def save_actor(actor, run_dir: str | Path) -> None:
-    """Write ``actor.safetensors`` + ``actor.json`` into run_dir (the format load_actor reads)."""
-    from safetensors.torch import save
-
-    run_dir = Path(run_dir)
-    state = {k: v.detach().contiguous() for k, v in actor.state_dict().items()}
-    write_bytes_atomic(run_dir / "actor.safetensors", save(state))
-    meta = {"n_obs": actor.n_obs, "hidden": list(actor.hidden), "dv_max": float(actor.dv_max)}
-    write_text_atomic(run_dir / "actor.json", json.dumps(meta, indent=2) + "\n")
-
-
 def default_in_lsb(actor) -> np.ndarray:
-    """Per entry the smallest power-of-two LSB whose int16 range holds |mean| + 8·scale."""
-    mean = actor.obs_mean.double().numpy()
-    scale = actor.obs_scale.double().numpy()
-    return np.exp2(np.ceil(np.log2((np.abs(mean) + 8.0 * scale) / 32767.0)))
+    """The golden controller's observation LSBs (formats.OBS_LSB, SI), first n_obs entries."""
+    if actor.n_obs > len(OBS_LSB):
+        raise ParameterError(
+            f"the actor takes {actor.n_obs} inputs; the controller's observation has "
+            f"{len(OBS_LSB)}: give in_lsb"
+        )
+    return np.array(OBS_LSB[: actor.n_obs], dtype=np.float64)
+
+
+def default_opts():
+    """Quantizer options of the export: QuantOptions with out_lsb = 2^-Q_V V, the golden
+    controller's V_h format (its policy actor adds the output unshifted)."""
+    from pirlhfi.export.quantize import QuantOptions
+
+    return QuantOptions(out_lsb=2.0**-Q_V)
 
 
 def synthetic_states(actor, n: int, seed: int) -> np.ndarray:
@@ -262,7 +202,8 @@ def export(
 
     calib: recorded observations (.npy [N, n_obs], SI); default: synthetic states (seed).
     in_lsb: int16 observation LSBs (SI); default ``default_in_lsb``. in_range: declared input
-    range [2, n_obs] (SI); default the full int16 range. opts: quantize.QuantOptions.
+    range [2, n_obs] (SI); default the full int16 range. opts: quantize.QuantOptions, default
+    ``default_opts()``.
     """
     from tqdm import tqdm
 
@@ -282,7 +223,7 @@ def export(
     else:
         states, calib_name = load_calibration(calib, actor.n_obs), Path(calib).name
     with tqdm(total=3, desc="export", disable=not progress, unit="step") as bar:
-        q = quantize.quantize(actor, lsb, states, in_range, opts)
+        q = quantize.quantize(actor, lsb, states, in_range, opts or default_opts())
         bar.update()
         out.parent.mkdir(parents=True, exist_ok=True)
         tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
@@ -328,6 +269,7 @@ def _write_export(tmp, q, actor, src_name, src_sha, states, calib_name, prefix, 
         texts[Path(rel).name] = (fw / rel).read_text(encoding="utf-8")
     for name, text in sorted(texts.items()):
         write_text_atomic(tmp / name, text)
+    write_bytes_atomic(tmp / MODEL_FILE, model_bytes(q.model, q.opts.out_lsb))
     files = {p.name: hashlib.sha256(p.read_bytes()).hexdigest() for p in sorted(tmp.iterdir())}
     man = manifest(
         q, actor, src_name, src_sha, calib_name, states, x_cal, x_check, onnx_check, ops, files

@@ -40,7 +40,8 @@ WEIGHT_SCALES = ("per_layer", "per_channel", "auto")
 
 @dataclass(frozen=True)
 class QuantOptions:
-    """Choices of the quantizer (defaults: the firmware V_h format 2^-12 V, Q12 tanh input)."""
+    """Choices of the quantizer (defaults: output LSB 2^-12 V, Q12 tanh input; the export
+    defaults to the controller's V_h format instead, export_run.default_opts)."""
 
     out_lsb: float = 2.0**-12  # V per LSB of the ΔV_h output integer (int32)
     weight_scale: str = "auto"  # per_layer, per_channel, or auto (the smaller max error)

@@ -13,9 +13,13 @@ import sys
 
 # name -> (module with add_arguments(parser) and run(args) -> int, one-line help)
 COMMANDS: dict[str, tuple[str, str]] = {
+    "pipeline": ("pirlhfi.cmd_pipeline", "the main job: train, evaluate, export, SIL, report"),
+    "config": ("pirlhfi.cmd_config", "show the effective configuration of a preset"),
     "bench": ("pirlhfi.cmd_bench", "benchmarks; results as JSON"),
+    "train": ("pirlhfi.cmd_train", "DDPG (PIRL or standard RL) on the HFI env; resumable"),
     "simulate": ("pirlhfi.cmd_simulate", "plant + golden controller: trace and metrics"),
     "export": ("pirlhfi.cmd_export", "actor -> ONNX, quantized C and manifest.json"),
+    "evaluate": ("pirlhfi.cmd_evaluate", "policies on the evaluation scenarios: Table 2, figures"),
 }
 
 

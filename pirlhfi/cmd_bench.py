@@ -15,6 +15,8 @@ import sys
 BENCHES: dict[str, tuple[str, str]] = {
     "sim": ("pirlhfi.sim.bench", "plant + inverter + sensors motor-steps per second"),
     "closed-loop": ("pirlhfi.sim.bench_closed_loop", "plant + golden controller motor-steps/s"),
+    "train": ("pirlhfi.train.bench_train", "DDPG ms/update and time to reward, ours vs SB3"),
+    "env": ("pirlhfi.train.bench_env", "environment transitions (1 ms actions) per second"),
 }
 
 

@@ -24,11 +24,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         type=_floats,
         default=None,
         help="LSB of each int16 observation entry in SI units, comma-separated "
-        "(default: smallest power of two covering |mean| + 8 scale)",
+        "(default: the golden controller's observation LSBs, formats.OBS_LSB)",
     )
     parser.add_argument("--in-lo", type=_floats, default=None, help="declared input minimum (SI)")
     parser.add_argument("--in-hi", type=_floats, default=None, help="declared input maximum (SI)")
-    parser.add_argument("--out-lsb", type=float, default=2.0**-12, help="V per output LSB")
+    parser.add_argument(
+        "--out-lsb",
+        type=float,
+        default=2.0**-10,
+        help="V per output LSB (default 2^-10: the controller's V_h format, Q10 V)",
+    )
     parser.add_argument(
         "--weight-scale",
         choices=("auto", "per_layer", "per_channel"),

@@ -40,20 +40,20 @@ def _ctrl_rate(pars, n: int, seconds: float) -> float:
     import numpy as np
 
     from pirlhfi.sim.ctrl_pars import CtrlPars, build_cfg
-    from pirlhfi.sim.fw_ref import ctrl
+    from pirlhfi.sim.fw_ref import ctrl, mlp
 
     cfgs = build_cfg(CtrlPars(), pars, n)
     states = np.zeros(n, dtype=ctrl.ctrl_state_t)
     status = np.zeros(n, dtype=np.int32)
-    ctrl.init_all(states, cfgs, status)
+    ctrl.init_all(states, cfgs, mlp.EMPTY, status)
     inps = np.zeros(n, dtype=ctrl.ctrl_in_t)
     inps["adc"] = np.random.default_rng(0).integers(2000, 2100, (n, 3))
     outs = np.zeros(n, dtype=ctrl.ctrl_out_t)
-    ctrl.step_all(states, cfgs, inps, outs)
+    ctrl.step_all(states, cfgs, mlp.EMPTY, inps, outs)
     k, t0 = 0, time.perf_counter()
     while time.perf_counter() - t0 < seconds:
         for _ in range(100):
-            ctrl.step_all(states, cfgs, inps, outs)
+            ctrl.step_all(states, cfgs, mlp.EMPTY, inps, outs)
         k += 100
     return k * n / (time.perf_counter() - t0)
 

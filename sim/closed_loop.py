@@ -7,7 +7,10 @@ plant state at t_k and the controller quantities of tick k (theta_e_hat is the e
 controller used at tick k).
 
 ``Runner`` keeps plant and controller between calls (``reset``, then ``advance`` any number of
-ticks): the API of the gymnasium environment. ``run`` is one whole scenario from speed and load
+ticks): the API of the gymnasium environment. ``reset(mask=...)`` restarts some motors only
+(the others run on untouched), ``get_state``/``set_state`` snapshot everything, and
+``observation`` is the int16 observation the next 1 ms task will form. An embedded actor
+(``actor=``, an mlp.MlpModel, with CtrlPars(policy="actor")) runs inside the controller. ``run`` is one whole scenario from speed and load
 profiles, returning the trace arrays of motor 0..n-1 and the final states.
 """
 
@@ -21,7 +24,7 @@ import numpy as np
 
 from pirlhfi.sim.ctrl_pars import CtrlPars, build_cfg
 from pirlhfi.sim.errors import ParameterError
-from pirlhfi.sim.fw_ref import ctrl
+from pirlhfi.sim.fw_ref import ctrl, mlp
 from pirlhfi.sim.fw_ref.ctrl import STATUS_NAMES
 from pirlhfi.sim.fw_ref.formats import DUTY_ONE, OBS_LSB, Q_ERR, Q_I, Q_T, Q_V, speed_lsb
 from pirlhfi.sim.params import SimPars
@@ -67,7 +70,7 @@ _CTRL_KEYS += ("T_e_hat", "T_L_hat", "i_q_ref", "err_demod", "theta_e_hat")
 
 
 @_jit
-def _control_tick(states, cfgs, inps, outs, adc, w_ref, dvh, duty_f, theta_used) -> None:
+def _control_tick(states, cfgs, actor, inps, outs, adc, w_ref, dvh, duty_f, theta_used) -> None:
     """Copy inputs into the ctrl_in records, run every motor's tick, duties to float."""
     inv = 1.0 / DUTY_ONE
     for k in range(states.shape[0]):
@@ -76,7 +79,7 @@ def _control_tick(states, cfgs, inps, outs, adc, w_ref, dvh, duty_f, theta_used)
         inps[k].w_ref = w_ref[k]
         inps[k].dvh_ext = dvh[k]
         theta_used[k] = states[k].obs.theta
-        ctrl.step(states[k], cfgs[k], inps[k], outs[k])
+        ctrl.step(states[k], cfgs[k], actor, inps[k], outs[k])
         for j in range(3):
             duty_f[k, j] = outs[k].duty[j] * inv
 
@@ -160,6 +163,8 @@ class Runner:
     ``Runner(pars, ctrl_pars, n, seed, plant_overrides)``: pars is the plant (and, unless
     ``ctrl_sim_pars`` is given, the controller's nominal model); plant_overrides are Plant's
     per-motor R_s, L_d, L_q, sigma_i. ``ctrl_pars`` may be one CtrlPars or a sequence of n.
+    ``actor``: the embedded actor's integer model (mlp.MlpModel) for policy "actor", one for
+    every motor; None (mlp.EMPTY) otherwise.
     """
 
     def __init__(
@@ -170,8 +175,10 @@ class Runner:
         seed: int = 0,
         plant_overrides: dict | None = None,
         ctrl_sim_pars: SimPars | None = None,
+        actor: mlp.MlpModel | None = None,
     ) -> None:
         self.pars = pars
+        self.actor = mlp.EMPTY if actor is None else actor
         self.n = int(n)
         self.ctrl_pars = ctrl_pars or CtrlPars()
         self.plant = Plant(pars, self.n, seed, **(plant_overrides or {}))
@@ -195,36 +202,94 @@ class Runner:
         self._meas = None
         self.k = 0
 
-    def reset(self, theta_e=0.0, w_m=0.0, seed: int | None = None) -> None:
+    def reset(self, theta_e=0.0, w_m=0.0, seed: int | None = None, *, vh0=None, mask=None) -> None:
         """Plant at rest state (currents 0) with electrical angle theta_e (rad, scalar or (n,),
         within ±45° e of the controller's initial estimate 0) and speed w_m (rad/s); the
-        controller re-initialized (theta_hat = 0); seed restarts the sensor noise."""
+        controller re-initialized (theta_hat = 0); seed restarts the sensor noise.
+
+        vh0: initial carrier amplitude V_h (V, scalar or (n,)); it is written into the cfg's
+        vh_fixed, the initial amplitude of every policy (and the amplitude of policy fixed);
+        None keeps the cfg's. mask (bool (n,)): restart only these motors (Plant.reset with
+        mask: the others' plant, controller, cfg and noise streams stay untouched; seed must
+        be None; the tick count k runs on); values of theta_e, w_m, vh0 outside the mask are
+        ignored."""
+        sel = np.ones(self.n, dtype=bool) if mask is None else np.asarray(mask, dtype=bool)
+        if sel.shape != (self.n,):
+            raise ParameterError(f"closed_loop.reset: mask must have shape ({self.n},)")
         th = _per_motor(theta_e, self.n, "theta_e")
-        err = np.angle(np.exp(1j * th))
+        err = np.angle(np.exp(1j * th[sel]))
         if np.any(np.abs(err) > math.pi / 4 + 1e-12):
             raise ParameterError(
                 "closed_loop.reset: theta_e must be within ±45° e of the initial estimate 0 "
                 "(start-up assumption, no polarity detection)"
             )
-        self._meas = self.plant.reset(
-            w_m=_per_motor(w_m, self.n, "w_m"), theta_m=th / self.pars.motor.n_p, seed=seed
+        w = _per_motor(w_m, self.n, "w_m")
+        if vh0 is not None:
+            v = _per_motor(vh0, self.n, "vh0")[sel]
+            if np.any(v <= 0) or np.any(v > 16.0):
+                raise ParameterError(f"closed_loop.reset: vh0 must be in (0, 16] V, got {v}")
+            self.cfgs["vh"]["vh_fixed"][sel] = np.floor(v * 2**Q_V + 0.5).astype(np.int32)
+        meas = self.plant.reset(
+            w_m=w, theta_m=th / self.pars.motor.n_p, seed=seed, mask=None if mask is None else sel
         )
-        ctrl.init_all(self.states, self.cfgs, self._status)
-        bad = np.flatnonzero(self._status)
+        ctrl.init_masked(self.states, self.cfgs, self.actor, sel, self._status)
+        bad = np.flatnonzero(self._status * sel)
         if bad.size:
             code = int(self._status[bad[0]])
             raise ParameterError(
                 f"closed_loop: ctrl.init failed on motor {bad[0]}: status {code} "
                 f"({STATUS_NAMES.get(code, '?')})"
             )
-        self.k = 0
+        self._meas = meas
+        if mask is None:
+            self.k = 0
 
-    def observation(self) -> np.ndarray:
+    def observation(self, out: np.ndarray | None = None) -> np.ndarray:
         """The obs int16 (n, 6) the next slow task will form from the ticks since the last one
-        (what the embedded actor will see at that tick). formats.Q_OBS / OBS_LSB give units."""
-        out = np.zeros((self.n, 6), dtype=np.int16)
+        (what the embedded actor will see at that tick), into out if given (int16 (n, 6)).
+        formats.Q_OBS / OBS_LSB give units."""
+        if out is None:
+            out = np.zeros((self.n, 6), dtype=np.int16)
         ctrl.form_obs_all(self.states, self.cfgs, out)
         return out
+
+    def get_state(self) -> dict:
+        """Everything needed to continue exactly: {"plant": Plant.get_state(), "ctrl": records
+        as raw bytes (states, cfgs, inps), duties in flight, tick count k}."""
+        return {
+            "plant": self.plant.get_state(),
+            "ctrl": {
+                "states": self.states.view(np.uint8).copy(),
+                "cfgs": self.cfgs.view(np.uint8).copy(),
+                "inps": self.inps.view(np.uint8).copy(),
+                "duty": self._duty.copy(),
+                "k": self.k,
+            },
+        }
+
+    def set_state(self, state: dict) -> None:
+        """Restore what get_state returned (from a Runner of the same n, pars and tuning)."""
+        try:
+            self.plant.set_state(state["plant"])
+            cs = state["ctrl"]
+            for name in ("states", "cfgs", "inps"):
+                mine = getattr(self, name).view(np.uint8)
+                raw = np.asarray(cs[name], dtype=np.uint8)
+                if raw.shape != mine.shape:
+                    raise ParameterError(
+                        f"closed_loop.set_state: {name} has {raw.size} bytes, expected {mine.size}"
+                    )
+                mine[:] = raw
+            duty = np.asarray(cs["duty"], dtype=np.float64)
+            if duty.shape != self._duty.shape:
+                raise ParameterError(f"closed_loop.set_state: duty has shape {duty.shape}")
+            self._duty[:] = duty
+            self.k = int(cs["k"])
+        except (KeyError, TypeError, ValueError) as e:
+            if isinstance(e, ParameterError):
+                raise
+            raise ParameterError(f"closed_loop.set_state: bad state ({e!r})") from e
+        self._meas = self.plant.measurement
 
     def advance(self, n_ticks: int, w_ref_rpm=0.0, T_L=0.0, dvh_ext=0.0, record: bool = True):
         """Run n_ticks ticks. w_ref_rpm (mechanical rpm), T_L (N·m), dvh_ext (V per slow task,
@@ -245,8 +310,8 @@ class Runner:
             if rec is not None:
                 self._record_plant(rec, i, load[i])
             _control_tick(
-                self.states, self.cfgs, self.inps, self.outs, self._meas.adc, w_ref[i], dvh[i],
-                self._duty, self._theta_used,
+                self.states, self.cfgs, self.actor, self.inps, self.outs, self._meas.adc,
+                w_ref[i], dvh[i], self._duty, self._theta_used,
             )  # fmt: skip
             if rec is not None:
                 _record_ctrl(self.states, self._theta_used, i, rec["ctrl"], self._w_lsb)
@@ -340,11 +405,13 @@ def run(
     theta_e0: float = 0.0,
     ctrl_sim_pars: SimPars | None = None,
     progress: bool = False,
+    actor: mlp.MlpModel | None = None,
 ):
     """One scenario: speed reference (rpm) and load (N·m) profiles over duration (s).
 
     Returns (trace, runner): trace is {key: (K, n) array} (TRACE_KEYS, 't' is (K,)) or None
     when record is False (the fast path); runner holds the final plant and controller states.
+    actor: the embedded actor's model for ctrl_pars.policy "actor" (see Runner).
     """
     if not (math.isfinite(duration) and duration > 0):
         raise ParameterError(f"closed_loop.run: duration must be > 0 s, got {duration}")
@@ -353,7 +420,7 @@ def run(
     t = np.arange(K) * T_s
     w = _profile_values(speed_profile, t, "speed")
     load = _profile_values(load_profile, t, "load")
-    runner = Runner(pars, ctrl_pars, n, seed, plant_overrides, ctrl_sim_pars)
+    runner = Runner(pars, ctrl_pars, n, seed, plant_overrides, ctrl_sim_pars, actor)
     runner.reset(theta_e=theta_e0)
     chunk = 1000
     parts = []

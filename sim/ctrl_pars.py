@@ -23,7 +23,7 @@ from pirlhfi.sim.params import SimPars
 class CtrlPars:
     """Tuning of the sensorless FOC + HFI controller (SI units)."""
 
-    policy: str = "fixed"  # amplitude policy: fixed | heuristic | vesc | external
+    policy: str = "fixed"  # amplitude policy: fixed | heuristic | vesc | external | actor
     vh_fixed: float = 2.0  # V, the fixed amplitude and the initial V_h of every policy
     vh_min: float = 0.5  # V, lower clip of V_h (paper: exploration range 0.5-4 V)
     vh_max: float = 4.0  # V, upper clip of V_h
@@ -46,6 +46,8 @@ class CtrlPars:
     # i_q* would put 1.2 kHz content into i_q that the demodulator takes for an angle error
     tl_ff: bool = False  # add T_L_hat / K_t to i_q*: faster load rejection, but it feeds the
     # observer noise into the torque (6x the i_q noise at the default noise); off by default
+    actor_out_lsb: float = 2.0**-Q_V  # V per LSB of the embedded actor's output (the export's
+    # out_lsb): 2^-(Q_V + k), k = 0..20, so the controller converts it by a right shift of k
 
     def __post_init__(self) -> None:
         if self.policy not in vh_law.POLICY_NAMES:
@@ -78,6 +80,7 @@ class CtrlPars:
                 raise ParameterError(f"ctrl.{name}: must be > 0, got {getattr(self, name)}")
         if not 0 <= self.iq_filt_shift <= 15:
             raise ParameterError(f"ctrl.iq_filt_shift: must be in 0..15, got {self.iq_filt_shift}")
+        actor_shift(self.actor_out_lsb)
         if not 1 <= self.demod_lpf_shift <= 15:
             raise ParameterError(
                 f"ctrl.demod_lpf_shift: must be in 1..15, got {self.demod_lpf_shift}"
@@ -88,6 +91,19 @@ class CtrlPars:
         from dataclasses import replace
 
         return replace(self, **kw)
+
+
+def actor_shift(out_lsb: float) -> int:
+    """k with out_lsb = 2^-(Q_V + k) V, 0 <= k <= vh_law.ACTOR_SHIFT_MAX: the right shift that
+    turns the actor's output into Q10 V exactly; ParameterError for any other out_lsb."""
+    k = -math.log2(out_lsb) - Q_V if out_lsb > 0 and math.isfinite(out_lsb) else -1.0
+    if k != math.floor(k) or not 0 <= k <= vh_law.ACTOR_SHIFT_MAX:
+        raise ParameterError(
+            f"ctrl.actor_out_lsb: {out_lsb!r} V is not 2^-(10 + k) V with k in 0.."
+            f"{vh_law.ACTOR_SHIFT_MAX} (the controller converts the actor output to Q10 V by "
+            "a right shift)"
+        )
+    return int(k)
 
 
 def _q(x: float, where: str, lo: int = -(1 << 31), hi: int = (1 << 31) - 1) -> int:
@@ -187,6 +203,7 @@ def build_cfg(cp: CtrlPars, pars: SimPars, n: int = 1) -> np.ndarray:
     c["vh"]["k_i"] = _q(2.0**30 / i_n, "vh.k_i")
     w_rated = cp.w_rated_rpm * 2 * math.pi / 60 * m.n_p * bapt
     c["vh"]["k_w"] = _q(2.0**40 / w_rated, "vh.k_w")
+    c["vh"]["actor_shift"] = actor_shift(cp.actor_out_lsb)
     # ADC, timing, feed-forward constants
     lsb = 2.0 * sen.adc_range / 2**sen.adc_bits
     c["adc_offset"] = 1 << (sen.adc_bits - 1)

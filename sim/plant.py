@@ -117,9 +117,11 @@ def _sense(st, p, k, noise, j, adc):
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
-def _sample_all(st, p, noise, j, adc, saturated):
-    """Angle cache, torque and a sensor sample of every motor at the current state (reset)."""
+def _sample_all(st, p, noise, j, adc, saturated, mask):
+    """Angle cache, torque and a sensor sample of every motor where mask is set (reset)."""
     for k in range(st.shape[1]):
+        if not mask[k]:
+            continue
         th_e = p[N_P] * st[TH_M, k]
         st[COS_E, k] = math.cos(th_e)
         st[SIN_E, k] = math.sin(th_e)
@@ -361,6 +363,11 @@ class Plant:
         return self._st[L_Q]
 
     @property
+    def measurement(self) -> Measurement:
+        """The latest measurement (what reset/step returned: views into the sample buffers)."""
+        return self._meas
+
+    @property
     def state(self) -> dict[str, np.ndarray]:
         """The true state as views: i_d, i_q (A), w_m (rad/s), theta_m (rad)."""
         return {"i_d": self.i_d, "i_q": self.i_q, "w_m": self.w_m, "theta_m": self.theta_m}
@@ -430,26 +437,47 @@ class Plant:
                 raise
             raise ParameterError(f"plant.set_state: bad state ({e!r})") from e
 
-    def reset(self, i_d=0.0, i_q=0.0, w_m=0.0, theta_m=0.0, seed: int | None = None) -> Measurement:
+    def reset(
+        self, i_d=0.0, i_q=0.0, w_m=0.0, theta_m=0.0, seed: int | None = None, mask=None
+    ) -> Measurement:
         """Set the state (scalars or (n,) arrays, SI units) and t = 0; the sensor filter starts
         settled on the true current, the pending duty is 0.5 on every phase (zero voltage).
         ``seed`` restarts the noise streams from a new seed; otherwise they continue.
-        Returns the measurement at t = 0."""
+        Returns the measurement at t = 0.
+
+        mask (bool (n,)): reset only these motors (values outside the mask are ignored); the
+        others keep their state, in-flight duty, last sample and noise stream, and t runs on.
+        The reset motors' first sample reuses their own stream's latest draw (the shared
+        stream index does not move), so no motor's noise sequence is shifted. seed must be
+        None with a mask (restarting streams is all motors or none)."""
+        if mask is None:
+            sel = np.ones(self.n, dtype=bool)
+        else:
+            sel = np.asarray(mask, dtype=bool)
+            if sel.shape != (self.n,):
+                raise ParameterError(f"plant.reset: mask must have shape ({self.n},)")
+            if seed is not None:
+                raise ParameterError("plant.reset: seed restarts every stream; not with a mask")
         for row, name, v in ((I_D, "i_d", i_d), (I_Q, "i_q", i_q), (W_M, "w_m", w_m)):
-            self._st[row] = _per_motor(name, v, 0.0, self.n, sign=None)
-        self._st[TH_M] = np.mod(_per_motor("theta_m", theta_m, 0.0, self.n, sign=None), 2 * np.pi)
+            self._st[row, sel] = _per_motor(name, v, 0.0, self.n, sign=None)[sel]
+        th_m = np.mod(_per_motor("theta_m", theta_m, 0.0, self.n, sign=None), 2 * np.pi)
+        self._st[TH_M, sel] = th_m[sel]
         if seed is not None:
             self.seed = int(seed)
             self._noise = sensors.NoiseStreams(self.seed, self.n)
-        th_e = self.pars.motor.n_p * self._st[TH_M]
-        self._st[Y_AL] = self._st[I_D] * np.cos(th_e) - self._st[I_Q] * np.sin(th_e)
-        self._st[Y_BE] = self._st[I_D] * np.sin(th_e) + self._st[I_Q] * np.cos(th_e)
-        self._st[V_AL] = 0.0
-        self._st[V_BE] = 0.0
-        self._pending[:] = 0.5
-        self._k = 0
-        j = self._noise.take()
-        _sample_all(self._st, self._p, self._noise.buffer, j, self._adc, self._saturated)
+        th_e = self.pars.motor.n_p * self._st[TH_M, sel]
+        i_d0, i_q0 = self._st[I_D, sel], self._st[I_Q, sel]
+        self._st[Y_AL, sel] = i_d0 * np.cos(th_e) - i_q0 * np.sin(th_e)
+        self._st[Y_BE, sel] = i_d0 * np.sin(th_e) + i_q0 * np.cos(th_e)
+        self._st[V_AL, sel] = 0.0
+        self._st[V_BE, sel] = 0.0
+        self._pending[sel] = 0.5
+        if mask is None:
+            self._k = 0
+            j = self._noise.take()
+        else:
+            j = self._noise.index - 1
+        _sample_all(self._st, self._p, self._noise.buffer, j, self._adc, self._saturated, sel)
         return self._meas
 
     def step(self, duty_abc: np.ndarray, T_L) -> Measurement:

@@ -17,6 +17,7 @@ from pirlhfi.sim.fw_ref import (
     carrier,
     ctrl,
     demod,
+    mlp,
     observer,
     pi,
     qmath,
@@ -263,16 +264,16 @@ def test_ctrl_init_status_names_the_bad_block():
     pars = SimPars()
     cfgs = build_cfg(CtrlPars(), pars, 1)
     s = np.zeros(1, dtype=ctrl.ctrl_state_t)
-    assert ctrl.init(s[0], cfgs[0]) == 0
+    assert ctrl.init(s[0], cfgs[0], mlp.EMPTY) == 0
     bad = cfgs.copy()
     bad[0]["demod"]["lpf_shift"] = 0
-    assert ctrl.init(s[0], bad[0]) == 4
+    assert ctrl.init(s[0], bad[0], mlp.EMPTY) == 4
     bad = cfgs.copy()
     bad[0]["n_slow"] = 0
-    assert ctrl.init(s[0], bad[0]) == 7
+    assert ctrl.init(s[0], bad[0], mlp.EMPTY) == 7
     bad = cfgs.copy()
     bad[0]["vh"]["policy"] = 9
-    assert ctrl.init(s[0], bad[0]) == 6
+    assert ctrl.init(s[0], bad[0], mlp.EMPTY) == 6
 
 
 def test_record_layouts_are_c_aligned():

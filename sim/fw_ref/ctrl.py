@@ -17,6 +17,14 @@ block that just ended (``form_obs``); speed PI on the block-mean w_hat -> i_q* (
 feed-forward), i_d* = 0; amplitude law V_h = clip(V_h + dV_h) with dV_h from the policy (an
 external action is read from the input of this tick) and the demodulator's 1/V_h update.
 
+Embedded actor (policy ACTOR): the slow task runs ``mlp.step(actor, obs_vec, mlp_scratch,
+actor_out)`` on the observation it just formed (the model's n_in = 5 or 6 first entries; the
+obs="paper" or "paper+vh" actor) and takes dV_h = vh_law.actor_dvh(actor_out[0]). The model is
+an argument of init/step (C ``const fw_mlp_model_t *actor``, NULL when the policy is not ACTOR:
+here mlp.EMPTY); its activation buffers live in the state (``mlp_scratch``, MLP_MAX_WIDTH).
+init checks the pairing: policy ACTOR needs a model with n_in 5 or 6, n_out 1 and no layer
+wider than MLP_MAX_WIDTH (status 8); other policies ignore the model.
+
 Start-up: theta_hat starts at 0 and the rotor's electrical angle must be within ±45° e of it
 (no polarity detection: the HF signal locks at theta or theta + pi).
 """
@@ -26,7 +34,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from pirlhfi.sim.fw_ref import bpf, carrier, demod, observer, pi, svpwm, transforms, vh_law
+from pirlhfi.sim.fw_ref import bpf, carrier, demod, mlp, observer, pi, svpwm, transforms, vh_law
 from pirlhfi.sim.fw_ref.qmath import div_trunc, isqrt, rshift_round, sat16, sat32, sin_q15
 
 STATUS_NAMES = {
@@ -38,7 +46,10 @@ STATUS_NAMES = {
     5: "observer cfg",
     6: "amplitude law cfg",
     7: "controller cfg (n_slow, ADC gain, voltage limit, SVPWM)",
+    8: "actor model (policy actor needs one with n_in 5 or 6, n_out 1, width <= MLP_MAX_WIDTH)",
 }
+
+MLP_MAX_WIDTH = 64  # widest actor layer (input included) the state's scratch holds (even)
 
 ctrl_cfg_t = np.dtype(
     [
@@ -104,6 +115,8 @@ ctrl_state_t = np.dtype(
         ("slow_count", np.int32),  # ticks until the next slow task (0: this tick)
         ("acc_n", np.int32),  # ticks summed in the acc_* fields
         ("obs_vec", np.int16, (6,)),  # actor observation, formats.Q_OBS
+        ("actor_out", np.int32, (1,)),  # last actor output (policy ACTOR), actor output LSBs
+        ("mlp_scratch", np.int16, (2 * MLP_MAX_WIDTH,)),  # actor activations (mlp.step scratch)
     ],
     align=True,
 )
@@ -128,8 +141,22 @@ _jit = numba.njit(cache=True, nogil=True)
 
 
 @_jit
-def init(s, c) -> np.int64:
-    """Reset every state field and validate cfg; returns a status (0 ok, see STATUS_NAMES)."""
+def actor_ok(actor) -> bool:
+    """True if actor fits the controller: n_in 5 or 6 (obs_vec entries), one output, no layer
+    (input included) wider than MLP_MAX_WIDTH."""
+    n = actor.sizes.shape[0]
+    if n < 2:
+        return False
+    n_in = actor.sizes[0]
+    if (n_in != 5 and n_in != 6) or actor.sizes[n - 1] != 1:
+        return False
+    return mlp.half_len(actor.sizes) <= MLP_MAX_WIDTH
+
+
+@_jit
+def init(s, c, actor) -> np.int64:
+    """Reset every state field and validate cfg and the actor pairing (actor: an MlpModel, or
+    mlp.EMPTY when the policy is not ACTOR); returns a status (0 ok, see STATUS_NAMES)."""
     st = np.int64(0)
     bad_pi = pi.init(s.id_pi, c.id_pi) + pi.init(s.iq_pi, c.iq_pi) + pi.init(s.w_pi, c.w_pi)
     if bad_pi != 0:
@@ -149,6 +176,8 @@ def init(s, c) -> np.int64:
     bad = bad or c.iq_filt_shift < 0 or c.iq_filt_shift > 15
     if (bad or c.svpwm.v_dc <= 0 or c.svpwm.k_duty <= 0) and st == 0:
         st = np.int64(7)
+    if c.vh.policy == vh_law.ACTOR and not actor_ok(actor) and st == 0:
+        st = np.int64(8)
     demod.set_vh(s.demod, c.demod, s.vh.vh)
     s.acc_id = 0
     s.acc_iq = 0
@@ -173,6 +202,9 @@ def init(s, c) -> np.int64:
     s.acc_n = 0
     for k in range(6):
         s.obs_vec[k] = 0
+    s.actor_out[0] = 0
+    for k in range(2 * MLP_MAX_WIDTH):
+        s.mlp_scratch[k] = 0
     return st
 
 
@@ -202,8 +234,9 @@ def form_obs(s, c, out) -> None:
 
 
 @_jit
-def slow_step(s, c, w_ref, dvh_ext) -> None:
-    """The 1 ms task: observation, speed PI -> i_q*, amplitude law, demodulator 1/V_h."""
+def slow_step(s, c, actor, w_ref, dvh_ext) -> None:
+    """The 1 ms task: observation, speed PI -> i_q*, amplitude law (the actor's dV_h under
+    policy ACTOR), demodulator 1/V_h."""
     form_obs(s, c, s.obs_vec)
     k = np.int64(c.k_avg)
     w_avg = rshift_round(s.acc_w * k, 16)
@@ -220,7 +253,11 @@ def slow_step(s, c, w_ref, dvh_ext) -> None:
     lim = np.int64(c.w_pi.out_max)
     s.iq_ref = min(max(iq, -lim), lim)
     s.id_ref = 0
-    dvh = vh_law.target_dvh(s.vh, c.vh, iq_avg, w_avg, dvh_ext)
+    if c.vh.policy == vh_law.ACTOR:
+        mlp.step(actor, s.obs_vec, s.mlp_scratch, s.actor_out)
+        dvh = vh_law.actor_dvh(c.vh, s.actor_out[0])
+    else:
+        dvh = vh_law.target_dvh(s.vh, c.vh, iq_avg, w_avg, dvh_ext)
     vh = vh_law.step(s.vh, c.vh, dvh)
     demod.set_vh(s.demod, c.demod, vh)
 
@@ -235,8 +272,9 @@ def _clamp(x, lim):
 
 
 @_jit
-def step(s, c, inp, out) -> None:
-    """One control tick: inp (ctrl_in_t record) -> out.duty; every estimate stays in s."""
+def step(s, c, actor, inp, out) -> None:
+    """One control tick: inp (ctrl_in_t record) -> out.duty; every estimate stays in s.
+    actor: the MlpModel of policy ACTOR (mlp.EMPTY otherwise), as given to init."""
     g = np.int64(c.adc_gain)
     ia = rshift_round((np.int64(inp.adc[0]) - c.adc_offset[0]) * g, 16)
     ib = rshift_round((np.int64(inp.adc[1]) - c.adc_offset[1]) * g, 16)
@@ -258,7 +296,7 @@ def step(s, c, inp, out) -> None:
     s.te_hat = te
 
     if s.slow_count == 0:
-        slow_step(s, c, inp.w_ref, inp.dvh_ext)
+        slow_step(s, c, actor, inp.w_ref, inp.dvh_ext)
         s.slow_count = c.n_slow - 1
     else:
         s.slow_count = s.slow_count - 1
@@ -303,17 +341,27 @@ def step(s, c, inp, out) -> None:
 
 
 @_jit
-def step_all(states, cfgs, inps, outs) -> None:
-    """step() for every motor: states, cfgs, inps, outs are arrays of the record types."""
+def step_all(states, cfgs, actor, inps, outs) -> None:
+    """step() for every motor: states, cfgs, inps, outs are arrays of the record types; one
+    actor model (or mlp.EMPTY) for all."""
     for k in range(states.shape[0]):
-        step(states[k], cfgs[k], inps[k], outs[k])
+        step(states[k], cfgs[k], actor, inps[k], outs[k])
 
 
 @_jit
-def init_all(states, cfgs, status) -> None:
+def init_all(states, cfgs, actor, status) -> None:
     """init() for every motor; status (int32 array) receives each motor's status."""
     for k in range(states.shape[0]):
-        status[k] = init(states[k], cfgs[k])
+        status[k] = init(states[k], cfgs[k], actor)
+
+
+@_jit
+def init_masked(states, cfgs, actor, mask, status) -> None:
+    """init() on the motors where mask (bool array) is set; status receives their status (the
+    others' entries are left as they are)."""
+    for k in range(states.shape[0]):
+        if mask[k]:
+            status[k] = init(states[k], cfgs[k], actor)
 
 
 @_jit

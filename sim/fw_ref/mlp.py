@@ -73,6 +73,37 @@ def scratch_len(sizes: np.ndarray) -> int:
     return 2 * (widest + (widest & 1))
 
 
+EMPTY = MlpModel(
+    sizes=np.zeros(1, dtype=np.int32),
+    stride=np.zeros(0, dtype=np.int32),
+    w=np.zeros(0, dtype=np.int16),
+    w_off=np.zeros(0, dtype=np.int32),
+    b=np.zeros(0, dtype=np.int32),
+    shift=np.zeros(0, dtype=np.int32),
+    b_off=np.zeros(0, dtype=np.int32),
+    acc64=np.zeros(0, dtype=np.uint8),
+    in_lo=np.zeros(0, dtype=np.int16),
+    in_hi=np.zeros(0, dtype=np.int16),
+    tanh_table=np.zeros(0, dtype=np.int16),
+    tanh_frac_bits=0,
+    out_mul=0,
+    out_shift=0,
+    out_max=0,
+)
+"""The model of no actor (C: a NULL ``fw_mlp_model_t *``): no layers, n_in 0. The golden
+controller takes it when its amplitude policy is not ACTOR; same numba types as a real model."""
+
+
+@_jit
+def half_len(sizes: np.ndarray) -> np.int64:
+    """int16 words of one activation buffer: the widest width (input included), rounded up to
+    even (C ``m->widest + (m->widest & 1)``); the scratch holds two of them."""
+    widest = np.int64(0)
+    for k in range(sizes.shape[0]):
+        widest = max(widest, np.int64(sizes[k]))
+    return widest + (widest & np.int64(1))
+
+
 @_jit
 def clamp_input(in_lo: np.ndarray, in_hi: np.ndarray, x: np.ndarray, buf: np.ndarray) -> None:
     """buf[j] = x[j] clamped to [in_lo[j], in_hi[j]]; buf zero-padded to an even length."""
@@ -150,12 +181,13 @@ def scale_output(out_mul: int, out_shift: int, out_max: int, y: int) -> np.int64
 def step(m: MlpModel, x: np.ndarray, scratch: np.ndarray, out: np.ndarray) -> None:
     """The whole actor: int16 observation x [n_in] -> out int32 [n_out] ΔV_h in output LSBs.
 
-    scratch: int16 [scratch_len(m.sizes)], caller-owned (two ping-pong activation buffers).
+    scratch: int16, at least scratch_len(m.sizes) words, caller-owned: two ping-pong activation
+    buffers of half_len(m.sizes) words each at its start, split as in the C.
     """
     n_layers = m.sizes.shape[0] - 1
-    half = scratch.shape[0] // 2
+    half = half_len(m.sizes)
     a = scratch[:half]
-    c = scratch[half:]
+    c = scratch[half : 2 * half]
     clamp_input(m.in_lo, m.in_hi, x, a)
     for li in range(n_layers):
         n_out = m.sizes[li + 1]
@@ -184,10 +216,7 @@ def step_batch(m: MlpModel, xs: np.ndarray) -> np.ndarray:
     n = xs.shape[0]
     n_out = m.sizes[m.sizes.shape[0] - 1]
     out = np.zeros((n, n_out), dtype=np.int32)
-    widest = np.int64(0)
-    for k in range(m.sizes.shape[0]):
-        widest = max(widest, np.int64(m.sizes[k]))
-    scratch = np.zeros(2 * (widest + (widest & 1)), dtype=np.int16)
+    scratch = np.zeros(2 * half_len(m.sizes), dtype=np.int16)
     for k in range(n):
         step(m, xs[k], scratch, out[k])
     return out

@@ -11,8 +11,11 @@ dV_h comes from the selected policy (cfg.policy):
 - VESC: target = V_run + (V_max_vesc - V_run) min(|i_q|/I_n, 1), the open-loop linear load
   schedule of the VESC firmware (utils_map(|iq|, 0, I_max, voltage_run, voltage_max)).
 - EXTERNAL: dV_h = dvh_ext from the controller input (the RL agent during training).
-The embedded actor (export issue) gives dV_h from the observation through the same
-``step(s, c, dvh)`` entry: ctrl.step selects the source, this module only clips.
+- ACTOR: dV_h from the embedded actor (sim/fw_ref/mlp.py) on the controller's own observation,
+  run by ctrl's slow task; its int32 output y is in LSBs of 2^-(Q_V + actor_shift) V (the
+  export's out_lsb) and ``actor_dvh`` converts it exactly: dV_h = rshift_round(y, actor_shift)
+  (actor_shift = 0, the export default out_lsb = 2^-10 V: the output is already Q10 V).
+ctrl.step selects the source, ``step(s, c, dvh)`` only clips.
 All voltages Q10 V; |i_q| in Q10 A; |w| in BAPT.
 """
 
@@ -27,11 +30,14 @@ FIXED = 0
 HEURISTIC = 1
 VESC = 2
 EXTERNAL = 3
+ACTOR = 4
 POLICY_NAMES = {"fixed": FIXED, "heuristic": HEURISTIC, "vesc": VESC, "external": EXTERNAL}
+POLICY_NAMES["actor"] = ACTOR
+ACTOR_SHIFT_MAX = 20  # finest actor output LSB: 2^-(Q_V + 20) V
 
 vh_cfg_t = np.dtype(
     [
-        ("policy", np.int32),  # FIXED, HEURISTIC, VESC or EXTERNAL
+        ("policy", np.int32),  # FIXED, HEURISTIC, VESC, EXTERNAL or ACTOR
         ("vh_min", np.int32),  # Q10 V, > 0
         ("vh_max", np.int32),  # Q10 V, >= vh_min
         ("vh_fixed", np.int32),  # Q10 V: FIXED amplitude and the initial V_h of every policy
@@ -40,6 +46,7 @@ vh_cfg_t = np.dtype(
         ("vw", np.int32),  # Q10 V: heuristic amplitude removed at rated speed
         ("k_i", np.int32),  # 1 / I_n, Q30 per Q10 A: |i_q| -> fraction of rated current, Q20
         ("k_w", np.int32),  # 1 / w_n, Q20 per BAPT: speed -> fraction of rated speed, Q20
+        ("actor_shift", np.int32),  # ACTOR output LSB 2^-(Q_V + actor_shift) V, 0..20
     ],
     align=True,
 )
@@ -58,7 +65,9 @@ _jit = numba.njit(cache=True, nogil=True)
 def init(s, c) -> np.int64:
     """V_h = clip(vh_fixed); return 1 if the policy or the limits are invalid, else 0."""
     s.vh = min(max(c.vh_fixed, c.vh_min), c.vh_max)
-    if c.policy < FIXED or c.policy > EXTERNAL:
+    if c.policy < FIXED or c.policy > ACTOR:
+        return np.int64(1)
+    if c.actor_shift < 0 or c.actor_shift > ACTOR_SHIFT_MAX:
         return np.int64(1)
     if c.vh_min <= 0 or c.vh_max < c.vh_min:
         return np.int64(1)
@@ -81,6 +90,12 @@ def target_dvh(s, c, i_q, w, dvh_ext) -> np.int64:
         fw = min(rshift_round(abs(np.int64(w)) * np.int64(c.k_w), 20), one)
         target -= rshift_round(np.int64(c.vw) * fw, 20)
     return target - np.int64(s.vh)
+
+
+@_jit
+def actor_dvh(c, y) -> np.int64:
+    """The actor's output y (int32, LSBs of 2^-(Q_V + actor_shift) V) as dV_h in Q10 V."""
+    return rshift_round(np.int64(y), c.actor_shift)
 
 
 @_jit

@@ -1,0 +1,39 @@
+"""`pirlhfi pipeline [--preset quick|paper|saturated] [--out DIR]`: the main job.
+
+Train -> evaluate -> export -> report in DIR (see pirlhfi.pipeline); each stage reuses its
+finished output when rerun, ``--force`` redoes them all.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Options of `pirlhfi pipeline`."""
+    parser.add_argument("--preset", default="quick", help="quick | paper | saturated | FILE.toml")
+    parser.add_argument("--out", default="runs/pipeline", help="run folder (default runs/pipeline)")
+    parser.add_argument("--episodes", type=int, help="override train.episodes")
+    parser.add_argument("--seeds", type=int, nargs="+", help="override pipeline.seeds")
+    parser.add_argument("--force", action="store_true", help="redo every stage")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bars")
+
+
+def overrides(args: argparse.Namespace) -> dict:
+    """The command-line flags as a config tree laid over the preset."""
+    tree: dict = {}
+    if args.episodes is not None:
+        tree.setdefault("train", {})["episodes"] = args.episodes
+    if args.seeds is not None:
+        tree.setdefault("pipeline", {})["seeds"] = args.seeds
+    return tree
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the pipeline; prints where the report is."""
+    from pirlhfi import pipeline
+
+    pipeline.run(
+        args.preset, args.out, overrides(args), force=args.force, progress=not args.no_progress
+    )
+    return 0

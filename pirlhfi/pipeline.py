@@ -1,0 +1,259 @@
+"""The main job: train -> evaluate -> export -> SIL -> latency budget -> report, in one folder.
+
+Each stage writes into its own sub-folder of OUT and finishes by writing ``done.json`` there
+(atomically, last): a rerun reuses every stage whose ``done.json`` exists and was made with the
+same configuration, and redoes the rest (``force`` redoes everything). A killed training run is
+resumed from its checkpoint.
+
+OUT/config.toml            the effective configuration
+OUT/train/<algo>_s<seed>/  one DDPG run each (pirlhfi train's folder layout)
+OUT/evaluate/              Table 2 (Markdown + CSV), per-scenario CSV, figures, results.json
+OUT/export/                actor.onnx, the generated C, manifest.json (pirlhfi export)
+OUT/report.md              everything above in one page
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import shutil
+import time
+from collections.abc import Callable
+from concurrent.futures import ProcessPoolExecutor
+from multiprocessing import get_context
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from pirlhfi import config as config_mod
+from pirlhfi.sim.atomic import write_atomic, write_bytes_atomic, write_text_atomic
+from pirlhfi.sim.errors import ParameterError
+
+STAGES: tuple[str, ...] = ("train", "evaluate", "export", "report")
+
+
+def _log(msg: str) -> None:
+    print(f"[pipeline] {msg}", flush=True)
+
+
+def _config_hash(cfg: config_mod.RunConfig) -> str:
+    return hashlib.sha256(config_mod.show(cfg).encode()).hexdigest()[:16]
+
+
+def _done(folder: Path, cfg_hash: str) -> dict | None:
+    """The stage's done.json if it was made with this configuration, else None."""
+    marker = folder / "done.json"
+    if not marker.is_file():
+        return None
+    try:
+        done = json.loads(marker.read_text(encoding="utf-8"))
+    except ValueError:
+        return None
+    return done if done.get("config") == cfg_hash else None
+
+
+def _finish(folder: Path, cfg_hash: str, summary: dict) -> dict:
+    done = {"config": cfg_hash, **summary}
+    write_text_atomic(folder / "done.json", json.dumps(done, indent=1) + "\n")
+    return done
+
+
+def run_names(cfg: config_mod.RunConfig) -> list[tuple[str, int]]:
+    """The (algo, seed) pairs the train stage runs."""
+    return [(a, s) for a in cfg.pipeline.algos for s in cfg.pipeline.seeds]
+
+
+def _train_one(cfg: config_mod.RunConfig, algo: str, seed: int, out: str) -> dict:
+    """One training run (in a worker process); resumes a killed run from its checkpoint."""
+    from pirlhfi.train import checkpoint, ddpg, env
+
+    env_cfg = config_mod.env_config(cfg)
+
+    def make_env(num_envs: int, lam: float):
+        return env.make_env(num_envs, lam, config=env_cfg, pars=cfg.pars)
+
+    resume = checkpoint.exists(Path(out) / "checkpoint")
+    dcfg = config_mod.ddpg_config(cfg, algo, seed)
+    return ddpg.train(dcfg, make_env, out, resume=resume, progress=False)
+
+
+def _log_rows(path: Path) -> int:
+    try:
+        with open(path, encoding="utf-8") as f:
+            return max(sum(1 for _ in f) - 1, 0)
+    except FileNotFoundError:
+        return 0
+
+
+def stage_train(cfg: config_mod.RunConfig, out: Path, progress: bool) -> dict:
+    """Every (algo, seed) run, in parallel worker processes; progress from their CSV logs."""
+    from tqdm import tqdm
+
+    runs = run_names(cfg)
+    folders = {(a, s): out / f"{a}_s{s}" for a, s in runs}
+    todo = [(a, s) for a, s in runs if not (folders[(a, s)] / "result.json").is_file()]
+    per_run = config_mod.ddpg_config(cfg, "pirl", 0).episodes
+    results: dict[str, dict] = {}
+    if todo:
+        workers = min(cfg.pipeline.workers, len(todo))
+        total = per_run * len(runs)
+        with (
+            ProcessPoolExecutor(workers, mp_context=get_context("spawn")) as pool,
+            tqdm(total=total, desc="train", unit="ep", disable=not progress) as bar,
+        ):
+            futures = {
+                pool.submit(_train_one, cfg, a, s, str(folders[(a, s)])): (a, s) for a, s in todo
+            }
+            while True:
+                finished = sum(f.done() for f in futures)
+                bar.n = sum(_log_rows(f / "train_log.csv") for f in folders.values())
+                bar.refresh()
+                if finished == len(futures):
+                    break
+                time.sleep(1.0)
+            for f in futures:
+                f.result()  # re-raise a worker's error here
+    for a, s in runs:
+        results[f"{a}_s{s}"] = json.loads((folders[(a, s)] / "result.json").read_text())
+    return {"runs": results}
+
+
+def record_states(cfg: config_mod.RunConfig, run_dir: Path, episodes: int, seed: int) -> np.ndarray:
+    """Observations (SI, float64 [M, n_obs]) the trained actor meets in the training env:
+    the quantizer's calibration set."""
+    import torch
+
+    from pirlhfi.train import actor_io, env
+
+    actor, _ = actor_io.load_actor(run_dir)
+    envs = env.make_env(16, 0.0, config=config_mod.env_config(cfg), pars=cfg.pars)
+    obs, _ = envs.reset(seed=seed)
+    n_steps = config_mod.env_config(cfg).n_steps
+    states = []
+    with torch.no_grad():
+        for _ in range(episodes * n_steps):
+            states.append(obs.astype(np.float64))
+            act = actor(torch.from_numpy(np.asarray(obs, dtype=np.float32))).numpy()
+            obs, *_ = envs.step(act)
+    envs.close()
+    return np.concatenate(states, axis=0)
+
+
+def stage_evaluate(cfg: config_mod.RunConfig, out: Path, train_dir: Path, progress: bool) -> dict:
+    """The baselines and every trained actor on the evaluation scenarios (Table 2)."""
+    from pirlhfi.train import evaluate
+
+    specs = ["fixed", "heuristic", "vesc"]
+    specs += [f"actor:{train_dir / f'{a}_s{s}'}" for a, s in run_names(cfg)]
+    raw = evaluate.run_suite(
+        specs,
+        cfg.pars,
+        quick=cfg.pipeline.eval_quick,
+        seeds=list(range(cfg.pipeline.eval_seeds)),
+        out=out,
+        meta={"preset": cfg.pipeline.plant},
+        progress=progress,
+    )
+    return {"summary": raw["summary"], "policies": specs}
+
+
+def stage_export(cfg: config_mod.RunConfig, out: Path, train_dir: Path, progress: bool) -> dict:
+    """The first PIRL (else first) actor -> ONNX + C, calibrated on its own recorded states."""
+    from pirlhfi.export import export_run
+
+    algo, seed = next(((a, s) for a, s in run_names(cfg) if a == "pirl"), run_names(cfg)[0])
+    run_dir = train_dir / f"{algo}_s{seed}"
+    states = record_states(cfg, run_dir, cfg.pipeline.calib_episodes, seed=1000 + seed)
+    calib = out.parent / "calib_states.npy"
+
+    def save(p: Path) -> None:
+        with open(p, "wb") as f:
+            np.save(f, states, allow_pickle=False)
+
+    write_atomic(calib, save)  # beside the export folder, which the export replaces whole
+    man = export_run.export(run_dir, out, calib=calib, progress=progress)
+    return {"source": str(run_dir), "calib_states": int(states.shape[0]), "manifest": man}
+
+
+def _report(cfg: config_mod.RunConfig, out: Path, done: dict[str, dict]) -> str:
+    lines = ["# pirlhfi pipeline report", ""]
+    lines += [f"Configuration: `config.toml` (plant preset `{cfg.pipeline.plant}`).", ""]
+    lines += [
+        "## Training",
+        "",
+        "| run | episodes | wall (s) | converged at episode | final reward |",
+    ]
+    lines += ["|---|---|---|---|---|"]
+    for name, r in done["train"]["runs"].items():
+        conv = r.get("converged_at_episode")
+        lines.append(
+            f"| {name} | {r['episodes']} | {r['wall_s']:.0f} | {conv if conv is not None else '—'}"
+            f" | {r['final_reward_mean']:.4g} |"
+        )
+    lines += ["", "## Evaluation (Table 2 layout)", ""]
+    lines += [(out / "evaluate" / "table2.md").read_text(encoding="utf-8").strip(), ""]
+    figs = sorted(p.name for p in (out / "evaluate").glob("*.png"))
+    lines += [f"![{f}](evaluate/{f})" for f in figs] + [""]
+    man = done["export"]["manifest"]
+    lines += ["## Export", "", f"Source: `{done['export']['source']}`; calibration states: "]
+    lines[-1] += f"{done['export']['calib_states']}."
+    lines += ["", "```json", json.dumps(_export_summary(man), indent=1), "```", ""]
+    return "\n".join(lines)
+
+
+def _export_summary(man: dict) -> dict:
+    keep = ("model_sha256", "layers", "float_vs_fixed", "onnx", "overflow_proof")
+    return {k: man[k] for k in keep if k in man}
+
+
+def run(
+    preset_or_file: str = "quick",
+    out: str | Path = "runs/pipeline",
+    overrides: dict[str, Any] | None = None,
+    force: bool = False,
+    progress: bool = True,
+) -> dict:
+    """Run every stage (reusing finished ones); returns the done.json of each stage."""
+    cfg = config_mod.load(preset_or_file, overrides)
+    out = Path(out)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        probe = out / ".write-test"
+        write_bytes_atomic(probe, b"")
+        probe.unlink()
+    except OSError as e:
+        raise ParameterError(
+            f"output folder {out} is not writable: {e.strerror}", hint="choose another --out"
+        ) from e
+    h = _config_hash(cfg)
+    old = out / "config.toml"
+    if old.is_file() and not force and old.read_text(encoding="utf-8") != config_mod.show(cfg):
+        raise ParameterError(
+            f"{out} holds a pipeline run made with another configuration",
+            hint="pass --force to redo it, or choose another --out",
+        )
+    write_text_atomic(old, config_mod.show(cfg))
+    stages: dict[str, Callable[[Path], dict]] = {
+        "train": lambda d: stage_train(cfg, d, progress),
+        "evaluate": lambda d: stage_evaluate(cfg, d, out / "train", progress),
+        "export": lambda d: stage_export(cfg, d, out / "train", progress),
+    }
+    done: dict[str, dict] = {}
+    for name, fn in stages.items():
+        folder = out / name
+        prev = None if force else _done(folder, h)
+        if prev is not None:
+            _log(f"{name}: reusing {folder}")
+            done[name] = prev
+            continue
+        if force and folder.exists():
+            shutil.rmtree(folder)
+        _log(f"{name}: running")
+        t0 = time.perf_counter()
+        folder.mkdir(parents=True, exist_ok=True)
+        summary = fn(folder)
+        done[name] = _finish(folder, h, {"wall_s": time.perf_counter() - t0, **summary})
+    write_text_atomic(out / "report.md", _report(cfg, out, done))
+    _log(f"report: {out / 'report.md'}")
+    return done

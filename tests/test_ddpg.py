@@ -1,0 +1,264 @@
+"""DDPG trainer on the toy env: the update against a plain reference, the convergence rule,
+the output folder, learning, same-seed determinism and an exact resume after SIGKILL."""
+
+from __future__ import annotations
+
+import copy
+import csv
+import hashlib
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from pirlhfi.sim.errors import ParameterError
+from pirlhfi.train import checkpoint
+from pirlhfi.train.ddpg import LOG_COLUMNS, DDPGConfig, Learner, converged, train
+
+sys.path.insert(0, str(Path(__file__).parent))
+from toy_env import A_MAX, A_MIN, make_toy_env
+
+# 4 envs; random warm-up episodes lose lock within tens of steps, learnt ones last 300 steps.
+SHORT = DDPGConfig(
+    episodes=20,
+    num_envs=4,
+    learning_starts=600,
+    buffer_size=20_000,
+    checkpoint_every=5,
+    seed=3,
+)
+
+
+def _sha(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def _rows(out: Path) -> list[dict[str, str]]:
+    with open(out / "train_log.csv", newline="", encoding="utf-8") as f:
+        return list(csv.DictReader(f))
+
+
+@pytest.fixture(scope="module")
+def short_run(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("short") / "run"
+    train(SHORT, make_toy_env, out, progress=False)
+    return out
+
+
+def test_config_refuses_bad_values() -> None:
+    with pytest.raises(ParameterError, match="algo"):
+        DDPGConfig(algo="ppo")
+    with pytest.raises(ParameterError, match="learning_starts"):
+        DDPGConfig(learning_starts=10)
+    with pytest.raises(ParameterError, match="updates_per_transition"):
+        DDPGConfig(updates_per_transition=float("nan"))
+    assert DDPGConfig(algo="pirl").lam == 0.1 and DDPGConfig(algo="rl").lam == 0.0
+
+
+def test_convergence_rule_against_its_definition() -> None:
+    base = [-100.0] * 100
+    assert converged(base + [-100.4] * 100, 100, 0.005)  # 0.4 % change
+    assert not converged(base + [-100.6] * 100, 100, 0.005)  # 0.6 % change
+    assert not converged([-100.0] * 199, 100, 0.005)  # fewer than 2 windows
+    noisy = list(np.random.default_rng(0).normal(-50, 5, 300))
+    expect = abs(np.mean(noisy[-100:]) - np.mean(noisy[-200:-100])) < 0.005 * abs(
+        np.mean(noisy[-200:-100])
+    )
+    assert converged(noisy, 100, 0.005) == expect
+
+
+def _reference_update(nets: dict, opts: dict, b: dict, gamma: float, tau: float) -> None:
+    """Textbook DDPG step (zero_grad/backward, Polyak loop), written apart from Learner."""
+    actor, critic, actor_t, critic_t = nets["a"], nets["c"], nets["at"], nets["ct"]
+    with torch.no_grad():
+        y = b["reward"] + gamma * (1 - b["terminated"]) * critic_t(
+            b["next_obs"], actor_t(b["next_obs"])
+        )
+    opts["c"].zero_grad()
+    ((critic(b["obs"], b["action"]) - y) ** 2).mean().backward()
+    opts["c"].step()
+    opts["a"].zero_grad()
+    (-critic(b["obs"], actor(b["obs"])).mean()).backward()
+    opts["a"].step()
+    with torch.no_grad():
+        for net, tgt in ((actor, actor_t), (critic, critic_t)):
+            for p, pt in zip(net.parameters(), tgt.parameters(), strict=True):
+                pt.copy_(tau * p + (1 - tau) * pt)
+
+
+def test_update_matches_a_textbook_ddpg_step() -> None:
+    cfg = DDPGConfig()
+    torch.manual_seed(0)
+    learner = Learner(cfg, np.array([1.0, -2.0, 0.0]), np.array([2.0, 1.0, 0.5]), 0.3)
+    nets = {
+        "a": copy.deepcopy(learner.actor),
+        "c": copy.deepcopy(learner.critic),
+        "at": copy.deepcopy(learner.actor_target),
+        "ct": copy.deepcopy(learner.critic_target),
+    }
+    opts = {
+        "a": torch.optim.Adam(nets["a"].parameters(), lr=cfg.actor_lr),
+        "c": torch.optim.Adam(nets["c"].parameters(), lr=cfg.critic_lr),
+    }
+    g = torch.Generator().manual_seed(1)
+    for _ in range(20):
+        b = {
+            "obs": torch.randn(128, 3, generator=g),
+            "action": 0.3 * torch.rand(128, 1, generator=g) - 0.15,
+            "reward": torch.randn(128, 1, generator=g),
+            "next_obs": torch.randn(128, 3, generator=g),
+            "terminated": (torch.rand(128, 1, generator=g) < 0.1).float(),
+        }
+        learner.update(b)
+        _reference_update(nets, opts, b, cfg.gamma, cfg.tau)
+    for mine, ref in (
+        (learner.actor, nets["a"]),
+        (learner.critic, nets["c"]),
+        (learner.actor_target, nets["at"]),
+        (learner.critic_target, nets["ct"]),
+    ):
+        for p, q in zip(mine.parameters(), ref.parameters(), strict=True):
+            torch.testing.assert_close(p, q, rtol=1e-5, atol=1e-6)
+
+
+def test_output_folder_and_log(short_run: Path) -> None:
+    result = json.loads((short_run / "result.json").read_text())
+    meta = json.loads((short_run / "actor.json").read_text())
+    rows = _rows(short_run)
+    assert result["episodes"] >= SHORT.episodes and len(rows) == result["episodes"]
+    assert tuple(rows[0]) == LOG_COLUMNS
+    assert [int(r["episode"]) for r in rows] == list(range(1, len(rows) + 1))
+    assert result["updates"] == result["env_steps"] - SHORT.learning_starts
+    sigmas = [float(r["noise_sigma"]) for r in rows]
+    assert sigmas == sorted(sigmas, reverse=True) and SHORT.noise_end <= sigmas[-1] < 0.2
+    assert meta["n_obs"] == 5 and meta["hidden"] == [64, 64] and meta["algo"] == "pirl"
+    assert checkpoint.exists(short_run / "checkpoint")
+
+
+def test_replay_ends_ended_episodes_in_their_true_last_obs(short_run: Path) -> None:
+    rb = checkpoint.load(short_run / "checkpoint")["replay"]
+    a, da, a_next = rb["obs"][:, 0], rb["action"][:, 0], rb["next_obs"][:, 0]
+    # Toy obs[0] is the amplitude: next = clip(a + Δa) on every row, episode end or not.
+    torch.testing.assert_close(a_next, (a + da).clamp(A_MIN, A_MAX), atol=1e-5, rtol=0)
+    assert 0 < int(rb["terminated"].sum()) < rb["size"]  # terminations happened, and are marked
+
+
+def test_training_beats_the_random_warm_up(short_run: Path) -> None:
+    rows = _rows(short_run)
+    warm_up = [float(r["reward"]) for r in rows if int(r["updates"]) == 0]
+    last = [float(r["reward"]) for r in rows[-4:]]
+    assert len(warm_up) >= 4 and min(last) > max(warm_up)
+
+
+def test_same_seed_same_weights_other_seed_other_weights(short_run: Path, tmp_path) -> None:
+    train(SHORT, make_toy_env, tmp_path / "again", progress=False)
+    assert _sha(tmp_path / "again" / "actor.safetensors") == _sha(short_run / "actor.safetensors")
+    other = replace(SHORT, seed=4, episodes=4)
+    train(other, make_toy_env, tmp_path / "other", progress=False)
+    short4 = replace(SHORT, episodes=4)
+    train(short4, make_toy_env, tmp_path / "four", progress=False)
+    assert _sha(tmp_path / "other" / "actor.safetensors") != _sha(
+        tmp_path / "four" / "actor.safetensors"
+    )
+
+
+def test_algo_sets_the_env_lambda_and_nothing_else(tmp_path) -> None:
+    seen = []
+
+    def factory(n: int, lam: float):
+        seen.append(lam)
+        return make_toy_env(n, lam)
+
+    cfg = replace(SHORT, episodes=4, algo="rl")
+    train(cfg, factory, tmp_path / "rl", progress=False)
+    assert seen == [0.0]
+
+
+def test_existing_run_needs_resume_and_same_config(short_run: Path) -> None:
+    with pytest.raises(ParameterError, match="already holds"):
+        train(SHORT, make_toy_env, short_run, progress=False)
+    with pytest.raises(ParameterError, match="gamma"):
+        train(replace(SHORT, gamma=0.98), make_toy_env, short_run, resume=True, progress=False)
+
+
+_CHILD = """
+import sys
+sys.path.insert(0, {tests!r})
+from dataclasses import replace
+from toy_env import make_toy_env
+from pirlhfi.train.ddpg import DDPGConfig, train
+cfg = DDPGConfig(**{cfg!r})
+train(replace(cfg, hidden=tuple(cfg.hidden)), make_toy_env, {out!r}, resume={resume}, progress=False)
+"""
+
+
+def _child(out: Path, resume: bool) -> subprocess.Popen:
+    cfg = {k: v for k, v in SHORT.__dict__.items()}
+    code = _CHILD.format(tests=str(Path(__file__).parent), cfg=cfg, out=str(out), resume=resume)
+    env = {**os.environ, "PYTHONHASHSEED": "0"}
+    return subprocess.Popen([sys.executable, "-c", code], env=env)
+
+
+def test_resume_after_sigkill_ends_with_identical_weights(short_run: Path, tmp_path) -> None:
+    out = tmp_path / "killed"
+    proc = _child(out, resume=False)
+    marker = out / "checkpoint" / checkpoint.MARKER
+    deadline = time.monotonic() + 120
+    # Kill once a checkpoint with learning in it (episode >= 15 of 20) is committed.
+    while time.monotonic() < deadline and proc.poll() is None:
+        if marker.exists() and int(json.loads(marker.read_text())["file"][6:13]) >= 15:
+            break
+        time.sleep(0.005)
+    assert proc.poll() is None, "the run ended before it could be killed"
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    assert not (out / "result.json").exists()
+    at_kill = int(json.loads(marker.read_text())["file"][6:13])
+    rows_at_kill = _rows(out)[:at_kill]
+    assert _child(out, resume=True).wait() == 0
+    assert _rows(out)[:at_kill] == rows_at_kill  # continued from the checkpoint, not restarted
+    assert _sha(out / "actor.safetensors") == _sha(short_run / "actor.safetensors")
+    strip = [{k: v for k, v in r.items() if k != "wall_s"} for r in _rows(out)]
+    assert strip == [{k: v for k, v in r.items() if k != "wall_s"} for r in _rows(short_run)]
+
+
+def test_cli_trains_on_the_hfi_env_and_refuses_to_overwrite(tmp_path) -> None:
+    from pirlhfi.cli import main
+
+    argv = ["train", "--out", str(tmp_path / "cli"), "--episodes", "2", "--num-envs", "2"]
+    argv += ["--learning-starts", "128", "--quiet"]
+    assert main(argv) == 0
+    meta = json.loads((tmp_path / "cli" / "actor.json").read_text())
+    assert meta["n_obs"] == 6 and meta["algo"] == "pirl"
+    assert main(argv) == 2  # the folder holds a run: needs --resume
+    assert main([*argv, "--resume"]) == 0  # a finished run resumes to the same end
+    assert main([*argv, "--resume", "--obs", "paper"]) == 2  # not the run's environment
+
+
+def test_bench_train_measures_both_trainers_on_the_toy_env() -> None:
+    import argparse
+    import importlib.util
+
+    from pirlhfi.train import bench_train
+
+    parser = argparse.ArgumentParser()
+    bench_train.add_arguments(parser)
+    argv = ["--env-factory", "toy_env:make_toy_env", "--updates", "20", "--repeats", "1"]
+    argv += ["--fill", "600", "--learning-starts", "600", "--episodes", "8"]
+    argv += ["--reward=-1e9", "--window", "2"]  # reached as soon as 2 episodes exist
+    result = bench_train.run(parser.parse_args(argv))
+    assert result["ours_update_ms"] > 0
+    assert result["ours_to_reward"]["episode"] == 2
+    if importlib.util.find_spec("stable_baselines3") is None:  # optional dependency
+        assert "not installed" in result["sb3"]
+    else:
+        assert result["sb3_update_ms"] > 0 and result["update_speedup"] > 0
+        assert result["sb3_to_reward"]["episode"] == 2

@@ -1,0 +1,116 @@
+"""Evaluation scenarios, metrics, aggregation, report and the `pirlhfi evaluate` command."""
+
+from __future__ import annotations
+
+import csv
+import math
+
+import numpy as np
+import pytest
+
+from pirlhfi.cli import main
+from pirlhfi.sim import profiles
+from pirlhfi.sim.machine import voltage_margin
+from pirlhfi.sim.params import SimPars
+from pirlhfi.train import baselines, evaluate, scenarios
+from pirlhfi.train.env import HEADROOM_V
+from pirlhfi.train.reward import RewardPars
+
+PARS = SimPars()
+
+
+def test_full_scenario_list_covers_the_protocol():
+    ss = scenarios.full(PARS)
+    names = ss.names
+    assert len(set(names)) == len(names)
+    t = np.arange(0, ss.duration, 1e-3)
+    top = {s.name: profiles.parse(s.speed).at(t).max() for s in ss.scenarios}
+    load = {s.name: profiles.parse(s.load).at(t).max() for s in ss.scenarios}
+    assert min(top.values()) == 0 and max(top.values()) == 500
+    assert any(0 < v < 50 for v in top.values())
+    for s in ss.scenarios:
+        assert 0 <= load[s.name] <= PARS.motor.T_n
+        if s.group == "steady":  # the operating point keeps the voltage headroom at V_h = 4 V
+            assert voltage_margin(PARS, top[s.name], load[s.name], 4.0) >= HEADROOM_V - 1e-9
+    groups = {s.group for s in ss.scenarios}
+    assert groups == {"steady", "dynamic", "robust-R", "robust-noise"}
+    assert any("step" in s.speed for s in ss.scenarios) and any(
+        "step" in s.load for s in ss.scenarios
+    )
+    for s in ss.scenarios:
+        if s.group.startswith("robust"):
+            assert s.twin in names and (s.R_s_factor == 1.15 or s.noise_factor == 2.0)
+    (thd,) = [s for s in ss.scenarios if s.thd]
+    assert top[thd.name] == 100 and load[thd.name] == pytest.approx(PARS.motor.T_n)
+
+
+def test_mean_cost_by_hand():
+    T_s, n = PARS.timing.T_s, 600
+    t = np.arange(n) * T_s
+    car = np.sin(2 * math.pi * PARS.timing.f_h * t + 0.4)
+    trace = {
+        "theta_e": np.full(n, 1.0),
+        "theta_e_hat": np.full(n, 1.0 - 0.01),
+        "T_e": 5.0 + 0.05 * car,
+        "i_d": 0.4 * car,
+        "i_q": np.full(n, 20.0),
+    }
+    rp = RewardPars()
+    got = evaluate.mean_cost(trace, PARS, rp, settle_s=0.01)
+    steps = (n - 100) // 10
+    blocks = (0.05 * car[100 : 100 + 10 * steps]).reshape(steps, 10)
+    loss = 1.5 * PARS.motor.R_s * np.mean((0.4 * car[100 : 100 + 10 * steps]) ** 2)
+    hand = rp.w1 * 1e-4 + rp.w2 * np.mean(np.ptp(blocks, axis=1) ** 2) + rp.w3 * loss
+    assert got == pytest.approx(hand, rel=1e-6)
+
+
+@pytest.fixture(scope="module")
+def quick_results():
+    ss = scenarios.quick(PARS)
+    pols = [baselines.make_policy(p) for p in ("fixed", "vesc")]
+    res = evaluate.evaluate(pols, ss, PARS, [0, 1], progress=False)
+    return ss, pols, res
+
+
+def test_same_seed_same_result(quick_results):
+    ss, pols, res = quick_results
+    again = evaluate.run_policy(pols[0], ss, PARS, 0, progress=False)
+    assert again.rows == res[0].rows
+
+
+def test_aggregate_has_every_policy_and_scenario(quick_results):
+    ss, pols, res = quick_results
+    agg = evaluate.aggregate(res, ss, PARS.motor.T_n)
+    assert set(agg) == {p.name for p in pols}
+    for p in pols:
+        assert set(agg[p.name]["scenarios"]) == set(ss.names)
+        rms = [r.rows[0]["rms_pos_err_deg"] for r in res if r.policy == p.name]
+        assert agg[p.name]["scenarios"][ss.names[0]]["rms_pos_err_deg"][0] == pytest.approx(
+            np.mean(rms)
+        )
+    fixed = agg["fixed 2 V"]["summary"]
+    assert fixed["vh_min"][0] == fixed["vh_max"][0] == 2.0
+    assert "robust_R_pct" in fixed and "robust_noise_pct" in fixed
+
+
+def test_evaluate_command_writes_the_report(tmp_path, capsys):
+    out = tmp_path / "eval"
+    code = main(["evaluate", "--quick", "--seeds", "1", "--no-progress",
+                 "--policy", "fixed", "--policy", "heuristic", "--out", str(out)])  # fmt: skip
+    assert code == 0
+    md = (out / "table2.md").read_text(encoding="utf-8")
+    for name in ["fixed 2 V", "heuristic", *scenarios.quick(PARS).names]:
+        assert name in md
+    assert "| 2.9 |" in md and "| 2.1 |" in md  # the paper's values beside ours
+    with open(out / "scenarios.csv", encoding="utf-8") as f:
+        rows = list(csv.DictReader(f))
+    assert len(rows) == 2 * len(scenarios.quick(PARS).scenarios)
+    for fig in ("fig5_position_100rpm", "fig6_torque_Rs15", "fig7_improvement", "fig8_spectrum"):
+        assert (out / f"{fig}.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert (out / "results.json").is_file()
+    assert "wrote" in capsys.readouterr().out
+
+
+def test_evaluate_rejects_bad_input(tmp_path):
+    assert main(["evaluate", "--policy", "bogus", "--out", str(tmp_path)]) == 2
+    assert main(["evaluate", "--policy", "fixed", "--seeds", "0", "--out", str(tmp_path)]) == 2

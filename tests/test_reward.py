@@ -1,0 +1,166 @@
+"""The PIRL reward terms (train/reward.py) against independent computations."""
+
+from __future__ import annotations
+
+import itertools
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from pirlhfi.sim.errors import ParameterError
+from pirlhfi.sim.params import MotorPars
+from pirlhfi.train import reward
+
+T_S, F_H = 100e-6, 1200.0
+M = reward.hf_history(T_S, F_H)
+
+
+def _carrier(n: int, amp: float, phase: float = 0.3) -> np.ndarray:
+    t = np.arange(n) * T_S
+    w = 2 * math.pi * F_H
+    return amp * np.sin(w * t + phase) + 0.2 * amp * np.cos(3 * w * t)
+
+
+def test_history_spans_whole_carrier_periods():
+    assert M == 25 and abs(M * F_H * T_S - round(M * F_H * T_S)) < 1e-12
+
+
+def test_carrier_hf_returns_the_carrier_and_drops_an_affine_trend():
+    n = M + 10
+    hf = _carrier(n, 0.44)
+    trend = 5.0 + 3e3 * np.arange(n) * T_S  # a 3 A/ms ramp
+    x = np.stack([hf + trend, hf, trend], axis=1)
+    out = reward.carrier_hf(x, M)
+    np.testing.assert_allclose(out[:, 0], hf[M:], atol=1e-9)
+    np.testing.assert_allclose(out[:, 1], hf[M:], atol=1e-12)
+    np.testing.assert_allclose(out[:, 2], 0.0, atol=1e-9)
+
+
+def test_carrier_hf_rejects_short_input():
+    with pytest.raises(ParameterError, match="history"):
+        reward.carrier_hf(np.zeros((M, 2)), M)
+    with pytest.raises(ParameterError, match="NaN"):
+        reward.carrier_hf(np.full((M + 3, 1), np.nan), M)
+
+
+def test_theta_err_wraps_across_zero():
+    th = np.array([[0.1], [0.2]])
+    th_hat = np.array([[2 * math.pi - 0.05], [0.1]])  # errors 0.15 and 0.1 rad
+    assert reward.theta_err_sq(th, th_hat)[0] == pytest.approx((0.15**2 + 0.1**2) / 2)
+
+
+def test_hf_torque_and_loss_by_hand():
+    n = M + 10
+    amp_t, amp_i, R = 0.05, 0.44, 0.4
+    T = 5.0 + 1e3 * np.arange(n) * T_S + _carrier(n, amp_t)
+    i_d = _carrier(n, amp_i)
+    i_q = np.full(n, 20.0)
+    c_t = _carrier(n, amp_t)[M:]
+    assert reward.hf_torque_pp(T[:, None], M)[0] == pytest.approx(np.ptp(c_t), rel=1e-8)
+    expected = 1.5 * R * np.mean(_carrier(n, amp_i)[M:] ** 2)
+    got = reward.hf_loss(i_d[:, None], i_q[:, None], np.array([R]), M)[0]
+    assert got == pytest.approx(expected, rel=1e-8)
+
+
+def _simulate(motor: MotorPars, v_d, v_q, w_e, i0=(1.0, 20.0)):
+    """Currents of the dq voltage equations (true frame) under zero-order-held voltages, by an
+    independent high-accuracy solver; returns i_d, i_q at t_0 … t_K."""
+    m = motor
+    d, q = [i0[0]], [i0[1]]
+    for vd, vq in zip(v_d, v_q, strict=True):
+
+        def f(_t, x, vd=vd, vq=vq):
+            i_d, i_q = x
+            return [
+                (vd - m.R_s * i_d + w_e * m.L_q * i_q) / m.L_d,
+                (vq - m.R_s * i_q - w_e * (m.L_d * i_d + m.psi_f)) / m.L_q,
+            ]
+
+        sol = solve_ivp(f, (0, T_S), [d[-1], q[-1]], rtol=1e-12, atol=1e-12, method="DOP853")
+        d.append(sol.y[0, -1])
+        q.append(sol.y[1, -1])
+    return np.array(d), np.array(q)
+
+
+@pytest.fixture(scope="module")
+def recorded():
+    """10 intervals at 400 rpm (w_e = 167.6 rad/s) with a 2 V d-axis carrier on the voltages."""
+    motor = MotorPars()
+    w_e = 400 * 2 * math.pi / 60 * motor.n_p
+    k = np.arange(10)
+    v_d = -2.0 + 2.0 * np.sin(2 * math.pi * F_H * T_S * k)
+    v_q = np.full(10, 14.0)
+    i_d, i_q = _simulate(motor, v_d, v_q, w_e)
+    return motor, w_e, v_d, v_q, i_d, i_q
+
+
+def _res(motor, w_e, v_d, v_q, i_d, i_q):
+    r_d, r_q = reward.voltage_residuals(
+        i_d[:, None], i_q[:, None], v_d[:, None], v_q[:, None], np.full((10, 1), w_e), motor, T_S
+    )
+    return math.hypot(r_d[0], r_q[0])
+
+
+def test_residual_is_zero_for_exactly_modelled_signals(recorded):
+    i_d = recorded[4]
+    # Trapezoid truncation only: O(T_s^2) against volts of applied voltage.
+    assert _res(*recorded) < 5e-3
+    assert np.ptp(i_d) > 0.3  # the carrier current is really there
+
+
+@pytest.mark.parametrize("field", ["R_s", "L_d", "L_q", "psi_f"])
+def test_residual_grows_with_parameter_mismatch(recorded, field):
+    motor = recorded[0]
+    sizes = [_res(replace(motor, **{field: getattr(motor, field) * (1 + e)}), *recorded[1:])
+             for e in (0.0, 0.1, 0.2, 0.4)]  # fmt: skip
+    assert all(a < b for a, b in itertools.pairwise(sizes)), sizes
+    assert sizes[1] > 3 * sizes[0]
+
+
+def test_residual_grows_with_frame_error(recorded):
+    """Currents and voltages seen in a frame rotated by delta (an angle error)."""
+    motor, w_e, v_d, v_q, i_d, i_q = recorded
+
+    def rot(x, y, a):
+        return x * math.cos(a) + y * math.sin(a), y * math.cos(a) - x * math.sin(a)
+
+    sizes = []
+    for delta in (0.0, 0.05, 0.1, 0.2):
+        d, q = rot(i_d, i_q, delta)
+        vd, vq = rot(v_d, v_q, delta)
+        sizes.append(_res(motor, w_e, vd, vq, d, q))
+    assert all(a < b for a, b in itertools.pairwise(sizes)), sizes
+
+
+def test_residual_shape_errors():
+    z = np.zeros((10, 2))
+    with pytest.raises(ParameterError, match="K\\+1"):
+        reward.voltage_residuals(z, z, z, z, z, MotorPars(), T_S)
+
+
+def test_combine_and_clip():
+    rp = reward.RewardPars()
+    one = np.array([1e-3, 1.0])
+    out = reward.combine(one, np.array([0.1, 0.1]), np.array([0.1, 0.1]), one, one, rp)
+    hand = -(rp.w1 * 1e-3 + rp.w2 * 0.01 + rp.w3 * 0.1) - rp.lam * 2e-6
+    assert out["reward"][0] == pytest.approx(hand)
+    assert out["reward"][1] == rp.r_min  # w1 * 1 rad² is far below the clip
+    std = reward.combine(one, np.array([0.1, 0.1]), np.array([0.1, 0.1]), one, one,
+                         replace(rp, lam=0.0))  # fmt: skip
+    assert np.all(std["cost_residual"] == 0) and np.all(std["J"] == out["J"])
+
+
+def test_lock_penalty_is_never_better_than_staying():
+    rp = reward.RewardPars()
+    worst_stay = sum(rp.r_min * rp.gamma**k for k in range(100_000))
+    assert reward.lock_penalty(rp) <= worst_stay + 1e-6
+
+
+def test_reward_pars_validation():
+    with pytest.raises(ParameterError, match="w2"):
+        reward.RewardPars(w2=-1.0)
+    with pytest.raises(ParameterError, match="gamma"):
+        reward.RewardPars(gamma=1.0)

@@ -1,0 +1,179 @@
+"""Actor files without pickle: the float actor of a run folder and the integer actor of an export.
+
+Float actor (what the trainer writes), a run folder ``runs/NAME/`` holding
+- ``actor.safetensors``: ``Actor.state_dict()`` as float32 tensors: ``obs_mean`` [n_obs],
+  ``obs_scale`` [n_obs], ``dv_max`` [] (V), ``net.0.weight`` [h1, n_obs], ``net.0.bias`` [h1],
+  ``net.2.weight``, ``net.2.bias``, …, the last Linear with 1 output;
+- ``actor.json``: ``{"n_obs": int, "hidden": [int, ...], "dv_max": float}``.
+A ``.safetensors`` file may be given directly; its JSON is the sibling with the same stem.
+
+Integer actor (what the export writes beside the generated C): ``actor_model.safetensors``, the
+arrays of sim/fw_ref/mlp.MlpModel under their field names (scalars as int64 [1]) plus
+``out_lsb`` (float64 [1], V per output LSB), loaded back into the model the golden controller
+runs.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+from pirlhfi.sim.atomic import write_bytes_atomic, write_text_atomic
+from pirlhfi.sim.errors import ModelFileError
+from pirlhfi.sim.fw_ref import mlp
+
+MODEL_FILE = "actor_model.safetensors"
+_SCALARS = ("tanh_frac_bits", "out_mul", "out_shift", "out_max")
+
+
+def _paths(source: str | Path) -> tuple[Path, Path]:
+    p = Path(source)
+    if not p.exists():
+        raise ModelFileError(f"checkpoint {p} does not exist")
+    if p.is_dir():
+        return p / "actor.safetensors", p / "actor.json"
+    if p.suffix == ".safetensors":
+        return p, p.with_suffix(".json")
+    raise ModelFileError(f"{p}: expected a run folder or a .safetensors file")
+
+
+def load_actor(source: str | Path):
+    """Load an Actor from a run folder or a .safetensors file; returns (actor, sha256 of file).
+
+    Raises ModelFileError for a missing, corrupt, NaN/inf or wrongly shaped checkpoint.
+    """
+    import torch
+    from safetensors import SafetensorError
+    from safetensors.torch import load_file
+
+    from pirlhfi.train.networks import Actor
+
+    st, js = _paths(source)
+    for f in (st, js):
+        if not f.is_file():
+            raise ModelFileError(f"checkpoint file {f} does not exist")
+    try:
+        meta = json.loads(js.read_text(encoding="utf-8"))
+        n_obs, hidden, dv_max = int(meta["n_obs"]), [int(h) for h in meta["hidden"]], meta["dv_max"]
+        dv_max = float(dv_max)
+    except (ValueError, KeyError, TypeError) as e:
+        raise ModelFileError(
+            f"{js}: expected {{'n_obs': int, 'hidden': [int, ...], 'dv_max': float}}: {e}"
+        ) from e
+    raw = st.read_bytes()
+    try:
+        tensors = load_file(str(st))
+    except (SafetensorError, OSError, ValueError) as e:
+        raise ModelFileError(f"{st} is not a readable safetensors file: {e}") from e
+    for k, t in sorted(tensors.items()):
+        if not bool(torch.all(torch.isfinite(t))):
+            raise ModelFileError(f"{st}: tensor {k} has NaN or infinite values")
+    for k in ("obs_mean", "obs_scale", "dv_max"):
+        if k not in tensors:
+            raise ModelFileError(f"{st}: tensor {k} is missing")
+    if tensors["obs_mean"].shape != (n_obs,):
+        raise ModelFileError(
+            f"{st}: obs_mean has shape {tuple(tensors['obs_mean'].shape)}, actor.json says "
+            f"n_obs = {n_obs}"
+        )
+    if not math.isclose(float(tensors["dv_max"]), dv_max, rel_tol=1e-6):
+        raise ModelFileError(f"{st}: dv_max {float(tensors['dv_max'])} != {dv_max} in {js.name}")
+    try:
+        actor = Actor(tensors["obs_mean"], tensors["obs_scale"], dv_max, tuple(hidden))
+        actor.load_state_dict(tensors, strict=True)
+    except (ValueError, RuntimeError) as e:
+        raise ModelFileError(f"{st} does not match actor.json (hidden {hidden}): {e}") from e
+    return actor.eval(), hashlib.sha256(raw).hexdigest()
+
+
+def save_actor(actor, run_dir: str | Path) -> None:
+    """Write ``actor.safetensors`` + ``actor.json`` into run_dir (the format load_actor reads)."""
+    from safetensors.torch import save
+
+    run_dir = Path(run_dir)
+    state = {k: v.detach().contiguous() for k, v in actor.state_dict().items()}
+    write_bytes_atomic(run_dir / "actor.safetensors", save(state))
+    meta = {"n_obs": actor.n_obs, "hidden": list(actor.hidden), "dv_max": float(actor.dv_max)}
+    write_text_atomic(run_dir / "actor.json", json.dumps(meta, indent=2) + "\n")
+
+
+def model_bytes(model: mlp.MlpModel, out_lsb: float) -> bytes:
+    """The integer actor as safetensors bytes (deterministic for the same model)."""
+    from safetensors.numpy import save
+
+    tensors = {}
+    for name, value in model._asdict().items():
+        arr = np.array([value], dtype=np.int64) if name in _SCALARS else value
+        tensors[name] = np.ascontiguousarray(arr)
+    tensors["out_lsb"] = np.array([out_lsb], dtype=np.float64)
+    return save(tensors)
+
+
+def load_model(path: str | Path) -> tuple[mlp.MlpModel, float]:
+    """(integer actor, out_lsb in V) from an export folder or its actor_model.safetensors;
+    ModelFileError if missing, unreadable, or not the dtypes of mlp.MlpModel."""
+    from safetensors import SafetensorError
+    from safetensors.numpy import load_file
+
+    p = Path(path)
+    f = p / MODEL_FILE if p.is_dir() else p
+    if not f.is_file():
+        raise ModelFileError(f"integer actor {f} does not exist (export the run first)")
+    try:
+        t = load_file(str(f))
+    except (SafetensorError, OSError, ValueError) as e:
+        raise ModelFileError(f"{f} is not a readable safetensors file: {e}") from e
+    fields = {}
+    for name, ref in mlp.EMPTY._asdict().items():
+        if name not in t:
+            raise ModelFileError(f"{f}: array {name} is missing")
+        a = t[name]
+        if name in _SCALARS:
+            if a.shape != (1,) or a.dtype != np.int64:
+                raise ModelFileError(f"{f}: {name} must be int64 [1], got {a.dtype} {a.shape}")
+            fields[name] = int(a[0])
+        elif a.dtype != ref.dtype or a.ndim != 1:
+            raise ModelFileError(f"{f}: {name} must be 1-D {ref.dtype}, got {a.dtype} {a.shape}")
+        else:
+            fields[name] = np.ascontiguousarray(a)
+    lsb = t.get("out_lsb")
+    if lsb is None or lsb.shape != (1,) or not (np.isfinite(lsb[0]) and lsb[0] > 0):
+        raise ModelFileError(f"{f}: out_lsb must be one finite float > 0")
+    model = mlp.MlpModel(**fields)
+    why = _layout_error(model)
+    if why:
+        raise ModelFileError(f"{f}: inconsistent model layout: {why}")
+    return model, float(lsb[0])
+
+
+def _layout_error(m: mlp.MlpModel) -> str:
+    """Why the flat arrays of m do not describe one chained MLP ("" if they do): mlp.step
+    indexes them without bounds checks."""
+    sizes = m.sizes.astype(np.int64)
+    n_layers = sizes.size - 1
+    if n_layers < 1 or np.any(sizes < 1):
+        return f"layer sizes {sizes.tolist()}"
+    for name in ("stride", "w_off", "b_off", "acc64"):
+        if getattr(m, name).size != n_layers:
+            return f"{name} needs {n_layers} entries"
+    stride = sizes[:-1] + (sizes[:-1] & 1)
+    if not np.array_equal(m.stride, stride):
+        return f"stride {m.stride.tolist()} != {stride.tolist()}"
+    n_w = sizes[1:] * stride
+    if not np.array_equal(m.w_off, np.concatenate([[0], np.cumsum(n_w)[:-1]])):
+        return "w_off"
+    if not np.array_equal(m.b_off, np.concatenate([[0], np.cumsum(sizes[1:])[:-1]])):
+        return "b_off"
+    if m.w.size != n_w.sum() or m.b.size != sizes[1:].sum() or m.shift.size != m.b.size:
+        return "w, b or shift length"
+    if m.in_lo.size != sizes[0] or m.in_hi.size != sizes[0]:
+        return "in_lo/in_hi length"
+    if not 1 <= m.tanh_frac_bits <= 15 or m.tanh_table.size != (32767 >> m.tanh_frac_bits) + 2:
+        return "tanh table length"
+    if np.any(m.shift < 0) or np.any(m.shift > 62) or not 0 <= m.out_shift <= 62:
+        return "shifts outside 0..62"
+    return ""

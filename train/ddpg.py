@@ -1,0 +1,470 @@
+"""DDPG for the HFI amplitude (paper 3.4.1, Algorithm 1), CleanRL-style: config, seeding, loop.
+
+Environment contract (the HFI env and tests/toy_env.py follow it). ``make_env(num_envs, lam)``
+returns a gymnasium 1.x ``VectorEnv`` with
+
+- ``single_observation_space`` Box(n_obs,) float32 in SI units, ``single_action_space``
+  Box(-dv_max, dv_max, (1,)) in volts (ΔV_h per 1 ms step);
+- attributes ``obs_mean``, ``obs_scale`` (numpy (n_obs,)) and ``dv_max`` (V): the Actor's
+  normalization and output bound;
+- ``metadata["autoreset_mode"] == AutoresetMode.SAME_STEP``: an ended episode restarts in the
+  same step; ``infos["final_obs"][i]`` (where ``infos["_final_obs"][i]``) is its true last obs;
+- ``infos["V_h"]`` (N,) the amplitude in V after the step; rewards (N,) per env;
+- ``reset(seed=s)`` makes the run reproducible; ``get_state()`` returns, as JSON-able values
+  and numpy arrays, everything the env needs to continue exactly (its RNG state *and* the
+  in-progress episodes: a checkpoint falls mid-episode for some envs), ``set_state(state)``
+  restores it.
+
+``lam`` is the physics-residual weight of the reward: 0.1 for ``algo="pirl"``, 0 for ``"rl"``;
+nothing else differs between the two.
+
+Schedules (``progress`` = finished episodes / episode budget, in [0, 1]):
+exploration σ = noise_start + (noise_end − noise_start)·progress (V, Gaussian, action clipped to
+±dv_max); learning rates linear from lr to lr·lr_final_ratio. Before ``learning_starts``
+transitions the actions are uniform in ±dv_max and no update runs; after it,
+``updates_per_transition`` updates per collected transition (1 = the paper; N per vector step).
+
+Convergence (Algorithm 1, "average episode reward changes < 0.5 % over 100 episodes"): after
+each finished episode, once ≥ 2·W exist (W = convergence_window = 100),
+``|mean(R[-W:]) − mean(R[-2W:-W])| < convergence_tol · |mean(R[-2W:-W])|`` with tol 0.005.
+The first episode where it holds and the wall time then are recorded; training goes on to the
+budget unless ``stop_at_convergence``. The loop ends after the vector step in which the budget
+is reached, so up to num_envs − 1 episodes more may be logged.
+
+Output folder: ``actor.safetensors`` + ``actor.json`` (the exporter's input), ``train_log.csv``
+(one row per episode, flushed per row), ``checkpoint/`` (see checkpoint.py), ``result.json``.
+A checkpoint (every ``checkpoint_every`` episodes and at the end) holds the four networks, both
+optimizers, the replay buffer, torch's global and the trainer's generator states, the env's
+``get_state()``, the current observations and per-env episode accumulators, the counters and
+the reward history: ``resume`` continues bit-identically; log rows written after the
+checkpoint are dropped and written again.
+"""
+
+from __future__ import annotations
+
+import copy
+import csv
+import json
+import math
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, fields
+from pathlib import Path
+
+import numpy as np
+import torch
+from gymnasium.vector import AutoresetMode
+from safetensors.torch import save as st_save
+from tqdm import tqdm
+
+from pirlhfi.sim.atomic import write_bytes_atomic, write_text_atomic
+from pirlhfi.sim.errors import ModelFileError, ParameterError
+from pirlhfi.train import checkpoint
+from pirlhfi.train.networks import Actor, Critic
+from pirlhfi.train.replay import ReplayBuffer
+
+LAMBDA = {"pirl": 0.1, "rl": 0.0}  # physics-residual weight of the reward per algorithm
+
+LOG_COLUMNS = (
+    "episode",
+    "env_steps",
+    "updates",
+    "wall_s",
+    "reward",
+    "mean_V_h",
+    "noise_sigma",
+    "actor_lr",
+    "critic_lr",
+    "critic_loss",
+    "actor_loss",
+)
+
+
+@dataclass(frozen=True)
+class DDPGConfig:
+    """Hyperparameters of a run (paper 3.4.1 defaults; actor/critic lr are CleanRL's)."""
+
+    algo: str = "pirl"  # "pirl" (λ = 0.1) or "rl" (λ = 0)
+    seed: int = 0
+    episodes: int = 4000  # budget, finished episodes
+    num_envs: int = 16  # environments stepped together
+    gamma: float = 0.99
+    tau: float = 0.005  # soft target update
+    batch_size: int = 128
+    buffer_size: int = 1_000_000  # transitions
+    hidden: tuple[int, ...] = (64, 64)
+    actor_lr: float = 1e-4
+    critic_lr: float = 1e-3
+    lr_final_ratio: float = 0.1  # lr decays linearly to lr·ratio over the budget
+    noise_start: float = 0.2  # V, exploration σ at the start
+    noise_end: float = 0.01  # V, exploration σ at the end of the budget
+    learning_starts: int = 10_000  # transitions of uniform actions before the first update
+    updates_per_transition: float = 1.0
+    convergence_window: int = 100  # episodes
+    convergence_tol: float = 0.005  # relative change of the windowed mean reward
+    stop_at_convergence: bool = False
+    checkpoint_every: int = 100  # episodes
+
+    def __post_init__(self) -> None:
+        if self.algo not in LAMBDA:
+            raise ParameterError(f"algo must be one of {sorted(LAMBDA)}, got {self.algo!r}")
+        positive_ints = ("episodes", "num_envs", "batch_size", "buffer_size", "convergence_window")
+        for name in (*positive_ints, "checkpoint_every"):
+            if not (isinstance(getattr(self, name), int) and getattr(self, name) >= 1):
+                raise ParameterError(f"{name} must be an integer >= 1, got {getattr(self, name)!r}")
+        if not (0 < self.gamma < 1 and 0 < self.tau <= 1 and 0 < self.lr_final_ratio <= 1):
+            raise ParameterError("need 0 < gamma < 1, 0 < tau <= 1, 0 < lr_final_ratio <= 1")
+        for name in ("actor_lr", "critic_lr", "noise_start", "updates_per_transition"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0):
+                raise ParameterError(f"{name} must be finite and > 0, got {v!r}")
+        if not (math.isfinite(self.noise_end) and self.noise_end >= 0):
+            raise ParameterError(f"noise_end must be finite and >= 0 V, got {self.noise_end!r}")
+        if not (self.batch_size <= self.learning_starts <= self.buffer_size):
+            raise ParameterError(
+                f"need batch_size <= learning_starts <= buffer_size, got "
+                f"{self.batch_size}, {self.learning_starts}, {self.buffer_size}"
+            )
+        if not (0 < self.convergence_tol < 1):
+            raise ParameterError(f"convergence_tol must be in (0, 1), got {self.convergence_tol}")
+        if not self.hidden or any(int(h) < 1 for h in self.hidden):
+            raise ParameterError(
+                f"hidden must be a non-empty tuple of sizes >= 1, got {self.hidden}"
+            )
+
+    @property
+    def lam(self) -> float:
+        """Physics-residual weight λ passed to the environment."""
+        return LAMBDA[self.algo]
+
+
+class Learner:
+    """Actor, critic, their targets and Adam optimizers; ``update`` is one DDPG gradient step.
+
+    Tuned for small nets on one CPU thread: fused Adam, the actor's gradient by
+    ``autograd.grad`` w.r.t. its own parameters only (the critic's ``.grad`` is left alone, no
+    freezing), one ``torch._foreach_lerp_`` for both soft target updates.
+    """
+
+    def __init__(self, cfg: DDPGConfig, obs_mean: np.ndarray, obs_scale: np.ndarray, dv_max: float):
+        self.cfg = cfg
+        self.actor = Actor(
+            torch.as_tensor(obs_mean), torch.as_tensor(obs_scale), dv_max, cfg.hidden
+        )
+        self.critic = Critic(self.actor, cfg.hidden)
+        self.actor_target = copy.deepcopy(self.actor)
+        self.critic_target = copy.deepcopy(self.critic)
+        self.actor_params = list(self.actor.parameters())
+        self.critic_params = list(self.critic.parameters())
+        self.target_params = [*self.actor_target.parameters(), *self.critic_target.parameters()]
+        self.online_params = [*self.actor_params, *self.critic_params]
+        for p in self.target_params:
+            p.requires_grad_(False)
+        self.actor_opt = torch.optim.Adam(self.actor_params, lr=cfg.actor_lr, fused=True)
+        self.critic_opt = torch.optim.Adam(self.critic_params, lr=cfg.critic_lr, fused=True)
+
+    def set_lr(self, actor_lr: float, critic_lr: float) -> None:
+        """Set both optimizers' learning rates."""
+        for group in self.actor_opt.param_groups:
+            group["lr"] = actor_lr
+        for group in self.critic_opt.param_groups:
+            group["lr"] = critic_lr
+
+    def update(self, b: dict[str, torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor]:
+        """One critic step, one actor step, one soft target update on batch ``b``; the two losses."""
+        cfg = self.cfg
+        with torch.no_grad():
+            q_next = self.critic_target(b["next_obs"], self.actor_target(b["next_obs"]))
+            target = b["reward"] + cfg.gamma * (1.0 - b["terminated"]) * q_next
+        critic_loss = torch.nn.functional.mse_loss(self.critic(b["obs"], b["action"]), target)
+        critic_grads = torch.autograd.grad(critic_loss, self.critic_params)
+        for p, g in zip(self.critic_params, critic_grads, strict=True):
+            p.grad = g
+        self.critic_opt.step()
+        # The actor's loss differentiates through the critic; grad() w.r.t. the actor's
+        # parameters only leaves the critic's .grad untouched.
+        actor_loss = -self.critic(b["obs"], self.actor(b["obs"])).mean()
+        actor_grads = torch.autograd.grad(actor_loss, self.actor_params)
+        for p, g in zip(self.actor_params, actor_grads, strict=True):
+            p.grad = g
+        self.actor_opt.step()
+        with torch.no_grad():
+            torch._foreach_lerp_(self.target_params, self.online_params, cfg.tau)
+        return critic_loss.detach(), actor_loss.detach()
+
+    def state_dict(self) -> dict:
+        """Networks and optimizers, for a checkpoint."""
+        return {
+            "actor": self.actor.state_dict(),
+            "critic": self.critic.state_dict(),
+            "actor_target": self.actor_target.state_dict(),
+            "critic_target": self.critic_target.state_dict(),
+            "actor_opt": self.actor_opt.state_dict(),
+            "critic_opt": self.critic_opt.state_dict(),
+        }
+
+    def load_state_dict(self, state: dict) -> None:
+        """Restore what ``state_dict`` returned."""
+        for name in ("actor", "critic", "actor_target", "critic_target"):
+            getattr(self, name).load_state_dict(state[name])
+        self.actor_opt.load_state_dict(state["actor_opt"])
+        self.critic_opt.load_state_dict(state["critic_opt"])
+
+
+def converged(rewards: list[float], window: int, tol: float) -> bool:
+    """Algorithm 1's rule on the episode rewards so far (see the module docstring)."""
+    if len(rewards) < 2 * window:
+        return False
+    recent = float(np.mean(rewards[-window:]))
+    before = float(np.mean(rewards[-2 * window : -window]))
+    return abs(recent - before) < tol * abs(before)
+
+
+def _check_env(envs) -> None:
+    missing = [
+        a
+        for a in ("obs_mean", "obs_scale", "dv_max", "get_state", "set_state")
+        if not hasattr(envs, a)
+    ]
+    if missing:
+        raise ParameterError(f"environment lacks {missing} required by the trainer's contract")
+    if envs.metadata.get("autoreset_mode") != AutoresetMode.SAME_STEP:
+        raise ParameterError("environment must use AutoresetMode.SAME_STEP autoreset")
+    if envs.single_action_space.shape != (1,):
+        raise ParameterError(f"action space must be (1,), got {envs.single_action_space.shape}")
+
+
+def _trim_log(path: Path, episodes: int) -> None:
+    """Keep the header and the first ``episodes`` rows (rows written after the checkpoint go)."""
+    lines = path.read_text(encoding="utf-8").splitlines(keepends=True) if path.exists() else []
+    if len(lines) < 1 + episodes:
+        raise ModelFileError(
+            f"{path} has {max(len(lines) - 1, 0)} rows, checkpoint needs {episodes}"
+        )
+    write_text_atomic(path, "".join(lines[: 1 + episodes]))
+
+
+def train(
+    cfg: DDPGConfig,
+    make_env: Callable[[int, float], object],
+    out: str | Path,
+    *,
+    resume: bool = False,
+    progress: bool = True,
+    env_meta: dict | None = None,
+) -> dict:
+    """Train per ``cfg`` on ``make_env(cfg.num_envs, cfg.lam)``, writing everything into ``out``.
+
+    With ``resume`` a committed checkpoint in ``out/checkpoint`` is continued exactly (same
+    config and ``env_meta`` required); without it, ``out`` must not already hold one.
+    ``env_meta`` (JSON-able, e.g. the preset and observation mode behind ``make_env``) is stored
+    with the run and in result.json. Returns result.json's dict.
+    Sets torch to one thread for the process. On the CPU the same seed gives bit-identical
+    weights (tests/test_ddpg.py checks it; no deterministic-algorithms flag is needed).
+    """
+    out = Path(out)
+    ckpt_dir = out / "checkpoint"
+    log_path = out / "train_log.csv"
+    if checkpoint.exists(ckpt_dir) and not resume:
+        raise ParameterError(
+            f"{out} already holds a training run", hint="pass --resume, or choose another --out"
+        )
+    torch.set_num_threads(1)  # 64-wide layers: one thread is fastest, and runs go one per core
+
+    # Seeding: one block. Network initialisation draws from torch's global generator; every
+    # later draw of the trainer (warm-up actions, exploration noise, batch indices) from `gen`;
+    # the env from its own generator, seeded by reset. Python's `random` and numpy's global
+    # generator are not used. All three states go into the checkpoint.
+    torch.manual_seed(cfg.seed)
+    gen = torch.Generator().manual_seed(cfg.seed)
+    envs = make_env(cfg.num_envs, cfg.lam)
+    _check_env(envs)
+    obs, _ = envs.reset(seed=cfg.seed)
+    n, n_obs = cfg.num_envs, envs.single_observation_space.shape[0]
+    dv_max = float(envs.dv_max)
+
+    learner = Learner(cfg, envs.obs_mean, envs.obs_scale, dv_max)
+    rb = ReplayBuffer(cfg.buffer_size, n_obs, 1)
+    idx, batch = rb.new_batch(cfg.batch_size)
+
+    # Loop state (everything below goes into the checkpoint).
+    episodes = env_steps = updates = 0
+    wall_before = 0.0  # s, spent in earlier processes of a resumed run
+    converged_at: int | None = None
+    converged_wall: float | None = None
+    rewards: list[float] = []
+    ep_return = np.zeros(n)
+    ep_vh_sum = np.zeros(n)
+    ep_len = np.zeros(n, dtype=np.int64)
+    loss_sum = torch.zeros(2)  # critic, actor losses summed since the last logged episode
+    loss_count = 0
+
+    if resume and checkpoint.exists(ckpt_dir):
+        state = checkpoint.load(ckpt_dir)
+        try:
+            saved_cfg = DDPGConfig(**state["config"])
+        except TypeError as e:
+            raise ModelFileError(f"checkpoint in {ckpt_dir} holds an unknown config: {e}") from e
+        if saved_cfg != cfg:
+            diff = [
+                f.name for f in fields(cfg) if getattr(cfg, f.name) != getattr(saved_cfg, f.name)
+            ]
+            raise ParameterError(f"--resume with a different config than the checkpoint: {diff}")
+        if state["env_meta"] != (env_meta or {}):
+            raise ParameterError(
+                f"--resume with a different environment: {env_meta} vs {state['env_meta']}"
+            )
+        learner.load_state_dict(state["learner"])
+        rb.load_state_dict(state["replay"])
+        torch.set_rng_state(state["rng"]["torch"])
+        gen.set_state(state["rng"]["trainer"])
+        envs.set_state(state["env"])
+        loop = state["loop"]
+        episodes, env_steps, updates = loop["episodes"], loop["env_steps"], loop["updates"]
+        wall_before = loop["wall_s"]
+        converged_at, converged_wall = loop["converged_at_episode"], loop["converged_wall_s"]
+        rewards = [float(r) for r in loop["rewards"]]
+        obs, ep_return = loop["obs"], loop["ep_return"]
+        ep_vh_sum, ep_len = loop["ep_vh_sum"], loop["ep_len"]
+        loss_sum, loss_count = loop["loss_sum"], loop["loss_count"]
+        _trim_log(log_path, episodes)
+    else:
+        out.mkdir(parents=True, exist_ok=True)
+        write_text_atomic(log_path, ",".join(LOG_COLUMNS) + "\n")
+
+    def save_checkpoint(wall_s: float) -> None:
+        checkpoint.save(
+            ckpt_dir,
+            {
+                "config": asdict(cfg),
+                "env_meta": env_meta or {},
+                "learner": learner.state_dict(),
+                "replay": rb.state_dict(),
+                "rng": {
+                    "torch": torch.get_rng_state(),
+                    "trainer": gen.get_state(),
+                },
+                "env": envs.get_state(),
+                "loop": {
+                    "episodes": episodes,
+                    "env_steps": env_steps,
+                    "updates": updates,
+                    "wall_s": wall_s,
+                    "converged_at_episode": converged_at,
+                    "converged_wall_s": converged_wall,
+                    "rewards": np.array(rewards, dtype=np.float64),
+                    "obs": obs,
+                    "ep_return": ep_return,
+                    "ep_vh_sum": ep_vh_sum,
+                    "ep_len": ep_len,
+                    "loss_sum": loss_sum,
+                    "loss_count": loss_count,
+                },
+            },
+            tag=f"{episodes:07d}",
+        )
+
+    t0 = time.perf_counter()
+    bar = tqdm(total=cfg.episodes, initial=episodes, disable=not progress, unit="ep", desc=cfg.algo)
+    with open(log_path, "a", newline="", encoding="utf-8") as log_file:
+        log = csv.writer(log_file)
+        while episodes < cfg.episodes and not (
+            cfg.stop_at_convergence and converged_at is not None
+        ):
+            frac = episodes / cfg.episodes
+            sigma = cfg.noise_start + (cfg.noise_end - cfg.noise_start) * frac
+            lr_scale = 1.0 + (cfg.lr_final_ratio - 1.0) * frac
+            actor_lr, critic_lr = cfg.actor_lr * lr_scale, cfg.critic_lr * lr_scale
+            learner.set_lr(actor_lr, critic_lr)
+
+            # Act.
+            with torch.no_grad():
+                if env_steps < cfg.learning_starts:
+                    action = (torch.rand((n, 1), generator=gen) * 2.0 - 1.0) * dv_max
+                else:
+                    action = learner.actor(torch.as_tensor(obs, dtype=torch.float32))
+                    action += sigma * torch.randn((n, 1), generator=gen)
+                    action.clamp_(-dv_max, dv_max)
+            action_np = action.numpy()
+            next_obs, reward, terminated, truncated, infos = envs.step(action_np)
+
+            # Store: an ended episode's transition ends in its true last obs.
+            done = np.logical_or(terminated, truncated)
+            real_next = np.array(next_obs, dtype=np.float32, copy=True)
+            if done.any():
+                real_next[done] = np.stack(infos["final_obs"][done])
+            rb.add(obs, action_np, reward, real_next, terminated)
+            obs = next_obs
+            env_steps += n
+
+            # Learn.
+            due = math.floor(max(0, env_steps - cfg.learning_starts) * cfg.updates_per_transition)
+            while updates < due:
+                rb.sample_into(idx, batch, gen)
+                critic_loss, actor_loss = learner.update(batch)
+                loss_sum[0] += critic_loss
+                loss_sum[1] += actor_loss
+                loss_count += 1
+                updates += 1
+
+            # Book-keep finished episodes.
+            ep_return += reward
+            ep_vh_sum += infos["V_h"]
+            ep_len += 1
+            if not done.any():
+                continue
+            wall_s = wall_before + time.perf_counter() - t0
+            losses = (loss_sum / loss_count).tolist() if loss_count else [math.nan, math.nan]
+            before = episodes
+            for i in np.flatnonzero(done):
+                episodes += 1
+                rewards.append(float(ep_return[i]))
+                mean_vh = float(ep_vh_sum[i] / ep_len[i])
+                log.writerow(
+                    [episodes, env_steps, updates, f"{wall_s:.3f}", f"{ep_return[i]:.6g}",
+                     f"{mean_vh:.6g}", f"{sigma:.6g}", f"{actor_lr:.6g}", f"{critic_lr:.6g}",
+                     f"{losses[0]:.6g}", f"{losses[1]:.6g}"]
+                )  # fmt: skip
+                if converged_at is None and converged(
+                    rewards, cfg.convergence_window, cfg.convergence_tol
+                ):
+                    converged_at, converged_wall = episodes, wall_s
+                ep_return[i] = ep_vh_sum[i] = ep_len[i] = 0
+            log_file.flush()
+            loss_sum.zero_()
+            loss_count = 0
+            bar.update(episodes - before)
+            bar.set_postfix(reward=f"{rewards[-1]:.3g}", V_h=f"{mean_vh:.2f}")
+            if episodes // cfg.checkpoint_every > before // cfg.checkpoint_every:
+                save_checkpoint(wall_s)
+    bar.close()
+
+    wall_s = wall_before + time.perf_counter() - t0
+    save_checkpoint(wall_s)
+    write_bytes_atomic(out / "actor.safetensors", st_save(learner.actor.state_dict()))
+    actor_meta = {
+        "n_obs": n_obs,
+        "hidden": list(cfg.hidden),
+        "dv_max": dv_max,
+        "obs_mean": [float(v) for v in envs.obs_mean],
+        "obs_scale": [float(v) for v in envs.obs_scale],
+        "algo": cfg.algo,
+        "seed": cfg.seed,
+    }
+    write_text_atomic(out / "actor.json", json.dumps(actor_meta, indent=2) + "\n")
+    window = rewards[-cfg.convergence_window :]
+    result = {
+        "algo": cfg.algo,
+        "seed": cfg.seed,
+        "episodes": episodes,
+        "env_steps": env_steps,
+        "updates": updates,
+        "converged_at_episode": converged_at,
+        "converged_wall_s": converged_wall,
+        "final_reward_mean": float(np.mean(window)) if window else None,
+        "wall_s": wall_s,
+        "config": asdict(cfg),
+        "env": env_meta or {},
+    }
+    write_text_atomic(out / "result.json", json.dumps(result, indent=2) + "\n")
+    return result

@@ -1,0 +1,261 @@
+"""Run amplitude policies on the evaluation scenarios and score them (paper 3.4.3-3.4.5).
+
+All scenarios of a set run together as the motors of one closed loop (plant + golden
+controller), one run per policy and seed: motor k follows scenario k's profiles, with its R_s
+and noise σ_i. Built-in policies and the embedded actor run inside the controller; a float
+actor policy is asked every 1 ms for ΔV_h from the controller's observation, exactly as in
+training. Same scenarios and
+seeds for every policy.
+
+Per scenario (window from settle_s to the end): sim.metrics.summarize (RMS position error
+eq. 11 in °e, torque ripple eq. 12 in %, added HF loss in W, THD in %, lock losses, V_h mean and
+range, ...) plus ``mean_cost_J``, the mean per-1 ms-step cost J of eq. (5) with the training
+reward's weights (train/reward.py), and ``lost`` (the error ever exceeded 45° e in the window).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+
+from pirlhfi.sim import profiles
+from pirlhfi.sim.closed_loop import Runner, flatten
+from pirlhfi.sim.errors import ParameterError
+from pirlhfi.sim.metrics import settle_index, summarize
+from pirlhfi.sim.params import SimPars
+from pirlhfi.train import reward as rw
+from pirlhfi.train import scenarios
+from pirlhfi.train.baselines import Policy
+from pirlhfi.train.scenarios import ScenarioSet
+
+# The THD needs a steady speed; at a constant reference the speed still ripples by up to ±20 %
+# at 100 rpm (angle noise through the speed loop), so THD is computed where the speed spread
+# (max − min) / mean over the window is below this (sim.metrics.summarize's default is 0.1).
+THD_SPEED_SPREAD = 0.5
+# Table 2's torque ripple averages the scenarios loaded with at least this share of T_n.
+LOADED_PU = 0.25
+# Trace keys kept for the figures (scenarios marked for them, see `figure_scenarios`).
+FIGURE_KEYS = ("t", "theta_e", "theta_e_hat", "T_e", "i_d", "i_q", "V_h", "w_e")
+
+
+@dataclass
+class PolicyResult:
+    """One policy on one seed: metrics per scenario (in ScenarioSet order) and the traces of
+    the figure scenarios ({scenario name: {key: 1-D array}})."""
+
+    policy: str
+    seed: int
+    rows: list[dict]
+    traces: dict = field(default_factory=dict)
+
+
+def figure_scenarios(sset: ScenarioSet) -> list[str]:
+    """Scenarios whose traces are kept: 100 rpm half load (Fig. 5), its R_s +15 % twin
+    (Fig. 6), the THD point (Fig. 8)."""
+    keep = [s.name for s in sset.scenarios if s.thd]
+    keep += [s.name for s in sset.scenarios if s.name.startswith("100rpm_50%Tn")]
+    return keep
+
+
+def mean_cost(trace: dict, pars: SimPars, rp: rw.RewardPars, settle_s: float) -> float:
+    """Mean over the window's 1 ms steps of J = w1 θ_err² + w2 ΔT_hf² + w3 P_loss, the training
+    cost (reward.py terms; one motor's 1-D trace from closed_loop)."""
+    t = pars.timing
+    n0 = settle_index(t.T_s, settle_s)
+    M = rw.hf_history(t.T_s, t.f_h)
+    n0 = max(n0, M)
+    steps = (trace["T_e"].shape[0] - n0) // t.n_slow
+    if steps < 1:
+        raise ParameterError(
+            f"evaluation window after settle_s = {settle_s} s is shorter than 1 ms"
+        )
+    end = n0 + steps * t.n_slow
+
+    def blocks(x):
+        return x[n0:end].reshape(steps, t.n_slow).T  # (ticks, steps): one column per step
+
+    th2 = rw.theta_err_sq(blocks(trace["theta_e"]), blocks(trace["theta_e_hat"]))
+    hf_t = rw.carrier_hf(trace["T_e"][n0 - M : end, None], M)[:, 0]
+    d_t = np.ptp(hf_t.reshape(steps, t.n_slow), axis=1)
+    hf_d = rw.carrier_hf(trace["i_d"][n0 - M : end, None], M)[:, 0]
+    hf_q = rw.carrier_hf(trace["i_q"][n0 - M : end, None], M)[:, 0]
+    loss = 1.5 * pars.motor.R_s * np.mean((hf_d**2 + hf_q**2).reshape(steps, t.n_slow), axis=1)
+    J = rp.w1 * th2 + rp.w2 * d_t**2 + rp.w3 * loss
+    return float(np.mean(J))
+
+
+def _plant_pars(pars: SimPars, R_s_factor: float, noise_factor: float) -> SimPars:
+    """The pars a scenario's plant runs with (for the metrics: the loss uses the true R_s)."""
+    m = replace(pars.motor, R_s=pars.motor.R_s * R_s_factor)
+    s = replace(pars.sensors, sigma_i=pars.sensors.sigma_i * noise_factor)
+    return pars.with_changes(motor=m, sensors=s)
+
+
+def run_policy(
+    policy: Policy,
+    sset: ScenarioSet,
+    pars: SimPars,
+    seed: int,
+    rp: rw.RewardPars | None = None,
+    progress: bool = True,
+) -> PolicyResult:
+    """Every scenario of sset under one policy and noise seed."""
+    rp = rp or rw.RewardPars()
+    sc = sset.scenarios
+    n = len(sc)
+    T_s, n_slow = pars.timing.T_s, pars.timing.n_slow
+    steps = math.floor(sset.duration / (T_s * n_slow) + 0.5)
+    t = np.arange(steps * n_slow) * T_s
+    w_ref = np.stack([profiles.parse(s.speed).at(t) for s in sc], axis=1)
+    load = np.stack([profiles.parse(s.load).at(t) for s in sc], axis=1)
+    overrides = {
+        "R_s": np.array([pars.motor.R_s * s.R_s_factor for s in sc]),
+        "sigma_i": np.array([pars.sensors.sigma_i * s.noise_factor for s in sc]),
+    }
+    runner = Runner(pars, policy.ctrl, n, seed, overrides, actor=policy.model)
+    runner.reset(theta_e=0.0)
+    obs = np.zeros((n, 6), dtype=np.int16)
+    parts = []
+    it = range(steps)
+    if progress:
+        from tqdm import tqdm
+
+        it = tqdm(it, desc=f"{policy.name} seed {seed}", unit="ms", leave=False)
+    for k in it:
+        dvh = 0.0
+        if policy.act is not None:
+            runner.observation(obs)
+            dvh = np.clip(policy.act(obs), -policy.dv_max, policy.dv_max)
+        sl = slice(k * n_slow, (k + 1) * n_slow)
+        parts.append(flatten(runner.advance(n_slow, w_ref[sl], load[sl], dvh)))
+    trace = {key: np.concatenate([p[key] for p in parts]) for key in parts[0]}
+    keep = set(figure_scenarios(sset))
+    rows, traces = [], {}
+    for k, s in enumerate(sc):
+        one = {key: (v if v.ndim == 1 else v[:, k]) for key, v in trace.items()}
+        pp = _plant_pars(pars, s.R_s_factor, s.noise_factor)
+        row = {"policy": policy.name, "seed": seed, "scenario": s.name, "group": s.group}
+        row |= summarize(one, pp, sset.settle_s, thd_max_speed_spread=THD_SPEED_SPREAD)
+        row["mean_cost_J"] = mean_cost(one, pp, rp, sset.settle_s)
+        row["lost"] = bool(row["lock_losses"] > 0)
+        rows.append(row)
+        if s.name in keep:
+            traces[s.name] = {key: one[key].copy() for key in FIGURE_KEYS}
+    return PolicyResult(policy.name, seed, rows, traces)
+
+
+def evaluate(
+    policies: list[Policy],
+    sset: ScenarioSet,
+    pars: SimPars,
+    seeds: list[int],
+    rp: rw.RewardPars | None = None,
+    progress: bool = True,
+) -> list[PolicyResult]:
+    """run_policy for every policy and seed (same scenarios and seeds for all)."""
+    if not policies or not seeds:
+        raise ParameterError("evaluate: need at least one policy and one seed")
+    names = [p.name for p in policies]
+    if len(set(names)) != len(names):
+        raise ParameterError(f"evaluate: policy names must be unique, got {names}")
+    out = []
+    for p in policies:
+        for s in seeds:
+            out.append(run_policy(p, sset, pars, s, rp, progress))
+    return out
+
+
+def aggregate(results: list[PolicyResult], sset: ScenarioSet, T_n: float) -> dict:
+    """Per policy: per-scenario means and standard deviations over the seeds, and the averages
+    Table 2 uses. Returns {policy: {"scenarios": {name: {metric: (mean, std)}},
+    "summary": {...}}}. Summary (means over seeds of per-seed averages, with the spread):
+    rms_pos_err_deg, hf_loss_w, mean_cost_J over the nominal scenarios (steady + dynamic);
+    torque_ripple_pct over the nominal scenarios with |mean torque| >= LOADED_PU T_n (N·m),
+    where eq. (12)'s ratio to the mean torque means something; thd_pct at the THD point; lock_losses summed over all scenarios;
+    vh_mean, vh_min, vh_max over the nominal scenarios; robust_R_pct / robust_noise_pct: mean
+    change of the RMS position error of each robust scenario against its twin, in %."""
+    metrics = ("rms_pos_err_deg", "torque_ripple_pct", "hf_loss_w", "mean_cost_J", "thd_pct")
+    metrics += ("lock_losses", "vh_mean", "vh_min", "vh_max")
+    by_policy: dict[str, list[PolicyResult]] = {}
+    for r in results:
+        by_policy.setdefault(r.policy, []).append(r)
+    nominal = [s.name for s in sset.scenarios if s.group in ("steady", "dynamic")]
+    thd_name = next((s.name for s in sset.scenarios if s.thd), None)
+    out = {}
+    for pol, runs in by_policy.items():
+        per = {}
+        for name in sset.names:
+            vals = {m: [_row(r, name)[m] for r in runs] for m in metrics}
+            per[name] = {m: _mean_std(v) for m, v in vals.items()}
+        summ: dict[str, list[float]] = {}
+        for r in runs:
+            rows = {row["scenario"]: row for row in r.rows}
+            nom = [rows[n] for n in nominal if n in rows]
+            for m in ("rms_pos_err_deg", "hf_loss_w", "mean_cost_J"):
+                summ.setdefault(m, []).append(float(np.mean([x[m] for x in nom])))
+            loaded = [x for x in nom if abs(x["torque_mean_nm"]) >= LOADED_PU * T_n]
+            if loaded:
+                tr = float(np.mean([x["torque_ripple_pct"] for x in loaded]))
+                summ.setdefault("torque_ripple_pct", []).append(tr)
+            summ.setdefault("vh_mean", []).append(float(np.mean([x["vh_mean"] for x in nom])))
+            summ.setdefault("vh_min", []).append(float(np.min([x["vh_min"] for x in nom])))
+            summ.setdefault("vh_max", []).append(float(np.max([x["vh_max"] for x in nom])))
+            summ.setdefault("lock_losses", []).append(sum(x["lock_losses"] for x in r.rows))
+            if thd_name is not None:
+                summ.setdefault("thd_pct", []).append(rows[thd_name]["thd_pct"])
+            for group, key in (("robust-R", "robust_R_pct"), ("robust-noise", "robust_noise_pct")):
+                ch = [
+                    100.0 * (rows[s.name]["rms_pos_err_deg"] / rows[s.twin]["rms_pos_err_deg"] - 1)
+                    for s in sset.scenarios
+                    if s.group == group and s.twin in rows
+                ]
+                if ch:
+                    summ.setdefault(key, []).append(float(np.mean(ch)))
+        out[pol] = {"scenarios": per, "summary": {m: _mean_std(v) for m, v in summ.items()}}
+    return out
+
+
+def _row(r: PolicyResult, name: str) -> dict:
+    return next(row for row in r.rows if row["scenario"] == name)
+
+
+def _mean_std(values) -> tuple:
+    """(mean, std) of the finite values, (None, None) when there are none (e.g. no THD)."""
+    v = [float(x) for x in values if x is not None and math.isfinite(float(x))]
+    if not v:
+        return (None, None)
+    return (float(np.mean(v)), float(np.std(v)))
+
+
+def run_suite(
+    specs: list[str],
+    pars: SimPars,
+    *,
+    quick: bool,
+    seeds: list[int],
+    out: str | Path,
+    meta: dict | None = None,
+    progress: bool = True,
+) -> dict:
+    """Evaluate the policies named by ``specs`` (baselines.make_policy) and write the report
+    (table2.md/.csv, scenarios.csv, figures, results.json) into ``out``; returns results.json."""
+    import json
+
+    from pirlhfi.sim.atomic import write_text_atomic
+    from pirlhfi.train import baselines, report
+
+    policies = [baselines.make_policy(spec) for spec in specs]
+    sset = scenarios.quick(pars) if quick else scenarios.full(pars)
+    results = evaluate(policies, sset, pars, seeds, progress=progress)
+    agg = aggregate(results, sset, pars.motor.T_n)
+    out = Path(out)
+    meta = {**(meta or {}), "seeds": seeds, "quick": bool(quick), "policies": specs}
+    files = report.write(out, results, agg, policies, sset, pars, meta)
+    raw = {"meta": meta, "summary": {k: v["summary"] for k, v in agg.items()}}
+    raw["rows"] = [row for r in results for row in r.rows]
+    raw["files"] = [*files, "results.json"]
+    write_text_atomic(out / "results.json", json.dumps(raw, indent=1) + "\n")
+    return raw

@@ -1,0 +1,140 @@
+"""The fixed evaluation scenario list (paper 3.4.3-3.4.5), the same for every policy.
+
+Every scenario starts with the rotor at rest, the controller freshly initialized (angle error
+0), runs ``duration`` seconds and is scored from ``settle_s`` on. Speeds are references in
+mechanical rpm, loads in N·m, both as sim/profiles.py strings; a steady point ramps its speed
+up over 0-0.15 s and its load over 0.1-0.2 s, so the window holds the steady state only.
+
+- steady: speeds {0, 20, 50, 100, 250, 400, 500} rpm × loads {0, 0.5, 1} T_n, each load capped
+  to what the preset's voltage limit allows at that speed with V_h = 4 V and 2 V of headroom
+  (env.load_limit_table), so the operating point is feasible for every policy;
+- dynamic: a speed step 100 -> 400 rpm, a speed ramp 0 -> 500 rpm, a load step 0 -> T_n at
+  100 rpm, a load ramp 0 -> T_n at 50 rpm (loads capped the same way), all inside the window;
+- robust: R_s +15 % (the plant's; the controller keeps the nominal model) and sensor noise σ
+  ×2, each at 20, 100 and 250 rpm with half load, beside their nominal twins ``twin``.
+- ``thd``: the point the THD is reported at (100 rpm, nominal torque).
+
+``quick`` is the 5-scenario subset for tests and CI (shorter run: 0.6 s, from 0.35 s).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from pirlhfi.sim.params import SimPars
+
+FULL_TIMING = (0.85, 0.35)  # s: duration, settle_s
+QUICK_TIMING = (0.6, 0.35)
+STEADY_RPM = (0.0, 20.0, 50.0, 100.0, 250.0, 400.0, 500.0)
+STEADY_LOAD = (0.0, 0.5, 1.0)  # per unit of T_n
+ROBUST_RPM = (20.0, 100.0, 250.0)
+THD_RPM = 100.0
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """One evaluation run of one motor (profiles in sim/profiles.py syntax)."""
+
+    name: str
+    group: str  # steady | dynamic | robust-R | robust-noise
+    speed: str  # rpm (mechanical)
+    load: str  # N·m
+    R_s_factor: float = 1.0  # plant R_s / nominal
+    noise_factor: float = 1.0  # plant sigma_i / nominal
+    twin: str = ""  # name of the nominal scenario a robust one is compared with
+    thd: bool = False  # the THD reporting point (100 rpm, nominal torque)
+
+
+@dataclass(frozen=True)
+class ScenarioSet:
+    """Scenarios run together, with their common duration and settling time (s)."""
+
+    scenarios: tuple[Scenario, ...]
+    duration: float
+    settle_s: float
+
+    @property
+    def names(self) -> list[str]:
+        """Scenario names in order."""
+        return [s.name for s in self.scenarios]
+
+
+def load_cap(pars: SimPars, rpm: float, vh_max: float = 4.0) -> float:
+    """Largest load (N·m) in [0, T_n] the voltage limit allows at rpm with V_h = vh_max
+    (env.load_limit_table, with its voltage headroom)."""
+    from pirlhfi.train.env import load_limit_table
+
+    grid, top = load_limit_table(pars, max(rpm, 1.0), vh_max)
+    return float(np.interp(rpm, grid, top))
+
+
+def _steady(name: str, rpm: float, load: float, group: str = "steady", **kw) -> Scenario:
+    speed = f"ramp:0:0.15:0:{rpm:g}" if rpm > 0 else "0"
+    lp = f"ramp:0.1:0.2:0:{load:.4g}" if load > 0 else "0"
+    return Scenario(name, group, speed, lp, **kw)
+
+
+def _name(rpm: float, pu: float) -> str:
+    return f"{rpm:g}rpm_{round(100 * pu)}%Tn"
+
+
+def full(pars: SimPars) -> ScenarioSet:
+    """Every scenario of the evaluation (see the module docstring)."""
+    T_n = pars.motor.T_n
+    out: list[Scenario] = []
+    for rpm in STEADY_RPM:
+        cap = load_cap(pars, rpm)
+        for pu in STEADY_LOAD:
+            load = min(pu * T_n, cap)
+            thd = rpm == THD_RPM and pu == 1.0
+            name = _name(rpm, load / T_n)
+            if name not in {s.name for s in out}:  # two loads capped to the same point
+                out.append(_steady(name, rpm, load, thd=thd))
+    half = 0.5 * T_n
+    out += [
+        Scenario(
+            "step_100-400rpm", "dynamic", "ramp:0:0.15:0:100,step:0.5:100:400",
+            f"ramp:0.1:0.2:0:{min(half, load_cap(pars, 400.0)):.4g}",
+        ),
+        Scenario(
+            "ramp_0-500rpm", "dynamic", "ramp:0.35:0.75:0:500",
+            f"{min(0.2 * T_n, load_cap(pars, 500.0)):.4g}",
+        ),
+        Scenario(
+            "loadstep_100rpm", "dynamic", "ramp:0:0.15:0:100",
+            f"step:0.5:0:{min(T_n, load_cap(pars, 100.0)):.4g}",
+        ),
+        Scenario(
+            "loadramp_50rpm", "dynamic", "ramp:0:0.1:0:50",
+            f"ramp:0.4:0.7:0:{min(T_n, load_cap(pars, 50.0)):.4g}",
+        ),
+    ]  # fmt: skip
+    out += _robust(pars, ROBUST_RPM)
+    return ScenarioSet(tuple(out), *FULL_TIMING)
+
+
+def _robust(pars: SimPars, speeds) -> list[Scenario]:
+    out = []
+    for rpm in speeds:
+        load = min(0.5 * pars.motor.T_n, load_cap(pars, rpm))
+        twin = _name(rpm, load / pars.motor.T_n)
+        out.append(_steady(f"{twin}_Rs+15%", rpm, load, "robust-R", R_s_factor=1.15, twin=twin))
+        out.append(
+            _steady(f"{twin}_noise×2", rpm, load, "robust-noise", noise_factor=2.0, twin=twin)
+        )
+    return out
+
+
+def quick(pars: SimPars) -> ScenarioSet:
+    """The short subset: 20 and 100 rpm at half load, the THD point, and 100 rpm with R_s +15 %
+    and with noise ×2."""
+    T_n = pars.motor.T_n
+    out = [
+        _steady(_name(20.0, 0.5), 20.0, 0.5 * T_n),
+        _steady(_name(100.0, 0.5), 100.0, 0.5 * T_n),
+        _steady(_name(100.0, 1.0), 100.0, min(T_n, load_cap(pars, 100.0)), thd=True),
+    ]
+    out += _robust(pars, (100.0,))
+    return ScenarioSet(tuple(out), *QUICK_TIMING)
