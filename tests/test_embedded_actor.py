@@ -154,7 +154,7 @@ def test_embedded_closed_loop_matches_the_float_actor_closed_loop(exported):
 
 
 def test_embedded_policy_runs_from_an_export_or_a_run(exported):
-    actor, q, tmp, _ = exported
+    actor, _, tmp, _ = exported
     from_export = baselines.make_policy(f"embedded:{tmp / 'exp'}")
     from_run = baselines.make_policy(f"embedded:{tmp / 'run'}")
     assert from_export.ctrl.policy == from_run.ctrl.policy == "actor"
