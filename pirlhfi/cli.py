@@ -20,6 +20,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "simulate": ("pirlhfi.cmd_simulate", "plant + golden controller: trace and metrics"),
     "export": ("pirlhfi.cmd_export", "actor -> ONNX, quantized C and manifest.json"),
     "evaluate": ("pirlhfi.cmd_evaluate", "policies on the evaluation scenarios: Table 2, figures"),
+    "sil": ("pirlhfi.cmd_sil", "C firmware + plant in the loop, lock-step vs the golden model"),
 }
 
 

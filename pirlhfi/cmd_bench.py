@@ -15,8 +15,10 @@ import sys
 BENCHES: dict[str, tuple[str, str]] = {
     "sim": ("pirlhfi.sim.bench", "plant + inverter + sensors motor-steps per second"),
     "closed-loop": ("pirlhfi.sim.bench_closed_loop", "plant + golden controller motor-steps/s"),
+    "latency": ("pirlhfi.export.bench_latency", "actor + ISR tick cycles on emulated Cortex-M4"),
     "train": ("pirlhfi.train.bench_train", "DDPG ms/update and time to reward, ours vs SB3"),
     "env": ("pirlhfi.train.bench_env", "environment transitions (1 ms actions) per second"),
+    "sil": ("pirlhfi.export.bench_sil", "SIL closed loop (plant + C ctrl) x real time, C latency"),
 }
 
 

@@ -73,4 +73,32 @@ static inline int32_t fw_angle_diff(uint32_t a, uint32_t b)
     return (d >= 0x80000000u) ? (int32_t)(d - 0x80000000u) + INT32_MIN : (int32_t)d;
 }
 
+/** a / b truncated toward zero (C99 division), b != 0; Python twin qmath.div_trunc. */
+static inline int64_t fw_div_trunc(int64_t a, int64_t b)
+{
+    return a / b;
+}
+
+/* cffi-begin */
+int16_t fw_sat16(int64_t x);
+int32_t fw_sat32(int64_t x);
+int64_t fw_rshift_round(int64_t x, int32_t n);
+int32_t fw_mul_q(int32_t a, int32_t b, int32_t n);
+int32_t fw_add_sat32(int32_t a, int32_t b);
+int32_t fw_sub_sat32(int32_t a, int32_t b);
+int32_t fw_angle_diff(uint32_t a, uint32_t b);
+int64_t fw_div_trunc(int64_t a, int64_t b);
+
+/** sin of a binary angle (2^32 = one turn), Q15 in [-32767, 32767]: table of
+ * FW_SIN_TABLE_LEN entries (fw_sin_table.h), index = angle >> 22, linear interpolation with
+ * the next 16 bits as Q16 weight w: t[i] + rshift_round((t[i+1] - t[i]) w, 16). */
+int32_t fw_sin_q15(uint32_t angle);
+
+/** cos of a binary angle in Q15: fw_sin_q15(angle + 2^30). */
+int32_t fw_cos_q15(uint32_t angle);
+
+/** floor(sqrt(x)) for 0 <= x < 2^62 (0 for x <= 0), bit by bit. */
+int64_t fw_isqrt(int64_t x);
+/* cffi-end */
+
 #endif /* FW_QMATH_H */

@@ -1,0 +1,27 @@
+/*
+ * fw_carrier.h - HF carrier phase accumulator; Python twin: sim/fw_ref/carrier.py.
+ * phase (uint32, 2^32 = one carrier period) advances by inc = floor(2^32 f_h T_s + 0.5) per
+ * tick (frequency error of the rounding: carrier.frequency_error_hz, 1.1e-6 Hz at 1.2 kHz).
+ */
+#ifndef FW_CARRIER_H
+#define FW_CARRIER_H
+
+#include <stdint.h>
+
+/* cffi-begin */
+typedef struct {
+    uint32_t inc; /* phase increment per tick, binary angle of the carrier period */
+} fw_carrier_cfg_t;
+
+typedef struct {
+    uint32_t phase; /* carrier phase of the current tick, binary angle */
+} fw_carrier_state_t;
+
+/** Phase 0; 1 if inc is 0 or >= 2^31 (carrier at or above Nyquist), else 0. */
+int32_t fw_carrier_init(fw_carrier_state_t *s, const fw_carrier_cfg_t *c);
+
+/** This tick's phase; the accumulator advances by inc (mod 2^32). */
+uint32_t fw_carrier_step(fw_carrier_state_t *s, const fw_carrier_cfg_t *c);
+/* cffi-end */
+
+#endif /* FW_CARRIER_H */

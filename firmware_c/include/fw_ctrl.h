@@ -1,0 +1,135 @@
+/*
+ * fw_ctrl.h - the controller: one 100 us tick of sensorless FOC with HFI; Python twin:
+ * sim/fw_ref/ctrl.py (the specification, bit for bit; read its module docstring for the
+ * algorithm). Call fw_ctrl_init once (it validates cfg), then fw_ctrl_step once per PWM
+ * period with the phase-current ADC codes of that period; it writes the three duties to apply
+ * in the next period. Formats: fw_formats.h and the comment at each field.
+ *
+ * Embedded actor (policy FW_VH_ACTOR): the slow task runs fw_mlp_step(actor, obs_vec,
+ * mlp_scratch, actor_out) on the observation it just formed (the model's first n_in = 5 or 6
+ * entries) and takes dV_h = fw_vh_law_actor_dvh(actor_out[0]). actor is the generated
+ * <prefix>_model (export), or NULL for the other policies; pass the same pointer to init
+ * (which checks the pairing, FW_ERR_ACTOR) and to every step.
+ *
+ * Preconditions of fw_ctrl_step (what keeps every int64 intermediate exact): the cfg passed
+ * fw_ctrl_init; adc codes in 0..65535.
+ */
+#ifndef FW_CTRL_H
+#define FW_CTRL_H
+
+#include <stdint.h>
+
+#include "fw_bpf.h"
+#include "fw_carrier.h"
+#include "fw_demod.h"
+#include "fw_mlp.h"
+#include "fw_observer.h"
+#include "fw_pi.h"
+#include "fw_svpwm.h"
+#include "fw_types.h"
+#include "fw_vh_law.h"
+
+/* cffi-begin */
+#define FW_CTRL_MLP_MAX_WIDTH 64 /* widest actor layer (input included) mlp_scratch holds */
+
+typedef struct {
+    fw_pi_cfg_t id_pi;        /* d current PI: Q10 A in, Q10 V out */
+    fw_pi_cfg_t iq_pi;        /* q current PI: Q10 A in, Q10 V out */
+    fw_pi_cfg_t w_pi;         /* speed PI: BAPT in, Q10 A out (i_q*), every n_slow ticks */
+    fw_bpf_cfg_t bpf;         /* band-pass at f_h of the notch, shared by the d and q axes */
+    fw_bpf_cfg_t bpf_h;       /* narrower band-pass at f_h of the demodulator input */
+    fw_carrier_cfg_t carrier; /* carrier phase increment */
+    fw_demod_cfg_t demod;     /* demodulator */
+    fw_observer_cfg_t obs;    /* angle / speed / load observer */
+    fw_svpwm_cfg_t svpwm;     /* modulator */
+    fw_vh_cfg_t vh;           /* amplitude law */
+    int32_t adc_offset[3];    /* ADC code of 0 A per phase */
+    int32_t adc_gain;         /* Q10 A per ADC code, Q16 */
+    int32_t n_slow;           /* ticks per slow task (10: 1 ms) */
+    int32_t k_avg;            /* 1 / n_slow, Q16 */
+    int32_t v_lim;            /* |v_dq| limit incl. the carrier (V_dc/sqrt3), Q10 V */
+    int32_t k_ld;             /* L_d per BAPT: w k_ld >> 24 = w L_d in Q16 ohm */
+    int32_t k_lq;             /* L_q per BAPT, same format */
+    int32_t k_psi;            /* psi_f per BAPT: w k_psi >> 24 = w psi_f in Q10 V */
+    int32_t k_t;              /* 1.5 n_p psi_f, Q16 N·m/A (Q10 A -> Q10 N·m) */
+    int32_t k_rel;            /* 1.5 n_p (L_d - L_q): (i_d i_q >> 10) k_rel >> 24, Q10 N·m */
+    int32_t k_tl_iq;          /* 1 / (1.5 n_p psi_f), Q16 (Q10 N·m -> Q10 A) */
+    int32_t k_adv;            /* inverse-Park angle advance in ticks of w_hat, Q8 */
+    int32_t k_obs_w;          /* BAPT -> obs Q6 rad/s, Q30 */
+    int32_t iq_filt_shift;    /* per-tick low-pass of i_q* -> i_q_cmd: 2^-shift (0..15) */
+} fw_ctrl_cfg_t;
+
+typedef struct {
+    fw_pi_state_t id_pi;
+    fw_pi_state_t iq_pi;
+    fw_pi_state_t w_pi;
+    int64_t acc_id; /* block sum of i_d (notched), Q10 A */
+    int64_t acc_iq; /* block sum of i_q (notched), Q10 A */
+    int64_t acc_w;  /* block sum of w_hat, BAPT */
+    int64_t acc_te; /* block sum of T_e_hat, Q10 N·m */
+    fw_bpf_state_t bpf_d;
+    fw_bpf_state_t bpf_q;
+    fw_bpf_state_t bpf_h;
+    fw_carrier_state_t carrier;
+    fw_demod_state_t demod;
+    fw_observer_state_t obs;
+    fw_vh_state_t vh;
+    int32_t i_alpha;      /* measured alpha current, Q10 A */
+    int32_t i_beta;       /* measured beta current, Q10 A */
+    int32_t i_d;          /* measured d current, estimated frame, incl. carrier, Q10 A */
+    int32_t i_q;          /* measured q current, estimated frame, incl. carrier, Q10 A */
+    int32_t i_d_lf;       /* i_d with the carrier notched out (PI feedback), Q10 A */
+    int32_t i_q_lf;       /* i_q with the carrier notched out (PI feedback), Q10 A */
+    int32_t i_qh;         /* band-passed q-current difference (demod input), Q10 A */
+    int32_t id_ref;       /* i_d*, Q10 A */
+    int32_t iq_ref;       /* i_q* from the speed loop (every n_slow ticks), Q10 A */
+    int32_t iq_cmd;       /* i_q* low-passed per tick (PI reference), Q10 A */
+    int32_t v_d;          /* commanded v_d incl. the carrier, Q10 V (estimated frame) */
+    int32_t v_q;          /* commanded v_q, Q10 V */
+    int32_t v_alpha;      /* commanded v_alpha, Q10 V */
+    int32_t v_beta;       /* commanded v_beta, Q10 V */
+    int32_t te_hat;       /* torque estimate from the notched currents, Q10 N·m */
+    int32_t slow_count;   /* ticks until the next slow task (0: this tick) */
+    int32_t acc_n;        /* ticks summed in the acc_* fields */
+    int16_t obs_vec[6];   /* actor observation, fw_formats.h FW_Q_OBS_* */
+    int32_t actor_out[1]; /* last actor output (policy actor), actor output LSBs */
+    int16_t mlp_scratch[2 * FW_CTRL_MLP_MAX_WIDTH]; /* actor activations (fw_mlp_step) */
+} fw_ctrl_state_t;
+
+typedef struct {
+    int32_t adc[3];  /* phase-current ADC codes a, b, c */
+    int32_t w_ref;   /* electrical speed reference, BAPT */
+    int32_t dvh_ext; /* external dV_h (policy FW_VH_EXTERNAL), Q10 V per slow task */
+} fw_ctrl_in_t;
+
+typedef struct {
+    uint16_t duty[3]; /* duties of phases a, b, c, Q15 unsigned (32768 = 1.0) */
+} fw_ctrl_out_t;
+
+/** 1 if actor fits the controller: n_in 5 or 6, one output, widest (rounded up to even)
+ * <= FW_CTRL_MLP_MAX_WIDTH; 0 otherwise or for NULL. */
+int32_t fw_ctrl_actor_ok(const fw_mlp_model_t *actor);
+
+/** Reset every state field and validate cfg and the actor pairing (actor: the model of
+ * policy FW_VH_ACTOR, may be NULL otherwise); FW_OK or the first invalid part. */
+fw_status_t fw_ctrl_init(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t *restrict c,
+                         const fw_mlp_model_t *actor);
+
+/** T_e_hat = 1.5 n_p (psi_f i_q + (L_d - L_q) i_d i_q), nominal parameters, Q10 N·m. */
+int32_t fw_ctrl_torque_estimate(const fw_ctrl_cfg_t *c, int64_t i_d, int64_t i_q);
+
+/** The observation int16[6] from the block sums into out (no state change). */
+void fw_ctrl_form_obs(const fw_ctrl_state_t *s, const fw_ctrl_cfg_t *c, int16_t *out);
+
+/** The 1 ms task: observation, speed PI -> i_q*, amplitude law, demodulator 1/V_h. */
+void fw_ctrl_slow_step(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t *restrict c,
+                       const fw_mlp_model_t *actor, int64_t w_ref, int64_t dvh_ext);
+
+/** One control tick: in (ADC codes, speed reference, external dV_h) -> out->duty; actor as
+ * given to fw_ctrl_init. */
+void fw_ctrl_step(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t *restrict c,
+                  const fw_mlp_model_t *actor, const fw_ctrl_in_t *restrict in,
+                  fw_ctrl_out_t *restrict out);
+/* cffi-end */
+
+#endif /* FW_CTRL_H */

@@ -1,0 +1,56 @@
+/*
+ * fw_vh_law.h - carrier amplitude law V_h = clip(V_h + dV_h, vh_min, vh_max), every 1 ms;
+ * Python twin: sim/fw_ref/vh_law.py (the policies are described there).
+ *   FIXED      dV_h = vh_fixed - V_h
+ *   HEURISTIC  target = va + vi min(|i_q|/I_n, 1) - vw min(|w|/w_n, 1); dV_h = target - V_h
+ *   VESC       target = va + vi min(|i_q|/I_n, 1) (V_run .. V_max); dV_h = target - V_h
+ *   EXTERNAL   dV_h = dvh_ext from the controller input (the RL agent)
+ *   ACTOR      dV_h = rshift_round(y, actor_shift), y the embedded actor's output in LSBs of
+ *              2^-(10 + actor_shift) V (fw_ctrl's slow task runs the actor)
+ * Voltages Q10 V, |i_q| Q10 A, |w| BAPT.
+ */
+#ifndef FW_VH_LAW_H
+#define FW_VH_LAW_H
+
+#include <stdint.h>
+
+/* cffi-begin */
+#define FW_VH_FIXED           0
+#define FW_VH_HEURISTIC       1
+#define FW_VH_VESC            2
+#define FW_VH_EXTERNAL        3
+#define FW_VH_ACTOR           4
+#define FW_VH_ACTOR_SHIFT_MAX 20 /* finest actor output LSB: 2^-(10 + 20) V */
+
+typedef struct {
+    int32_t policy;      /* FW_VH_FIXED, _HEURISTIC, _VESC, _EXTERNAL or _ACTOR */
+    int32_t vh_min;      /* Q10 V, > 0 */
+    int32_t vh_max;      /* Q10 V, >= vh_min */
+    int32_t vh_fixed;    /* Q10 V: FIXED amplitude and the initial V_h of every policy */
+    int32_t va;          /* Q10 V: heuristic / VESC base amplitude (V_a, V_run) */
+    int32_t vi;          /* Q10 V: heuristic / VESC amplitude added at rated |i_q| */
+    int32_t vw;          /* Q10 V: heuristic amplitude removed at rated speed */
+    int32_t k_i;         /* 1 / I_n, Q30 per Q10 A: |i_q| -> fraction of rated current, Q20 */
+    int32_t k_w;         /* 1 / w_n, Q20 per BAPT: speed -> fraction of rated speed, Q20 */
+    int32_t actor_shift; /* ACTOR output LSB 2^-(10 + actor_shift) V, 0..20 */
+} fw_vh_cfg_t;
+
+typedef struct {
+    int32_t vh; /* carrier amplitude in use, Q10 V */
+} fw_vh_state_t;
+
+/** V_h = clip(vh_fixed); 1 if the policy or the limits are invalid, else 0. */
+int32_t fw_vh_law_init(fw_vh_state_t *s, const fw_vh_cfg_t *c);
+
+/** dV_h (Q10 V) of the configured policy from i_q (Q10 A), w (BAPT) or dvh_ext (Q10 V). */
+int64_t fw_vh_law_target_dvh(const fw_vh_state_t *s, const fw_vh_cfg_t *c, int64_t i_q, int64_t w,
+                             int64_t dvh_ext);
+
+/** The actor's output y (LSBs of 2^-(10 + actor_shift) V) as dV_h in Q10 V. */
+int64_t fw_vh_law_actor_dvh(const fw_vh_cfg_t *c, int64_t y);
+
+/** V_h = clip(V_h + dvh, vh_min, vh_max); returns the new V_h (Q10 V). */
+int64_t fw_vh_law_step(fw_vh_state_t *s, const fw_vh_cfg_t *c, int64_t dvh);
+/* cffi-end */
+
+#endif /* FW_VH_LAW_H */

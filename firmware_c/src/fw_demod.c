@@ -1,0 +1,31 @@
+/* fw_demod.c - HFI demodulator; Python twin: sim/fw_ref/demod.py (formats in fw_demod.h). */
+#include "fw_demod.h"
+
+#include "fw_qmath.h"
+
+int32_t fw_demod_init(fw_demod_state_t *s, const fw_demod_cfg_t *c)
+{
+    s->y = 0;
+    s->gain = 0;
+    s->e = 0;
+    if (c->lpf_shift < 1 || c->lpf_shift > 15 || c->k_norm <= 0) {
+        return 1;
+    }
+    return 0;
+}
+
+void fw_demod_set_vh(fw_demod_state_t *s, const fw_demod_cfg_t *c, int64_t v_h)
+{
+    s->gain = fw_sat32(fw_div_trunc(c->k_norm, v_h > 1 ? v_h : 1));
+}
+
+int32_t fw_demod_step(fw_demod_state_t *s, const fw_demod_cfg_t *c, int64_t i_qh, uint32_t phase)
+{
+    int64_t ref = fw_sin_q15(phase + c->phase_off);
+    int64_t x = i_qh * ref;
+    int32_t e;
+    s->y = s->y + fw_rshift_round(x - s->y, c->lpf_shift);
+    e = fw_sat16(fw_rshift_round(s->y * s->gain, 16));
+    s->e = e;
+    return e;
+}

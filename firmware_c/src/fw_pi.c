@@ -1,0 +1,43 @@
+/* fw_pi.c - PI controller; Python twin: sim/fw_ref/pi.py (formats in fw_pi.h). */
+#include "fw_pi.h"
+
+#include "fw_qmath.h"
+
+int32_t fw_pi_init(fw_pi_state_t *s, const fw_pi_cfg_t *c)
+{
+    s->integ = 0;
+    if (c->kp_shift < 0 || c->kp_shift > 31 || c->ki_shift < 0 || c->ki_shift > 31) {
+        return 1;
+    }
+    if (c->out_min > c->out_max) {
+        return 1;
+    }
+    return 0;
+}
+
+int64_t fw_pi_step(fw_pi_state_t *s, const fw_pi_cfg_t *c, int64_t err)
+{
+    return fw_pi_step_lim(s, c, err, c->out_min, c->out_max);
+}
+
+int64_t fw_pi_step_lim(fw_pi_state_t *s, const fw_pi_cfg_t *c, int64_t err, int64_t lo, int64_t hi)
+{
+    int64_t e = fw_sat32(err);
+    int64_t scale = (int64_t)1 << c->ki_shift; /* lo << ki_shift without shifting a negative */
+    int64_t out = fw_rshift_round(e * c->kp, c->kp_shift) + (s->integ >> c->ki_shift);
+    int64_t integ = s->integ + e * c->ki;
+    if (out > hi) {
+        out = hi;
+    }
+    if (out < lo) {
+        out = lo;
+    }
+    if (integ > hi * scale) {
+        integ = hi * scale;
+    }
+    if (integ < lo * scale) {
+        integ = lo * scale;
+    }
+    s->integ = integ;
+    return out;
+}

@@ -1,0 +1,68 @@
+/* fw_vh_law.c - carrier amplitude law; Python twin: sim/fw_ref/vh_law.py. */
+#include "fw_vh_law.h"
+
+#include "fw_qmath.h"
+
+static int64_t fw_vh_law_clip(int64_t x, int64_t lo, int64_t hi)
+{
+    if (x < lo) {
+        x = lo;
+    }
+    if (x > hi) {
+        x = hi;
+    }
+    return x;
+}
+
+int32_t fw_vh_law_init(fw_vh_state_t *s, const fw_vh_cfg_t *c)
+{
+    s->vh = (int32_t)fw_vh_law_clip(c->vh_fixed, c->vh_min, c->vh_max);
+    if (c->policy < FW_VH_FIXED || c->policy > FW_VH_ACTOR) {
+        return 1;
+    }
+    if (c->actor_shift < 0 || c->actor_shift > FW_VH_ACTOR_SHIFT_MAX) {
+        return 1;
+    }
+    if (c->vh_min <= 0 || c->vh_max < c->vh_min) {
+        return 1;
+    }
+    if (c->k_i < 0 || c->k_w < 0) {
+        return 1;
+    }
+    return 0;
+}
+
+int64_t fw_vh_law_target_dvh(const fw_vh_state_t *s, const fw_vh_cfg_t *c, int64_t i_q, int64_t w,
+                             int64_t dvh_ext)
+{
+    int64_t one = (int64_t)1 << 20;
+    int64_t fi;
+    int64_t target;
+    if (c->policy == FW_VH_EXTERNAL) {
+        return dvh_ext;
+    }
+    if (c->policy == FW_VH_FIXED) {
+        return (int64_t)c->vh_fixed - s->vh;
+    }
+    fi = fw_rshift_round((i_q < 0 ? -i_q : i_q) * c->k_i, 20);
+    fi = fi < one ? fi : one;
+    target = c->va + fw_rshift_round((int64_t)c->vi * fi, 20);
+    if (c->policy == FW_VH_HEURISTIC) {
+        int64_t fw = fw_rshift_round((w < 0 ? -w : w) * c->k_w, 20);
+        fw = fw < one ? fw : one;
+        target -= fw_rshift_round((int64_t)c->vw * fw, 20);
+    }
+    return target - s->vh;
+}
+
+int64_t fw_vh_law_actor_dvh(const fw_vh_cfg_t *c, int64_t y)
+{
+    return fw_rshift_round(y, c->actor_shift);
+}
+
+int64_t fw_vh_law_step(fw_vh_state_t *s, const fw_vh_cfg_t *c, int64_t dvh)
+{
+    int64_t v = fw_vh_law_clip((int64_t)s->vh + dvh, c->vh_min, c->vh_max);
+    s->vh = (int32_t)v;
+    return v;
+}

@@ -1,0 +1,160 @@
+"""Every C block (firmware_c/src/fw_<block>.c) equals its Python twin (sim/fw_ref/<block>.py)
+call by call on random inputs, including the paths a closed loop rarely takes (saturation,
+over-modulation, clamped integrators, V_h clipping)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from pirlhfi.export import sil
+from pirlhfi.sim.ctrl_pars import CtrlPars, build_cfg
+from pirlhfi.sim.fw_ref import bpf, carrier, ctrl, demod, observer, pi, svpwm, transforms, vh_law
+from pirlhfi.sim.params import SimPars
+
+N = 3000
+CFG = build_cfg(CtrlPars(policy="heuristic"), SimPars(), 1)
+
+
+@pytest.fixture(scope="module")
+def mod(cbuild_dir):
+    return sil.build_ctrl(cbuild_dir)
+
+
+def _pair(mod, dtype, cname):
+    """A golden record and a C pointer to a second, equal record (and that record)."""
+    g = np.zeros(1, dtype=dtype)
+    c = np.zeros(1, dtype=dtype)
+    return g, c, mod.ffi.from_buffer(f"{cname} *", c, True)
+
+
+def _cfg(mod, rec, cname):
+    arr = np.array([rec], dtype=rec.dtype)
+    return arr, mod.ffi.from_buffer(f"{cname} *", arr)
+
+
+def _same(g, c):
+    assert sil.first_difference(g[0], c[0], "state") is None
+
+
+def test_pi(mod):
+    rng = np.random.default_rng(0)
+    for name in ("id_pi", "w_pi"):
+        cfg, pc = _cfg(mod, CFG[0][name], "fw_pi_cfg_t")
+        g, c, ps = _pair(mod, pi.pi_state_t, "fw_pi_state_t")
+        assert mod.lib.fw_pi_init(ps, pc) == pi.init(g[0], cfg[0])
+        for _ in range(N):
+            err = int(rng.integers(-(1 << 34), 1 << 34)) >> int(rng.integers(0, 30))
+            lo = int(rng.integers(-(1 << 20), 0))
+            hi = lo + int(rng.integers(0, 1 << 21))
+            assert mod.lib.fw_pi_step_lim(ps, pc, err, lo, hi) == pi.step_lim(
+                g[0], cfg[0], err, lo, hi
+            )
+            _same(g, c)
+
+
+def test_bpf_and_carrier(mod):
+    rng = np.random.default_rng(1)
+    cfg, pc = _cfg(mod, CFG[0]["bpf_h"], "fw_bpf_cfg_t")
+    g, c, ps = _pair(mod, bpf.bpf_state_t, "fw_bpf_state_t")
+    assert mod.lib.fw_bpf_init(ps, pc) == bpf.init(g[0], cfg[0]) == 0
+    for _ in range(N):
+        x = int(rng.integers(-(1 << 22), 1 << 22))
+        assert mod.lib.fw_bpf_step(ps, pc, x) == bpf.step(g[0], cfg[0], x)
+        _same(g, c)
+    ccfg, pcc = _cfg(mod, CFG[0]["carrier"], "fw_carrier_cfg_t")
+    g, c, ps = _pair(mod, carrier.carrier_state_t, "fw_carrier_state_t")
+    assert mod.lib.fw_carrier_init(ps, pcc) == carrier.init(g[0], ccfg[0])
+    for _ in range(N):
+        assert mod.lib.fw_carrier_step(ps, pcc) == carrier.step(g[0], ccfg[0])
+    _same(g, c)
+
+
+def test_demod_and_observer(mod):
+    rng = np.random.default_rng(2)
+    cfg, pc = _cfg(mod, CFG[0]["demod"], "fw_demod_cfg_t")
+    g, c, ps = _pair(mod, demod.demod_state_t, "fw_demod_state_t")
+    assert mod.lib.fw_demod_init(ps, pc) == demod.init(g[0], cfg[0])
+    ocfg, poc = _cfg(mod, CFG[0]["obs"], "fw_observer_cfg_t")
+    go, co, pso = _pair(mod, observer.observer_state_t, "fw_observer_state_t")
+    assert mod.lib.fw_observer_init(pso, poc) == observer.init(go[0], ocfg[0])
+    for k in range(N):
+        if k % 10 == 0:
+            vh = int(rng.integers(-5, 5000))
+            mod.lib.fw_demod_set_vh(ps, pc, vh)
+            demod.set_vh(g[0], cfg[0], vh)
+        x, ph = int(rng.integers(-(1 << 22), 1 << 22)), int(rng.integers(0, 1 << 32))
+        e = mod.lib.fw_demod_step(ps, pc, x, ph)
+        assert e == demod.step(g[0], cfg[0], x, ph)
+        _same(g, c)
+        te = int(rng.integers(-(1 << 16), 1 << 16))
+        mod.lib.fw_observer_step(pso, poc, e, te)
+        observer.step(go[0], ocfg[0], e, te)
+        _same(go, co)
+
+
+def test_transforms_and_svpwm_with_overmodulation(mod):
+    rng = np.random.default_rng(3)
+    ffi = mod.ffi
+    a, b = ffi.new("int32_t *"), ffi.new("int32_t *")
+    cfg, pc = _cfg(mod, CFG[0]["svpwm"], "fw_svpwm_cfg_t")
+    duty = ffi.new("uint16_t[3]")
+    want = np.zeros(3, dtype=np.uint16)
+    v_dc = int(cfg[0]["v_dc"])
+    scaled = 0
+    for _ in range(N):
+        x, y, z = (int(v) for v in rng.integers(-(1 << 24), 1 << 24, 3))
+        ang = int(rng.integers(0, 1 << 32))
+        mod.lib.fw_transforms_clarke(x, y, z, a, b)
+        assert (a[0], b[0]) == transforms.clarke(x, y, z)
+        mod.lib.fw_transforms_park(x, y, ang, a, b)
+        assert (a[0], b[0]) == transforms.park(x, y, ang)
+        mod.lib.fw_transforms_inv_park(x, y, ang, a, b)
+        assert (a[0], b[0]) == transforms.inv_park(x, y, ang)
+        v_al, v_be = (x >> 6, y >> 6) if z > 0 else (x >> 9, y >> 9)  # inside and outside
+        mod.lib.fw_svpwm_step(pc, v_al, v_be, duty)
+        svpwm.step(cfg[0], v_al, v_be, want)
+        assert list(duty) == want.tolist()
+        scaled += int(np.hypot(v_al, v_be) > v_dc)
+    assert scaled > N // 4  # the over-modulation (scale-back) path ran often
+
+
+def test_vh_law_every_policy(mod):
+    rng = np.random.default_rng(4)
+    for policy in range(5):
+        rec = CFG[0]["vh"].copy()
+        rec["policy"] = policy
+        rec["actor_shift"] = 2
+        cfg, pc = _cfg(mod, rec, "fw_vh_cfg_t")
+        g, c, ps = _pair(mod, vh_law.vh_state_t, "fw_vh_state_t")
+        assert mod.lib.fw_vh_law_init(ps, pc) == vh_law.init(g[0], cfg[0]) == 0
+        for _ in range(N // 5):
+            iq, w = (int(v) for v in rng.integers(-(1 << 20), 1 << 20, 2))
+            ext = int(rng.integers(-3000, 3000))
+            d = mod.lib.fw_vh_law_target_dvh(ps, pc, iq, w, ext)
+            assert d == vh_law.target_dvh(g[0], cfg[0], iq, w, ext)
+            y = int(rng.integers(-(1 << 14), 1 << 14))
+            assert mod.lib.fw_vh_law_actor_dvh(pc, y) == vh_law.actor_dvh(cfg[0], y)
+            assert mod.lib.fw_vh_law_step(ps, pc, d) == vh_law.step(g[0], cfg[0], d)
+            _same(g, c)
+
+
+def test_torque_estimate_and_observation(mod):
+    rng = np.random.default_rng(5)
+    pc = mod.ffi.from_buffer("fw_ctrl_cfg_t *", CFG)
+    s = np.zeros(1, dtype=ctrl.ctrl_state_t)
+    ps = mod.ffi.from_buffer("fw_ctrl_state_t *", s)
+    got = mod.ffi.new("int16_t[6]")
+    want = np.zeros(6, dtype=np.int16)
+    for _ in range(N):
+        i_d, i_q = (int(v) for v in rng.integers(-(1 << 22), 1 << 22, 2))
+        assert mod.lib.fw_ctrl_torque_estimate(pc, i_d, i_q) == ctrl.torque_estimate(
+            CFG[0], i_d, i_q
+        )
+        for f in ("acc_id", "acc_iq", "acc_w", "acc_te"):
+            s[0][f] = int(rng.integers(-(1 << 30), 1 << 30))
+        s[0]["obs"]["tl"] = int(rng.integers(-(1 << 20), 1 << 20))
+        s[0]["vh"]["vh"] = int(rng.integers(1, 16000))
+        mod.lib.fw_ctrl_form_obs(ps, pc, got)
+        ctrl.form_obs(s[0], CFG[0], want)
+        assert list(got) == want.tolist()

@@ -1,0 +1,153 @@
+"""The C controller (firmware_c) equals the golden model bit for bit on fuzzed ADC input, for
+every amplitude policy; cfg validation gives the same statuses; a perturbed C build is caught;
+the ASan + UBSan build runs the same fuzz clean and gives the same bytes."""
+
+from __future__ import annotations
+
+import shutil
+import subprocess
+
+import numpy as np
+import pytest
+
+from pirlhfi.export import sil
+from pirlhfi.sim.ctrl_pars import CtrlPars, build_cfg
+from pirlhfi.sim.fw_ref import ctrl
+from pirlhfi.sim.params import SimPars
+
+POLICIES = ("fixed", "heuristic", "vesc", "external")
+N_TICKS = 4000
+
+
+@pytest.fixture(scope="module")
+def mod(cbuild_dir):
+    return sil.build_ctrl(cbuild_dir)
+
+
+def _cfg(policy: str) -> np.ndarray:
+    return build_cfg(CtrlPars(policy=policy), SimPars(), 1)
+
+
+def fuzz_inputs(kind: str, n: int, seed: int, code_max: int = 4095) -> np.ndarray:
+    """ADC inputs of one kind: 'random' (every code uniform in 0..code_max), 'stuck' (each
+    phase in turn stuck at 0, code_max or mid-scale, the others random), 'slew' (every phase
+    jumping 0 <-> code_max each tick, phases staggered); w_ref and dvh_ext random."""
+    rng = np.random.default_rng(seed)
+    ins = np.zeros(n, dtype=ctrl.ctrl_in_t)
+    adc = rng.integers(0, code_max + 1, (n, 3))
+    if kind == "stuck":
+        seg = n // 9
+        for j, (ph, val) in enumerate((p, v) for p in range(3) for v in (0, code_max, 2048)):
+            adc[j * seg : (j + 1) * seg, ph] = val
+    elif kind == "slew":
+        k = np.arange(n)[:, None] + np.arange(3)[None, :]
+        adc = np.where(k % 2 == 0, 0, code_max)
+    ins["adc"] = adc
+    ins["w_ref"] = rng.integers(-(1 << 20), 1 << 20, n)
+    ins["dvh_ext"] = rng.integers(-2000, 2000, n)
+    return ins
+
+
+@pytest.mark.parametrize("policy", POLICIES)
+@pytest.mark.parametrize("kind", ("random", "stuck", "slew"))
+def test_fuzzed_adc_identical(mod, policy, kind):
+    res = sil.lockstep_inputs(mod, _cfg(policy), fuzz_inputs(kind, N_TICKS, seed=len(kind)))
+    assert res.status_golden == 0 and res.status_c == 0
+    assert res.n_ticks == N_TICKS
+    assert res.mismatch is None, str(res.mismatch)
+
+
+def test_sixteen_bit_codes_identical(mod):
+    """The whole documented input range (codes 0..65535) stays exact on both sides."""
+    res = sil.lockstep_inputs(mod, _cfg("heuristic"), fuzz_inputs("random", 2000, 7, 65535))
+    assert res.mismatch is None, str(res.mismatch)
+
+
+BAD_CFG = {  # field path, bad value, the status both inits must return
+    "id_pi.kp_shift": (40, 1),
+    "w_pi.out_min": (1 << 30, 1),
+    "bpf.a2": (1 << 28, 2),
+    "bpf_h.a1": (-(1 << 30), 2),
+    "carrier.inc": (0, 3),
+    "demod.lpf_shift": (0, 4),
+    "obs.w_max": (0, 5),
+    "obs.k_w": (-1, 5),
+    "vh.policy": (9, 6),
+    "vh.vh_min": (0, 6),
+    "n_slow": (0, 7),
+    "svpwm.k_duty": (0, 7),
+}
+
+
+@pytest.mark.parametrize("path", sorted(BAD_CFG))
+def test_invalid_cfg_same_status(mod, path):
+    value, status = BAD_CFG[path]
+    cfg = _cfg("fixed")
+    rec = cfg[0]
+    *parents, leaf = path.split(".")
+    for p in parents:
+        rec = rec[p]
+    rec[leaf] = value
+    res = sil.lockstep_inputs(mod, cfg, fuzz_inputs("random", 10, 0))
+    assert (res.status_golden, res.status_c) == (status, status)
+    assert res.mismatch is None
+
+
+def test_perturbed_constant_is_caught(cbuild_dir):
+    """A C build with k_adv off by one LSB must fail lock-step at a named state field."""
+    bad = sil.build_ctrl(cbuild_dir, ("FW_PERTURB_K_ADV=1",))
+    ins = fuzz_inputs("random", 500, 3)
+    ins["adc"] = 2048 + (ins["adc"] - 2048) // 16  # moderate currents: nothing saturates
+    res = sil.lockstep_inputs(bad, _cfg("fixed"), ins)
+    assert res.mismatch is not None
+    assert res.mismatch.field in {"state.v_alpha", "state.v_beta"}
+    assert res.mismatch.golden != res.mismatch.c
+
+
+@pytest.mark.skipif(shutil.which("make") is None, reason="make not installed")
+def test_sanitized_driver_clean_and_identical(tmp_path):
+    """The ASan + UBSan build (make ctrl-sanitized) over every fuzz kind: exit 0, no
+    sanitizer report, the same states and outputs as the golden model."""
+    fw = sil.firmware_dir()
+    subprocess.run(
+        ["make", "-s", "-C", str(fw), f"BUILD_DIR={tmp_path}", "ctrl-sanitized"],
+        check=True,
+        capture_output=True,
+    )
+    driver = tmp_path / "asan" / "ctrl_driver"
+    rec_t = np.dtype([("s", ctrl.ctrl_state_t), ("o", ctrl.ctrl_out_t)])  # packed, as written
+    for policy, kind, code_max in [
+        ("heuristic", "random", 4095),
+        ("vesc", "stuck", 4095),
+        ("external", "slew", 4095),
+        ("fixed", "random", 65535),
+    ]:
+        cfg = _cfg(policy)
+        ins = fuzz_inputs(kind, 2000, 11, code_max)
+        (tmp_path / "in.bin").write_bytes(cfg.tobytes() + ins.tobytes())
+        r = subprocess.run(
+            [str(driver), str(tmp_path / "in.bin"), str(tmp_path / "out.bin")],
+            capture_output=True,
+            text=True,
+        )
+        assert r.returncode == 0, r.stderr
+        assert "runtime error" not in r.stderr and "Sanitizer" not in r.stderr, r.stderr
+        raw = (tmp_path / "out.bin").read_bytes()
+        status = int(np.frombuffer(raw[:4], dtype=np.int32)[0])
+        got = np.frombuffer(raw[4:], dtype=rec_t)
+        st, _, hist, outs = sil.golden_run(cfg, ins)
+        assert status == st == 0
+        assert got.shape == (len(ins),)
+        for k in range(len(ins)):
+            if got["s"][k].tobytes() != hist[k].tobytes():
+                d = sil.first_difference(hist[k], got["s"][k], "state")
+                assert d is None, (policy, kind, k, d)
+        assert np.array_equal(got["o"]["duty"], outs["duty"])
+
+
+def test_actor_policy_without_a_model_same_status(mod):
+    """Policy actor with no model (C NULL, golden mlp.EMPTY): both inits return 8."""
+    cfg = _cfg("fixed")
+    cfg[0]["vh"]["policy"] = 4
+    res = sil.lockstep_inputs(mod, cfg, fuzz_inputs("random", 10, 0))
+    assert (res.status_golden, res.status_c) == (8, 8)

@@ -1,0 +1,61 @@
+"""The C fixed-point kit (fw_qmath.h/.c, fw_sin_table.h) equals its Python twin (qmath.py)."""
+
+from __future__ import annotations
+
+import importlib.util
+
+import numpy as np
+import pytest
+
+from pirlhfi.export import sil
+from pirlhfi.sim.fw_ref import qmath
+
+
+@pytest.fixture(scope="module")
+def lib(cbuild_dir):
+    return sil.build_ctrl(cbuild_dir).lib
+
+
+def test_sin_table_header_is_the_generator_output():
+    """The committed header is exactly what tools/gen_sin_table.py writes from qmath."""
+    path = sil.firmware_dir() / "tools" / "gen_sin_table.py"
+    spec = importlib.util.spec_from_file_location("gen_sin_table", path)
+    gen = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(gen)
+    header = sil.firmware_dir() / "include" / "fw_sin_table.h"
+    assert header.read_text(encoding="utf-8") == gen.render()
+    body = gen.render().split("{", 1)[1].split("}", 1)[0]
+    vals = [int(v) for v in body.replace("\n", " ").split(",") if v.strip()]
+    assert vals == qmath.sin_table().tolist()
+
+
+def test_sin_cos_equal_python_and_near_exact(lib):
+    rng = np.random.default_rng(1)
+    angles = rng.integers(0, 1 << 32, 20000, dtype=np.uint64).tolist()
+    for a in [*angles, 0, 1, (1 << 32) - 1, 1 << 30, 1 << 31]:
+        s = lib.fw_sin_q15(a)
+        assert s == qmath.sin_q15(a)
+        assert lib.fw_cos_q15(a) == qmath.cos_q15(a)
+        assert abs(s - 32767 * np.sin(2 * np.pi * a / 2**32)) <= 2.5
+
+
+def test_isqrt_div_round_sat_equal_python(lib):
+    rng = np.random.default_rng(2)
+    xs = rng.integers(0, 1 << 62, 5000, dtype=np.int64).tolist()
+    xs += [0, 1, 2, 3, 4, 15, 16, 17, (1 << 62) - 1, -5]
+    for x in xs:
+        r = lib.fw_isqrt(x)
+        assert r == qmath.isqrt(x)
+        if x >= 0:
+            assert r * r <= x < (r + 1) * (r + 1)
+    pairs = rng.integers(-(1 << 40), 1 << 40, (5000, 2), dtype=np.int64)
+    for a, b in pairs.tolist():
+        if b == 0:
+            continue
+        assert lib.fw_div_trunc(a, b) == qmath.div_trunc(a, b)
+        n = abs(b) % 40
+        assert lib.fw_rshift_round(a, n) == qmath.rshift_round(a, n)
+        assert lib.fw_sat16(a) == qmath.sat16(a)
+        assert lib.fw_sat32(a) == qmath.sat32(a)
+    # the truncation rule is C's: toward zero for negative quotients
+    assert lib.fw_div_trunc(-7, 2) == -3 and lib.fw_div_trunc(7, -2) == -3

@@ -1,0 +1,300 @@
+"""The PIL harness: cross build, ELF loading, AAPCS calls in Unicorn, bit-exact results."""
+
+from __future__ import annotations
+
+import shutil
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pirlhfi.export.pil import Pil, PilError, cross_build, read_elf
+from pirlhfi.sim.errors import ModelFileError, ParameterError
+
+pytestmark = pytest.mark.skipif(
+    shutil.which("arm-none-eabi-gcc") is None, reason="arm-none-eabi-gcc not installed"
+)
+
+HERE = Path(__file__).parent / "pil_c"
+
+
+@pytest.fixture(scope="module")
+def image(tmp_path_factory: pytest.TempPathFactory):
+    return cross_build([HERE / "pil_dot.c", HERE / "pil_data.c"], tmp_path_factory.mktemp("pil"))
+
+
+def test_symbols_agree_with_nm(image) -> None:
+    out = subprocess.run(
+        ["arm-none-eabi-nm", str(image.elf)], capture_output=True, text=True, check=True
+    ).stdout
+    nm = {name: int(addr, 16) for addr, _t, name in (ln.split() for ln in out.splitlines())}
+    symbols = read_elf(image.elf).symbols
+    for name in ("pil_dot_q12", "pil_data_next", "pil_init", "pil_halt", "_estack"):
+        assert symbols[name][0] == nm[name]
+
+
+def test_sizes_cover_the_loaded_segments(image) -> None:
+    """flash of the ELF = bytes the harness loads; objects add up to no more than the ELF."""
+    elf = read_elf(image.elf)
+    loaded = sum(len(data) for _addr, data, _memsz in elf.segments)
+    total = image.sizes["pil.elf"]
+    assert total["flash"] == loaded
+    objects = [v for k, v in image.sizes.items() if k.endswith(".o")]
+    assert len(objects) == 3  # two test sources + startup
+    assert sum(o["flash"] for o in objects) <= total["flash"]
+    assert total["ram"] == sum(o["ram"] for o in objects) == 4 + 16
+
+
+def test_data_copied_and_bss_zeroed(image) -> None:
+    pil = Pil(image.elf)
+    assert [pil.call("pil_data_next")[0] for _ in range(3)] == [41, 43, 45]
+
+
+def test_stack_arguments(image) -> None:
+    pil = Pil(image.elf)
+    args = (1, -2, 30, 400, -5000, 60000)
+    r0, _ = pil.call("pil_data_sum6", *args)
+    assert np.uint32(r0).view(np.int32) == sum(k * v for k, v in enumerate(args, start=1))
+
+
+def test_dot_bit_exact_on_10k_inputs(image) -> None:
+    """ARM result = numpy int64 reference (round half up, saturate) on random and edge inputs."""
+    pil = Pil(image.elf)
+    rng = np.random.default_rng(5)
+    n_max = 64
+    a_addr, b_addr, out_addr = pil.alloc(2 * n_max), pil.alloc(2 * n_max), pil.alloc(4)
+    edges = np.array([-32768, -32767, -1, 0, 1, 32767], dtype=np.int16)
+    mismatches = 0
+    saturated = 0
+    for k in range(10_000):
+        n = int(rng.integers(1, n_max + 1))
+        pool = edges if k % 4 == 0 else None
+        if pool is not None:
+            a, b = rng.choice(pool, n), rng.choice(pool, n)
+        else:
+            a = rng.integers(-32768, 32768, n).astype(np.int16)
+            b = rng.integers(-32768, 32768, n).astype(np.int16)
+        pil.write(a_addr, a)
+        pil.write(b_addr, b)
+        r0, _ = pil.call("pil_dot_q12", a_addr, b_addr, n, out_addr)
+        acc = int(np.dot(a.astype(np.int64), b.astype(np.int64)))
+        ref = min(max((acc + 2048) >> 12, -32768), 32767)
+        saturated += abs(ref) == 32768 or ref == 32767
+        got = int(pil.read(out_addr, np.int16, 1)[0])
+        mismatches += got != ref or np.uint32(r0).view(np.int32) != ref
+    assert mismatches == 0
+    assert saturated > 100  # the saturation branches were exercised
+
+
+def test_bad_calls_are_clear_errors(image, tmp_path: Path) -> None:
+    pil = Pil(image.elf)
+    with pytest.raises(PilError, match="no_such_function"):
+        pil.call("no_such_function")
+    with pytest.raises(ParameterError, match="at most 12"):
+        pil.call("pil_dot_q12", *range(13))
+    with pytest.raises(PilError, match="faulted"):
+        pil.call("pil_dot_q12", 0x4000_0000, 0x4000_0000, 4, 0x4000_0000)  # unmapped memory
+    with pytest.raises(PilError, match="arena full"):
+        pil.alloc(1 << 20)
+    with pytest.raises(ModelFileError):
+        Pil(tmp_path / "missing.elf")
+    bad = tmp_path / "bad.elf"
+    bad.write_bytes(b"not an elf")
+    with pytest.raises(ModelFileError, match="not a little-endian ELF32"):
+        read_elf(bad)
+
+
+def test_compile_error_is_reported(tmp_path: Path) -> None:
+    src = tmp_path / "broken.c"
+    src.write_text("int broken(void) { return undeclared; }\n")
+    with pytest.raises(PilError, match="undeclared"):
+        cross_build([src], tmp_path / "build")
+
+
+def _bench_args(tmp_path: Path, **over):
+    import argparse
+
+    from pirlhfi.export import bench_latency
+
+    parser = argparse.ArgumentParser()
+    bench_latency.add_arguments(parser)
+    args = parser.parse_args(["--build-dir", str(tmp_path / "build"), "--tick-ticks", "0"])
+    for k, v in over.items():
+        setattr(args, k, v)
+    return args
+
+
+@pytest.fixture(scope="module")
+def actor_run(tmp_path_factory: pytest.TempPathFactory):
+    """The paper-size random actor, portable C and DSP kernel at -O2: 10^4 inputs checked
+    bit-exact, 32 of them timed."""
+    from pirlhfi.export import bench_latency
+
+    tmp = tmp_path_factory.mktemp("lat")
+    md = tmp / "latency.md"
+    args = _bench_args(tmp, opt="O2,dsp-O2", n_inputs=10_000, n_timed=32, md=str(md))
+    return tmp, bench_latency.run(args), md
+
+
+def test_actor_on_arm_equals_host_and_reference(actor_run) -> None:
+    _tmp, result, md = actor_run
+    actor = result["measurements"]["actor"]
+    assert actor["sizes"] == [5, 64, 64, 1]
+    assert actor["inputs_checked"] == 10_000
+    for name in ("O2", "dsp-O2"):
+        r = actor["variants"][name]
+        assert r["mismatches_vs_host"] == 0
+        assert r["mismatches_vs_reference"] == 0
+        c = r["cycles"]
+        assert c["low"] <= c["central"] <= c["high"]
+        assert f"| actor 5-64-64-1 | {name} |" in md.read_text()
+    assert actor["bit_exact"]
+    # Portable C: every multiply-accumulate of the 4,480 executes at least one instruction;
+    # the dual-MAC kernel needs at least one per two.
+    assert actor["variants"]["O2"]["instructions_min"] >= actor["macs"]
+    assert actor["variants"]["dsp-O2"]["instructions_min"] >= actor["macs"] // 2
+    assert actor["best_variant"] == "dsp-O2"
+
+
+@pytest.mark.parametrize(
+    ("hidden", "min_weight_bits", "n_inputs"),
+    [
+        ("64,64", 10, 10_000),  # every layer int32-proven: the SMLAD 4-row routine
+        ("7,10", 12, 2_000),  # leftover rows, pair counts 3 / 4 / 5, 64-bit layers
+        ("7,10", 8, 2_000),  # the same shapes with int32 layers
+    ],
+)
+def test_dsp_kernel_bit_exact(tmp_path: Path, hidden: str, min_weight_bits: int, n_inputs: int):
+    from pirlhfi.export import bench_latency
+
+    args = _bench_args(
+        tmp_path,
+        opt="dsp-O3-unroll",
+        hidden=hidden,
+        min_weight_bits=min_weight_bits,
+        n_inputs=n_inputs,
+        n_timed=4,
+    )
+    actor = bench_latency.run(args)["measurements"]["actor"]
+    r = actor["variants"]["dsp-O3-unroll"]
+    assert r["mismatches_vs_host"] == 0
+    assert r["mismatches_vs_reference"] == 0
+    if min_weight_bits <= 10:
+        assert actor["acc64"] == [0, 0, 0]
+
+
+def test_outputs_vary_so_the_comparison_can_fail(tmp_path: Path) -> None:
+    """The exactness check is not vacuous: outputs differ across inputs, and a model with
+    one changed bias gives different reference outputs on some inputs."""
+    from pirlhfi.export import bench_latency
+    from pirlhfi.sim.fw_ref import mlp
+
+    q = bench_latency.random_actor(0)
+    xs = bench_latency.actor_inputs(5, 2000, 0)
+    ref = mlp.step_batch(q.model, xs)
+    assert len(np.unique(ref)) > 100
+    b = q.model.b.copy()
+    b[0] += 1 << int(q.model.shift[0])  # one output LSB on one neuron of layer 1
+    changed = mlp.step_batch(q.model._replace(b=b), xs)
+    assert np.count_nonzero(changed != ref) > 0
+
+
+def test_budget_check_fails_below_measured_cycles(tmp_path: Path) -> None:
+    from pirlhfi.export import bench_latency
+
+    mhz = 150.0
+    small = {"opt": "O2", "n_inputs": 64, "n_timed": 64, "clock_mhz": mhz}
+    first = bench_latency.run(_bench_args(tmp_path, budget_us=1e6, **small))
+    worst = first["measurements"]["actor"]["worst_cycles"]
+    assert first["pass"] is True
+    tight = bench_latency.run(_bench_args(tmp_path, budget_us=(worst - 1) / mhz, **small))
+    above = bench_latency.run(_bench_args(tmp_path, budget_us=(worst + 0.5) / mhz, **small))
+    assert tight["pass"] is False
+    assert not tight["measurements"]["actor"]["fits"]
+    assert above["pass"] is True
+
+
+@pytest.mark.skipif(shutil.which("make") is None, reason="make not installed")
+def test_makefile_image_loads_and_validates(tmp_path: Path) -> None:
+    """`make cortex-m4-image` links an image the harness can load; its model validates."""
+    from pirlhfi.export import bench_latency
+
+    q = bench_latency.random_actor(0, hidden=(16, 16))
+    gen = tmp_path / "gen"
+    gen.mkdir()
+    bench_latency.generated_sources(q, gen)
+    fw = bench_latency.firmware_dir()
+    build = tmp_path / "build"
+    subprocess.run(
+        ["make", "-s", "-C", str(fw), "cortex-m4-image", f"BUILD_DIR={build}", f"GEN_DIR={gen}"],
+        check=True,
+        capture_output=True,
+    )
+    pil = Pil(build / "m4" / "pil.elf")
+    assert pil.call("fw_mlp_validate", pil.symbol("actor_model"), 64)[0] == 0
+
+
+def test_bench_on_an_export_folder(tmp_path: Path) -> None:
+    """`--export DIR`: the exported C runs on ARM identically to its host build."""
+    import torch
+
+    from pirlhfi.export import bench_latency, export_run
+    from pirlhfi.train.networks import Actor
+
+    torch.manual_seed(3)
+    export_run.save_actor(Actor(torch.zeros(5), torch.ones(5), 0.5, (16, 16)), tmp_path / "run")
+    export_run.export(tmp_path / "run", tmp_path / "export")
+    args = _bench_args(
+        tmp_path, export=str(tmp_path / "export"), opt="O2,dsp-O2", n_inputs=1000, n_timed=8
+    )
+    actor = bench_latency.run(args)["measurements"]["actor"]
+    assert actor["sizes"] == [5, 16, 16, 1]
+    assert actor["bit_exact"]
+    assert all(r["mismatches_vs_host"] == 0 for r in actor["variants"].values())
+    (tmp_path / "export" / "fw_mlp.c").unlink()
+    with pytest.raises(ModelFileError, match="not an export folder"):
+        bench_latency.run(args)
+
+
+def test_wait_state_runs_stay_bit_exact(tmp_path: Path) -> None:
+    """Recording const-table reads (MMIO pages) leaves every traced output exact, and W > 0
+    adds cycles. (A Unicorn memory-read hook mis-executed these inputs: see Pil.)"""
+    from pirlhfi.export import bench_latency
+
+    small = {"opt": "dsp-O2", "n_inputs": 64, "n_timed": 64}
+    zero = bench_latency.run(_bench_args(tmp_path, **small))["measurements"]["actor"]
+    one = bench_latency.run(_bench_args(tmp_path, wait_states=1, **small))["measurements"]
+    r0, r1 = zero["variants"]["dsp-O2"], one["actor"]["variants"]["dsp-O2"]
+    assert r1["mismatches_vs_reference"] == 0 and r1["mismatches_vs_host"] == 0
+    assert r0["wait_state_cycles"] == 0 < r1["wait_state_cycles"]
+    assert r1["cycles"]["central"] > r0["cycles"]["central"]
+
+
+def test_field_bytes_skips_padding() -> None:
+    from pirlhfi.export.bench_latency import field_bytes
+
+    inner = np.dtype([("a", np.int16), ("b", np.int32)], align=True)  # 2 B padding after a
+    outer = np.dtype([("x", inner, (2,)), ("y", np.int8)], align=True)
+    mask = field_bytes(outer)
+    assert mask.size == outer.itemsize == 20
+    expected = np.zeros(20, dtype=bool)
+    for base in (0, 8):
+        expected[base : base + 2] = expected[base + 4 : base + 8] = True
+    expected[16] = True
+    np.testing.assert_array_equal(mask, expected)
+
+
+def test_isr_tick_on_arm_in_lockstep_with_golden_and_host(tmp_path: Path) -> None:
+    """fw_ctrl_step on ARM over a closed-loop episode: every duty and state field equals the
+    golden model's after every tick; the slow-task ticks cost more than the others."""
+    from pirlhfi.export import bench_latency
+
+    args = _bench_args(tmp_path, opt="O2", n_inputs=8, n_timed=8, tick_ticks=300)
+    tick = bench_latency.run(args)["measurements"]["tick"]
+    r = tick["variants"]["O2"]
+    assert tick["host_c_mismatch"] is None
+    assert r["mismatches_vs_golden"] == 0 and tick["bit_exact"]
+    assert r["cycles_slow_tick"]["central"] > r["cycles_fast_tick"]["central"] > 0
+    assert r["cycles"]["central"] == r["cycles_slow_tick"]["central"]
+    assert tick["share_of_period"] == pytest.approx(r["cycles"]["central"] / tick["budget_cycles"])
