@@ -1,6 +1,6 @@
 """`pirlhfi pipeline [--preset quick|paper|saturated] [--out DIR]`: the main job.
 
-Train -> evaluate -> export -> report in DIR (see pirlhfi.pipeline); each stage reuses its
+Train -> evaluate -> export -> SIL -> latency budget -> report in DIR (see pirlhfi.pipeline); each stage reuses its
 finished output when rerun, ``--force`` redoes them all.
 """
 

@@ -9,6 +9,11 @@ OUT/config.toml            the effective configuration
 OUT/train/<algo>_s<seed>/  one DDPG run each (pirlhfi train's folder layout)
 OUT/evaluate/              Table 2 (Markdown + CSV), per-scenario CSV, figures, results.json
 OUT/export/                actor.onnx, the generated C, manifest.json (pirlhfi export)
+OUT/sil/                   the C firmware with the exported actor in the loop: lock-step
+                           against the golden model, closed-loop metrics, host latency (sil.json)
+OUT/latency/               Cortex-M4 cycles of the actor and the ISR tick vs the budget
+                           (latency.json, latency.md); skipped, and said so, without
+                           arm-none-eabi-gcc
 OUT/report.md              everything above in one page
 """
 
@@ -30,7 +35,7 @@ from pirlhfi import config as config_mod
 from pirlhfi.sim.atomic import write_atomic, write_bytes_atomic, write_text_atomic
 from pirlhfi.sim.errors import ParameterError
 
-STAGES: tuple[str, ...] = ("train", "evaluate", "export", "report")
+STAGES: tuple[str, ...] = ("train", "evaluate", "export", "sil", "latency", "report")
 
 
 def _log(msg: str) -> None:
@@ -176,6 +181,43 @@ def stage_export(cfg: config_mod.RunConfig, out: Path, train_dir: Path, progress
     return {"source": str(run_dir), "calib_states": int(states.shape[0]), "manifest": man}
 
 
+def _cli(argv: list[str], log: Path) -> int:
+    """Run a pirlhfi subcommand in-process, its printed output going to ``log``."""
+    from contextlib import redirect_stdout
+
+    from pirlhfi.cli import main
+
+    with open(log, "w", encoding="utf-8") as f, redirect_stdout(f):
+        return main(argv)
+
+
+def stage_sil(cfg: config_mod.RunConfig, out: Path, root: Path) -> dict:
+    """`pirlhfi sil` of the exported actor on the (quick) scenarios, lock-step on."""
+    argv = ["sil", str(root / "export"), "--out", str(out), "--preset", str(root / "config.toml")]
+    argv += ["--scenario", "quick" if cfg.pipeline.sil_quick else "all"]
+    code = _cli(argv, out / "sil.log")
+    if code not in (0, 1):
+        raise ParameterError(f"sil stage failed with exit code {code}; see {out / 'sil.log'}")
+    sil = json.loads((out / "sil.json").read_text(encoding="utf-8"))
+    mismatches = {k: v["mismatch"] for k, v in sil["scenarios"].items() if v["mismatch"]}
+    return {"bit_exact": not mismatches, "mismatches": mismatches, "sil": sil}
+
+
+def stage_latency(cfg: config_mod.RunConfig, out: Path, root: Path) -> dict:
+    """`pirlhfi bench latency` of the exported actor (and the ISR tick) on an emulated M4."""
+    if shutil.which("arm-none-eabi-gcc") is None:
+        _log("latency: arm-none-eabi-gcc is not installed; the Cortex-M4 budget is skipped")
+        return {"skipped": "arm-none-eabi-gcc not installed (apt-get install gcc-arm-none-eabi)"}
+    argv = ["bench", "latency", "--out", str(out / "latency.json"), "--md", str(out / "latency.md")]
+    argv += ["--export", str(root / "export"), "--clock-mhz", str(cfg.pipeline.clock_mhz)]
+    argv += ["--budget-us", str(cfg.pipeline.budget_us)]
+    code = _cli(argv, out / "latency.log")
+    if code not in (0, 1):
+        raise ParameterError(f"latency stage failed with exit code {code}; see {out}/latency.log")
+    result = json.loads((out / "latency.json").read_text(encoding="utf-8"))
+    return {"pass": result.get("pass"), "latency": result}
+
+
 def _report(cfg: config_mod.RunConfig, out: Path, done: dict[str, dict]) -> str:
     lines = ["# pirlhfi pipeline report", ""]
     lines += [f"Configuration: `config.toml` (plant preset `{cfg.pipeline.plant}`).", ""]
@@ -199,6 +241,24 @@ def _report(cfg: config_mod.RunConfig, out: Path, done: dict[str, dict]) -> str:
     lines += ["## Export", "", f"Source: `{done['export']['source']}`; calibration states: "]
     lines[-1] += f"{done['export']['calib_states']}."
     lines += ["", "```json", json.dumps(_export_summary(man), indent=1), "```", ""]
+    sil = done["sil"]
+    lines += ["## Software in the loop (C firmware + Python plant)", ""]
+    verdict = "identical on every tick, every output and state field"
+    lines += [f"Lock-step C vs golden model: {verdict if sil['bit_exact'] else 'MISMATCH'}.", ""]
+    lines += ["| scenario | ticks | first mismatch | × real time | tick median / p99 / max (µs) |"]
+    lines += ["|---|---|---|---|---|"]
+    for name, r in sil["sil"]["scenarios"].items():
+        lat = r["latency_tick"]
+        lines.append(
+            f"| {name} | {r['n_ticks']} | {r['mismatch'] or 'none'} | {r['realtime_factor']:.1f}"
+            f" | {lat['median_us']:.2f} / {lat['p99_us']:.2f} / {lat['max_us']:.1f} |"
+        )
+    lines += ["", "## Latency budget (Cortex-M4, emulated)", ""]
+    lat = done["latency"]
+    if "skipped" in lat:
+        lines += [f"Skipped: {lat['skipped']}.", ""]
+    else:
+        lines += [(out / "latency" / "latency.md").read_text(encoding="utf-8").strip(), ""]
     return "\n".join(lines)
 
 
@@ -238,6 +298,8 @@ def run(
         "train": lambda d: stage_train(cfg, d, progress),
         "evaluate": lambda d: stage_evaluate(cfg, d, out / "train", progress),
         "export": lambda d: stage_export(cfg, d, out / "train", progress),
+        "sil": lambda d: stage_sil(cfg, d, out),
+        "latency": lambda d: stage_latency(cfg, d, out),
     }
     done: dict[str, dict] = {}
     for name, fn in stages.items():

@@ -33,9 +33,15 @@ def test_every_stage_writes_its_artifacts_and_the_report_has_every_section(run_d
     assert list((run_dir / "evaluate").glob("fig*.png"))
     for name in ("actor.onnx", "actor_weights.c", "actor_weights.h", "manifest.json"):
         assert (run_dir / "export" / name).is_file(), name
+    sil = (run_dir / "sil" / "done.json").read_text(encoding="utf-8")
+    assert '"bit_exact": true' in sil
+    assert (run_dir / "sil" / "sil.json").is_file()
+    latency = (run_dir / "latency" / "done.json").read_text(encoding="utf-8")
+    assert (run_dir / "latency" / "latency.md").is_file() or '"skipped"' in latency
     report = (run_dir / "report.md").read_text(encoding="utf-8")
-    for section in ("## Training", "## Evaluation", "## Export"):
+    for section in ("## Training", "## Evaluation", "## Export", "## Software in the loop"):
         assert section in report, section
+    assert "## Latency budget" in report
     assert "fixed 2 V" in report and "PIRL" in report
 
 
@@ -43,7 +49,7 @@ def test_a_rerun_reuses_every_finished_stage(run_dir: Path, capsys) -> None:
     marks = {s: (run_dir / s / "done.json").stat().st_mtime_ns for s in ("train", "export")}
     pipeline.run("quick", run_dir, SMALL, progress=False)
     printed = capsys.readouterr().out
-    for stage in ("train", "evaluate", "export"):
+    for stage in pipeline.STAGES[:-1]:
         assert f"{stage}: reusing" in printed
     assert marks == {s: (run_dir / s / "done.json").stat().st_mtime_ns for s in marks}
 
