@@ -42,6 +42,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--prefix", default="actor", help="C name prefix of the generated files")
     parser.add_argument("--seed", type=int, default=0, help="seed of synthetic calibration data")
+    parser.add_argument(
+        "--budget-us",
+        type=float,
+        default=None,
+        help="latency budget (µs): distil the actor into smaller ones and export the largest "
+        "that fits (export/sizing.py; states from --calib, else recorded with the quick preset); "
+        "exit 1 when none fits",
+    )
+    parser.add_argument("--clock-mhz", type=float, default=150.0, help="core clock for --budget-us")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -56,6 +65,8 @@ def run(args: argparse.Namespace) -> int:
     if in_range is not None and len(args.in_lo) != len(args.in_hi):
         raise ParameterError("--in-lo and --in-hi need the same number of entries")
     opts = QuantOptions(out_lsb=args.out_lsb, weight_scale=args.weight_scale)
+    if args.budget_us is not None:
+        return _run_sized(args, in_range, opts)
     man = export(
         args.source,
         args.out,
@@ -67,6 +78,35 @@ def run(args: argparse.Namespace) -> int:
         seed=args.seed,
         progress=True,
     )
+    _summary(args, man)
+    return 0
+
+
+def _run_sized(args: argparse.Namespace, in_range, opts) -> int:
+    """--budget-us: export/sizing.export_sized on recorded (or --calib) states."""
+    from pirlhfi import config, pipeline
+    from pirlhfi.export import sizing
+    from pirlhfi.export.export_run import load_calibration
+    from pirlhfi.train.actor_io import load_actor
+
+    cfg = config.load("quick")
+    if args.calib is None:
+        states = pipeline.record_states(cfg, args.source, cfg.pipeline.calib_episodes, 1000)
+    else:
+        states = load_calibration(args.calib, load_actor(args.source)[0].n_obs)
+    man = sizing.export_sized(
+        args.source, args.out, states, args.budget_us, args.clock_mhz, pars=cfg.pars,
+        preset=cfg.pipeline.plant,
+        seed=args.seed, progress=True, in_lsb=args.in_lsb, in_range=in_range, opts=opts,
+        prefix=args.prefix,
+    )  # fmt: skip
+    _summary(args, man)
+    print(sizing.markdown(man["sizing"]))
+    return 0
+
+
+def _summary(args: argparse.Namespace, man: dict) -> None:
+    """Print the one-screen export summary."""
     err = man["fixed_vs_float"]["calibration"]
     print(f"wrote {args.out}: model sha256 {man['model_sha256'][:16]}")
     for line in man["formats"]:
@@ -76,4 +116,3 @@ def run(args: argparse.Namespace) -> int:
         f"RMS {err['rms_error_V']:.3g} V (bound {err['bound_V']:.3g} V); "
         f"ONNX vs torch max {man['onnx']['max_abs_error_V']:.3g} V"
     )
-    return 0

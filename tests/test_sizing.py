@@ -1,0 +1,96 @@
+"""Budget-driven sizing (export/sizing.py): distillation, the largest fitting candidate, no fit."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+pytest.importorskip("unicorn")
+pytest.importorskip("capstone")
+
+import torch
+
+from pirlhfi.export import sizing
+from pirlhfi.train.actor_io import save_actor
+from pirlhfi.train.networks import Actor
+
+N_OBS = 6
+IN_LSB = [2.0**-12] * N_OBS  # dimensionless observations: the int16 range is ±8
+CANDIDATES = (8, 16)
+BUDGET_CYCLES = 1800.0  # at 1 MHz: between the emulated 8-8 and 16-16 actors
+
+
+@pytest.fixture(scope="module")
+def teacher():
+    torch.manual_seed(3)
+    return Actor(torch.zeros(N_OBS), torch.ones(N_OBS), dv_max=0.5, hidden=(24, 24)).eval()
+
+
+@pytest.fixture(scope="module")
+def states():
+    return np.random.default_rng(0).standard_normal((2000, N_OBS))
+
+
+@pytest.fixture(scope="module")
+def build_dir(tmp_path_factory):
+    return tmp_path_factory.mktemp("pil")
+
+
+@pytest.fixture(scope="module")
+def sized(teacher, states, build_dir, tmp_path_factory):
+    root = tmp_path_factory.mktemp("sizing")
+    save_actor(teacher, root / "teacher")
+    man = sizing.export_sized(
+        root / "teacher", root / "out", states, BUDGET_CYCLES, 1.0, candidates=CANDIDATES,
+        steps=300, build_dir=build_dir, n_timed=64, in_lsb=IN_LSB,
+    )  # fmt: skip
+    return root / "out", man
+
+
+def test_distil_is_seeded_and_beats_the_zero_predictor(teacher, states):
+    a, rms_a = sizing.distil(teacher, (8, 8), states, steps=200, seed=1)
+    b, rms_b = sizing.distil(teacher, (8, 8), states, steps=200, seed=1)
+    for (ka, va), (kb, vb) in zip(a.state_dict().items(), b.state_dict().items(), strict=True):
+        assert ka == kb and torch.equal(va, vb)
+    with torch.no_grad():
+        y = teacher(torch.from_numpy(states.astype(np.float32)))
+    assert rms_a == rms_b < 0.5 * float(torch.sqrt(torch.mean(y**2)))
+
+
+def test_picks_the_largest_candidate_that_fits(sized):
+    _, man = sized
+    rows = [r for r in man["sizing"]["table"] if not r["teacher"]]
+    assert [r["hidden"][0] for r in rows] == sorted(CANDIDATES)
+    chosen = [k for k, r in enumerate(rows) if r.get("chosen")]
+    assert len(chosen) == 1
+    k = chosen[0]
+    assert rows[k]["cycles"]["central"] <= BUDGET_CYCLES
+    assert k == len(rows) - 1 or rows[k + 1]["cycles"]["central"] > BUDGET_CYCLES
+    assert man["sizing"]["chosen_hidden"] == rows[k]["hidden"] == man["source"]["hidden"]
+    assert man["layers"][0]["n_out"] == rows[k]["hidden"][0]
+    teacher_row = man["sizing"]["table"][-1]
+    assert teacher_row["teacher"] and teacher_row["hidden"] == [24, 24]
+
+
+def test_export_folder_has_manifest_sizing_and_table(sized):
+    out, man = sized
+    on_disk = json.loads((out / "manifest.json").read_text(encoding="utf-8"))
+    assert on_disk["sizing"]["chosen_hidden"] == man["sizing"]["chosen_hidden"]
+    md = (out / "sizing.md").read_text(encoding="utf-8")
+    for r in man["sizing"]["table"]:
+        assert f"{r['cycles']['central']:,}" in md
+    assert (out / "actor_weights.c").is_file() and (out / "actor.onnx").is_file()
+
+
+def test_impossible_budget_names_the_smallest_cycles(teacher, states, build_dir, sized):
+    _, man = sized
+    smallest = man["sizing"]["table"][0]
+    with pytest.raises(sizing.NoFitError) as e:
+        sizing.size(
+            teacher, states, 0.5, 150.0, candidates=CANDIDATES, steps=300, build_dir=build_dir,
+            n_timed=64, in_lsb=IN_LSB,
+        )  # fmt: skip
+    assert e.value.exit_code == 1
+    assert f"takes {smallest['cycles']['central']:,} cycles" in str(e.value)
