@@ -184,6 +184,52 @@ def test_dsp_kernel_bit_exact(tmp_path: Path, hidden: str, min_weight_bits: int,
         assert actor["acc64"] == [0, 0, 0]
 
 
+@pytest.mark.parametrize("acc64", [0, 1])
+def test_dsp_layer_bit_exact_on_every_shift(tmp_path: Path, acc64: int) -> None:
+    """fw_mlp_dsp_layer alone on ARM = mlp.layer, including the requantization branches the
+    quantizer rarely produces (shift 0, 16/17, 31-34, up to 62), accumulators beyond int32
+    (acc64 = 1: full-range weights, activations and bias), saturation both ways, leftover rows,
+    pair counts with and without a rest after the groups of eight."""
+    import struct
+
+    from pirlhfi.export.pil import OPT_VARIANTS
+    from pirlhfi.sim.fw_ref import mlp
+
+    fw = Path(__file__).parents[1] / "firmware_c"
+    image = cross_build(
+        [fw / "src" / "fw_mlp_dsp.c"],
+        tmp_path,
+        [fw / "include"],
+        OPT_VARIANTS["O3-unroll"],
+        ("FW_MLP_DSP",),
+    )
+    pil = Pil(image.elf)
+    rng = np.random.default_rng(11 + acc64)
+    shifts = np.array([0, 1, 2, 15, 16, 17, 30, 31, 32, 33, 34, 40, 47, 61, 62])
+    n_out = 15  # 4-row blocks + 3 leftover (int32), 2-row blocks + 1 leftover (int64)
+    seen = {"max": 0, "min": 0, "inside": 0}
+    for stride in (6, 20, 64):  # pairs 3 (rest only), 10 (8 + 2), 32 (groups only)
+        w_max, x_max, b_max = (1 << 15, 1 << 15, 1 << 31) if acc64 else (1 << 9, 1 << 15, 1 << 27)
+        w = rng.integers(-w_max, w_max, n_out * stride).astype(np.int16)
+        w_addr, y_addr = pil.put(w), pil.alloc(2 * (n_out + 1))
+        for relu in (0, 1):
+            for _ in range(40):
+                b = rng.integers(-b_max, b_max, n_out).astype(np.int32)
+                sh = rng.permutation(shifts)[:n_out].astype(np.uint8)
+                x = rng.integers(-x_max, x_max, stride).astype(np.int16)
+                fields = (stride, n_out, stride, acc64, relu, w_addr, pil.put(b), pil.put(sh))
+                layer = pil.put(np.frombuffer(struct.pack("<HHHBBIII", *fields), np.uint8))
+                pil.call("fw_mlp_dsp_layer", layer, pil.put(x), y_addr)
+                y = pil.read(y_addr, np.int16, n_out + 1)
+                ref = np.full(n_out + 1, -1, dtype=np.int16)
+                mlp.layer(w, b, sh, n_out, stride, bool(relu), x, ref)
+                np.testing.assert_array_equal(y, ref)
+                seen["max"] += int(np.sum(y == 32767))
+                seen["min"] += int(np.sum(y == (0 if relu else -32768)))
+                seen["inside"] += int(np.sum((y > -32768) & (y < 32767) & (y != 0)))
+    assert min(seen.values()) > 20, seen  # both saturations and unsaturated values were hit
+
+
 def test_outputs_vary_so_the_comparison_can_fail(tmp_path: Path) -> None:
     """The exactness check is not vacuous: outputs differ across inputs, and a model with
     one changed bias gives different reference outputs on some inputs."""

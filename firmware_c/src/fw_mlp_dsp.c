@@ -2,20 +2,23 @@
  * fw_mlp_dsp.c - the dense layer of fw_mlp.c on packed int16 pairs with the Cortex-M4 dual
  * multiply-accumulates (contract and formats in fw_mlp_dsp.h and fw_mlp.h).
  *
- * The inner loops are two small assembly routines (gcc 12 interleaves loads with MACs and
- * spills accumulators, which costs the pipelining of back-to-back loads; see the cycle model
- * in export/cycles.py):
- * - fw_mlp_dsp_dot4_32 (acc64 == 0, int32 proven by the exporter): four rows at a time; one
+ * The row loops are two assembly routines (gcc 12 interleaves loads with MACs and spills
+ * accumulators, which costs the pipelining of back-to-back loads; see the cycle model in
+ * export/cycles.py). Each takes a job (a small struct: x, rows, bias, pair counts, number of
+ * row blocks), copies it to its stack frame and runs all its blocks in one call:
+ * - fw_mlp_dsp_blocks4_32 (acc64 == 0, int32 proven by the exporter): blocks of four rows; one
  *   activation pair is loaded once for the four rows and the five loads of a step are issued
  *   back to back, then four SMLAD. SMLAD adds both products and the accumulator exactly and
  *   keeps the low 32 bits: exact, since the proof bounds every partial sum below 2^31.
- * - fw_mlp_dsp_dot2_64 (acc64 == 1): two rows at a time, two pairs per step (six loads back
- *   to back, four SMLALD into two 64-bit accumulators).
- * Both run four pairs per loop iteration, then the remaining pairs one by one. Leftover rows
- * (n_out not a multiple of 4 or 2) run in C with the ACLE intrinsic __smlald. The rounding
- * constant 2^(shift-1) of the 64-bit rows is added to the initial accumulator, so their
- * requantization is one shift. Every accumulation is exact, so the result equals the
- * portable path (and sim/fw_ref/mlp.py) bit for bit. Cycle figures: pirlhfi bench latency.
+ *   Requantized in the assembly (FW_MLP_DSP_REQ32). A layer with three pairs (the actor's
+ *   layer 1) runs fw_mlp_dsp_rows3_32 instead: x in registers, one pass per row.
+ * - fw_mlp_dsp_blocks2_64 (acc64 == 1): blocks of two rows, two pairs per step (six loads back
+ *   to back, four SMLALD into two 64-bit accumulators), requantized in the assembly
+ *   (FW_MLP_DSP_REQ64_*, the 32-bit form of fw_mlp_dsp_out64).
+ * Both run eight pairs per loop iteration, then the remaining pairs one by one. Leftover rows
+ * (n_out not a multiple of 4 or 2) run in C with the ACLE intrinsic __smlald. Every
+ * accumulation and requantization is exact, so the result equals the portable path (and
+ * sim/fw_ref/mlp.py) bit for bit. Cycle figures: pirlhfi bench latency.
  */
 #include "fw_mlp_dsp.h"
 
@@ -25,7 +28,7 @@
 
 #include <arm_acle.h>
 
-/* Parameters of the naked assembly routines are read from r0-r3 and the stack by the asm. */
+/* The job parameter of the naked assembly routines is read from r0 by the asm. */
 #define FW_MLP_DSP_ASM_ARG __attribute__((unused))
 
 /** The int16 pair (p[0] low half, p[1] high half) as one 32-bit word. */
@@ -36,7 +39,7 @@ static inline int16x2_t fw_mlp_dsp_pair(const int16_t *p)
     return v;
 }
 
-/* One step of fw_mlp_dsp_dot4_32: x pair in r8; rows r+1, r+3, r, r+2 in r9, r10, r11, r0. */
+/* One step of fw_mlp_dsp_blocks4_32: x pair in r8; rows r+1, r+3, r, r+2 in r9, r10, r11, r0. */
 #define FW_MLP_DSP_STEP4                                                                           \
     "ldr r8, [r1], #4\n\t"                                                                         \
     "ldr r9, [r2, r3]\n\t"                                                                         \
@@ -48,44 +51,103 @@ static inline int16x2_t fw_mlp_dsp_pair(const int16_t *p)
     "smlad r4, r11, r8, r4\n\t"                                                                    \
     "smlad r6, r0, r8, r6\n\t"
 
+/* Requantization of one int32 row (acc in the register a, shift n in the register n), as in
+ * FW_MLP_DSP_ROW3: t = acc >> (n - 1), (t >> 1) + carry, n = 0 keeps acc; then sat. */
+#define FW_MLP_DSP_REQ32(a, n, sat, label)                                                         \
+    "subs " n ", " n ", #1\n\t"                                                                    \
+    "bmi " label "f\n\t"                                                                           \
+    "asr " a ", " a ", " n "\n\t"                                                                  \
+    "asrs " a ", " a ", #1\n\t"                                                                    \
+    "adc " a ", " a ", #0\n\t" label ":\n\t" sat "strh " a ", [r1], #2\n\t"
+
 /**
- * acc[i] += sum over pairs k < n_pairs of SMLAD(row r+i pair k, x pair k), i = 0..3.
- * acc: int32 [4] (in: partial sums, out: sums); x: activation pairs; w: row r, rows r+1..r+3
- * follow at stride_bytes each; n_pairs >= 0. Groups of four pairs per loop iteration, then
- * the rest one by one. AAPCS: r0-r3 arguments, n_pairs on the stack.
+ * Work of fw_mlp_dsp_blocks4_32: n_blocks consecutive blocks of four rows of an int32-proven
+ * layer. Pair counts are given in bytes of x (4 per pair), split into the groups of eight pairs
+ * the loop runs per iteration and the rest.
  */
-__attribute__((naked, noinline)) static void
-fw_mlp_dsp_dot4_32(FW_MLP_DSP_ASM_ARG int32_t *acc, FW_MLP_DSP_ASM_ARG const int16_t *x,
-                   FW_MLP_DSP_ASM_ARG const int16_t *w, FW_MLP_DSP_ASM_ARG uint32_t stride_bytes,
-                   FW_MLP_DSP_ASM_ARG uint32_t n_pairs)
+typedef struct {
+    const int16_t *x;      /* activation pairs */
+    const int16_t *w;      /* first row of the first block; rows follow at stride_bytes */
+    const int32_t *b;      /* bias of that row, int32 [4 n_blocks] */
+    const uint8_t *shift;  /* its requantization shift, [4 n_blocks], 0..62 */
+    int16_t *y;            /* out: its output, int16 [4 n_blocks] */
+    uint32_t stride_bytes; /* bytes from one row to the next (2 L->stride) */
+    uint32_t group_bytes;  /* 4 (n_pairs & ~7) */
+    uint32_t rest_bytes;   /* 4 (n_pairs & 7) */
+    uint32_t n_blocks;     /* >= 1 */
+    uint32_t relu;         /* 1: ReLU (USAT #15), 0: SSAT #16 */
+} fw_mlp_dsp_job4_t;
+
+/**
+ * For each block of rows r..r+3: acc = b[r+i] + sum over pairs k of SMLAD(row r+i pair k,
+ * x pair k), y[r+i] = sat16(rshift_round(acc, shift[r+i])), ReLU if relu. The job is copied to
+ * the stack frame (sp+0 .. sp+36, field order of fw_mlp_dsp_job4_t) and advanced there block
+ * by block; between blocks every register but r3 (stride) is reloaded from it.
+ * AAPCS: job in r0.
+ */
+__attribute__((naked, noipa)) static void
+fw_mlp_dsp_blocks4_32(FW_MLP_DSP_ASM_ARG const fw_mlp_dsp_job4_t *job)
 {
-    __asm__ volatile("push {r4-r11, lr}\n\t"
-                     "ldr lr, [sp, #36]\n\t" /* n_pairs */
-                     "push {r0}\n\t"
-                     "bic lr, lr, #3\n\t"
-                     "add lr, r1, lr, lsl #2\n\t"  /* end of the groups in x */
-                     "add r12, r2, r3, lsl #1\n\t" /* row r+2 */
-                     "ldm r0, {r4-r7}\n\t"
-                     "cmp r1, lr\n\t"
-                     "beq 2f\n\t"
-                     "1:\n\t" FW_MLP_DSP_STEP4 FW_MLP_DSP_STEP4 FW_MLP_DSP_STEP4 FW_MLP_DSP_STEP4
-                     "cmp r1, lr\n\t"
-                     "bne 1b\n\t"
-                     "2:\n\t"
-                     "ldr lr, [sp, #40]\n\t" /* n_pairs */
-                     "and lr, lr, #3\n\t"
-                     "add lr, r1, lr, lsl #2\n\t" /* end of x */
-                     "cmp r1, lr\n\t"
-                     "beq 4f\n\t"
-                     "3:\n\t" FW_MLP_DSP_STEP4 "cmp r1, lr\n\t"
-                     "bne 3b\n\t"
-                     "4:\n\t"
-                     "pop {r0}\n\t"
-                     "stm r0, {r4-r7}\n\t"
-                     "pop {r4-r11, pc}\n\t");
+    __asm__ volatile(
+        "push {r4-r11, lr}\n\t"
+        "ldm r0, {r1-r10}\n\t"
+        "push {r1-r10}\n\t"
+        "mov r3, r6\n\t" /* stride_bytes */
+        "5:\n\t"
+        "ldr r1, [sp, #0]\n\t"  /* x */
+        "ldr r2, [sp, #4]\n\t"  /* row r */
+        "ldr lr, [sp, #24]\n\t" /* group_bytes */
+        "ldr r0, [sp, #8]\n\t"  /* b */
+        "ldm r0!, {r4-r7}\n\t"
+        "str r0, [sp, #8]\n\t"
+        "add r12, r2, r3, lsl #1\n\t" /* row r+2 */
+        "add lr, r1, lr\n\t"          /* end of the groups in x */
+        "cmp r1, lr\n\t"
+        "beq 2f\n\t"
+        "1:\n\t" FW_MLP_DSP_STEP4 FW_MLP_DSP_STEP4 FW_MLP_DSP_STEP4 FW_MLP_DSP_STEP4
+            FW_MLP_DSP_STEP4 FW_MLP_DSP_STEP4 FW_MLP_DSP_STEP4 FW_MLP_DSP_STEP4 "cmp r1, lr\n\t"
+        "bne 1b\n\t"
+        "2:\n\t"
+        "ldr lr, [sp, #28]\n\t" /* rest_bytes */
+        "add lr, r1, lr\n\t"    /* end of x */
+        "cmp r1, lr\n\t"
+        "beq 4f\n\t"
+        "3:\n\t" FW_MLP_DSP_STEP4 "cmp r1, lr\n\t"
+        "bne 3b\n\t"
+        "4:\n\t"
+        "ldr r0, [sp, #12]\n\t" /* shift */
+        "ldr r1, [sp, #16]\n\t" /* y */
+        "ldr r2, [sp, #36]\n\t" /* relu */
+        "ldrb r8, [r0], #1\n\t"
+        "ldrb r9, [r0], #1\n\t"
+        "ldrb r10, [r0], #1\n\t"
+        "ldrb r11, [r0], #1\n\t"
+        "str r0, [sp, #12]\n\t"
+        "cmp r2, #0\n\t"
+        "bne 6f\n\t" FW_MLP_DSP_REQ32("r4", "r8", "ssat r4, #16, r4\n\t", "20") FW_MLP_DSP_REQ32(
+            "r5", "r9", "ssat r5, #16, r5\n\t", "21")
+            FW_MLP_DSP_REQ32("r6", "r10", "ssat r6, #16, r6\n\t", "22") FW_MLP_DSP_REQ32(
+                "r7", "r11", "ssat r7, #16, r7\n\t",
+                "23") "b 7f\n\t"
+                      "6:\n\t" FW_MLP_DSP_REQ32("r4", "r8", "usat r4, #15, r4\n\t", "24")
+                          FW_MLP_DSP_REQ32("r5", "r9", "usat r5, #15, r5\n\t", "25")
+                              FW_MLP_DSP_REQ32("r6", "r10", "usat r6, #15, r6\n\t", "26")
+                                  FW_MLP_DSP_REQ32(
+                                      "r7", "r11", "usat r7, #15, r7\n\t",
+                                      "27") "7:\n\t"
+                                            "str r1, [sp, #16]\n\t"
+                                            "ldr r2, [sp, #4]\n\t"
+                                            "add r2, r2, r3, lsl #2\n\t" /* next block: row r+4 */
+                                            "str r2, [sp, #4]\n\t"
+                                            "ldr r0, [sp, #32]\n\t" /* n_blocks */
+                                            "subs r0, r0, #1\n\t"
+                                            "str r0, [sp, #32]\n\t"
+                                            "bne 5b\n\t"
+                                            "add sp, sp, #40\n\t"
+                                            "pop {r4-r11, pc}\n\t");
 }
 
-/* One step of fw_mlp_dsp_dot2_64: two x pairs (r4, r5), two pairs of each row (r6-r7, r8-r9);
+/* One step of fw_mlp_dsp_blocks2_64: two x pairs (r4, r5), two pairs of each row (r6-r7, r8-r9);
  * accumulators r10:r11 (row r) and r12:lr (row r+1), low word first. */
 #define FW_MLP_DSP_STEP2                                                                           \
     "ldr r4, [r1], #4\n\t"                                                                         \
@@ -99,7 +161,7 @@ fw_mlp_dsp_dot4_32(FW_MLP_DSP_ASM_ARG int32_t *acc, FW_MLP_DSP_ASM_ARG const int
     "smlald r10, r11, r7, r5\n\t"                                                                  \
     "smlald r12, lr, r9, r5\n\t"
 
-/* One pair of fw_mlp_dsp_dot2_64 (the rest after the groups). */
+/* One pair of fw_mlp_dsp_blocks2_64 (the rest after the groups). */
 #define FW_MLP_DSP_STEP1                                                                           \
     "ldr r4, [r1], #4\n\t"                                                                         \
     "ldr r6, [r2], #4\n\t"                                                                         \
@@ -107,108 +169,283 @@ fw_mlp_dsp_dot4_32(FW_MLP_DSP_ASM_ARG int32_t *acc, FW_MLP_DSP_ASM_ARG const int
     "smlald r10, r11, r6, r4\n\t"                                                                  \
     "smlald r12, lr, r8, r4\n\t"
 
+/* Requantization of one 64-bit row (r10 low, r11 high word, shift n in r4; see
+ * fw_mlp_dsp_out64): t = sat32(acc >> (n - 1)), v = (t >> 1) + carry, sat16, ReLU by mask r9.
+ * n - 1 in 0..31 here; n = 0 and n >= 33 branch to 6f (after the function's return). */
+#define FW_MLP_DSP_REQ64_6                                                                         \
+    "subs r4, r4, #1\n\t"                                                                          \
+    "cmp r4, #31\n\t"                                                                              \
+    "bhi 6f\n\t"                                                                                   \
+    "lsr r6, r10, r4\n\t"                                                                          \
+    "rsb r5, r4, #32\n\t"                                                                          \
+    "lsl r7, r11, r5\n\t"                                                                          \
+    "orr r6, r6, r7\n\t"                                                                           \
+    "asr r7, r11, r4\n\t"                                                                          \
+    "cmp r7, r6, asr #31\n\t"                                                                      \
+    "itt ne\n\t"                                                                                   \
+    "mvnne r6, #0x80000000\n\t"                                                                    \
+    "eorne r6, r6, r7, asr #31\n\t"                                                                \
+    "7:\n\t"                                                                                       \
+    "asrs r6, r6, #1\n\t"                                                                          \
+    "adc r6, r6, #0\n\t"                                                                           \
+    "8:\n\t"                                                                                       \
+    "ssat r6, #16, r6\n\t"                                                                         \
+    "and r7, r9, r6, asr #31\n\t"                                                                  \
+    "bic r6, r6, r7\n\t"
+
+/* The rare shifts of FW_MLP_DSP_REQ64_6: n >= 33 (t = high word >> (n - 33)) and n = 0
+ * (v = sat32(acc), no rounding). */
+#define FW_MLP_DSP_REQ64_SLOW_6                                                                    \
+    "6:\n\t"                                                                                       \
+    "adds r5, r4, #1\n\t"                                                                          \
+    "beq 60f\n\t"                                                                                  \
+    "sub r5, r4, #32\n\t"                                                                          \
+    "asr r6, r11, r5\n\t"                                                                          \
+    "b 7b\n\t"                                                                                     \
+    "60:\n\t"                                                                                      \
+    "mov r6, r10\n\t"                                                                              \
+    "cmp r11, r10, asr #31\n\t"                                                                    \
+    "itt ne\n\t"                                                                                   \
+    "mvnne r6, #0x80000000\n\t"                                                                    \
+    "eorne r6, r6, r11, asr #31\n\t"                                                               \
+    "b 8b\n\t"
+
+/* Requantization of one 64-bit row (r12 low, lr high word, shift n in r8; see
+ * fw_mlp_dsp_out64): t = sat32(acc >> (n - 1)), v = (t >> 1) + carry, sat16, ReLU by mask r9.
+ * n - 1 in 0..31 here; n = 0 and n >= 33 branch to 9f (after the function's return). */
+#define FW_MLP_DSP_REQ64_9                                                                         \
+    "subs r8, r8, #1\n\t"                                                                          \
+    "cmp r8, #31\n\t"                                                                              \
+    "bhi 9f\n\t"                                                                                   \
+    "lsr r6, r12, r8\n\t"                                                                          \
+    "rsb r5, r8, #32\n\t"                                                                          \
+    "lsl r7, lr, r5\n\t"                                                                           \
+    "orr r6, r6, r7\n\t"                                                                           \
+    "asr r7, lr, r8\n\t"                                                                           \
+    "cmp r7, r6, asr #31\n\t"                                                                      \
+    "itt ne\n\t"                                                                                   \
+    "mvnne r6, #0x80000000\n\t"                                                                    \
+    "eorne r6, r6, r7, asr #31\n\t"                                                                \
+    "10:\n\t"                                                                                      \
+    "asrs r6, r6, #1\n\t"                                                                          \
+    "adc r6, r6, #0\n\t"                                                                           \
+    "11:\n\t"                                                                                      \
+    "ssat r6, #16, r6\n\t"                                                                         \
+    "and r7, r9, r6, asr #31\n\t"                                                                  \
+    "bic r6, r6, r7\n\t"
+
+/* The rare shifts of FW_MLP_DSP_REQ64_9: n >= 33 (t = high word >> (n - 33)) and n = 0
+ * (v = sat32(acc), no rounding). */
+#define FW_MLP_DSP_REQ64_SLOW_9                                                                    \
+    "9:\n\t"                                                                                       \
+    "adds r5, r8, #1\n\t"                                                                          \
+    "beq 90f\n\t"                                                                                  \
+    "sub r5, r8, #32\n\t"                                                                          \
+    "asr r6, lr, r5\n\t"                                                                           \
+    "b 10b\n\t"                                                                                    \
+    "90:\n\t"                                                                                      \
+    "mov r6, r12\n\t"                                                                              \
+    "cmp lr, r12, asr #31\n\t"                                                                     \
+    "itt ne\n\t"                                                                                   \
+    "mvnne r6, #0x80000000\n\t"                                                                    \
+    "eorne r6, r6, lr, asr #31\n\t"                                                                \
+    "b 11b\n\t"
+
+/** Work of fw_mlp_dsp_blocks2_64: n_blocks consecutive blocks of two rows of a 64-bit layer.
+ *  Pair counts in bytes of x (4 per pair), split as in fw_mlp_dsp_job4_t. */
+typedef struct {
+    const int16_t *x;      /* activation pairs */
+    const int16_t *w;      /* first row of the first block; rows follow at stride_bytes */
+    const int32_t *b;      /* bias of that row, int32 [2 n_blocks] */
+    const uint8_t *shift;  /* its requantization shift, [2 n_blocks], 0..62 */
+    int16_t *y;            /* out: its output, int16 [2 n_blocks] */
+    uint32_t stride_bytes; /* bytes from one row to the next (2 L->stride) */
+    uint32_t group_bytes;  /* 4 (n_pairs & ~7) */
+    uint32_t rest_bytes;   /* 4 (n_pairs & 7) */
+    uint32_t n_blocks;     /* >= 1 */
+    uint32_t relu_mask;    /* 0xFFFFFFFF: ReLU, 0: none */
+} fw_mlp_dsp_job2_t;
+
 /**
- * acc[i] += sum over pairs k < n_pairs of SMLALD(row i pair k, x pair k), i = 0, 1.
- * acc: int64 [2] (in: partial sums, out: sums); x: activation pairs; w0, w1: the two rows;
- * n_pairs >= 0. Groups of four pairs per loop iteration, then the rest one by one.
- * AAPCS: r0-r3 arguments, n_pairs on the stack.
+ * For each block of rows r, r+1: acc = b[r+i] + sum over pairs k of SMLALD(row r+i pair k,
+ * x pair k) in int64, then y[r+i] = sat16(rshift_round(acc, shift[r+i])), ReLU by the mask.
+ * The job is copied to the stack frame (sp+0 .. sp+36, field order of fw_mlp_dsp_job2_t) and
+ * advanced there block by block. AAPCS: job in r0.
  */
-__attribute__((naked, noinline)) static void
-fw_mlp_dsp_dot2_64(FW_MLP_DSP_ASM_ARG int64_t *acc, FW_MLP_DSP_ASM_ARG const int16_t *x,
-                   FW_MLP_DSP_ASM_ARG const int16_t *w0, FW_MLP_DSP_ASM_ARG const int16_t *w1,
-                   FW_MLP_DSP_ASM_ARG uint32_t n_pairs)
+__attribute__((naked, noipa)) static void
+fw_mlp_dsp_blocks2_64(FW_MLP_DSP_ASM_ARG const fw_mlp_dsp_job2_t *job)
 {
     __asm__ volatile("push {r4-r11, lr}\n\t"
-                     "ldr r4, [sp, #36]\n\t" /* n_pairs */
-                     "push {r0}\n\t"
-                     "ldrd r10, r11, [r0, #0]\n\t"
-                     "ldrd r12, lr, [r0, #8]\n\t"
-                     "bic r4, r4, #3\n\t"
-                     "add r0, r1, r4, lsl #2\n\t" /* end of the groups in x */
+                     "ldm r0, {r1-r10}\n\t"
+                     "push {r1-r10}\n\t"
+                     "5:\n\t"
+                     "ldr r1, [sp, #0]\n\t"  /* x */
+                     "ldr r2, [sp, #4]\n\t"  /* row r */
+                     "ldr r3, [sp, #20]\n\t" /* stride_bytes */
+                     "ldr r0, [sp, #8]\n\t"  /* b */
+                     "ldrd r10, r12, [r0], #8\n\t"
+                     "str r0, [sp, #8]\n\t"
+                     "asr r11, r10, #31\n\t"
+                     "asr lr, r12, #31\n\t"
+                     "add r3, r2, r3\n\t"    /* row r+1 */
+                     "ldr r0, [sp, #24]\n\t" /* group_bytes */
+                     "add r0, r1, r0\n\t"    /* end of the groups in x */
                      "cmp r1, r0\n\t"
                      "beq 2f\n\t"
-                     "1:\n\t" FW_MLP_DSP_STEP2 FW_MLP_DSP_STEP2 "cmp r1, r0\n\t"
+                     "1:\n\t" FW_MLP_DSP_STEP2 FW_MLP_DSP_STEP2 FW_MLP_DSP_STEP2 FW_MLP_DSP_STEP2
+                     "cmp r1, r0\n\t"
                      "bne 1b\n\t"
                      "2:\n\t"
-                     "ldr r4, [sp, #40]\n\t" /* n_pairs */
-                     "and r4, r4, #3\n\t"
-                     "add r0, r1, r4, lsl #2\n\t" /* end of x */
+                     "ldr r0, [sp, #28]\n\t" /* rest_bytes */
+                     "add r0, r1, r0\n\t"    /* end of x */
                      "cmp r1, r0\n\t"
                      "beq 4f\n\t"
                      "3:\n\t" FW_MLP_DSP_STEP1 "cmp r1, r0\n\t"
                      "bne 3b\n\t"
                      "4:\n\t"
-                     "pop {r0}\n\t"
-                     "strd r10, r11, [r0, #0]\n\t"
-                     "strd r12, lr, [r0, #8]\n\t"
-                     "pop {r4-r11, pc}\n\t");
+                     "ldr r0, [sp, #12]\n\t" /* shift */
+                     "ldr r1, [sp, #16]\n\t" /* y */
+                     "ldr r9, [sp, #36]\n\t" /* relu_mask */
+                     "ldrb r4, [r0], #1\n\t"
+                     "ldrb r8, [r0], #1\n\t"
+                     "str r0, [sp, #12]\n\t" FW_MLP_DSP_REQ64_6
+                     "strh r6, [r1], #2\n\t" FW_MLP_DSP_REQ64_9 "strh r6, [r1], #2\n\t"
+                     "str r1, [sp, #16]\n\t"
+                     "ldr r2, [sp, #4]\n\t"
+                     "ldr r3, [sp, #20]\n\t"
+                     "add r2, r2, r3, lsl #1\n\t" /* next block: row r+2 */
+                     "str r2, [sp, #4]\n\t"
+                     "ldr r0, [sp, #32]\n\t" /* n_blocks */
+                     "subs r0, r0, #1\n\t"
+                     "str r0, [sp, #32]\n\t"
+                     "bne 5b\n\t"
+                     "add sp, sp, #40\n\t"
+                     "pop {r4-r11, pc}\n\t" FW_MLP_DSP_REQ64_SLOW_6 FW_MLP_DSP_REQ64_SLOW_9);
 }
 
-/** rshift_round(a, n) of an int32 accumulator, exact without a wider type: for 1 <= n <= 31,
- *  (a + 2^(n-1)) >> n = (a >> n) + bit n-1 of a; for n >= 32, |a| < 2^(n-1) gives 0. */
-static inline int32_t fw_mlp_dsp_round32(int32_t a, uint32_t n)
+/** Work of fw_mlp_dsp_rows3_32: every row of an int32-proven layer with three pairs. */
+typedef struct {
+    const int16_t *x;     /* the three activation pairs */
+    const int16_t *w;     /* row 0; rows follow at 12 bytes (stride 6) */
+    const int32_t *b;     /* int32 [n_out] */
+    const uint8_t *shift; /* [n_out], 0..62 */
+    int16_t *y;           /* out: int16 [n_out] */
+    uint32_t n_out;       /* >= 1 */
+    uint32_t relu;        /* 1: ReLU (USAT #15), 0: SSAT #16 */
+} fw_mlp_dsp_job3_t;
+
+/* One row of fw_mlp_dsp_rows3_32: bias, the row's three pairs and its shift n in one chain of
+ * loads, three SMLAD, then rshift_round as t = acc >> (n - 1), (t >> 1) + carry: exact for
+ * n = 1..62 (a register shift by 32 or more gives the sign, and rshift_round of an int32 by
+ * n >= 32 is 0, as t = 0 or -1 gives); n = 0 keeps acc. */
+#define FW_MLP_DSP_ROW3(sat, label)                                                                \
+    "ldr r7, [r1], #4\n\t"                                                                         \
+    "ldr r8, [r2], #4\n\t"                                                                         \
+    "ldr r9, [r2], #4\n\t"                                                                         \
+    "ldr r10, [r2], #4\n\t"                                                                        \
+    "ldrb r11, [r3], #1\n\t"                                                                       \
+    "smlad r7, r8, r4, r7\n\t"                                                                     \
+    "smlad r7, r9, r5, r7\n\t"                                                                     \
+    "smlad r7, r10, r6, r7\n\t"                                                                    \
+    "subs r11, r11, #1\n\t"                                                                        \
+    "bmi " label "f\n\t"                                                                           \
+    "asr r7, r7, r11\n\t"                                                                          \
+    "asrs r7, r7, #1\n\t"                                                                          \
+    "adc r7, r7, #0\n\t" label ":\n\t" sat "strh r7, [r0], #2\n\t"
+
+/**
+ * y[r] = sat16(rshift_round(b[r] + sum_k SMLAD(row r pair k, x pair k), shift[r])), ReLU if
+ * relu, for all rows of a layer with three pairs (the actor's layer 1: 5 observations): the x
+ * pairs stay in r4-r6 and each row is one pass. AAPCS: job in r0.
+ */
+__attribute__((naked, noipa)) static void
+fw_mlp_dsp_rows3_32(FW_MLP_DSP_ASM_ARG const fw_mlp_dsp_job3_t *job)
 {
-    if (n >= 32u) {
-        return 0;
-    }
-    if (n == 0u) {
-        return a;
-    }
-    return (a >> n) + ((a >> (n - 1u)) & 1);
+    __asm__ volatile(
+        "push {r4-r11, lr}\n\t"
+        "ldr r7, [r0, #0]\n\t"
+        "ldr r2, [r0, #4]\n\t"
+        "ldr r1, [r0, #8]\n\t"
+        "ldr r3, [r0, #12]\n\t"
+        "ldr r12, [r0, #16]\n\t"
+        "ldr lr, [r0, #20]\n\t"
+        "ldr r11, [r0, #24]\n\t"
+        "ldm r7, {r4-r6}\n\t"
+        "mov r0, r12\n\t"             /* y */
+        "add lr, r12, lr, lsl #1\n\t" /* end of y */
+        "cmp r11, #0\n\t"
+        "bne 2f\n\t"
+        "1:\n\t" FW_MLP_DSP_ROW3("ssat r7, #16, r7\n\t",
+                                 "3") "cmp r0, lr\n\t"
+                                      "bne 1b\n\t"
+                                      "pop {r4-r11, pc}\n\t"
+                                      "2:\n\t" FW_MLP_DSP_ROW3("usat r7, #15, r7\n\t",
+                                                               "4") "cmp r0, lr\n\t"
+                                                                    "bne 2b\n\t"
+                                                                    "pop {r4-r11, pc}\n\t");
 }
 
-/** Four int32 accumulators -> int16 outputs: sat16 (SSAT #16), or with ReLU max(sat16, 0)
- *  (USAT #15); the ReLU test is made once for the four rows. */
-static inline void fw_mlp_dsp_out4(const int32_t a[4], const uint8_t *shift, uint8_t relu,
-                                   int16_t *y)
+/** a saturated to int32 (a fits when its high word is the sign of its low word). */
+static inline int32_t fw_mlp_dsp_sat32(int64_t a)
 {
-    if (relu != 0u) {
-        for (uint32_t i = 0; i < 4u; i++) {
-            y[i] = (int16_t)__builtin_arm_usat(fw_mlp_dsp_round32(a[i], shift[i]), 15);
-        }
-    } else {
-        for (uint32_t i = 0; i < 4u; i++) {
-            y[i] = (int16_t)__builtin_arm_ssat(fw_mlp_dsp_round32(a[i], shift[i]), 16);
-        }
+    int32_t lo = (int32_t)a;
+    int32_t hi = (int32_t)(a >> 32);
+    if (hi != (lo >> 31)) {
+        lo = (hi >> 31) ^ INT32_MAX;
     }
+    return lo;
 }
 
-/** Initial 64-bit accumulator of a row: bias plus the rounding constant of a shift by n. */
-static inline int64_t fw_mlp_dsp_bias64(int32_t b, uint32_t n)
-{
-    return (int64_t)b + ((n > 0u) ? ((int64_t)1 << (n - 1u)) : 0);
-}
-
-/** Pre-biased 64-bit accumulator -> int16 output: sat16(acc >> n), ReLU if relu. */
+/**
+ * int64 accumulator -> int16 output: sat16(rshift_round(acc, n)), ReLU if relu (0 <= n <= 62).
+ * With t = floor(acc / 2^(n-1)), rshift_round(acc, n) = floor((t + 1) / 2) = (t >> 1) + (t & 1);
+ * the map from t to the output is monotone and saturated already at t = 2^31 - 1 (2^30) and
+ * t = -2^31 (-2^30), so t may be saturated to int32 first: the rest is 32-bit.
+ */
 static inline int16_t fw_mlp_dsp_out64(int64_t acc, uint32_t n, uint8_t relu)
 {
-    int16_t v = fw_sat16(acc >> n);
-    if ((relu != 0u) && (v < 0)) {
-        v = 0;
+    int32_t v;
+    if (n == 0u) {
+        v = fw_mlp_dsp_sat32(acc);
+    } else {
+        int32_t t = fw_mlp_dsp_sat32(acc >> (n - 1u));
+        v = (t >> 1) + (t & 1);
     }
-    return v;
+    return (int16_t)((relu != 0u) ? __builtin_arm_usat(v, 15) : __builtin_arm_ssat(v, 16));
 }
 
-/** Rows r..r+3 of an int32-proven layer with SMLAD. */
-static void fw_mlp_dsp_rows4(const fw_mlp_layer_t *L, uint32_t r, uint32_t pairs, const int16_t *x,
-                             int16_t *y)
+/** Rows 0 .. 4 (n_out / 4) - 1 of an int32-proven layer with SMLAD, requantized in the asm. */
+static void fw_mlp_dsp_rows4_32(const fw_mlp_layer_t *L, const int16_t *x, int16_t *y)
 {
-    int32_t a[4] = {L->b[r], L->b[r + 1u], L->b[r + 2u], L->b[r + 3u]};
-    fw_mlp_dsp_dot4_32(a, x, L->w + r * L->stride, 2u * (uint32_t)L->stride, pairs);
-    fw_mlp_dsp_out4(a, L->shift + r, L->relu, y + r);
+    uint32_t pairs = (uint32_t)L->stride / 2u;
+    fw_mlp_dsp_job4_t job = {x,
+                             L->w,
+                             L->b,
+                             L->shift,
+                             y,
+                             2u * (uint32_t)L->stride,
+                             4u * (pairs & ~7u),
+                             4u * (pairs & 7u),
+                             (uint32_t)L->n_out / 4u,
+                             L->relu};
+    fw_mlp_dsp_blocks4_32(&job);
 }
 
-/** Rows r, r+1 of a 64-bit layer with SMLALD. */
-static void fw_mlp_dsp_rows2_64(const fw_mlp_layer_t *L, uint32_t r, uint32_t pairs,
-                                const int16_t *x, int16_t *y)
+/** Rows 0 .. 2 (n_out / 2) - 1 of a 64-bit layer with SMLALD, requantized in the asm. */
+static void fw_mlp_dsp_rows2_64(const fw_mlp_layer_t *L, const int16_t *x, int16_t *y)
 {
-    const int16_t *w0 = L->w + r * L->stride;
-    uint32_t n0 = L->shift[r];
-    uint32_t n1 = L->shift[r + 1u];
-    int64_t a[2] = {fw_mlp_dsp_bias64(L->b[r], n0), fw_mlp_dsp_bias64(L->b[r + 1u], n1)};
-    fw_mlp_dsp_dot2_64(a, x, w0, w0 + L->stride, pairs);
-    y[r] = fw_mlp_dsp_out64(a[0], n0, L->relu);
-    y[r + 1u] = fw_mlp_dsp_out64(a[1], n1, L->relu);
+    uint32_t pairs = (uint32_t)L->stride / 2u;
+    fw_mlp_dsp_job2_t job = {x,
+                             L->w,
+                             L->b,
+                             L->shift,
+                             y,
+                             2u * (uint32_t)L->stride,
+                             4u * (pairs & ~7u),
+                             4u * (pairs & 7u),
+                             (uint32_t)L->n_out / 2u,
+                             (L->relu != 0u) ? 0xFFFFFFFFu : 0u};
+    fw_mlp_dsp_blocks2_64(&job);
 }
 
 /** Row r alone with SMLALD (exact for either accumulator width). */
@@ -217,7 +454,7 @@ static void fw_mlp_dsp_row1(const fw_mlp_layer_t *L, uint32_t r, uint32_t pairs,
 {
     const int16_t *w0 = L->w + r * L->stride;
     uint32_t n0 = L->shift[r];
-    int64_t a0 = fw_mlp_dsp_bias64(L->b[r], n0);
+    int64_t a0 = L->b[r];
     for (uint32_t k = 0; k < 2u * pairs; k += 2u) {
         a0 = __smlald(fw_mlp_dsp_pair(w0 + k), fw_mlp_dsp_pair(x + k), a0);
     }
@@ -230,13 +467,17 @@ void fw_mlp_dsp_layer(const fw_mlp_layer_t *L, const int16_t *x, int16_t *y)
     uint32_t pairs = (uint32_t)L->stride / 2u;
     uint32_t r = 0;
     if (L->acc64 != 0u) {
-        for (; r + 2u <= n_out; r += 2u) {
-            fw_mlp_dsp_rows2_64(L, r, pairs, x, y);
+        if (n_out >= 2u) {
+            fw_mlp_dsp_rows2_64(L, x, y);
+            r = n_out & ~1u;
         }
-    } else {
-        for (; r + 4u <= n_out; r += 4u) {
-            fw_mlp_dsp_rows4(L, r, pairs, x, y);
-        }
+    } else if (pairs == 3u) {
+        fw_mlp_dsp_job3_t job = {x, L->w, L->b, L->shift, y, n_out, L->relu};
+        fw_mlp_dsp_rows3_32(&job);
+        r = n_out;
+    } else if (n_out >= 4u) {
+        fw_mlp_dsp_rows4_32(L, x, y);
+        r = n_out & ~3u;
     }
     for (; r < n_out; r++) {
         fw_mlp_dsp_row1(L, r, pairs, x, y);
