@@ -57,5 +57,7 @@ def test_isqrt_div_round_sat_equal_python(lib):
         assert lib.fw_rshift_round(a, n) == qmath.rshift_round(a, n)
         assert lib.fw_sat16(a) == qmath.sat16(a)
         assert lib.fw_sat32(a) == qmath.sat32(a)
+        lim = abs(b)
+        assert lib.fw_clamp(a, lim) == qmath.clamp(a, lim) == min(max(a, -lim), lim)
     # the truncation rule is C's: toward zero for negative quotients
     assert lib.fw_div_trunc(-7, 2) == -3 and lib.fw_div_trunc(7, -2) == -3

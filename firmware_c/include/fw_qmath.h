@@ -48,6 +48,18 @@ static inline int64_t fw_rshift_round(int64_t x, int32_t n)
     return (x + ((int64_t)1 << (n - 1))) >> n;
 }
 
+/** Clamp x to [-lim, lim] (lim >= 0); Python twin qmath.clamp. */
+static inline int64_t fw_clamp(int64_t x, int64_t lim)
+{
+    if (x > lim) {
+        return lim;
+    }
+    if (x < -lim) {
+        return -lim;
+    }
+    return x;
+}
+
 /** a (Qa) * b (Qb) rounded to Q(a+b-n), saturated to int32. */
 static inline int32_t fw_mul_q(int32_t a, int32_t b, int32_t n)
 {
@@ -88,6 +100,7 @@ int32_t fw_add_sat32(int32_t a, int32_t b);
 int32_t fw_sub_sat32(int32_t a, int32_t b);
 int32_t fw_angle_diff(uint32_t a, uint32_t b);
 int64_t fw_div_trunc(int64_t a, int64_t b);
+int64_t fw_clamp(int64_t x, int64_t lim);
 
 /** sin of a binary angle (2^32 = one turn), Q15 in [-32767, 32767]: table of
  * FW_SIN_TABLE_LEN entries (fw_sin_table.h), index = angle >> 22, linear interpolation with

@@ -146,17 +146,6 @@ void fw_ctrl_slow_step(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t *restric
     fw_demod_set_vh(&s->demod, &c->demod, vh);
 }
 
-static int64_t fw_ctrl_clamp(int64_t x, int64_t lim)
-{
-    if (x > lim) {
-        return lim;
-    }
-    if (x < -lim) {
-        return -lim;
-    }
-    return x;
-}
-
 void fw_ctrl_step(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t *restrict c,
                   const fw_mlp_model_t *actor, const fw_ctrl_in_t *restrict in,
                   fw_ctrl_out_t *restrict out)
@@ -237,8 +226,8 @@ void fw_ctrl_step(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t *restrict c,
                         vmax - ff_d);
     pq = fw_pi_step_lim(&s->iq_pi, &c->iq_pi, (int64_t)s->iq_cmd - i_q_lf, -vmax - ff_q,
                         vmax - ff_q);
-    v_d = fw_ctrl_clamp(pd + ff_d, vmax);
-    v_q = fw_ctrl_clamp(pq + ff_q, vmax);
+    v_d = fw_clamp(pd + ff_d, vmax);
+    v_q = fw_clamp(pq + ff_q, vmax);
     mag = fw_isqrt(v_d * v_d + v_q * v_q);
     if (mag > vmax) {
         v_d = fw_div_trunc(v_d * vmax, mag);

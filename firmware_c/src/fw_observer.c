@@ -19,17 +19,6 @@ int32_t fw_observer_init(fw_observer_state_t *s, const fw_observer_cfg_t *c)
     return 0;
 }
 
-static int64_t fw_observer_clamp(int64_t x, int64_t lim)
-{
-    if (x > lim) {
-        return lim;
-    }
-    if (x < -lim) {
-        return -lim;
-    }
-    return x;
-}
-
 void fw_observer_step(fw_observer_state_t *s, const fw_observer_cfg_t *c, int64_t e, int64_t te_hat)
 {
     int64_t acc = (int64_t)c->k_acc * (te_hat - s->tl);
@@ -37,8 +26,8 @@ void fw_observer_step(fw_observer_state_t *s, const fw_observer_cfg_t *c, int64_
     int64_t tl_lim = (int64_t)c->tl_max * 65536;
     int64_t dtheta = (int64_t)s->w + fw_rshift_round((int64_t)c->k_theta * e, 15);
     s->theta = s->theta + (uint32_t)dtheta; /* mod 2^32, as qmath.wrap_u32 */
-    s->w_acc = fw_observer_clamp(s->w_acc + (int64_t)c->k_w * e + acc, w_lim);
+    s->w_acc = fw_clamp(s->w_acc + (int64_t)c->k_w * e + acc, w_lim);
     s->w = fw_sat32(fw_rshift_round(s->w_acc, 16));
-    s->tl_acc = fw_observer_clamp(s->tl_acc - (int64_t)c->k_tl * e, tl_lim);
+    s->tl_acc = fw_clamp(s->tl_acc - (int64_t)c->k_tl * e, tl_lim);
     s->tl = fw_sat32(fw_rshift_round(s->tl_acc, 16));
 }

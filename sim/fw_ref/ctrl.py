@@ -35,7 +35,15 @@ import numba
 import numpy as np
 
 from pirlhfi.sim.fw_ref import bpf, carrier, demod, mlp, observer, pi, svpwm, transforms, vh_law
-from pirlhfi.sim.fw_ref.qmath import div_trunc, isqrt, rshift_round, sat16, sat32, sin_q15
+from pirlhfi.sim.fw_ref.qmath import (
+    clamp,
+    div_trunc,
+    isqrt,
+    rshift_round,
+    sat16,
+    sat32,
+    sin_q15,
+)
 
 STATUS_NAMES = {
     0: "ok",
@@ -263,15 +271,6 @@ def slow_step(s, c, actor, w_ref, dvh_ext) -> None:
 
 
 @_jit
-def _clamp(x, lim):
-    if x > lim:
-        return lim
-    if x < -lim:
-        return -lim
-    return x
-
-
-@_jit
 def step(s, c, actor, inp, out) -> None:
     """One control tick: inp (ctrl_in_t record) -> out.duty; every estimate stays in s.
     actor: the MlpModel of policy ACTOR (mlp.EMPTY otherwise), as given to init."""
@@ -321,8 +320,8 @@ def step(s, c, actor, inp, out) -> None:
     vmax = max(np.int64(c.v_lim) - np.int64(s.vh.vh), np.int64(1))
     pd = pi.step_lim(s.id_pi, c.id_pi, np.int64(s.id_ref) - i_d_lf, -vmax - ff_d, vmax - ff_d)
     pq = pi.step_lim(s.iq_pi, c.iq_pi, np.int64(s.iq_cmd) - i_q_lf, -vmax - ff_q, vmax - ff_q)
-    v_d = _clamp(pd + ff_d, vmax)
-    v_q = _clamp(pq + ff_q, vmax)
+    v_d = clamp(pd + ff_d, vmax)
+    v_q = clamp(pq + ff_q, vmax)
     mag = isqrt(v_d * v_d + v_q * v_q)
     if mag > vmax:
         v_d = div_trunc(v_d * vmax, mag)

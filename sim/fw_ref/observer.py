@@ -19,7 +19,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from pirlhfi.sim.fw_ref.qmath import rshift_round, sat32, wrap_u32
+from pirlhfi.sim.fw_ref.qmath import clamp, rshift_round, sat32, wrap_u32
 
 observer_cfg_t = np.dtype(
     [
@@ -63,15 +63,6 @@ def init(s, c) -> np.int64:
 
 
 @_jit
-def _clamp(x, lim):
-    if x > lim:
-        return lim
-    if x < -lim:
-        return -lim
-    return x
-
-
-@_jit
 def step(s, c, e, te_hat) -> None:
     """Advance one tick with angle error e (Q15 rad) and torque estimate te_hat (Q10 N·m)."""
     e = np.int64(e)
@@ -80,8 +71,8 @@ def step(s, c, e, te_hat) -> None:
     )
     acc = np.int64(c.k_acc) * (np.int64(te_hat) - np.int64(s.tl))
     w_lim = np.int64(c.w_max) << np.int64(16)
-    s.w_acc = _clamp(s.w_acc + np.int64(c.k_w) * e + acc, w_lim)
+    s.w_acc = clamp(s.w_acc + np.int64(c.k_w) * e + acc, w_lim)
     s.w = sat32(rshift_round(s.w_acc, 16))
     tl_lim = np.int64(c.tl_max) << np.int64(16)
-    s.tl_acc = _clamp(s.tl_acc - np.int64(c.k_tl) * e, tl_lim)
+    s.tl_acc = clamp(s.tl_acc - np.int64(c.k_tl) * e, tl_lim)
     s.tl = sat32(rshift_round(s.tl_acc, 16))

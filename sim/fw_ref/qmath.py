@@ -55,6 +55,18 @@ def rshift_round(x: int, n: int) -> np.int64:
 
 
 @_jit
+def clamp(x: int, lim: int) -> np.int64:
+    """Clamp an integer to [-lim, lim] (lim >= 0)."""
+    x = np.int64(x)
+    lim = np.int64(lim)
+    if x > lim:
+        return lim
+    if x < -lim:
+        return -lim
+    return x
+
+
+@_jit
 def mul_q(a: int, b: int, n: int) -> np.int64:
     """Product of two int32 values in Qa and Qb, rounded to Q(a+b-n) and saturated to int32."""
     return sat32(rshift_round(np.int64(a) * np.int64(b), n))
