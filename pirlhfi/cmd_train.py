@@ -1,4 +1,6 @@
-"""`pirlhfi train --algo pirl|rl --seed S --out runs/NAME`: DDPG on the HFI-amplitude env.
+"""`pirlhfi train --algo pirl|rl --seed S [--episodes N] [--config FILE] --out runs/NAME`.
+
+DDPG on the HFI-amplitude env.
 
 Writes OUT/actor.safetensors + actor.json (the exporter's input), train_log.csv, checkpoint/
 and result.json; ``--resume`` continues a run that was killed, exactly (same options needed).
@@ -10,50 +12,57 @@ import argparse
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """Register the training options (defaults: the paper's, see pirlhfi.train.ddpg)."""
+    """Register the training options; unset flags take the config's values (the paper's
+    defaults of pirlhfi.train.ddpg unless the config file's [train] says otherwise)."""
     parser.add_argument("--algo", choices=("pirl", "rl"), default="pirl", help="λ = 0.1 or 0")
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--episodes", type=int, default=4000, help="episode budget")
     parser.add_argument("--out", required=True, help="run folder")
     parser.add_argument("--resume", action="store_true", help="continue the run in --out")
-    parser.add_argument("--preset", default="table1", help="plant preset name or TOML file")
-    parser.add_argument("--obs", choices=("paper", "paper+vh"), default="paper+vh")
-    parser.add_argument("--num-envs", type=int, default=16, help="motors stepped together")
-    parser.add_argument("--updates-per-transition", type=float, default=1.0)
-    parser.add_argument("--learning-starts", type=int, default=10_000, help="warm-up transitions")
-    parser.add_argument("--checkpoint-every", type=int, default=100, help="episodes")
+    parser.add_argument(
+        "--config",
+        "--preset",
+        dest="config",
+        default="table1",
+        help="preset name or TOML file (plant sections, [env], [train]); default table1",
+    )
+    parser.add_argument("--episodes", type=int, help="episode budget (default 4000)")
+    parser.add_argument("--obs", choices=("paper", "paper+vh"), help="default paper+vh")
+    parser.add_argument("--num-envs", type=int, help="motors stepped together (default 16)")
+    parser.add_argument("--updates-per-transition", type=float, help="default 1")
+    parser.add_argument("--learning-starts", type=int, help="warm-up transitions (default 10000)")
+    parser.add_argument("--checkpoint-every", type=int, help="episodes (default 100)")
     parser.add_argument(
         "--stop-at-convergence", action="store_true", help="end when Algorithm 1's rule fires"
     )
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
+FLAGS = ("episodes", "num_envs", "updates_per_transition", "learning_starts", "checkpoint_every")
+
+
 def run(args: argparse.Namespace) -> int:
     """Train and print result.json's main numbers."""
-    from pirlhfi.sim import presets
-    from pirlhfi.sim.params import SimPars
+    from pirlhfi import config
     from pirlhfi.train import env
-    from pirlhfi.train.ddpg import DDPGConfig, train
+    from pirlhfi.train.ddpg import train
 
-    pars = SimPars.from_dict(presets.load(args.preset))
-    env_cfg = env.EnvConfig(obs=args.obs)
-    cfg = DDPGConfig(
-        algo=args.algo,
-        seed=args.seed,
-        episodes=args.episodes,
-        num_envs=args.num_envs,
-        updates_per_transition=args.updates_per_transition,
-        learning_starts=args.learning_starts,
-        checkpoint_every=args.checkpoint_every,
-        stop_at_convergence=args.stop_at_convergence,
-    )
+    overrides: dict = {
+        "train": {k: getattr(args, k) for k in FLAGS if getattr(args, k) is not None}
+    }
+    if args.stop_at_convergence:
+        overrides["train"]["stop_at_convergence"] = True
+    if args.obs is not None:
+        overrides["env"] = {"obs": args.obs}
+    cfg = config.load(args.config, overrides)
+    dcfg = config.ddpg_config(cfg, args.algo, args.seed)
+    env_cfg = config.env_config(cfg)
 
     def make_env(num_envs: int, lam: float):
-        return env.make_env(num_envs, lam, config=env_cfg, pars=pars)
+        return env.make_env(num_envs, lam, config=env_cfg, pars=cfg.pars)
 
-    meta = {"preset": args.preset, "obs": args.obs}
+    meta = {"preset": args.config, "obs": env_cfg.obs}
     result = train(
-        cfg, make_env, args.out, resume=args.resume, progress=not args.quiet, env_meta=meta
+        dcfg, make_env, args.out, resume=args.resume, progress=not args.quiet, env_meta=meta
     )
     print(
         f"{result['episodes']} episodes in {result['wall_s']:.1f} s; converged at episode "
