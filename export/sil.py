@@ -22,7 +22,6 @@ call (fw_mlp_step on the observation the slow task formed, timed apart from the 
 from __future__ import annotations
 
 import json
-import math
 import time
 from dataclasses import dataclass
 from importlib import resources
@@ -534,39 +533,21 @@ def run(
     progress: bool = False,
 ) -> SilResult:
     """One scenario in SIL (one motor), the arguments as closed_loop.run; the same trace."""
-    if not (math.isfinite(duration) and duration > 0):
-        raise ParameterError(f"sil.run: duration must be > 0 s, got {duration}")
-    T_s = pars.timing.T_s
-    K = round(duration / T_s)
-    t = np.arange(K) * T_s
-    w = closed_loop._profile_values(speed_profile, t, "speed")
-    load = closed_loop._profile_values(load_profile, t, "load")
     runner = SilRunner(mod, pars, ctrl_pars, 1, seed, plant_overrides, actor, lockstep)
     runner.reset(theta_e=theta_e0)
-    chunk = 1000
-    parts = []
-    rng = range(0, K, chunk)
-    if progress:
-        from tqdm import tqdm
-
-        rng = tqdm(rng, desc="SIL", unit="ms", unit_scale=chunk * T_s * 1e3)
     t0 = time.perf_counter()
-    for k0 in rng:
-        k1 = min(K, k0 + chunk)
-        r = runner.advance(k1 - k0, w[k0:k1, None], load[k0:k1, None], 0.0, record=record)
-        if record:
-            parts.append(closed_loop.flatten(r))
+    trace = closed_loop.drive(
+        runner, speed_profile, load_profile, duration, record, progress, "SIL"
+    )
     wall = time.perf_counter() - t0
-    trace = None
-    if record:
-        trace = {key: np.concatenate([p[key] for p in parts], axis=0) for key in parts[0]}
+    K = round(duration / pars.timing.T_s)
     return SilResult(
         trace,
         runner.mismatch,
         latency_stats(runner.tick_ns),
         latency_stats(runner.slow_ns),
         latency_stats(runner.actor_ns),
-        K * T_s / wall,
+        K * pars.timing.T_s / wall,
         K,
     )
 

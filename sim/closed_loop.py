@@ -413,22 +413,39 @@ def run(
     when record is False (the fast path); runner holds the final plant and controller states.
     actor: the embedded actor's model for ctrl_pars.policy "actor" (see Runner).
     """
+    runner = Runner(pars, ctrl_pars, n, seed, plant_overrides, ctrl_sim_pars, actor)
+    runner.reset(theta_e=theta_e0)
+    trace = drive(runner, speed_profile, load_profile, duration, record, progress, "closed loop")
+    return trace, runner
+
+
+def drive(
+    runner: Runner,
+    speed_profile,
+    load_profile,
+    duration: float,
+    record: bool = True,
+    progress: bool = False,
+    desc: str = "closed loop",
+) -> dict | None:
+    """Advance a reset runner over ``duration`` s with the speed reference (rpm) and load
+    (N·m) profiles, the same for every motor, in 0.1 s chunks; returns the concatenated
+    trace ({key: (K, n)}) or None when record is False."""
     if not (math.isfinite(duration) and duration > 0):
-        raise ParameterError(f"closed_loop.run: duration must be > 0 s, got {duration}")
-    T_s = pars.timing.T_s
+        raise ParameterError(f"{desc}: duration must be > 0 s, got {duration}")
+    T_s = runner.pars.timing.T_s
     K = round(duration / T_s)
     t = np.arange(K) * T_s
     w = _profile_values(speed_profile, t, "speed")
     load = _profile_values(load_profile, t, "load")
-    runner = Runner(pars, ctrl_pars, n, seed, plant_overrides, ctrl_sim_pars, actor)
-    runner.reset(theta_e=theta_e0)
+    n = runner.n
     chunk = 1000
     parts = []
     rng = range(0, K, chunk)
     if progress:
         from tqdm import tqdm
 
-        rng = tqdm(rng, desc="closed loop", unit="ms", unit_scale=chunk * T_s * 1e3)
+        rng = tqdm(rng, desc=desc, unit="ms", unit_scale=chunk * T_s * 1e3)
     for k0 in rng:
         k1 = min(K, k0 + chunk)
         w_c = np.repeat(w[k0:k1, None], n, axis=1)
@@ -437,6 +454,5 @@ def run(
         if record:
             parts.append(flatten(r))
     if not record:
-        return None, runner
-    trace = {key: np.concatenate([p[key] for p in parts], axis=0) for key in parts[0]}
-    return trace, runner
+        return None
+    return {key: np.concatenate([p[key] for p in parts], axis=0) for key in parts[0]}
