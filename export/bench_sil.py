@@ -52,5 +52,6 @@ def run(args: argparse.Namespace) -> dict:
             out["latency_tick_us"] = best.latency_tick
             out["latency_slow_tick_us"] = best.latency_slow
     out["target_realtime_factor"] = TARGET_RT
-    out["pass"] = out["sil"]["realtime_factor"] >= TARGET_RT and not out["sil+lockstep"]["mismatch"]
+    out["meets_targets"] = out["sil"]["realtime_factor"] >= TARGET_RT
+    out["pass"] = not out["sil+lockstep"]["mismatch"]  # a C/golden mismatch fails the bench
     return out

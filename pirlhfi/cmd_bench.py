@@ -34,7 +34,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Run the chosen benchmark, print its JSON; exit 1 if it reports a failed budget."""
+    """Run the chosen benchmark, print its JSON; exit 1 if it reports ``"pass": false`` (a
+    failed check: a latency budget, a bit-exactness comparison). Speed targets are reported
+    as ``meets_targets`` and do not change the exit code."""
     from pirlhfi.sim.atomic import write_text_atomic
 
     result = args._bench(args)

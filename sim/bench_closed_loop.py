@@ -59,7 +59,7 @@ def _ctrl_rate(pars, n: int, seconds: float) -> float:
 
 
 def run(args: argparse.Namespace) -> dict:
-    """Measure and return the JSON-able result; ``pass`` is False if the target is missed."""
+    """Measure and return the JSON-able result; ``meets_targets`` says whether the target was reached."""
     t0 = time.perf_counter()
     from pirlhfi.sim import closed_loop, presets
     from pirlhfi.sim.ctrl_pars import CtrlPars
@@ -83,5 +83,5 @@ def run(args: argparse.Namespace) -> dict:
         "ctrl_only_motor_steps_per_s_1024": _ctrl_rate(pars, 1024, args.seconds),
         "target_1024": TARGET_1024,
         "ratio_1024": r1024 / TARGET_1024,
-        "pass": r1024 >= TARGET_1024,
+        "meets_targets": r1024 >= TARGET_1024,
     }

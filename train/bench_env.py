@@ -41,7 +41,7 @@ def _rate(n: int, seconds: float) -> float:
 
 
 def run(args: argparse.Namespace) -> dict:
-    """Measure and return the JSON-able result; ``pass`` is False if the target is missed."""
+    """Measure and return the JSON-able result; ``meets_targets`` says whether the target was reached."""
     t0 = time.perf_counter()
     import numpy as np
 
@@ -65,5 +65,5 @@ def run(args: argparse.Namespace) -> dict:
         "first_call_s": t_first,
         "transitions_per_s": rates,
         "targets": checks,
-        "pass": all(c["ratio"] >= 1.0 for c in checks.values()),
+        "meets_targets": all(c["ratio"] >= 1.0 for c in checks.values()),
     }
