@@ -24,7 +24,7 @@ import numpy as np
 
 from pirlhfi.sim.atomic import write_bytes_atomic, write_text_atomic
 from pirlhfi.sim.errors import ModelFileError, ParameterError
-from pirlhfi.sim.fw_ref.formats import OBS_LSB, Q_V
+from pirlhfi.sim.fw_ref.formats import OBS_LSB
 from pirlhfi.train.actor_io import MODEL_FILE, load_actor, model_bytes, save_actor
 
 __all__ = ["export", "load_actor", "save_actor"]
@@ -42,14 +42,6 @@ def default_in_lsb(actor) -> np.ndarray:
             f"{len(OBS_LSB)}: give in_lsb"
         )
     return np.array(OBS_LSB[: actor.n_obs], dtype=np.float64)
-
-
-def default_opts():
-    """Quantizer options of the export: QuantOptions with out_lsb = 2^-Q_V V, the golden
-    controller's V_h format (its policy actor adds the output unshifted)."""
-    from pirlhfi.export.quantize import QuantOptions
-
-    return QuantOptions(out_lsb=2.0**-Q_V)
 
 
 def synthetic_states(actor, n: int, seed: int) -> np.ndarray:
@@ -202,8 +194,8 @@ def export(
 
     calib: recorded observations (.npy [N, n_obs], SI); default: synthetic states (seed).
     in_lsb: int16 observation LSBs (SI); default ``default_in_lsb``. in_range: declared input
-    range [2, n_obs] (SI); default the full int16 range. opts: quantize.QuantOptions, default
-    ``default_opts()``.
+    range [2, n_obs] (SI); default the full int16 range. opts: quantize.QuantOptions (default
+    QuantOptions(): the controller's output LSB).
     """
     from tqdm import tqdm
 
@@ -223,7 +215,7 @@ def export(
     else:
         states, calib_name = load_calibration(calib, actor.n_obs), Path(calib).name
     with tqdm(total=3, desc="export", disable=not progress, unit="step") as bar:
-        q = quantize.quantize(actor, lsb, states, in_range, opts or default_opts())
+        q = quantize.quantize(actor, lsb, states, in_range, opts or quantize.QuantOptions())
         bar.update()
         out.parent.mkdir(parents=True, exist_ok=True)
         tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))

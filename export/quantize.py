@@ -31,6 +31,7 @@ from torch import nn
 
 from pirlhfi.sim.errors import ModelFileError, ParameterError
 from pirlhfi.sim.fw_ref import mlp
+from pirlhfi.sim.fw_ref.formats import ACTOR_OUT_LSB
 
 INT16_MAX = 32767
 INT16_MIN = -32768
@@ -40,10 +41,10 @@ WEIGHT_SCALES = ("per_layer", "per_channel", "auto")
 
 @dataclass(frozen=True)
 class QuantOptions:
-    """Choices of the quantizer (defaults: output LSB 2^-12 V, Q12 tanh input; the export
-    defaults to the controller's V_h format instead, export_run.default_opts)."""
+    """Choices of the quantizer (defaults: output LSB formats.ACTOR_OUT_LSB, the controller's
+    V_h format; Q12 tanh input)."""
 
-    out_lsb: float = 2.0**-12  # V per LSB of the ΔV_h output integer (int32)
+    out_lsb: float = ACTOR_OUT_LSB  # V per LSB of the ΔV_h output integer (int32)
     weight_scale: str = "auto"  # per_layer, per_channel, or auto (the smaller max error)
     act_headroom: float = 1.25  # activation format covers calibration max × this
     min_weight_bits: int = 12  # keep at least this many bits of |w| when making int32 provable

@@ -4,7 +4,7 @@ Each candidate (two hidden layers of the same width, ``CANDIDATES``) is a studen
 teacher's input normalization and dv_max, fitted by supervised regression (Adam, seeded, MSE in
 V) to the teacher's ΔV_h output on recorded states. Its quantized C (the export path:
 export/quantize.py, export/codegen.py) is cross-built as ``VARIANT`` and run in the emulator
-(export/bench_latency.py ``measure_actor``): the worst case over the timed inputs, central band,
+(export/harness/pil_actor.py ``measure_actor``): the worst case over the timed inputs, central band,
 is its cost. The largest candidate whose cycles fit ``budget_us * clock_mhz`` is exported; the
 table (hidden sizes, cycles, µs, distillation RMS error, optional quick-evaluation mean cost J,
 the teacher included) goes into the manifest's ``sizing`` section and ``sizing.md``.
@@ -23,7 +23,7 @@ import numpy as np
 from pirlhfi.sim.errors import ParameterError, PirlhfiError
 
 CANDIDATES = (8, 16, 24, 32, 48)  # hidden width per layer, 2 layers
-VARIANT = "dsp-O3-unroll"  # the fastest exact build of bench_latency
+VARIANT = "dsp-O3-unroll"  # the fastest exact build of the latency bench
 BAND = "central"
 
 
@@ -81,17 +81,16 @@ def actor_cycles(
     calibrated on states,
     as ``VARIANT`` in the emulator over n_timed inputs (int16 box corners first, then random),
     checked bit-exact against the integer reference (sim/fw_ref/mlp.py)."""
-    from pirlhfi.export import bench_latency as bl
-    from pirlhfi.export.export_run import default_opts
-    from pirlhfi.export.pil import PilError
-    from pirlhfi.export.quantize import quantize
+    from pirlhfi.export.harness import pil_actor
+    from pirlhfi.export.harness.pil import PilError
+    from pirlhfi.export.quantize import QuantOptions, quantize
     from pirlhfi.sim.fw_ref import mlp
 
-    q = quantize(actor, np.asarray(in_lsb, dtype=np.float64), states, None, opts or default_opts())
+    q = quantize(actor, np.asarray(in_lsb, dtype=np.float64), states, None, opts or QuantOptions())
     with tempfile.TemporaryDirectory(prefix="pirlhfi-sizing-") as tmp:
-        src = bl.generated_sources(q, Path(tmp))
-        inputs = bl.actor_inputs(src.sizes[0], max(n_timed, 2 ** (src.sizes[0] + 1)), 0)
-        outs, res = bl.measure_actor(src, VARIANT, inputs, n_timed, 0, build_dir)
+        src = pil_actor.generated_sources(q, Path(tmp))
+        inputs = pil_actor.actor_inputs(src.sizes[0], max(n_timed, 2 ** (src.sizes[0] + 1)), 0)
+        outs, res = pil_actor.measure_actor(src, VARIANT, inputs, n_timed, 0, build_dir)
     bad = int(np.count_nonzero(np.any(outs != mlp.step_batch(q.model, inputs), axis=1)))
     if bad:
         raise PilError(f"actor {src.sizes}: {bad} ARM outputs differ from the integer reference")
@@ -162,19 +161,20 @@ def add_costs(
 ) -> None:
     """Quick evaluation suite (seed 0) of every row's actor on plant ``pars`` (named ``preset``
     in the report): ``mean_cost_J`` into each row."""
-    from pirlhfi.train import evaluate
+    from pirlhfi.train import baselines
     from pirlhfi.train.actor_io import save_actor
+    from pirlhfi.train.suite import run_suite
 
-    specs = []
+    policies = []
     for r in rows:
         if r["teacher"]:
-            specs.append(f"actor:{teacher_dir}")
+            policies.append(baselines.make_policy(f"actor:{teacher_dir}"))
         else:
             d = tmp / f"student_{r['hidden'][0]}x{r['hidden'][1]}"
             save_actor(students[tuple(r["hidden"])], d)
-            specs.append(f"actor:{d}")
-    raw = evaluate.run_suite(
-        specs, pars, quick=True, seeds=[0], out=tmp / "eval", meta={"preset": preset}
+            policies.append(baselines.make_policy(f"actor:{d}"))
+    raw = run_suite(
+        policies, pars, quick=True, seeds=[0], out=tmp / "eval", meta={"preset": preset}
     )
     costs = [v["mean_cost_J"][0] for v in raw["summary"].values()]
     for r, j in zip(rows, costs, strict=True):

@@ -1,4 +1,5 @@
-"""The `pirlhfi` command line: one subcommand per module, imported only when it runs.
+"""The `pirlhfi` command line: one subcommand per module of pirlhfi/commands, imported when the
+parser is built.
 
 Exit codes: 0 success; 1 a check failed (a budget, a bit-exactness comparison); 2 bad input
 (config, arguments); 3 a missing or corrupt model/checkpoint file; 4 a missing external tool;
@@ -13,14 +14,24 @@ import sys
 
 # name -> (module with add_arguments(parser) and run(args) -> int, one-line help)
 COMMANDS: dict[str, tuple[str, str]] = {
-    "pipeline": ("pirlhfi.cmd_pipeline", "the main job: train, evaluate, export, SIL, report"),
-    "config": ("pirlhfi.cmd_config", "show the effective configuration of a preset"),
-    "bench": ("pirlhfi.cmd_bench", "benchmarks; results as JSON"),
-    "train": ("pirlhfi.cmd_train", "DDPG (PIRL or standard RL) on the HFI env; resumable"),
-    "simulate": ("pirlhfi.cmd_simulate", "plant + golden controller: trace and metrics"),
-    "export": ("pirlhfi.cmd_export", "actor -> ONNX, quantized C and manifest.json"),
-    "evaluate": ("pirlhfi.cmd_evaluate", "policies on the evaluation scenarios: Table 2, figures"),
-    "sil": ("pirlhfi.cmd_sil", "C firmware + plant in the loop, lock-step vs the golden model"),
+    "pipeline": ("pirlhfi.commands.pipeline", "the main job: train, evaluate, export, SIL, report"),
+    "config": ("pirlhfi.commands.config", "show the effective configuration of a preset"),
+    "bench": ("pirlhfi.commands.bench", "benchmarks; results as JSON"),
+    "train": ("pirlhfi.commands.train", "DDPG (PIRL or standard RL) on the HFI env; resumable"),
+    "simulate": ("pirlhfi.commands.simulate", "plant + golden controller: trace and metrics"),
+    "export": ("pirlhfi.commands.export", "actor -> ONNX, quantized C and manifest.json"),
+    "evaluate": (
+        "pirlhfi.commands.evaluate",
+        "policies on the evaluation scenarios: Table 2, figures",
+    ),
+    "sil": (
+        "pirlhfi.commands.sil",
+        "C firmware + plant in the loop, lock-step vs the golden model",
+    ),
+    "firmware": (
+        "pirlhfi.commands.firmware",
+        "generated C of the firmware: controller cfg, tables",
+    ),
 }
 
 

@@ -19,7 +19,6 @@ OUT/report.md              everything above in one page
 
 from __future__ import annotations
 
-import hashlib
 import json
 import shutil
 import time
@@ -40,10 +39,6 @@ STAGES: tuple[str, ...] = ("train", "evaluate", "export", "sil", "latency", "rep
 
 def _log(msg: str) -> None:
     print(f"[pipeline] {msg}", flush=True)
-
-
-def _config_hash(cfg: config_mod.RunConfig) -> str:
-    return hashlib.sha256(config_mod.show(cfg).encode()).hexdigest()[:16]
 
 
 def _done(folder: Path, cfg_hash: str) -> dict | None:
@@ -71,16 +66,12 @@ def run_names(cfg: config_mod.RunConfig) -> list[tuple[str, int]]:
 
 def _train_one(cfg: config_mod.RunConfig, algo: str, seed: int, out: str) -> dict:
     """One training run (in a worker process); resumes a killed run from its checkpoint."""
-    from pirlhfi.train import checkpoint, ddpg, env
-
-    env_cfg = config_mod.env_config(cfg)
-
-    def make_env(num_envs: int, lam: float):
-        return env.make_env(num_envs, lam, config=env_cfg, pars=cfg.pars)
+    from pirlhfi.train import checkpoint, ddpg
 
     resume = checkpoint.exists(Path(out) / "checkpoint")
-    dcfg = config_mod.ddpg_config(cfg, algo, seed)
-    return ddpg.train(dcfg, make_env, out, resume=resume, progress=False)
+    return ddpg.train(
+        cfg.ddpg(algo, seed), lambda n: cfg.make_env(algo, n), out, resume=resume, progress=False
+    )
 
 
 def _log_rows(path: Path) -> int:
@@ -98,7 +89,7 @@ def stage_train(cfg: config_mod.RunConfig, out: Path, progress: bool) -> dict:
     runs = run_names(cfg)
     folders = {(a, s): out / f"{a}_s{s}" for a, s in runs}
     todo = [(a, s) for a, s in runs if not (folders[(a, s)] / "result.json").is_file()]
-    per_run = config_mod.ddpg_config(cfg, "pirl", 0).episodes
+    per_run = cfg.train.episodes
     results: dict[str, dict] = {}
     if todo:
         workers = min(cfg.pipeline.workers, len(todo))
@@ -124,40 +115,21 @@ def stage_train(cfg: config_mod.RunConfig, out: Path, progress: bool) -> dict:
     return {"runs": results}
 
 
-def record_states(cfg: config_mod.RunConfig, run_dir: Path, episodes: int, seed: int) -> np.ndarray:
-    """Observations (SI, float64 [M, n_obs]) the trained actor meets in the training env:
-    the quantizer's calibration set."""
-    import torch
-
-    from pirlhfi.train import actor_io, env
-
-    actor, _ = actor_io.load_actor(run_dir)
-    envs = env.make_env(16, 0.0, config=config_mod.env_config(cfg), pars=cfg.pars)
-    obs, _ = envs.reset(seed=seed)
-    n_steps = config_mod.env_config(cfg).n_steps
-    states = []
-    with torch.no_grad():
-        for _ in range(episodes * n_steps):
-            states.append(obs.astype(np.float64))
-            act = actor(torch.from_numpy(np.asarray(obs, dtype=np.float32))).numpy()
-            obs, *_ = envs.step(act)
-    envs.close()
-    return np.concatenate(states, axis=0)
-
-
 def stage_evaluate(cfg: config_mod.RunConfig, out: Path, train_dir: Path, progress: bool) -> dict:
     """The baselines and every trained actor on the evaluation scenarios (Table 2)."""
-    from pirlhfi.train import evaluate
+    from pirlhfi.export.policies import make_policy
+    from pirlhfi.train.suite import run_suite
 
     specs = ["fixed", "heuristic", "vesc"]
     specs += [f"actor:{train_dir / f'{a}_s{s}'}" for a, s in run_names(cfg)]
-    raw = evaluate.run_suite(
-        specs,
+    raw = run_suite(
+        [make_policy(s, cfg.ctrl) for s in specs],
         cfg.pars,
         quick=cfg.pipeline.eval_quick,
         seeds=list(range(cfg.pipeline.eval_seeds)),
         out=out,
-        meta={"preset": cfg.pipeline.plant},
+        ctrl=cfg.ctrl,
+        meta={"preset": cfg.pipeline.plant, "specs": specs},
         progress=progress,
     )
     return {"summary": raw["summary"], "policies": specs}
@@ -166,10 +138,15 @@ def stage_evaluate(cfg: config_mod.RunConfig, out: Path, train_dir: Path, progre
 def stage_export(cfg: config_mod.RunConfig, out: Path, train_dir: Path, progress: bool) -> dict:
     """The first PIRL (else first) actor -> ONNX + C, calibrated on its own recorded states."""
     from pirlhfi.export import export_run
+    from pirlhfi.train.actor_io import load_actor
+    from pirlhfi.train.calibration import record_states
 
     algo, seed = next(((a, s) for a, s in run_names(cfg) if a == "pirl"), run_names(cfg)[0])
     run_dir = train_dir / f"{algo}_s{seed}"
-    states = record_states(cfg, run_dir, cfg.pipeline.calib_episodes, seed=1000 + seed)
+    actor, _ = load_actor(run_dir)
+    states = record_states(
+        actor, cfg.make_env("rl", 16), cfg.pipeline.calib_episodes, cfg.env.n_steps, 1000 + seed
+    )
     calib = out.parent / "calib_states.npy"
 
     def save(p: Path) -> None:
@@ -181,40 +158,40 @@ def stage_export(cfg: config_mod.RunConfig, out: Path, train_dir: Path, progress
     return {"source": str(run_dir), "calib_states": int(states.shape[0]), "manifest": man}
 
 
-def _cli(argv: list[str], log: Path) -> int:
-    """Run a pirlhfi subcommand in-process, its printed output going to ``log``."""
-    from contextlib import redirect_stdout
+def stage_sil(cfg: config_mod.RunConfig, out: Path, root: Path, progress: bool) -> dict:
+    """The C firmware with the exported actor in the loop on the (quick) scenarios, lock-step
+    against the golden model (export/harness/sil.py)."""
+    from pirlhfi.export.harness import sil
+    from pirlhfi.export.harness.c_controller import build_ctrl, load_export
+    from pirlhfi.train import scenarios
 
-    from pirlhfi.cli import main
-
-    with open(log, "w", encoding="utf-8") as f, redirect_stdout(f):
-        return main(argv)
-
-
-def stage_sil(cfg: config_mod.RunConfig, out: Path, root: Path) -> dict:
-    """`pirlhfi sil` of the exported actor on the (quick) scenarios, lock-step on."""
-    argv = ["sil", str(root / "export"), "--out", str(out), "--preset", str(root / "config.toml")]
-    argv += ["--scenario", "quick" if cfg.pipeline.sil_quick else "all"]
-    code = _cli(argv, out / "sil.log")
-    if code not in (0, 1):
-        raise ParameterError(f"sil stage failed with exit code {code}; see {out / 'sil.log'}")
-    sil = json.loads((out / "sil.json").read_text(encoding="utf-8"))
-    mismatches = {k: v["mismatch"] for k, v in sil["scenarios"].items() if v["mismatch"]}
-    return {"bit_exact": not mismatches, "mismatches": mismatches, "sil": sil}
+    actor = load_export(root / "export")
+    sset = scenarios.select(cfg.pars, ["quick" if cfg.pipeline.sil_quick else "all"], cfg.ctrl)
+    cp = cfg.ctrl.with_changes(policy="actor", actor_out_lsb=actor.out_lsb)
+    summary = sil.run_scenarios(
+        build_ctrl(actor=actor), cfg.pars, cp, list(sset.scenarios), sset.duration,
+        sset.settle_s, out, actor=actor, meta={"preset": cfg.pipeline.plant},
+        progress=progress,
+    )  # fmt: skip
+    mismatches = {k: v["mismatch"] for k, v in summary["scenarios"].items() if v["mismatch"]}
+    return {"bit_exact": not mismatches, "mismatches": mismatches, "sil": summary}
 
 
 def stage_latency(cfg: config_mod.RunConfig, out: Path, root: Path) -> dict:
-    """`pirlhfi bench latency` of the exported actor (and the ISR tick) on an emulated M4."""
+    """Cycles of the exported actor and of the ISR tick on an emulated Cortex-M4 against the
+    budget (export/harness/latency.py): latency.json and latency.md."""
+    from pirlhfi.export.harness import latency
+
     if shutil.which("arm-none-eabi-gcc") is None:
         _log("latency: arm-none-eabi-gcc is not installed; the Cortex-M4 budget is skipped")
         return {"skipped": "arm-none-eabi-gcc not installed (apt-get install gcc-arm-none-eabi)"}
-    argv = ["bench", "latency", "--out", str(out / "latency.json"), "--md", str(out / "latency.md")]
-    argv += ["--export", str(root / "export"), "--clock-mhz", str(cfg.pipeline.clock_mhz)]
-    argv += ["--budget-us", str(cfg.pipeline.budget_us)]
-    code = _cli(argv, out / "latency.log")
-    if code not in (0, 1):
-        raise ParameterError(f"latency stage failed with exit code {code}; see {out}/latency.log")
-    result = json.loads((out / "latency.json").read_text(encoding="utf-8"))
+    p = cfg.pipeline
+    opts = latency.LatencyOptions(
+        export=root / "export", clock_mhz=p.clock_mhz, budget_us=p.budget_us
+    )
+    result = latency.measure(opts)
+    write_text_atomic(out / "latency.json", json.dumps(result, indent=2, sort_keys=True) + "\n")
+    write_text_atomic(out / "latency.md", latency.markdown(result))
     return {"pass": result.get("pass"), "latency": result}
 
 
@@ -286,7 +263,7 @@ def run(
         raise ParameterError(
             f"output folder {out} is not writable: {e.strerror}", hint="choose another --out"
         ) from e
-    h = _config_hash(cfg)
+    h = cfg.digest()
     old = out / "config.toml"
     if old.is_file() and not force and old.read_text(encoding="utf-8") != config_mod.show(cfg):
         raise ParameterError(
@@ -298,7 +275,7 @@ def run(
         "train": lambda d: stage_train(cfg, d, progress),
         "evaluate": lambda d: stage_evaluate(cfg, d, out / "train", progress),
         "export": lambda d: stage_export(cfg, d, out / "train", progress),
-        "sil": lambda d: stage_sil(cfg, d, out),
+        "sil": lambda d: stage_sil(cfg, d, out, progress),
         "latency": lambda d: stage_latency(cfg, d, out),
     }
     done: dict[str, dict] = {}

@@ -9,13 +9,14 @@ the nominal parameters (R_s +15 %, ...): the controller never sees the plant's t
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, fields
 
 import numpy as np
 
 from pirlhfi.sim.errors import ParameterError
 from pirlhfi.sim.fw_ref import bpf, carrier, ctrl, vh_law
-from pirlhfi.sim.fw_ref.formats import Q_I, Q_V, speed_lsb
+from pirlhfi.sim.fw_ref.formats import ACTOR_OUT_LSB, Q_I, Q_V, speed_lsb
 from pirlhfi.sim.params import SimPars
 
 
@@ -46,7 +47,7 @@ class CtrlPars:
     # i_q* would put 1.2 kHz content into i_q that the demodulator takes for an angle error
     tl_ff: bool = False  # add T_L_hat / K_t to i_q*: faster load rejection, but it feeds the
     # observer noise into the torque (6x the i_q noise at the default noise); off by default
-    actor_out_lsb: float = 2.0**-Q_V  # V per LSB of the embedded actor's output (the export's
+    actor_out_lsb: float = ACTOR_OUT_LSB  # V per LSB of the embedded actor's output (the export's
     # out_lsb): 2^-(Q_V + k), k = 0..20, so the controller converts it by a right shift of k
 
     def __post_init__(self) -> None:
@@ -223,7 +224,10 @@ def build_cfg(cp: CtrlPars, pars: SimPars, n: int = 1) -> np.ndarray:
     return c
 
 
-def rpm_to_bapt(rpm, pars: SimPars) -> np.ndarray:
-    """Mechanical rpm -> electrical speed in BAPT (int32 array, rounded)."""
-    w_e = np.asarray(rpm, dtype=np.float64) * (2.0 * math.pi / 60.0) * pars.motor.n_p
-    return np.floor(w_e / speed_lsb(pars.timing.T_s) + 0.5).astype(np.int32)
+def build_cfgs(cp: CtrlPars | Sequence[CtrlPars], pars: SimPars, n: int) -> np.ndarray:
+    """n records of ctrl_cfg_t: one CtrlPars for every motor, or a sequence of n (one each)."""
+    if isinstance(cp, CtrlPars):
+        return build_cfg(cp, pars, n)
+    if len(cp) != n:
+        raise ParameterError(f"ctrl cfg: {len(cp)} CtrlPars for {n} motors")
+    return np.concatenate([build_cfg(c, pars, 1) for c in cp])

@@ -141,3 +141,20 @@ def voltage_margin(pars: SimPars, rpm, T_L, V_h: float = 2.0) -> np.ndarray:
     v_d, v_q = steady_state_voltage(pars, rpm, T_L)
     peak = np.hypot(np.abs(v_d) + V_h, v_q)
     return pars.inverter.V_dc / np.sqrt(3.0) - peak
+
+
+# V of steady-state voltage headroom kept free for the current loop when loads are capped: with
+# fixed 2 V the Table 1 drive loses lock once the margin at V_h = 4 V falls below about 1 V.
+HEADROOM_V = 2.0
+
+
+def load_limit_table(
+    pars: SimPars, max_rpm: float, vh_max: float, headroom_v: float = HEADROOM_V
+) -> tuple[np.ndarray, np.ndarray]:
+    """(rpm grid, largest load in [0, T_n] with voltage_margin >= headroom_v at V_h = vh_max)
+    on 51 speeds 0..max_rpm (N·m, on a 1 % of T_n grid, rounded down)."""
+    rpm = np.linspace(0.0, max_rpm, 51)
+    loads = np.linspace(0.0, pars.motor.T_n, 101)
+    ok = voltage_margin(pars, rpm[:, None], loads[None, :], vh_max) >= headroom_v
+    top = np.where(ok.any(axis=1), np.where(ok, loads[None, :], 0.0).max(axis=1), 0.0)
+    return rpm, top

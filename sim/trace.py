@@ -40,6 +40,18 @@ TRACE_KEYS: dict[str, tuple[str, str]] = {
     "T_e": ("N·m", "true electromagnetic torque"),
     "T_L": ("N·m", "load torque"),
 }
+# Controller-internal signals a closed-loop run records beside TRACE_KEYS (written by
+# ``write_run`` to ctrl_trace.npz): key -> (unit, meaning).
+CTRL_KEYS: dict[str, tuple[str, str]] = {
+    "v_alpha_cmd": ("V", "commanded stationary-frame voltage (delay-compensated angle)"),
+    "v_beta_cmd": ("V", "commanded stationary-frame voltage (delay-compensated angle)"),
+    "w_e_hat": ("rad/s", "estimated electrical speed"),
+    "w_ref": ("rad/s", "electrical speed reference"),
+    "T_e_hat": ("N·m", "controller's torque estimate"),
+    "T_L_hat": ("N·m", "controller's load-torque estimate"),
+    "i_q_ref": ("A", "q current reference i_q* of the speed loop"),
+    "err_demod": ("rad", "demodulated, normalized angle error"),
+}
 META_REQUIRED = ("pars", "seed", "controller")
 
 
@@ -142,35 +154,26 @@ def read_trace(path: str | Path) -> tuple[dict[str, np.ndarray], dict[str, Any]]
     return arrays, meta
 
 
-class TraceRecorder:
-    """Preallocated trace arrays for n_ticks samples of n_motors motors.
+def write_run(
+    folder: str | Path, trace: dict[str, np.ndarray], meta: dict[str, Any], pars, settle_s: float
+) -> dict:
+    """The files of one single-motor closed-loop run in ``folder``: trace.npz + trace.json
+    (TRACE_KEYS, write_trace), ctrl_trace.npz (CTRL_KEYS) and metrics.json
+    (metrics.summarize of the run with the plant's pars after settle_s); trace holds 1-D
+    arrays of every key. Returns the metrics."""
+    from pirlhfi.sim import metrics
 
-    ``arrays[key]`` is (n_ticks,) for ``t`` and (n_ticks, n_motors) otherwise (NaN until
-    written); fill row k with ``record(k, t=..., i_d=..., ...)`` (every key, scalars or
-    (n_motors,) arrays; values are copied) or by writing ``arrays[key][k]`` directly.
-    ``trace()`` gives the arrays, squeezed to (n_ticks,) when n_motors == 1.
-    """
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    write_trace(folder / "trace.npz", {k: trace[k] for k in TRACE_KEYS}, meta)
+    extra = {k: np.ascontiguousarray(trace[k], dtype=np.float64) for k in CTRL_KEYS}
 
-    def __init__(self, n_ticks: int, n_motors: int = 1) -> None:
-        if n_ticks < 1 or n_motors < 1:
-            raise ParameterError(f"trace: need n_ticks, n_motors >= 1, got {n_ticks}, {n_motors}")
-        self.n_ticks, self.n_motors = int(n_ticks), int(n_motors)
-        self.arrays = {
-            k: np.full((self.n_ticks,) if k == "t" else (self.n_ticks, self.n_motors), np.nan)
-            for k in TRACE_KEYS
-        }
+    def save(tmp: Path) -> None:
+        with open(tmp, "wb") as f:
+            np.savez(f, **extra)
 
-    def record(self, k: int, **values: Any) -> None:
-        """Store every trace key for sample k."""
-        if values.keys() != TRACE_KEYS.keys():
-            missing = sorted(set(TRACE_KEYS) - set(values))
-            extra = sorted(set(values) - set(TRACE_KEYS))
-            raise ParameterError(f"trace.record: missing {missing}, unknown {extra}")
-        for key, v in values.items():
-            self.arrays[key][k] = v
-
-    def trace(self) -> dict[str, np.ndarray]:
-        """The arrays (views), (n_ticks,) per key when one motor."""
-        if self.n_motors == 1:
-            return {k: a if k == "t" else a[:, 0] for k, a in self.arrays.items()}
-        return dict(self.arrays)
+    write_atomic(folder / "ctrl_trace.npz", save)
+    summary = metrics.summarize(trace, pars, settle_s)
+    text = json.dumps(summary, indent=2, sort_keys=True)
+    write_text_atomic(folder / "metrics.json", text + "\n")
+    return summary

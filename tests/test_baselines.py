@@ -7,9 +7,10 @@ import json
 import numpy as np
 import pytest
 
-from pirlhfi.sim.closed_loop import Runner, flatten
+from pirlhfi.sim import loop
 from pirlhfi.sim.ctrl_pars import CtrlPars
 from pirlhfi.sim.errors import ModelFileError, ParameterError
+from pirlhfi.sim.loop import Runner
 from pirlhfi.sim.params import SimPars
 from pirlhfi.train import baselines
 
@@ -26,7 +27,7 @@ def _run(policy: baselines.Policy, seconds: float = 0.4) -> dict:
     t = np.arange(steps * n_slow)[:, None] * PARS.timing.T_s
     w = POINTS[:, 0] * np.clip(t / 0.1, 0, 1)
     load = POINTS[:, 1] * PARS.motor.T_n * np.clip((t - 0.1) / 0.05, 0, 1)
-    r = Runner(PARS, policy.ctrl, len(POINTS), 0)
+    r = Runner(PARS, loop.golden(PARS, policy.ctrl, len(POINTS)), 0)
     r.reset()
     obs = np.zeros((len(POINTS), 6), dtype=np.int16)
     parts = []
@@ -37,8 +38,8 @@ def _run(policy: baselines.Policy, seconds: float = 0.4) -> dict:
             dvh = policy.act(obs)
             assert np.all(np.abs(dvh) <= policy.dv_max + 1e-6)
         sl = slice(k * n_slow, (k + 1) * n_slow)
-        parts.append(flatten(r.advance(n_slow, w[sl], load[sl], dvh)))
-    return {key: np.concatenate([p[key] for p in parts]) for key in parts[0]}
+        parts.append(r.advance(n_slow, w[sl], load[sl], dvh))
+    return loop.concat(parts)
 
 
 def test_specs():

@@ -12,7 +12,8 @@ import numpy as np
 import pytest
 import torch
 
-from pirlhfi import cli, cmd_export
+from pirlhfi import cli
+from pirlhfi.commands import export as cmd_export
 from pirlhfi.export import cbuild, codegen, export_run
 from pirlhfi.export import quantize as Q
 from pirlhfi.sim.errors import ModelFileError, ParameterError
@@ -214,7 +215,7 @@ def test_bad_arguments_name_the_problem(run_dir, tmp_path):
     (tmp_path / "taken" / "notes.txt").write_text("mine")
     with pytest.raises(ParameterError, match="not an export folder"):
         export_run.export(run_dir, tmp_path / "taken")
-    assert cli.COMMANDS["export"][0] == "pirlhfi.cmd_export"
+    assert cli.COMMANDS["export"][0] == "pirlhfi.commands.export"
 
 
 def test_unsupported_layer_is_named(make_actor, in_lsb, rollouts):

@@ -60,7 +60,6 @@ def test_config_refuses_bad_values() -> None:
         DDPGConfig(learning_starts=10)
     with pytest.raises(ParameterError, match="updates_per_transition"):
         DDPGConfig(updates_per_transition=float("nan"))
-    assert DDPGConfig(algo="pirl").lam == 0.1 and DDPGConfig(algo="rl").lam == 0.0
 
 
 def test_convergence_rule_against_its_definition() -> None:
@@ -170,16 +169,16 @@ def test_same_seed_same_weights_other_seed_other_weights(short_run: Path, tmp_pa
     )
 
 
-def test_algo_sets_the_env_lambda_and_nothing_else(tmp_path) -> None:
-    seen = []
+def test_algo_sets_the_env_lambda_and_nothing_else() -> None:
+    """The run configuration gives PIRL the reward's λ and standard RL λ = 0; every other
+    setting of the two environments is the same."""
+    from pirlhfi import config
 
-    def factory(n: int, lam: float):
-        seen.append(lam)
-        return make_toy_env(n, lam)
-
-    cfg = replace(SHORT, episodes=4, algo="rl")
-    train(cfg, factory, tmp_path / "rl", progress=False)
-    assert seen == [0.0]
+    cfg = config.load("quick", {"env": {"reward": {"lam": 0.3}}})
+    pirl, rl = cfg.make_env("pirl", 1), cfg.make_env("rl", 1)
+    assert pirl.config.reward.lam == 0.3 and rl.config.reward.lam == 0.0
+    assert replace(pirl.config, reward=rl.config.reward) == rl.config
+    assert pirl.ctrl_pars == rl.ctrl_pars and pirl.pars == rl.pars
 
 
 def test_existing_run_needs_resume_and_same_config(short_run: Path) -> None:
@@ -244,17 +243,15 @@ def test_cli_trains_on_the_hfi_env_and_refuses_to_overwrite(tmp_path) -> None:
 
 
 def test_bench_train_measures_both_trainers_on_the_toy_env() -> None:
-    import argparse
     import importlib.util
 
-    from pirlhfi.train import bench_train
+    from pirlhfi.train import bench
 
-    parser = argparse.ArgumentParser()
-    bench_train.add_arguments(parser)
-    argv = ["--env-factory", "toy_env:make_toy_env", "--updates", "20", "--repeats", "1"]
-    argv += ["--fill", "600", "--learning-starts", "600", "--episodes", "8"]
-    argv += ["--reward=-1e9", "--window", "2"]  # reached as soon as 2 episodes exist
-    result = bench_train.run(parser.parse_args(argv))
+    opts = bench.TrainBenchOptions(
+        "toy_env:make_toy_env", updates=20, repeats=1, fill=600, learning_starts=600,
+        episodes=8, reward=-1e9, window=2,  # the reward is reached as soon as 2 episodes exist
+    )  # fmt: skip
+    result = bench.trainer(opts)
     assert result["ours_update_ms"] > 0
     assert result["ours_to_reward"]["episode"] == 2
     if importlib.util.find_spec("stable_baselines3") is None:  # optional dependency

@@ -11,11 +11,12 @@ import pytest
 import torch
 
 from pirlhfi.export import export_run, quantize
-from pirlhfi.sim.closed_loop import Runner, flatten
+from pirlhfi.sim import loop
 from pirlhfi.sim.ctrl_pars import CtrlPars
 from pirlhfi.sim.errors import ModelFileError, ParameterError
 from pirlhfi.sim.fw_ref import ctrl, mlp, vh_law
 from pirlhfi.sim.fw_ref.formats import OBS_LSB, Q_V
+from pirlhfi.sim.loop import Runner
 from pirlhfi.sim.metrics import position_error
 from pirlhfi.sim.params import SimPars
 from pirlhfi.train import actor_io, baselines
@@ -63,7 +64,7 @@ def _float_loop(actor: Actor):
     """The float actor driving the controller's external input (as the env and actor:RUN do);
     returns (trace, observations SI per step)."""
     w, load = _profiles()
-    r = Runner(PARS, CtrlPars(policy="external"), len(POINTS), 3)
+    r = Runner(PARS, loop.golden(PARS, CtrlPars(policy="external"), len(POINTS)), 3)
     r.reset(vh0=VH0)
     parts, seen = [], []
     for k in range(STEPS):
@@ -72,8 +73,8 @@ def _float_loop(actor: Actor):
         with torch.no_grad():
             dvh = actor(torch.from_numpy(x)).numpy()[:, 0].astype(np.float64)
         sl = slice(k * N_SLOW, (k + 1) * N_SLOW)
-        parts.append(flatten(r.advance(N_SLOW, w[sl], load[sl], dvh)))
-    return {key: np.concatenate([p[key] for p in parts]) for key in parts[0]}, seen
+        parts.append(r.advance(N_SLOW, w[sl], load[sl], dvh))
+    return loop.concat(parts), seen
 
 
 def _embedded_loop(model: mlp.MlpModel, out_lsb: float):
@@ -81,15 +82,15 @@ def _embedded_loop(model: mlp.MlpModel, out_lsb: float):
     every block's slow task)."""
     w, load = _profiles()
     cp = CtrlPars(policy="actor", actor_out_lsb=out_lsb)
-    r = Runner(PARS, cp, len(POINTS), 3, actor=model)
+    r = Runner(PARS, loop.golden(PARS, cp, len(POINTS), model), 3)
     r.reset(vh0=VH0)
     parts, obs, out = [], [], []
     for k in range(STEPS):
         sl = slice(k * N_SLOW, (k + 1) * N_SLOW)
-        parts.append(flatten(r.advance(N_SLOW, w[sl], load[sl], 0.0)))
-        obs.append(r.states["obs_vec"].copy())
-        out.append(r.states["actor_out"][:, 0].copy())
-    trace = {key: np.concatenate([p[key] for p in parts]) for key in parts[0]}
+        parts.append(r.advance(N_SLOW, w[sl], load[sl], 0.0))
+        obs.append(r.controller.states["obs_vec"].copy())
+        out.append(r.controller.states["actor_out"][:, 0].copy())
+    trace = loop.concat(parts)
     return trace, np.array(obs), np.array(out)
 
 
@@ -105,7 +106,7 @@ def exported(request, tmp_path_factory):
     np.save(tmp / "calib.npy", calib)
     export_run.export(tmp / "run", tmp / "exp", calib=tmp / "calib.npy")
     lsb = export_run.default_in_lsb(actor)
-    q = quantize.quantize(actor, lsb, calib, opts=export_run.default_opts())
+    q = quantize.quantize(actor, lsb, calib)
     return actor, q, tmp, trace
 
 
@@ -155,13 +156,17 @@ def test_embedded_closed_loop_matches_the_float_actor_closed_loop(exported):
 
 def test_embedded_policy_runs_from_an_export_or_a_run(exported):
     actor, _, tmp, _ = exported
+    from pirlhfi.export import policies
+
     from_export = baselines.make_policy(f"embedded:{tmp / 'exp'}")
-    from_run = baselines.make_policy(f"embedded:{tmp / 'run'}")
+    from_run = policies.make_policy(f"embedded:{tmp / 'run'}")
     assert from_export.ctrl.policy == from_run.ctrl.policy == "actor"
     assert from_export.act is None and from_export.model is not None
     assert int(from_run.model.sizes[0]) == actor.n_obs
     with pytest.raises(ModelFileError, match="neither"):
-        baselines.make_policy(f"embedded:{tmp}")
+        policies.make_policy(f"embedded:{tmp}")
+    with pytest.raises(ModelFileError, match="holds no"):
+        baselines.make_policy(f"embedded:{tmp / 'run'}")  # the train layer does not quantize
 
 
 def test_actor_output_lsb_is_converted_by_an_exact_shift():
@@ -180,7 +185,7 @@ def test_actor_output_lsb_is_converted_by_an_exact_shift():
 
 def test_policy_actor_needs_a_fitting_model(exported):
     _, q, _, _ = exported
-    r = Runner(PARS, CtrlPars(policy="actor"), 1, 0)
+    r = Runner(PARS, loop.golden(PARS, CtrlPars(policy="actor"), 1), 0)
     with pytest.raises(ParameterError, match="status 8"):
         r.reset()
     wide = Actor(torch.tensor(OBS_MEAN), torch.tensor(OBS_SCALE), 0.25, (ctrl.MLP_MAX_WIDTH + 2,))
@@ -188,7 +193,9 @@ def test_policy_actor_needs_a_fitting_model(exported):
     qw = quantize.quantize(wide, np.array(OBS_LSB), states)
     assert not ctrl.actor_ok(qw.model) and ctrl.actor_ok(q.model)
     assert not ctrl.actor_ok(mlp.EMPTY)
-    Runner(PARS, CtrlPars(policy="fixed"), 1, 0, actor=qw.model).reset()  # ignored: not actor
+    Runner(
+        PARS, loop.golden(PARS, CtrlPars(policy="fixed"), 1, qw.model), 0
+    ).reset()  # ignored: not actor
 
 
 def test_corrupt_integer_model_is_a_clear_error(exported, tmp_path):
@@ -209,18 +216,18 @@ def test_corrupt_integer_model_is_a_clear_error(exported, tmp_path):
 def _advance(r: Runner, ticks: int):
     w = np.array([50.0, 200.0, 120.0])[: r.n]
     load = np.array([0.5, 0.0, 1.0])[: r.n]
-    return flatten(r.advance(ticks, w, load, 0.0))
+    return r.advance(ticks, w, load, 0.0)
 
 
 def test_partial_reset_leaves_the_other_motors_untouched():
-    a = Runner(PARS, CtrlPars(policy="heuristic"), 3, 5)
-    b = Runner(PARS, CtrlPars(policy="heuristic"), 3, 5)
+    a = Runner(PARS, loop.golden(PARS, CtrlPars(policy="heuristic"), 3), 5)
+    b = Runner(PARS, loop.golden(PARS, CtrlPars(policy="heuristic"), 3), 5)
     for r in (a, b):
         r.reset(theta_e=[0.1, -0.2, 0.3])
         _advance(r, 400)
     mask = np.array([False, True, False])
     b.reset(theta_e=0.05, vh0=[9.0, 3.0, 9.0], mask=mask)
-    assert b.states["vh"]["vh"][1] == 3 * 2**Q_V and b.plant.w_m[1] == 0.0
+    assert b.controller.states["vh"]["vh"][1] == 3 * 2**Q_V and b.plant.w_m[1] == 0.0
     assert b.plant.w_m[0] != 0.0 and b.k == a.k
     ta, tb = _advance(a, 600), _advance(b, 600)
     for key in ("theta_e", "theta_e_hat", "V_h", "i_q_meas", "T_e"):
@@ -230,12 +237,12 @@ def test_partial_reset_leaves_the_other_motors_untouched():
 
 
 def test_runner_state_round_trip_continues_exactly():
-    a = Runner(PARS, CtrlPars(policy="vesc"), 2, 9)
+    a = Runner(PARS, loop.golden(PARS, CtrlPars(policy="vesc"), 2), 9)
     a.reset(theta_e=[0.2, -0.1], vh0=[1.0, 3.5])
     _advance(a, 250)
     snap = a.get_state()
     ta = _advance(a, 300)
-    b = Runner(PARS, CtrlPars(policy="vesc"), 2, 1)
+    b = Runner(PARS, loop.golden(PARS, CtrlPars(policy="vesc"), 2), 1)
     b.reset()
     _advance(b, 37)
     b.set_state(snap)
@@ -243,4 +250,4 @@ def test_runner_state_round_trip_continues_exactly():
     for key in ta:
         assert np.array_equal(ta[key], tb[key]), key
     with pytest.raises(ParameterError, match="set_state"):
-        Runner(PARS, CtrlPars(), 3, 0).set_state(snap)
+        Runner(PARS, loop.golden(PARS, CtrlPars(), 3), 0).set_state(snap)

@@ -15,15 +15,10 @@ from gymnasium.vector import AutoresetMode
 import pirlhfi.train  # noqa: F401  (registers the environment)
 from pirlhfi.sim.errors import ParameterError
 from pirlhfi.sim.fw_ref.formats import OBS_LSB
+from pirlhfi.sim.machine import HEADROOM_V, load_limit_table
 from pirlhfi.sim.metrics import position_error
 from pirlhfi.train import checkpoint, reward
-from pirlhfi.train.env import (
-    HEADROOM_V,
-    EnvConfig,
-    HfiAmplitudeVecEnv,
-    load_limit_table,
-    make_env,
-)
+from pirlhfi.train.env import EnvConfig, HfiAmplitudeVecEnv
 
 ENV_ID = "pirlhfi/HfiAmplitude-v0"
 
@@ -63,9 +58,8 @@ def test_make_vec_and_the_trainer_contract():
     assert env.obs_mean.shape == env.obs_scale.shape == (6,) and np.all(env.obs_scale > 0)
     obs, info = env.reset(seed=0)
     assert obs.shape == (3, 6) and obs.dtype == np.float32 and info["V_h"].shape == (3,)
-    paper = make_env(2, 0.0, config=EnvConfig(obs="paper"))
-    assert paper.single_observation_space.shape == (5,) and paper.config.reward.lam == 0.0
-    assert make_env(2, 0.1).config.reward.lam == 0.1
+    paper = HfiAmplitudeVecEnv(2, EnvConfig(obs="paper"))
+    assert paper.single_observation_space.shape == (5,)
 
 
 def test_seeding_reproduces_and_reset_after_it_too():
@@ -106,7 +100,7 @@ def test_observation_is_what_the_controller_forms():
     _rollout(env, 30)
     obs, *_ = env.step(np.zeros((2, 1)))
     env.step(np.zeros((2, 1)))  # its first tick runs the 1 ms task that stores obs_vec
-    stored = env._runner.states["obs_vec"].astype(np.float64) * np.array(OBS_LSB)
+    stored = env._runner.controller.states["obs_vec"].astype(np.float64) * np.array(OBS_LSB)
     np.testing.assert_array_equal(obs, stored.astype(np.float32))
 
 
@@ -140,7 +134,7 @@ def test_lock_loss_terminates_with_the_penalty():
     env.reset(seed=4)
     _, r, te, tr, info = env.step(np.zeros((2, 1)))
     assert te.all() and not tr.any() and info["lock_lost"].all()
-    assert np.all(r == np.float32(reward.lock_penalty(env.config.reward)))
+    assert np.all(r == np.float32(reward.lock_penalty(env.config.reward, reward.GAMMA)))
     assert info["_final_obs"].all()
 
 
@@ -152,9 +146,7 @@ def test_reward_terms_by_hand_on_a_recorded_step(monkeypatch):
 
     def recording(*args, **kwargs):
         rec = advance(*args, **kwargs)
-        from pirlhfi.sim.closed_loop import flatten
-
-        seen.append({k: v.copy() for k, v in flatten(rec).items()})
+        seen.append({k: v.copy() for k, v in rec.items()})
         return rec
 
     monkeypatch.setattr(env._runner, "advance", recording)
@@ -226,7 +218,9 @@ def test_bad_config_is_rejected():
         EnvConfig(dv_max=0.0)
     with pytest.raises(ParameterError, match="num_envs"):
         HfiAmplitudeVecEnv(0)
-    assert math.isfinite(reward.lock_penalty(EnvConfig().reward))
+    assert math.isfinite(reward.lock_penalty(EnvConfig().reward, 0.99))
+    with pytest.raises(ParameterError, match="vh0"):
+        HfiAmplitudeVecEnv(1, EnvConfig(vh0_min=0.2))  # below the controller's V_h floor
 
 
 def test_a_restart_leaves_the_other_motors_alone():

@@ -10,10 +10,9 @@ import pytest
 
 from pirlhfi.cli import main
 from pirlhfi.sim import profiles
-from pirlhfi.sim.machine import voltage_margin
+from pirlhfi.sim.machine import HEADROOM_V, voltage_margin
 from pirlhfi.sim.params import SimPars
 from pirlhfi.train import baselines, evaluate, scenarios
-from pirlhfi.train.env import HEADROOM_V
 from pirlhfi.train.reward import RewardPars
 
 PARS = SimPars()

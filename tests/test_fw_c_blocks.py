@@ -7,7 +7,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from pirlhfi.export import sil
+from pirlhfi.export.harness.c_controller import build_ctrl
+from pirlhfi.export.harness.lockstep import first_difference
 from pirlhfi.sim.ctrl_pars import CtrlPars, build_cfg
 from pirlhfi.sim.fw_ref import bpf, carrier, ctrl, demod, observer, pi, svpwm, transforms, vh_law
 from pirlhfi.sim.params import SimPars
@@ -18,7 +19,7 @@ CFG = build_cfg(CtrlPars(policy="heuristic"), SimPars(), 1)
 
 @pytest.fixture(scope="module")
 def mod(cbuild_dir):
-    return sil.build_ctrl(cbuild_dir)
+    return build_ctrl(cbuild_dir)
 
 
 def _pair(mod, dtype, cname):
@@ -34,7 +35,7 @@ def _cfg(mod, rec, cname):
 
 
 def _same(g, c):
-    assert sil.first_difference(g[0], c[0], "state") is None
+    assert first_difference(g[0], c[0], "state") is None
 
 
 def test_pi(mod):

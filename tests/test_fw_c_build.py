@@ -4,14 +4,15 @@ integers of build_cfg."""
 
 from __future__ import annotations
 
-import importlib.util
 import shutil
 import subprocess
 
 import numpy as np
 import pytest
 
-from pirlhfi.export import sil
+from pirlhfi.cli import main
+from pirlhfi.export.firmware import firmware_dir
+from pirlhfi.export.harness.lockstep import first_difference
 from pirlhfi.sim.ctrl_pars import CtrlPars, build_cfg
 from pirlhfi.sim.fw_ref import ctrl
 from pirlhfi.sim.params import SimPars
@@ -21,17 +22,9 @@ M4 = ["-mcpu=cortex-m4", "-mthumb", "-O2"]
 needs_arm = pytest.mark.skipif(shutil.which("arm-none-eabi-gcc") is None, reason="no ARM gcc")
 
 
-def _gen_cfg():
-    path = sil.firmware_dir() / "tools" / "gen_ctrl_cfg.py"
-    spec = importlib.util.spec_from_file_location("gen_ctrl_cfg", path)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
-
-
 @pytest.mark.skipif(shutil.which("make") is None, reason="make not installed")
 def test_make_targets_warning_free(tmp_path):
-    fw = sil.firmware_dir()
+    fw = firmware_dir()
     targets = ["host", "ctrl-sanitized"]
     if shutil.which("arm-none-eabi-gcc"):
         targets.append("cortex-m4")
@@ -44,9 +37,9 @@ def test_make_targets_warning_free(tmp_path):
 
 @needs_arm
 def test_port_example_and_generated_cfg_compile_for_m4(tmp_path):
-    fw = sil.firmware_dir()
+    fw = firmware_dir()
     cfg_c = tmp_path / "ctrl_cfg.c"
-    assert _gen_cfg().main(["--policy", "vesc", "--out", str(cfg_c)]) == 0
+    assert main(["firmware", "cfg", "--policy", "vesc", "--out", str(cfg_c)]) == 0
     for src in (fw / "port" / "cortex_m_isr_example.c", cfg_c):
         cmd = ["arm-none-eabi-gcc", *WARN, *M4, f"-I{fw / 'include'}", "-c", str(src)]
         r = subprocess.run([*cmd, "-o", str(tmp_path / "x.o")], capture_output=True, text=True)
@@ -55,10 +48,10 @@ def test_port_example_and_generated_cfg_compile_for_m4(tmp_path):
 
 @pytest.mark.parametrize("policy", ("fixed", "heuristic", "actor"))
 def test_generated_cfg_has_the_build_cfg_bytes(tmp_path, policy):
-    fw = sil.firmware_dir()
+    fw = firmware_dir()
     cfg = build_cfg(CtrlPars(policy=policy), SimPars(), 1)
     cfg_c = tmp_path / "ctrl_cfg.c"
-    assert _gen_cfg().main(["--policy", policy, "--out", str(cfg_c)]) == 0
+    assert main(["firmware", "cfg", "--policy", policy, "--out", str(cfg_c)]) == 0
     main_c = tmp_path / "dump.c"
     main_c.write_text(
         '#include <stdio.h>\n#include "fw_ctrl.h"\nextern const fw_ctrl_cfg_t ctrl_cfg;\n'
@@ -71,6 +64,6 @@ def test_generated_cfg_has_the_build_cfg_bytes(tmp_path, policy):
     subprocess.run([str(exe), str(tmp_path / "cfg.bin")], check=True)
     got = np.frombuffer((tmp_path / "cfg.bin").read_bytes(), dtype=ctrl.ctrl_cfg_t)
     assert got.shape == (1,)
-    assert sil.first_difference(cfg[0], got[0], "cfg") is None
+    assert first_difference(cfg[0], got[0], "cfg") is None
     cfg[0]["k_adv"] += 1  # the comparison sees a one-LSB change
-    assert sil.first_difference(cfg[0], got[0], "cfg")[0] == "cfg.k_adv"
+    assert first_difference(cfg[0], got[0], "cfg")[0] == "cfg.k_adv"

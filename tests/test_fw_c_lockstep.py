@@ -10,7 +10,9 @@ import subprocess
 import numpy as np
 import pytest
 
-from pirlhfi.export import sil
+from pirlhfi.export.firmware import firmware_dir
+from pirlhfi.export.harness import lockstep
+from pirlhfi.export.harness.c_controller import build_ctrl
 from pirlhfi.sim.ctrl_pars import CtrlPars, build_cfg
 from pirlhfi.sim.fw_ref import ctrl
 from pirlhfi.sim.params import SimPars
@@ -21,7 +23,7 @@ N_TICKS = 4000
 
 @pytest.fixture(scope="module")
 def mod(cbuild_dir):
-    return sil.build_ctrl(cbuild_dir)
+    return build_ctrl(cbuild_dir)
 
 
 def _cfg(policy: str) -> np.ndarray:
@@ -51,7 +53,7 @@ def fuzz_inputs(kind: str, n: int, seed: int, code_max: int = 4095) -> np.ndarra
 @pytest.mark.parametrize("policy", POLICIES)
 @pytest.mark.parametrize("kind", ("random", "stuck", "slew"))
 def test_fuzzed_adc_identical(mod, policy, kind):
-    res = sil.lockstep_inputs(mod, _cfg(policy), fuzz_inputs(kind, N_TICKS, seed=len(kind)))
+    res = lockstep.lockstep_inputs(mod, _cfg(policy), fuzz_inputs(kind, N_TICKS, seed=len(kind)))
     assert res.status_golden == 0 and res.status_c == 0
     assert res.n_ticks == N_TICKS
     assert res.mismatch is None, str(res.mismatch)
@@ -59,7 +61,7 @@ def test_fuzzed_adc_identical(mod, policy, kind):
 
 def test_sixteen_bit_codes_identical(mod):
     """The whole documented input range (codes 0..65535) stays exact on both sides."""
-    res = sil.lockstep_inputs(mod, _cfg("heuristic"), fuzz_inputs("random", 2000, 7, 65535))
+    res = lockstep.lockstep_inputs(mod, _cfg("heuristic"), fuzz_inputs("random", 2000, 7, 65535))
     assert res.mismatch is None, str(res.mismatch)
 
 
@@ -88,17 +90,17 @@ def test_invalid_cfg_same_status(mod, path):
     for p in parents:
         rec = rec[p]
     rec[leaf] = value
-    res = sil.lockstep_inputs(mod, cfg, fuzz_inputs("random", 10, 0))
+    res = lockstep.lockstep_inputs(mod, cfg, fuzz_inputs("random", 10, 0))
     assert (res.status_golden, res.status_c) == (status, status)
     assert res.mismatch is None
 
 
 def test_perturbed_constant_is_caught(cbuild_dir):
     """A C build with k_adv off by one LSB must fail lock-step at a named state field."""
-    bad = sil.build_ctrl(cbuild_dir, ("FW_PERTURB_K_ADV=1",))
+    bad = build_ctrl(cbuild_dir, ("FW_PERTURB_K_ADV=1",))
     ins = fuzz_inputs("random", 500, 3)
     ins["adc"] = 2048 + (ins["adc"] - 2048) // 16  # moderate currents: nothing saturates
-    res = sil.lockstep_inputs(bad, _cfg("fixed"), ins)
+    res = lockstep.lockstep_inputs(bad, _cfg("fixed"), ins)
     assert res.mismatch is not None
     assert res.mismatch.field in {"state.v_alpha", "state.v_beta"}
     assert res.mismatch.golden != res.mismatch.c
@@ -108,7 +110,7 @@ def test_perturbed_constant_is_caught(cbuild_dir):
 def test_sanitized_driver_clean_and_identical(tmp_path):
     """The ASan + UBSan build (make ctrl-sanitized) over every fuzz kind: exit 0, no
     sanitizer report, the same states and outputs as the golden model."""
-    fw = sil.firmware_dir()
+    fw = firmware_dir()
     subprocess.run(
         ["make", "-s", "-C", str(fw), f"BUILD_DIR={tmp_path}", "ctrl-sanitized"],
         check=True,
@@ -135,12 +137,12 @@ def test_sanitized_driver_clean_and_identical(tmp_path):
         raw = (tmp_path / "out.bin").read_bytes()
         status = int(np.frombuffer(raw[:4], dtype=np.int32)[0])
         got = np.frombuffer(raw[4:], dtype=rec_t)
-        st, _, hist, outs = sil.golden_run(cfg, ins)
+        st, _, hist, outs = lockstep.golden_run(cfg, ins)
         assert status == st == 0
         assert got.shape == (len(ins),)
         for k in range(len(ins)):
             if got["s"][k].tobytes() != hist[k].tobytes():
-                d = sil.first_difference(hist[k], got["s"][k], "state")
+                d = lockstep.first_difference(hist[k], got["s"][k], "state")
                 assert d is None, (policy, kind, k, d)
         assert np.array_equal(got["o"]["duty"], outs["duty"])
 
@@ -149,5 +151,5 @@ def test_actor_policy_without_a_model_same_status(mod):
     """Policy actor with no model (C NULL, golden mlp.EMPTY): both inits return 8."""
     cfg = _cfg("fixed")
     cfg[0]["vh"]["policy"] = 4
-    res = sil.lockstep_inputs(mod, cfg, fuzz_inputs("random", 10, 0))
+    res = lockstep.lockstep_inputs(mod, cfg, fuzz_inputs("random", 10, 0))
     assert (res.status_golden, res.status_c) == (8, 8)

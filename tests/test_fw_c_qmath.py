@@ -2,29 +2,25 @@
 
 from __future__ import annotations
 
-import importlib.util
-
 import numpy as np
 import pytest
 
-from pirlhfi.export import sil
+from pirlhfi.export import sin_table
+from pirlhfi.export.firmware import firmware_dir
+from pirlhfi.export.harness.c_controller import build_ctrl
 from pirlhfi.sim.fw_ref import qmath
 
 
 @pytest.fixture(scope="module")
 def lib(cbuild_dir):
-    return sil.build_ctrl(cbuild_dir).lib
+    return build_ctrl(cbuild_dir).lib
 
 
 def test_sin_table_header_is_the_generator_output():
-    """The committed header is exactly what tools/gen_sin_table.py writes from qmath."""
-    path = sil.firmware_dir() / "tools" / "gen_sin_table.py"
-    spec = importlib.util.spec_from_file_location("gen_sin_table", path)
-    gen = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(gen)
-    header = sil.firmware_dir() / "include" / "fw_sin_table.h"
-    assert header.read_text(encoding="utf-8") == gen.render()
-    body = gen.render().split("{", 1)[1].split("}", 1)[0]
+    """The committed header is exactly what `pirlhfi firmware sin-table` writes from qmath."""
+    header = firmware_dir() / "include" / "fw_sin_table.h"
+    assert header.read_text(encoding="utf-8") == sin_table.render()
+    body = sin_table.render().split("{", 1)[1].split("}", 1)[0]
     vals = [int(v) for v in body.replace("\n", " ").split(",") if v.strip()]
     assert vals == qmath.sin_table().tolist()
 

@@ -16,6 +16,7 @@ from pirlhfi.sim.fw_ref import mlp
 from pirlhfi.sim.fw_ref import qmath as qmath_mod
 
 REPO = Path(__file__).resolve().parents[1]
+OUT_LSB = 2.0**-12  # V per output LSB of the test models (finer than the export's 2^-10)
 FW = REPO / "firmware_c"
 SIZES = [(5, (16, 16)), (6, (32, 32)), (5, (64, 64)), (5, (128, 128))]
 # cffi compiles its own wrapper with the same flags and that wrapper is not -Wpedantic clean;
@@ -39,10 +40,11 @@ def built(make_actor, in_lsb, rollouts, cbuild_dir, tmp_path_factory):
         actor = make_actor(n_obs, hidden, seed=7)
         calib = rollouts(3000, n_obs, seed=2)
         lsb = in_lsb(n_obs)
-        box, opts = None, Q.QuantOptions()
+        box, opts = None, Q.QuantOptions(out_lsb=OUT_LSB)
         if narrowed:
             m, s = actor.obs_mean.double().numpy(), actor.obs_scale.double().numpy()
-            box, opts = np.stack([m - 3 * s, m + 3 * s]), Q.QuantOptions(min_weight_bits=10)
+            box = np.stack([m - 3 * s, m + 3 * s])
+            opts = Q.QuantOptions(out_lsb=OUT_LSB, min_weight_bits=10)
         q = Q.quantize(actor, lsb, calib, in_range=box, opts=opts)
         gen = tmp_path_factory.mktemp(f"gen_{n_obs}_{hidden[0]}_{int(narrowed)}")
         for name, text in codegen.generate(q, "actor", "0" * 64, "test").items():

@@ -9,7 +9,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pirlhfi.export.pil import Pil, PilError, cross_build, read_elf
+from pirlhfi.export.firmware import firmware_dir
+from pirlhfi.export.harness import pil_actor
+from pirlhfi.export.harness.pil import Pil, PilError, cross_build, read_elf
 from pirlhfi.sim.errors import ModelFileError, ParameterError
 
 pytestmark = pytest.mark.skipif(
@@ -113,28 +115,24 @@ def test_compile_error_is_reported(tmp_path: Path) -> None:
 
 
 def _bench_args(tmp_path: Path, **over):
-    import argparse
+    """LatencyOptions with a build folder under tmp_path, no ISR tick unless asked."""
+    from pirlhfi.export.harness.latency import LatencyOptions
 
-    from pirlhfi.export import bench_latency
-
-    parser = argparse.ArgumentParser()
-    bench_latency.add_arguments(parser)
-    args = parser.parse_args(["--build-dir", str(tmp_path / "build"), "--tick-ticks", "0"])
-    for k, v in over.items():
-        setattr(args, k, v)
-    return args
+    return LatencyOptions(build_dir=tmp_path / "build", **({"tick_ticks": 0} | over))
 
 
 @pytest.fixture(scope="module")
 def actor_run(tmp_path_factory: pytest.TempPathFactory):
     """The paper-size random actor, portable C and DSP kernel at -O2: 10^4 inputs checked
     bit-exact, 32 of them timed."""
-    from pirlhfi.export import bench_latency
+    from pirlhfi.export.harness import latency
 
     tmp = tmp_path_factory.mktemp("lat")
     md = tmp / "latency.md"
-    args = _bench_args(tmp, opt="O2,dsp-O2", n_inputs=10_000, n_timed=32, md=str(md))
-    return tmp, bench_latency.run(args), md
+    args = _bench_args(tmp, variants=("O2", "dsp-O2"), n_inputs=10_000, n_timed=32)
+    result = latency.measure(args)
+    md.write_text(latency.markdown(result))
+    return tmp, result, md
 
 
 def test_actor_on_arm_equals_host_and_reference(actor_run) -> None:
@@ -160,23 +158,23 @@ def test_actor_on_arm_equals_host_and_reference(actor_run) -> None:
 @pytest.mark.parametrize(
     ("hidden", "min_weight_bits", "n_inputs"),
     [
-        ("64,64", 10, 10_000),  # every layer int32-proven: the SMLAD 4-row routine
-        ("7,10", 12, 2_000),  # leftover rows, pair counts 3 / 4 / 5, 64-bit layers
-        ("7,10", 8, 2_000),  # the same shapes with int32 layers
+        ((64, 64), 10, 10_000),  # every layer int32-proven: the SMLAD 4-row routine
+        ((7, 10), 12, 2_000),  # leftover rows, pair counts 3 / 4 / 5, 64-bit layers
+        ((7, 10), 8, 2_000),  # the same shapes with int32 layers
     ],
 )
-def test_dsp_kernel_bit_exact(tmp_path: Path, hidden: str, min_weight_bits: int, n_inputs: int):
-    from pirlhfi.export import bench_latency
+def test_dsp_kernel_bit_exact(tmp_path: Path, hidden: tuple, min_weight_bits: int, n_inputs: int):
+    from pirlhfi.export.harness import latency
 
     args = _bench_args(
         tmp_path,
-        opt="dsp-O3-unroll",
+        variants=("dsp-O3-unroll",),
         hidden=hidden,
         min_weight_bits=min_weight_bits,
         n_inputs=n_inputs,
         n_timed=4,
     )
-    actor = bench_latency.run(args)["measurements"]["actor"]
+    actor = latency.measure(args)["measurements"]["actor"]
     r = actor["variants"]["dsp-O3-unroll"]
     assert r["mismatches_vs_host"] == 0
     assert r["mismatches_vs_reference"] == 0
@@ -192,7 +190,7 @@ def test_dsp_layer_bit_exact_on_every_shift(tmp_path: Path, acc64: int) -> None:
     pair counts with and without a rest after the groups of eight."""
     import struct
 
-    from pirlhfi.export.pil import OPT_VARIANTS
+    from pirlhfi.export.harness.pil import OPT_VARIANTS
     from pirlhfi.sim.fw_ref import mlp
 
     fw = Path(__file__).parents[1] / "firmware_c"
@@ -233,11 +231,10 @@ def test_dsp_layer_bit_exact_on_every_shift(tmp_path: Path, acc64: int) -> None:
 def test_outputs_vary_so_the_comparison_can_fail(tmp_path: Path) -> None:
     """The exactness check is not vacuous: outputs differ across inputs, and a model with
     one changed bias gives different reference outputs on some inputs."""
-    from pirlhfi.export import bench_latency
     from pirlhfi.sim.fw_ref import mlp
 
-    q = bench_latency.random_actor(0)
-    xs = bench_latency.actor_inputs(5, 2000, 0)
+    q = pil_actor.random_actor(0)
+    xs = pil_actor.actor_inputs(5, 2000, 0)
     ref = mlp.step_batch(q.model, xs)
     assert len(np.unique(ref)) > 100
     b = q.model.b.copy()
@@ -247,15 +244,15 @@ def test_outputs_vary_so_the_comparison_can_fail(tmp_path: Path) -> None:
 
 
 def test_budget_check_fails_below_measured_cycles(tmp_path: Path) -> None:
-    from pirlhfi.export import bench_latency
+    from pirlhfi.export.harness import latency
 
     mhz = 150.0
-    small = {"opt": "O2", "n_inputs": 64, "n_timed": 64, "clock_mhz": mhz}
-    first = bench_latency.run(_bench_args(tmp_path, budget_us=1e6, **small))
+    small = {"variants": ("O2",), "n_inputs": 64, "n_timed": 64, "clock_mhz": mhz}
+    first = latency.measure(_bench_args(tmp_path, budget_us=1e6, **small))
     worst = first["measurements"]["actor"]["worst_cycles"]
     assert first["pass"] is True
-    tight = bench_latency.run(_bench_args(tmp_path, budget_us=(worst - 1) / mhz, **small))
-    above = bench_latency.run(_bench_args(tmp_path, budget_us=(worst + 0.5) / mhz, **small))
+    tight = latency.measure(_bench_args(tmp_path, budget_us=(worst - 1) / mhz, **small))
+    above = latency.measure(_bench_args(tmp_path, budget_us=(worst + 0.5) / mhz, **small))
     assert tight["pass"] is False
     assert not tight["measurements"]["actor"]["fits"]
     assert above["pass"] is True
@@ -264,13 +261,12 @@ def test_budget_check_fails_below_measured_cycles(tmp_path: Path) -> None:
 @pytest.mark.skipif(shutil.which("make") is None, reason="make not installed")
 def test_makefile_image_loads_and_validates(tmp_path: Path) -> None:
     """`make cortex-m4-image` links an image the harness can load; its model validates."""
-    from pirlhfi.export import bench_latency
 
-    q = bench_latency.random_actor(0, hidden=(16, 16))
+    q = pil_actor.random_actor(0, hidden=(16, 16))
     gen = tmp_path / "gen"
     gen.mkdir()
-    bench_latency.generated_sources(q, gen)
-    fw = bench_latency.firmware_dir()
+    pil_actor.generated_sources(q, gen)
+    fw = firmware_dir()
     build = tmp_path / "build"
     subprocess.run(
         ["make", "-s", "-C", str(fw), "cortex-m4-image", f"BUILD_DIR={build}", f"GEN_DIR={gen}"],
@@ -285,32 +281,33 @@ def test_bench_on_an_export_folder(tmp_path: Path) -> None:
     """`--export DIR`: the exported C runs on ARM identically to its host build."""
     import torch
 
-    from pirlhfi.export import bench_latency, export_run
+    from pirlhfi.export import export_run
+    from pirlhfi.export.harness import latency
     from pirlhfi.train.networks import Actor
 
     torch.manual_seed(3)
     export_run.save_actor(Actor(torch.zeros(5), torch.ones(5), 0.5, (16, 16)), tmp_path / "run")
     export_run.export(tmp_path / "run", tmp_path / "export")
     args = _bench_args(
-        tmp_path, export=str(tmp_path / "export"), opt="O2,dsp-O2", n_inputs=1000, n_timed=8
+        tmp_path, export=tmp_path / "export", variants=("O2", "dsp-O2"), n_inputs=1000, n_timed=8
     )
-    actor = bench_latency.run(args)["measurements"]["actor"]
+    actor = latency.measure(args)["measurements"]["actor"]
     assert actor["sizes"] == [5, 16, 16, 1]
     assert actor["bit_exact"]
     assert all(r["mismatches_vs_host"] == 0 for r in actor["variants"].values())
     (tmp_path / "export" / "fw_mlp.c").unlink()
     with pytest.raises(ModelFileError, match="not an export folder"):
-        bench_latency.run(args)
+        latency.measure(args)
 
 
 def test_wait_state_runs_stay_bit_exact(tmp_path: Path) -> None:
     """Recording const-table reads (MMIO pages) leaves every traced output exact, and W > 0
     adds cycles. (A Unicorn memory-read hook mis-executed these inputs: see Pil.)"""
-    from pirlhfi.export import bench_latency
+    from pirlhfi.export.harness import latency
 
-    small = {"opt": "dsp-O2", "n_inputs": 64, "n_timed": 64}
-    zero = bench_latency.run(_bench_args(tmp_path, **small))["measurements"]["actor"]
-    one = bench_latency.run(_bench_args(tmp_path, wait_states=1, **small))["measurements"]
+    small = {"variants": ("dsp-O2",), "n_inputs": 64, "n_timed": 64}
+    zero = latency.measure(_bench_args(tmp_path, **small))["measurements"]["actor"]
+    one = latency.measure(_bench_args(tmp_path, wait_states=1, **small))["measurements"]
     r0, r1 = zero["variants"]["dsp-O2"], one["actor"]["variants"]["dsp-O2"]
     assert r1["mismatches_vs_reference"] == 0 and r1["mismatches_vs_host"] == 0
     assert r0["wait_state_cycles"] == 0 < r1["wait_state_cycles"]
@@ -318,7 +315,7 @@ def test_wait_state_runs_stay_bit_exact(tmp_path: Path) -> None:
 
 
 def test_field_bytes_skips_padding() -> None:
-    from pirlhfi.export.bench_latency import field_bytes
+    from pirlhfi.export.harness.pil_isr import field_bytes
 
     inner = np.dtype([("a", np.int16), ("b", np.int32)], align=True)  # 2 B padding after a
     outer = np.dtype([("x", inner, (2,)), ("y", np.int8)], align=True)
@@ -334,10 +331,10 @@ def test_field_bytes_skips_padding() -> None:
 def test_isr_tick_on_arm_in_lockstep_with_golden_and_host(tmp_path: Path) -> None:
     """fw_ctrl_step on ARM over a closed-loop episode: every duty and state field equals the
     golden model's after every tick; the slow-task ticks cost more than the others."""
-    from pirlhfi.export import bench_latency
+    from pirlhfi.export.harness import latency
 
-    args = _bench_args(tmp_path, opt="O2", n_inputs=8, n_timed=8, tick_ticks=300)
-    tick = bench_latency.run(args)["measurements"]["tick"]
+    args = _bench_args(tmp_path, variants=("O2",), n_inputs=8, n_timed=8, tick_ticks=300)
+    tick = latency.measure(args)["measurements"]["tick"]
     r = tick["variants"]["O2"]
     assert tick["host_c_mismatch"] is None
     assert r["mismatches_vs_golden"] == 0 and tick["bit_exact"]

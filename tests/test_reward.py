@@ -155,12 +155,18 @@ def test_combine_and_clip():
 
 def test_lock_penalty_is_never_better_than_staying():
     rp = reward.RewardPars()
-    worst_stay = sum(rp.r_min * rp.gamma**k for k in range(100_000))
-    assert reward.lock_penalty(rp) <= worst_stay + 1e-6
+    for gamma in (0.9, reward.GAMMA):
+        worst_stay = sum(rp.r_min * gamma**k for k in range(100_000))
+        assert reward.lock_penalty(rp, gamma) <= worst_stay + 1e-6
 
 
 def test_reward_pars_validation():
     with pytest.raises(ParameterError, match="w2"):
         reward.RewardPars(w2=-1.0)
-    with pytest.raises(ParameterError, match="gamma"):
-        reward.RewardPars(gamma=1.0)
+    with pytest.raises(ParameterError, match="discount"):
+        reward.lock_penalty(reward.RewardPars(), 1.0)
+    with pytest.raises(ParameterError, match="algo"):
+        reward.for_algo(reward.RewardPars(), "ppo")
+    rp = reward.RewardPars(lam=0.3)
+    assert reward.for_algo(rp, "pirl") == rp
+    assert reward.for_algo(rp, "rl") == replace(rp, lam=0.0)

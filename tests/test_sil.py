@@ -10,8 +10,11 @@ import numpy as np
 import pytest
 import torch
 
-from pirlhfi.export import export_run, sil
-from pirlhfi.sim import closed_loop, metrics
+from pirlhfi.export import export_run
+from pirlhfi.export.firmware import firmware_dir
+from pirlhfi.export.harness import c_controller as cc
+from pirlhfi.export.harness import lockstep, sil
+from pirlhfi.sim import loop, metrics
 from pirlhfi.sim.ctrl_pars import CtrlPars
 from pirlhfi.sim.fw_ref.formats import OBS_LSB
 from pirlhfi.sim.params import SimPars
@@ -24,7 +27,7 @@ SHORT = 0.3  # s per scenario in the full-suite lock-step (dynamic ones: their f
 
 @pytest.fixture(scope="module")
 def mod(cbuild_dir):
-    return sil.build_ctrl(cbuild_dir)
+    return cc.build_ctrl(cbuild_dir)
 
 
 @pytest.fixture(scope="module")
@@ -40,12 +43,12 @@ def actor_export(tmp_path_factory):
     from pirlhfi.export.quantize import QuantOptions
 
     export_run.export(run_dir, out, in_lsb=list(OBS_LSB), opts=QuantOptions(out_lsb=2.0**-12))
-    return sil.load_export(out)
+    return cc.load_export(out)
 
 
 @pytest.fixture(scope="module")
 def actor_mod(cbuild_dir, actor_export):
-    return sil.build_ctrl(cbuild_dir, actor=actor_export)
+    return cc.build_ctrl(cbuild_dir, actor=actor_export)
 
 
 @pytest.mark.parametrize("sc", scenarios.full(PARS).scenarios, ids=lambda s: s.name)
@@ -78,15 +81,15 @@ def test_actor_lockstep_every_scenario(actor_mod, actor_export):
 
 def test_closed_loop_trace_and_metrics_identical_to_golden(mod, actor_mod, actor_export):
     sc = scenarios.quick(PARS).scenarios[1]
-    over, plant_pars = sil.scenario_overrides(PARS, sc)
+    over, plant_pars = scenarios.plant_overrides(PARS, [sc]), scenarios.plant_pars(PARS, sc)
     cases = [(mod, CtrlPars(policy="fixed"), None)]
     cases.append((actor_mod, CtrlPars(policy="actor", actor_out_lsb=actor_export.out_lsb),
                   actor_export))  # fmt: skip
     for m, cp, ea in cases:
         res = sil.run_scenario(m, PARS, cp, sc, 0.3, seed=3, actor=ea)
-        model = None if ea is None else sil.mlp_model_from_c(m, sil.actor_pointer(m, ea))
-        gold, _ = closed_loop.run(PARS, cp, sc.speed, sc.load, 0.3, seed=3,
-                                  plant_overrides=over, actor=model)  # fmt: skip
+        model = None if ea is None else cc.mlp_model_from_c(m, cc.actor_pointer(m, ea))
+        gold, _ = loop.run(PARS, loop.golden(PARS, cp, 1, model), sc.speed, sc.load, 0.3,
+                           seed=3, plant_overrides=over)  # fmt: skip
         assert res.mismatch is None
         assert set(res.trace) == set(gold)
         for key in gold:
@@ -97,7 +100,7 @@ def test_closed_loop_trace_and_metrics_identical_to_golden(mod, actor_mod, actor
 
 
 def test_perturbed_build_fails_in_closed_loop(cbuild_dir):
-    bad = sil.build_ctrl(cbuild_dir, ("FW_PERTURB_K_ADV=1",))
+    bad = cc.build_ctrl(cbuild_dir, ("FW_PERTURB_K_ADV=1",))
     res = sil.run(bad, PARS, None, 100.0, 1.0, 0.05)
     assert res.mismatch is not None and res.mismatch.tick >= 0
     assert res.mismatch.field.startswith("state.")
@@ -123,7 +126,7 @@ def test_export_with_other_lsb_is_refused(actor_export, tmp_path):
     from pirlhfi.sim.errors import ModelFileError
 
     with pytest.raises(ModelFileError, match="observation formats"):
-        sil.load_export(bad)
+        cc.load_export(bad)
 
 
 def test_cli_writes_simulate_files(tmp_path, cbuild_dir, actor_export):
@@ -144,20 +147,40 @@ def test_cli_writes_simulate_files(tmp_path, cbuild_dir, actor_export):
 
 
 def test_several_motors_match_the_golden_runner(mod):
-    """SilRunner with 3 motors (different start angles, V_h, speeds, loads) records what
-    closed_loop.Runner records, and observes what it observes."""
+    """The loop with the C controller of 3 motors (different start angles, V_h, speeds,
+    loads) records what the loop with the golden controller records, and observes what it
+    observes."""
     kw = {"theta_e": [0.0, 0.3, -0.5], "vh0": [1.0, 2.0, 3.0]}
-    c = sil.SilRunner(mod, PARS, None, 3, 1)
-    g = closed_loop.Runner(PARS, None, 3, 1)
+    c = loop.Runner(PARS, sil.sil_controller(mod, PARS, None, 3), 1)
+    g = loop.Runner(PARS, loop.golden(PARS, None, 3), 1)
     c.reset(**kw)
     g.reset(**kw)
-    rc = closed_loop.flatten(c.advance(1500, [50.0, 100.0, 200.0], [0.0, 1.0, 2.0]))
-    rg = closed_loop.flatten(g.advance(1500, [50.0, 100.0, 200.0], [0.0, 1.0, 2.0]))
-    assert c.mismatch is None
+    rc = c.advance(1500, [50.0, 100.0, 200.0], [0.0, 1.0, 2.0])
+    rg = g.advance(1500, [50.0, 100.0, 200.0], [0.0, 1.0, 2.0])
+    assert c.controller.mismatch is None
     for key in rg:
         assert np.array_equal(rc[key], rg[key]), key
     assert np.array_equal(c.observation(), g.observation())
-    assert c.tick_ns.shape == (4500,) and c.slow_ns.shape == (450,)
+    c_part = c.controller.primary
+    assert c_part.tick_ns.shape == (4500,) and c_part.slow_ns.shape == (450,)
+
+
+def test_masked_restart_and_state_snapshot_stay_in_lockstep(mod):
+    """Restarting some motors (reset(mask=...)) and restoring a snapshot (set_state) keep the C
+    and the golden model identical, and the C loop identical to the golden loop."""
+    c = loop.Runner(PARS, sil.sil_controller(mod, PARS, CtrlPars(policy="external"), 2), 4)
+    g = loop.Runner(PARS, loop.golden(PARS, CtrlPars(policy="external"), 2), 4)
+    for r in (c, g):
+        r.reset(vh0=[1.5, 3.0])
+        r.advance(300, 100.0, 2.0, dvh_ext=[0.05, -0.05])
+        r.reset(theta_e=[0.0, 0.2], vh0=[1.0, 2.5], mask=[False, True])
+        snap = r.get_state()
+        r.advance(200, 50.0, 1.0)
+        r.set_state(snap)
+    rc, rg = c.advance(400, 80.0, 1.0), g.advance(400, 80.0, 1.0)
+    assert c.controller.mismatch is None
+    for key in rg:
+        assert np.array_equal(rc[key], rg[key]), key
 
 
 def _random_inputs(n: int, seed: int) -> np.ndarray:
@@ -183,11 +206,11 @@ def test_actor_fuzzed_adc_identical_and_sanitizer_clean(actor_mod, actor_export,
 
     cfg = build_cfg(CtrlPars(policy="actor", actor_out_lsb=actor_export.out_lsb), PARS, 1)
     ins = _random_inputs(3000, 5)
-    res = sil.lockstep_inputs(actor_mod, cfg, ins, actor_export)
+    res = lockstep.lockstep_inputs(actor_mod, cfg, ins, actor_export)
     assert res.status_c == 0 and res.mismatch is None, str(res.mismatch)
     if shutil.which("make") is None:
         return
-    fw = sil.firmware_dir()
+    fw = firmware_dir()
     cmd = ["make", "-s", "-C", str(fw), f"BUILD_DIR={tmp_path}", "ctrl-sanitized"]
     cmd += [f"GEN_DIR={actor_export.folder}", f"MODEL_PREFIX={actor_export.prefix}"]
     subprocess.run(cmd, check=True, capture_output=True)
@@ -200,10 +223,10 @@ def test_actor_fuzzed_adc_identical_and_sanitizer_clean(actor_mod, actor_export,
     assert r.returncode == 0 and r.stderr == "", r.stderr
     raw = (tmp_path / "o").read_bytes()
     got = np.frombuffer(raw[4:], dtype=[("s", ctrl.ctrl_state_t), ("o", ctrl.ctrl_out_t)])
-    model = sil.mlp_model_from_c(actor_mod, sil.actor_pointer(actor_mod, actor_export))
-    _, _, hist, outs = sil.golden_run(cfg, ins, model)
+    model = cc.mlp_model_from_c(actor_mod, cc.actor_pointer(actor_mod, actor_export))
+    _, _, hist, outs = lockstep.golden_run(cfg, ins, model)
     assert np.array_equal(got["o"]["duty"], outs["duty"])
     assert np.array_equal(got["s"]["actor_out"], hist["actor_out"])
     assert len(np.unique(hist["actor_out"])) > 1  # the actor ran on varied observations
     for k in range(0, len(ins), 97):
-        assert sil.first_difference(hist[k], got["s"][k], "state") is None
+        assert lockstep.first_difference(hist[k], got["s"][k], "state") is None

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from pirlhfi.export import sil
+from pirlhfi.export.harness import c_controller
 
 # numpy base type -> the C scalar type cffi reports
 C_SCALAR = {
@@ -20,7 +20,7 @@ C_SCALAR = {
 
 @pytest.fixture(scope="module")
 def mod(cbuild_dir):
-    return sil.build_ctrl(cbuild_dir)
+    return c_controller.build_ctrl(cbuild_dir)
 
 
 def _walk_numpy(dt: np.dtype, path: str, base: int):
@@ -49,9 +49,9 @@ def _walk_cffi(ffi, ct, path: str, base: int):
             yield (p, base + f.offset, ffi.sizeof(t), t.cname, 1)
 
 
-@pytest.mark.parametrize("cname", sorted(sil.STRUCTS))
+@pytest.mark.parametrize("cname", sorted(c_controller.STRUCTS))
 def test_every_field_matches(mod, cname):
-    dt = sil.STRUCTS[cname]
+    dt = c_controller.STRUCTS[cname]
     ct = mod.ffi.typeof(cname)
     assert mod.ffi.sizeof(cname) == dt.itemsize
     assert mod.ffi.alignof(cname) == dt.alignment
@@ -64,7 +64,7 @@ def test_every_field_matches(mod, cname):
 
 def test_walk_sees_a_changed_layout(mod):
     """The comparison can fail: a dtype with two fields swapped is caught."""
-    dt = sil.STRUCTS["fw_ctrl_in_t"]
+    dt = c_controller.STRUCTS["fw_ctrl_in_t"]
     names = list(dt.names)
     swapped = np.dtype([(n, dt.fields[n][0]) for n in [names[1], names[0], *names[2:]]], align=True)
     c = list(_walk_cffi(mod.ffi, mod.ffi.typeof("fw_ctrl_in_t"), "x", 0))

@@ -9,20 +9,19 @@ import pytest
 
 from pirlhfi.sim.errors import ModelFileError, ParameterError
 from pirlhfi.sim.params import SimPars
-from pirlhfi.sim.trace import TRACE_KEYS, TraceRecorder, read_trace, write_trace
+from pirlhfi.sim.trace import TRACE_KEYS, read_trace, write_trace
 
 ISSUE_KEYS = (
     "t i_d i_q i_d_meas i_q_meas v_d v_q v_alpha v_beta V_h w_e w_m theta_e theta_e_hat T_e T_L"
 )
 
 
-def filled(K: int, N: int) -> TraceRecorder:
-    rec = TraceRecorder(K, N)
+def filled(K: int, N: int) -> dict:
+    """Random trace arrays of K ticks: (K,) per key for one motor, (K, N) for N."""
     rng = np.random.default_rng(0)
-    for k in range(K):
-        vals = {key: rng.normal(size=N) for key in TRACE_KEYS if key != "t"}
-        rec.record(k, t=k * 1e-4, **vals)
-    return rec
+    shape = (K,) if N == 1 else (K, N)
+    arrays = {key: rng.normal(size=shape) for key in TRACE_KEYS if key != "t"}
+    return {"t": np.arange(K) * 1e-4, **arrays}
 
 
 def test_keys_are_the_issue_keys():
@@ -35,12 +34,12 @@ def test_round_trip(tmp_path, N):
     pars = SimPars()
     npz = write_trace(
         tmp_path / "run" / "trace",
-        rec.trace(),
+        rec,
         {"pars": pars, "seed": 4, "controller": "fixed 2 V"},
     )
     assert npz.name == "trace.npz" and (tmp_path / "run" / "trace.json").is_file()
     arrays, meta = read_trace(tmp_path / "run" / "trace.npz")
-    for k, a in rec.trace().items():
+    for k, a in rec.items():
         assert np.array_equal(arrays[k], a)
     assert arrays["i_d"].shape == ((50,) if N == 1 else (50, N))
     assert meta["seed"] == 4 and meta["controller"] == "fixed 2 V"
@@ -50,14 +49,8 @@ def test_round_trip(tmp_path, N):
     assert not list((tmp_path / "run").glob("*.tmp"))
 
 
-def test_recorder_rejects_incomplete_rows():
-    rec = TraceRecorder(3)
-    with pytest.raises(ParameterError, match="missing"):
-        rec.record(0, t=0.0, i_d=1.0)
-
-
 def test_write_rejects_bad_arrays_and_meta(tmp_path):
-    arrays = filled(5, 1).trace()
+    arrays = filled(5, 1)
     meta = {"pars": SimPars(), "seed": 0, "controller": "x"}
     with pytest.raises(ParameterError, match="missing"):
         write_trace(tmp_path / "a", {k: v for k, v in arrays.items() if k != "V_h"}, meta)
@@ -74,11 +67,11 @@ def test_read_rejects_missing_and_corrupt(tmp_path):
     with pytest.raises(ModelFileError, match="does not exist"):
         read_trace(tmp_path / "none")
     meta = {"pars": SimPars(), "seed": 0, "controller": "x"}
-    write_trace(tmp_path / "a", filled(5, 2).trace(), meta)
+    write_trace(tmp_path / "a", filled(5, 2), meta)
     (tmp_path / "a.npz").write_bytes(b"garbage")
     with pytest.raises(ModelFileError, match="cannot read"):
         read_trace(tmp_path / "a")
-    write_trace(tmp_path / "b", filled(5, 2).trace(), meta)
+    write_trace(tmp_path / "b", filled(5, 2), meta)
     side = json.loads((tmp_path / "b.json").read_text())
     (tmp_path / "b.json").write_text(json.dumps(side | {"n_ticks": 6}))
     with pytest.raises(ModelFileError, match="sidecar says"):

@@ -121,6 +121,6 @@ class ToyAmplitudeVecEnv(VectorEnv):
         self.t = np.array(state["t"], dtype=np.int64)
 
 
-def make_toy_env(num_envs: int, lam: float) -> ToyAmplitudeVecEnv:
-    """The trainer's ``make_env(num_envs, lam)`` hook for the toy task."""
+def make_toy_env(num_envs: int, lam: float = 0.0) -> ToyAmplitudeVecEnv:
+    """The trainer's ``make_env(num_envs)`` hook for the toy task (lam: its amplitude cost)."""
     return ToyAmplitudeVecEnv(num_envs, lam)

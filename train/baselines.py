@@ -12,9 +12,8 @@
   ΔV_h input, exactly as the training environment does,
 - ``embedded:DIR``: the fixed-point actor inside the golden controller (its policy actor: the
   integer MLP on the controller's own int16 observation every 1 ms, as the C firmware runs
-  it). DIR is an export folder (its actor_model.safetensors) or a run folder, quantized here
-  with the export's defaults (formats.OBS_LSB inputs, Q10 V output, synthetic calibration
-  states, seed 0: the model ``pirlhfi export RUN`` writes).
+  it). DIR is an export folder (its actor_model.safetensors); a run folder is quantized first
+  by the export layer (pirlhfi.export.policies.make_policy, which resolves every spec).
 
 The built-in ones and ``embedded`` run inside the golden controller; ``actor`` drives the
 controller's external input.
@@ -67,7 +66,7 @@ def obs_si(obs_vec: np.ndarray, n_obs: int) -> np.ndarray:
     return (obs_vec[:, :n_obs].astype(np.float64) * lsb).astype(np.float32)
 
 
-def _run_info(folder: Path) -> tuple[str, dict]:
+def run_info(folder: Path) -> tuple[str, dict]:
     """(algo from actor.json or "", result.json of a run folder or {})."""
     meta = json.loads((folder / "actor.json").read_text(encoding="utf-8"))
     training = {}
@@ -85,7 +84,7 @@ def _actor_policy(spec: str, base: CtrlPars) -> Policy:
     folder = Path(spec.split(":", 1)[1])
     actor, _ = actor_io.load_actor(folder)
     n_obs = actor.n_obs
-    algo, training = _run_info(folder)
+    algo, training = run_info(folder)
     if n_obs not in (5, 6):
         raise ModelFileError(f"{spec}: actor takes {n_obs} inputs; the controller offers 5 or 6")
 
@@ -99,29 +98,31 @@ def _actor_policy(spec: str, base: CtrlPars) -> Policy:
     return Policy(name, ctrl, act, float(actor.dv_max), PAPER_ROW.get(algo, ""), training)
 
 
-def _embedded_policy(spec: str, base: CtrlPars) -> Policy:
-    folder = Path(spec.split(":", 1)[1])
-    algo, training = "", {}
-    if (folder / actor_io.MODEL_FILE).is_file():
-        model, out_lsb = actor_io.load_model(folder)
-    elif (folder / "actor.safetensors").is_file():
-        # the export layer, imported only here: a run folder is quantized as `pirlhfi export`
-        from pirlhfi.export import export_run, quantize
-
-        actor, _ = actor_io.load_actor(folder)
-        states = export_run.synthetic_states(actor, export_run.N_SYNTHETIC, 0)
-        lsb, opts = export_run.default_in_lsb(actor), export_run.default_opts()
-        q = quantize.quantize(actor, lsb, states, opts=opts)
-        model, out_lsb = q.model, q.opts.out_lsb
-        algo, training = _run_info(folder)
-    else:
-        raise ModelFileError(
-            f"{spec}: {folder} holds neither {actor_io.MODEL_FILE} (an export) nor "
-            "actor.safetensors (a run)"
-        )
+def embedded_policy(
+    model,
+    out_lsb: float,
+    base: CtrlPars,
+    folder: Path,
+    algo: str = "",
+    training: dict | None = None,
+) -> Policy:
+    """The integer actor (mlp.MlpModel, output LSB out_lsb in V) inside the golden controller
+    (policy "actor"), named after its folder."""
     ctrl = base.with_changes(policy="actor", actor_out_lsb=out_lsb)
     name = f"embedded {ALGO_LABEL.get(algo, 'actor')} [{folder.name}]"
-    return Policy(name, ctrl, paper=PAPER_ROW.get(algo, ""), training=training, model=model)
+    return Policy(name, ctrl, paper=PAPER_ROW.get(algo, ""), training=training or {}, model=model)
+
+
+def _embedded_policy(spec: str, base: CtrlPars) -> Policy:
+    folder = Path(spec.split(":", 1)[1])
+    if not (folder / actor_io.MODEL_FILE).is_file():
+        raise ModelFileError(
+            f"{spec}: {folder} holds no {actor_io.MODEL_FILE} (an export folder)",
+            hint="a run folder is quantized by pirlhfi.export.policies.make_policy "
+            "(the command line's --policy embedded:RUN does that)",
+        )
+    model, out_lsb = actor_io.load_model(folder)
+    return embedded_policy(model, out_lsb, base, folder)
 
 
 def make_policy(spec: str, base: CtrlPars | None = None) -> Policy:

@@ -1,6 +1,6 @@
 """DDPG for the HFI amplitude (paper 3.4.1, Algorithm 1), CleanRL-style: config, seeding, loop.
 
-Environment contract (the HFI env and tests/toy_env.py follow it). ``make_env(num_envs, lam)``
+Environment contract (the HFI env and tests/toy_env.py follow it). ``make_env(num_envs)``
 returns a gymnasium 1.x ``VectorEnv`` with
 
 - ``single_observation_space`` Box(n_obs,) float32 in SI units, ``single_action_space``
@@ -15,7 +15,8 @@ returns a gymnasium 1.x ``VectorEnv`` with
   in-progress episodes: a checkpoint falls mid-episode for some envs), ``set_state(state)``
   restores it.
 
-``lam`` is the physics-residual weight of the reward: 0.1 for ``algo="pirl"``, 0 for ``"rl"``;
+``algo`` names the run (PIRL or standard RL); the caller builds ``make_env`` with that
+algorithm's reward (reward.for_algo: λ of the reward config for PIRL, 0 for standard RL);
 nothing else differs between the two.
 
 Schedules (``progress`` = finished episodes / episode budget, in [0, 1]):
@@ -48,22 +49,21 @@ import json
 import math
 import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, fields
 from pathlib import Path
 
 import numpy as np
 import torch
 from gymnasium.vector import AutoresetMode
-from safetensors.torch import save as st_save
 from tqdm import tqdm
 
-from pirlhfi.sim.atomic import write_bytes_atomic, write_text_atomic
+from pirlhfi.sim.atomic import write_text_atomic
 from pirlhfi.sim.errors import ModelFileError, ParameterError
 from pirlhfi.train import checkpoint
+from pirlhfi.train.actor_io import save_actor
+from pirlhfi.train.ddpg_config import DDPGConfig
 from pirlhfi.train.networks import Actor, Critic
 from pirlhfi.train.replay import ReplayBuffer
-
-LAMBDA = {"pirl": 0.1, "rl": 0.0}  # physics-residual weight of the reward per algorithm
 
 LOG_COLUMNS = (
     "episode",
@@ -78,64 +78,6 @@ LOG_COLUMNS = (
     "critic_loss",
     "actor_loss",
 )
-
-
-@dataclass(frozen=True)
-class DDPGConfig:
-    """Hyperparameters of a run (paper 3.4.1 defaults; actor/critic lr are CleanRL's)."""
-
-    algo: str = "pirl"  # "pirl" (λ = 0.1) or "rl" (λ = 0)
-    seed: int = 0
-    episodes: int = 4000  # budget, finished episodes
-    num_envs: int = 16  # environments stepped together
-    gamma: float = 0.99
-    tau: float = 0.005  # soft target update
-    batch_size: int = 128
-    buffer_size: int = 1_000_000  # transitions
-    hidden: tuple[int, ...] = (64, 64)
-    actor_lr: float = 1e-4
-    critic_lr: float = 1e-3
-    lr_final_ratio: float = 0.1  # lr decays linearly to lr·ratio over the budget
-    noise_start: float = 0.2  # V, exploration σ at the start
-    noise_end: float = 0.01  # V, exploration σ at the end of the budget
-    learning_starts: int = 10_000  # transitions of uniform actions before the first update
-    updates_per_transition: float = 1.0
-    convergence_window: int = 100  # episodes
-    convergence_tol: float = 0.005  # relative change of the windowed mean reward
-    stop_at_convergence: bool = False
-    checkpoint_every: int = 100  # episodes
-
-    def __post_init__(self) -> None:
-        if self.algo not in LAMBDA:
-            raise ParameterError(f"algo must be one of {sorted(LAMBDA)}, got {self.algo!r}")
-        positive_ints = ("episodes", "num_envs", "batch_size", "buffer_size", "convergence_window")
-        for name in (*positive_ints, "checkpoint_every"):
-            if not (isinstance(getattr(self, name), int) and getattr(self, name) >= 1):
-                raise ParameterError(f"{name} must be an integer >= 1, got {getattr(self, name)!r}")
-        if not (0 < self.gamma < 1 and 0 < self.tau <= 1 and 0 < self.lr_final_ratio <= 1):
-            raise ParameterError("need 0 < gamma < 1, 0 < tau <= 1, 0 < lr_final_ratio <= 1")
-        for name in ("actor_lr", "critic_lr", "noise_start", "updates_per_transition"):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and v > 0):
-                raise ParameterError(f"{name} must be finite and > 0, got {v!r}")
-        if not (math.isfinite(self.noise_end) and self.noise_end >= 0):
-            raise ParameterError(f"noise_end must be finite and >= 0 V, got {self.noise_end!r}")
-        if not (self.batch_size <= self.learning_starts <= self.buffer_size):
-            raise ParameterError(
-                f"need batch_size <= learning_starts <= buffer_size, got "
-                f"{self.batch_size}, {self.learning_starts}, {self.buffer_size}"
-            )
-        if not (0 < self.convergence_tol < 1):
-            raise ParameterError(f"convergence_tol must be in (0, 1), got {self.convergence_tol}")
-        if not self.hidden or any(int(h) < 1 for h in self.hidden):
-            raise ParameterError(
-                f"hidden must be a non-empty tuple of sizes >= 1, got {self.hidden}"
-            )
-
-    @property
-    def lam(self) -> float:
-        """Physics-residual weight λ passed to the environment."""
-        return LAMBDA[self.algo]
 
 
 class Learner:
@@ -246,14 +188,14 @@ def _trim_log(path: Path, episodes: int) -> None:
 
 def train(
     cfg: DDPGConfig,
-    make_env: Callable[[int, float], object],
+    make_env: Callable[[int], object],
     out: str | Path,
     *,
     resume: bool = False,
     progress: bool = True,
     env_meta: dict | None = None,
 ) -> dict:
-    """Train per ``cfg`` on ``make_env(cfg.num_envs, cfg.lam)``, writing everything into ``out``.
+    """Train per ``cfg`` on ``make_env(cfg.num_envs)``, writing everything into ``out``.
 
     With ``resume`` a committed checkpoint in ``out/checkpoint`` is continued exactly (same
     config and ``env_meta`` required); without it, ``out`` must not already hold one.
@@ -277,7 +219,7 @@ def train(
     # generator are not used. All three states go into the checkpoint.
     torch.manual_seed(cfg.seed)
     gen = torch.Generator().manual_seed(cfg.seed)
-    envs = make_env(cfg.num_envs, cfg.lam)
+    envs = make_env(cfg.num_envs)
     _check_env(envs)
     obs, _ = envs.reset(seed=cfg.seed)
     n, n_obs = cfg.num_envs, envs.single_observation_space.shape[0]
@@ -441,17 +383,7 @@ def train(
 
     wall_s = wall_before + time.perf_counter() - t0
     save_checkpoint(wall_s)
-    write_bytes_atomic(out / "actor.safetensors", st_save(learner.actor.state_dict()))
-    actor_meta = {
-        "n_obs": n_obs,
-        "hidden": list(cfg.hidden),
-        "dv_max": dv_max,
-        "obs_mean": [float(v) for v in envs.obs_mean],
-        "obs_scale": [float(v) for v in envs.obs_scale],
-        "algo": cfg.algo,
-        "seed": cfg.seed,
-    }
-    write_text_atomic(out / "actor.json", json.dumps(actor_meta, indent=2) + "\n")
+    save_actor(learner.actor, out, {"algo": cfg.algo, "seed": cfg.seed})
     window = rewards[-cfg.convergence_window :]
     result = {
         "algo": cfg.algo,

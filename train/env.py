@@ -18,8 +18,8 @@ One step is one 1 ms action (``timing.n_slow`` = 10 controller ticks of 100 µs)
   paper's 5-entry state for the ablation (issue 5 trains both).
   ``obs_mean``/``obs_scale`` (SI) center and scale each entry over the training distribution.
 - **Episode start**: the rotor at rest, currents zero, true angle uniform within
-  ±theta0_deg (10° e) of the controller's initial estimate 0, V_h uniform in [0.5, 4] V (the
-  controller's per-motor initial amplitude), speed reference and load from
+  ±theta0_deg (10° e) of the controller's initial estimate 0, V_h uniform in [vh0_min, vh0_max] (default the
+  controller's clip range, 0.5-4 V; the controller's per-motor initial amplitude), speed reference and load from
   sim/profiles.py's seeded random draws over the episode (speed levels 0-500 rpm, load levels
   0..T_max, each a start level and 1-3 steps or ramps), T_max the largest load in [0, T_n] that
   the 48 V limit allows at the profile's top speed (machine.voltage_margin >= HEADROOM_V = 2 V
@@ -30,7 +30,7 @@ One step is one 1 ms action (``timing.n_slow`` = 10 controller ticks of 100 µs)
 - **Reward**: train/reward.py, computed from the step's ticks (true θ_e, T_e, currents for J;
   the controller's own signals for the residual). Every term is in ``infos``.
 - **Lock loss**: |θ_e − θ̂_e| > lock_deg (45° e) on any tick of a step terminates the episode;
-  that step's reward is reward.lock_penalty = r_min / (1 − γ) = −2000 (never better than
+  that step's reward is reward.lock_penalty = r_min / (1 − γ) = −2000 at γ = 0.99 (never better than
   staying in the episode). Truncation after n_steps (bootstrap on truncation, not termination).
 - **Autoreset**: ``AutoresetMode.SAME_STEP``: an ended episode's motor restarts in the same
   step; ``infos["final_obs"][i]`` (where ``infos["_final_obs"][i]``) is its last observation.
@@ -53,7 +53,7 @@ wrap Runner.get_state/set_state.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from typing import ClassVar
 
 import gymnasium as gym
@@ -61,20 +61,16 @@ import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from pirlhfi.sim import profiles
-from pirlhfi.sim.closed_loop import Runner, flatten
+from pirlhfi.sim import loop, profiles
 from pirlhfi.sim.ctrl_pars import CtrlPars
 from pirlhfi.sim.errors import ParameterError
 from pirlhfi.sim.fw_ref.formats import OBS_LSB, Q_V
-from pirlhfi.sim.machine import voltage_margin
+from pirlhfi.sim.machine import load_limit_table
 from pirlhfi.sim.metrics import position_error
 from pirlhfi.sim.params import SimPars
 from pirlhfi.train import reward as rw
 
 OBS_MODES = {"paper": 5, "paper+vh": 6}
-# V of steady-state voltage headroom kept free for the current loop when loads are capped: with
-# fixed 2 V the Table 1 drive loses lock once the margin at V_h = 4 V falls below about 1 V.
-HEADROOM_V = 2.0
 # Centre and scale per observation entry (SI units): mean and standard deviation measured over
 # 600 steps × 64 motors of the training distribution under random actions (seed 1), rounded;
 # V_h: the centre and spread of its 0.5-4 V range.
@@ -90,8 +86,8 @@ class EnvConfig:
     dv_max: float = 0.25  # V per 1 ms step
     n_steps: int = 300  # steps per episode (0.3 s)
     max_rpm: float = 500.0  # top of the speed-reference draws, mechanical rpm
-    vh0_min: float = 0.5  # V, initial V_h drawn uniform in [vh0_min, vh0_max]
-    vh0_max: float = 4.0
+    vh0_min: float | None = None  # V, initial V_h drawn uniform in [vh0_min, vh0_max];
+    vh0_max: float | None = None  # None: the controller's clip range [vh_min, vh_max]
     theta0_deg: float = 10.0  # ° e, initial angle error bound (uniform)
     lock_deg: float = 45.0  # ° e, |θ_err| above this ends the episode (lock loss)
     rand_R: float = 0.0  # relative half-width of the per-episode R_s draw
@@ -108,10 +104,6 @@ class EnvConfig:
             raise ParameterError(f"env.n_steps: must be an integer >= 1, got {self.n_steps!r}")
         if not 0 < self.max_rpm <= 3000:
             raise ParameterError(f"env.max_rpm: must be in (0, 3000], got {self.max_rpm!r}")
-        if not 0 < self.vh0_min <= self.vh0_max:
-            raise ParameterError(
-                f"env.vh0_min/vh0_max: need 0 < min <= max, got {self.vh0_min}, {self.vh0_max}"
-            )
         if not 0 <= self.theta0_deg <= 45:
             raise ParameterError(f"env.theta0_deg: must be in [0, 45], got {self.theta0_deg!r}")
         if not 0 < self.lock_deg < 180:
@@ -120,18 +112,6 @@ class EnvConfig:
             v = getattr(self, name)
             if not 0 <= v <= hi:
                 raise ParameterError(f"env.{name}: must be in [0, {hi}], got {v!r}")
-
-
-def load_limit_table(
-    pars: SimPars, max_rpm: float, vh_max: float, headroom_v: float = HEADROOM_V
-) -> tuple[np.ndarray, np.ndarray]:
-    """(rpm grid, largest load in [0, T_n] with voltage_margin >= headroom_v at V_h = vh_max)
-    on 51 speeds 0..max_rpm (N·m, on a 1 % of T_n grid, rounded down)."""
-    rpm = np.linspace(0.0, max_rpm, 51)
-    loads = np.linspace(0.0, pars.motor.T_n, 101)
-    ok = voltage_margin(pars, rpm[:, None], loads[None, :], vh_max) >= headroom_v
-    top = np.where(ok.any(axis=1), np.where(ok, loads[None, :], 0.0).max(axis=1), 0.0)
-    return rpm, top
 
 
 class HfiAmplitudeVecEnv(VectorEnv):
@@ -145,16 +125,24 @@ class HfiAmplitudeVecEnv(VectorEnv):
         config: EnvConfig | None = None,
         pars: SimPars | None = None,
         ctrl_pars: CtrlPars | None = None,
-        lam: float | None = None,
+        gamma: float = rw.GAMMA,
     ) -> None:
         if not isinstance(num_envs, int | np.integer) or num_envs < 1:
             raise ParameterError(f"env: num_envs must be an integer >= 1, got {num_envs!r}")
         cfg = config or EnvConfig()
-        if lam is not None:
-            cfg = replace(cfg, reward=replace(cfg.reward, lam=float(lam)))
         self.config = cfg
         self.pars = pars or SimPars()
         self.ctrl_pars = (ctrl_pars or CtrlPars()).with_changes(policy="external")
+        cp = self.ctrl_pars
+        lo = cp.vh_min if cfg.vh0_min is None else cfg.vh0_min
+        hi = cp.vh_max if cfg.vh0_max is None else cfg.vh0_max
+        if not cp.vh_min <= lo <= hi <= cp.vh_max:
+            raise ParameterError(
+                f"env.vh0_min/vh0_max: need vh_min <= vh0_min <= vh0_max <= vh_max of the "
+                f"controller ({cp.vh_min}, {cp.vh_max} V), got {lo}, {hi}"
+            )
+        self._vh0_range = (lo, hi)
+        self._lock_penalty = rw.lock_penalty(cfg.reward, gamma)
         self.num_envs = int(num_envs)
         self.n_obs = OBS_MODES[cfg.obs]
         self.dv_max = float(cfg.dv_max)
@@ -186,7 +174,7 @@ class HfiAmplitudeVecEnv(VectorEnv):
         self._th0 = np.zeros(n)  # initial electrical angle of the latest episode start, rad
         self._vh0 = np.zeros(n)  # initial V_h of the latest episode start, V
         self._rng = np.random.default_rng()
-        self._runner = Runner(self.pars, self.ctrl_pars, n, 0)
+        self._runner = loop.Runner(self.pars, loop.golden(self.pars, self.ctrl_pars, n), 0)
         self._hist = {}  # per-tick signal histories, see _clear_history
 
     # ---- observation ---------------------------------------------------------------------
@@ -201,7 +189,7 @@ class HfiAmplitudeVecEnv(VectorEnv):
         cfg, rng, idx = self.config, self._rng, np.flatnonzero(mask)
         k = idx.size
         th0 = np.radians(rng.uniform(-cfg.theta0_deg, cfg.theta0_deg, k))
-        vh0 = rng.uniform(cfg.vh0_min, cfg.vh0_max, k)
+        vh0 = rng.uniform(*self._vh0_range, k)
         duration = cfg.n_steps * self._n_slow * self._T_s
         t = np.arange(self._w_table.shape[0]) * self._T_s
         for i in idx:  # profile draws of the restarting motors only
@@ -253,7 +241,7 @@ class HfiAmplitudeVecEnv(VectorEnv):
         noise_seed = int(self._rng.integers(2**31)) if seed is not None else None
         self._runner.reset(theta_e=self._th0, w_m=0.0, seed=noise_seed, vh0=self._vh0)
         self._clear_history(all_)
-        return self._observe(), {"V_h": self._runner.states["vh"]["vh"] * 2.0**-Q_V}
+        return self._observe(), {"V_h": self._runner.controller.states["vh"]["vh"] * 2.0**-Q_V}
 
     # ---- step ----------------------------------------------------------------------------
     def step(self, actions):
@@ -265,11 +253,11 @@ class HfiAmplitudeVecEnv(VectorEnv):
         ticks = self._step * self._n_slow + np.arange(self._n_slow)[:, None]
         w_ref = self._w_table[ticks, self._cols]
         load = self._l_table[ticks, self._cols]
-        blk = flatten(self._runner.advance(self._n_slow, w_ref, load, a))
+        blk = self._runner.advance(self._n_slow, w_ref, load, a)
         terms = self._reward(blk)
         err = position_error(blk["theta_e"], blk["theta_e_hat"])
         lost = np.any(np.abs(err) > math.radians(self.config.lock_deg), axis=0)
-        r = np.where(lost, rw.lock_penalty(self.config.reward), terms["reward"])
+        r = np.where(lost, self._lock_penalty, terms["reward"])
         self._step += 1
         terminated = lost
         truncated = (self._step >= self.config.n_steps) & ~lost
@@ -359,9 +347,9 @@ class HfiAmplitudeEnv(gym.Env):
         config: EnvConfig | None = None,
         pars: SimPars | None = None,
         ctrl_pars: CtrlPars | None = None,
-        lam: float | None = None,
+        gamma: float = rw.GAMMA,
     ) -> None:
-        self._vec = HfiAmplitudeVecEnv(1, config, pars, ctrl_pars, lam)
+        self._vec = HfiAmplitudeVecEnv(1, config, pars, ctrl_pars, gamma)
         self.observation_space = self._vec.single_observation_space
         self.action_space = self._vec.single_action_space
         self.obs_mean, self.obs_scale, self.dv_max = (
@@ -388,8 +376,3 @@ class HfiAmplitudeEnv(gym.Env):
 def _scalar(v):
     a = np.asarray(v)
     return a.reshape(-1)[0].item() if a.size else None
-
-
-def make_env(num_envs: int, lam: float, **kwargs) -> HfiAmplitudeVecEnv:
-    """The trainer's ``make_env(num_envs, lam)`` hook (lam: 0.1 PIRL, 0 standard RL)."""
-    return HfiAmplitudeVecEnv(num_envs, lam=lam, **kwargs)

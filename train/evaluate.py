@@ -16,13 +16,11 @@ reward's weights (train/reward.py), and ``lost`` (the error ever exceeded 45° e
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
-from pathlib import Path
+from dataclasses import dataclass, field
 
 import numpy as np
 
-from pirlhfi.sim import profiles
-from pirlhfi.sim.closed_loop import Runner, flatten
+from pirlhfi.sim import loop, profiles
 from pirlhfi.sim.errors import ParameterError
 from pirlhfi.sim.metrics import settle_index, summarize
 from pirlhfi.sim.params import SimPars
@@ -87,13 +85,6 @@ def mean_cost(trace: dict, pars: SimPars, rp: rw.RewardPars, settle_s: float) ->
     return float(np.mean(J))
 
 
-def _plant_pars(pars: SimPars, R_s_factor: float, noise_factor: float) -> SimPars:
-    """The pars a scenario's plant runs with (for the metrics: the loss uses the true R_s)."""
-    m = replace(pars.motor, R_s=pars.motor.R_s * R_s_factor)
-    s = replace(pars.sensors, sigma_i=pars.sensors.sigma_i * noise_factor)
-    return pars.with_changes(motor=m, sensors=s)
-
-
 def run_policy(
     policy: Policy,
     sset: ScenarioSet,
@@ -111,11 +102,8 @@ def run_policy(
     t = np.arange(steps * n_slow) * T_s
     w_ref = np.stack([profiles.parse(s.speed).at(t) for s in sc], axis=1)
     load = np.stack([profiles.parse(s.load).at(t) for s in sc], axis=1)
-    overrides = {
-        "R_s": np.array([pars.motor.R_s * s.R_s_factor for s in sc]),
-        "sigma_i": np.array([pars.sensors.sigma_i * s.noise_factor for s in sc]),
-    }
-    runner = Runner(pars, policy.ctrl, n, seed, overrides, actor=policy.model)
+    overrides = scenarios.plant_overrides(pars, sc)
+    runner = loop.Runner(pars, loop.golden(pars, policy.ctrl, n, policy.model), seed, overrides)
     runner.reset(theta_e=0.0)
     obs = np.zeros((n, 6), dtype=np.int16)
     parts = []
@@ -130,13 +118,13 @@ def run_policy(
             runner.observation(obs)
             dvh = np.clip(policy.act(obs), -policy.dv_max, policy.dv_max)
         sl = slice(k * n_slow, (k + 1) * n_slow)
-        parts.append(flatten(runner.advance(n_slow, w_ref[sl], load[sl], dvh)))
-    trace = {key: np.concatenate([p[key] for p in parts]) for key in parts[0]}
+        parts.append(runner.advance(n_slow, w_ref[sl], load[sl], dvh))
+    trace = loop.concat(parts)
     keep = set(figure_scenarios(sset))
     rows, traces = [], {}
     for k, s in enumerate(sc):
         one = {key: (v if v.ndim == 1 else v[:, k]) for key, v in trace.items()}
-        pp = _plant_pars(pars, s.R_s_factor, s.noise_factor)
+        pp = scenarios.plant_pars(pars, s)
         row = {"policy": policy.name, "seed": seed, "scenario": s.name, "group": s.group}
         row |= summarize(one, pp, sset.settle_s, thd_max_speed_spread=THD_SPEED_SPREAD)
         row["mean_cost_J"] = mean_cost(one, pp, rp, sset.settle_s)
@@ -228,34 +216,3 @@ def _mean_std(values) -> tuple:
     if not v:
         return (None, None)
     return (float(np.mean(v)), float(np.std(v)))
-
-
-def run_suite(
-    specs: list[str],
-    pars: SimPars,
-    *,
-    quick: bool,
-    seeds: list[int],
-    out: str | Path,
-    meta: dict | None = None,
-    progress: bool = True,
-) -> dict:
-    """Evaluate the policies named by ``specs`` (baselines.make_policy) and write the report
-    (table2.md/.csv, scenarios.csv, figures, results.json) into ``out``; returns results.json."""
-    import json
-
-    from pirlhfi.sim.atomic import write_text_atomic
-    from pirlhfi.train import baselines, report
-
-    policies = [baselines.make_policy(spec) for spec in specs]
-    sset = scenarios.quick(pars) if quick else scenarios.full(pars)
-    results = evaluate(policies, sset, pars, seeds, progress=progress)
-    agg = aggregate(results, sset, pars.motor.T_n)
-    out = Path(out)
-    meta = {**(meta or {}), "seeds": seeds, "quick": bool(quick), "policies": specs}
-    files = report.write(out, results, agg, policies, sset, pars, meta)
-    raw = {"meta": meta, "summary": {k: v["summary"] for k, v in agg.items()}}
-    raw["rows"] = [row for r in results for row in r.rows]
-    raw["files"] = [*files, "results.json"]
-    write_text_atomic(out / "results.json", json.dumps(raw, indent=1) + "\n")
-    return raw

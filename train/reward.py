@@ -37,13 +37,16 @@ residual term λ(r̄_d² + r̄_q²) is ~0.08 at V_h = 2 V, against J ≈ 3.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from pirlhfi.sim.errors import ParameterError
 from pirlhfi.sim.metrics import carrier_ma_length, position_error
 from pirlhfi.sim.params import MotorPars
+
+ALGOS = ("pirl", "rl")  # PIRL (λ of RewardPars) and standard RL (λ = 0), nothing else differs
+GAMMA = 0.99  # the paper's discount (3.4.1): DDPGConfig.gamma's default, the lock penalty's
 
 
 @dataclass(frozen=True)
@@ -55,7 +58,6 @@ class RewardPars:
     w3: float = 3.6  # 1/W: 1 / 0.28 W, the mean P_loss at V_h = 2 V
     lam: float = 0.1  # 1/V²: physics-residual weight λ (0.1 PIRL, 0 standard RL)
     r_min: float = -20.0  # lower clip of the per-step reward
-    gamma: float = 0.99  # discount the lock-loss penalty is sized for
 
     def __post_init__(self) -> None:
         for name in ("w1", "w2", "w3", "lam"):
@@ -64,17 +66,24 @@ class RewardPars:
                 raise ParameterError(f"reward.{name}: must be finite and >= 0, got {v!r}")
         if not (math.isfinite(self.r_min) and self.r_min < 0):
             raise ParameterError(f"reward.r_min: must be finite and < 0, got {self.r_min!r}")
-        if not (0 <= self.gamma < 1):
-            raise ParameterError(f"reward.gamma: must be in [0, 1), got {self.gamma!r}")
 
 
-def lock_penalty(rp: RewardPars) -> float:
-    """Reward of a step that ends the episode by lock loss: r_min / (1 − γ).
+def for_algo(rp: RewardPars, algo: str) -> RewardPars:
+    """The reward of an algorithm: PIRL keeps λ = rp.lam, standard RL is the same with λ = 0."""
+    if algo not in ALGOS:
+        raise ParameterError(f"algo must be one of {list(ALGOS)}, got {algo!r}")
+    return rp if algo == "pirl" else replace(rp, lam=0.0)
+
+
+def lock_penalty(rp: RewardPars, gamma: float) -> float:
+    """Reward of a step that ends the episode by lock loss: r_min / (1 − γ), γ the discount.
 
     Staying in lock can at worst earn r_min every step, whose discounted sum is r_min / (1 − γ):
     terminating is therefore never better than any in-lock continuation.
     """
-    return rp.r_min / (1.0 - rp.gamma)
+    if not 0 <= gamma < 1:
+        raise ParameterError(f"lock penalty: the discount must be in [0, 1), got {gamma!r}")
+    return rp.r_min / (1.0 - gamma)
 
 
 def _finite(x, name: str, ndim: int = 2) -> np.ndarray:

@@ -6,8 +6,9 @@ mechanical rpm, loads in N·m, both as sim/profiles.py strings; a steady point r
 up over 0-0.15 s and its load over 0.1-0.2 s, so the window holds the steady state only.
 
 - steady: speeds {0, 20, 50, 100, 250, 400, 500} rpm × loads {0, 0.5, 1} T_n, each load capped
-  to what the preset's voltage limit allows at that speed with V_h = 4 V and 2 V of headroom
-  (env.load_limit_table), so the operating point is feasible for every policy;
+  to what the preset's voltage limit allows at that speed with the controller's V_h ceiling
+  (CtrlPars.vh_max, 4 V) and 2 V of headroom (machine.load_limit_table), so the operating
+  point is feasible for every policy;
 - dynamic: a speed step 100 -> 400 rpm, a speed ramp 0 -> 500 rpm, a load step 0 -> T_n at
   100 rpm, a load ramp 0 -> T_n at 50 rpm (loads capped the same way), all inside the window;
 - robust: R_s +15 % (the plant's; the controller keeps the nominal model) and sensor noise σ
@@ -19,10 +20,14 @@ up over 0-0.15 s and its load over 0.1-0.2 s, so the window holds the steady sta
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from collections.abc import Sequence
+from dataclasses import dataclass, replace
 
 import numpy as np
 
+from pirlhfi.sim.ctrl_pars import CtrlPars
+from pirlhfi.sim.errors import ParameterError
+from pirlhfi.sim.machine import load_limit_table
 from pirlhfi.sim.params import SimPars
 
 FULL_TIMING = (0.85, 0.35)  # s: duration, settle_s
@@ -61,11 +66,25 @@ class ScenarioSet:
         return [s.name for s in self.scenarios]
 
 
-def load_cap(pars: SimPars, rpm: float, vh_max: float = 4.0) -> float:
-    """Largest load (N·m) in [0, T_n] the voltage limit allows at rpm with V_h = vh_max
-    (env.load_limit_table, with its voltage headroom)."""
-    from pirlhfi.train.env import load_limit_table
+def plant_pars(pars: SimPars, scenario: Scenario) -> SimPars:
+    """The pars the scenario's plant runs with: its R_s and noise factors applied (the
+    controller keeps the nominal model; the metrics use these, e.g. the true R_s)."""
+    m = replace(pars.motor, R_s=pars.motor.R_s * scenario.R_s_factor)
+    s = replace(pars.sensors, sigma_i=pars.sensors.sigma_i * scenario.noise_factor)
+    return pars.with_changes(motor=m, sensors=s)
 
+
+def plant_overrides(pars: SimPars, scenarios: Sequence[Scenario]) -> dict[str, np.ndarray]:
+    """Plant's per-motor overrides (R_s, sigma_i) when motor k runs scenarios[k]."""
+    return {
+        "R_s": np.array([pars.motor.R_s * s.R_s_factor for s in scenarios]),
+        "sigma_i": np.array([pars.sensors.sigma_i * s.noise_factor for s in scenarios]),
+    }
+
+
+def load_cap(pars: SimPars, rpm: float, vh_max: float) -> float:
+    """Largest load (N·m) in [0, T_n] the voltage limit allows at rpm with V_h = vh_max
+    (machine.load_limit_table, with its voltage headroom)."""
     grid, top = load_limit_table(pars, max(rpm, 1.0), vh_max)
     return float(np.interp(rpm, grid, top))
 
@@ -80,12 +99,15 @@ def _name(rpm: float, pu: float) -> str:
     return f"{rpm:g}rpm_{round(100 * pu)}%Tn"
 
 
-def full(pars: SimPars) -> ScenarioSet:
-    """Every scenario of the evaluation (see the module docstring)."""
+def full(pars: SimPars, ctrl: CtrlPars | None = None) -> ScenarioSet:
+    """Every scenario of the evaluation (see the module docstring); loads capped for the V_h
+    ceiling of ctrl (default CtrlPars())."""
     T_n = pars.motor.T_n
+    vh_max = (ctrl or CtrlPars()).vh_max
+
     out: list[Scenario] = []
     for rpm in STEADY_RPM:
-        cap = load_cap(pars, rpm)
+        cap = load_cap(pars, rpm, vh_max)
         for pu in STEADY_LOAD:
             load = min(pu * T_n, cap)
             thd = rpm == THD_RPM and pu == 1.0
@@ -96,29 +118,29 @@ def full(pars: SimPars) -> ScenarioSet:
     out += [
         Scenario(
             "step_100-400rpm", "dynamic", "ramp:0:0.15:0:100,step:0.5:100:400",
-            f"ramp:0.1:0.2:0:{min(half, load_cap(pars, 400.0)):.4g}",
+            f"ramp:0.1:0.2:0:{min(half, load_cap(pars, 400.0, vh_max)):.4g}",
         ),
         Scenario(
             "ramp_0-500rpm", "dynamic", "ramp:0.35:0.75:0:500",
-            f"{min(0.2 * T_n, load_cap(pars, 500.0)):.4g}",
+            f"{min(0.2 * T_n, load_cap(pars, 500.0, vh_max)):.4g}",
         ),
         Scenario(
             "loadstep_100rpm", "dynamic", "ramp:0:0.15:0:100",
-            f"step:0.5:0:{min(T_n, load_cap(pars, 100.0)):.4g}",
+            f"step:0.5:0:{min(T_n, load_cap(pars, 100.0, vh_max)):.4g}",
         ),
         Scenario(
             "loadramp_50rpm", "dynamic", "ramp:0:0.1:0:50",
-            f"ramp:0.4:0.7:0:{min(T_n, load_cap(pars, 50.0)):.4g}",
+            f"ramp:0.4:0.7:0:{min(T_n, load_cap(pars, 50.0, vh_max)):.4g}",
         ),
     ]  # fmt: skip
-    out += _robust(pars, ROBUST_RPM)
+    out += _robust(pars, ROBUST_RPM, vh_max)
     return ScenarioSet(tuple(out), *FULL_TIMING)
 
 
-def _robust(pars: SimPars, speeds) -> list[Scenario]:
+def _robust(pars: SimPars, speeds, vh_max: float) -> list[Scenario]:
     out = []
     for rpm in speeds:
-        load = min(0.5 * pars.motor.T_n, load_cap(pars, rpm))
+        load = min(0.5 * pars.motor.T_n, load_cap(pars, rpm, vh_max))
         twin = _name(rpm, load / pars.motor.T_n)
         out.append(_steady(f"{twin}_Rs+15%", rpm, load, "robust-R", R_s_factor=1.15, twin=twin))
         out.append(
@@ -127,14 +149,33 @@ def _robust(pars: SimPars, speeds) -> list[Scenario]:
     return out
 
 
-def quick(pars: SimPars) -> ScenarioSet:
+def quick(pars: SimPars, ctrl: CtrlPars | None = None) -> ScenarioSet:
     """The short subset: 20 and 100 rpm at half load, the THD point, and 100 rpm with R_s +15 %
-    and with noise ×2."""
+    and with noise ×2 (loads capped as in ``full``)."""
     T_n = pars.motor.T_n
+    vh_max = (ctrl or CtrlPars()).vh_max
     out = [
         _steady(_name(20.0, 0.5), 20.0, 0.5 * T_n),
         _steady(_name(100.0, 0.5), 100.0, 0.5 * T_n),
-        _steady(_name(100.0, 1.0), 100.0, min(T_n, load_cap(pars, 100.0)), thd=True),
+        _steady(_name(100.0, 1.0), 100.0, min(T_n, load_cap(pars, 100.0, vh_max)), thd=True),
     ]
-    out += _robust(pars, (100.0,))
+    out += _robust(pars, (100.0,), vh_max)
     return ScenarioSet(tuple(out), *QUICK_TIMING)
+
+
+def select(pars: SimPars, names: list[str] | None, ctrl: CtrlPars | None = None) -> ScenarioSet:
+    """Scenarios by name (from the full suite and the quick subset), or "quick" (the default)
+    or "all"; the set's duration and settle time are the quick subset's for "quick", else the
+    full suite's. ParameterError naming the unknown ones."""
+    q, f = quick(pars, ctrl), full(pars, ctrl)
+    if not names or names == ["quick"]:
+        return q
+    if names == ["all"]:
+        return f
+    by_name = {s.name: s for s in f.scenarios + q.scenarios}
+    unknown = [n for n in names if n not in by_name]
+    if unknown:
+        raise ParameterError(
+            f"unknown scenario(s) {unknown}", hint="names: quick, all, " + ", ".join(by_name)
+        )
+    return ScenarioSet(tuple(by_name[n] for n in names), f.duration, f.settle_s)

@@ -12,8 +12,6 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
-
 Q_I = 10  # current, A (int32): 1 LSB = 1/1024 A
 Q_V = 10  # voltage, V (int32): 1 LSB = 1/1024 V (v_d, v_q, v_alpha, v_beta, V_h, the PI outputs)
 Q_T = 10  # torque, N·m (int32): T_e_hat, T_L_hat
@@ -27,29 +25,11 @@ ANGLE_ONE = 1 << 32  # one electrical turn in binary-angle units
 OBS_NAMES = ("i_d", "i_q", "w_e", "T_e", "T_L", "V_h")
 Q_OBS = (8, 8, 6, 10, 10, 12)  # A, A, rad/s (electrical), N·m, N·m, V
 OBS_LSB = tuple(2.0**-q for q in Q_OBS)
+# V per LSB of the embedded actor's output dV_h: the controller's V_h format, so the slow task
+# adds it unshifted (the export's default; other LSBs 2^-(Q_V + k) are shifted, CtrlPars).
+ACTOR_OUT_LSB = 2.0**-Q_V
 
 
 def speed_lsb(T_s: float) -> float:
     """rad/s (electrical) of one BAPT speed unit at control period T_s (s)."""
     return 2.0 * math.pi / (ANGLE_ONE * T_s)
-
-
-def to_si(name: str, value, T_s: float = 100e-6):
-    """Convert a fixed-point field to SI: name is one of 'I', 'V', 'T', 'angle', 'speed',
-    'err', 'duty'. Angles come out in rad in [0, 2 pi), speeds in rad/s electrical."""
-    x = np.asarray(value, dtype=np.float64)
-    if name == "I":
-        return x * 2.0**-Q_I
-    if name == "V":
-        return x * 2.0**-Q_V
-    if name == "T":
-        return x * 2.0**-Q_T
-    if name == "angle":
-        return x * (2.0 * math.pi / ANGLE_ONE)
-    if name == "speed":
-        return x * speed_lsb(T_s)
-    if name == "err":
-        return x * 2.0**-Q_ERR
-    if name == "duty":
-        return x / DUTY_ONE
-    raise ValueError(f"formats.to_si: unknown format {name!r}")

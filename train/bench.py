@@ -1,10 +1,19 @@
-"""`pirlhfi bench train`: our DDPG against stable-baselines3 DDPG (optional) on the same env.
+"""Speed of the learning side: environment transitions per second (``env``) and our DDPG against
+stable-baselines3 DDPG (optional) on the same env (``trainer``).
+
+``env``: for N = 16 and 64 motors the vector environment is reset, warmed up over an episode
+boundary (so autoreset is inside the warm-up too) and stepped for about ``seconds`` s with
+random actions. Everything in a step counts: ten controller + plant ticks, the reward, the
+observation, autoresets. The first reset + step (compile or cache load) is timed separately.
+Target: >= 20 k transitions/s at N = 64.
+
+``trainer``:
 
 Measures (1) ms per DDPG update (64-64, batch 128, one critic + one actor step + soft update,
-batch sampling included), ours and SB3's, each the median of ``--repeats`` blocks of
-``--updates`` updates on a replay filled by the env; (2) wall time until the mean reward of the
-last ``--window`` episodes reaches ``--reward``, each trainer run with the same
-hyperparameters on ``make_env(num_envs, λ)`` from ``--env-factory``, and the ratios. (2)
+batch sampling included), ours and SB3's, each the median of ``repeats`` blocks of
+``updates`` updates on a replay filled by the env; (2) wall time until the mean reward of the
+last ``window`` episodes reaches ``reward``, each trainer run with the same
+hyperparameters on ``make_env(num_envs)`` from ``env_factory``, and the ratios. (2)
 depends on how fast each happens to learn as well as on speed: one seed, read it with care.
 
 Same for both: 64-64 ReLU nets, γ, τ, batch, buffer, warm-up of uniform actions, one update
@@ -16,42 +25,86 @@ the observations normalized by the env's obs_mean/obs_scale, as our Actor and Cr
 
 from __future__ import annotations
 
-import argparse
 import importlib
 import statistics
 import tempfile
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from pirlhfi.sim.errors import ParameterError
 
+__all__ = ["TrainBenchOptions", "env", "trainer"]
 
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """Options of the train benchmark."""
-    parser.add_argument(
-        "--env-factory",
-        required=True,
-        help="MODULE:FUNC giving make_env(num_envs, lam) -> VectorEnv (the trainer's contract); "
-        "e.g. toy_env:make_toy_env with tests/ on PYTHONPATH",
-    )
-    parser.add_argument("--num-envs", type=int, default=4)
-    parser.add_argument("--updates", type=int, default=1000, help="updates per timing block")
-    parser.add_argument("--fill", type=int, default=20_000, help="replay rows for the timing")
-    parser.add_argument("--repeats", type=int, default=5, help="timing blocks (median reported)")
-    parser.add_argument("--reward", type=float, default=None, help="target mean episode reward")
-    parser.add_argument("--window", type=int, default=20, help="episodes in the reward mean")
-    parser.add_argument("--episodes", type=int, default=200, help="episode budget of each run")
-    parser.add_argument("--learning-starts", type=int, default=600)
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument(
-        "--updates-per-transition",
-        type=float,
-        default=1.0,
-        help="ours only, for the time-to-reward run (SB3 stays at 1, the paper's setting)",
-    )
-    parser.add_argument("--no-sb3", action="store_true", help="measure our trainer only")
+
+@dataclass(frozen=True)
+class TrainBenchOptions:
+    """What ``trainer`` measures (see the module docstring)."""
+
+    env_factory: str  # MODULE:FUNC giving make_env(num_envs) -> VectorEnv (the trainer's contract)
+    num_envs: int = 4
+    updates: int = 1000  # updates per timing block
+    fill: int = 20_000  # replay rows for the timing
+    repeats: int = 5  # timing blocks (median reported)
+    reward: float | None = None  # target mean episode reward (None: no time-to-reward runs)
+    window: int = 20  # episodes in the reward mean
+    episodes: int = 200  # episode budget of each run
+    learning_starts: int = 600
+    seed: int = 0
+    updates_per_transition: float = 1.0  # ours only, in the time-to-reward run (SB3 stays at 1)
+    sb3: bool = True  # also measure stable-baselines3 (when installed)
+
+    def __post_init__(self) -> None:
+        if self.fill < 128 or self.updates < 1 or self.repeats < 1 or self.window < 1:
+            raise ParameterError("need fill >= 128 (one batch), updates, repeats, window >= 1")
+
+
+SIZES = (16, 64)
+TARGET = {64: 20e3}  # transitions/s
+
+
+def _env_rate(n: int, seconds: float) -> float:
+    from pirlhfi.train.env import EnvConfig, HfiAmplitudeVecEnv
+
+    env = HfiAmplitudeVecEnv(n, EnvConfig(n_steps=100))
+    env.reset(seed=0)
+    rng = np.random.default_rng(0)
+    actions = rng.uniform(-env.dv_max, env.dv_max, (256, n, 1))
+    for k in range(120):  # crosses an autoreset
+        env.step(actions[k % 256])
+    k, t0 = 0, time.perf_counter()
+    while time.perf_counter() - t0 < seconds:
+        for _ in range(50):
+            env.step(actions[k % 256])
+            k += 1
+    return k * n / (time.perf_counter() - t0)
+
+
+def env(seconds: float = 2.0) -> dict:
+    """Environment transitions/s (JSON-able; ``meets_targets`` says whether the target was
+    reached)."""
+    from pirlhfi.train.env import HfiAmplitudeVecEnv
+
+    t0 = time.perf_counter()
+    e = HfiAmplitudeVecEnv(1)
+    e.reset(seed=0)
+    e.step(np.zeros((1, 1)))
+    t_first = time.perf_counter() - t0
+    rates = {str(n): _env_rate(n, seconds) for n in SIZES}
+    checks = {
+        str(n): {"target": t, "measured": rates[str(n)], "ratio": rates[str(n)] / t}
+        for n, t in TARGET.items()
+    }
+    return {
+        "bench": "env",
+        "threads": 1,
+        "first_call_s": t_first,
+        "transitions_per_s": rates,
+        "targets": checks,
+        "meets_targets": all(c["ratio"] >= 1.0 for c in checks.values()),
+    }
 
 
 def _factory(spec: str):
@@ -59,7 +112,7 @@ def _factory(spec: str):
     try:
         return getattr(importlib.import_module(module), func)
     except (ImportError, AttributeError) as e:
-        raise ParameterError(f"--env-factory {spec!r} cannot be imported: {e}") from e
+        raise ParameterError(f"env factory {spec!r} cannot be imported: {e}") from e
 
 
 def _median_ms(blocks: dict, updates: int, repeats: int) -> dict[str, float]:
@@ -75,7 +128,7 @@ def _median_ms(blocks: dict, updates: int, repeats: int) -> dict[str, float]:
     return {name: statistics.median(t) for name, t in times.items()}
 
 
-def _our_update_block(make_env, args):
+def _our_update_block(make_env, args: TrainBenchOptions):
     """Our update (batch sampling included) on a replay filled by the env: block(n) runs n."""
     import torch
 
@@ -84,7 +137,7 @@ def _our_update_block(make_env, args):
 
     torch.set_num_threads(1)
     cfg = DDPGConfig(seed=args.seed)
-    envs = make_env(args.num_envs, cfg.lam)
+    envs = make_env(args.num_envs)
     obs, _ = envs.reset(seed=args.seed)
     learner = Learner(cfg, envs.obs_mean, envs.obs_scale, float(envs.dv_max))
     rb = ReplayBuffer(args.fill, obs.shape[1], 1)
@@ -109,7 +162,7 @@ def _our_update_block(make_env, args):
     return block
 
 
-def _sb3_model(make_env, args, lam: float):
+def _sb3_model(make_env, args: TrainBenchOptions):
     """SB3 DDPG on our env through a VecEnv adapter, with our hyperparameters."""
     import gymnasium as gym
     import torch
@@ -117,7 +170,7 @@ def _sb3_model(make_env, args, lam: float):
     from stable_baselines3.common.noise import NormalActionNoise
     from stable_baselines3.common.vec_env import VecEnv
 
-    from pirlhfi.train.ddpg import DDPGConfig
+    from pirlhfi.train.ddpg_config import DDPGConfig
 
     class Adapter(VecEnv):
         """Our SAME_STEP gymnasium VectorEnv as an SB3 VecEnv, observations normalized
@@ -176,7 +229,7 @@ def _sb3_model(make_env, args, lam: float):
 
     torch.set_num_threads(1)
     cfg = DDPGConfig(seed=args.seed)
-    venv = Adapter(make_env(args.num_envs, lam))
+    venv = Adapter(make_env(args.num_envs))
     # SB3 adds its noise to the action scaled to [-1, 1]: σ in volts / dv_max.
     sigma = 0.5 * (cfg.noise_start + cfg.noise_end) / float(venv.envs.dv_max)
     model = DDPG(
@@ -199,9 +252,9 @@ def _sb3_model(make_env, args, lam: float):
     return model, venv
 
 
-def _sb3_update_block(make_env, args):
+def _sb3_update_block(make_env, args: TrainBenchOptions):
     """SB3's update on a replay filled by the env: block(n) runs n."""
-    model, _ = _sb3_model(make_env, args, 0.1)
+    model, _ = _sb3_model(make_env, args)
     model.learning_starts = args.fill
     model.learn(total_timesteps=args.fill)  # fills the replay, no update yet
 
@@ -219,7 +272,7 @@ def _first_reaching(returns: list[float], walls: list[float], target: float, win
     return None, None
 
 
-def _our_time_to_reward(make_env, args) -> dict:
+def _our_time_to_reward(make_env, args: TrainBenchOptions) -> dict:
     import csv
 
     from pirlhfi.train.ddpg import DDPGConfig, train
@@ -247,10 +300,10 @@ def _our_time_to_reward(make_env, args) -> dict:
     }
 
 
-def _sb3_time_to_reward(make_env, args) -> dict:
+def _sb3_time_to_reward(make_env, args: TrainBenchOptions) -> dict:
     from stable_baselines3.common.callbacks import BaseCallback
 
-    model, venv = _sb3_model(make_env, args, 0.1)
+    model, venv = _sb3_model(make_env, args)
 
     class StopAtBudget(BaseCallback):
         def _on_step(self) -> bool:
@@ -276,10 +329,8 @@ def _ratio(slow, fast):
     return None if slow is None or fast is None or fast <= 0 else slow / fast
 
 
-def run(args: argparse.Namespace) -> dict:
+def trainer(args: TrainBenchOptions) -> dict:
     """The measurements as a JSON-able dict (no pass/fail budget: the targets are for the HFI env)."""
-    if args.fill < 128 or args.updates < 1 or args.repeats < 1 or args.window < 1:
-        raise ParameterError("need --fill >= 128 (one batch), --updates, --repeats, --window >= 1")
     make_env = _factory(args.env_factory)
     result: dict = {
         "env_factory": args.env_factory,
@@ -291,14 +342,14 @@ def run(args: argparse.Namespace) -> dict:
         import stable_baselines3
     except ImportError:
         stable_baselines3 = None
-    with_sb3 = not args.no_sb3 and stable_baselines3 is not None
+    with_sb3 = args.sb3 and stable_baselines3 is not None
     blocks = {"ours": _our_update_block(make_env, args)}
     if with_sb3:
         result["sb3_version"] = stable_baselines3.__version__
         blocks["sb3"] = _sb3_update_block(make_env, args)
     else:
         result["sb3"] = (
-            "skipped" if args.no_sb3 else "not installed (pip install stable-baselines3)"
+            "skipped" if not args.sb3 else "not installed (pip install stable-baselines3)"
         )
     for name, ms in _median_ms(blocks, args.updates, args.repeats).items():
         result[f"{name}_update_ms"] = ms

@@ -1,4 +1,4 @@
-"""Closed loop: plant (sim/plant.py) + golden controller. Short runs (0.2-0.5 s simulated)."""
+"""The closed loop (sim/loop.py): plant + golden controller. Short runs (0.2-0.5 s simulated)."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from pirlhfi.sim import closed_loop, metrics
+from pirlhfi.sim import loop, metrics, trace
 from pirlhfi.sim.ctrl_pars import CtrlPars
 from pirlhfi.sim.errors import ParameterError
 from pirlhfi.sim.fw_ref.formats import OBS_LSB
@@ -31,7 +31,7 @@ def _err_deg(tr, settle_s=0.05):
     ],
 )
 def test_lock_held_fixed_2v(speed, load):
-    tr, _ = closed_loop.run(PARS, CtrlPars(), speed, load, 0.35, n=2, seed=11, theta_e0=0.3)
+    tr, _ = loop.run(PARS, CtrlPars(), speed, load, 0.35, n=2, seed=11, theta_e0=0.3)
     err = _err_deg(tr)
     assert np.max(np.abs(err)) < 45.0  # lock held for both motors after 50 ms
     assert np.all(np.sqrt(np.mean(err**2, axis=0)) < 8.0)
@@ -39,7 +39,7 @@ def test_lock_held_fixed_2v(speed, load):
 
 def test_speed_and_torque_follow_the_reference():
     """At 250 rpm with 0.5 T_n the drive reaches the speed and carries the load."""
-    tr, _ = closed_loop.run(PARS, CtrlPars(), "ramp:0:0.05:0:250", "5", 0.4, seed=2)
+    tr, _ = loop.run(PARS, CtrlPars(), "ramp:0:0.05:0:250", "5", 0.4, seed=2)
     k = int(0.25 / PARS.timing.T_s)
     rpm = tr["w_m"][k:, 0].mean() * 60 / (2 * math.pi)
     assert abs(rpm - 250) < 10
@@ -52,7 +52,7 @@ def test_noise_free_error_is_the_quantization_floor():
     quiet = PARS.with_changes(sensors=replace(PARS.sensors, sigma_i=0.0))
     res = {}
     for name, pars in (("quiet", quiet), ("noisy", PARS)):
-        tr, _ = closed_loop.run(pars, CtrlPars(), "ramp:0:0.05:0:100", "5", 0.3, seed=4)
+        tr, _ = loop.run(pars, CtrlPars(), "ramp:0:0.05:0:100", "5", 0.3, seed=4)
         res[name] = float(np.sqrt(np.mean(_err_deg(tr, 0.1) ** 2)))
     assert res["quiet"] < 0.6 * res["noisy"]
     assert res["quiet"] < 2.0
@@ -61,7 +61,7 @@ def test_noise_free_error_is_the_quantization_floor():
 def test_current_pi_does_not_cancel_the_injection():
     """The notch keeps the carrier out of the PI: the HF d current in closed loop has the
     open-loop amplitude V_h |H_d| of the carrier through the R-L load (within 10 %)."""
-    tr, _ = closed_loop.run(PARS, CtrlPars(), "0", "0", 0.2, seed=1)
+    tr, _ = loop.run(PARS, CtrlPars(), "0", "0", 0.2, seed=1)
     i_dh = metrics.hf_components(tr["i_d"][1000:, 0], PARS.timing.T_s, PARS.timing.f_h)
     amp = math.sqrt(2.0) * np.std(i_dh)
     m = PARS.motor
@@ -75,47 +75,56 @@ def test_same_seed_same_run_and_blocks_equal_one_run():
     exactly the ticks of one 300-tick call."""
     outs = []
     for blocks in (False, True):
-        r = closed_loop.Runner(PARS, CtrlPars(), n=3, seed=7)
+        r = loop.Runner(PARS, loop.golden(PARS, CtrlPars(), n=3), seed=7)
         r.reset(theta_e=[0.1, -0.2, 0.3])
         if blocks:
-            parts = [closed_loop.flatten(r.advance(10, 100.0, 2.0)) for _ in range(30)]
-            tr = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
+            parts = [r.advance(10, 100.0, 2.0) for _ in range(30)]
+            tr = loop.concat(parts)
         else:
-            tr = closed_loop.flatten(r.advance(300, 100.0, 2.0))
+            tr = r.advance(300, 100.0, 2.0)
         outs.append(tr)
-    for key in closed_loop.TRACE_KEYS:
+    for key in [*trace.TRACE_KEYS, *trace.CTRL_KEYS]:
         assert np.array_equal(outs[0][key], outs[1][key]), key
 
 
-def test_runner_block_for_an_environment_external_policy():
+def test_runner_blocks_for_an_environment_external_policy():
     """Policy 'external': each slow task adds dvh_ext; the observation's V_h entry equals the
     V_h in use, and the other entries agree with the recorded per-tick signals."""
-    r = closed_loop.Runner(PARS, CtrlPars(policy="external"), n=4, seed=3)
+    r = loop.Runner(PARS, loop.golden(PARS, CtrlPars(policy="external"), n=4), seed=3)
     r.reset()
     step_q10 = math.floor(0.1 * 1024 + 0.5) / 1024  # the action in V_h format
     for _ in range(10):
-        b = r.block(10, w_ref_rpm=50.0, T_L=1.0, dvh_ext=0.1)
-    assert b.V_h.shape == (10, 4) and b.obs.shape == (4, 6) and b.obs.dtype == np.int16
+        b = r.advance(10, w_ref_rpm=50.0, T_L=1.0, dvh_ext=0.1)
+    obs = r.observation()
+    assert b["V_h"].shape == (10, 4) and obs.shape == (4, 6) and obs.dtype == np.int16
     # V_h starts at 2.0 and rises by one action at each slow task (the first tick of a block)
-    assert np.allclose(b.V_h, 2.0 + 10 * step_q10)
+    assert np.allclose(b["V_h"], 2.0 + 10 * step_q10)
     for _ in range(15):
-        b = r.block(10, w_ref_rpm=50.0, T_L=1.0, dvh_ext=0.1)
-    assert np.allclose(b.V_h, 4.0)  # clipped at V_h,max
-    assert np.allclose(b.obs[:, 5] * OBS_LSB[5], b.V_h[-1], atol=1e-3)
+        b = r.advance(10, w_ref_rpm=50.0, T_L=1.0, dvh_ext=0.1)
+    obs = r.observation()
+    assert np.allclose(b["V_h"], 4.0)  # clipped at V_h,max
+    assert np.allclose(obs[:, 5] * OBS_LSB[5], b["V_h"][-1], atol=1e-3)
     # obs i_q and w_e are block means of what the controller measured/estimated
-    tr_iq = b.i_q_meas.mean(axis=0)
-    assert np.all(np.abs(b.obs[:, 1] * OBS_LSB[1] - tr_iq) < 0.3)
+    tr_iq = b["i_q_meas"].mean(axis=0)
+    assert np.all(np.abs(obs[:, 1] * OBS_LSB[1] - tr_iq) < 0.3)
     # (the slow task sums w_hat before each tick's observer update, the record after it)
-    w_blk = b.w_e_hat.mean(axis=0)
-    assert np.all(np.abs(b.obs[:, 2] * OBS_LSB[2] - w_blk) < 0.1 * np.abs(w_blk) + 1.0)
-    r2 = closed_loop.Runner(PARS, CtrlPars(policy="external"), n=1, seed=3)
+    w_blk = b["w_e_hat"].mean(axis=0)
+    assert np.all(np.abs(obs[:, 2] * OBS_LSB[2] - w_blk) < 0.1 * np.abs(w_blk) + 1.0)
+    r2 = loop.Runner(PARS, loop.golden(PARS, CtrlPars(policy="external")), seed=3)
     r2.reset()
-    b = r2.block(10, dvh_ext=-5.0)
-    assert np.allclose(b.V_h[1:], 0.5, atol=1e-3)  # clipped at V_h,min
+    b = r2.advance(10, dvh_ext=-5.0)
+    assert np.allclose(b["V_h"][1:], 0.5, atol=1e-3)  # clipped at V_h,min
+
+
+def test_recorded_keys_are_the_trace_keys():
+    """One closed-loop block records exactly the trace file's keys and the controller keys."""
+    r = loop.Runner(PARS, loop.golden(PARS), seed=0)
+    r.reset()
+    assert set(r.advance(3)) == set(trace.TRACE_KEYS) | set(trace.CTRL_KEYS)
 
 
 def test_bad_inputs_raise_clear_errors():
-    r = closed_loop.Runner(PARS, CtrlPars(), n=2)
+    r = loop.Runner(PARS, loop.golden(PARS, CtrlPars(), n=2))
     with pytest.raises(ParameterError, match="reset"):
         r.advance(10)
     with pytest.raises(ParameterError, match="45"):
@@ -135,12 +144,12 @@ def test_load_adaptive_policies_raise_vh_with_load_and_hold_lock():
     """heuristic and VESC-style laws (one motor each, per-motor CtrlPars): V_h within the
     clip bounds, larger at T_n than at no load, lock held through a T_n ramp."""
     cps = [CtrlPars(policy="heuristic"), CtrlPars(policy="vesc")]
-    r = closed_loop.Runner(PARS, cps, n=2, seed=5)
+    r = loop.Runner(PARS, loop.golden(PARS, cps, n=2), seed=5)
     r.reset(theta_e=0.2)
-    light = closed_loop.flatten(r.advance(1500, 100.0, 0.0))
+    light = r.advance(1500, 100.0, 0.0)
     ramp = np.linspace(0, 10, 1500)[:, None].repeat(2, axis=1)
-    closed_loop.flatten(r.advance(1500, 100.0, ramp))
-    full = closed_loop.flatten(r.advance(1500, 100.0, 10.0))
+    r.advance(1500, 100.0, ramp)
+    full = r.advance(1500, 100.0, 10.0)
     assert np.all(full["V_h"] >= 0.5) and np.all(full["V_h"] <= 4.0)
     assert np.all(full["V_h"][-1] > light["V_h"][-1] + 0.5)
     err = metrics.position_error(full["theta_e"], full["theta_e_hat"])
@@ -151,11 +160,11 @@ def test_vh_trade_off_error_falls_loss_rises():
     """At 100 rpm, 0.5 T_n: 4 V gives a smaller RMS error and a larger added HF loss than 2 V
     (two motors with their own noise streams each)."""
     cps = [CtrlPars(vh_fixed=2.0)] * 2 + [CtrlPars(vh_fixed=4.0)] * 2
-    r = closed_loop.Runner(PARS, cps, n=4, seed=8)
+    r = loop.Runner(PARS, loop.golden(PARS, cps, n=4), seed=8)
     r.reset()
     ramp = np.linspace(0, 5, 1000)[:, None].repeat(4, axis=1)
     r.advance(1000, 100.0, ramp, record=False)
-    tr = closed_loop.flatten(r.advance(3000, 100.0, 5.0))
+    tr = r.advance(3000, 100.0, 5.0)
     rms = metrics.rms_position_error_deg(tr["theta_e"], tr["theta_e_hat"])
     m, t = PARS.motor, PARS.timing
     loss = metrics.hf_loss_w(tr["i_d"], tr["i_q"], m.R_s, t.T_s, t.f_h)

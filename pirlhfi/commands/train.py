@@ -1,6 +1,6 @@
 """`pirlhfi train --algo pirl|rl --seed S [--episodes N] [--config FILE] --out runs/NAME`.
 
-DDPG on the HFI-amplitude env.
+DDPG on the HFI-amplitude env of the configuration (plant, [ctrl], [env], [train]).
 
 Writes OUT/actor.safetensors + actor.json (the exporter's input), train_log.csv, checkpoint/
 and result.json; ``--resume`` continues a run that was killed, exactly (same options needed).
@@ -10,11 +10,15 @@ from __future__ import annotations
 
 import argparse
 
+FLAGS = ("episodes", "num_envs", "updates_per_transition", "learning_starts", "checkpoint_every")
+
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Register the training options; unset flags take the config's values (the paper's
-    defaults of pirlhfi.train.ddpg unless the config file's [train] says otherwise)."""
-    parser.add_argument("--algo", choices=("pirl", "rl"), default="pirl", help="λ = 0.1 or 0")
+    defaults of pirlhfi.train.ddpg_config unless the config file's [train] says otherwise)."""
+    parser.add_argument(
+        "--algo", choices=("pirl", "rl"), default="pirl", help="λ of the reward or 0"
+    )
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", required=True, help="run folder")
     parser.add_argument("--resume", action="store_true", help="continue the run in --out")
@@ -23,7 +27,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--preset",
         dest="config",
         default="table1",
-        help="preset name or TOML file (plant sections, [env], [train]); default table1",
+        help="preset name or TOML file (plant sections, [ctrl], [env], [train]); default table1",
     )
     parser.add_argument("--episodes", type=int, help="episode budget (default 4000)")
     parser.add_argument("--obs", choices=("paper", "paper+vh"), help="default paper+vh")
@@ -37,13 +41,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
-FLAGS = ("episodes", "num_envs", "updates_per_transition", "learning_starts", "checkpoint_every")
-
-
 def run(args: argparse.Namespace) -> int:
     """Train and print result.json's main numbers."""
     from pirlhfi import config
-    from pirlhfi.train import env
     from pirlhfi.train.ddpg import train
 
     overrides: dict = {
@@ -54,15 +54,14 @@ def run(args: argparse.Namespace) -> int:
     if args.obs is not None:
         overrides["env"] = {"obs": args.obs}
     cfg = config.load(args.config, overrides)
-    dcfg = config.ddpg_config(cfg, args.algo, args.seed)
-    env_cfg = config.env_config(cfg)
-
-    def make_env(num_envs: int, lam: float):
-        return env.make_env(num_envs, lam, config=env_cfg, pars=cfg.pars)
-
-    meta = {"preset": args.config, "obs": env_cfg.obs}
+    meta = {"preset": args.config, "obs": cfg.env.obs}
     result = train(
-        dcfg, make_env, args.out, resume=args.resume, progress=not args.quiet, env_meta=meta
+        cfg.ddpg(args.algo, args.seed),
+        lambda n: cfg.make_env(args.algo, n),
+        args.out,
+        resume=args.resume,
+        progress=not args.quiet,
+        env_meta=meta,
     )
     print(
         f"{result['episodes']} episodes in {result['wall_s']:.1f} s; converged at episode "

@@ -31,7 +31,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--out-lsb",
         type=float,
-        default=2.0**-10,
+        default=None,
         help="V per output LSB (default 2^-10: the controller's V_h format, Q10 V)",
     )
     parser.add_argument(
@@ -51,6 +51,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "exit 1 when none fits",
     )
     parser.add_argument("--clock-mhz", type=float, default=150.0, help="core clock for --budget-us")
+    parser.add_argument(
+        "--preset",
+        default="quick",
+        help="configuration whose training env records the --budget-us states (default quick)",
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -64,7 +69,9 @@ def run(args: argparse.Namespace) -> int:
     in_range = None if args.in_lo is None else [args.in_lo, args.in_hi]
     if in_range is not None and len(args.in_lo) != len(args.in_hi):
         raise ParameterError("--in-lo and --in-hi need the same number of entries")
-    opts = QuantOptions(out_lsb=args.out_lsb, weight_scale=args.weight_scale)
+    opts = QuantOptions(weight_scale=args.weight_scale)
+    if args.out_lsb is not None:
+        opts = QuantOptions(out_lsb=args.out_lsb, weight_scale=args.weight_scale)
     if args.budget_us is not None:
         return _run_sized(args, in_range, opts)
     man = export(
@@ -84,16 +91,19 @@ def run(args: argparse.Namespace) -> int:
 
 def _run_sized(args: argparse.Namespace, in_range, opts) -> int:
     """--budget-us: export/sizing.export_sized on recorded (or --calib) states."""
-    from pirlhfi import config, pipeline
+    from pirlhfi import config
     from pirlhfi.export import sizing
     from pirlhfi.export.export_run import load_calibration
     from pirlhfi.train.actor_io import load_actor
+    from pirlhfi.train.calibration import record_states
 
-    cfg = config.load("quick")
+    cfg = config.load(args.preset)
+    actor, _ = load_actor(args.source)
     if args.calib is None:
-        states = pipeline.record_states(cfg, args.source, cfg.pipeline.calib_episodes, 1000)
+        envs = cfg.make_env("rl", 16)
+        states = record_states(actor, envs, cfg.pipeline.calib_episodes, cfg.env.n_steps, 1000)
     else:
-        states = load_calibration(args.calib, load_actor(args.source)[0].n_obs)
+        states = load_calibration(args.calib, actor.n_obs)
     man = sizing.export_sized(
         args.source, args.out, states, args.budget_us, args.clock_mhz, pars=cfg.pars,
         preset=cfg.pipeline.plant,

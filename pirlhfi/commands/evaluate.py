@@ -1,8 +1,10 @@
 """`pirlhfi evaluate --policy P [--policy Q ...] --out DIR`: the evaluation suite and Table 2.
 
-Policies: fixed (2 V), fixed:V, heuristic, vesc, actor:RUN_DIR (a trained actor folder). Every
-policy runs the same seeded scenarios (train/scenarios.py; ``--quick`` for the short subset);
-DIR receives table2.md/.csv, scenarios.csv, results.json and the figures (train/report.py).
+Policies: fixed (2 V), fixed:V, heuristic, vesc, actor:RUN_DIR (a trained float actor),
+embedded:RUN_OR_EXPORT_DIR (the integer actor inside the controller). Every policy runs the
+same seeded scenarios (train/scenarios.py; ``--quick`` for the short subset) on the plant and
+controller tuning of --preset; DIR receives table2.md/.csv, scenarios.csv, results.json and the
+figures (train/report.py).
 """
 
 from __future__ import annotations
@@ -20,7 +22,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "(repeat for several)",
     )
     parser.add_argument("--out", required=True, help="output folder")
-    parser.add_argument("--preset", default="table1", help="plant preset name or TOML file")
+    parser.add_argument("--preset", default="table1", help="preset name or TOML file")
     parser.add_argument("--seeds", type=int, default=3, help="noise seeds 0..N-1 (default 3)")
     parser.add_argument("--quick", action="store_true", help="the 5-scenario short subset")
     parser.add_argument("--no-progress", action="store_true", help="no progress bars")
@@ -30,24 +32,21 @@ def run(args: argparse.Namespace) -> int:
     """Evaluate, write the report; prints the Markdown table."""
     from pathlib import Path
 
-    from pirlhfi.sim import presets
+    from pirlhfi import config
+    from pirlhfi.export.policies import make_policy
     from pirlhfi.sim.errors import ParameterError
-    from pirlhfi.sim.params import SimPars
-    from pirlhfi.train import evaluate
+    from pirlhfi.train.suite import run_suite
 
     if args.seeds < 1:
         raise ParameterError(f"--seeds: must be >= 1, got {args.seeds}")
-    pars = SimPars.from_dict(presets.load(args.preset))
+    cfg = config.load(args.preset)
+    policies = [make_policy(spec, cfg.ctrl) for spec in args.policy]
     out = Path(args.out)
-    raw = evaluate.run_suite(
-        args.policy,
-        pars,
-        quick=args.quick,
-        seeds=list(range(args.seeds)),
-        out=out,
-        meta={"preset": args.preset},
+    raw = run_suite(
+        policies, cfg.pars, quick=args.quick, seeds=list(range(args.seeds)), out=out,
+        ctrl=cfg.ctrl, meta={"preset": args.preset, "specs": args.policy},
         progress=not args.no_progress,
-    )
+    )  # fmt: skip
     print((out / "table2.md").read_text(encoding="utf-8"))
     print("wrote " + ", ".join(raw["files"]) + f" in {out}")
     return 0

@@ -1,0 +1,295 @@
+"""The C firmware as a loop controller: fw_ctrl_step built for the host through cffi.
+
+``build_ctrl`` compiles fw_ctrl and all its blocks, the MLP runtime, an exported actor's
+generated weights (optional) and the host timing wrappers (firmware_c/tools/sil_timing.c)
+through export/cbuild.py. The numpy structured arrays of sim/fw_ref/ctrl.py ARE the C
+structs' bytes (tests/test_struct_mirror.py proves the layout), so the C reads and writes
+them in place through ``ffi.from_buffer``.
+
+``CController`` implements the loop's Controller interface (sim/loop.py) with the C: one
+fw_sil_tick per motor and tick (fill the inputs, fw_ctrl_step timed with
+clock_gettime(CLOCK_MONOTONIC), duties to [0, 1]). On the ticks that ran the 1 ms task the
+actor is called once more, timed apart, on the observation the task formed (fw_mlp_step on a
+scratch copy); its output must equal the one the tick stored.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from types import ModuleType
+
+import numpy as np
+
+from pirlhfi.export import cbuild
+from pirlhfi.export.firmware import ctrl_headers, ctrl_sources, firmware_dir
+from pirlhfi.sim.errors import ModelFileError
+from pirlhfi.sim.fw_ref import ctrl, mlp
+from pirlhfi.sim.fw_ref.formats import OBS_LSB
+
+__all__ = [
+    "CController",
+    "ExportedActor",
+    "actor_pointer",
+    "build_ctrl",
+    "default_build_dir",
+    "load_export",
+    "mlp_model_from_c",
+]
+
+CFLAGS = ("-std=c99", "-O2", "-Wall", "-Werror=incompatible-pointer-types")
+# the C struct behind each record type of the golden controller
+STRUCTS = {"fw_ctrl_cfg_t": ctrl.ctrl_cfg_t, "fw_ctrl_state_t": ctrl.ctrl_state_t}
+STRUCTS |= {"fw_ctrl_in_t": ctrl.ctrl_in_t, "fw_ctrl_out_t": ctrl.ctrl_out_t}
+_CHUNK = 4096  # ticks per block of the latency record
+
+
+def default_build_dir() -> Path:
+    """Where C builds are cached when no folder is given: ~/.cache/pirlhfi/cffi."""
+    return Path.home() / ".cache" / "pirlhfi" / "cffi"
+
+
+@dataclass(frozen=True)
+class ExportedActor:
+    """An export folder (``pirlhfi export``): its generated weights and manifest.
+
+    prefix: the C name prefix (``<prefix>_weights.{h,c}``, ``<prefix>_model``); out_lsb: V per
+    output LSB (the controller's actor_out_lsb); n_in: observation entries (5 or 6)."""
+
+    folder: Path
+    prefix: str
+    out_lsb: float
+    n_in: int
+
+
+def load_export(folder: str | Path) -> ExportedActor:
+    """Read an export folder and check it fits the firmware: one ``*_weights.c``, and input
+    LSBs equal to the controller's observation formats (formats.OBS_LSB), else
+    ModelFileError naming the entry and the --in-lsb to export with."""
+    folder = Path(folder)
+    man_path = folder / "manifest.json"
+    try:
+        man = json.loads(man_path.read_text(encoding="utf-8"))
+        in_lsb = [float(v) for v in man["input"]["lsb_SI"]]
+        out_lsb = float(man["output"]["lsb_V"])
+    except (OSError, ValueError, KeyError, TypeError) as e:
+        raise ModelFileError(f"{man_path}: not a readable export manifest ({e})") from e
+    weights = sorted(folder.glob("*_weights.c"))
+    if len(weights) != 1 or not weights[0].with_suffix(".h").is_file():
+        raise ModelFileError(f"{folder}: expected one <prefix>_weights.c/.h pair, got {weights}")
+    n_in = len(in_lsb)
+    if n_in not in (5, 6):
+        raise ModelFileError(f"{folder}: the actor has {n_in} inputs; the firmware feeds 5 or 6")
+    want = list(OBS_LSB[:n_in])
+    if not np.allclose(in_lsb, want, rtol=1e-12, atol=0.0):
+        raise ModelFileError(
+            f"{folder}: input LSBs {in_lsb} are not the firmware's observation formats {want}",
+            hint="export with --in-lsb " + ",".join(repr(v) for v in want),
+        )
+    return ExportedActor(folder, weights[0].name[: -len("_weights.c")], out_lsb, n_in)
+
+
+def build_ctrl(
+    build_dir: str | Path | None = None,
+    defines: tuple[str, ...] = (),
+    actor: ExportedActor | None = None,
+) -> ModuleType:
+    """Compile the controller + timing wrappers (+ the actor's weights); returns the cffi
+    module (``.ffi``, ``.lib``). defines: extra ``NAME=VALUE`` preprocessor definitions (e.g.
+    ``FW_PERTURB_K_ADV=1``, the deliberately wrong build of the lock-step test). Cached by a
+    hash of every input."""
+    fw = firmware_dir()
+    sources = [*ctrl_sources(), fw / "tools" / "sil_timing.c"]
+    headers = [*ctrl_headers(), fw / "tools" / "sil_timing.h"]
+    includes = [fw / "include", fw / "tools"]
+    name = "fw_ctrl_sil"
+    if actor is not None:
+        sources.append(actor.folder / f"{actor.prefix}_weights.c")
+        headers.append(actor.folder / f"{actor.prefix}_weights.h")
+        name += "_actor"
+    if defines:
+        name += "_def"
+    return cbuild.build(
+        name,
+        sources,
+        includes,
+        headers,
+        cflags=CFLAGS + tuple(f"-D{d}" for d in defines),
+        build_dir=build_dir or default_build_dir(),
+    )
+
+
+def actor_pointer(mod: ModuleType, actor: ExportedActor | None):
+    """A ``fw_mlp_model_t *`` to the built actor (cffi cannot take the address of a const
+    global: a copy of the model struct, pointing at the same const tables), or NULL."""
+    if actor is None:
+        return mod.ffi.NULL
+    return mod.ffi.new("fw_mlp_model_t *", getattr(mod.lib, f"{actor.prefix}_model"))
+
+
+def mlp_model_from_c(mod: ModuleType, ptr) -> mlp.MlpModel:
+    """The golden mlp.MlpModel of a compiled fw_mlp_model_t, read from the C's own tables (so
+    both sides run the very same integers)."""
+    ffi = mod.ffi
+    m = ptr[0]
+    sizes = [m.n_in] + [m.layers[k].n_out for k in range(m.n_layers)]
+    ws, bs, sh, strides, w_off, b_off, acc64 = [], [], [], [], [], [], []
+    nw = nb = 0
+    for k in range(m.n_layers):
+        L = m.layers[k]
+        ws.append(np.array(ffi.unpack(L.w, L.n_out * L.stride), dtype=np.int16))
+        bs.append(np.array(ffi.unpack(L.b, L.n_out), dtype=np.int32))
+        sh.append(np.array(ffi.unpack(L.shift, L.n_out), dtype=np.int32))
+        strides.append(L.stride)
+        w_off.append(nw)
+        b_off.append(nb)
+        acc64.append(L.acc64)
+        nw += L.n_out * L.stride
+        nb += L.n_out
+    return mlp.MlpModel(
+        sizes=np.array(sizes, dtype=np.int32),
+        stride=np.array(strides, dtype=np.int32),
+        w=np.concatenate(ws),
+        w_off=np.array(w_off, dtype=np.int32),
+        b=np.concatenate(bs),
+        shift=np.concatenate(sh),
+        b_off=np.array(b_off, dtype=np.int32),
+        acc64=np.array(acc64, dtype=np.uint8),
+        in_lo=np.array(ffi.unpack(m.in_lo, m.n_in), dtype=np.int16),
+        in_hi=np.array(ffi.unpack(m.in_hi, m.n_in), dtype=np.int16),
+        tanh_table=np.array(ffi.unpack(m.tanh_table, m.tanh_len), dtype=np.int16),
+        tanh_frac_bits=int(m.tanh_frac_bits),
+        out_mul=int(m.out_mul),
+        out_shift=int(m.out_shift),
+        out_max=int(m.out_max),
+    )
+
+
+class CController:
+    """The C controller of len(cfgs) motors (sim/loop.py's Controller interface).
+
+    ``CController(mod, cfgs, actor)``: mod from build_ctrl (built with the same actor, if
+    any). ``model`` is the golden mlp.MlpModel of that actor (read from the C tables; None
+    without an actor), for a golden twin. After ticks: ``tick_ns`` / ``slow_ns`` / ``actor_ns``
+    (C-timed host durations of every fw_ctrl_step, of those that ran the 1 ms task, of the
+    extra actor calls) and ``actor_mismatch`` (tick, stored output, timed call's output) of the
+    first extra actor call whose output differs from the one the tick stored, or None.
+    """
+
+    def __init__(
+        self, mod: ModuleType, cfgs: np.ndarray, actor: ExportedActor | None = None
+    ) -> None:
+        self.mod = mod
+        self.cfgs = cfgs
+        self.n = int(cfgs.shape[0])
+        self.states = np.zeros(self.n, dtype=ctrl.ctrl_state_t)
+        self.ins = np.zeros(self.n, dtype=ctrl.ctrl_in_t)
+        self.outs = np.zeros(self.n, dtype=ctrl.ctrl_out_t)
+        ffi = mod.ffi
+        self._ap = actor_pointer(mod, actor)
+        self.model = None if actor is None else mlp_model_from_c(mod, self._ap)
+        ps = ffi.from_buffer("fw_ctrl_state_t *", self.states, True)
+        pc = ffi.from_buffer("fw_ctrl_cfg_t *", self.cfgs)
+        pin = ffi.from_buffer("fw_ctrl_in_t *", self.ins, True)
+        pout = ffi.from_buffer("fw_ctrl_out_t *", self.outs, True)
+        self._ptrs = [(ps + k, pc + k, pin + k, pout + k) for k in range(self.n)]
+        self._slow_count = self.states["slow_count"]  # a view: 0 = this tick runs the slow task
+        self._scratch = np.zeros(2 * ctrl.MLP_MAX_WIDTH, dtype=np.int16)
+        self._y = np.zeros(1, dtype=np.int32)
+        self._pscr = ffi.from_buffer("int16_t *", self._scratch, True)
+        self._py = ffi.from_buffer("int32_t *", self._y, True)
+        self._bufs: dict[int, tuple] = {}  # id(array) -> (array, cffi pointer)
+        self._clear_timing()
+
+    def _clear_timing(self) -> None:
+        self._ns = np.zeros((_CHUNK, self.n), dtype=np.int64)
+        self._slow = np.zeros((_CHUNK, self.n), dtype=bool)
+        self._row = 0
+        self._done: list[tuple[np.ndarray, np.ndarray]] = []
+        self._actor_ns: list[int] = []
+        self.actor_mismatch: tuple[int, int, int] | None = None
+        self._k = 0
+
+    def _ptr(self, a: np.ndarray, ctype: str, writable: bool):
+        """A cffi pointer into a (reused) numpy buffer, made once per buffer."""
+        hit = self._bufs.get(id(a))
+        if hit is None or hit[0] is not a:
+            hit = (a, self.mod.ffi.from_buffer(ctype, a, writable))
+            self._bufs[id(a)] = hit
+        return hit[1]
+
+    def init(self, mask: np.ndarray) -> np.ndarray:
+        """fw_ctrl_init on the masked motors; their status (int32 (n,)). Initializing every
+        motor also clears the latency record."""
+        mask = np.asarray(mask, dtype=bool)
+        if mask.all():
+            self._clear_timing()
+        status = np.zeros(self.n, dtype=np.int32)
+        init = self.mod.lib.fw_ctrl_init
+        for k in np.flatnonzero(mask):
+            ps, pc, _, _ = self._ptrs[k]
+            status[k] = int(init(ps, pc, self._ap))
+        return status
+
+    def tick(self, adc, w_ref, dvh, duty) -> None:
+        """fw_ctrl_step of every motor (see sim/loop.py Controller.tick), each timed."""
+        a = (
+            adc
+            if adc.dtype == np.int32 and adc.flags.c_contiguous
+            else np.ascontiguousarray(adc, dtype=np.int32)
+        )
+        padc = self._ptr(a, "int32_t *", False)
+        pduty = self._ptr(duty, "double *", True)
+        slow = self._slow_count == 0
+        tick, ap = self.mod.lib.fw_sil_tick, self._ap
+        row = self._ns[self._row]
+        wl, dl = w_ref.tolist(), dvh.tolist()
+        for k, (ps, pc, pin, pout) in enumerate(self._ptrs):
+            row[k] = tick(ps, pc, ap, pin, pout, padc + 3 * k, wl[k], dl[k], pduty + 3 * k)
+        self._slow[self._row] = slow
+        self._row += 1
+        if self._row == _CHUNK:
+            self._done.append((self._ns.copy(), self._slow.copy()))
+            self._row = 0
+        if self.model is not None and slow.any():
+            self._time_actor(np.flatnonzero(slow))
+        self._k += 1
+
+    def _time_actor(self, motors: np.ndarray) -> None:
+        """Time the actor (C clock) on each slow motor's observation of this tick, on a scratch
+        copy; its output must be the one the tick stored."""
+        ffi, lib = self.mod.ffi, self.mod.lib
+        for k in motors:
+            ps = self._ptrs[k][0]
+            obs = ffi.cast("int16_t *", ffi.addressof(ps[0], "obs_vec"))
+            self._actor_ns.append(int(lib.fw_sil_actor_timed(self._ap, obs, self._pscr, self._py)))
+            stored = int(self.states[k]["actor_out"][0])
+            if int(self._y[0]) != stored and self.actor_mismatch is None:
+                self.actor_mismatch = (self._k, stored, int(self._y[0]))
+
+    def load_states(self, raw: np.ndarray) -> None:
+        """Overwrite the states with raw bytes."""
+        self.states.view(np.uint8)[:] = raw
+
+    def _timing(self) -> tuple[np.ndarray, np.ndarray]:
+        parts = [*self._done, (self._ns[: self._row], self._slow[: self._row])]
+        ns = np.concatenate([p[0] for p in parts]).ravel()
+        slow = np.concatenate([p[1] for p in parts]).ravel()
+        return ns, slow
+
+    @property
+    def tick_ns(self) -> np.ndarray:
+        """Host duration (ns) of every fw_ctrl_step since init (motor-major within a tick)."""
+        return self._timing()[0]
+
+    @property
+    def slow_ns(self) -> np.ndarray:
+        """Host duration (ns) of the fw_ctrl_step calls that ran the 1 ms slow task."""
+        ns, slow = self._timing()
+        return ns[slow]
+
+    @property
+    def actor_ns(self) -> np.ndarray:
+        """Host duration (ns) of every extra actor call (fw_mlp_step on the formed obs)."""
+        return np.array(self._actor_ns, dtype=np.int64)

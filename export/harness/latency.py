@@ -1,0 +1,218 @@
+"""The latency budget: actor and ISR-tick cycles on an emulated Cortex-M4.
+
+The actor (``LatencyOptions.export``: an export folder; otherwise a seeded, randomly
+initialized actor of the paper's sizes 5 -> 64 -> 64 -> 1, quantized and generated through the
+export path) is cross-compiled per build variant (harness/pil_actor.py), run in Unicorn on
+``n_inputs`` inputs (full-range random int16 plus every corner of the int16 input box) and
+compared with the host build of the same C (cffi) and, when the quantized model is at hand,
+with the integer reference sim/fw_ref/mlp.py: every output must be identical. ``n_timed`` of
+those inputs are traced and costed by the cycle model (harness/cycles.py); the worst case over
+them is reported per band (low / central / high) in cycles and µs at ``clock_mhz``.
+
+The ISR tick (``tick_ticks``, default 1,000): fw_ctrl_step with the default controller
+parameters (no actor in the loop) over a closed-loop episode recorded from the golden model on
+the plant, every tick traced, compared after every tick with the golden model (outputs and
+every state byte) and with the host C (harness/pil_isr.py); its budget is the control period,
+and the slow-task ticks (every n_slow) are reported apart from the others.
+
+``pass`` is true when every measured function is bit-exact and the fastest variant's worst
+case in ``band`` (default central) fits its budget (you ship the fastest exact build).
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from pirlhfi.export.harness.c_controller import build_ctrl
+from pirlhfi.export.harness.cycles import BANDS
+from pirlhfi.export.harness.lockstep import lockstep_inputs
+from pirlhfi.export.harness.pil import OPT_VARIANTS
+from pirlhfi.export.harness.pil_actor import (
+    PAPER_HIDDEN,
+    actor_inputs,
+    export_sources,
+    generated_sources,
+    host_outputs,
+    measure_actor,
+    random_actor,
+)
+from pirlhfi.export.harness.pil_isr import episode_inputs, measure_tick
+from pirlhfi.sim.errors import ParameterError
+from pirlhfi.sim.fw_ref import mlp
+
+__all__ = ["LatencyOptions", "markdown", "measure"]
+
+# Target of the ISR tick without the slow task, cycles; with it the ISR must fit the period.
+TICK_TARGET_CYCLES = 1500
+VARIANTS = ("O2", "O3-unroll", "dsp-O2", "dsp-O3-unroll")
+
+
+@dataclass(frozen=True)
+class LatencyOptions:
+    """What the latency bench measures (see the module docstring); validated on creation."""
+
+    export: Path | None = None  # an export folder; None: a random actor of sizes hidden
+    clock_mhz: float = 150.0  # core clock, MHz
+    budget_us: float = 18.0  # actor budget, µs
+    band: str = "central"  # cycle band the budget is checked on: low | central | high
+    variants: tuple[str, ...] = VARIANTS  # build variants: O2, O3, O3-unroll, dsp-<same>
+    wait_states: int = 0  # flash wait states
+    n_inputs: int = 10_000  # inputs checked bit-exact
+    n_timed: int = 256  # inputs traced for cycles
+    seed: int = 0  # seed of the random actor and of the inputs
+    hidden: tuple[int, ...] = PAPER_HIDDEN  # hidden sizes of the random actor
+    min_weight_bits: int | None = None  # quantizer option of the random actor
+    tick_ticks: int = 1000  # ticks of the closed-loop episode through fw_ctrl_step (0: none)
+    build_dir: Path = Path("build/pil")  # cross-build cache folder
+
+    def __post_init__(self) -> None:
+        for name in ("clock_mhz", "budget_us"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0):
+                raise ParameterError(f"latency: {name} must be > 0, got {v!r}")
+        if self.n_inputs < 1 or not 1 <= self.n_timed <= self.n_inputs:
+            raise ParameterError("latency: need n_inputs >= 1 and 1 <= n_timed <= n_inputs")
+        if self.band not in BANDS:
+            raise ParameterError(f"latency: band must be one of {BANDS}, got {self.band!r}")
+        if not self.variants:
+            raise ParameterError("latency: no build variant")
+        known = [*OPT_VARIANTS, *(f"dsp-{v}" for v in OPT_VARIANTS)]
+        bad = [v for v in self.variants if v not in known]
+        if bad:
+            raise ParameterError(f"latency: unknown build variant(s) {bad}; choose from {known}")
+        if self.tick_ticks < 0 or self.wait_states < 0:
+            raise ParameterError("latency: tick_ticks and wait_states must be >= 0")
+        if not self.hidden or any(h < 1 for h in self.hidden):
+            raise ParameterError(f"latency: hidden sizes must be >= 1, got {self.hidden}")
+
+
+def tick_measurement(o: LatencyOptions, opts: list[str]) -> dict:
+    """The ISR tick entry of the bench: host C and ARM against the golden model per build;
+    the budget is the control period."""
+    cfg, ins, T_s = episode_inputs(o.tick_ticks, o.seed)
+    host = lockstep_inputs(build_ctrl(o.build_dir / "cffi"), cfg, ins)
+    period_cycles = T_s * 1e6 * o.clock_mhz
+    results = {}
+    for opt in opts:
+        r = measure_tick(cfg, ins, opt, o.wait_states, o.build_dir)
+        r["bit_exact"] = r["mismatches_vs_golden"] == 0
+        r["us"] = {b: c / o.clock_mhz for b, c in r["cycles"].items()}
+        results[opt] = r
+    best = min(results, key=lambda v: results[v]["cycles"][o.band])
+    worst = results[best]["cycles"][o.band]
+    return {
+        "label": "ISR tick (fw_ctrl_step, no actor)",
+        "ticks": len(ins),
+        "host_c_mismatch": None if host.mismatch is None else str(host.mismatch),
+        "budget_us": T_s * 1e6,
+        "budget_cycles": period_cycles,
+        "target_fast_tick_cycles": TICK_TARGET_CYCLES,
+        "best_variant": best,
+        "worst_cycles": worst,
+        "share_of_period": worst / period_cycles,
+        "fits": worst <= period_cycles,
+        "bit_exact": host.mismatch is None and all(r["bit_exact"] for r in results.values()),
+        "variants": results,
+    }
+
+
+def measure(o: LatencyOptions) -> dict:
+    """The bench: JSON-able result, ``pass`` per the module docstring."""
+    variants, build_dir = list(o.variants), o.build_dir
+    with tempfile.TemporaryDirectory(prefix="pirlhfi-latency-") as tmp:
+        if o.export is not None:
+            q = None
+            src = export_sources(o.export)
+        else:
+            q = random_actor(o.seed, o.hidden, min_weight_bits=o.min_weight_bits)
+            src = generated_sources(q, Path(tmp))
+        inputs = actor_inputs(src.sizes[0], o.n_inputs, o.seed)
+        host = host_outputs(src, inputs, build_dir)
+        reference = None
+        if q is not None:
+            reference = mlp.step_batch(q.model, inputs)
+        macs = sum(a * b for a, b in itertools.pairwise(src.sizes))
+        budget_cycles = o.budget_us * o.clock_mhz
+        results = {}
+        for v in variants:
+            outs, res = measure_actor(src, v, inputs, o.n_timed, o.wait_states, build_dir)
+            res["mismatches_vs_host"] = int(np.count_nonzero(np.any(outs != host, axis=1)))
+            if reference is not None:
+                res["mismatches_vs_reference"] = int(
+                    np.count_nonzero(np.any(outs != reference, axis=1))
+                )
+            res["bit_exact"] = all(res[k] == 0 for k in res if k.startswith("mismatches"))
+            res["us"] = {b: c / o.clock_mhz for b, c in res["cycles"].items()}
+            res["cycles_per_mac"] = res["cycles"]["central"] / macs
+            results[v] = res
+    best = min(results, key=lambda v: results[v]["cycles"][o.band])
+    actor = {
+        "label": "actor " + "-".join(map(str, src.sizes)),
+        "source": str(o.export) if o.export else f"random actor, seed {o.seed}",
+        "sizes": list(src.sizes),
+        "acc64": None if q is None else [int(v) for v in q.model.acc64],
+        "macs": macs,
+        "inputs_checked": len(inputs),
+        "budget_us": o.budget_us,
+        "budget_cycles": budget_cycles,
+        "best_variant": best,
+        "worst_cycles": results[best]["cycles"][o.band],
+        "fits": results[best]["cycles"][o.band] <= budget_cycles,
+        "bit_exact": all(r["bit_exact"] for r in results.values()),
+        "variants": results,
+    }
+    measurements = {"actor": actor}
+    if o.tick_ticks > 0:
+        opts = sorted({v.removeprefix("dsp-") for v in variants})
+        measurements["tick"] = tick_measurement(o, opts)
+    result = {
+        "bench": "latency",
+        "clock_mhz": o.clock_mhz,
+        "band": o.band,
+        "wait_states": o.wait_states,
+        "measurements": measurements,
+        "pass": all(m["fits"] and m["bit_exact"] for m in measurements.values()),
+    }
+    return result
+
+
+def markdown(result: dict) -> str:
+    """A Markdown table of the bench result: one row per measured function and build variant."""
+    mhz = result["clock_mhz"]
+    lines = [
+        f"Cortex-M4 cycle estimate (Unicorn + TRM timing table), {mhz:g} MHz, "
+        f"{result['wait_states']} flash wait states; worst case over the timed inputs; "
+        f"budget checked on the {result['band']} band.",
+        "",
+        "| function | variant | flags | cycles central (low-high) | µs | "
+        "cycles/MAC | flash B | budget µs | bit-exact | fits |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for m in result["measurements"].values():
+        for v, r in m["variants"].items():
+            c = r["cycles"]
+            fits = c[result["band"]] <= m["budget_cycles"]
+            per_mac = f"{r['cycles_per_mac']:.2f}" if "cycles_per_mac" in r else "-"
+            lines.append(
+                f"| {m['label']} | {v} | `{r['cflags']}` | "
+                f"{c['central']:,} ({c['low']:,}-{c['high']:,}) | {c['central'] / mhz:.1f} | "
+                f"{per_mac} | {r['flash_bytes']:,} | {m['budget_us']:g} | "
+                f"{'yes' if r['bit_exact'] else 'NO'} | {'yes' if fits else 'no'} |"
+            )
+    tick = result["measurements"].get("tick")
+    for v, r in (tick or {}).get("variants", {}).items():
+        lines.append(
+            f"\nISR tick {v}: {r['cycles_fast_tick']['central']:,} cycles central without the "
+            f"slow task (target {tick['target_fast_tick_cycles']:,}), "
+            f"{r['cycles_slow_tick']['central']:,} with it; worst "
+            f"{r['cycles']['central'] / tick['budget_cycles']:.1%} of the "
+            f"{tick['budget_us']:g} µs period."
+        )
+    lines += ["", f"pass: {result['pass']}", ""]
+    return "\n".join(lines)

@@ -1,0 +1,113 @@
+"""The ISR (fw_ctrl_step) on an emulated Cortex-M4 in lock-step with the golden model.
+
+``episode_inputs`` records the controller inputs of a closed-loop episode of the golden
+controller on the plant; ``measure_tick`` cross-builds the controller, runs every tick of it in
+Unicorn, compares the duties and every state byte with the golden model after every tick, and
+costs each traced tick with the cycle model: worst case over all ticks, the slow-task ticks and
+the others.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from pirlhfi.export.firmware import ctrl_sources, firmware_dir
+from pirlhfi.export.harness.cycles import BANDS, CycleModel
+from pirlhfi.export.harness.lockstep import golden_run
+from pirlhfi.export.harness.pil import OPT_VARIANTS, Pil, cross_build
+from pirlhfi.sim import loop
+from pirlhfi.sim.ctrl_pars import CtrlPars
+from pirlhfi.sim.errors import ModelFileError, ParameterError
+from pirlhfi.sim.fw_ref import ctrl
+from pirlhfi.sim.params import SimPars
+
+__all__ = ["episode_inputs", "field_bytes", "measure_tick"]
+
+
+def episode_inputs(n_ticks: int, seed: int) -> tuple[np.ndarray, np.ndarray, float]:
+    """A closed-loop episode of the golden controller on the plant (sim/loop.py, default
+    SimPars and CtrlPars, so no actor in the loop): speed ramp 0 -> 250 rpm over the
+    first half, 5 N·m load from 30 %. Returns (cfg record, ctrl_in_t of every tick, T_s in s)."""
+    pars = SimPars()
+    runner = loop.Runner(pars, loop.golden(pars, CtrlPars()), seed)
+    runner.reset()
+    ins = np.zeros(n_ticks, dtype=ctrl.ctrl_in_t)
+    for k in range(n_ticks):
+        w_ref = 250.0 * min(1.0, 2.0 * k / n_ticks)
+        runner.advance(1, w_ref, 5.0 if k >= 0.3 * n_ticks else 0.0, record=False)
+        ins[k] = runner.controller.ins[0]
+    return runner.controller.cfgs[:1].copy(), ins, pars.timing.T_s
+
+
+def field_bytes(dtype: np.dtype) -> np.ndarray:
+    """bool [itemsize]: the bytes of a (nested) structured dtype that belong to a field, not
+    to padding (padding holds no value: the golden model leaves it undefined)."""
+    mask = np.zeros(dtype.itemsize, dtype=bool)
+    for name in dtype.names:
+        sub, offset = dtype.fields[name][:2]
+        base = sub.base
+        for k in range(int(np.prod(sub.shape, dtype=np.int64))):
+            start = offset + k * base.itemsize
+            if base.names:
+                mask[start : start + base.itemsize] |= field_bytes(base)
+            else:
+                mask[start : start + base.itemsize] = True
+    return mask
+
+
+def measure_tick(
+    cfg: np.ndarray, ins: np.ndarray, opt_name: str, wait_states: int, build_dir: Path
+) -> dict:
+    """fw_ctrl_step on ARM over the episode, every tick traced and compared with the golden
+    model (lockstep.golden_run: the duties and every state field after every tick).
+    Worst cycles over all ticks, over the slow-task ticks and over the others."""
+    status, init_state, hist, outs = golden_run(cfg, ins)
+    if status != 0:
+        raise ParameterError(f"the golden ctrl.init rejects the episode's cfg: status {status}")
+    image = cross_build(ctrl_sources(), build_dir, [firmware_dir() / "include"],
+                        OPT_VARIANTS[opt_name])  # fmt: skip
+    pil = Pil(image.elf, watch_flash_data=wait_states > 0)
+    model = CycleModel(pil.read_code, wait_states=wait_states)
+    n_state = ctrl.ctrl_state_t.itemsize
+    c_addr = pil.put(cfg.view(np.uint8))
+    s_addr = pil.alloc(n_state)
+    in_addr = pil.alloc(ctrl.ctrl_in_t.itemsize)
+    out_addr = pil.alloc(ctrl.ctrl_out_t.itemsize)
+    status_arm, _ = pil.call("fw_ctrl_init", s_addr, c_addr, 0)  # no actor (NULL)
+    if status_arm != 0:
+        raise ModelFileError(f"fw_ctrl_init on ARM returned {status_arm}, golden 0")
+    in_state = field_bytes(ctrl.ctrl_state_t)
+    arm_init = pil.read(s_addr, np.uint8, n_state)[in_state]
+    same_init = np.array_equal(arm_init, np.frombuffer(init_state.tobytes(), np.uint8)[in_state])
+    mismatches, first = (0, None) if same_init else (1, -1)
+    hist_bytes = hist.view(np.uint8).reshape(len(ins), n_state)[:, in_state]
+    worst = {g: dict.fromkeys(BANDS, 0) for g in ("all", "slow", "fast")}
+    slow_before = np.concatenate([[init_state["slow_count"]], hist["slow_count"][:-1]]) == 0
+    for k in range(len(ins)):
+        pil.write(in_addr, ins[k : k + 1].view(np.uint8))
+        _, tr = pil.call("fw_ctrl_step", s_addr, c_addr, 0, in_addr, out_addr, trace=True,
+                         flash_reads=wait_states > 0)  # fmt: skip
+        ok = np.array_equal(pil.read(s_addr, np.uint8, n_state)[in_state], hist_bytes[k])
+        ok = ok and np.array_equal(pil.read(out_addr, np.uint16, 3), outs[k]["duty"])
+        if not ok:
+            mismatches += 1
+            first = k if first is None else first
+        est = model.estimate(tr.block_addrs, tr.block_sizes, tr.return_addr, tr.flash_reads)
+        for group in ("all", "slow" if slow_before[k] else "fast"):
+            for band in BANDS:
+                worst[group][band] = max(worst[group][band], est.cycles[band])
+    objects = {k.split("_", 1)[1]: v for k, v in image.sizes.items() if k.endswith(".o")}
+    ctrl_objs = [v for k, v in objects.items() if k != "startup_pil.o"]
+    return {
+        "cflags": " ".join(OPT_VARIANTS[opt_name]),
+        "cycles": worst["all"],
+        "cycles_slow_tick": worst["slow"],
+        "cycles_fast_tick": worst["fast"],
+        "mismatches_vs_golden": mismatches,
+        "first_mismatch_tick": first,
+        "flash_bytes": sum(o["flash"] for o in ctrl_objs),
+        "ram_bytes": sum(o["ram"] for o in ctrl_objs),
+        "objects": objects,
+    }

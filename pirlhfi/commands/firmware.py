@@ -1,0 +1,55 @@
+"""`pirlhfi firmware cfg|sin-table`: generated C of the firmware.
+
+``cfg`` writes a C file with the controller cfg (``const fw_ctrl_cfg_t NAME``) of the plant and
+controller tuning of --preset, with the amplitude policy of --policy/--vh (and, for policy
+actor, the export's output LSB); ``sin-table`` rewrites firmware_c/include/fw_sin_table.h
+from the golden model's table.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Options of `pirlhfi firmware`."""
+    sub = parser.add_subparsers(dest="firmware_cmd", required=True, metavar="WHAT")
+    cfg = sub.add_parser("cfg", help="the controller cfg of a preset as a C file")
+    cfg.add_argument("--preset", default="table1", help="preset name or TOML file")
+    cfg.add_argument(
+        "--policy", default="fixed", help="fixed | heuristic | vesc | external | actor"
+    )
+    cfg.add_argument("--vh", type=float, default=2.0, help="V_h in V (fixed; initial otherwise)")
+    cfg.add_argument("--actor-out-lsb", type=float, default=None,
+                     help="V per actor output LSB (policy actor; default the export's)")  # fmt: skip
+    cfg.add_argument("--name", default="ctrl_cfg", help="C name of the const cfg")
+    cfg.add_argument("--out", required=True, help="the C file to write")
+    tab = sub.add_parser("sin-table", help="rewrite firmware_c/include/fw_sin_table.h")
+    tab.add_argument("--out", default=None, help="another path (default: the package's header)")
+
+
+def run(args: argparse.Namespace) -> int:
+    """Write the file atomically; print its path."""
+    from pirlhfi.export.firmware import firmware_dir
+    from pirlhfi.sim.atomic import write_text_atomic
+
+    if args.firmware_cmd == "sin-table":
+        from pirlhfi.export import sin_table
+
+        out = args.out or firmware_dir() / "include" / "fw_sin_table.h"
+        write_text_atomic(out, sin_table.render())
+        print(out)
+        return 0
+    from pirlhfi import config
+    from pirlhfi.export import cfg_codegen
+
+    cfg = config.load(args.preset)
+    change = {"policy": args.policy, "vh_fixed": args.vh}
+    if args.actor_out_lsb is not None:
+        change["actor_out_lsb"] = args.actor_out_lsb
+    cp = cfg.ctrl.with_changes(**change)
+    what = f"preset {args.preset}, policy {cp.policy}, V_h {cp.vh_fixed} V, "
+    what += f"actor LSB {cp.actor_out_lsb} V"
+    write_text_atomic(args.out, cfg_codegen.cfg_source(cfg.pars, cp, args.name, what))
+    print(args.out)
+    return 0

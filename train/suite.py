@@ -1,0 +1,45 @@
+"""The evaluation suite in one call: policies on the scenario set (train/evaluate.py), the
+aggregate, the report files (train/report.py) and results.json."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from pirlhfi.sim.atomic import write_text_atomic
+from pirlhfi.sim.ctrl_pars import CtrlPars
+from pirlhfi.sim.params import SimPars
+from pirlhfi.train import report, scenarios
+from pirlhfi.train.baselines import Policy
+from pirlhfi.train.evaluate import aggregate, evaluate
+
+__all__ = ["run_suite"]
+
+
+def run_suite(
+    policies: list[Policy],
+    pars: SimPars,
+    *,
+    quick: bool,
+    seeds: list[int],
+    out: str | Path,
+    ctrl: CtrlPars | None = None,
+    meta: dict | None = None,
+    progress: bool = True,
+) -> dict:
+    """Evaluate the policies on the full suite (or the quick subset) with the noise seeds, and
+    write the report (table2.md/.csv, scenarios.csv, figures, results.json) into ``out``;
+    ctrl: the controller tuning the scenario set is capped for (default CtrlPars()). Returns
+    results.json's dict."""
+    sset = scenarios.quick(pars, ctrl) if quick else scenarios.full(pars, ctrl)
+    results = evaluate(policies, sset, pars, seeds, progress=progress)
+    agg = aggregate(results, sset, pars.motor.T_n)
+    out = Path(out)
+    meta = {**(meta or {}), "seeds": seeds, "quick": bool(quick)}
+    meta["policies"] = [p.name for p in policies]
+    files = report.write(out, results, agg, policies, sset, pars, meta)
+    raw = {"meta": meta, "summary": {k: v["summary"] for k, v in agg.items()}}
+    raw["rows"] = [row for r in results for row in r.rows]
+    raw["files"] = [*files, "results.json"]
+    write_text_atomic(out / "results.json", json.dumps(raw, indent=1) + "\n")
+    return raw
