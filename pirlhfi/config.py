@@ -100,6 +100,18 @@ class RunConfig:
         env = dataclasses.replace(self.env, reward=self.reward(algo))
         return HfiAmplitudeVecEnv(num_envs, env, self.pars, self.ctrl, gamma=self.train.gamma)
 
+    def env_meta(self, algo: str) -> dict[str, Any]:
+        """What a training run records about its environment (result.json, checkpoint): the
+        source, the plant, the controller tuning and the algorithm's env settings."""
+        env = dataclasses.replace(self.env, reward=self.reward(algo))
+        return {
+            "preset": self.source,
+            "obs": self.env.obs,
+            "plant": dataclasses.asdict(self.pars),
+            "ctrl": dataclasses.asdict(self.ctrl),
+            "env": dataclasses.asdict(env),
+        }
+
     def digest(self) -> str:
         """A short hash of every effective value (``show``'s text)."""
         return hashlib.sha256(show(self).encode()).hexdigest()[:16]

@@ -4,6 +4,7 @@ aggregate, the report files (train/report.py) and results.json."""
 from __future__ import annotations
 
 import json
+from dataclasses import asdict
 from pathlib import Path
 
 from pirlhfi.sim.atomic import write_text_atomic
@@ -35,7 +36,7 @@ def run_suite(
     results = evaluate(policies, sset, pars, seeds, progress=progress)
     agg = aggregate(results, sset, pars.motor.T_n)
     out = Path(out)
-    meta = {**(meta or {}), "seeds": seeds, "quick": bool(quick)}
+    meta = {**(meta or {}), "seeds": seeds, "quick": bool(quick), "pars": asdict(pars)}
     meta["policies"] = [p.name for p in policies]
     files = report.write(out, results, agg, policies, sset, pars, meta)
     raw = {"meta": meta, "summary": {k: v["summary"] for k, v in agg.items()}}

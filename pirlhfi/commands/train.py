@@ -54,14 +54,13 @@ def run(args: argparse.Namespace) -> int:
     if args.obs is not None:
         overrides["env"] = {"obs": args.obs}
     cfg = config.load(args.config, overrides)
-    meta = {"preset": args.config, "obs": cfg.env.obs}
     result = train(
         cfg.ddpg(args.algo, args.seed),
         lambda n: cfg.make_env(args.algo, n),
         args.out,
         resume=args.resume,
         progress=not args.quiet,
-        env_meta=meta,
+        env_meta=cfg.env_meta(args.algo),
     )
     print(
         f"{result['episodes']} episodes in {result['wall_s']:.1f} s; converged at episode "
