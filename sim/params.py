@@ -67,7 +67,7 @@ class SensorPars:
     adc_bits: int = 12  # bits, as in the open HFI simulator the issue quotes
     adc_range: float = 100.0  # A, full scale is ±adc_range
     sigma_i: float = 0.02  # A, std of the noise on i_d and i_q (isotropic, so also on αβ);
-    # calibrated (issue 3): the fixed 2 V golden controller then gives ≈ 2.9 °e RMS at 100 rpm,
+    # calibrated on the golden controller: the fixed 2 V golden controller then gives ≈ 2.9 °e RMS at 100 rpm,
     # 0.5 T_n, the paper's Table 2 figure (2.93 °e mean over 4 seeds of 1.2 s, from 0.2 s)
     sigma_w: float = 0.5  # rad/s, std of the noise on measured ω_m (logged; HFI does not use it)
     f_iir: float = 5000.0  # Hz, corner of the first-order IIR on measured currents

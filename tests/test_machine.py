@@ -79,7 +79,7 @@ def test_steady_state_torque_at_id_zero():
 
 def test_voltage_margin():
     """At standstill without load the margin is V_dc/√3 − V_h; it shrinks with speed and load;
-    Table 1 runs out at 500 rpm and rated torque, lowR does not (issue 2)."""
+    Table 1 runs out at 500 rpm and rated torque, lowR does not."""
     t1 = SimPars()
     low = SimPars.from_dict(presets.load("lowR"))
     assert machine.voltage_margin(t1, 0.0, 0.0) == pytest.approx(48 / math.sqrt(3) - 2.0)

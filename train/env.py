@@ -15,7 +15,7 @@ One step is one 1 ms action (``timing.n_slow`` = 10 controller ticks of 100 µs)
   is not Markov, as measured (64 motors × 400 steps, random actions, seed 2): a quadratic fit
   recovers V_h from the five paper entries with R² = 0.04 only, and the step cost J is
   explained with R² = 0.40 from six entries against 0.28 from five. ``obs="paper"`` is the
-  paper's 5-entry state for the ablation (issue 5 trains both).
+  paper's 5-entry state for the ablation.
   ``obs_mean``/``obs_scale`` (SI) center and scale each entry over the training distribution.
 - **Episode start**: the rotor at rest, currents zero, true angle uniform within
   ±theta0_deg (10° e) of the controller's initial estimate 0, V_h uniform in [vh0_min, vh0_max] (default the
