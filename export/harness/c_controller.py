@@ -42,7 +42,6 @@ CFLAGS = ("-std=c99", "-O2", "-Wall", "-Werror=incompatible-pointer-types")
 # the C struct behind each record type of the golden controller
 STRUCTS = {"fw_ctrl_cfg_t": ctrl.ctrl_cfg_t, "fw_ctrl_state_t": ctrl.ctrl_state_t}
 STRUCTS |= {"fw_ctrl_in_t": ctrl.ctrl_in_t, "fw_ctrl_out_t": ctrl.ctrl_out_t}
-_CHUNK = 4096  # ticks per block of the latency record
 
 
 def default_build_dir() -> Path:
@@ -199,25 +198,28 @@ class CController:
         self._y = np.zeros(1, dtype=np.int32)
         self._pscr = ffi.from_buffer("int16_t *", self._scratch, True)
         self._py = ffi.from_buffer("int32_t *", self._y, True)
-        self._bufs: dict[int, tuple] = {}  # id(array) -> (array, cffi pointer)
+        self._bufs: tuple = (None, None, None, None)  # adc, duty and their cffi pointers
         self._clear_timing()
 
     def _clear_timing(self) -> None:
-        self._ns = np.zeros((_CHUNK, self.n), dtype=np.int64)
-        self._slow = np.zeros((_CHUNK, self.n), dtype=bool)
-        self._row = 0
-        self._done: list[tuple[np.ndarray, np.ndarray]] = []
+        self._ns: list[int] = []  # every fw_ctrl_step's duration, motor-major per tick
+        self._slow_before: list[list[int]] = []  # slow_count of every motor before each tick
         self._actor_ns: list[int] = []
         self.actor_mismatch: tuple[int, int, int] | None = None
         self._k = 0
 
-    def _ptr(self, a: np.ndarray, ctype: str, writable: bool):
-        """A cffi pointer into a (reused) numpy buffer, made once per buffer."""
-        hit = self._bufs.get(id(a))
-        if hit is None or hit[0] is not a:
-            hit = (a, self.mod.ffi.from_buffer(ctype, a, writable))
-            self._bufs[id(a)] = hit
-        return hit[1]
+    def _point(self, adc: np.ndarray, duty: np.ndarray) -> None:
+        """Make the cffi pointers into the loop's ADC and duty buffers (once per buffer)."""
+        for a, dtype in ((adc, np.int32), (duty, np.float64)):
+            if a.dtype != dtype or not a.flags.c_contiguous or a.shape != (self.n, 3):
+                raise ValueError(f"c_controller: need a C-contiguous {dtype.__name__} (n, 3) array")
+        ffi = self.mod.ffi
+        self._bufs = (
+            adc,
+            duty,
+            ffi.from_buffer("int32_t *", adc),
+            ffi.from_buffer("double *", duty, True),
+        )
 
     def init(self, mask: np.ndarray) -> np.ndarray:
         """fw_ctrl_init on the masked motors; their status (int32 (n,)). Initializing every
@@ -233,30 +235,23 @@ class CController:
         return status
 
     def tick(self, adc, w_ref, dvh, duty) -> None:
-        """fw_ctrl_step of every motor (see sim/loop.py Controller.tick), each timed."""
-        a = (
-            adc
-            if adc.dtype == np.int32 and adc.flags.c_contiguous
-            else np.ascontiguousarray(adc, dtype=np.int32)
-        )
-        padc = self._ptr(a, "int32_t *", False)
-        pduty = self._ptr(duty, "double *", True)
-        slow = self._slow_count == 0
-        tick, ap = self.mod.lib.fw_sil_tick, self._ap
-        row = self._ns[self._row]
+        """fw_ctrl_step of every motor (see sim/loop.py Controller.tick), each timed. adc and
+        duty must be C-contiguous int32 / float64 (n, 3) arrays (the loop reuses its buffers:
+        their cffi pointers are made once)."""
+        if adc is not self._bufs[0] or duty is not self._bufs[1]:
+            self._point(adc, duty)
+        padc, pduty = self._bufs[2], self._bufs[3]
+        slow = self._slow_count.tolist()
+        tick, ap, ns = self.mod.lib.fw_sil_tick, self._ap, self._ns
         wl, dl = w_ref.tolist(), dvh.tolist()
         for k, (ps, pc, pin, pout) in enumerate(self._ptrs):
-            row[k] = tick(ps, pc, ap, pin, pout, padc + 3 * k, wl[k], dl[k], pduty + 3 * k)
-        self._slow[self._row] = slow
-        self._row += 1
-        if self._row == _CHUNK:
-            self._done.append((self._ns.copy(), self._slow.copy()))
-            self._row = 0
-        if self.model is not None and slow.any():
-            self._time_actor(np.flatnonzero(slow))
+            ns.append(tick(ps, pc, ap, pin, pout, padc + 3 * k, wl[k], dl[k], pduty + 3 * k))
+        self._slow_before.append(slow)
+        if self.model is not None and 0 in slow:
+            self._time_actor([k for k, c in enumerate(slow) if c == 0])
         self._k += 1
 
-    def _time_actor(self, motors: np.ndarray) -> None:
+    def _time_actor(self, motors: list[int]) -> None:
         """Time the actor (C clock) on each slow motor's observation of this tick, on a scratch
         copy; its output must be the one the tick stored."""
         ffi, lib = self.mod.ffi, self.mod.lib
@@ -272,22 +267,16 @@ class CController:
         """Overwrite the states with raw bytes."""
         self.states.view(np.uint8)[:] = raw
 
-    def _timing(self) -> tuple[np.ndarray, np.ndarray]:
-        parts = [*self._done, (self._ns[: self._row], self._slow[: self._row])]
-        ns = np.concatenate([p[0] for p in parts]).ravel()
-        slow = np.concatenate([p[1] for p in parts]).ravel()
-        return ns, slow
-
     @property
     def tick_ns(self) -> np.ndarray:
         """Host duration (ns) of every fw_ctrl_step since init (motor-major within a tick)."""
-        return self._timing()[0]
+        return np.array(self._ns, dtype=np.int64)
 
     @property
     def slow_ns(self) -> np.ndarray:
         """Host duration (ns) of the fw_ctrl_step calls that ran the 1 ms slow task."""
-        ns, slow = self._timing()
-        return ns[slow]
+        slow = np.array(self._slow_before, dtype=np.int64).ravel() == 0
+        return self.tick_ns[slow]
 
     @property
     def actor_ns(self) -> np.ndarray:
