@@ -178,7 +178,7 @@ def stage_sil(cfg: config_mod.RunConfig, out: Path, root: Path, progress: bool) 
     return {"bit_exact": not mismatches, "mismatches": mismatches, "sil": summary}
 
 
-def stage_latency(cfg: config_mod.RunConfig, out: Path, root: Path) -> dict:
+def stage_latency(cfg: config_mod.RunConfig, out: Path, root: Path, progress: bool) -> dict:
     """Cycles of the exported actor and of the ISR tick on an emulated Cortex-M4 against the
     budget (export/harness/latency.py): latency.json and latency.md."""
     from pirlhfi.export.harness import latency
@@ -190,7 +190,7 @@ def stage_latency(cfg: config_mod.RunConfig, out: Path, root: Path) -> dict:
     opts = latency.LatencyOptions(
         export=root / "export", clock_mhz=p.clock_mhz, budget_us=p.budget_us
     )
-    result = latency.measure(opts)
+    result = latency.measure(opts, progress)
     write_text_atomic(out / "latency.json", json.dumps(result, indent=2, sort_keys=True) + "\n")
     write_text_atomic(out / "latency.md", latency.markdown(result))
     return {"pass": result.get("pass"), "latency": result}
@@ -277,7 +277,7 @@ def run(
         "evaluate": lambda d: stage_evaluate(cfg, d, out / "train", progress),
         "export": lambda d: stage_export(cfg, d, out / "train", progress),
         "sil": lambda d: stage_sil(cfg, d, out, progress),
-        "latency": lambda d: stage_latency(cfg, d, out),
+        "latency": lambda d: stage_latency(cfg, d, out, progress),
     }
     done: dict[str, dict] = {}
     for name, fn in stages.items():

@@ -122,8 +122,9 @@ def tick_measurement(o: LatencyOptions, opts: list[str]) -> dict:
     }
 
 
-def measure(o: LatencyOptions) -> dict:
-    """The bench: JSON-able result, ``pass`` per the module docstring."""
+def measure(o: LatencyOptions, progress: bool = True) -> dict:
+    """The bench: JSON-able result, ``pass`` per the module docstring; progress: show the
+    PIL calls' progress bars."""
     variants, build_dir = list(o.variants), o.build_dir
     with tempfile.TemporaryDirectory(prefix="pirlhfi-latency-") as tmp:
         if o.export is not None:
@@ -141,7 +142,7 @@ def measure(o: LatencyOptions) -> dict:
         budget_cycles = o.budget_us * o.clock_mhz
         results = {}
         for v in variants:
-            outs, res = measure_actor(src, v, inputs, o.n_timed, o.wait_states, build_dir)
+            outs, res = measure_actor(src, v, inputs, o.n_timed, o.wait_states, build_dir, progress)
             res["mismatches_vs_host"] = int(np.count_nonzero(np.any(outs != host, axis=1)))
             if reference is not None:
                 res["mismatches_vs_reference"] = int(

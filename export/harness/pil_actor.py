@@ -159,6 +159,7 @@ def measure(
     inputs: np.ndarray,
     n_timed: int,
     wait_states: int,
+    progress: bool = True,
 ) -> tuple[np.ndarray, dict]:
     """Run ``call(x, trace)`` on every input; cost the first ``n_timed`` traced calls.
 
@@ -170,7 +171,9 @@ def measure(
     worst = dict.fromkeys(BANDS, 0)
     slowest = None
     n_insn = []
-    for k, x in enumerate(tqdm(inputs, desc="PIL calls", unit="call", leave=False)):
+    for k, x in enumerate(
+        tqdm(inputs, desc="PIL calls", unit="call", leave=False, disable=not progress)
+    ):
         traced = k < n_timed
         y, trace = call(x, traced)
         outs.append(y)
@@ -224,6 +227,7 @@ def measure_actor(
     n_timed: int,
     wait_states: int,
     build_dir: Path,
+    progress: bool = True,
 ) -> tuple[np.ndarray, dict]:
     """Cross-build the actor as one build variant and measure it on inputs."""
 
@@ -254,7 +258,7 @@ def measure_actor(
             raise PilError(
                 "fw_mlp_step never calls fw_mlp_dsp_layer: fw_mlp.c lacks the FW_MLP_DSP hook"
             )
-    outs, res = measure(pil, call, inputs, n_timed, wait_states)
+    outs, res = measure(pil, call, inputs, n_timed, wait_states, progress)
     objects = {k.split("_", 1)[1]: v for k, v in image.sizes.items() if k.endswith(".o")}
     res["cflags"] = " ".join([*flags, *(f"-D{d}" for d in defines)])
     res["objects"] = objects
