@@ -29,7 +29,8 @@ from pirlhfi.train.actor_io import MODEL_FILE, load_actor, model_bytes, save_act
 
 __all__ = ["export", "load_actor", "save_actor"]
 
-RUNTIME_FILES = ("include/fw_mlp.h", "include/fw_qmath.h", "src/fw_mlp.c")
+# the MLP runtime the generated weights need (fw_mlp.h includes fw_types.h, fw_mlp.c fw_qmath.h)
+RUNTIME_FILES = ("include/fw_types.h", "include/fw_mlp.h", "include/fw_qmath.h", "src/fw_mlp.c")
 N_CHECK = 10_000  # ONNX check inputs beyond the calibration set
 N_SYNTHETIC = 8192  # calibration states drawn when no recorded states are given
 

@@ -30,7 +30,7 @@ import numpy as np
 from pirlhfi.sim import profiles
 from pirlhfi.sim.ctrl_pars import CtrlPars, build_cfgs
 from pirlhfi.sim.errors import ParameterError
-from pirlhfi.sim.fw_ref import ctrl, mlp
+from pirlhfi.sim.fw_ref import ctrl, mlp, status
 from pirlhfi.sim.fw_ref.formats import DUTY_ONE, Q_ERR, Q_I, Q_T, Q_V, speed_lsb
 from pirlhfi.sim.params import SimPars
 from pirlhfi.sim.plant import Plant
@@ -58,7 +58,7 @@ class Controller(Protocol):
 
     def init(self, mask: np.ndarray) -> np.ndarray:
         """Initialize the motors where mask (bool (n,)) is set; their status codes (int32 (n,),
-        0 ok, ctrl.STATUS_NAMES; unmasked entries 0)."""
+        status.OK or a code of status.NAMES; unmasked entries OK)."""
         ...
 
     def tick(self, adc: np.ndarray, w_ref: np.ndarray, dvh: np.ndarray, duty: np.ndarray) -> None:
@@ -244,13 +244,13 @@ class Runner:
         meas = self.plant.reset(
             w_m=w, theta_m=th / self.pars.motor.n_p, seed=seed, mask=None if mask is None else sel
         )
-        status = self.controller.init(sel)
-        bad = np.flatnonzero(status * sel)
+        st = self.controller.init(sel)
+        bad = np.flatnonzero((st != status.OK) & sel)
         if bad.size:
-            code = int(status[bad[0]])
+            code = int(st[bad[0]])
             raise ParameterError(
                 f"loop: controller init failed on motor {bad[0]}: status {code} "
-                f"({ctrl.STATUS_NAMES.get(code, '?')})"
+                f"({status.name(code)})"
             )
         self._meas = meas
         if mask is None:

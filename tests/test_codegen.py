@@ -55,6 +55,7 @@ def test_two_exports_are_byte_identical(two_exports):
         "fw_mlp.c",
         "fw_mlp.h",
         "fw_qmath.h",
+        "fw_types.h",
         "manifest.json",
     }
     for n in names:
@@ -113,7 +114,7 @@ def test_the_export_folder_builds_alone_and_stays_within_the_bound(
         "exported_16",
         [out / "fw_mlp.c", out / "actor_weights.c"],
         [out],
-        [out / "fw_mlp.h", out / "actor_weights.h"],
+        [out / "fw_types.h", out / "fw_mlp.h", out / "actor_weights.h"],
         build_dir=cbuild_dir,
     )
     man = json.loads((out / "manifest.json").read_text())

@@ -21,6 +21,7 @@ from pirlhfi.sim.fw_ref import (
     observer,
     pi,
     qmath,
+    status,
     svpwm,
     transforms,
     vh_law,
@@ -66,7 +67,7 @@ def _pi_cfg(kp, ki, lo, hi):
 def test_pi_matches_float_pi_inside_limits():
     c = _pi_cfg(kp=3 * 4096, ki=int(0.25 * 65536), lo=-(10**6), hi=10**6)
     s = np.zeros(1, dtype=pi.pi_state_t)[0]
-    assert pi.init(s, c) == 0
+    assert pi.init(s, c) == status.OK
     rng = np.random.default_rng(0)
     integ = 0.0
     for err in rng.integers(-1000, 1000, 200):
@@ -90,14 +91,14 @@ def test_pi_anti_windup_recovers_at_once():
 
 def test_pi_init_rejects_bad_cfg():
     s = np.zeros(1, dtype=pi.pi_state_t)[0]
-    assert pi.init(s, _pi_cfg(1, 1, 5, -5)) == 1
+    assert pi.init(s, _pi_cfg(1, 1, 5, -5)) == status.ERR_PI
 
 
 def _run_bpf(q, x):
     cfg = np.zeros(1, dtype=bpf.bpf_cfg_t)[0]
     cfg["b0"], cfg["a1"], cfg["a2"] = bpf.coefficients(1200.0, q, 1e-4)
     s = np.zeros(1, dtype=bpf.bpf_state_t)[0]
-    assert bpf.init(s, cfg) == 0
+    assert bpf.init(s, cfg) == status.OK
     return np.array([bpf.step(s, cfg, int(v)) for v in x])
 
 
@@ -133,13 +134,13 @@ def test_carrier_accumulator_exact_and_frequency_error_tiny():
     cfg = np.zeros(1, dtype=carrier.carrier_cfg_t)[0]
     cfg["inc"] = carrier.increment(1200.0, 1e-4)
     s = np.zeros(1, dtype=carrier.carrier_state_t)[0]
-    assert carrier.init(s, cfg) == 0
+    assert carrier.init(s, cfg) == status.OK
     for _ in range(12345):
         carrier.step(s, cfg)
     assert int(s["phase"]) == (12345 * int(cfg["inc"])) % (1 << 32)
     assert abs(carrier.frequency_error_hz(1200.0, 1e-4)) < 1e-5
     cfg["inc"] = 1 << 31  # Nyquist
-    assert carrier.init(s, cfg) == 1
+    assert carrier.init(s, cfg) == status.ERR_CARRIER
 
 
 @settings(max_examples=200, deadline=None)
@@ -205,7 +206,7 @@ def test_demod_output_independent_of_vh():
     results = []
     for v_h in (1.0, 3.0):
         s = np.zeros(1, dtype=demod.demod_state_t)[0]
-        assert demod.init(s, cfg["demod"]) == 0
+        assert demod.init(s, cfg["demod"]) == status.OK
         demod.set_vh(s, cfg["demod"], int(v_h * 1024))
         amp = v_h * h * 0.5 * math.sin(2 * err) * 1024  # Q10 A
         ph = 0
@@ -226,7 +227,7 @@ def test_observer_tracks_constant_speed_and_load():
     a rotor turning at constant speed (no steady error of a type-2 loop)."""
     cfg = build_cfg(CtrlPars(), SimPars())[0]["obs"]
     s = np.zeros(1, dtype=observer.observer_state_t)[0]
-    assert observer.init(s, cfg) == 0
+    assert observer.init(s, cfg) == status.OK
     w_true = 200.0  # rad/s electrical
     T_s = 1e-4
     theta = 0.3
@@ -246,7 +247,7 @@ def test_vh_law_clips_and_policies():
     for name in ("fixed", "heuristic", "vesc", "external"):
         cfg = build_cfg(CtrlPars(policy=name), pars)[0]["vh"]
         s = np.zeros(1, dtype=vh_law.vh_state_t)[0]
-        assert vh_law.init(s, cfg) == 0
+        assert vh_law.init(s, cfg) == status.OK
         for dvh in (10**6, -(10**6)):
             v = vh_law.step(s, cfg, dvh)
             assert cfg["vh_min"] <= v <= cfg["vh_max"]

@@ -4,13 +4,27 @@ over-modulation, clamped integrators, V_h clipping)."""
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pytest
 
 from pirlhfi.export.harness.c_controller import build_ctrl
 from pirlhfi.export.harness.lockstep import first_difference
 from pirlhfi.sim.ctrl_pars import CtrlPars, build_cfg
-from pirlhfi.sim.fw_ref import bpf, carrier, ctrl, demod, observer, pi, svpwm, transforms, vh_law
+from pirlhfi.sim.fw_ref import (
+    bpf,
+    carrier,
+    ctrl,
+    demod,
+    mlp,
+    observer,
+    pi,
+    status,
+    svpwm,
+    transforms,
+    vh_law,
+)
 from pirlhfi.sim.params import SimPars
 
 N = 3000
@@ -58,7 +72,7 @@ def test_bpf_and_carrier(mod):
     rng = np.random.default_rng(1)
     cfg, pc = _cfg(mod, CFG[0]["bpf_h"], "fw_bpf_cfg_t")
     g, c, ps = _pair(mod, bpf.bpf_state_t, "fw_bpf_state_t")
-    assert mod.lib.fw_bpf_init(ps, pc) == bpf.init(g[0], cfg[0]) == 0
+    assert mod.lib.fw_bpf_init(ps, pc) == bpf.init(g[0], cfg[0]) == status.OK
     for _ in range(N):
         x = int(rng.integers(-(1 << 22), 1 << 22))
         assert mod.lib.fw_bpf_step(ps, pc, x) == bpf.step(g[0], cfg[0], x)
@@ -128,7 +142,7 @@ def test_vh_law_every_policy(mod):
         rec["actor_shift"] = 2
         cfg, pc = _cfg(mod, rec, "fw_vh_cfg_t")
         g, c, ps = _pair(mod, vh_law.vh_state_t, "fw_vh_state_t")
-        assert mod.lib.fw_vh_law_init(ps, pc) == vh_law.init(g[0], cfg[0]) == 0
+        assert mod.lib.fw_vh_law_init(ps, pc) == vh_law.init(g[0], cfg[0]) == status.OK
         for _ in range(N // 5):
             iq, w = (int(v) for v in rng.integers(-(1 << 20), 1 << 20, 2))
             ext = int(rng.integers(-3000, 3000))
@@ -159,3 +173,118 @@ def test_torque_estimate_and_observation(mod):
         mod.lib.fw_ctrl_form_obs(ps, pc, got)
         ctrl.form_obs(s[0], CFG[0], want)
         assert list(got) == want.tolist()
+
+
+# ---- init statuses: every block's C init and Python init agree on valid and invalid cfgs ------
+
+_ONE = 1 << bpf.Q_COEF
+# (ctrl_cfg_t field, Python block, C block name, C cfg type, invalid variants of that cfg)
+INIT_CASES = [
+    (
+        "id_pi",
+        pi,
+        "pi",
+        "fw_pi_cfg_t",
+        [{"kp_shift": -1}, {"kp_shift": 32}, {"ki_shift": -1}, {"ki_shift": 32}],
+    ),
+    ("w_pi", pi, "pi", "fw_pi_cfg_t", [{"out_min": 1, "out_max": 0}]),
+    ("bpf", bpf, "bpf", "fw_bpf_cfg_t", [{"a2": _ONE}, {"a2": -_ONE}, {"a1": _ONE, "a2": 0}]),
+    ("bpf_h", bpf, "bpf", "fw_bpf_cfg_t", [{"a1": -_ONE - 5, "a2": -5}]),
+    ("carrier", carrier, "carrier", "fw_carrier_cfg_t", [{"inc": 0}, {"inc": 1 << 31}]),
+    (
+        "demod",
+        demod,
+        "demod",
+        "fw_demod_cfg_t",
+        [{"lpf_shift": 0}, {"lpf_shift": 16}, {"k_norm": 0}],
+    ),
+    (
+        "obs",
+        observer,
+        "observer",
+        "fw_observer_cfg_t",
+        [{"k_theta": -1}, {"k_w": -1}, {"k_acc": -1}, {"k_tl": -1}, {"w_max": 0}, {"tl_max": 0}],
+    ),
+    (
+        "vh",
+        vh_law,
+        "vh_law",
+        "fw_vh_cfg_t",
+        [
+            {"policy": -1},
+            {"policy": vh_law.ACTOR + 1},
+            {"actor_shift": -1},
+            {"actor_shift": vh_law.ACTOR_SHIFT_MAX + 1},
+            {"vh_min": 0},
+            {"vh_max": int(CFG[0]["vh"]["vh_min"]) - 1},
+            {"k_i": -1},
+            {"k_w": -1},
+        ],
+    ),
+]
+_STATE = {pi: "pi_state_t", bpf: "bpf_state_t", carrier: "carrier_state_t"}
+_STATE |= {demod: "demod_state_t", observer: "observer_state_t", vh_law: "vh_state_t"}
+_CODE = {pi: "ERR_PI", bpf: "ERR_BPF", carrier: "ERR_CARRIER", demod: "ERR_DEMOD"}
+_CODE |= {observer: "ERR_OBSERVER", vh_law: "ERR_VH"}
+
+
+def _variant(rec, changes: dict):
+    """A copy of the cfg record with the given fields replaced."""
+    out = rec.copy()
+    for k, v in changes.items():
+        out[k] = v
+    return out
+
+
+@pytest.mark.parametrize("case", INIT_CASES, ids=[c[0] for c in INIT_CASES])
+def test_block_init_status_is_the_same_in_c_and_python(mod, case):
+    """Valid cfg and every invalid variant: the C init returns what the Python init returns
+    (FW_OK or the block's own code, never another block's) and leaves the same state."""
+    field, block, cname, ctype, bad = case
+    c_init = getattr(mod.lib, f"fw_{cname}_init")
+    st_name = _STATE[block]
+    codes = []
+    for changes in [{}, *bad]:
+        cfg, pc = _cfg(mod, _variant(CFG[0][field], changes), ctype)
+        g, c, ps = _pair(mod, getattr(block, st_name), f"fw_{st_name}")
+        g.view(np.uint8)[:] = 0xA5  # init must overwrite every field it owns on both sides
+        c.view(np.uint8)[:] = 0xA5
+        st_c, st_py = c_init(ps, pc), block.init(g[0], cfg[0])
+        assert st_c == st_py, (field, changes)
+        _same(g, c)
+        codes.append(int(st_c))
+    assert codes[0] == status.OK  # the controller's own cfg is valid
+    own = getattr(status, _CODE[block])
+    assert set(codes[1:]) == {own} == {getattr(mod.lib, f"FW_{_CODE[block]}")}
+
+
+def test_ctrl_init_reports_the_first_invalid_part_in_c_and_python(mod):
+    """fw_ctrl_init and ctrl.init on cfgs broken in one or two parts: the same status and the
+    same state after init; with two broken parts it is the lower code of the two (the first
+    invalid part in code order)."""
+    broken = [(field, changes) for field, _, _, _, bad in INIT_CASES for changes in bad[:1]]
+    broken.append(("n_slow", 0))
+    pairs = [(a,) for a in broken] + list(itertools.combinations(broken, 2))
+    alone = {}
+    for combo in pairs:
+        cfg = CFG.copy()
+        for field, changes in combo:
+            if isinstance(changes, dict):
+                cfg[field][0] = _variant(cfg[0][field], changes)
+            else:
+                cfg[field][0] = changes
+        sg = np.zeros(1, dtype=ctrl.ctrl_state_t)
+        sc = np.zeros(1, dtype=ctrl.ctrl_state_t)
+        pc = mod.ffi.from_buffer("fw_ctrl_cfg_t *", cfg)
+        st_c = mod.lib.fw_ctrl_init(
+            mod.ffi.from_buffer("fw_ctrl_state_t *", sc, True), pc, mod.ffi.NULL
+        )
+        st_py = ctrl.init(sg[0], cfg[0], mlp.EMPTY)
+        assert st_c == st_py, combo
+        assert st_c != status.OK, combo
+        _same(sg, sc)
+        if len(combo) == 1:
+            alone[combo[0][0]] = int(st_c)
+        else:
+            assert st_c == min(alone[field] for field, _ in combo), combo
+    assert set(alone.values()) == set(range(status.ERR_PI, status.ERR_CTRL + 1))

@@ -12,7 +12,7 @@ import pytest
 
 from pirlhfi.export import cbuild, codegen
 from pirlhfi.export import quantize as Q
-from pirlhfi.sim.fw_ref import mlp
+from pirlhfi.sim.fw_ref import mlp, status
 from pirlhfi.sim.fw_ref import qmath as qmath_mod
 
 REPO = Path(__file__).resolve().parents[1]
@@ -53,7 +53,7 @@ def built(make_actor, in_lsb, rollouts, cbuild_dir, tmp_path_factory):
             f"mlp_{n_obs}_{hidden[0]}_{int(narrowed)}",
             [FW / "src" / "fw_mlp.c", gen / "actor_weights.c"],
             [FW / "include", gen],
-            [FW / "include" / "fw_mlp.h", gen / "actor_weights.h"],
+            [FW / "include" / "fw_types.h", FW / "include" / "fw_mlp.h", gen / "actor_weights.h"],
             cflags=CFFI_FLAGS,
             build_dir=cbuild_dir,
         )
@@ -107,9 +107,9 @@ def test_validate_accepts_the_model_and_rejects_short_scratch(built):
     _, mod, _, _ = built(5, (64, 64))
     ffi, lib = mod.ffi, mod.lib
     m = ffi.addressof(lib.actor_model)
-    assert lib.fw_mlp_validate(m, lib.ACTOR_SCRATCH_LEN) == lib.FW_MLP_OK
-    assert lib.fw_mlp_validate(m, lib.ACTOR_SCRATCH_LEN - 1) == lib.FW_MLP_ERR_SCRATCH
-    assert lib.fw_mlp_validate(ffi.NULL, 1000) == lib.FW_MLP_ERR_NULL
+    assert lib.fw_mlp_validate(m, lib.ACTOR_SCRATCH_LEN) == lib.FW_OK
+    assert lib.fw_mlp_validate(m, lib.ACTOR_SCRATCH_LEN - 1) == lib.FW_ERR_MLP_SCRATCH
+    assert lib.fw_mlp_validate(ffi.NULL, 1000) == lib.FW_ERR_MLP_NULL
     assert lib.ACTOR_SCRATCH_LEN == mlp.scratch_len(np.array([5, 64, 64, 1]))
 
 
@@ -200,3 +200,192 @@ def test_ubsan_reports_the_overflow_the_proof_excludes_once_the_clamp_is_removed
         text=True,
     )
     assert res.returncode != 0 and "signed integer overflow" in res.stderr
+
+
+# ---- fw_mlp_validate == mlp.validate, and fw_ctrl_init == ctrl.init with the actor -------------
+
+
+def c_model(ffi, m: mlp.MlpModel):
+    """A C fw_mlp_model_t of the Python model m by the twin mapping of mlp.validate's docstring:
+    an empty array is a NULL pointer (the four per-layer arrays are ``layers``), the C scalars
+    come from the arrays (n_in sizes[0], n_out sizes[-1], widest max(sizes), layer l's
+    n_in/n_out sizes[l]/sizes[l + 1], tanh_len len(tanh_table), relu on all but the last layer).
+    Returns (pointer, the cffi buffers it points into: keep them alive while it is used)."""
+    keep = []
+
+    def buf(ctype, a):
+        if len(a) == 0:
+            return ffi.NULL
+        keep.append(ffi.new(f"{ctype}[]", [int(v) for v in a]))
+        return keep[-1]
+
+    sizes = [int(v) for v in m.sizes]
+    n_layers = max(len(sizes) - 1, 0)
+    w, b, shift = buf("int16_t", m.w), buf("int32_t", m.b), buf("uint8_t", m.shift)
+    layers = ffi.NULL
+    if all(len(a) for a in (m.stride, m.w_off, m.b_off, m.acc64)):
+        layers = ffi.new("fw_mlp_layer_t[]", max(n_layers, 1))
+        keep.append(layers)
+        for k in range(n_layers):
+            L = layers[k]
+            L.n_in, L.n_out, L.stride = sizes[k], sizes[k + 1], int(m.stride[k])
+            L.acc64, L.relu = int(m.acc64[k]), int(k < n_layers - 1)
+            L.w = w if w == ffi.NULL else w + int(m.w_off[k])
+            L.b = b if b == ffi.NULL else b + int(m.b_off[k])
+            L.shift = shift if shift == ffi.NULL else shift + int(m.b_off[k])
+    p = ffi.new("fw_mlp_model_t *")
+    p.n_layers, p.layers = n_layers, layers
+    p.n_in, p.n_out, p.widest = sizes[0], sizes[-1], max(sizes)
+    p.in_lo, p.in_hi = buf("int16_t", m.in_lo), buf("int16_t", m.in_hi)
+    p.tanh_table, p.tanh_len = buf("int16_t", m.tanh_table), len(m.tanh_table)
+    p.tanh_frac_bits, p.out_shift = m.tanh_frac_bits, m.out_shift
+    p.out_mul, p.out_max = m.out_mul, m.out_max
+    return p, keep
+
+
+def _with(m: mlp.MlpModel, **arrays) -> mlp.MlpModel:
+    """m with some arrays replaced by a modified copy: name=function(copy of the array)."""
+    out = {}
+    for name, f in arrays.items():
+        a = getattr(m, name).copy()
+        out[name] = f(a)
+    return m._replace(**out)
+
+
+def _set(k, v):
+    def f(a):
+        a[k] = v
+        return a
+
+    return f
+
+
+def broken_models(m: mlp.MlpModel) -> list[tuple[str, mlp.MlpModel]]:
+    """Deliberately broken copies of a valid quantized model, each breaking one rule of
+    fw_mlp_validate in a way both sides can represent (see c_model)."""
+    empty = {k: a[:0] for k, a in m._asdict().items() if isinstance(a, np.ndarray)}
+    lo, hi = int(m.in_lo[2]), int(m.in_hi[2])
+    assert lo < hi
+    return [
+        ("no model", mlp.EMPTY),
+        ("no layers", m._replace(stride=empty["stride"])),
+        ("no in_lo", m._replace(in_lo=empty["in_lo"])),
+        ("no in_hi", m._replace(in_hi=empty["in_hi"])),
+        ("no tanh table", m._replace(tanh_table=empty["tanh_table"])),
+        ("no weights", m._replace(w=empty["w"])),
+        ("no biases", m._replace(b=empty["b"])),
+        ("no shifts", m._replace(shift=empty["shift"])),
+        ("no inputs", _with(m, sizes=_set(0, 0))),
+        ("a zero-width layer", _with(m, sizes=_set(1, 0))),
+        ("a layer wider than the next stride", _with(m, sizes=_set(1, int(m.sizes[1]) + 1))),
+        ("odd stride", _with(m, stride=_set(1, int(m.stride[1]) + 1))),
+        ("stride below n_in", _with(m, stride=_set(1, int(m.stride[1]) - 2))),
+        ("a row shift of 63", _with(m, shift=_set(3, 63))),
+        ("an input range lo > hi", _with(m, in_lo=_set(2, hi), in_hi=_set(2, lo))),
+        ("out_max < 0", m._replace(out_max=-1)),
+        ("out_shift 0", m._replace(out_shift=0)),
+        ("out_shift 63", m._replace(out_shift=63)),
+        ("tanh_frac_bits 0", m._replace(tanh_frac_bits=0)),
+        ("tanh_frac_bits 16", m._replace(tanh_frac_bits=16)),
+        ("tanh table one short", _with(m, tanh_table=lambda a: a[:-1])),
+        ("tanh table for other frac bits", m._replace(tanh_frac_bits=m.tanh_frac_bits + 1)),
+    ]
+
+
+@pytest.fixture(scope="module")
+def ctrl_mod(cbuild_dir):
+    from pirlhfi.export.harness.c_controller import build_ctrl
+
+    return build_ctrl(cbuild_dir)
+
+
+@pytest.fixture(scope="module")
+def valid_models(built):
+    """Quantized models of three sizes (odd and even strides, up to the controller's width)."""
+    return [built(n, h)[0].model for n, h in ((5, (16, 16)), (6, (32, 32)), (5, (64, 64)))]
+
+
+def test_c_model_of_the_twin_mapping_is_the_generated_one(built, ctrl_mod):
+    """c_model (the test's Python -> C mapping) gives the struct the exporter generates, and
+    mlp_model_from_c reads it back into the same Python model."""
+    from pirlhfi.export.harness.c_controller import mlp_model_from_c
+
+    q, mod, _, _ = built(6, (32, 32))
+    gen = mod.lib.actor_model
+    p, _keep = c_model(mod.ffi, q.model)
+    for f in ("n_layers", "n_in", "n_out", "widest", "tanh_len", "tanh_frac_bits"):
+        assert getattr(p[0], f) == getattr(gen, f), f
+    for f in ("out_shift", "out_mul", "out_max"):
+        assert getattr(p[0], f) == getattr(gen, f), f
+    for k in range(gen.n_layers):
+        for f in ("n_in", "n_out", "stride", "acc64", "relu"):
+            assert getattr(p[0].layers[k], f) == getattr(gen.layers[k], f), (k, f)
+    p, _keep = c_model(ctrl_mod.ffi, q.model)
+    back = mlp_model_from_c(ctrl_mod, p)
+    for name, v in q.model._asdict().items():
+        np.testing.assert_array_equal(getattr(back, name), v, err_msg=name)
+
+
+def test_c_and_python_validate_agree_on_valid_and_broken_models(ctrl_mod, valid_models):
+    """fw_mlp_validate and mlp.validate return the same status on valid models (with the exact
+    and a short scratch) and on broken copies covering every FW_ERR_MLP_* code."""
+    ffi, lib = ctrl_mod.ffi, ctrl_mod.lib
+    assert lib.fw_mlp_validate(ffi.NULL, 1000) == mlp.validate(mlp.EMPTY, 1000)
+    seen = set()
+    for m in valid_models:
+        need = mlp.scratch_len(m.sizes)
+        p, _keep = c_model(ffi, m)
+        for scratch in (need, need + 7, need - 1, 0):
+            st = mlp.validate(m, scratch)
+            assert lib.fw_mlp_validate(p, scratch) == st, scratch
+            assert (st == status.OK) == (scratch >= need)
+            seen.add(int(st))
+        for what, bad in broken_models(m):
+            p, _keep = c_model(ffi, bad)
+            st = mlp.validate(bad, need)
+            assert lib.fw_mlp_validate(p, need) == st, what
+            assert st != status.OK, what
+            seen.add(int(st))
+    mlp_codes = {v for k, v in vars(status).items() if k.startswith("ERR_MLP_")}
+    assert seen == {status.OK} | mlp_codes  # the set reaches every code
+
+
+def test_python_validate_rejects_every_truncated_array(valid_models):
+    """The Python-only checks (array lengths the C takes from its scalars): no array of a valid
+    model can lose its last entry and still pass (mlp.step does not check bounds)."""
+    m = valid_models[1]
+    need = mlp.scratch_len(m.sizes)
+    for name in m._fields:
+        if isinstance(getattr(m, name), np.ndarray):
+            short = m._replace(**{name: getattr(m, name)[:-1]})
+            assert mlp.validate(short, need) != status.OK, name
+    shifted = m._replace(w_off=m.w_off + 1)  # the last layer's rows end past w
+    assert mlp.validate_where(shifted, need) == (status.ERR_MLP_SHAPE, mlp.FIELDS.index("w_off"))
+
+
+def test_ctrl_init_with_the_actor_agrees_and_rejects_invalid_models(ctrl_mod, valid_models, built):
+    """fw_ctrl_init and ctrl.init (policy actor) give the same status and state for valid and
+    broken models; a model that fails validate with the state's scratch never passes init."""
+    from pirlhfi.sim.ctrl_pars import CtrlPars, build_cfg
+    from pirlhfi.sim.fw_ref import ctrl
+    from pirlhfi.sim.params import SimPars
+
+    ffi, lib = ctrl_mod.ffi, ctrl_mod.lib
+    cfg = build_cfg(CtrlPars(policy="actor"), SimPars(), 1)
+    pc = ffi.from_buffer("fw_ctrl_cfg_t *", cfg)
+    wide = built(5, (128, 128))[0].model  # valid, but wider than the state's scratch
+    cases = [(f"valid {m.sizes.tolist()}", m) for m in [*valid_models, wide]]
+    cases += [(w, b) for m in valid_models[:1] for w, b in broken_models(m)]
+    codes = set()
+    for what, m in cases:
+        sg = np.zeros(1, dtype=ctrl.ctrl_state_t)
+        sc = np.zeros(1, dtype=ctrl.ctrl_state_t)
+        p, _keep = c_model(ffi, m)
+        st_c = lib.fw_ctrl_init(ffi.from_buffer("fw_ctrl_state_t *", sc, True), pc, p)
+        assert st_c == ctrl.init(sg[0], cfg[0], m), what
+        assert sg.tobytes() == sc.tobytes(), what
+        valid = mlp.validate(m, 2 * ctrl.MLP_MAX_WIDTH) == status.OK
+        assert valid or st_c == status.ERR_ACTOR, what
+        assert lib.fw_ctrl_actor_ok(p) == int(ctrl.actor_ok(m)), what
+        codes.add(int(st_c))
+    assert codes == {status.OK, status.ERR_ACTOR}

@@ -3,6 +3,8 @@ offsets, widths, nesting and sizes (what lets the C work on the numpy bytes in p
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 
@@ -89,12 +91,22 @@ def test_formats_header_matches_python(mod):
 
 
 def test_status_codes_match_python(mod):
-    from pirlhfi.sim.fw_ref.ctrl import STATUS_NAMES
+    """fw_status_t of fw_types.h == sim/fw_ref/status.py: the same names (FW_ prefix) in the
+    same order with the same numbers, read from the header text and from the compiled C, and
+    a NAMES entry for every code."""
+    from pirlhfi.export.firmware import firmware_dir
+    from pirlhfi.sim.fw_ref import status
 
-    codes = [mod.lib.FW_OK, mod.lib.FW_ERR_PI, mod.lib.FW_ERR_BPF, mod.lib.FW_ERR_CARRIER]
-    codes += [mod.lib.FW_ERR_DEMOD, mod.lib.FW_ERR_OBSERVER, mod.lib.FW_ERR_VH]
-    codes += [mod.lib.FW_ERR_CTRL, mod.lib.FW_ERR_ACTOR]
-    assert codes == sorted(STATUS_NAMES)
+    text = (firmware_dir() / "include" / "fw_types.h").read_text(encoding="utf-8")
+    body = re.search(r"typedef enum \{(.*?)\} fw_status_t;", text, re.S)
+    assert body is not None
+    in_header = [(n, int(v)) for n, v in re.findall(r"\b(FW_\w+)\s*=\s*(\d+)", body.group(1))]
+    py = [(f"FW_{k}", v) for k, v in vars(status).items() if k == "OK" or k.startswith("ERR_")]
+    assert in_header == py
+    assert [(n, getattr(mod.lib, n)) for n, _ in in_header] == py  # the compiled values
+    assert mod.ffi.typeof("fw_status_t").relements == dict(py)
+    assert sorted(status.NAMES) == sorted(v for _, v in py)
+    assert len({v for _, v in py}) == len(py)  # no two names share a code
 
 
 def test_block_constants_match_python(mod):

@@ -24,7 +24,7 @@ import numpy as np
 
 from pirlhfi.sim.atomic import write_bytes_atomic, write_text_atomic
 from pirlhfi.sim.errors import ModelFileError
-from pirlhfi.sim.fw_ref import mlp
+from pirlhfi.sim.fw_ref import mlp, status
 
 MODEL_FILE = "actor_model.safetensors"
 _SCALARS = ("tanh_frac_bits", "out_mul", "out_shift", "out_max")
@@ -118,7 +118,8 @@ def model_bytes(model: mlp.MlpModel, out_lsb: float) -> bytes:
 
 def load_model(path: str | Path) -> tuple[mlp.MlpModel, float]:
     """(integer actor, out_lsb in V) from an export folder or its actor_model.safetensors;
-    ModelFileError if missing, unreadable, or not the dtypes of mlp.MlpModel."""
+    ModelFileError if missing, unreadable, not the dtypes of mlp.MlpModel, or rejected by
+    mlp.validate (the message names the status and the field of the failing check)."""
     from safetensors import SafetensorError
     from safetensors.numpy import load_file
 
@@ -147,36 +148,13 @@ def load_model(path: str | Path) -> tuple[mlp.MlpModel, float]:
     if lsb is None or lsb.shape != (1,) or not (np.isfinite(lsb[0]) and lsb[0] > 0):
         raise ModelFileError(f"{f}: out_lsb must be one finite float > 0")
     model = mlp.MlpModel(**fields)
-    why = _layout_error(model)
-    if why:
-        raise ModelFileError(f"{f}: inconsistent model layout: {why}")
+    # the model's own scratch need: only the model is checked here (mlp.step indexes its arrays
+    # without bounds checks, so a model that fails validate must not get through)
+    need = mlp.scratch_len(model.sizes) if model.sizes.size else 0
+    st, where = (int(v) for v in mlp.validate_where(model, need))
+    if st != status.OK:
+        raise ModelFileError(
+            f"{f}: invalid integer model: mlp.validate status {st} ({status.name(st)}), "
+            f"check on {mlp.FIELDS[where]}"
+        )
     return model, float(lsb[0])
-
-
-def _layout_error(m: mlp.MlpModel) -> str:
-    """Why the flat arrays of m do not describe one chained MLP ("" if they do): mlp.step
-    indexes them without bounds checks."""
-    sizes = m.sizes.astype(np.int64)
-    n_layers = sizes.size - 1
-    if n_layers < 1 or np.any(sizes < 1):
-        return f"layer sizes {sizes.tolist()}"
-    for name in ("stride", "w_off", "b_off", "acc64"):
-        if getattr(m, name).size != n_layers:
-            return f"{name} needs {n_layers} entries"
-    stride = sizes[:-1] + (sizes[:-1] & 1)
-    if not np.array_equal(m.stride, stride):
-        return f"stride {m.stride.tolist()} != {stride.tolist()}"
-    n_w = sizes[1:] * stride
-    if not np.array_equal(m.w_off, np.concatenate([[0], np.cumsum(n_w)[:-1]])):
-        return "w_off"
-    if not np.array_equal(m.b_off, np.concatenate([[0], np.cumsum(sizes[1:])[:-1]])):
-        return "b_off"
-    if m.w.size != n_w.sum() or m.b.size != sizes[1:].sum() or m.shift.size != m.b.size:
-        return "w, b or shift length"
-    if m.in_lo.size != sizes[0] or m.in_hi.size != sizes[0]:
-        return "in_lo/in_hi length"
-    if not 1 <= m.tanh_frac_bits <= 15 or m.tanh_table.size != (32767 >> m.tanh_frac_bits) + 2:
-        return "tanh table length"
-    if np.any(m.shift < 0) or np.any(m.shift > 62) or not 0 <= m.out_shift <= 62:
-        return "shifts outside 0..62"
-    return ""

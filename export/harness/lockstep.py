@@ -20,7 +20,7 @@ import numba
 import numpy as np
 
 from pirlhfi.export.harness.c_controller import ExportedActor, actor_pointer, mlp_model_from_c
-from pirlhfi.sim.fw_ref import ctrl, mlp
+from pirlhfi.sim.fw_ref import ctrl, mlp, status
 from pirlhfi.sim.loop import Controller, GoldenController
 
 __all__ = [
@@ -112,17 +112,17 @@ def _golden_history(state, cfg, actor, ins) -> tuple[np.ndarray, np.ndarray]:
 def golden_run(cfg: np.ndarray, ins: np.ndarray, actor: mlp.MlpModel = mlp.EMPTY):
     """The golden controller over ins (ctrl_in_t array) from ctrl.init with cfg (one
     ctrl_cfg_t record) and actor: (init status, state after init, states (n,) after every
-    tick, outputs (n,)). The ticks run only when the status is 0."""
+    tick, outputs (n,)). The ticks run only when the status is status.OK."""
     cfg = np.ascontiguousarray(np.atleast_1d(cfg), dtype=ctrl.ctrl_cfg_t)[:1]
     ins = np.ascontiguousarray(ins, dtype=ctrl.ctrl_in_t)
     sg = np.zeros(1, dtype=ctrl.ctrl_state_t)
-    status = int(ctrl.init(sg[0], cfg[0], actor))
+    st = int(ctrl.init(sg[0], cfg[0], actor))
     init_state = sg.copy()
-    if status != 0:
+    if st != status.OK:
         n = ins.shape[0]
-        return status, init_state[0], np.zeros(n, ctrl.ctrl_state_t), np.zeros(n, ctrl.ctrl_out_t)
+        return st, init_state[0], np.zeros(n, ctrl.ctrl_state_t), np.zeros(n, ctrl.ctrl_out_t)
     hist, outs = _golden_history(sg, cfg, actor, ins)
-    return status, init_state[0], hist, outs
+    return st, init_state[0], hist, outs
 
 
 @dataclass
@@ -157,7 +157,7 @@ def lockstep_inputs(
     empty = np.zeros(0, dtype=np.int64)
     if st_g != st_c:
         return LockstepResult(Mismatch(-1, "status", st_g, st_c), 0, empty, st_g, st_c)
-    if st_g != 0:
+    if st_g != status.OK:
         return LockstepResult(None, 0, empty, st_g, st_c)
     d = first_difference(init_g, sc[0], "state")
     if d is not None:

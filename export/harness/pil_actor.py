@@ -24,6 +24,7 @@ from pirlhfi.export.harness.cycles import BANDS, CycleModel
 from pirlhfi.export.harness.pil import OPT_VARIANTS, Pil, PilError, cross_build
 from pirlhfi.sim.atomic import write_text_atomic
 from pirlhfi.sim.errors import ModelFileError, ParameterError
+from pirlhfi.sim.fw_ref import status as fw_status
 
 __all__ = [
     "ActorSources",
@@ -46,7 +47,7 @@ class ActorSources:
 
     sources: tuple[Path, ...]
     include_dirs: tuple[Path, ...]
-    headers: tuple[Path, ...]  # with cffi blocks: fw_mlp.h, <prefix>_weights.h
+    headers: tuple[Path, ...]  # with cffi blocks: fw_types.h, fw_mlp.h, <prefix>_weights.h
     prefix: str
     sizes: tuple[int, ...]  # n_in, hidden..., n_out
 
@@ -86,7 +87,10 @@ def generated_sources(q, out_dir: Path, prefix: str = PREFIX) -> ActorSources:
     return ActorSources(
         sources=(fw / "src" / "fw_mlp.c", out_dir / f"{prefix}_weights.c"),
         include_dirs=(fw / "include", out_dir),
-        headers=(fw / "include" / "fw_mlp.h", out_dir / f"{prefix}_weights.h"),
+        headers=(
+            *(fw / "include" / h for h in ("fw_types.h", "fw_mlp.h")),
+            out_dir / f"{prefix}_weights.h",
+        ),
         prefix=prefix,
         sizes=tuple(int(s) for s in q.model.sizes),
     )
@@ -98,9 +102,10 @@ def export_sources(export_dir: Path) -> ActorSources:
 
     d = Path(export_dir)
     weights = sorted(d.glob("*_weights.c"))
-    if len(weights) != 1 or not (d / "fw_mlp.c").is_file() or not (d / "fw_mlp.h").is_file():
+    runtime = ("fw_mlp.c", "fw_mlp.h", "fw_types.h")
+    if len(weights) != 1 or not all((d / n).is_file() for n in runtime):
         raise ModelFileError(
-            f"{d} is not an export folder: need fw_mlp.c, fw_mlp.h and one *_weights.c",
+            f"{d} is not an export folder: need fw_mlp.c, fw_mlp.h, fw_types.h and one *_weights.c",
             hint="create one with `pirlhfi export RUN --out DIR`",
         )
     prefix = weights[0].name.removesuffix("_weights.c")
@@ -112,7 +117,7 @@ def export_sources(export_dir: Path) -> ActorSources:
     return ActorSources(
         sources=(d / "fw_mlp.c", weights[0]),
         include_dirs=(d,),
-        headers=(d / "fw_mlp.h", d / f"{prefix}_weights.h"),
+        headers=(d / "fw_types.h", d / "fw_mlp.h", d / f"{prefix}_weights.h"),
         prefix=prefix,
         sizes=sizes,
     )
@@ -236,9 +241,12 @@ def measure_actor(
     x_addr = pil.alloc(2 * n_in)
     scratch = pil.alloc(2 * scratch_words)
     out_addr = pil.alloc(4 * n_out)
-    status, _ = pil.call("fw_mlp_validate", model, scratch_words)
-    if status != 0:
-        raise ModelFileError(f"fw_mlp_validate rejected the {src.prefix} model on ARM: {status}")
+    st, _ = pil.call("fw_mlp_validate", model, scratch_words)
+    if st != fw_status.OK:
+        raise ModelFileError(
+            f"fw_mlp_validate rejected the {src.prefix} model on ARM: status {st} "
+            f"({fw_status.name(st)})"
+        )
 
     def call(x: np.ndarray, trace: bool):
         pil.write(x_addr, x)

@@ -20,7 +20,7 @@ from pirlhfi.export.harness.pil import OPT_VARIANTS, Pil, cross_build
 from pirlhfi.sim import loop
 from pirlhfi.sim.ctrl_pars import CtrlPars
 from pirlhfi.sim.errors import ModelFileError, ParameterError
-from pirlhfi.sim.fw_ref import ctrl
+from pirlhfi.sim.fw_ref import ctrl, status
 from pirlhfi.sim.params import SimPars
 
 __all__ = ["episode_inputs", "field_bytes", "measure_tick"]
@@ -63,9 +63,11 @@ def measure_tick(
     """fw_ctrl_step on ARM over the episode, every tick traced and compared with the golden
     model (lockstep.golden_run: the duties and every state field after every tick).
     Worst cycles over all ticks, over the slow-task ticks and over the others."""
-    status, init_state, hist, outs = golden_run(cfg, ins)
-    if status != 0:
-        raise ParameterError(f"the golden ctrl.init rejects the episode's cfg: status {status}")
+    st, init_state, hist, outs = golden_run(cfg, ins)
+    if st != status.OK:
+        raise ParameterError(
+            f"the golden ctrl.init rejects the episode's cfg: status {st} ({status.name(st)})"
+        )
     image = cross_build(ctrl_sources(), build_dir, [firmware_dir() / "include"],
                         OPT_VARIANTS[opt_name])  # fmt: skip
     pil = Pil(image.elf, watch_flash_data=wait_states > 0)
@@ -76,8 +78,11 @@ def measure_tick(
     in_addr = pil.alloc(ctrl.ctrl_in_t.itemsize)
     out_addr = pil.alloc(ctrl.ctrl_out_t.itemsize)
     status_arm, _ = pil.call("fw_ctrl_init", s_addr, c_addr, 0)  # no actor (NULL)
-    if status_arm != 0:
-        raise ModelFileError(f"fw_ctrl_init on ARM returned {status_arm}, golden 0")
+    if status_arm != status.OK:
+        raise ModelFileError(
+            f"fw_ctrl_init on ARM returned {status_arm} ({status.name(status_arm)}), golden "
+            f"{status.OK}"
+        )
     in_state = field_bytes(ctrl.ctrl_state_t)
     arm_init = pil.read(s_addr, np.uint8, n_state)[in_state]
     same_init = np.array_equal(arm_init, np.frombuffer(init_state.tobytes(), np.uint8)[in_state])

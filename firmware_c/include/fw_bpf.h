@@ -10,6 +10,8 @@
 
 #include <stdint.h>
 
+#include "fw_types.h"
+
 /* cffi-begin */
 #define FW_BPF_Q_COEF  28
 #define FW_BPF_Y_GUARD 6
@@ -27,8 +29,8 @@ typedef struct {
     int32_t y2; /* y[k-2], Q16 A */
 } fw_bpf_state_t;
 
-/** Zero the delay line; 0, or 1 if the poles are not inside the unit circle. */
-int32_t fw_bpf_init(fw_bpf_state_t *s, const fw_bpf_cfg_t *c);
+/** Zero the delay line; FW_OK, or FW_ERR_BPF if the poles are not inside the unit circle. */
+fw_status_t fw_bpf_init(fw_bpf_state_t *s, const fw_bpf_cfg_t *c);
 
 /** Filter one sample x (Q10 A, |x| < 2^31); returns the band-passed sample, Q10 A. */
 int32_t fw_bpf_step(fw_bpf_state_t *s, const fw_bpf_cfg_t *c, int64_t x);

@@ -8,6 +8,8 @@
 
 #include <stdint.h>
 
+#include "fw_types.h"
+
 /* cffi-begin */
 typedef struct {
     uint32_t inc; /* phase increment per tick, binary angle of the carrier period */
@@ -17,8 +19,8 @@ typedef struct {
     uint32_t phase; /* carrier phase of the current tick, binary angle */
 } fw_carrier_state_t;
 
-/** Phase 0; 1 if inc is 0 or >= 2^31 (carrier at or above Nyquist), else 0. */
-int32_t fw_carrier_init(fw_carrier_state_t *s, const fw_carrier_cfg_t *c);
+/** Phase 0; FW_ERR_CARRIER if inc is 0 or >= 2^31 (carrier at or above Nyquist), else FW_OK. */
+fw_status_t fw_carrier_init(fw_carrier_state_t *s, const fw_carrier_cfg_t *c);
 
 /** This tick's phase; the accumulator advances by inc (mod 2^32). */
 uint32_t fw_carrier_step(fw_carrier_state_t *s, const fw_carrier_cfg_t *c);

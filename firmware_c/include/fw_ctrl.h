@@ -9,7 +9,8 @@
  * mlp_scratch, actor_out) on the observation it just formed (the model's first n_in = 5 or 6
  * entries) and takes dV_h = fw_vh_law_actor_dvh(actor_out[0]). actor is the generated
  * <prefix>_model (export), or NULL for the other policies; pass the same pointer to init
- * (which checks the pairing, FW_ERR_ACTOR) and to every step.
+ * (which checks the pairing and runs fw_mlp_validate on the model, FW_ERR_ACTOR) and to every
+ * step.
  *
  * Preconditions of fw_ctrl_step (what keeps every int64 intermediate exact): the cfg passed
  * fw_ctrl_init; adc codes in 0..65535.
@@ -106,12 +107,14 @@ typedef struct {
     uint16_t duty[3]; /* duties of phases a, b, c, Q15 unsigned (32768 = 1.0) */
 } fw_ctrl_out_t;
 
-/** 1 if actor fits the controller: n_in 5 or 6, one output, widest (rounded up to even)
- * <= FW_CTRL_MLP_MAX_WIDTH; 0 otherwise or for NULL. */
+/** 1 if actor fits the controller: it passes fw_mlp_validate with the scratch mlp_scratch
+ * holds (2 FW_CTRL_MLP_MAX_WIDTH words: widest rounded up to even <= FW_CTRL_MLP_MAX_WIDTH)
+ * and has n_in 5 or 6 and one output; 0 otherwise or for NULL. */
 int32_t fw_ctrl_actor_ok(const fw_mlp_model_t *actor);
 
 /** Reset every state field and validate cfg and the actor pairing (actor: the model of
- * policy FW_VH_ACTOR, may be NULL otherwise); FW_OK or the first invalid part. */
+ * policy FW_VH_ACTOR, may be NULL otherwise; fw_ctrl_actor_ok); FW_OK or the first invalid
+ * part in the order FW_ERR_PI .. FW_ERR_ACTOR (fw_types.h). */
 fw_status_t fw_ctrl_init(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t *restrict c,
                          const fw_mlp_model_t *actor);
 

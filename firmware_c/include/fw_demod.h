@@ -11,6 +11,8 @@
 
 #include <stdint.h>
 
+#include "fw_types.h"
+
 /* cffi-begin */
 typedef struct {
     int64_t k_norm;     /* 2^17 / |H|, |H| in A/V (gain = k_norm / V_h[Q10 V]), Q0 */
@@ -24,8 +26,8 @@ typedef struct {
     int32_t e;    /* normalized angle error ~ theta - theta_hat, Q15 rad */
 } fw_demod_state_t;
 
-/** Zero the filter; 1 if lpf_shift is outside 1..15 or k_norm <= 0, else 0. */
-int32_t fw_demod_init(fw_demod_state_t *s, const fw_demod_cfg_t *c);
+/** Zero the filter; FW_ERR_DEMOD if lpf_shift is outside 1..15 or k_norm <= 0, else FW_OK. */
+fw_status_t fw_demod_init(fw_demod_state_t *s, const fw_demod_cfg_t *c);
 
 /** Update the normalization for the carrier amplitude v_h (Q10 V; values < 1 count as 1). */
 void fw_demod_set_vh(fw_demod_state_t *s, const fw_demod_cfg_t *c, int64_t v_h);

@@ -27,6 +27,8 @@
 
 #include <stdint.h>
 
+#include "fw_types.h"
+
 #if defined(__GNUC__)
 #define FW_MLP_ALIGN4 __attribute__((aligned(4)))
 #else
@@ -37,17 +39,6 @@
 #define FW_MLP_SCRATCH_LEN(w) (2 * ((w) + ((w)&1)))
 
 /* cffi-begin */
-/** Status of fw_mlp_validate. */
-typedef enum {
-    FW_MLP_OK = 0,
-    FW_MLP_ERR_NULL = 1,    /* a required pointer is NULL */
-    FW_MLP_ERR_SHAPE = 2,   /* layer sizes do not chain, zero width, or odd/short stride */
-    FW_MLP_ERR_SHIFT = 3,   /* a requantization or output shift outside 0..62 */
-    FW_MLP_ERR_RANGE = 4,   /* in_lo > in_hi, out_max < 0 */
-    FW_MLP_ERR_SCRATCH = 5, /* scratch_len below FW_MLP_SCRATCH_LEN(widest layer) */
-    FW_MLP_ERR_TANH = 6     /* table length does not match tanh_frac_bits */
-} fw_mlp_status_t;
-
 /** One dense layer. */
 typedef struct {
     uint16_t n_in;        /* inputs */
@@ -77,8 +68,12 @@ typedef struct {
     int32_t out_max;              /* |output| clamp, output LSBs */
 } fw_mlp_model_t;
 
-/** Check a model and a scratch length once, before the first fw_mlp_step. */
-fw_mlp_status_t fw_mlp_validate(const fw_mlp_model_t *m, uint32_t scratch_len);
+/**
+ * Check a model and a scratch length once, before the first fw_mlp_step: FW_OK, or the first
+ * failing check as FW_ERR_MLP_NULL / _SHAPE / _SHIFT / _RANGE / _TANH / _SCRATCH (fw_types.h;
+ * the checks and their order are those of the Python twin mlp.validate).
+ */
+fw_status_t fw_mlp_validate(const fw_mlp_model_t *m, uint32_t scratch_len);
 
 /**
  * Run the MLP: in int16 [n_in] -> out int32 [n_out] (dV_h in V_h LSBs).

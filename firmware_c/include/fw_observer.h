@@ -11,6 +11,8 @@
 
 #include <stdint.h>
 
+#include "fw_types.h"
+
 /* cffi-begin */
 typedef struct {
     int32_t k_theta; /* k_theta T_s, binary angle per rad of error, applied >> 15 */
@@ -29,8 +31,9 @@ typedef struct {
     int32_t tl;     /* estimated load torque, Q10 N·m */
 } fw_observer_state_t;
 
-/** theta_hat = w_hat = T_L_hat = 0; 1 if a gain is negative or a limit <= 0, else 0. */
-int32_t fw_observer_init(fw_observer_state_t *s, const fw_observer_cfg_t *c);
+/** theta_hat = w_hat = T_L_hat = 0; FW_ERR_OBSERVER if a gain is negative or a limit <= 0,
+ * else FW_OK. */
+fw_status_t fw_observer_init(fw_observer_state_t *s, const fw_observer_cfg_t *c);
 
 /** Advance one tick with angle error e (Q15 rad) and torque estimate te_hat (Q10 N·m). */
 void fw_observer_step(fw_observer_state_t *s, const fw_observer_cfg_t *c, int64_t e,

@@ -11,6 +11,8 @@
 
 #include <stdint.h>
 
+#include "fw_types.h"
+
 /* cffi-begin */
 typedef struct {
     int32_t kp;       /* proportional gain: output LSB per input LSB, Q(kp_shift) */
@@ -25,8 +27,8 @@ typedef struct {
     int64_t integ; /* integrator, output format Q(ki_shift) */
 } fw_pi_state_t;
 
-/** Zero the integrator; 0, or 1 if a shift is outside 0..31 or out_min > out_max. */
-int32_t fw_pi_init(fw_pi_state_t *s, const fw_pi_cfg_t *c);
+/** Zero the integrator; FW_OK, or FW_ERR_PI if a shift is outside 0..31 or out_min > out_max. */
+fw_status_t fw_pi_init(fw_pi_state_t *s, const fw_pi_cfg_t *c);
 
 /** One update with input err (saturated to int32); output clamped to [out_min, out_max]. */
 int64_t fw_pi_step(fw_pi_state_t *s, const fw_pi_cfg_t *c, int64_t err);

@@ -14,6 +14,8 @@
 
 #include <stdint.h>
 
+#include "fw_types.h"
+
 /* cffi-begin */
 #define FW_VH_FIXED           0
 #define FW_VH_HEURISTIC       1
@@ -39,8 +41,8 @@ typedef struct {
     int32_t vh; /* carrier amplitude in use, Q10 V */
 } fw_vh_state_t;
 
-/** V_h = clip(vh_fixed); 1 if the policy or the limits are invalid, else 0. */
-int32_t fw_vh_law_init(fw_vh_state_t *s, const fw_vh_cfg_t *c);
+/** V_h = clip(vh_fixed); FW_ERR_VH if the policy or the limits are invalid, else FW_OK. */
+fw_status_t fw_vh_law_init(fw_vh_state_t *s, const fw_vh_cfg_t *c);
 
 /** dV_h (Q10 V) of the configured policy from i_q (Q10 A), w (BAPT) or dvh_ext (Q10 V). */
 int64_t fw_vh_law_target_dvh(const fw_vh_state_t *s, const fw_vh_cfg_t *c, int64_t i_q, int64_t w,

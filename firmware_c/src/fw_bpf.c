@@ -5,7 +5,7 @@
 
 #define FW_BPF_GUARD_MUL ((int64_t)1 << FW_BPF_Y_GUARD) /* x << Y_GUARD, also for x < 0 */
 
-int32_t fw_bpf_init(fw_bpf_state_t *s, const fw_bpf_cfg_t *c)
+fw_status_t fw_bpf_init(fw_bpf_state_t *s, const fw_bpf_cfg_t *c)
 {
     int64_t one = (int64_t)1 << FW_BPF_Q_COEF;
     int64_t a1 = c->a1;
@@ -15,9 +15,9 @@ int32_t fw_bpf_init(fw_bpf_state_t *s, const fw_bpf_cfg_t *c)
     s->y1 = 0;
     s->y2 = 0;
     if (a2 >= one || a2 <= -one || (a1 < 0 ? -a1 : a1) >= one + a2) {
-        return 1;
+        return FW_ERR_BPF;
     }
-    return 0;
+    return FW_OK;
 }
 
 int32_t fw_bpf_step(fw_bpf_state_t *s, const fw_bpf_cfg_t *c, int64_t x)

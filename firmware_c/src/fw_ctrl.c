@@ -11,52 +11,45 @@
 #define FW_PERTURB_K_ADV 0
 #endif
 
+/** st if it is an error already, else next: the first invalid part wins. */
+static fw_status_t fw_ctrl_first(fw_status_t st, fw_status_t next)
+{
+    return (st != FW_OK) ? st : next;
+}
+
 int32_t fw_ctrl_actor_ok(const fw_mlp_model_t *actor)
 {
-    if (actor == NULL || actor->n_layers < 1u) {
-        return 0;
+    if (fw_mlp_validate(actor, (uint32_t)(2 * FW_CTRL_MLP_MAX_WIDTH)) != FW_OK) {
+        return 0; /* NULL, an invalid model, or wider than mlp_scratch holds */
     }
     if ((actor->n_in != 5u && actor->n_in != 6u) || actor->n_out != 1u) {
         return 0;
     }
-    return (actor->widest + (actor->widest & 1u)) <= FW_CTRL_MLP_MAX_WIDTH;
+    return 1;
 }
 
 fw_status_t fw_ctrl_init(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t *restrict c,
                          const fw_mlp_model_t *actor)
 {
-    fw_status_t st = FW_OK;
-    int32_t bad_pi = fw_pi_init(&s->id_pi, &c->id_pi) + fw_pi_init(&s->iq_pi, &c->iq_pi) +
-                     fw_pi_init(&s->w_pi, &c->w_pi);
-    int32_t bad_bpf = fw_bpf_init(&s->bpf_d, &c->bpf) + fw_bpf_init(&s->bpf_q, &c->bpf) +
-                      fw_bpf_init(&s->bpf_h, &c->bpf_h);
+    /* every block init runs (each resets its state); the first non-FW_OK code is the status */
+    fw_status_t st = fw_pi_init(&s->id_pi, &c->id_pi);
     int32_t bad;
     int k;
-    if (bad_pi != 0) {
-        st = FW_ERR_PI;
-    }
-    if (bad_bpf != 0 && st == FW_OK) {
-        st = FW_ERR_BPF;
-    }
-    if (fw_carrier_init(&s->carrier, &c->carrier) != 0 && st == FW_OK) {
-        st = FW_ERR_CARRIER;
-    }
-    if (fw_demod_init(&s->demod, &c->demod) != 0 && st == FW_OK) {
-        st = FW_ERR_DEMOD;
-    }
-    if (fw_observer_init(&s->obs, &c->obs) != 0 && st == FW_OK) {
-        st = FW_ERR_OBSERVER;
-    }
-    if (fw_vh_law_init(&s->vh, &c->vh) != 0 && st == FW_OK) {
-        st = FW_ERR_VH;
-    }
+    st = fw_ctrl_first(st, fw_pi_init(&s->iq_pi, &c->iq_pi));
+    st = fw_ctrl_first(st, fw_pi_init(&s->w_pi, &c->w_pi));
+    st = fw_ctrl_first(st, fw_bpf_init(&s->bpf_d, &c->bpf));
+    st = fw_ctrl_first(st, fw_bpf_init(&s->bpf_q, &c->bpf));
+    st = fw_ctrl_first(st, fw_bpf_init(&s->bpf_h, &c->bpf_h));
+    st = fw_ctrl_first(st, fw_carrier_init(&s->carrier, &c->carrier));
+    st = fw_ctrl_first(st, fw_demod_init(&s->demod, &c->demod));
+    st = fw_ctrl_first(st, fw_observer_init(&s->obs, &c->obs));
+    st = fw_ctrl_first(st, fw_vh_law_init(&s->vh, &c->vh));
     bad = c->n_slow < 1 || c->adc_gain <= 0 || c->k_avg <= 0 || c->v_lim <= 0;
     bad = bad || c->iq_filt_shift < 0 || c->iq_filt_shift > 15;
-    if ((bad || c->svpwm.v_dc <= 0 || c->svpwm.k_duty <= 0) && st == FW_OK) {
-        st = FW_ERR_CTRL;
-    }
-    if (c->vh.policy == FW_VH_ACTOR && fw_ctrl_actor_ok(actor) == 0 && st == FW_OK) {
-        st = FW_ERR_ACTOR;
+    bad = bad || c->svpwm.v_dc <= 0 || c->svpwm.k_duty <= 0;
+    st = fw_ctrl_first(st, bad ? FW_ERR_CTRL : FW_OK);
+    if (c->vh.policy == FW_VH_ACTOR && fw_ctrl_actor_ok(actor) == 0) {
+        st = fw_ctrl_first(st, FW_ERR_ACTOR);
     }
     fw_demod_set_vh(&s->demod, &c->demod, s->vh.vh);
     s->acc_id = 0;

@@ -3,15 +3,15 @@
 
 #include "fw_qmath.h"
 
-int32_t fw_demod_init(fw_demod_state_t *s, const fw_demod_cfg_t *c)
+fw_status_t fw_demod_init(fw_demod_state_t *s, const fw_demod_cfg_t *c)
 {
     s->y = 0;
     s->gain = 0;
     s->e = 0;
     if (c->lpf_shift < 1 || c->lpf_shift > 15 || c->k_norm <= 0) {
-        return 1;
+        return FW_ERR_DEMOD;
     }
-    return 0;
+    return FW_OK;
 }
 
 void fw_demod_set_vh(fw_demod_state_t *s, const fw_demod_cfg_t *c, int64_t v_h)

@@ -92,55 +92,55 @@ static int32_t fw_mlp_scale_output(int32_t out_mul, uint8_t out_shift, int32_t o
     return v;
 }
 
-fw_mlp_status_t fw_mlp_validate(const fw_mlp_model_t *m, uint32_t scratch_len)
+fw_status_t fw_mlp_validate(const fw_mlp_model_t *m, uint32_t scratch_len)
 {
     if ((m == 0) || (m->layers == 0) || (m->in_lo == 0) || (m->in_hi == 0) ||
         (m->tanh_table == 0)) {
-        return FW_MLP_ERR_NULL;
+        return FW_ERR_MLP_NULL;
     }
     if ((m->n_layers == 0u) || (m->n_in == 0u) || (m->widest < m->n_in)) {
-        return FW_MLP_ERR_SHAPE;
+        return FW_ERR_MLP_SHAPE;
     }
     uint16_t n_prev = m->n_in;
     for (uint16_t l = 0; l < m->n_layers; l++) {
         const fw_mlp_layer_t *L = &m->layers[l];
         if ((L->w == 0) || (L->b == 0) || (L->shift == 0)) {
-            return FW_MLP_ERR_NULL;
+            return FW_ERR_MLP_NULL;
         }
         if ((L->n_in != n_prev) || (L->n_out == 0u) || (L->n_out > m->widest) ||
             ((L->stride & 1u) != 0u) || (L->stride < L->n_in) ||
             (L->stride > (uint16_t)(L->n_in + 1u))) {
-            return FW_MLP_ERR_SHAPE;
+            return FW_ERR_MLP_SHAPE;
         }
         for (uint16_t r = 0; r < L->n_out; r++) {
             if (L->shift[r] > 62u) {
-                return FW_MLP_ERR_SHIFT;
+                return FW_ERR_MLP_SHIFT;
             }
         }
         n_prev = L->n_out;
     }
     if (n_prev != m->n_out) {
-        return FW_MLP_ERR_SHAPE;
+        return FW_ERR_MLP_SHAPE;
     }
     for (uint16_t j = 0; j < m->n_in; j++) {
         if (m->in_lo[j] > m->in_hi[j]) {
-            return FW_MLP_ERR_RANGE;
+            return FW_ERR_MLP_RANGE;
         }
     }
     if (m->out_max < 0) {
-        return FW_MLP_ERR_RANGE;
+        return FW_ERR_MLP_RANGE;
     }
     if ((m->out_shift < 1u) || (m->out_shift > 62u)) {
-        return FW_MLP_ERR_SHIFT;
+        return FW_ERR_MLP_SHIFT;
     }
     if ((m->tanh_frac_bits < 1u) || (m->tanh_frac_bits > 15u) ||
         (m->tanh_len != (uint16_t)((32767u >> m->tanh_frac_bits) + 2u))) {
-        return FW_MLP_ERR_TANH;
+        return FW_ERR_MLP_TANH;
     }
     if (scratch_len < (uint32_t)FW_MLP_SCRATCH_LEN((uint32_t)m->widest)) {
-        return FW_MLP_ERR_SCRATCH;
+        return FW_ERR_MLP_SCRATCH;
     }
-    return FW_MLP_OK;
+    return FW_OK;
 }
 
 void fw_mlp_step(const fw_mlp_model_t *m, const int16_t *in, int16_t *scratch, int32_t *out)

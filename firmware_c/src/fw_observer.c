@@ -3,7 +3,7 @@
 
 #include "fw_qmath.h"
 
-int32_t fw_observer_init(fw_observer_state_t *s, const fw_observer_cfg_t *c)
+fw_status_t fw_observer_init(fw_observer_state_t *s, const fw_observer_cfg_t *c)
 {
     s->w_acc = 0;
     s->tl_acc = 0;
@@ -11,12 +11,12 @@ int32_t fw_observer_init(fw_observer_state_t *s, const fw_observer_cfg_t *c)
     s->w = 0;
     s->tl = 0;
     if (c->k_theta < 0 || c->k_w < 0 || c->k_acc < 0 || c->k_tl < 0) {
-        return 1;
+        return FW_ERR_OBSERVER;
     }
     if (c->w_max <= 0 || c->tl_max <= 0) {
-        return 1;
+        return FW_ERR_OBSERVER;
     }
-    return 0;
+    return FW_OK;
 }
 
 void fw_observer_step(fw_observer_state_t *s, const fw_observer_cfg_t *c, int64_t e, int64_t te_hat)

@@ -3,16 +3,16 @@
 
 #include "fw_qmath.h"
 
-int32_t fw_pi_init(fw_pi_state_t *s, const fw_pi_cfg_t *c)
+fw_status_t fw_pi_init(fw_pi_state_t *s, const fw_pi_cfg_t *c)
 {
     s->integ = 0;
     if (c->kp_shift < 0 || c->kp_shift > 31 || c->ki_shift < 0 || c->ki_shift > 31) {
-        return 1;
+        return FW_ERR_PI;
     }
     if (c->out_min > c->out_max) {
-        return 1;
+        return FW_ERR_PI;
     }
-    return 0;
+    return FW_OK;
 }
 
 int64_t fw_pi_step(fw_pi_state_t *s, const fw_pi_cfg_t *c, int64_t err)

@@ -14,22 +14,22 @@ static int64_t fw_vh_law_clip(int64_t x, int64_t lo, int64_t hi)
     return x;
 }
 
-int32_t fw_vh_law_init(fw_vh_state_t *s, const fw_vh_cfg_t *c)
+fw_status_t fw_vh_law_init(fw_vh_state_t *s, const fw_vh_cfg_t *c)
 {
     s->vh = (int32_t)fw_vh_law_clip(c->vh_fixed, c->vh_min, c->vh_max);
     if (c->policy < FW_VH_FIXED || c->policy > FW_VH_ACTOR) {
-        return 1;
+        return FW_ERR_VH;
     }
     if (c->actor_shift < 0 || c->actor_shift > FW_VH_ACTOR_SHIFT_MAX) {
-        return 1;
+        return FW_ERR_VH;
     }
     if (c->vh_min <= 0 || c->vh_max < c->vh_min) {
-        return 1;
+        return FW_ERR_VH;
     }
     if (c->k_i < 0 || c->k_w < 0) {
-        return 1;
+        return FW_ERR_VH;
     }
-    return 0;
+    return FW_OK;
 }
 
 int64_t fw_vh_law_target_dvh(const fw_vh_state_t *s, const fw_vh_cfg_t *c, int64_t i_q, int64_t w,

@@ -27,7 +27,7 @@ int main(int argc, char **argv)
         return 1;
     }
     if ((m->widest > MAX_WIDTH) ||
-        (fw_mlp_validate(m, (uint32_t)FW_MLP_SCRATCH_LEN(MAX_WIDTH)) != FW_MLP_OK)) {
+        (fw_mlp_validate(m, (uint32_t)FW_MLP_SCRATCH_LEN(MAX_WIDTH)) != FW_OK)) {
         fprintf(stderr, "model fails fw_mlp_validate\n");
         return 1;
     }

@@ -12,6 +12,7 @@ import numba
 import numpy as np
 
 from pirlhfi.sim.fw_ref.qmath import rshift_round, sat32
+from pirlhfi.sim.fw_ref.status import ERR_BPF, OK
 
 Q_COEF = 28  # biquad coefficients
 Y_GUARD = 6  # extra fractional bits of the output state
@@ -53,7 +54,8 @@ def coefficients(f0: float, q: float, T_s: float) -> tuple[int, int, int]:
 
 @_jit
 def init(s, c) -> np.int64:
-    """Zero the delay line; return 0, or 1 if the poles are not inside the unit circle."""
+    """Zero the delay line; return status.OK, or status.ERR_BPF if the poles are not inside
+    the unit circle."""
     s.x1 = 0
     s.x2 = 0
     s.y1 = 0
@@ -61,8 +63,8 @@ def init(s, c) -> np.int64:
     one = np.int64(1) << np.int64(Q_COEF)
     a2 = np.int64(c.a2)
     if a2 >= one or a2 <= -one or abs(np.int64(c.a1)) >= one + a2:
-        return np.int64(1)
-    return np.int64(0)
+        return np.int64(ERR_BPF)
+    return np.int64(OK)
 
 
 @_jit

@@ -12,6 +12,7 @@ import numba
 import numpy as np
 
 from pirlhfi.sim.fw_ref.qmath import wrap_u32
+from pirlhfi.sim.fw_ref.status import ERR_CARRIER, OK
 
 carrier_cfg_t = np.dtype(
     [
@@ -42,11 +43,12 @@ def frequency_error_hz(f_h: float, T_s: float) -> float:
 
 @_jit
 def init(s, c) -> np.int64:
-    """Phase 0; return 1 if inc is 0 or >= 2^31 (carrier at or above Nyquist), else 0."""
+    """Phase 0; return status.ERR_CARRIER if inc is 0 or >= 2^31 (carrier at or above
+    Nyquist), else status.OK."""
     s.phase = 0
     if np.int64(c.inc) == 0 or np.int64(c.inc) >= np.int64(1) << np.int64(31):
-        return np.int64(1)
-    return np.int64(0)
+        return np.int64(ERR_CARRIER)
+    return np.int64(OK)
 
 
 @_jit

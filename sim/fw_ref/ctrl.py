@@ -22,8 +22,9 @@ actor_out)`` on the observation it just formed (the model's n_in = 5 or 6 first 
 obs="paper" or "paper+vh" actor) and takes dV_h = vh_law.actor_dvh(actor_out[0]). The model is
 an argument of init/step (C ``const fw_mlp_model_t *actor``, NULL when the policy is not ACTOR:
 here mlp.EMPTY); its activation buffers live in the state (``mlp_scratch``, MLP_MAX_WIDTH).
-init checks the pairing: policy ACTOR needs a model with n_in 5 or 6, n_out 1 and no layer
-wider than MLP_MAX_WIDTH (status 8); other policies ignore the model.
+init checks the pairing: policy ACTOR needs a model that passes mlp.validate with the state's
+scratch (2 MLP_MAX_WIDTH words: no layer wider than MLP_MAX_WIDTH) and has n_in 5 or 6 and
+n_out 1 (else status.ERR_ACTOR); other policies ignore the model.
 
 Start-up: theta_hat starts at 0 and the rotor's electrical angle must be within ±45° e of it
 (no polarity detection: the HF signal locks at theta or theta + pi).
@@ -34,7 +35,18 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from pirlhfi.sim.fw_ref import bpf, carrier, demod, mlp, observer, pi, svpwm, transforms, vh_law
+from pirlhfi.sim.fw_ref import (
+    bpf,
+    carrier,
+    demod,
+    mlp,
+    observer,
+    pi,
+    status,
+    svpwm,
+    transforms,
+    vh_law,
+)
 from pirlhfi.sim.fw_ref.qmath import (
     clamp,
     div_trunc,
@@ -44,18 +56,6 @@ from pirlhfi.sim.fw_ref.qmath import (
     sat32,
     sin_q15,
 )
-
-STATUS_NAMES = {
-    0: "ok",
-    1: "current or speed PI cfg",
-    2: "band-pass cfg",
-    3: "carrier cfg",
-    4: "demodulator cfg",
-    5: "observer cfg",
-    6: "amplitude law cfg",
-    7: "controller cfg (n_slow, ADC gain, voltage limit, SVPWM)",
-    8: "actor model (policy actor needs one with n_in 5 or 6, n_out 1, width <= MLP_MAX_WIDTH)",
-}
 
 MLP_MAX_WIDTH = 64  # widest actor layer (input included) the state's scratch holds (even)
 
@@ -150,42 +150,45 @@ _jit = numba.njit(cache=True, nogil=True)
 
 @_jit
 def actor_ok(actor) -> bool:
-    """True if actor fits the controller: n_in 5 or 6 (obs_vec entries), one output, no layer
-    (input included) wider than MLP_MAX_WIDTH."""
-    n = actor.sizes.shape[0]
-    if n < 2:
+    """True if actor fits the controller (C fw_ctrl_actor_ok): it passes mlp.validate with the
+    scratch the state holds (2 MLP_MAX_WIDTH int16 words, so no layer, input included, wider
+    than MLP_MAX_WIDTH) and has n_in 5 or 6 (obs_vec entries) and one output."""
+    if mlp.validate(actor, 2 * MLP_MAX_WIDTH) != status.OK:
         return False
     n_in = actor.sizes[0]
-    if (n_in != 5 and n_in != 6) or actor.sizes[n - 1] != 1:
-        return False
-    return mlp.half_len(actor.sizes) <= MLP_MAX_WIDTH
+    return (n_in == 5 or n_in == 6) and actor.sizes[actor.sizes.shape[0] - 1] == 1
+
+
+@_jit
+def _first(st, nxt) -> np.int64:
+    """st if it is an error already, else nxt: the first invalid part wins."""
+    if st != status.OK:
+        return np.int64(st)
+    return np.int64(nxt)
 
 
 @_jit
 def init(s, c, actor) -> np.int64:
     """Reset every state field and validate cfg and the actor pairing (actor: an MlpModel, or
-    mlp.EMPTY when the policy is not ACTOR); returns a status (0 ok, see STATUS_NAMES)."""
-    st = np.int64(0)
-    bad_pi = pi.init(s.id_pi, c.id_pi) + pi.init(s.iq_pi, c.iq_pi) + pi.init(s.w_pi, c.w_pi)
-    if bad_pi != 0:
-        st = np.int64(1)
-    bad_bpf = bpf.init(s.bpf_d, c.bpf) + bpf.init(s.bpf_q, c.bpf) + bpf.init(s.bpf_h, c.bpf_h)
-    if bad_bpf != 0 and st == 0:
-        st = np.int64(2)
-    if carrier.init(s.carrier, c.carrier) != 0 and st == 0:
-        st = np.int64(3)
-    if demod.init(s.demod, c.demod) != 0 and st == 0:
-        st = np.int64(4)
-    if observer.init(s.obs, c.obs) != 0 and st == 0:
-        st = np.int64(5)
-    if vh_law.init(s.vh, c.vh) != 0 and st == 0:
-        st = np.int64(6)
+    mlp.EMPTY when the policy is not ACTOR); returns status.OK or the first invalid part in the
+    order status.ERR_PI .. ERR_ACTOR (status.NAMES)."""
+    # every block init runs (each resets its state); the first code other than OK is the status
+    st = pi.init(s.id_pi, c.id_pi)
+    st = _first(st, pi.init(s.iq_pi, c.iq_pi))
+    st = _first(st, pi.init(s.w_pi, c.w_pi))
+    st = _first(st, bpf.init(s.bpf_d, c.bpf))
+    st = _first(st, bpf.init(s.bpf_q, c.bpf))
+    st = _first(st, bpf.init(s.bpf_h, c.bpf_h))
+    st = _first(st, carrier.init(s.carrier, c.carrier))
+    st = _first(st, demod.init(s.demod, c.demod))
+    st = _first(st, observer.init(s.obs, c.obs))
+    st = _first(st, vh_law.init(s.vh, c.vh))
     bad = c.n_slow < 1 or c.adc_gain <= 0 or c.k_avg <= 0 or c.v_lim <= 0
     bad = bad or c.iq_filt_shift < 0 or c.iq_filt_shift > 15
-    if (bad or c.svpwm.v_dc <= 0 or c.svpwm.k_duty <= 0) and st == 0:
-        st = np.int64(7)
-    if c.vh.policy == vh_law.ACTOR and not actor_ok(actor) and st == 0:
-        st = np.int64(8)
+    bad = bad or c.svpwm.v_dc <= 0 or c.svpwm.k_duty <= 0
+    st = _first(st, status.ERR_CTRL if bad else status.OK)
+    if c.vh.policy == vh_law.ACTOR and not actor_ok(actor):
+        st = _first(st, status.ERR_ACTOR)
     demod.set_vh(s.demod, c.demod, s.vh.vh)
     s.acc_id = 0
     s.acc_iq = 0

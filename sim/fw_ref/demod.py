@@ -17,6 +17,7 @@ import numba
 import numpy as np
 
 from pirlhfi.sim.fw_ref.qmath import div_trunc, rshift_round, sat16, sat32, sin_q15
+from pirlhfi.sim.fw_ref.status import ERR_DEMOD, OK
 
 demod_cfg_t = np.dtype(
     [
@@ -41,13 +42,14 @@ _jit = numba.njit(cache=True, nogil=True)
 
 @_jit
 def init(s, c) -> np.int64:
-    """Zero the filter; return 1 if lpf_shift is outside 1..15 or k_norm <= 0, else 0."""
+    """Zero the filter; return status.ERR_DEMOD if lpf_shift is outside 1..15 or k_norm <= 0,
+    else status.OK."""
     s.y = 0
     s.gain = 0
     s.e = 0
     if c.lpf_shift < 1 or c.lpf_shift > 15 or c.k_norm <= 0:
-        return np.int64(1)
-    return np.int64(0)
+        return np.int64(ERR_DEMOD)
+    return np.int64(OK)
 
 
 @_jit

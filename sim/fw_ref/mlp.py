@@ -19,6 +19,8 @@ Weights are row-major int16 ``[n_out][stride]`` with ``stride = n_in`` rounded u
 zero padding, so a packed-int16 (SMLAD) kernel can read weight and activation pairs as 32-bit
 words. ``step`` / ``layer`` / ``tanh`` are numba ``njit`` scalar code on flat arrays, so the
 golden controller can call ``step`` every 1 ms per motor; ``step_batch`` runs many inputs.
+``validate`` (C ``fw_mlp_validate``) checks a model and a scratch length once, before the first
+``step``; ``step`` indexes the arrays without bounds checks and relies on it.
 """
 
 from __future__ import annotations
@@ -29,6 +31,15 @@ import numba
 import numpy as np
 
 from pirlhfi.sim.fw_ref.qmath import rshift_round, sat16, sat32
+from pirlhfi.sim.fw_ref.status import (
+    ERR_MLP_NULL,
+    ERR_MLP_RANGE,
+    ERR_MLP_SCRATCH,
+    ERR_MLP_SHAPE,
+    ERR_MLP_SHIFT,
+    ERR_MLP_TANH,
+    OK,
+)
 
 _jit = numba.njit(cache=True, nogil=True)
 
@@ -102,6 +113,129 @@ def half_len(sizes: np.ndarray) -> np.int64:
     for k in range(sizes.shape[0]):
         widest = max(widest, np.int64(sizes[k]))
     return widest + (widest & np.int64(1))
+
+
+# what the failing check of validate_where is about: an MlpModel field, or the scratch length
+FIELDS = ("", "sizes", "stride", "w_off", "b_off", "acc64", "in_lo", "in_hi", "tanh_table")
+FIELDS += ("w", "b", "shift", "out_max", "out_shift", "tanh_frac_bits", "scratch_len")
+_F = {name: k for k, name in enumerate(FIELDS)}
+_F_SIZES, _F_STRIDE, _F_W_OFF, _F_B_OFF = _F["sizes"], _F["stride"], _F["w_off"], _F["b_off"]
+_F_ACC64, _F_IN_LO, _F_IN_HI, _F_TANH = _F["acc64"], _F["in_lo"], _F["in_hi"], _F["tanh_table"]
+_F_W, _F_B, _F_SHIFT, _F_OUT_MAX = _F["w"], _F["b"], _F["shift"], _F["out_max"]
+_F_OUT_SHIFT, _F_FRAC, _F_SCRATCH = _F["out_shift"], _F["tanh_frac_bits"], _F["scratch_len"]
+
+
+@_jit
+def validate_where(m: MlpModel, scratch_len: int) -> tuple[np.int64, np.int64]:
+    """(status, k): validate's status and ``FIELDS[k]``, the field the failing check is about
+    ("" for OK). The checks and their order are those of C ``fw_mlp_validate``; see validate."""
+    # m, m->layers, m->in_lo, m->in_hi, m->tanh_table NULL
+    if m.stride.shape[0] == 0:
+        return np.int64(ERR_MLP_NULL), np.int64(_F_STRIDE)
+    if m.w_off.shape[0] == 0:
+        return np.int64(ERR_MLP_NULL), np.int64(_F_W_OFF)
+    if m.b_off.shape[0] == 0:
+        return np.int64(ERR_MLP_NULL), np.int64(_F_B_OFF)
+    if m.acc64.shape[0] == 0:
+        return np.int64(ERR_MLP_NULL), np.int64(_F_ACC64)
+    if m.in_lo.shape[0] == 0:
+        return np.int64(ERR_MLP_NULL), np.int64(_F_IN_LO)
+    if m.in_hi.shape[0] == 0:
+        return np.int64(ERR_MLP_NULL), np.int64(_F_IN_HI)
+    if m.tanh_table.shape[0] == 0:
+        return np.int64(ERR_MLP_NULL), np.int64(_F_TANH)
+    # n_layers == 0, n_in == 0 (widest < n_in cannot happen: widest is max(sizes)); the arrays
+    # whose length the C takes from n_layers or n_in
+    n_layers = np.int64(m.sizes.shape[0]) - 1
+    if n_layers < 1 or m.sizes[0] < 1:
+        return np.int64(ERR_MLP_SHAPE), np.int64(_F_SIZES)
+    if m.stride.shape[0] != n_layers:
+        return np.int64(ERR_MLP_SHAPE), np.int64(_F_STRIDE)
+    if m.w_off.shape[0] != n_layers:
+        return np.int64(ERR_MLP_SHAPE), np.int64(_F_W_OFF)
+    if m.b_off.shape[0] != n_layers:
+        return np.int64(ERR_MLP_SHAPE), np.int64(_F_B_OFF)
+    if m.acc64.shape[0] != n_layers:
+        return np.int64(ERR_MLP_SHAPE), np.int64(_F_ACC64)
+    if m.in_lo.shape[0] != m.sizes[0]:
+        return np.int64(ERR_MLP_SHAPE), np.int64(_F_IN_LO)
+    if m.in_hi.shape[0] != m.sizes[0]:
+        return np.int64(ERR_MLP_SHAPE), np.int64(_F_IN_HI)
+    for li in range(n_layers):
+        # L->w, L->b, L->shift NULL
+        if m.w.shape[0] == 0:
+            return np.int64(ERR_MLP_NULL), np.int64(_F_W)
+        if m.b.shape[0] == 0:
+            return np.int64(ERR_MLP_NULL), np.int64(_F_B)
+        if m.shift.shape[0] == 0:
+            return np.int64(ERR_MLP_NULL), np.int64(_F_SHIFT)
+        # L->n_out == 0, odd stride, stride outside n_in..n_in + 1 (L->n_in != n_prev and
+        # L->n_out > widest cannot happen: both come from sizes); the layer's slices in bounds
+        n_in = np.int64(m.sizes[li])
+        n_out = np.int64(m.sizes[li + 1])
+        stride = np.int64(m.stride[li])
+        if n_out < 1:
+            return np.int64(ERR_MLP_SHAPE), np.int64(_F_SIZES)
+        if (stride & 1) != 0 or stride < n_in or stride > n_in + 1:
+            return np.int64(ERR_MLP_SHAPE), np.int64(_F_STRIDE)
+        w0 = np.int64(m.w_off[li])
+        if w0 < 0 or w0 + n_out * stride > m.w.shape[0]:
+            return np.int64(ERR_MLP_SHAPE), np.int64(_F_W_OFF)
+        b0 = np.int64(m.b_off[li])
+        if b0 < 0 or b0 + n_out > m.b.shape[0]:
+            return np.int64(ERR_MLP_SHAPE), np.int64(_F_B_OFF)
+        if m.shift.shape[0] != m.b.shape[0]:
+            return np.int64(ERR_MLP_SHAPE), np.int64(_F_SHIFT)
+        # L->shift[r] > 62 (uint8 in the C, so a negative shift here is its twin)
+        for r in range(n_out):
+            if m.shift[b0 + r] < 0 or m.shift[b0 + r] > 62:
+                return np.int64(ERR_MLP_SHIFT), np.int64(_F_SHIFT)
+    # the last layer's n_out != m->n_out cannot happen: both are sizes[-1]
+    for j in range(m.sizes[0]):
+        if m.in_lo[j] > m.in_hi[j]:
+            return np.int64(ERR_MLP_RANGE), np.int64(_F_IN_LO)
+    if m.out_max < 0:
+        return np.int64(ERR_MLP_RANGE), np.int64(_F_OUT_MAX)
+    if m.out_shift < 1 or m.out_shift > 62:
+        return np.int64(ERR_MLP_SHIFT), np.int64(_F_OUT_SHIFT)
+    if m.tanh_frac_bits < 1 or m.tanh_frac_bits > 15:
+        return np.int64(ERR_MLP_TANH), np.int64(_F_FRAC)
+    if m.tanh_table.shape[0] != (np.int64(32767) >> np.int64(m.tanh_frac_bits)) + 2:
+        return np.int64(ERR_MLP_TANH), np.int64(_F_TANH)
+    if scratch_len < 2 * half_len(m.sizes):
+        return np.int64(ERR_MLP_SCRATCH), np.int64(_F_SCRATCH)
+    return np.int64(OK), np.int64(0)
+
+
+@_jit
+def validate(m: MlpModel, scratch_len: int) -> np.int64:
+    """Check model m and a scratch length (int16 words) once, before the first ``step``; the
+    twin of C ``fw_mlp_validate``, check by check in the same order: status.OK or the first
+    failing check as status.ERR_MLP_NULL / _SHAPE / _SHIFT / _RANGE / _TANH / _SCRATCH.
+
+    The C model holds pointers and lengths, this one flat arrays with offsets, so:
+
+    - NULL pointer <-> empty array. C ``m`` NULL is mlp.EMPTY (every array empty); ``layers``
+      is stride, w_off, b_off and acc64 (the per-layer fields); ``in_lo``, ``in_hi``,
+      ``tanh_table``, and each layer's ``w``, ``b``, ``shift`` are the arrays of those names.
+      Any of them empty -> ERR_MLP_NULL.
+    - C scalar fields are read from the arrays: n_layers = len(sizes) - 1, n_in = sizes[0],
+      layer l's n_in/n_out = sizes[l]/sizes[l + 1], n_out = sizes[-1], widest = max(sizes),
+      tanh_len = len(tanh_table). The C checks that compare two of those fields (widest < n_in,
+      a layer's n_in against the previous n_out, n_out > widest, the last n_out against the
+      model's) hold by construction here.
+    - A non-empty array of the wrong length is a bad shape (ERR_MLP_SHAPE): in the C its length
+      is implied by the scalars. Per model: len(sizes) >= 2, sizes[0] >= 1, the four per-layer
+      arrays of n_layers entries, in_lo and in_hi of n_in. Per layer, after its NULL and
+      stride checks: w[w_off[l] :][: n_out * stride], b[b_off[l] :][: n_out] inside w and b,
+      len(shift) == len(b). Offsets need not be the exporter's dense layout (C layers may
+      share tables too). A tanh table of the wrong length is ERR_MLP_TANH, as tanh_len is.
+    - shift is int32 here, uint8 in the C: a negative shift is ERR_MLP_SHIFT like one above 62.
+
+    numba-compiled (ctrl.init calls it through ctrl.actor_ok); validate_where also says which
+    field failed.
+    """
+    return validate_where(m, scratch_len)[0]
 
 
 @_jit
@@ -179,7 +313,8 @@ def scale_output(out_mul: int, out_shift: int, out_max: int, y: int) -> np.int64
 
 @_jit
 def step(m: MlpModel, x: np.ndarray, scratch: np.ndarray, out: np.ndarray) -> None:
-    """The whole actor: int16 observation x [n_in] -> out int32 [n_out] ΔV_h in output LSBs.
+    """The whole actor: int16 observation x [n_in] -> out int32 [n_out] ΔV_h in output LSBs;
+    m must have passed validate with the scratch length.
 
     scratch: int16, at least scratch_len(m.sizes) words, caller-owned: two ping-pong activation
     buffers of half_len(m.sizes) words each at its start, split as in the C.

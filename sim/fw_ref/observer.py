@@ -20,6 +20,7 @@ import numba
 import numpy as np
 
 from pirlhfi.sim.fw_ref.qmath import clamp, rshift_round, sat32, wrap_u32
+from pirlhfi.sim.fw_ref.status import ERR_OBSERVER, OK
 
 observer_cfg_t = np.dtype(
     [
@@ -49,17 +50,18 @@ _jit = numba.njit(cache=True, nogil=True)
 
 @_jit
 def init(s, c) -> np.int64:
-    """theta_hat = 0, w_hat = 0, T_L_hat = 0; return 1 if a gain or limit is negative."""
+    """theta_hat = 0, w_hat = 0, T_L_hat = 0; return status.ERR_OBSERVER if a gain is
+    negative or a limit <= 0, else status.OK."""
     s.w_acc = 0
     s.tl_acc = 0
     s.theta = 0
     s.w = 0
     s.tl = 0
     if c.k_theta < 0 or c.k_w < 0 or c.k_acc < 0 or c.k_tl < 0:
-        return np.int64(1)
+        return np.int64(ERR_OBSERVER)
     if c.w_max <= 0 or c.tl_max <= 0:
-        return np.int64(1)
-    return np.int64(0)
+        return np.int64(ERR_OBSERVER)
+    return np.int64(OK)
 
 
 @_jit

@@ -12,6 +12,7 @@ import numba
 import numpy as np
 
 from pirlhfi.sim.fw_ref.qmath import rshift_round, sat32
+from pirlhfi.sim.fw_ref.status import ERR_PI, OK
 
 pi_cfg_t = np.dtype(
     [
@@ -37,13 +38,14 @@ _jit = numba.njit(cache=True, nogil=True)
 
 @_jit
 def init(s, c) -> np.int64:
-    """Zero the integrator; return 0, or 1 if the cfg is invalid (shifts, limits)."""
+    """Zero the integrator; return status.OK, or status.ERR_PI if the cfg is invalid (shifts,
+    limits)."""
     s.integ = 0
     if c.kp_shift < 0 or c.kp_shift > 31 or c.ki_shift < 0 or c.ki_shift > 31:
-        return np.int64(1)
+        return np.int64(ERR_PI)
     if c.out_min > c.out_max:
-        return np.int64(1)
-    return np.int64(0)
+        return np.int64(ERR_PI)
+    return np.int64(OK)
 
 
 @_jit

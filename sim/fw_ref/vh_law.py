@@ -25,6 +25,7 @@ import numba
 import numpy as np
 
 from pirlhfi.sim.fw_ref.qmath import rshift_round
+from pirlhfi.sim.fw_ref.status import ERR_VH, OK
 
 FIXED = 0
 HEURISTIC = 1
@@ -63,17 +64,18 @@ _jit = numba.njit(cache=True, nogil=True)
 
 @_jit
 def init(s, c) -> np.int64:
-    """V_h = clip(vh_fixed); return 1 if the policy or the limits are invalid, else 0."""
+    """V_h = clip(vh_fixed); return status.ERR_VH if the policy or the limits are invalid,
+    else status.OK."""
     s.vh = min(max(c.vh_fixed, c.vh_min), c.vh_max)
     if c.policy < FIXED or c.policy > ACTOR:
-        return np.int64(1)
+        return np.int64(ERR_VH)
     if c.actor_shift < 0 or c.actor_shift > ACTOR_SHIFT_MAX:
-        return np.int64(1)
+        return np.int64(ERR_VH)
     if c.vh_min <= 0 or c.vh_max < c.vh_min:
-        return np.int64(1)
+        return np.int64(ERR_VH)
     if c.k_i < 0 or c.k_w < 0:
-        return np.int64(1)
-    return np.int64(0)
+        return np.int64(ERR_VH)
+    return np.int64(OK)
 
 
 @_jit
