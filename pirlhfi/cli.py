@@ -24,6 +24,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
         "pirlhfi.commands.evaluate",
         "policies on the evaluation scenarios: Table 2, figures",
     ),
+    "headroom": ("pirlhfi.commands.headroom", "what an adaptive V_h can gain at most on a drive"),
     "sil": (
         "pirlhfi.commands.sil",
         "C firmware + plant in the loop, lock-step vs the golden model",

@@ -196,8 +196,10 @@ def show(cfg: RunConfig) -> str:
             v = getattr(obj, f.name)
             if name == "train" and f.name in ("algo", "seed"):
                 continue  # set per run from pipeline.algos and pipeline.seeds
-            if v is None:
+            if v is None and f.default is None:
                 lines.append(f"# {f.name}: off")
+            elif v is None:  # off where the default is on (motor.iron): false turns it off
+                lines.append(f"{f.name} = false")
             elif not dataclasses.is_dataclass(v):
                 lines.append(f"{f.name} = {_toml_value(v)}")
         lines.append("")

@@ -29,8 +29,8 @@ class CtrlPars:
     vh_min: float = 0.5  # V, lower clip of V_h (paper: exploration range 0.5-4 V)
     vh_max: float = 4.0  # V, upper clip of V_h
     heur_va: float = 1.5  # V, heuristic: amplitude at zero current and zero speed
-    heur_vi: float = 1.5  # V, heuristic: added at rated |i_q|
-    heur_vw: float = 0.5  # V, heuristic: removed at w_rated_rpm
+    heur_vi: float = 1.5  # V, heuristic: added at rated |i_q| (negative: removed)
+    heur_vw: float = 0.5  # V, heuristic: removed at w_rated_rpm (negative: added)
     vesc_v_run: float = 1.5  # V, VESC-style: amplitude at zero current
     vesc_v_max: float = 3.0  # V, VESC-style: amplitude at rated current
     w_rated_rpm: float = 500.0  # rpm (mechanical), speed normalization of the heuristic
@@ -69,10 +69,15 @@ class CtrlPars:
                 f"ctrl.vh_fixed: must be within [vh_min, vh_max] = [{self.vh_min}, "
                 f"{self.vh_max}] V, got {self.vh_fixed}"
             )
-        for name in ("heur_va", "heur_vi", "heur_vw", "vesc_v_run", "vesc_v_max"):
+        for name in ("heur_va", "vesc_v_run", "vesc_v_max"):
             if not 0.0 <= getattr(self, name) <= 16.0:
                 raise ParameterError(
                     f"ctrl.{name}: must be in [0, 16] V, got {getattr(self, name)}"
+                )
+        for name in ("heur_vi", "heur_vw"):  # either sign: a schedule may fall with load
+            if not -16.0 <= getattr(self, name) <= 16.0:
+                raise ParameterError(
+                    f"ctrl.{name}: must be in [-16, 16] V, got {getattr(self, name)}"
                 )
         positive = ("w_rated_rpm", "cur_bw_hz", "speed_bw_hz", "obs_bw_hz", "bpf_q", "bpf_h_q")
         positive += ("i_max_pu", "w_max_rpm", "tl_max_pu")

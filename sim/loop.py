@@ -40,7 +40,7 @@ __all__ = ["Controller", "GoldenController", "Runner", "concat", "drive", "golde
 _jit = numba.njit(cache=True, nogil=True)
 # controller quantities recorded per tick, in the order _record_ctrl writes them
 _RECORDED = ("i_d_meas", "i_q_meas", "v_d", "v_q", "v_alpha_cmd", "v_beta_cmd", "V_h", "w_e_hat")
-_RECORDED += ("T_e_hat", "T_L_hat", "i_q_ref", "err_demod", "theta_e_hat")
+_RECORDED += ("T_e_hat", "T_L_hat", "i_q_ref", "err_demod", "theta_e_hat", "carrier_phase")
 _PLANT_KEYS = ("i_d", "i_q", "w_e", "w_m", "theta_e", "T_e", "T_L", "w_ref", "v_alpha", "v_beta")
 
 
@@ -126,8 +126,17 @@ def golden(
 
 
 @_jit
-def _record_ctrl(states, theta_used, row, out, w_lsb) -> None:
-    """The controller quantities of this tick (SI) into out[:, row, k] (order _RECORDED)."""
+def _before_tick(states, used) -> None:
+    """What the tick will use, read before it: the angle estimate and the carrier phase."""
+    for k in range(states.shape[0]):
+        used[0, k] = states[k].obs.theta
+        used[1, k] = states[k].carrier.phase
+
+
+@_jit
+def _record_ctrl(states, used, row, out, w_lsb) -> None:
+    """The controller quantities of this tick (SI) into out[:, row, k] (order _RECORDED); used
+    holds the angle estimate and carrier phase the tick used (_before_tick)."""
     qi = 2.0**-Q_I
     qv = 2.0**-Q_V
     qt = 2.0**-Q_T
@@ -146,7 +155,8 @@ def _record_ctrl(states, theta_used, row, out, w_lsb) -> None:
         out[9, row, k] = s.obs.tl * qt
         out[10, row, k] = s.iq_ref * qi
         out[11, row, k] = s.demod.e * 2.0**-Q_ERR
-        out[12, row, k] = theta_used[k] * two_pi_32
+        out[12, row, k] = used[0, k] * two_pi_32
+        out[13, row, k] = used[1, k] * two_pi_32
 
 
 def _per_motor(x, n: int, name: str) -> np.ndarray:
@@ -323,19 +333,19 @@ class Runner:
         if record:
             rec = {key: np.zeros((n_ticks, n)) for key in _PLANT_KEYS}
             ctrl_rec = np.zeros((len(_RECORDED), n_ticks, n))
-            theta_used = np.zeros(n, dtype=np.int64)
+            used = np.zeros((2, n), dtype=np.int64)
             n_p = self.pars.motor.n_p
         for i in range(n_ticks):
             if record:
                 rec["i_d"][i], rec["i_q"][i], rec["w_m"][i] = p.i_d, p.i_q, p.w_m
                 rec["w_e"][i] = p.w_m * n_p
                 rec["theta_e"][i], rec["T_e"][i], rec["T_L"][i] = p.theta_e, p.T_e, load[i]
-                theta_used[:] = c.states["obs"]["theta"]
+                _before_tick(c.states, used)
             c.tick(self._meas.adc, w_ref[i], dvh[i], self._duty)
             self._meas = p.step(self._duty, load[i])
             self.k += 1
             if record:
-                _record_ctrl(c.states, theta_used, i, ctrl_rec, self._w_lsb)
+                _record_ctrl(c.states, used, i, ctrl_rec, self._w_lsb)
                 rec["v_alpha"][i], rec["v_beta"][i] = p.v_alpha, p.v_beta
         if not record:
             return None

@@ -31,6 +31,28 @@ class SaturationPars:
 
 
 @dataclass(frozen=True)
+class IronLossPars:
+    """HF iron loss of the laminations carrying the carrier's flux (sim/hf.py ``iron_loss``):
+    Bertotti p = k_h f B^α + k_e (f B)² + k_ex (f B)^1.5 in W/kg, f in Hz, B the flux-density
+    amplitude in T, B = B_at_psi_f · ψ_h / ψ_f.
+
+    ASSUMPTIONS (no motor was measured): the coefficients are a least-squares fit (≤ 25 % error,
+    B ≤ 1 T, 50 Hz-2.5 kHz) to the M400-50A loss table of pyleecan (Eomys/pyleecan
+    ``Data/Material/M400-50A.json``), extrapolated below 0.1 T; the mass and the tooth flux
+    density of a 10 N·m, ~2 kW machine are guesses (shared/references/startup-emf-ironloss.md
+    §4, which estimates 0.1-0.3 W for Table 1 at 2 V: 1.5-5× the carrier's copper loss). The
+    plant's dynamics do not include it (no core-loss resistance): it is a loss account.
+    """
+
+    mass: float = 3.0  # kg, stator laminations carrying the HF d flux (2-5 kg for this size)
+    B_at_psi_f: float = 1.5  # T, tooth flux density of the magnet flux ψ_f
+    k_h: float = 0.023  # W/kg per Hz·T^α, hysteresis (M400-50A fit)
+    alpha: float = 2.03  # hysteresis exponent (M400-50A fit)
+    k_e: float = 8.6e-5  # W/kg per (Hz·T)², classical eddy current (M400-50A fit)
+    k_ex: float = 1.09e-3  # W/kg per (Hz·T)^1.5, excess (M400-50A fit)
+
+
+@dataclass(frozen=True)
 class MotorPars:
     """Salient PMSM in the rotor (dq) frame. Table 1 of the paper plus the mechanics."""
 
@@ -43,6 +65,7 @@ class MotorPars:
     J: float = 2.0e-3  # kg·m², not in the paper: rotor plus a small coupled load of a 10 N·m drive
     B: float = 1.0e-3  # N·m·s/rad, not in the paper: bearing friction, 0.05 N·m at 500 rpm
     saturation: SaturationPars | None = None  # None: linear magnetics (Table 1)
+    iron: IronLossPars | None = field(default_factory=IronLossPars)  # None: no iron-loss account
 
     @property
     def i_n(self) -> float:
@@ -106,11 +129,10 @@ class SimPars:
         kwargs = {}
         for name, klass in sections.items():
             sub = dict(d.get(name, {}))
-            if name == "motor" and "saturation" in sub:
-                sat = sub.pop("saturation")
-                sub["saturation"] = (
-                    None if sat is False else _build(SaturationPars, sat, "motor.saturation")
-                )
+            for key, sub_klass in (("saturation", SaturationPars), ("iron", IronLossPars)):
+                if name == "motor" and key in sub:
+                    v = sub.pop(key)
+                    sub[key] = None if v is False else _build(sub_klass, v, f"motor.{key}")
             kwargs[name] = _build(klass, sub, name)
         return cls(**kwargs)
 
@@ -163,6 +185,13 @@ def validate(p: SimPars) -> None:
         for name in ("a_qq", "a_qd"):
             v = getattr(m.saturation, name)
             _check(0 <= v < 0.1, f"motor.saturation.{name}", f"must be in [0, 0.1) 1/A, got {v}")
+    if m.iron is not None:
+        for name in ("mass", "B_at_psi_f", "alpha"):
+            v = getattr(m.iron, name)
+            _check(v > 0, f"motor.iron.{name}", f"must be > 0, got {v}")
+        for name in ("k_h", "k_e", "k_ex"):
+            v = getattr(m.iron, name)
+            _check(v >= 0, f"motor.iron.{name}", f"must be >= 0, got {v}")
     _check(inv.V_dc > 0, "inverter.V_dc", f"must be > 0, got {inv.V_dc}")
     _check(inv.t_dead >= 0, "inverter.t_dead", f"must be >= 0, got {inv.t_dead}")
     _check(inv.t_dead < 0.1 * t.T_s, "inverter.t_dead", f"must be < 0.1 T_s, got {inv.t_dead}")

@@ -165,3 +165,16 @@ def random_load_profile(rng: np.random.Generator, duration: float, T_max: float)
     """Seeded random load torque in N·m over [0, duration] s: a start level and 1-3 steps or
     ramps, every level uniform in [0, T_max]."""
     return _random_levels(rng, duration, 0.0, T_max)
+
+
+def random_episode(
+    rng: np.random.Generator, t: np.ndarray, max_rpm: float, rpm_grid, load_top
+) -> tuple[Profile, Profile]:
+    """The (speed, load) profiles of one training episode sampled at the times t (s, from 0;
+    the episode lasts one sample past the last): a random speed reference (rpm) up to max_rpm,
+    then a random load (N·m) up to the largest load the table (rpm_grid -> load_top,
+    machine.load_limit_table) allows at the speed reference's top over t."""
+    duration = float(t[-1] + (t[1] - t[0]))
+    speed = random_speed_profile(rng, duration, max_rpm)
+    top = float(np.interp(np.max(speed.at(t)), rpm_grid, load_top))
+    return speed, random_load_profile(rng, duration, top)

@@ -51,6 +51,7 @@ CTRL_KEYS: dict[str, tuple[str, str]] = {
     "T_L_hat": ("N·m", "controller's load-torque estimate"),
     "i_q_ref": ("A", "q current reference i_q* of the speed loop"),
     "err_demod": ("rad", "demodulated, normalized angle error"),
+    "carrier_phase": ("rad", "carrier phase of the tick (its d command carries V_h sin of it)"),
 }
 META_REQUIRED = ("pars", "seed", "controller")
 

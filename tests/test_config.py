@@ -64,7 +64,8 @@ def test_reward_lambda_and_gamma_reach_the_environment_unchanged():
 
 
 def test_show_is_a_complete_round_trip(tmp_path):
-    cfg = config.load("paper", {"ctrl": {"obs_bw_hz": 25.0}})
+    cfg = config.load("paper", {"ctrl": {"obs_bw_hz": 25.0}, "motor": {"iron": False}})
+    assert cfg.pars.motor.iron is None
     f = tmp_path / "shown.toml"
     f.write_text(config.show(cfg))
     again = config.load(f)

@@ -139,7 +139,8 @@ def test_lock_loss_terminates_with_the_penalty():
 
 
 def test_reward_terms_by_hand_on_a_recorded_step(monkeypatch):
-    env = HfiAmplitudeVecEnv(2)
+    """Mode "all" (the first design) by hand; mode "carrier" in test_carrier_reward_terms."""
+    env = HfiAmplitudeVecEnv(2, EnvConfig(reward=reward.RewardPars(hf="all")))
     env.reset(seed=5)
     seen = []
     advance = env._runner.advance
@@ -187,6 +188,29 @@ def test_reward_terms_by_hand_on_a_recorded_step(monkeypatch):
     lam = env.config.reward.lam
     expect = np.clip(-J - lam * (info["r_d"] ** 2 + info["r_q"] ** 2), env.config.reward.r_min, 0)
     np.testing.assert_allclose(r, np.where(info["lock_lost"], r, expect).astype(np.float32))
+
+
+def test_carrier_reward_terms_equal_the_analytic_carrier_loss():
+    """Mode "carrier", constant V_h per motor: the step's carrier copper loss equals the
+    analytic 1.5 R_s |I_h|²/2 of the carrier through the d-axis R-L load (the exact response of
+    the sampled, zero-order-held sine: |(1 − a)/R / (z − a)|, a = e^{−R T_s / L_d}, z = e^{jω_h
+    T_s}) within 5 % on average over steps 100-299 (a load or speed step inside the 10 ms
+    window leaks into the estimate); P_loss = copper + iron, iron the larger at 1.2 kHz."""
+    env = HfiAmplitudeVecEnv(4)
+    env.reset(seed=5)
+    p_cu = []
+    for k in range(299):
+        _, _, _, _, info = env.step(np.zeros((4, 1)))
+        if k >= 99:
+            p_cu.append(info["P_cu"])
+    m, t = env.pars.motor, env.pars.timing
+    a = math.exp(-m.R_s * t.T_s / m.L_d)
+    z = complex(math.cos(2 * math.pi * t.f_h * t.T_s), math.sin(2 * math.pi * t.f_h * t.T_s))
+    gain = abs((1 - a) / m.R_s / (z - a))  # A per V of carrier
+    expect = 1.5 * m.R_s * (gain * info["V_h"]) ** 2 / 2
+    np.testing.assert_allclose(np.mean(p_cu, axis=0), expect, rtol=0.05)
+    np.testing.assert_allclose(info["P_loss"], info["P_cu"] + info["P_fe"], rtol=1e-12)
+    assert np.all(info["P_fe"] > info["P_cu"])
 
 
 def test_randomization_stays_within_its_bounds():

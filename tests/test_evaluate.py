@@ -44,23 +44,39 @@ def test_full_scenario_list_covers_the_protocol():
 
 
 def test_mean_cost_by_hand():
+    """A constant 0.01 rad error, a carrier on T_e (0.05 N·m) and i_d (0.4 A): mode "all" by
+    the first design's formulas, mode "carrier" by the carrier's own costs (sim/hf.py)."""
     T_s, n = PARS.timing.T_s, 600
-    t = np.arange(n) * T_s
-    car = np.sin(2 * math.pi * PARS.timing.f_h * t + 0.4)
+    inc = 2 * math.pi * round(PARS.timing.f_h * T_s * 2**32) / 2**32
+    ph = np.arange(n) * inc
+    car = np.sin(ph + 0.4)
     trace = {
         "theta_e": np.full(n, 1.0),
         "theta_e_hat": np.full(n, 1.0 - 0.01),
         "T_e": 5.0 + 0.05 * car,
         "i_d": 0.4 * car,
         "i_q": np.full(n, 20.0),
+        "carrier_phase": ph,
     }
-    rp = RewardPars()
+    m = PARS.motor
+    rp = RewardPars(hf="all")
     got = evaluate.mean_cost(trace, PARS, rp, settle_s=0.01)
     steps = (n - 100) // 10
     blocks = (0.05 * car[100 : 100 + 10 * steps]).reshape(steps, 10)
-    loss = 1.5 * PARS.motor.R_s * np.mean((0.4 * car[100 : 100 + 10 * steps]) ** 2)
+    loss = 1.5 * m.R_s * np.mean((0.4 * car[100 : 100 + 10 * steps]) ** 2)
     hand = rp.w1 * 1e-4 + rp.w2 * np.mean(np.ptp(blocks, axis=1) ** 2) + rp.w3 * loss
-    assert got == pytest.approx(hand, rel=1e-6)
+    assert got["mean_cost_J"] == pytest.approx(hand, rel=1e-6)
+    rp = RewardPars()
+    got = evaluate.mean_cost(trace, PARS, rp, settle_s=0.02)
+    pattern = 0.05 * np.sin(ph[-25:] + 0.4)  # the carrier torque's sampled pattern
+    B = m.iron.B_at_psi_f * m.L_d * 0.4 / m.psi_f
+    f, fe = PARS.timing.f_h, m.iron
+    iron = fe.mass * (fe.k_h * f * B**fe.alpha + fe.k_e * (f * B) ** 2 + fe.k_ex * (f * B) ** 1.5)
+    cu = 1.5 * m.R_s * 0.4**2 / 2
+    hand = rp.w1 * 1e-4 + rp.w2 * np.ptp(pattern) ** 2 + rp.w3 * (cu + iron)
+    assert got["mean_cost_J"] == pytest.approx(hand, rel=1e-4)
+    assert got["carrier_cu_w"] == pytest.approx(cu, rel=1e-5)
+    assert got["carrier_fe_w"] == pytest.approx(iron, rel=1e-4)
 
 
 @pytest.fixture(scope="module")

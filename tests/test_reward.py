@@ -11,58 +11,80 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from pirlhfi.sim.errors import ParameterError
+from pirlhfi.sim.metrics import carrier_ma_length
 from pirlhfi.sim.params import MotorPars
 from pirlhfi.train import reward
 
 T_S, F_H = 100e-6, 1200.0
-M = reward.hf_history(T_S, F_H)
-
-
-def _carrier(n: int, amp: float, phase: float = 0.3) -> np.ndarray:
-    t = np.arange(n) * T_S
-    w = 2 * math.pi * F_H
-    return amp * np.sin(w * t + phase) + 0.2 * amp * np.cos(3 * w * t)
-
-
-def test_history_spans_whole_carrier_periods():
-    assert M == 25 and abs(M * F_H * T_S - round(M * F_H * T_S)) < 1e-12
-
-
-def test_carrier_hf_returns_the_carrier_and_drops_an_affine_trend():
-    n = M + 10
-    hf = _carrier(n, 0.44)
-    trend = 5.0 + 3e3 * np.arange(n) * T_S  # a 3 A/ms ramp
-    x = np.stack([hf + trend, hf, trend], axis=1)
-    out = reward.carrier_hf(x, M)
-    np.testing.assert_allclose(out[:, 0], hf[M:], atol=1e-9)
-    np.testing.assert_allclose(out[:, 1], hf[M:], atol=1e-12)
-    np.testing.assert_allclose(out[:, 2], 0.0, atol=1e-9)
-
-
-def test_carrier_hf_rejects_short_input():
-    with pytest.raises(ParameterError, match="history"):
-        reward.carrier_hf(np.zeros((M, 2)), M)
-    with pytest.raises(ParameterError, match="NaN"):
-        reward.carrier_hf(np.full((M + 3, 1), np.nan), M)
+M = carrier_ma_length(T_S, F_H)
+INC = 2 * math.pi * round(F_H * T_S * 2**32) / 2**32  # the controller's phase step, rad
 
 
 def test_theta_err_wraps_across_zero():
     th = np.array([[0.1], [0.2]])
     th_hat = np.array([[2 * math.pi - 0.05], [0.1]])  # errors 0.15 and 0.1 rad
-    assert reward.theta_err_sq(th, th_hat)[0] == pytest.approx((0.15**2 + 0.1**2) / 2)
+    rp = reward.RewardPars(hf="all")
+    n_hist = reward.history(rp, T_S, F_H, 2)
+    sig = {k: np.zeros((n_hist + 2, 1)) for k in reward.STEP_KEYS}
+    sig["theta_e"][n_hist:], sig["theta_e_hat"][n_hist:] = th, th_hat
+    got = reward.step_costs(sig, n_hist, 2, rp, MotorPars(), 0.4, T_S, F_H)["theta_err_sq"]
+    assert got[0, 0] == pytest.approx((0.15**2 + 0.1**2) / 2)
 
 
-def test_hf_torque_and_loss_by_hand():
-    n = M + 10
-    amp_t, amp_i, R = 0.05, 0.44, 0.4
-    T = 5.0 + 1e3 * np.arange(n) * T_S + _carrier(n, amp_t)
-    i_d = _carrier(n, amp_i)
-    i_q = np.full(n, 20.0)
-    c_t = _carrier(n, amp_t)[M:]
-    assert reward.hf_torque_pp(T[:, None], M)[0] == pytest.approx(np.ptp(c_t), rel=1e-8)
-    expected = 1.5 * R * np.mean(_carrier(n, amp_i)[M:] ** 2)
-    got = reward.hf_loss(i_d[:, None], i_q[:, None], np.array([R]), M)[0]
-    assert got == pytest.approx(expected, rel=1e-8)
+def _signals(n: int, amp_t: float, amp_i: float) -> dict:
+    """A carrier on T_e (over a 1 N·m/ms ramp) and i_d, i_q at 20 A, the carrier phase."""
+    ph = (np.arange(n) * INC)[:, None]
+    carrier = np.sin(ph + 0.3)
+    return {
+        "theta_e": np.zeros((n, 1)),
+        "theta_e_hat": np.zeros((n, 1)),
+        "T_e": 5.0 + 1e3 * np.arange(n)[:, None] * T_S + amp_t * carrier,
+        "i_d": amp_i * carrier,
+        "i_q": np.full((n, 1), 20.0),
+        "carrier_phase": ph,
+    }
+
+
+def test_step_costs_by_hand_in_both_modes():
+    """Mode all: ΔT_hf = peak-to-peak of the step's carrier torque, P = 1.5 R ms(i_dh) over
+    the step. Mode carrier: ΔT_hf = 2 × the torque carrier's amplitude (the pattern's
+    peak-to-peak), copper 1.5 R A²/2, and iron from the Bertotti sum (sim/hf.py)."""
+    amp_t, amp_i, R, n_slow = 0.05, 0.44, 0.4, 10
+    motor = MotorPars()
+    for mode in ("all", "carrier"):
+        rp = reward.RewardPars(hf=mode)
+        n_hist = reward.history(rp, T_S, F_H, n_slow)
+        sig = _signals(n_hist + 3 * n_slow, amp_t, amp_i)
+        c = reward.step_costs(sig, n_hist, n_slow, rp, motor, R, T_S, F_H)
+        if mode == "all":
+            step = sig["T_e"][-n_slow:, 0] - sig["T_e"][-n_slow:, 0].mean()
+            carrier_t = amp_t * np.sin(sig["carrier_phase"][-n_slow:, 0] + 0.3)
+            assert c["dT_hf"][-1, 0] == pytest.approx(np.ptp(carrier_t), rel=1e-6)
+            assert np.ptp(step) > np.ptp(carrier_t)  # the ramp is not counted
+            ms = np.mean(sig["i_d"][-n_slow:, 0] ** 2)
+            assert c["P_loss"][-1, 0] == pytest.approx(1.5 * R * ms, rel=1e-6)
+        else:
+            tail = amp_t * np.sin(sig["carrier_phase"][-M:, 0] + 0.3)  # the sampled pattern
+            assert np.allclose(c["dT_hf"], np.ptp(tail), rtol=1e-5)
+            assert np.allclose(c["P_cu"], 1.5 * R * amp_i**2 / 2, rtol=1e-5)
+            f, B = F_H, motor.iron.B_at_psi_f * motor.L_d * amp_i / motor.psi_f
+            fe = motor.iron
+            p = fe.k_h * f * B**fe.alpha + fe.k_e * (f * B) ** 2 + fe.k_ex * (f * B) ** 1.5
+            assert np.allclose(c["P_fe"], fe.mass * p, rtol=1e-4)
+            assert np.allclose(c["P_loss"], c["P_cu"] + c["P_fe"])
+
+
+def test_step_costs_need_their_history_and_whole_steps():
+    rp = reward.RewardPars()
+    n_hist = reward.history(rp, T_S, F_H, 10)
+    assert n_hist == M + rp.window - 10
+    sig = _signals(n_hist + 20, 0.05, 0.44)
+    with pytest.raises(ParameterError, match="history"):
+        reward.step_costs(sig, n_hist - 1, 10, rp, MotorPars(), 0.4, T_S, F_H)
+    with pytest.raises(ParameterError, match="whole steps"):
+        reward.step_costs(sig, n_hist, 15, rp, MotorPars(), 0.4, T_S, F_H)
+    with pytest.raises(ParameterError, match="multiple of the carrier pattern"):
+        reward.history(reward.RewardPars(window=90), T_S, F_H, 10)
 
 
 def _simulate(motor: MotorPars, v_d, v_q, w_e, i0=(1.0, 20.0)):

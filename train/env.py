@@ -160,7 +160,8 @@ class HfiAmplitudeVecEnv(VectorEnv):
         t = self.pars.timing
         self._n_slow = t.n_slow
         self._T_s = t.T_s
-        self._M = rw.hf_history(t.T_s, t.f_h)
+        self._f_h = t.f_h
+        self._n_hist = rw.history(cfg.reward, t.T_s, t.f_h, t.n_slow)
         self._delay = self.pars.inverter.delay_periods
         self._rpm_grid, self._load_top = load_limit_table(
             self.pars, cfg.max_rpm, self.ctrl_pars.vh_max
@@ -190,13 +191,13 @@ class HfiAmplitudeVecEnv(VectorEnv):
         k = idx.size
         th0 = np.radians(rng.uniform(-cfg.theta0_deg, cfg.theta0_deg, k))
         vh0 = rng.uniform(*self._vh0_range, k)
-        duration = cfg.n_steps * self._n_slow * self._T_s
         t = np.arange(self._w_table.shape[0]) * self._T_s
         for i in idx:  # profile draws of the restarting motors only
-            w = profiles.random_speed_profile(rng, duration, cfg.max_rpm).at(t)
-            top = float(np.interp(np.max(w), self._rpm_grid, self._load_top))
-            self._w_table[:, i] = w
-            self._l_table[:, i] = profiles.random_load_profile(rng, duration, top).at(t)
+            speed, load = profiles.random_episode(
+                rng, t, cfg.max_rpm, self._rpm_grid, self._load_top
+            )
+            self._w_table[:, i] = speed.at(t)
+            self._l_table[:, i] = load.at(t)
         m = self.pars.motor
         self._runner.plant.set_motor_pars(
             idx,
@@ -211,12 +212,10 @@ class HfiAmplitudeVecEnv(VectorEnv):
 
     def _clear_history(self, mask: np.ndarray) -> None:
         """Signals before an episode start: the motor at rest (zeros)."""
-        n, M = self.num_envs, self._M
+        n, H = self.num_envs, self._n_hist
         if not self._hist:
             self._hist = {
-                "T_e": np.zeros((M, n)),
-                "i_d": np.zeros((M, n)),
-                "i_q": np.zeros((M, n)),
+                **{k: np.zeros((H, n)) for k in rw.STEP_KEYS},
                 "i_d_meas": np.zeros((1, n)),
                 "i_q_meas": np.zeros((1, n)),
                 "w_e_hat": np.zeros((1, n)),
@@ -276,12 +275,13 @@ class HfiAmplitudeVecEnv(VectorEnv):
 
     def _reward(self, blk: dict) -> dict:
         """Reward terms of the block, then the histories moved on by the block."""
-        h, M, d = self._hist, self._M, self._delay
+        h, d, n = self._hist, self._delay, self._n_slow
         cat = {k: np.concatenate([h[k], blk[k]]) for k in h}
-        theta2 = rw.theta_err_sq(blk["theta_e"], blk["theta_e_hat"])
-        dT = rw.hf_torque_pp(cat["T_e"], M)
-        loss = rw.hf_loss(cat["i_d"], cat["i_q"], self._runner.plant.R_s, M)
-        n = self._n_slow
+        plant = self._runner.plant
+        costs = rw.step_costs(
+            cat, self._n_hist, n, self.config.reward, self.pars.motor, plant.R_s, self._T_s,
+            self._f_h,
+        )  # fmt: skip
         # intervals [t_j, t_j+1) for the block's ticks shifted one back: currents i_j, i_j+1,
         # the voltage commanded d ticks before t_j, the speed estimate at t_j
         r_d, r_q = rw.voltage_residuals(
@@ -291,7 +291,11 @@ class HfiAmplitudeVecEnv(VectorEnv):
         )  # fmt: skip
         for k in h:
             h[k][:] = cat[k][-h[k].shape[0] :]
-        return rw.combine(theta2, dT, loss, r_d, r_q, self.config.reward)
+        terms = rw.combine(
+            costs["theta_err_sq"][0], costs["dT_hf"][0], costs["P_loss"][0], r_d, r_q,
+            self.config.reward,
+        )  # fmt: skip
+        return terms | {k: costs[k][0] for k in ("P_cu", "P_fe") if k in costs}
 
     # ---- checkpoint state ----------------------------------------------------------------
     def get_state(self) -> dict:

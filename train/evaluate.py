@@ -58,31 +58,29 @@ def figure_scenarios(sset: ScenarioSet) -> list[str]:
     return keep
 
 
-def mean_cost(trace: dict, pars: SimPars, rp: rw.RewardPars, settle_s: float) -> float:
-    """Mean over the window's 1 ms steps of J = w1 θ_err² + w2 ΔT_hf² + w3 P_loss, the training
-    cost (reward.py terms; one motor's 1-D trace from closed_loop)."""
+def mean_cost(trace: dict, pars: SimPars, rp: rw.RewardPars, settle_s: float) -> dict:
+    """The training cost over the window's 1 ms steps (reward.step_costs, one motor's 1-D
+    trace): ``mean_cost_J`` (J = w1 θ_err² + w2 ΔT_hf² + w3 P_loss per step, averaged) and the
+    means of its terms (``cost_theta``, ``cost_torque``, ``cost_loss``; the carrier's copper and
+    iron loss ``carrier_cu_w``, ``carrier_fe_w`` in mode "carrier"). pars: the plant's."""
     t = pars.timing
-    n0 = settle_index(t.T_s, settle_s)
-    M = rw.hf_history(t.T_s, t.f_h)
-    n0 = max(n0, M)
+    n_hist = rw.history(rp, t.T_s, t.f_h, t.n_slow)
+    n0 = max(settle_index(t.T_s, settle_s), n_hist)
     steps = (trace["T_e"].shape[0] - n0) // t.n_slow
     if steps < 1:
         raise ParameterError(
             f"evaluation window after settle_s = {settle_s} s is shorter than 1 ms"
         )
     end = n0 + steps * t.n_slow
-
-    def blocks(x):
-        return x[n0:end].reshape(steps, t.n_slow).T  # (ticks, steps): one column per step
-
-    th2 = rw.theta_err_sq(blocks(trace["theta_e"]), blocks(trace["theta_e_hat"]))
-    hf_t = rw.carrier_hf(trace["T_e"][n0 - M : end, None], M)[:, 0]
-    d_t = np.ptp(hf_t.reshape(steps, t.n_slow), axis=1)
-    hf_d = rw.carrier_hf(trace["i_d"][n0 - M : end, None], M)[:, 0]
-    hf_q = rw.carrier_hf(trace["i_q"][n0 - M : end, None], M)[:, 0]
-    loss = 1.5 * pars.motor.R_s * np.mean((hf_d**2 + hf_q**2).reshape(steps, t.n_slow), axis=1)
-    J = rp.w1 * th2 + rp.w2 * d_t**2 + rp.w3 * loss
-    return float(np.mean(J))
+    sig = {k: trace[k][n0 - n_hist : end, None] for k in rw.STEP_KEYS}
+    c = rw.step_costs(sig, n_hist, t.n_slow, rp, pars.motor, pars.motor.R_s, t.T_s, t.f_h)
+    terms = rw.combine(c["theta_err_sq"], c["dT_hf"], c["P_loss"], 0.0, 0.0, rp)
+    out = {k: float(np.mean(terms[k])) for k in ("cost_theta", "cost_torque", "cost_loss")}
+    out["mean_cost_J"] = float(np.mean(terms["J"]))
+    for key, name in (("P_cu", "carrier_cu_w"), ("P_fe", "carrier_fe_w")):
+        if key in c:
+            out[name] = float(np.mean(c[key]))
+    return out
 
 
 def run_policy(
@@ -127,7 +125,7 @@ def run_policy(
         pp = scenarios.plant_pars(pars, s)
         row = {"policy": policy.name, "seed": seed, "scenario": s.name, "group": s.group}
         row |= summarize(one, pp, sset.settle_s, thd_max_speed_spread=THD_SPEED_SPREAD)
-        row["mean_cost_J"] = mean_cost(one, pp, rp, sset.settle_s)
+        row |= mean_cost(one, pp, rp, sset.settle_s)
         row["lost"] = bool(row["lock_losses"] > 0)
         rows.append(row)
         if s.name in keep:

@@ -8,16 +8,19 @@ units throughout (rad, N·m, A, V, rad/s, Ω, H, Wb, s).
 
 - θ_err² (rad²): mean over the step's ticks of the squared wrapped error θ_e − θ̂_e (true angle
   from the plant; the reward is a simulation-side training signal).
-- ΔT_hf (N·m): peak-to-peak over the step of the HF part of the true torque T_e.
-- P_loss (W): added HF copper loss 1.5 R_s mean(i_dh² + i_qh²) over the step, true currents and
-  the plant's (true) R_s.
-- The HF part is taken by a *causal* carrier-nulling filter (`carrier_hf`), because the centred
-  moving average of sim/metrics.py needs 12 samples after the window: with m(n) the trailing
-  mean of the last M samples (M = metrics.carrier_ma_length, 25 at the defaults: three carrier
-  periods), x_hf(n) = x(n) − m(n) − (M − 1)/2 · (m(n) − m(n − 1)). It removes the carrier and its
-  harmonics exactly (m is blind to them) and an affine trend exactly (m lags a ramp by (M − 1)/2
-  samples; m(n) − m(n − 1) is its slope), so a speed or load ramp is not counted as HF. It needs
-  M samples of history before the step.
+- ΔT_hf (N·m) and P_loss (W): what the carrier costs, in one of two modes (``RewardPars.hf``):
+  - ``"carrier"`` (default): the carrier-attributable part only (sim/hf.py: synchronous
+    demodulation with the carrier's own phase over the ``window`` ticks ending with the step,
+    harmonics 1..n_harm): ΔT_hf the peak-to-peak of the carrier torque over one carrier
+    pattern, P_loss the carrier's copper loss plus its iron loss (the plant's
+    MotorPars.iron); from the true currents and torque, the plant's true R_s.
+  - ``"all"`` (the first design, kept for comparison): ΔT_hf the peak-to-peak over the step of
+    all HF torque, P_loss the copper loss 1.5 R_s mean(i_dh² + i_qh²) of all HF current over
+    the step, the HF part by the causal carrier-nulling filter (sim/hf.py ``carrier_hf``).
+    Sensor noise through the current loop and loop transients count in it, and they fall with
+    V_h: so this loss barely rises with V_h, whereas the carrier's own does.
+  ``step_costs`` computes both for every step of a trace segment; ``history`` says how many
+  ticks of history it needs before the first step.
 - r̄_d, r̄_q (V): the stator-voltage equations (eq. 8) as the controller can evaluate them —
   measured, filtered currents and commanded voltages in the estimated frame, the estimated
   speed ω̂_e, nominal parameters — per control interval [t_k, t_{k+1}) by the trapezoid rule
@@ -30,8 +33,8 @@ units throughout (rad, N·m, A, V, rad/s, Ω, H, Wb, s).
   r_min / (1 − γ) is never better than staying in the episode (see `lock_penalty`).
 
 Weights (`RewardPars` defaults) make each term's mean 1 at V_h = 2 V on the Table 1 drive over
-the training distribution; the measurement is in the `train.env` docstring. Measured there, the
-residual term λ(r̄_d² + r̄_q²) is ~0.08 at V_h = 2 V, against J ≈ 3.
+the training distribution (measured by `pirlhfi headroom`'s weight calibration, recorded in
+docs/results/headroom).
 """
 
 from __future__ import annotations
@@ -41,10 +44,14 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from pirlhfi.sim import hf
 from pirlhfi.sim.errors import ParameterError
 from pirlhfi.sim.metrics import carrier_ma_length, position_error
 from pirlhfi.sim.params import MotorPars
 
+HF_MODES = ("carrier", "all")
+# the per-tick signals step_costs reads (each with its history before the first step)
+STEP_KEYS = ("theta_e", "theta_e_hat", "T_e", "i_d", "i_q", "carrier_phase")
 ALGOS = ("pirl", "rl")  # PIRL (λ of RewardPars) and standard RL (λ = 0), nothing else differs
 GAMMA = 0.99  # the paper's discount (3.4.1): DDPGConfig.gamma's default, the lock penalty's
 
@@ -54,10 +61,16 @@ class RewardPars:
     """Weights and bounds of the reward (eqs. 5 and 8)."""
 
     w1: float = 300.0  # 1/rad²: 1 / 3.4e-3 rad², the mean θ_err² at V_h = 2 V (3.3 °e RMS)
-    w2: float = 140.0  # 1/(N·m)²: 1 / 7.2e-3 (N·m)², the mean ΔT_hf² at V_h = 2 V
-    w3: float = 3.6  # 1/W: 1 / 0.28 W, the mean P_loss at V_h = 2 V
+    w2: float = 430.0  # 1/(N·m)²: 1 / 2.3e-3 (N·m)², the mean carrier ΔT_hf² at V_h = 2 V
+    # (mode "all": 140 = 1 / 7.2e-3, the mean ΔT_hf² of all HF torque)
+    w3: float = 2.75  # 1/W: 1 / 0.364 W, the mean carrier P_loss at V_h = 2 V: 0.061 W copper
+    # + 0.303 W iron (mode "all": 3.6 = 1 / 0.28 W, the mean copper loss of all HF current)
     lam: float = 0.1  # 1/V²: physics-residual weight λ (0.1 PIRL, 0 standard RL)
     r_min: float = -20.0  # lower clip of the per-step reward
+    hf: str = "carrier"  # what ΔT_hf and P_loss count: "carrier" or "all" (module docstring)
+    window: int = 100  # ticks of the carrier demodulation ("carrier"): a multiple of the
+    # carrier pattern M (25 at the defaults), 10 ms: white noise leaves 6/100 of its power in it
+    n_harm: int = 3  # carrier harmonics counted ("carrier"), below Nyquist at the defaults
 
     def __post_init__(self) -> None:
         for name in ("w1", "w2", "w3", "lam"):
@@ -66,6 +79,12 @@ class RewardPars:
                 raise ParameterError(f"reward.{name}: must be finite and >= 0, got {v!r}")
         if not (math.isfinite(self.r_min) and self.r_min < 0):
             raise ParameterError(f"reward.r_min: must be finite and < 0, got {self.r_min!r}")
+        if self.hf not in HF_MODES:
+            raise ParameterError(f"reward.hf: {self.hf!r} unknown; allowed {list(HF_MODES)}")
+        if not (isinstance(self.window, int) and self.window >= 1):
+            raise ParameterError(f"reward.window: an integer >= 1 ticks, got {self.window!r}")
+        if not (isinstance(self.n_harm, int) and 1 <= self.n_harm <= 16):
+            raise ParameterError(f"reward.n_harm: an integer in 1..16, got {self.n_harm!r}")
 
 
 def for_algo(rp: RewardPars, algo: str) -> RewardPars:
@@ -95,45 +114,69 @@ def _finite(x, name: str, ndim: int = 2) -> np.ndarray:
     return a
 
 
-def hf_history(T_s: float, f_h: float) -> int:
-    """History M (samples) `carrier_hf` needs before the step (25 at 100 µs, 1.2 kHz)."""
-    return carrier_ma_length(T_s, f_h)
-
-
-def carrier_hf(x, M: int) -> np.ndarray:
-    """Causal HF part of x (M + K, N) for its last K samples, (K, N): see the module docstring.
-
-    Exact nulling of any signal of period dividing M samples plus an affine trend.
-    """
-    a = _finite(x, "x")
-    k = a.shape[0] - M
-    if M < 2 or k < 1:
+def history(rp: RewardPars, T_s: float, f_h: float, n_slow: int) -> int:
+    """Ticks of history ``step_costs`` needs before the first step: the carrier pattern M of
+    the causal HF filter, plus (mode "carrier") the demodulation window beyond the step. Also
+    checks that the window spans whole carrier patterns."""
+    M = carrier_ma_length(T_s, f_h)
+    if rp.hf == "all":
+        return M
+    if rp.window % M != 0 or rp.window < n_slow:
         raise ParameterError(
-            f"x: needs M = {M} >= 2 samples of history and >= 1 more, got {a.shape}"
+            f"reward.window: {rp.window} ticks must be a multiple of the carrier pattern "
+            f"({M} ticks at T_s = {T_s} s, f_h = {f_h} Hz) and >= n_slow = {n_slow}"
         )
-    cs = np.concatenate([np.zeros((1, a.shape[1])), np.cumsum(a, axis=0)])
-    m = (cs[M:] - cs[:-M]) / M  # trailing means ending at samples M-1 .. M+K-1
-    return a[M:] - m[1:] - 0.5 * (M - 1) * (m[1:] - m[:-1])
+    return M + rp.window - n_slow
 
 
-def theta_err_sq(theta_e, theta_e_hat) -> np.ndarray:
-    """Mean over the ticks of the squared wrapped position error (rad²), (N,)."""
-    err = position_error(_finite(theta_e, "theta_e"), _finite(theta_e_hat, "theta_e_hat"))
-    return np.mean(err**2, axis=0)
+def step_costs(
+    sig: dict,
+    n_hist: int,
+    n_slow: int,
+    rp: RewardPars,
+    motor: MotorPars,
+    R_s,
+    T_s: float,
+    f_h: float,
+) -> dict[str, np.ndarray]:
+    """θ_err² (rad²), ΔT_hf (N·m) and P_loss (W) of every 1 ms step of a trace segment, each
+    (S, N); mode "carrier" also P_cu and P_fe (W), the carrier's copper and iron loss.
 
-
-def hf_torque_pp(T_e, M: int) -> np.ndarray:
-    """ΔT_hf: peak-to-peak (N·m) of carrier_hf(T_e) over the step, (N,); T_e is (M + K, N)."""
-    t_hf = carrier_hf(T_e, M)
-    return np.max(t_hf, axis=0) - np.min(t_hf, axis=0)
-
-
-def hf_loss(i_d, i_q, R_s, M: int) -> np.ndarray:
-    """P_loss: 1.5 R_s mean(i_dh² + i_qh²) in W over the step, (N,); i_d, i_q (M + K, N) true
-    rotor-frame currents, R_s (N,) or scalar in Ω."""
-    d = carrier_hf(i_d, M)
-    q = carrier_hf(i_q, M)
-    return 1.5 * np.asarray(R_s, dtype=np.float64) * np.mean(d**2 + q**2, axis=0)
+    sig: per-tick arrays (n_hist + S·n_slow, N) theta_e, theta_e_hat (rad), T_e (N·m), i_d,
+    i_q (true rotor-frame currents, A) and carrier_phase (rad); the first n_hist (>= history)
+    ticks are history before the first step. motor: the plant's parameters (the iron-loss
+    model and the inductances of the flux), R_s its (per-motor) true resistance (Ω)."""  # fmt: skip
+    need = history(rp, T_s, f_h, n_slow)
+    a = {k: _finite(sig[k], k) for k in ("theta_e", "theta_e_hat", "T_e", "i_d", "i_q")}
+    ticks = a["T_e"].shape[0] - n_hist
+    if n_hist < need or ticks < n_slow or ticks % n_slow:
+        raise ParameterError(
+            f"step costs: need >= {need} ticks of history and whole steps of {n_slow} ticks, "
+            f"got {n_hist} + {ticks}"
+        )
+    S, N = ticks // n_slow, a["T_e"].shape[1]
+    err = position_error(a["theta_e"][n_hist:], a["theta_e_hat"][n_hist:])
+    out = {"theta_err_sq": np.mean((err**2).reshape(S, n_slow, N), axis=1)}
+    M = carrier_ma_length(T_s, f_h)
+    if rp.hf == "all":
+        hf_part = {k: hf.carrier_hf(a[k][n_hist - M :], M) for k in ("T_e", "i_d", "i_q")}
+        t = hf_part["T_e"].reshape(S, n_slow, N)
+        out["dT_hf"] = np.max(t, axis=1) - np.min(t, axis=1)
+        sq = (hf_part["i_d"] ** 2 + hf_part["i_q"] ** 2).reshape(S, n_slow, N)
+        out["P_loss"] = 1.5 * np.asarray(R_s, dtype=np.float64) * np.mean(sq, axis=1)
+        return out
+    L = rp.window
+    back = L - n_slow  # window ticks before the first step
+    hf_part = {k: hf.carrier_hf(a[k][n_hist - back - M :], M) for k in ("T_e", "i_d", "i_q")}
+    phase = _finite(sig["carrier_phase"], "carrier_phase")[n_hist - back :]
+    ends = back + n_slow * np.arange(1, S + 1)
+    c = {k: hf.harmonics(x, phase, rp.n_harm, L, ends) for k, x in hf_part.items()}
+    tail = np.lib.stride_tricks.sliding_window_view(phase, M, axis=0)[ends - M]  # (S, N, M)
+    out["dT_hf"] = hf.torque_pp(c["T_e"], np.swapaxes(tail, 1, 2))
+    out["P_cu"] = hf.copper_loss(c["i_d"], c["i_q"], R_s)
+    out["P_fe"] = hf.iron_loss(c["i_d"], c["i_q"], motor, f_h)
+    out["P_loss"] = out["P_cu"] + out["P_fe"]
+    return out
 
 
 def voltage_residuals(i_d, i_q, v_d, v_q, w_e, motor: MotorPars, T_s: float):

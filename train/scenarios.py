@@ -25,6 +25,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from pirlhfi.sim import profiles
 from pirlhfi.sim.ctrl_pars import CtrlPars
 from pirlhfi.sim.errors import ParameterError
 from pirlhfi.sim.machine import load_limit_table
@@ -36,6 +37,7 @@ STEADY_RPM = (0.0, 20.0, 50.0, 100.0, 250.0, 400.0, 500.0)
 STEADY_LOAD = (0.0, 0.5, 1.0)  # per unit of T_n
 ROBUST_RPM = (20.0, 100.0, 250.0)
 THD_RPM = 100.0
+TRAIN_SETTLE_S = 0.05  # s: training-distribution episodes are scored from here
 
 
 @dataclass(frozen=True)
@@ -161,6 +163,24 @@ def quick(pars: SimPars, ctrl: CtrlPars | None = None) -> ScenarioSet:
     ]
     out += _robust(pars, (100.0,), vh_max)
     return ScenarioSet(tuple(out), *QUICK_TIMING)
+
+
+def training_set(
+    pars: SimPars, ctrl: CtrlPars, max_rpm: float, duration: float, n: int, seed: int
+) -> ScenarioSet:
+    """n episodes of the training distribution as scenarios (group "train"): the speed and load
+    profiles the environment draws (sim/profiles.py random_episode, loads capped as the env
+    caps them for the V_h ceiling of ctrl), seeded, nominal plant; scored from 50 ms on. The
+    set a schedule is fitted on (train/headroom.py)."""
+    T_s = pars.timing.T_s
+    t = np.arange(round(duration / T_s)) * T_s
+    grid, top = load_limit_table(pars, max_rpm, ctrl.vh_max)
+    rng = np.random.default_rng(seed)
+    out = []
+    for k in range(n):
+        speed, load = profiles.random_episode(rng, t, max_rpm, grid, top)
+        out.append(Scenario(f"train{k}", "train", speed.spec(), load.spec()))
+    return ScenarioSet(tuple(out), duration, TRAIN_SETTLE_S)
 
 
 def select(pars: SimPars, names: list[str] | None, ctrl: CtrlPars | None = None) -> ScenarioSet:

@@ -1,0 +1,295 @@
+"""How much an adaptive carrier amplitude can gain at most on a drive, before any training.
+
+On the evaluation suite (train/scenarios.py), with the training cost J (reward.py, the
+configuration's reward) and the same noise seeds for every policy:
+
+- **J(V_h) for constants** on a grid (``HeadroomOptions.grid``, 0.5-4 V in 0.25 V steps): each
+  constant is the golden controller's policy fixed; J per scenario is the mean over the seeds.
+- **The per-scenario oracle**: the best constant of each scenario (an amplitude law that knew the
+  operating point and the cost exactly, restricted to constants per scenario).
+- **The best single constant**: the grid value with the least mean J over the scenarios.
+- **A tuned schedule**: the controller's heuristic law V_h = V_a + V_i min(|i_q|/I_n, 1)
+  − V_w min(|ω̂|/ω_n, 1) (clipped to [vh_min, vh_max]; V_i, V_w of either sign), its three
+  parameters fitted by Nelder-Mead (scipy) to the mean J over ``fit_episodes`` episodes drawn
+  from the *training* distribution (scenarios.training_set, common random numbers), then
+  evaluated on the evaluation suite like every other policy.
+
+The means run over the nominal scenarios (steady and dynamic: the set Table 2's mean cost J
+averages; the robustness twins are left out). headroom = (J_best constant − J_oracle) /
+J_best constant: the most a law of the operating point can gain over the simplest answer.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from pirlhfi.sim.ctrl_pars import CtrlPars
+from pirlhfi.sim.errors import ParameterError
+from pirlhfi.sim.params import SimPars
+from pirlhfi.train import reward as rw
+from pirlhfi.train import scenarios
+from pirlhfi.train.baselines import Policy
+from pirlhfi.train.evaluate import run_policy
+
+__all__ = ["HeadroomOptions", "constant_costs", "fit_schedule", "headroom", "markdown"]
+
+GRID = tuple(float(v) for v in np.arange(0.5, 4.0 + 1e-9, 0.25))
+NOMINAL = ("steady", "dynamic")
+
+
+@dataclass(frozen=True)
+class HeadroomOptions:
+    """What the headroom analysis runs (see the module docstring)."""
+
+    grid: tuple[float, ...] = GRID  # constant amplitudes, V
+    seeds: tuple[int, ...] = (0, 1)  # noise seeds of the evaluation
+    quick: bool = False  # the quick scenario subset instead of the full suite
+    fit_episodes: int = 64  # training-distribution episodes the schedule is fitted on
+    fit_seed: int = 12345  # their seed (profiles and sensor noise)
+    fit_maxfev: int = 150  # Nelder-Mead cost evaluations
+    policies: tuple[str, ...] = field(default=("vesc",))  # also evaluated: built-in laws
+
+    def __post_init__(self) -> None:
+        if len(self.grid) < 2 or any(not (math.isfinite(v) and v > 0) for v in self.grid):
+            raise ParameterError(f"headroom: grid needs >= 2 positive amplitudes, got {self.grid}")
+        if not self.seeds:
+            raise ParameterError("headroom: need at least one seed")
+        if self.fit_episodes < 1 or self.fit_maxfev < 1:
+            raise ParameterError("headroom: fit_episodes and fit_maxfev must be >= 1")
+
+
+def _nominal(sset: scenarios.ScenarioSet) -> np.ndarray:
+    return np.array([s.group in NOMINAL for s in sset.scenarios])
+
+
+def _runs(policy: Policy, sset, pars, seeds, rp) -> list[list[dict]]:
+    return [run_policy(policy, sset, pars, s, rp, progress=False).rows for s in seeds]
+
+
+def _mean_rows(runs: list[list[dict]], key: str) -> np.ndarray:
+    """Per scenario, the mean over the seeds of rows[key]."""
+    return np.mean([[row[key] for row in rows] for rows in runs], axis=0)
+
+
+def constant_costs(
+    pars: SimPars, ctrl: CtrlPars, rp: rw.RewardPars, sset, grid, seeds, progress: bool = True
+) -> dict[str, np.ndarray]:
+    """Per grid value and scenario (G, S), means over the seeds: mean_cost_J, its terms
+    (cost_theta, cost_torque, cost_loss), rms_pos_err_deg and lock_losses."""
+    from tqdm import tqdm
+
+    keys = ("mean_cost_J", "cost_theta", "cost_torque", "cost_loss", "rms_pos_err_deg")
+    out = {k: [] for k in (*keys, "lock_losses")}
+    for v in tqdm(grid, desc="constants", unit="V_h", disable=not progress):
+        p = Policy(f"fixed {v:g} V", ctrl.with_changes(policy="fixed", vh_fixed=v))
+        runs = _runs(p, sset, pars, seeds, rp)
+        for k in keys:
+            out[k].append(_mean_rows(runs, k))
+        out["lock_losses"].append(np.sum([[r["lock_losses"] for r in rows] for rows in runs], 0))
+    return {k: np.array(v) for k, v in out.items()}
+
+
+def _schedule(ctrl: CtrlPars, x) -> CtrlPars:
+    va = float(np.clip(x[0], ctrl.vh_min, ctrl.vh_max))
+    vi, vw = (float(np.clip(v, -16.0, 16.0)) for v in x[1:])
+    return ctrl.with_changes(policy="heuristic", heur_va=va, heur_vi=vi, heur_vw=vw)
+
+
+def fit_schedule(
+    pars: SimPars,
+    ctrl: CtrlPars,
+    rp: rw.RewardPars,
+    train_set,
+    start_vh: float,
+    seed: int,
+    maxfev: int,
+    progress: bool = True,
+) -> dict:
+    """Fit (V_a, V_i, V_w) of the heuristic law to the mean J over the training-distribution
+    set (one noise seed: common random numbers), Nelder-Mead from (start_vh, 0, 0) with initial
+    steps of 0.5 V. Returns the parameters (V), the fitted mean J and the evaluation count."""
+    from scipy.optimize import minimize
+    from tqdm import tqdm
+
+    bar = tqdm(total=maxfev, desc="schedule fit", unit="eval", disable=not progress)
+
+    def cost(x) -> float:
+        bar.update()
+        p = Policy("schedule", _schedule(ctrl, x))
+        rows = run_policy(p, train_set, pars, seed, rp, progress=False).rows
+        return float(np.mean([r["mean_cost_J"] for r in rows]))
+
+    x0 = np.array([start_vh, 0.0, 0.0])
+    simplex = x0 + np.vstack([np.zeros(3), 0.5 * np.eye(3)])
+    opts = {"maxfev": maxfev, "initial_simplex": simplex, "xatol": 0.02, "fatol": 1e-4}
+    res = minimize(cost, x0, method="Nelder-Mead", options=opts)
+    bar.close()
+    cp = _schedule(ctrl, res.x)
+    return {
+        "heur_va": cp.heur_va,
+        "heur_vi": cp.heur_vi,
+        "heur_vw": cp.heur_vw,
+        "train_mean_cost_J": float(res.fun),
+        "evaluations": int(res.nfev),
+        "ctrl": cp,
+    }
+
+
+def headroom(
+    pars: SimPars,
+    ctrl: CtrlPars,
+    rp: rw.RewardPars,
+    max_rpm: float,
+    episode_s: float,
+    o: HeadroomOptions,
+    progress: bool = True,
+) -> dict:
+    """The analysis of the module docstring: a JSON-able result (every number; per-scenario
+    arrays in scenario order, per grid value in grid order)."""
+    from pirlhfi.train.baselines import make_policy
+
+    sset = scenarios.quick(pars, ctrl) if o.quick else scenarios.full(pars, ctrl)
+    nom = _nominal(sset)
+    grid = np.array(o.grid)
+    c = constant_costs(pars, ctrl, rp, sset, grid, o.seeds, progress)
+    J = c["mean_cost_J"]  # (G, S)
+    mean_J = J[:, nom].mean(axis=1)
+    g_best = int(np.argmin(mean_J))
+    oracle_g = np.argmin(J, axis=0)  # per scenario
+    J_oracle = float(np.mean(np.min(J, axis=0)[nom]))
+    train_set = scenarios.training_set(pars, ctrl, max_rpm, episode_s, o.fit_episodes, o.fit_seed)
+    fit = fit_schedule(pars, ctrl, rp, train_set, float(grid[g_best]), o.fit_seed,
+                       o.fit_maxfev, progress)  # fmt: skip
+    laws = {"tuned schedule": Policy("tuned schedule", fit.pop("ctrl"))}
+    laws |= {name: make_policy(name, ctrl) for name in o.policies}
+    J_laws = {}
+    for name, p in laws.items():
+        J_laws[name] = _mean_rows(_runs(p, sset, pars, o.seeds, rp), "mean_cost_J")
+    J_best = float(mean_J[g_best])
+    return {
+        "scenarios": sset.names,
+        "nominal": nom.tolist(),
+        "groups": [s.group for s in sset.scenarios],
+        "seeds": list(o.seeds),
+        "grid_V": grid.tolist(),
+        "reward": {"hf": rp.hf, "w1": rp.w1, "w2": rp.w2, "w3": rp.w3},
+        "J": J.tolist(),
+        "terms": {k: c[k].tolist() for k in ("cost_theta", "cost_torque", "cost_loss")},
+        "rms_pos_err_deg": c["rms_pos_err_deg"].tolist(),
+        "lock_losses": c["lock_losses"].tolist(),
+        "mean_J_per_constant": mean_J.tolist(),
+        "best_constant_V": float(grid[g_best]),
+        "best_constant_J": J_best,
+        "oracle_V": grid[oracle_g].tolist(),
+        "oracle_J_per_scenario": np.min(J, axis=0).tolist(),
+        "oracle_J": J_oracle,
+        "headroom": (J_best - J_oracle) / J_best,
+        "schedule": fit,
+        "laws_J_per_scenario": {k: v.tolist() for k, v in J_laws.items()},
+        "laws_J": {k: float(np.mean(v[nom])) for k, v in J_laws.items()},
+        "fixed_2V_J": float(mean_J[np.argmin(np.abs(grid - 2.0))]) if 2.0 in grid else None,
+        "fit_episodes": o.fit_episodes,
+        "fit_seed": o.fit_seed,
+        "quick": o.quick,
+    }
+
+
+def markdown(r: dict, title: str) -> str:
+    """The result as Markdown: the summary table and J per scenario."""
+    jb = r["best_constant_J"]
+
+    def rel(j: float) -> str:
+        return f"{100 * (j / jb - 1):+.1f} %"
+
+    s = r["schedule"]
+    lines = [
+        f"# Headroom: {title}",
+        "",
+        f"Cost: reward mode `{r['reward']['hf']}` (w1 {r['reward']['w1']:g}, w2 "
+        f"{r['reward']['w2']:g}, w3 {r['reward']['w3']:g}); noise seeds {r['seeds']}; means over "
+        f"the {sum(r['nominal'])} nominal scenarios (steady + dynamic) of "
+        f"{'the quick subset' if r['quick'] else 'the full suite'}.",
+        "",
+        "| policy | mean J | vs best constant |",
+        "|---|---|---|",
+        f"| per-scenario oracle (best constant of each scenario) | {r['oracle_J']:.4f} | "
+        f"{rel(r['oracle_J'])} |",
+        f"| best constant ({r['best_constant_V']:g} V) | {jb:.4f} | – |",
+    ]
+    for name, j in r["laws_J"].items():
+        what = name
+        if name == "tuned schedule":
+            what = (
+                f"tuned schedule (V_a {s['heur_va']:.2f} V, V_i {s['heur_vi']:+.2f} V, "
+                f"V_w {s['heur_vw']:+.2f} V; {s['evaluations']} fit evaluations)"
+            )
+        lines.append(f"| {what} | {j:.4f} | {rel(j)} |")
+    if r["fixed_2V_J"] is not None:
+        lines.append(f"| fixed 2 V (the paper's baseline) | {r['fixed_2V_J']:.4f} | "
+                     f"{rel(r['fixed_2V_J'])} |")  # fmt: skip
+    lines += [
+        "",
+        f"**Headroom** (best constant − oracle) / best constant: **{100 * r['headroom']:.1f} %**.",
+        "",
+        "| scenario | group | oracle V_h (V) | J oracle | J best constant | J tuned schedule |",
+        "|---|---|---|---|---|---|",
+    ]
+    g = r["grid_V"].index(r["best_constant_V"])
+    sched = r["laws_J_per_scenario"]["tuned schedule"]
+    for k, name in enumerate(r["scenarios"]):
+        lines.append(
+            f"| {name} | {r['groups'][k]} | {r['oracle_V'][k]:g} | "
+            f"{r['oracle_J_per_scenario'][k]:.3f} | {r['J'][g][k]:.3f} | {sched[k]:.3f} |"
+        )
+    return "\n".join([*lines, ""])
+
+
+def figure(r: dict, path: Path, title: str) -> None:
+    """J(V_h) per steady scenario (one panel per load level, a curve per speed, the optimum
+    marked) and the mean over the nominal scenarios with the best constant marked."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    grid, J = np.array(r["grid_V"]), np.array(r["J"])
+    steady = [k for k, g in enumerate(r["groups"]) if g == "steady"]
+    bands = {"no load": (0, 1), "half load": (1, 60), "near rated load": (60, 101)}
+
+    def band(name: str) -> str:
+        pct = int(name.split("_")[1].removesuffix("%Tn"))
+        return next(b for b, (lo, hi) in bands.items() if lo <= pct < hi)
+
+    fig, axes = plt.subplots(1, len(bands) + 1, figsize=(4.2 * (len(bands) + 1), 3.6))
+    for ax, b in zip(axes, bands, strict=False):
+        ks = [k for k in steady if band(r["scenarios"][k]) == b]
+        for k in ks:
+            (line,) = ax.plot(grid, J[:, k], label=r["scenarios"][k].replace("_", " "))
+            j = int(np.argmin(J[:, k]))
+            ax.plot(grid[j], J[j, k], "o", color=line.get_color())
+        if ks:
+            lo = float(np.min(J[:, ks]))
+            ax.set_ylim(0.8 * lo, 2.5 * lo + 0.5)
+        ax.set_title(f"steady, {b} (dot: each one's optimum)")
+        ax.set_xlabel("V_h (V)")
+        ax.set_ylabel("mean cost J")
+        ax.legend(fontsize=6)
+    ax = axes[-1]
+    mean = np.array(r["mean_J_per_constant"])
+    ax.plot(grid, mean, "k-", label="constant")
+    ax.axhline(r["oracle_J"], color="g", ls="--", label="per-scenario oracle")
+    for name, j in r["laws_J"].items():
+        ax.axhline(j, ls=":", label=name, color="tab:orange" if "schedule" in name else "tab:red")
+    ax.plot(r["best_constant_V"], r["best_constant_J"], "ko")
+    ax.set_ylim(0.8 * r["oracle_J"], 2.0 * r["best_constant_J"])
+    ax.set_title(f"mean over nominal scenarios ({100 * r['headroom']:.1f} % headroom)")
+    ax.set_xlabel("V_h (V)")
+    ax.legend(fontsize=7)
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
