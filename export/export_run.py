@@ -119,6 +119,7 @@ def manifest(
         "output": {
             "type": "int32",
             "lsb_V": q.opts.out_lsb,
+            "command": actor.command,
             "out_mul": m.out_mul,
             "out_shift": m.out_shift,
             "out_max": m.out_max,
@@ -262,7 +263,7 @@ def _write_export(tmp, q, actor, src_name, src_sha, states, calib_name, prefix, 
         texts[Path(rel).name] = (fw / rel).read_text(encoding="utf-8")
     for name, text in sorted(texts.items()):
         write_text_atomic(tmp / name, text)
-    write_bytes_atomic(tmp / MODEL_FILE, model_bytes(q.model, q.opts.out_lsb))
+    write_bytes_atomic(tmp / MODEL_FILE, model_bytes(q.model, q.opts.out_lsb, actor.command))
     files = {p.name: hashlib.sha256(p.read_bytes()).hexdigest() for p in sorted(tmp.iterdir())}
     man = manifest(
         q, actor, src_name, src_sha, calib_name, states, x_cal, x_check, onnx_check, ops, files

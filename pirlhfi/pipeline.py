@@ -168,7 +168,7 @@ def stage_sil(cfg: config_mod.RunConfig, out: Path, root: Path, progress: bool) 
 
     actor = load_export(root / "export")
     sset = scenarios.select(cfg.pars, ["quick" if cfg.pipeline.sil_quick else "all"], cfg.ctrl)
-    cp = cfg.ctrl.with_changes(policy="actor", actor_out_lsb=actor.out_lsb)
+    cp = actor.ctrl(cfg.ctrl)
     summary = sil.run_scenarios(
         build_ctrl(actor=actor), cfg.pars, cp, list(sset.scenarios), sset.duration,
         sset.settle_s, out, actor=actor, meta={"preset": cfg.pipeline.plant},

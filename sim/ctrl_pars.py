@@ -28,6 +28,10 @@ class CtrlPars:
     vh_fixed: float = 2.0  # V, the fixed amplitude and the initial V_h of every policy
     vh_min: float = 0.5  # V, lower clip of V_h (paper: exploration range 0.5-4 V)
     vh_max: float = 4.0  # V, upper clip of V_h
+    vh_command: str = "delta"  # what the external / actor command is: "delta" (the paper's
+    # ΔV_h per slow task) or "target" (V_h's target as an offset from the range's centre,
+    # approached at most vh_slew per slow task: fw_ref/vh_law.py command_dvh)
+    vh_slew: float = 0.25  # V per slow task, the rate limit of a target command
     heur_va: float = 1.5  # V, heuristic: amplitude at zero current and zero speed
     heur_vi: float = 1.5  # V, heuristic: added at rated |i_q| (negative: removed)
     heur_vw: float = 0.5  # V, heuristic: removed at w_rated_rpm (negative: added)
@@ -51,6 +55,13 @@ class CtrlPars:
     # out_lsb): 2^-(Q_V + k), k = 0..20, so the controller converts it by a right shift of k
 
     def __post_init__(self) -> None:
+        if self.vh_command not in vh_law.COMMAND_NAMES:
+            raise ParameterError(
+                f"ctrl.vh_command: {self.vh_command!r} unknown; allowed "
+                f"{sorted(vh_law.COMMAND_NAMES)}"
+            )
+        if not 0.0 < self.vh_slew <= 16.0:
+            raise ParameterError(f"ctrl.vh_slew: must be in (0, 16] V, got {self.vh_slew}")
         if self.policy not in vh_law.POLICY_NAMES:
             raise ParameterError(
                 f"ctrl.policy: {self.policy!r} unknown; allowed {sorted(vh_law.POLICY_NAMES)}"
@@ -210,6 +221,9 @@ def build_cfg(cp: CtrlPars, pars: SimPars, n: int = 1) -> np.ndarray:
     w_rated = cp.w_rated_rpm * 2 * math.pi / 60 * m.n_p * bapt
     c["vh"]["k_w"] = _q(2.0**40 / w_rated, "vh.k_w")
     c["vh"]["actor_shift"] = actor_shift(cp.actor_out_lsb)
+    c["vh"]["cmd_mode"] = vh_law.COMMAND_NAMES[cp.vh_command]
+    c["vh"]["cmd_center"] = _q(0.5 * (cp.vh_min + cp.vh_max) * vq, "vh command centre")
+    c["vh"]["cmd_slew"] = _q(cp.vh_slew * vq, "vh_slew")
     # ADC, timing, feed-forward constants
     lsb = 2.0 * sen.adc_range / 2**sen.adc_bits
     c["adc_offset"] = 1 << (sen.adc_bits - 1)

@@ -61,9 +61,9 @@ class Controller(Protocol):
         status.OK or a code of status.NAMES; unmasked entries OK)."""
         ...
 
-    def tick(self, adc: np.ndarray, w_ref: np.ndarray, dvh: np.ndarray, duty: np.ndarray) -> None:
+    def tick(self, adc: np.ndarray, w_ref: np.ndarray, cmd: np.ndarray, duty: np.ndarray) -> None:
         """One control tick of every motor: ADC codes int32 (n, 3), speed reference int32 (n,)
-        BAPT, external dV_h int32 (n,) Q10 V -> duty float64 (n, 3) in [0, 1]."""
+        BAPT, external amplitude command int32 (n,) Q10 V -> duty float64 (n, 3) in [0, 1]."""
         ...
 
     def load_states(self, raw: np.ndarray) -> None:
@@ -72,13 +72,13 @@ class Controller(Protocol):
 
 
 @_jit
-def _tick(states, cfgs, actor, ins, outs, adc, w_ref, dvh, duty) -> None:
+def _tick(states, cfgs, actor, ins, outs, adc, w_ref, cmd, duty) -> None:
     """The loop's arrays into the ctrl_in_t records, ctrl.step_all, duties to [0, 1]."""
     for k in range(states.shape[0]):
         for j in range(3):
             ins[k].adc[j] = adc[k, j]
         ins[k].w_ref = w_ref[k]
-        ins[k].dvh_ext = dvh[k]
+        ins[k].vh_cmd = cmd[k]
     ctrl.step_all(states, cfgs, actor, ins, outs)
     inv = 1.0 / DUTY_ONE
     for k in range(states.shape[0]):
@@ -105,9 +105,9 @@ class GoldenController:
         ctrl.init_masked(self.states, self.cfgs, self.actor, mask, self._status)
         return self._status.copy()
 
-    def tick(self, adc, w_ref, dvh, duty) -> None:
+    def tick(self, adc, w_ref, cmd, duty) -> None:
         """ctrl.step of every motor (see Controller.tick)."""
-        _tick(self.states, self.cfgs, self.actor, self.ins, self.outs, adc, w_ref, dvh, duty)
+        _tick(self.states, self.cfgs, self.actor, self.ins, self.outs, adc, w_ref, cmd, duty)
 
     def load_states(self, raw: np.ndarray) -> None:
         """Overwrite the states with raw bytes."""
@@ -315,10 +315,10 @@ class Runner:
         self._meas = self.plant.measurement
 
     def advance(
-        self, n_ticks: int, w_ref_rpm=0.0, T_L=0.0, dvh_ext=0.0, record: bool = True
+        self, n_ticks: int, w_ref_rpm=0.0, T_L=0.0, vh_cmd=0.0, record: bool = True
     ) -> dict | None:
-        """Run n_ticks ticks. w_ref_rpm (mechanical rpm), T_L (N·m), dvh_ext (V per slow task,
-        used by policy 'external'): scalar, (n,) or (n_ticks, n). Returns the trace of the
+        """Run n_ticks ticks. w_ref_rpm (mechanical rpm), T_L (N·m), vh_cmd (V, the external
+        amplitude command of policy 'external', read by each slow task): scalar, (n,) or (n_ticks, n). Returns the trace of the
         block, {key: (n_ticks, n) float64} over trace.TRACE_KEYS and CTRL_KEYS ('t' (n_ticks,)),
         or None when record is False (the fast path)."""
         if self._meas is None:
@@ -329,7 +329,7 @@ class Runner:
         n, c, p = self.n, self.controller, self.plant
         w_ref = _to_int32(_per_tick(w_ref_rpm, n_ticks, n, "w_ref_rpm") * self._rpm_to_bapt)
         load = _per_tick(T_L, n_ticks, n, "T_L")
-        dvh = _to_int32(_per_tick(dvh_ext, n_ticks, n, "dvh_ext") * 2**Q_V)
+        cmd = _to_int32(_per_tick(vh_cmd, n_ticks, n, "vh_cmd") * 2**Q_V)
         if record:
             rec = {key: np.zeros((n_ticks, n)) for key in _PLANT_KEYS}
             ctrl_rec = np.zeros((len(_RECORDED), n_ticks, n))
@@ -341,7 +341,7 @@ class Runner:
                 rec["w_e"][i] = p.w_m * n_p
                 rec["theta_e"][i], rec["T_e"][i], rec["T_L"][i] = p.theta_e, p.T_e, load[i]
                 _before_tick(c.states, used)
-            c.tick(self._meas.adc, w_ref[i], dvh[i], self._duty)
+            c.tick(self._meas.adc, w_ref[i], cmd[i], self._duty)
             self._meas = p.step(self._duty, load[i])
             self.k += 1
             if record:

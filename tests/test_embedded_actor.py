@@ -112,7 +112,7 @@ def exported(request, tmp_path_factory):
 
 def test_export_defaults_are_the_controller_formats(exported):
     actor, q, tmp, _ = exported
-    model, out_lsb = actor_io.load_model(tmp / "exp")
+    model, out_lsb, _ = actor_io.load_model(tmp / "exp")
     assert out_lsb == 2.0**-Q_V
     assert q.in_lsb == list(OBS_LSB[: actor.n_obs])
     for name, value in model._asdict().items():  # the file holds the model quantize builds
@@ -121,7 +121,7 @@ def test_export_defaults_are_the_controller_formats(exported):
 
 def test_embedded_dvh_is_the_float_actor_within_the_quantizer_bound(exported):
     actor, q, tmp, _ = exported
-    model, out_lsb = actor_io.load_model(tmp / "exp")
+    model, out_lsb, _ = actor_io.load_model(tmp / "exp")
     _, obs, out = _embedded_loop(model, out_lsb)
     x = obs[:, :, : actor.n_obs].reshape(-1, actor.n_obs)
     with torch.no_grad():
@@ -139,7 +139,7 @@ def test_embedded_closed_loop_matches_the_float_actor_closed_loop(exported):
         # without V_h as input the amplitude is an open integrator of the actor's output: the
         # per-step quantization error adds up (0.13 V after 0.3 s in this scenario)
         pytest.skip("closed-loop comparison needs the V_h-observing (paper+vh) actor")
-    model, out_lsb = actor_io.load_model(tmp / "exp")
+    model, out_lsb, _ = actor_io.load_model(tmp / "exp")
     emb, _, _ = _embedded_loop(model, out_lsb)
     settle = 1000  # ticks: 0.1 s
     for tr in (float_trace, emb):
@@ -176,7 +176,7 @@ def test_actor_output_lsb_is_converted_by_an_exact_shift():
         cfg["actor_shift"] = shift
         for y in rng.integers(-(2**31), 2**31, 200):
             exact = Fraction(int(y), 2**shift)
-            assert vh_law.actor_dvh(cfg[0], int(y)) == math.floor(exact + Fraction(1, 2))
+            assert vh_law.actor_cmd(cfg[0], int(y)) == math.floor(exact + Fraction(1, 2))
     assert CtrlPars(actor_out_lsb=2.0**-12).actor_out_lsb == 2.0**-12
     for bad in (1e-3, 2.0**-9, 2.0**-31, 0.0, float("nan")):
         with pytest.raises(ParameterError, match="actor_out_lsb"):

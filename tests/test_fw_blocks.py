@@ -261,6 +261,24 @@ def test_vh_law_clips_and_policies():
     assert abs(targets[0] / 1024 - 1.5) < 0.01 and abs(targets[-1] / 1024 - 3.0) < 0.01
 
 
+def test_target_command_approaches_its_target_at_the_slew_rate():
+    """Mode target: V_h moves toward centre + command by at most vh_slew per slow task and
+    then stays; the mode needs a positive slew."""
+    cp = CtrlPars(policy="external", vh_command="target", vh_slew=0.25)
+    cfg = build_cfg(cp, SimPars())[0]["vh"]
+    s = np.zeros(1, dtype=vh_law.vh_state_t)[0]
+    assert vh_law.init(s, cfg) == status.OK and cfg["cmd_center"] == round(2.25 * 1024)
+    cmd = round(-1.25 * 1024)  # target 1.0 V
+    seen = [int(s["vh"])]
+    for _ in range(8):
+        seen.append(int(vh_law.step(s, cfg, vh_law.target_dvh(s, cfg, 0, 0, cmd))))
+    steps = -np.diff(seen)
+    assert np.all(steps <= round(0.25 * 1024)) and seen[-1] == round(1.0 * 1024)
+    assert seen[4] == seen[-1]  # 2 V -> 1 V in four slow tasks, then it holds
+    cfg["cmd_slew"] = 0
+    assert vh_law.init(s, cfg) == status.ERR_VH
+
+
 def test_ctrl_init_status_names_the_bad_block():
     pars = SimPars()
     cfgs = build_cfg(CtrlPars(), pars, 1)

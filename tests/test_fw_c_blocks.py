@@ -134,12 +134,14 @@ def test_transforms_and_svpwm_with_overmodulation(mod):
     assert scaled > N // 4  # the over-modulation (scale-back) path ran often
 
 
-def test_vh_law_every_policy(mod):
+@pytest.mark.parametrize("cmd_mode", (vh_law.CMD_DELTA, vh_law.CMD_TARGET))
+def test_vh_law_every_policy(mod, cmd_mode):
     rng = np.random.default_rng(4)
     for policy in range(5):
         rec = CFG[0]["vh"].copy()
         rec["policy"] = policy
         rec["actor_shift"] = 2
+        rec["cmd_mode"], rec["cmd_slew"] = cmd_mode, 300
         cfg, pc = _cfg(mod, rec, "fw_vh_cfg_t")
         g, c, ps = _pair(mod, vh_law.vh_state_t, "fw_vh_state_t")
         assert mod.lib.fw_vh_law_init(ps, pc) == vh_law.init(g[0], cfg[0]) == status.OK
@@ -149,7 +151,11 @@ def test_vh_law_every_policy(mod):
             d = mod.lib.fw_vh_law_target_dvh(ps, pc, iq, w, ext)
             assert d == vh_law.target_dvh(g[0], cfg[0], iq, w, ext)
             y = int(rng.integers(-(1 << 14), 1 << 14))
-            assert mod.lib.fw_vh_law_actor_dvh(pc, y) == vh_law.actor_dvh(cfg[0], y)
+            assert mod.lib.fw_vh_law_actor_cmd(pc, y) == vh_law.actor_cmd(cfg[0], y)
+            cmd = int(rng.integers(-3000, 3000))
+            assert mod.lib.fw_vh_law_command_dvh(ps, pc, cmd) == vh_law.command_dvh(
+                g[0], cfg[0], cmd
+            )
             assert mod.lib.fw_vh_law_step(ps, pc, d) == vh_law.step(g[0], cfg[0], d)
             _same(g, c)
 

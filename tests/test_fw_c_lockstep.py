@@ -33,7 +33,7 @@ def _cfg(policy: str) -> np.ndarray:
 def fuzz_inputs(kind: str, n: int, seed: int, code_max: int = 4095) -> np.ndarray:
     """ADC inputs of one kind: 'random' (every code uniform in 0..code_max), 'stuck' (each
     phase in turn stuck at 0, code_max or mid-scale, the others random), 'slew' (every phase
-    jumping 0 <-> code_max each tick, phases staggered); w_ref and dvh_ext random."""
+    jumping 0 <-> code_max each tick, phases staggered); w_ref and vh_cmd random."""
     rng = np.random.default_rng(seed)
     ins = np.zeros(n, dtype=ctrl.ctrl_in_t)
     adc = rng.integers(0, code_max + 1, (n, 3))
@@ -46,7 +46,7 @@ def fuzz_inputs(kind: str, n: int, seed: int, code_max: int = 4095) -> np.ndarra
         adc = np.where(k % 2 == 0, 0, code_max)
     ins["adc"] = adc
     ins["w_ref"] = rng.integers(-(1 << 20), 1 << 20, n)
-    ins["dvh_ext"] = rng.integers(-2000, 2000, n)
+    ins["vh_cmd"] = rng.integers(-2000, 2000, n)
     return ins
 
 
@@ -57,6 +57,13 @@ def test_fuzzed_adc_identical(mod, policy, kind):
     assert res.status_golden == 0 and res.status_c == 0
     assert res.n_ticks == N_TICKS
     assert res.mismatch is None, str(res.mismatch)
+
+
+def test_target_command_identical(mod):
+    """Policy external with target commands (random offsets) through fuzzed ADC codes."""
+    cfg = build_cfg(CtrlPars(policy="external", vh_command="target"), SimPars(), 1)
+    res = lockstep.lockstep_inputs(mod, cfg, fuzz_inputs("random", N_TICKS, seed=9))
+    assert res.status_c == 0 and res.mismatch is None, str(res.mismatch)
 
 
 def test_sixteen_bit_codes_identical(mod):

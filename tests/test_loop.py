@@ -88,19 +88,19 @@ def test_same_seed_same_run_and_blocks_equal_one_run():
 
 
 def test_runner_blocks_for_an_environment_external_policy():
-    """Policy 'external': each slow task adds dvh_ext; the observation's V_h entry equals the
+    """Policy 'external': each slow task adds vh_cmd; the observation's V_h entry equals the
     V_h in use, and the other entries agree with the recorded per-tick signals."""
     r = loop.Runner(PARS, loop.golden(PARS, CtrlPars(policy="external"), n=4), seed=3)
     r.reset()
     step_q10 = math.floor(0.1 * 1024 + 0.5) / 1024  # the action in V_h format
     for _ in range(10):
-        b = r.advance(10, w_ref_rpm=50.0, T_L=1.0, dvh_ext=0.1)
+        b = r.advance(10, w_ref_rpm=50.0, T_L=1.0, vh_cmd=0.1)
     obs = r.observation()
     assert b["V_h"].shape == (10, 4) and obs.shape == (4, 6) and obs.dtype == np.int16
     # V_h starts at 2.0 and rises by one action at each slow task (the first tick of a block)
     assert np.allclose(b["V_h"], 2.0 + 10 * step_q10)
     for _ in range(15):
-        b = r.advance(10, w_ref_rpm=50.0, T_L=1.0, dvh_ext=0.1)
+        b = r.advance(10, w_ref_rpm=50.0, T_L=1.0, vh_cmd=0.1)
     obs = r.observation()
     assert np.allclose(b["V_h"], 4.0)  # clipped at V_h,max
     assert np.allclose(obs[:, 5] * OBS_LSB[5], b["V_h"][-1], atol=1e-3)
@@ -112,7 +112,7 @@ def test_runner_blocks_for_an_environment_external_policy():
     assert np.all(np.abs(obs[:, 2] * OBS_LSB[2] - w_blk) < 0.1 * np.abs(w_blk) + 1.0)
     r2 = loop.Runner(PARS, loop.golden(PARS, CtrlPars(policy="external")), seed=3)
     r2.reset()
-    b = r2.advance(10, dvh_ext=-5.0)
+    b = r2.advance(10, vh_cmd=-5.0)
     assert np.allclose(b["V_h"][1:], 0.5, atol=1e-3)  # clipped at V_h,min
 
 

@@ -79,6 +79,14 @@ def test_actor_lockstep_every_scenario(actor_mod, actor_export):
     assert vh_span > 0.1
 
 
+def test_actor_target_command_lockstep(actor_mod, actor_export):
+    """The embedded actor's output read as a target (vh_command target): C == golden too."""
+    cp = CtrlPars(policy="actor", actor_out_lsb=actor_export.out_lsb, vh_command="target")
+    for sc in scenarios.quick(PARS).scenarios[:3]:
+        res = sil.run_scenario(actor_mod, PARS, cp, sc, 0.2, actor=actor_export)
+        assert res.mismatch is None, (sc.name, str(res.mismatch))
+
+
 def test_closed_loop_trace_and_metrics_identical_to_golden(mod, actor_mod, actor_export):
     sc = scenarios.quick(PARS).scenarios[1]
     over, plant_pars = scenarios.plant_overrides(PARS, [sc]), scenarios.plant_pars(PARS, sc)
@@ -172,7 +180,7 @@ def test_masked_restart_and_state_snapshot_stay_in_lockstep(mod):
     g = loop.Runner(PARS, loop.golden(PARS, CtrlPars(policy="external"), 2), 4)
     for r in (c, g):
         r.reset(vh0=[1.5, 3.0])
-        r.advance(300, 100.0, 2.0, dvh_ext=[0.05, -0.05])
+        r.advance(300, 100.0, 2.0, vh_cmd=[0.05, -0.05])
         r.reset(theta_e=[0.0, 0.2], vh0=[1.0, 2.5], mask=[False, True])
         snap = r.get_state()
         r.advance(200, 50.0, 1.0)

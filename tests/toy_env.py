@@ -40,6 +40,7 @@ class ToyAmplitudeVecEnv(VectorEnv):
     def __init__(self, num_envs: int, lam: float = 0.0, horizon: int = 300, dv_max: float = 0.2):
         self.num_envs = num_envs
         self.lam = lam
+        self.command = "delta"  # the action is a step of the amplitude
         self.horizon = horizon
         self.dv_max = dv_max
         self.obs_mean = np.array([2.25, 2.25, 0.0, 0.0, 0.0], dtype=np.float32)

@@ -19,6 +19,7 @@ import hashlib
 import json
 import math
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 
@@ -60,6 +61,7 @@ def load_actor(source: str | Path):
         meta = json.loads(js.read_text(encoding="utf-8"))
         n_obs, hidden, dv_max = int(meta["n_obs"]), [int(h) for h in meta["hidden"]], meta["dv_max"]
         dv_max = float(dv_max)
+        command = str(meta.get("command", "delta"))
     except (ValueError, KeyError, TypeError) as e:
         raise ModelFileError(
             f"{js}: expected {{'n_obs': int, 'hidden': [int, ...], 'dv_max': float}}: {e}"
@@ -83,7 +85,7 @@ def load_actor(source: str | Path):
     if not math.isclose(float(tensors["dv_max"]), dv_max, rel_tol=1e-6):
         raise ModelFileError(f"{st}: dv_max {float(tensors['dv_max'])} != {dv_max} in {js.name}")
     try:
-        actor = Actor(tensors["obs_mean"], tensors["obs_scale"], dv_max, tuple(hidden))
+        actor = Actor(tensors["obs_mean"], tensors["obs_scale"], dv_max, tuple(hidden), command)
         actor.load_state_dict(tensors, strict=True)
     except (ValueError, RuntimeError) as e:
         raise ModelFileError(f"{st} does not match actor.json (hidden {hidden}): {e}") from e
@@ -100,12 +102,23 @@ def save_actor(actor, run_dir: str | Path, meta: dict | None = None) -> None:
     state = {k: v.detach().contiguous() for k, v in actor.state_dict().items()}
     write_bytes_atomic(run_dir / "actor.safetensors", save(state))
     info = {"n_obs": actor.n_obs, "hidden": list(actor.hidden), "dv_max": float(actor.dv_max)}
+    info["command"] = actor.command
     info |= meta or {}
     write_text_atomic(run_dir / "actor.json", json.dumps(info, indent=2) + "\n")
 
 
-def model_bytes(model: mlp.MlpModel, out_lsb: float) -> bytes:
-    """The integer actor as safetensors bytes (deterministic for the same model)."""
+class IntegerActor(NamedTuple):
+    """An exported integer actor: the model, V per output LSB, and what the output commands
+    ("delta" or "target", networks.Actor)."""
+
+    model: mlp.MlpModel
+    out_lsb: float
+    command: str
+
+
+def model_bytes(model: mlp.MlpModel, out_lsb: float, command: str = "delta") -> bytes:
+    """The integer actor as safetensors bytes (deterministic for the same model); the command
+    kind goes into the file's metadata."""
     from safetensors.numpy import save
 
     tensors = {}
@@ -113,11 +126,11 @@ def model_bytes(model: mlp.MlpModel, out_lsb: float) -> bytes:
         arr = np.array([value], dtype=np.int64) if name in _SCALARS else value
         tensors[name] = np.ascontiguousarray(arr)
     tensors["out_lsb"] = np.array([out_lsb], dtype=np.float64)
-    return save(tensors)
+    return save(tensors, metadata={"command": command})
 
 
-def load_model(path: str | Path) -> tuple[mlp.MlpModel, float]:
-    """(integer actor, out_lsb in V) from an export folder or its actor_model.safetensors;
+def load_model(path: str | Path) -> IntegerActor:
+    """The integer actor of an export folder or its actor_model.safetensors;
     ModelFileError if missing, unreadable, not the dtypes of mlp.MlpModel, or rejected by
     mlp.validate (the message names the status and the field of the failing check)."""
     from safetensors import SafetensorError
@@ -157,4 +170,16 @@ def load_model(path: str | Path) -> tuple[mlp.MlpModel, float]:
             f"{f}: invalid integer model: mlp.validate status {st} ({status.name(st)}), "
             f"check on {mlp.FIELDS[where]}"
         )
-    return model, float(lsb[0])
+    command = _command(f)
+    return IntegerActor(model, float(lsb[0]), command)
+
+
+def _command(f: Path) -> str:
+    """The command kind in a model file's metadata ("delta" when the file has none)."""
+    from safetensors import safe_open
+
+    with safe_open(str(f), framework="np") as h:
+        command = (h.metadata() or {}).get("command", "delta")
+    if command not in ("delta", "target"):
+        raise ModelFileError(f"{f}: metadata command {command!r} is not 'delta' or 'target'")
+    return command

@@ -94,21 +94,21 @@ def _actor_policy(spec: str, base: CtrlPars) -> Policy:
             return actor(x).numpy()[:, 0].astype(np.float64)
 
     name = f"{ALGO_LABEL.get(algo, 'actor')} [{folder.name}]"
-    ctrl = base.with_changes(policy="external")
+    ctrl = base.with_changes(policy="external", vh_command=actor.command)
     return Policy(name, ctrl, act, float(actor.dv_max), PAPER_ROW.get(algo, ""), training)
 
 
 def embedded_policy(
-    model,
-    out_lsb: float,
+    ia: actor_io.IntegerActor,
     base: CtrlPars,
     folder: Path,
     algo: str = "",
     training: dict | None = None,
 ) -> Policy:
-    """The integer actor (mlp.MlpModel, output LSB out_lsb in V) inside the golden controller
-    (policy "actor"), named after its folder."""
-    ctrl = base.with_changes(policy="actor", actor_out_lsb=out_lsb)
+    """The integer actor inside the golden controller (policy "actor", its command kind),
+    named after its folder."""
+    model = ia.model
+    ctrl = base.with_changes(policy="actor", actor_out_lsb=ia.out_lsb, vh_command=ia.command)
     name = f"embedded {ALGO_LABEL.get(algo, 'actor')} [{folder.name}]"
     return Policy(name, ctrl, paper=PAPER_ROW.get(algo, ""), training=training or {}, model=model)
 
@@ -121,8 +121,7 @@ def _embedded_policy(spec: str, base: CtrlPars) -> Policy:
             hint="a run folder is quantized by pirlhfi.export.policies.make_policy "
             "(the command line's --policy embedded:RUN does that)",
         )
-    model, out_lsb = actor_io.load_model(folder)
-    return embedded_policy(model, out_lsb, base, folder)
+    return embedded_policy(actor_io.load_model(folder), base, folder)
 
 
 def make_policy(spec: str, base: CtrlPars | None = None) -> Policy:

@@ -6,7 +6,8 @@ returns a gymnasium 1.x ``VectorEnv`` with
 - ``single_observation_space`` Box(n_obs,) float32 in SI units, ``single_action_space``
   Box(-dv_max, dv_max, (1,)) in volts (ΔV_h per 1 ms step);
 - attributes ``obs_mean``, ``obs_scale`` (numpy (n_obs,)) and ``dv_max`` (V): the Actor's
-  normalization and output bound;
+  normalization and output bound; ``command`` ("delta" or "target"): what the action means to
+  the controller (recorded with the actor);
 - ``metadata["autoreset_mode"] == AutoresetMode.SAME_STEP``: an ended episode restarts in the
   same step; ``infos["final_obs"][i]`` (where ``infos["_final_obs"][i]``) is its true last obs;
 - ``infos["V_h"]`` (N,) the amplitude in V after the step; rewards (N,) per env;
@@ -88,10 +89,17 @@ class Learner:
     freezing), one ``torch._foreach_lerp_`` for both soft target updates.
     """
 
-    def __init__(self, cfg: DDPGConfig, obs_mean: np.ndarray, obs_scale: np.ndarray, dv_max: float):
+    def __init__(
+        self,
+        cfg: DDPGConfig,
+        obs_mean: np.ndarray,
+        obs_scale: np.ndarray,
+        dv_max: float,
+        command: str = "delta",
+    ):
         self.cfg = cfg
         self.actor = Actor(
-            torch.as_tensor(obs_mean), torch.as_tensor(obs_scale), dv_max, cfg.hidden
+            torch.as_tensor(obs_mean), torch.as_tensor(obs_scale), dv_max, cfg.hidden, command
         )
         self.critic = Critic(self.actor, cfg.hidden)
         self.actor_target = copy.deepcopy(self.actor)
@@ -165,7 +173,7 @@ def converged(rewards: list[float], window: int, tol: float) -> bool:
 def _check_env(envs) -> None:
     missing = [
         a
-        for a in ("obs_mean", "obs_scale", "dv_max", "get_state", "set_state")
+        for a in ("obs_mean", "obs_scale", "dv_max", "command", "get_state", "set_state")
         if not hasattr(envs, a)
     ]
     if missing:
@@ -225,7 +233,7 @@ def train(
     n, n_obs = cfg.num_envs, envs.single_observation_space.shape[0]
     dv_max = float(envs.dv_max)
 
-    learner = Learner(cfg, envs.obs_mean, envs.obs_scale, dv_max)
+    learner = Learner(cfg, envs.obs_mean, envs.obs_scale, dv_max, envs.command)
     rb = ReplayBuffer(cfg.buffer_size, n_obs, 1)
     idx, batch = rb.new_batch(cfg.batch_size)
 

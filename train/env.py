@@ -3,10 +3,15 @@
 One step is one 1 ms action (``timing.n_slow`` = 10 controller ticks of 100 µs). An episode is
 ``n_steps`` = 300 steps (0.3 s), unless the observer loses lock.
 
-- **Action** ΔV_h in [−dv_max, dv_max] V per step, dv_max = 0.25 V (the paper's exploration σ is
-  0.2 V; 0.25 V crosses the 0.5-4 V range in 14 steps of 300). It is quantized (Q10 V) into the
-  controller's external ΔV_h input, read by its 1 ms task on the first tick of the step; the
-  controller applies V_h = clip(V_h + ΔV_h, 0.5 V, 4 V) (eq. 9).
+- **Action**: the controller's amplitude command (CtrlPars.vh_command, the attribute
+  ``command``), quantized (Q10 V) into its external input and read by its 1 ms task on the
+  first tick of the step:
+  - "delta" (the paper's): ΔV_h in [−dv_max, dv_max] V per step, dv_max = 0.25 V (the paper's
+    exploration σ is 0.2 V; 0.25 V crosses the 0.5-4 V range in 14 steps of 300); the
+    controller applies V_h = clip(V_h + ΔV_h, 0.5 V, 4 V) (eq. 9);
+  - "target": the target V_h as an offset from the centre of [vh_min, vh_max], within ± half
+    its width (the action bound ``dv_max`` is then 1.75 V at the defaults); the controller moves
+    V_h toward it by at most CtrlPars.vh_slew (0.25 V) per step (fw_ref/vh_law.py).
 - **Observation** eq. (6) [i_d, i_q, ω_e, T_e, T_L] (A, A, rad/s electrical, N·m, N·m) and, with
   ``obs="paper+vh"`` (the default), V_h (V): exactly the controller's int16 obs vector
   (block means of its measured currents, estimated speed and torque; its load-torque observer;
@@ -115,7 +120,7 @@ class EnvConfig:
 
 
 class HfiAmplitudeVecEnv(VectorEnv):
-    """N motors with the golden controller, one ΔV_h action per motor per 1 ms step."""
+    """N motors with the golden controller, one amplitude command per motor per 1 ms step."""
 
     metadata: ClassVar[dict] = {"autoreset_mode": AutoresetMode.SAME_STEP, "render_modes": []}
 
@@ -145,7 +150,12 @@ class HfiAmplitudeVecEnv(VectorEnv):
         self._lock_penalty = rw.lock_penalty(cfg.reward, gamma)
         self.num_envs = int(num_envs)
         self.n_obs = OBS_MODES[cfg.obs]
-        self.dv_max = float(cfg.dv_max)
+        # the action: ΔV_h within ±dv_max (the controller's command "delta", the paper's), or
+        # the target V_h as an offset from the V_h range's centre within ± half its width
+        # ("target"; the controller slews toward it at ctrl.vh_slew per step)
+        self.command = cp.vh_command
+        half = 0.5 * (cp.vh_max - cp.vh_min)
+        self.dv_max = float(cfg.dv_max) if self.command == "delta" else float(half)
         self.obs_mean = OBS_MEAN[: self.n_obs].copy()
         self.obs_scale = OBS_SCALE[: self.n_obs].copy()
         lsb = np.asarray(OBS_LSB[: self.n_obs], dtype=np.float64)
@@ -361,6 +371,7 @@ class HfiAmplitudeEnv(gym.Env):
             self._vec.obs_scale,
             self._vec.dv_max,
         )
+        self.command = self._vec.command
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         """Start a new episode (``seed`` seeds it, see HfiAmplitudeVecEnv.reset)."""

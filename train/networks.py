@@ -1,6 +1,8 @@
 """Actor and critic of the DDPG agent (paper 3.4.1: two hidden layers of 64, ReLU).
 
-The actor maps an observation in SI units to an amplitude step ΔV_h in volts. Normalization
+The actor maps an observation in SI units to an amplitude command in volts: a step ΔV_h
+(``command`` "delta", the paper's action) or the target V_h as an offset from the V_h range's
+centre ("target"; the controller approaches it at its slew rate: fw_ref/vh_law.py). Normalization
 (``(obs - obs_mean) / obs_scale``) and the output scale ``dv_max * tanh(·)`` live inside the
 module as buffers, so the exported ONNX graph and the generated C see the same numbers.
 """
@@ -21,7 +23,8 @@ def _mlp(n_in: int, hidden: tuple[int, ...], n_out: int) -> nn.Sequential:
 
 
 class Actor(nn.Module):
-    """obs (…, n_obs) in SI units -> ΔV_h (…, 1) in volts, bounded by ±dv_max."""
+    """obs (…, n_obs) in SI units -> the amplitude command (…, 1) in volts, bounded by ±dv_max;
+    ``command`` ("delta" or "target") says what the controller does with it."""
 
     def __init__(
         self,
@@ -29,6 +32,7 @@ class Actor(nn.Module):
         obs_scale: torch.Tensor,
         dv_max: float,
         hidden: tuple[int, ...] = (64, 64),
+        command: str = "delta",
     ) -> None:
         super().__init__()
         if obs_mean.shape != obs_scale.shape or obs_mean.ndim != 1:
@@ -37,6 +41,9 @@ class Actor(nn.Module):
             raise ValueError("obs_scale must be > 0 everywhere")
         if not dv_max > 0:
             raise ValueError(f"dv_max must be > 0 V, got {dv_max}")
+        if command not in ("delta", "target"):
+            raise ValueError(f"command must be 'delta' or 'target', got {command!r}")
+        self.command = command
         self.n_obs = int(obs_mean.numel())
         self.hidden = tuple(int(h) for h in hidden)
         self.register_buffer("obs_mean", obs_mean.to(torch.float32).clone())
@@ -49,7 +56,7 @@ class Actor(nn.Module):
         return (obs - self.obs_mean) / self.obs_scale
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
-        """ΔV_h in volts."""
+        """The command in volts."""
         return self.dv_max * torch.tanh(self.net(self.normalize(obs)))
 
 

@@ -24,6 +24,7 @@ import numpy as np
 
 from pirlhfi.export import cbuild
 from pirlhfi.export.firmware import ctrl_headers, ctrl_sources, firmware_dir
+from pirlhfi.sim.ctrl_pars import CtrlPars
 from pirlhfi.sim.errors import ModelFileError
 from pirlhfi.sim.fw_ref import ctrl, mlp
 from pirlhfi.sim.fw_ref.formats import OBS_LSB
@@ -54,12 +55,20 @@ class ExportedActor:
     """An export folder (``pirlhfi export``): its generated weights and manifest.
 
     prefix: the C name prefix (``<prefix>_weights.{h,c}``, ``<prefix>_model``); out_lsb: V per
-    output LSB (the controller's actor_out_lsb); n_in: observation entries (5 or 6)."""
+    output LSB (the controller's actor_out_lsb); n_in: observation entries (5 or 6); command:
+    what the output commands ("delta" or "target": the controller's vh_command)."""
 
     folder: Path
     prefix: str
     out_lsb: float
     n_in: int
+    command: str = "delta"
+
+    def ctrl(self, base: CtrlPars) -> CtrlPars:
+        """The controller tuning base with policy actor for this export."""
+        return base.with_changes(
+            policy="actor", actor_out_lsb=self.out_lsb, vh_command=self.command
+        )
 
 
 def load_export(folder: str | Path) -> ExportedActor:
@@ -72,6 +81,7 @@ def load_export(folder: str | Path) -> ExportedActor:
         man = json.loads(man_path.read_text(encoding="utf-8"))
         in_lsb = [float(v) for v in man["input"]["lsb_SI"]]
         out_lsb = float(man["output"]["lsb_V"])
+        command = str(man["output"].get("command", "delta"))
     except (OSError, ValueError, KeyError, TypeError) as e:
         raise ModelFileError(f"{man_path}: not a readable export manifest ({e})") from e
     weights = sorted(folder.glob("*_weights.c"))
@@ -86,7 +96,7 @@ def load_export(folder: str | Path) -> ExportedActor:
             f"{folder}: input LSBs {in_lsb} are not the firmware's observation formats {want}",
             hint="export with --in-lsb " + ",".join(repr(v) for v in want),
         )
-    return ExportedActor(folder, weights[0].name[: -len("_weights.c")], out_lsb, n_in)
+    return ExportedActor(folder, weights[0].name[: -len("_weights.c")], out_lsb, n_in, command)
 
 
 def build_ctrl(
@@ -234,7 +244,7 @@ class CController:
             status[k] = int(init(ps, pc, self._ap))
         return status
 
-    def tick(self, adc, w_ref, dvh, duty) -> None:
+    def tick(self, adc, w_ref, cmd, duty) -> None:
         """fw_ctrl_step of every motor (see sim/loop.py Controller.tick), each timed. adc and
         duty must be C-contiguous int32 / float64 (n, 3) arrays (the loop reuses its buffers:
         their cffi pointers are made once)."""
@@ -243,7 +253,7 @@ class CController:
         padc, pduty = self._bufs[2], self._bufs[3]
         slow = self._slow_count.tolist()
         tick, ap, ns = self.mod.lib.fw_sil_tick, self._ap, self._ns
-        wl, dl = w_ref.tolist(), dvh.tolist()
+        wl, dl = w_ref.tolist(), cmd.tolist()
         for k, (ps, pc, pin, pout) in enumerate(self._ptrs):
             ns.append(tick(ps, pc, ap, pin, pout, padc + 3 * k, wl[k], dl[k], pduty + 3 * k))
         self._slow_before.append(slow)

@@ -7,7 +7,8 @@
  *
  * Embedded actor (policy FW_VH_ACTOR): the slow task runs fw_mlp_step(actor, obs_vec,
  * mlp_scratch, actor_out) on the observation it just formed (the model's first n_in = 5 or 6
- * entries) and takes dV_h = fw_vh_law_actor_dvh(actor_out[0]). actor is the generated
+ * entries) and takes its command fw_vh_law_actor_cmd(actor_out[0]) (fw_vh_law.h: a dV_h or a
+ * target, per cfg.vh.cmd_mode). actor is the generated
  * <prefix>_model (export), or NULL for the other policies; pass the same pointer to init
  * (which checks the pairing and runs fw_mlp_validate on the model, FW_ERR_ACTOR) and to every
  * step.
@@ -98,9 +99,10 @@ typedef struct {
 } fw_ctrl_state_t;
 
 typedef struct {
-    int32_t adc[3];  /* phase-current ADC codes a, b, c */
-    int32_t w_ref;   /* electrical speed reference, BAPT */
-    int32_t dvh_ext; /* external dV_h (policy FW_VH_EXTERNAL), Q10 V per slow task */
+    int32_t adc[3]; /* phase-current ADC codes a, b, c */
+    int32_t w_ref;  /* electrical speed reference, BAPT */
+    int32_t vh_cmd; /* external amplitude command (policy FW_VH_EXTERNAL), Q10 V: dV_h per slow
+                       task, or the target minus cfg.vh.cmd_center (fw_vh_law.h) */
 } fw_ctrl_in_t;
 
 typedef struct {
@@ -126,7 +128,7 @@ void fw_ctrl_form_obs(const fw_ctrl_state_t *s, const fw_ctrl_cfg_t *c, int16_t 
 
 /** The 1 ms task: observation, speed PI -> i_q*, amplitude law, demodulator 1/V_h. */
 void fw_ctrl_slow_step(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t *restrict c,
-                       const fw_mlp_model_t *actor, int64_t w_ref, int64_t dvh_ext);
+                       const fw_mlp_model_t *actor, int64_t w_ref, int64_t vh_cmd);
 
 /** One control tick: in (ADC codes, speed reference, external dV_h) -> out->duty; actor as
  * given to fw_ctrl_init. */

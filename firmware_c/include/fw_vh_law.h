@@ -4,9 +4,12 @@
  *   FIXED      dV_h = vh_fixed - V_h
  *   HEURISTIC  target = va + vi min(|i_q|/I_n, 1) - vw min(|w|/w_n, 1); dV_h = target - V_h
  *   VESC       target = va + vi min(|i_q|/I_n, 1) (V_run .. V_max); dV_h = target - V_h
- *   EXTERNAL   dV_h = dvh_ext from the controller input (the RL agent)
- *   ACTOR      dV_h = rshift_round(y, actor_shift), y the embedded actor's output in LSBs of
- *              2^-(10 + actor_shift) V (fw_ctrl's slow task runs the actor)
+ *   EXTERNAL   the command vh_cmd of the controller input (the RL agent)
+ *   ACTOR      the command rshift_round(y, actor_shift), y the embedded actor's output in LSBs
+ *              of 2^-(10 + actor_shift) V (fw_ctrl's slow task runs the actor)
+ * The command of EXTERNAL and ACTOR (fw_vh_law_command_dvh): mode DELTA, dV_h = cmd (the
+ * paper's action); mode TARGET, the target V_h = cmd_center + cmd, approached at most cmd_slew
+ * per slow task: dV_h = clamp(cmd_center + cmd - V_h, -cmd_slew, cmd_slew).
  * Voltages Q10 V, |i_q| Q10 A, |w| BAPT.
  */
 #ifndef FW_VH_LAW_H
@@ -23,6 +26,8 @@
 #define FW_VH_EXTERNAL        3
 #define FW_VH_ACTOR           4
 #define FW_VH_ACTOR_SHIFT_MAX 20 /* finest actor output LSB: 2^-(10 + 20) V */
+#define FW_VH_CMD_DELTA       0  /* the command is dV_h */
+#define FW_VH_CMD_TARGET      1  /* the command is the target V_h minus cmd_center */
 
 typedef struct {
     int32_t policy;      /* FW_VH_FIXED, _HEURISTIC, _VESC, _EXTERNAL or _ACTOR */
@@ -35,6 +40,9 @@ typedef struct {
     int32_t k_i;         /* 1 / I_n, Q30 per Q10 A: |i_q| -> fraction of rated current, Q20 */
     int32_t k_w;         /* 1 / w_n, Q20 per BAPT: speed -> fraction of rated speed, Q20 */
     int32_t actor_shift; /* ACTOR output LSB 2^-(10 + actor_shift) V, 0..20 */
+    int32_t cmd_mode;    /* FW_VH_CMD_DELTA or FW_VH_CMD_TARGET (EXTERNAL and ACTOR commands) */
+    int32_t cmd_center;  /* Q10 V: target V_h of a zero command (mode TARGET) */
+    int32_t cmd_slew;    /* Q10 V per slow task: largest |dV_h| toward the target, > 0 (TARGET) */
 } fw_vh_cfg_t;
 
 typedef struct {
@@ -44,12 +52,16 @@ typedef struct {
 /** V_h = clip(vh_fixed); FW_ERR_VH if the policy or the limits are invalid, else FW_OK. */
 fw_status_t fw_vh_law_init(fw_vh_state_t *s, const fw_vh_cfg_t *c);
 
-/** dV_h (Q10 V) of the configured policy from i_q (Q10 A), w (BAPT) or dvh_ext (Q10 V). */
-int64_t fw_vh_law_target_dvh(const fw_vh_state_t *s, const fw_vh_cfg_t *c, int64_t i_q, int64_t w,
-                             int64_t dvh_ext);
+/** dV_h (Q10 V) of an EXTERNAL or ACTOR command cmd (Q10 V) in the cfg's command mode. */
+int64_t fw_vh_law_command_dvh(const fw_vh_state_t *s, const fw_vh_cfg_t *c, int64_t cmd);
 
-/** The actor's output y (LSBs of 2^-(10 + actor_shift) V) as dV_h in Q10 V. */
-int64_t fw_vh_law_actor_dvh(const fw_vh_cfg_t *c, int64_t y);
+/** dV_h (Q10 V) of the configured policy from i_q (Q10 A), w (BAPT) or the external command
+ * vh_cmd (Q10 V, through fw_vh_law_command_dvh). */
+int64_t fw_vh_law_target_dvh(const fw_vh_state_t *s, const fw_vh_cfg_t *c, int64_t i_q, int64_t w,
+                             int64_t vh_cmd);
+
+/** The actor's output y (LSBs of 2^-(10 + actor_shift) V) as a command in Q10 V. */
+int64_t fw_vh_law_actor_cmd(const fw_vh_cfg_t *c, int64_t y);
 
 /** V_h = clip(V_h + dvh, vh_min, vh_max); returns the new V_h (Q10 V). */
 int64_t fw_vh_law_step(fw_vh_state_t *s, const fw_vh_cfg_t *c, int64_t dvh);

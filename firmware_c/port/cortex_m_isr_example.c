@@ -63,7 +63,7 @@ void app_drive_start(void)
         app_fault(st);
         return;
     }
-    app_drive.in.dvh_ext = 0;
+    app_drive.in.vh_cmd = 0;
     app_drive.running = 1;
     hal_pwm_outputs_enable(1);
 }

@@ -106,7 +106,7 @@ void fw_ctrl_form_obs(const fw_ctrl_state_t *s, const fw_ctrl_cfg_t *c, int16_t 
 }
 
 void fw_ctrl_slow_step(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t *restrict c,
-                       const fw_mlp_model_t *actor, int64_t w_ref, int64_t dvh_ext)
+                       const fw_mlp_model_t *actor, int64_t w_ref, int64_t vh_cmd)
 {
     int64_t k = c->k_avg;
     int64_t w_avg = fw_rshift_round(s->acc_w * k, 16);
@@ -131,9 +131,9 @@ void fw_ctrl_slow_step(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t *restric
     s->id_ref = 0;
     if (c->vh.policy == FW_VH_ACTOR) {
         fw_mlp_step(actor, s->obs_vec, s->mlp_scratch, s->actor_out);
-        dvh = fw_vh_law_actor_dvh(&c->vh, s->actor_out[0]);
+        dvh = fw_vh_law_command_dvh(&s->vh, &c->vh, fw_vh_law_actor_cmd(&c->vh, s->actor_out[0]));
     } else {
-        dvh = fw_vh_law_target_dvh(&s->vh, &c->vh, iq_avg, w_avg, dvh_ext);
+        dvh = fw_vh_law_target_dvh(&s->vh, &c->vh, iq_avg, w_avg, vh_cmd);
     }
     vh = fw_vh_law_step(&s->vh, &c->vh, dvh);
     fw_demod_set_vh(&s->demod, &c->demod, vh);
@@ -189,7 +189,7 @@ void fw_ctrl_step(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t *restrict c,
     s->te_hat = te;
 
     if (s->slow_count == 0) {
-        fw_ctrl_slow_step(s, c, actor, in->w_ref, in->dvh_ext);
+        fw_ctrl_slow_step(s, c, actor, in->w_ref, in->vh_cmd);
         s->slow_count = c->n_slow - 1;
     } else {
         s->slow_count = s->slow_count - 1;

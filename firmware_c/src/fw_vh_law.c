@@ -29,17 +29,29 @@ fw_status_t fw_vh_law_init(fw_vh_state_t *s, const fw_vh_cfg_t *c)
     if (c->k_i < 0 || c->k_w < 0) {
         return FW_ERR_VH;
     }
+    if (c->cmd_mode != FW_VH_CMD_DELTA && (c->cmd_mode != FW_VH_CMD_TARGET || c->cmd_slew <= 0)) {
+        return FW_ERR_VH;
+    }
     return FW_OK;
 }
 
+int64_t fw_vh_law_command_dvh(const fw_vh_state_t *s, const fw_vh_cfg_t *c, int64_t cmd)
+{
+    if (c->cmd_mode == FW_VH_CMD_DELTA) {
+        return cmd;
+    }
+    return fw_vh_law_clip((int64_t)c->cmd_center + cmd - s->vh, -(int64_t)c->cmd_slew,
+                          (int64_t)c->cmd_slew);
+}
+
 int64_t fw_vh_law_target_dvh(const fw_vh_state_t *s, const fw_vh_cfg_t *c, int64_t i_q, int64_t w,
-                             int64_t dvh_ext)
+                             int64_t vh_cmd)
 {
     int64_t one = (int64_t)1 << 20;
     int64_t fi;
     int64_t target;
     if (c->policy == FW_VH_EXTERNAL) {
-        return dvh_ext;
+        return fw_vh_law_command_dvh(s, c, vh_cmd);
     }
     if (c->policy == FW_VH_FIXED) {
         return (int64_t)c->vh_fixed - s->vh;
@@ -55,7 +67,7 @@ int64_t fw_vh_law_target_dvh(const fw_vh_state_t *s, const fw_vh_cfg_t *c, int64
     return target - s->vh;
 }
 
-int64_t fw_vh_law_actor_dvh(const fw_vh_cfg_t *c, int64_t y)
+int64_t fw_vh_law_actor_cmd(const fw_vh_cfg_t *c, int64_t y)
 {
     return fw_rshift_round(y, c->actor_shift);
 }

@@ -72,7 +72,7 @@ def run(args: argparse.Namespace) -> int:
     if actor is None:
         cp = cfg.ctrl.with_changes(policy=args.policy, vh_fixed=args.vh)
     else:
-        cp = cfg.ctrl.with_changes(policy="actor", vh_fixed=args.vh, actor_out_lsb=actor.out_lsb)
+        cp = actor.ctrl(cfg.ctrl.with_changes(vh_fixed=args.vh))
     mod = build_ctrl(args.build_dir, actor=actor)
     summary = sil.run_scenarios(
         mod, cfg.pars, cp, list(sset.scenarios), duration, sset.settle_s, args.out,

@@ -19,7 +19,8 @@ external action is read from the input of this tick) and the demodulator's 1/V_h
 
 Embedded actor (policy ACTOR): the slow task runs ``mlp.step(actor, obs_vec, mlp_scratch,
 actor_out)`` on the observation it just formed (the model's n_in = 5 or 6 first entries; the
-obs="paper" or "paper+vh" actor) and takes dV_h = vh_law.actor_dvh(actor_out[0]). The model is
+obs="paper" or "paper+vh" actor) and takes its command vh_law.actor_cmd(actor_out[0]) (a dV_h or
+a target, per cfg.vh.cmd_mode: vh_law.command_dvh). The model is
 an argument of init/step (C ``const fw_mlp_model_t *actor``, NULL when the policy is not ACTOR:
 here mlp.EMPTY); its activation buffers live in the state (``mlp_scratch``, MLP_MAX_WIDTH).
 init checks the pairing: policy ACTOR needs a model that passes mlp.validate with the state's
@@ -133,7 +134,8 @@ ctrl_in_t = np.dtype(
     [
         ("adc", np.int32, (3,)),  # phase-current ADC codes a, b, c
         ("w_ref", np.int32),  # electrical speed reference, BAPT
-        ("dvh_ext", np.int32),  # external dV_h (policy EXTERNAL), Q10 V per slow task
+        ("vh_cmd", np.int32),  # external amplitude command (policy EXTERNAL), Q10 V: dV_h per
+        # slow task, or the target minus cfg.vh.cmd_center (vh_law.command_dvh)
     ],
     align=True,
 )
@@ -245,7 +247,7 @@ def form_obs(s, c, out) -> None:
 
 
 @_jit
-def slow_step(s, c, actor, w_ref, dvh_ext) -> None:
+def slow_step(s, c, actor, w_ref, vh_cmd) -> None:
     """The 1 ms task: observation, speed PI -> i_q*, amplitude law (the actor's dV_h under
     policy ACTOR), demodulator 1/V_h."""
     form_obs(s, c, s.obs_vec)
@@ -266,9 +268,9 @@ def slow_step(s, c, actor, w_ref, dvh_ext) -> None:
     s.id_ref = 0
     if c.vh.policy == vh_law.ACTOR:
         mlp.step(actor, s.obs_vec, s.mlp_scratch, s.actor_out)
-        dvh = vh_law.actor_dvh(c.vh, s.actor_out[0])
+        dvh = vh_law.command_dvh(s.vh, c.vh, vh_law.actor_cmd(c.vh, s.actor_out[0]))
     else:
-        dvh = vh_law.target_dvh(s.vh, c.vh, iq_avg, w_avg, dvh_ext)
+        dvh = vh_law.target_dvh(s.vh, c.vh, iq_avg, w_avg, vh_cmd)
     vh = vh_law.step(s.vh, c.vh, dvh)
     demod.set_vh(s.demod, c.demod, vh)
 
@@ -298,7 +300,7 @@ def step(s, c, actor, inp, out) -> None:
     s.te_hat = te
 
     if s.slow_count == 0:
-        slow_step(s, c, actor, inp.w_ref, inp.dvh_ext)
+        slow_step(s, c, actor, inp.w_ref, inp.vh_cmd)
         s.slow_count = c.n_slow - 1
     else:
         s.slow_count = s.slow_count - 1

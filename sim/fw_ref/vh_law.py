@@ -10,11 +10,15 @@ dV_h comes from the selected policy (cfg.policy):
   headroom and the inertia filters more of the angle noise into small speed ripple).
 - VESC: target = V_run + (V_max_vesc - V_run) min(|i_q|/I_n, 1), the open-loop linear load
   schedule of the VESC firmware (utils_map(|iq|, 0, I_max, voltage_run, voltage_max)).
-- EXTERNAL: dV_h = dvh_ext from the controller input (the RL agent during training).
-- ACTOR: dV_h from the embedded actor (sim/fw_ref/mlp.py) on the controller's own observation,
-  run by ctrl's slow task; its int32 output y is in LSBs of 2^-(Q_V + actor_shift) V (the
-  export's out_lsb) and ``actor_dvh`` converts it exactly: dV_h = rshift_round(y, actor_shift)
+- EXTERNAL: the command vh_cmd of the controller input (the RL agent during training).
+- ACTOR: the command of the embedded actor (sim/fw_ref/mlp.py) on the controller's own
+  observation, run by ctrl's slow task; its int32 output y is in LSBs of 2^-(Q_V + actor_shift)
+  V (the export's out_lsb) and ``actor_cmd`` converts it exactly: rshift_round(y, actor_shift)
   (actor_shift = 0, the export default out_lsb = 2^-10 V: the output is already Q10 V).
+The command of EXTERNAL and ACTOR (``command_dvh``), per cfg.cmd_mode: DELTA, dV_h = cmd (the
+paper's action); TARGET, the target V_h = cmd_center + cmd, approached at most cmd_slew per slow
+task: dV_h = clamp(cmd_center + cmd − V_h, −cmd_slew, cmd_slew). A target action cannot drift
+to a bound by integrating a small bias; its rate limit is the controller's.
 ctrl.step selects the source, ``step(s, c, dvh)`` only clips.
 All voltages Q10 V; |i_q| in Q10 A; |w| in BAPT.
 """
@@ -35,6 +39,9 @@ ACTOR = 4
 POLICY_NAMES = {"fixed": FIXED, "heuristic": HEURISTIC, "vesc": VESC, "external": EXTERNAL}
 POLICY_NAMES["actor"] = ACTOR
 ACTOR_SHIFT_MAX = 20  # finest actor output LSB: 2^-(Q_V + 20) V
+CMD_DELTA = 0  # the command is dV_h
+CMD_TARGET = 1  # the command is the target V_h minus cmd_center
+COMMAND_NAMES = {"delta": CMD_DELTA, "target": CMD_TARGET}
 
 vh_cfg_t = np.dtype(
     [
@@ -48,6 +55,9 @@ vh_cfg_t = np.dtype(
         ("k_i", np.int32),  # 1 / I_n, Q30 per Q10 A: |i_q| -> fraction of rated current, Q20
         ("k_w", np.int32),  # 1 / w_n, Q20 per BAPT: speed -> fraction of rated speed, Q20
         ("actor_shift", np.int32),  # ACTOR output LSB 2^-(Q_V + actor_shift) V, 0..20
+        ("cmd_mode", np.int32),  # CMD_DELTA or CMD_TARGET (EXTERNAL and ACTOR commands)
+        ("cmd_center", np.int32),  # Q10 V: target V_h of a zero command (mode TARGET)
+        ("cmd_slew", np.int32),  # Q10 V per slow task: largest |dV_h| to the target, > 0
     ],
     align=True,
 )
@@ -75,14 +85,26 @@ def init(s, c) -> np.int64:
         return np.int64(ERR_VH)
     if c.k_i < 0 or c.k_w < 0:
         return np.int64(ERR_VH)
+    if c.cmd_mode != CMD_DELTA and (c.cmd_mode != CMD_TARGET or c.cmd_slew <= 0):
+        return np.int64(ERR_VH)
     return np.int64(OK)
 
 
 @_jit
-def target_dvh(s, c, i_q, w, dvh_ext) -> np.int64:
-    """dV_h (Q10 V) of the configured policy from |i_q| (Q10 A) and |w| (BAPT) or dvh_ext."""
+def command_dvh(s, c, cmd) -> np.int64:
+    """dV_h (Q10 V) of an EXTERNAL or ACTOR command cmd (Q10 V) in the cfg's command mode."""
+    if c.cmd_mode == CMD_DELTA:
+        return np.int64(cmd)
+    slew = np.int64(c.cmd_slew)
+    return min(max(np.int64(c.cmd_center) + np.int64(cmd) - np.int64(s.vh), -slew), slew)
+
+
+@_jit
+def target_dvh(s, c, i_q, w, vh_cmd) -> np.int64:
+    """dV_h (Q10 V) of the configured policy from |i_q| (Q10 A) and |w| (BAPT) or the
+    external command vh_cmd (Q10 V, through command_dvh)."""
     if c.policy == EXTERNAL:
-        return np.int64(dvh_ext)
+        return command_dvh(s, c, vh_cmd)
     if c.policy == FIXED:
         return np.int64(c.vh_fixed) - np.int64(s.vh)
     one = np.int64(1) << np.int64(20)
@@ -95,8 +117,8 @@ def target_dvh(s, c, i_q, w, dvh_ext) -> np.int64:
 
 
 @_jit
-def actor_dvh(c, y) -> np.int64:
-    """The actor's output y (int32, LSBs of 2^-(Q_V + actor_shift) V) as dV_h in Q10 V."""
+def actor_cmd(c, y) -> np.int64:
+    """The actor's output y (int32, LSBs of 2^-(Q_V + actor_shift) V) as a command in Q10 V."""
     return rshift_round(np.int64(y), c.actor_shift)
 
 
