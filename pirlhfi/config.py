@@ -100,6 +100,20 @@ class RunConfig:
         env = dataclasses.replace(self.env, reward=self.reward(algo))
         return HfiAmplitudeVecEnv(num_envs, env, self.pars, self.ctrl, gamma=self.train.gamma)
 
+    def validator(self, algo: str):
+        """The trainer's validation score for an algorithm's runs (train/validation.py), or
+        None when [train] eval_every is 0."""
+        if not self.train.eval_every:
+            return None
+        from pirlhfi.train.validation import Validator
+
+        t = self.train
+        episode_s = self.env.n_steps * self.pars.timing.n_slow * self.pars.timing.T_s
+        return Validator(
+            self.pars, self.ctrl, self.reward(algo), self.env.max_rpm, episode_s,
+            t.eval_episodes, t.eval_seed,
+        )  # fmt: skip
+
     def env_meta(self, algo: str) -> dict[str, Any]:
         """What a training run records about its environment (result.json, checkpoint): the
         source, the plant, the controller tuning and the algorithm's env settings."""

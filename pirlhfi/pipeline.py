@@ -71,7 +71,7 @@ def _train_one(cfg: config_mod.RunConfig, algo: str, seed: int, out: str) -> dic
     resume = checkpoint.exists(Path(out) / "checkpoint")
     return ddpg.train(
         cfg.ddpg(algo, seed), lambda n: cfg.make_env(algo, n), out, resume=resume,
-        progress=False, env_meta=cfg.env_meta(algo),
+        progress=False, env_meta=cfg.env_meta(algo), validate=cfg.validator(algo),
     )  # fmt: skip
 
 

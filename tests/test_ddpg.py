@@ -24,7 +24,7 @@ from pirlhfi.train import checkpoint
 from pirlhfi.train.ddpg import LOG_COLUMNS, DDPGConfig, Learner, converged, train
 
 sys.path.insert(0, str(Path(__file__).parent))
-from toy_env import A_MAX, A_MIN, make_toy_env
+from toy_env import A_MAX, A_MIN, make_toy_env, toy_validate
 
 # 4 envs; random warm-up episodes lose lock within tens of steps, learnt ones last 300 steps.
 SHORT = DDPGConfig(
@@ -101,7 +101,7 @@ def test_update_matches_a_textbook_ddpg_step() -> None:
         "a": copy.deepcopy(learner.actor),
         "c": copy.deepcopy(learner.critic),
         "at": copy.deepcopy(learner.actor_target),
-        "ct": copy.deepcopy(learner.critic_target),
+        "ct": copy.deepcopy(learner.critic_targets[0]),
     }
     opts = {
         "a": torch.optim.Adam(nets["a"].parameters(), lr=cfg.actor_lr),
@@ -116,16 +116,103 @@ def test_update_matches_a_textbook_ddpg_step() -> None:
             "next_obs": torch.randn(128, 3, generator=g),
             "terminated": (torch.rand(128, 1, generator=g) < 0.1).float(),
         }
-        learner.update(b)
+        learner.update(b, g)
         _reference_update(nets, opts, b, cfg.gamma, cfg.tau)
     for mine, ref in (
         (learner.actor, nets["a"]),
         (learner.critic, nets["c"]),
         (learner.actor_target, nets["at"]),
-        (learner.critic_target, nets["ct"]),
+        (learner.critic_targets[0], nets["ct"]),
     ):
         for p, q in zip(mine.parameters(), ref.parameters(), strict=True):
             torch.testing.assert_close(p, q, rtol=1e-5, atol=1e-6)
+
+
+def _reference_td3(nets: dict, opts: dict, b: dict, cfg, k: int, noise: torch.Tensor) -> None:
+    """Textbook TD3 step (Fujimoto et al. 2018), written apart from Learner: the smaller twin
+    target with smoothed target actions, both critics on it, the actor and the targets every
+    policy_delay-th step."""
+    dv = 0.3
+    with torch.no_grad():
+        clip = cfg.target_noise_clip * dv
+        a2 = (nets["at"](b["next_obs"]) + noise.clamp(-clip, clip)).clamp(-dv, dv)
+        q = torch.minimum(nets["ct"](b["next_obs"], a2), nets["ct2"](b["next_obs"], a2))
+        y = b["reward"] + cfg.gamma * (1 - b["terminated"]) * q
+    opts["c"].zero_grad()
+    loss = sum(((nets[c](b["obs"], b["action"]) - y) ** 2).mean() for c in ("c", "c2"))
+    loss.backward()
+    opts["c"].step()
+    if k % cfg.policy_delay:
+        return
+    opts["a"].zero_grad()
+    (-nets["c"](b["obs"], nets["a"](b["obs"])).mean()).backward()
+    opts["a"].step()
+    with torch.no_grad():
+        for net, tgt in (("a", "at"), ("c", "ct"), ("c2", "ct2")):
+            for p, pt in zip(nets[net].parameters(), nets[tgt].parameters(), strict=True):
+                pt.copy_(cfg.tau * p + (1 - cfg.tau) * pt)
+
+
+def test_td3_update_matches_a_textbook_td3_step() -> None:
+    cfg = DDPGConfig(td3=True)
+    torch.manual_seed(0)
+    learner = Learner(cfg, np.array([1.0, -2.0, 0.0]), np.array([2.0, 1.0, 0.5]), 0.3)
+    assert len(learner.critics) == 2
+    names = {"a": learner.actor, "c": learner.critics[0], "c2": learner.critics[1]}
+    names |= {"at": learner.actor_target, "ct": learner.critic_targets[0]}
+    names |= {"ct2": learner.critic_targets[1]}
+    nets = {k: copy.deepcopy(v) for k, v in names.items()}
+    opts = {
+        "a": torch.optim.Adam(nets["a"].parameters(), lr=cfg.actor_lr),
+        "c": torch.optim.Adam(
+            [*nets["c"].parameters(), *nets["c2"].parameters()], lr=cfg.critic_lr
+        ),  # fmt: skip
+    }
+    g = torch.Generator().manual_seed(1)
+    for k in range(1, 13):
+        b = {
+            "obs": torch.randn(128, 3, generator=g),
+            "action": 0.3 * torch.rand(128, 1, generator=g) - 0.15,
+            "reward": torch.randn(128, 1, generator=g),
+            "next_obs": torch.randn(128, 3, generator=g),
+            "terminated": (torch.rand(128, 1, generator=g) < 0.1).float(),
+        }
+        state = g.get_state()
+        noise = torch.randn(128, 1, generator=g) * (cfg.target_noise * 0.3)
+        g.set_state(state)  # the learner draws the same smoothing noise
+        _, actor_loss = learner.update(b, g)
+        assert (actor_loss is None) == bool(k % cfg.policy_delay)
+        _reference_td3(nets, opts, b, cfg, k, noise)
+    for name, net in names.items():
+        for p, q in zip(net.parameters(), nets[name].parameters(), strict=True):
+            torch.testing.assert_close(p, q, rtol=1e-5, atol=1e-6, msg=name)
+
+
+def test_validation_keeps_the_best_actor_and_stops_on_a_plateau(tmp_path) -> None:
+    """eval_every with a scripted score: the run keeps the actor of the best score, logs every
+    validation, and stops after stop_on_plateau validations without a better one."""
+    from pirlhfi.train.actor_io import load_actor
+
+    scores = iter([5.0, 3.0, 4.0, 4.5, 3.5, 9.0, 9.0])
+    seen = []
+
+    def validate(actor) -> float:
+        seen.append({k: v.clone() for k, v in actor.state_dict().items()})
+        return next(scores)
+
+    cfg = replace(SHORT, episodes=400, eval_every=4, stop_on_plateau=3, checkpoint_every=400)
+    result = train(cfg, make_toy_env, tmp_path / "run", progress=False, validate=validate)
+    assert result["stopped_on_plateau"] and [s for _, s in result["validations"]] == [
+        5.0, 3.0, 4.0, 4.5, 3.5,
+    ]  # fmt: skip
+    assert result["best_validation"]["score"] == 3.0
+    best, _ = load_actor(tmp_path / "run")
+    last, _ = load_actor(tmp_path / "run" / "actor_last.safetensors")
+    for k, v in best.state_dict().items():
+        torch.testing.assert_close(v, seen[1][k])
+    assert any(not torch.equal(v, last.state_dict()[k]) for k, v in best.state_dict().items())
+    rows = (tmp_path / "run" / "eval_log.csv").read_text().splitlines()
+    assert len(rows) == 1 + 5 and rows[0].startswith("episode,")
 
 
 def test_output_folder_and_log(short_run: Path) -> None:
@@ -192,23 +279,33 @@ _CHILD = """
 import sys
 sys.path.insert(0, {tests!r})
 from dataclasses import replace
-from toy_env import make_toy_env
+from toy_env import make_toy_env, toy_validate
 from pirlhfi.train.ddpg import DDPGConfig, train
 cfg = DDPGConfig(**{cfg!r})
-train(replace(cfg, hidden=tuple(cfg.hidden)), make_toy_env, {out!r}, resume={resume}, progress=False)
+train(replace(cfg, hidden=tuple(cfg.hidden)), make_toy_env, {out!r}, resume={resume},
+      progress=False, validate=toy_validate if cfg.eval_every else None)
 """
 
 
-def _child(out: Path, resume: bool) -> subprocess.Popen:
-    cfg = {k: v for k, v in SHORT.__dict__.items()}
-    code = _CHILD.format(tests=str(Path(__file__).parent), cfg=cfg, out=str(out), resume=resume)
+def _child(out: Path, resume: bool, cfg: DDPGConfig = SHORT) -> subprocess.Popen:
+    fields = dict(cfg.__dict__)
+    code = _CHILD.format(tests=str(Path(__file__).parent), cfg=fields, out=str(out), resume=resume)
     env = {**os.environ, "PYTHONHASHSEED": "0"}
     return subprocess.Popen([sys.executable, "-c", code], env=env)
 
 
-def test_resume_after_sigkill_ends_with_identical_weights(short_run: Path, tmp_path) -> None:
+SHORT_TD3 = replace(SHORT, td3=True, eval_every=3, reward_scale=0.5)
+
+
+@pytest.mark.parametrize("cfg", [SHORT, SHORT_TD3], ids=["ddpg", "td3+validation"])
+def test_resume_after_sigkill_ends_with_identical_weights(cfg, short_run: Path, tmp_path) -> None:
+    if cfg is SHORT:
+        reference = short_run
+    else:
+        reference = tmp_path / "reference"
+        train(cfg, make_toy_env, reference, progress=False, validate=toy_validate)
     out = tmp_path / "killed"
-    proc = _child(out, resume=False)
+    proc = _child(out, resume=False, cfg=cfg)
     marker = out / "checkpoint" / checkpoint.MARKER
     deadline = time.monotonic() + 120
     # Kill once a checkpoint with learning in it (episode >= 15 of 20) is committed.
@@ -222,11 +319,14 @@ def test_resume_after_sigkill_ends_with_identical_weights(short_run: Path, tmp_p
     assert not (out / "result.json").exists()
     at_kill = int(json.loads(marker.read_text())["file"][6:13])
     rows_at_kill = _rows(out)[:at_kill]
-    assert _child(out, resume=True).wait() == 0
+    assert _child(out, resume=True, cfg=cfg).wait() == 0
     assert _rows(out)[:at_kill] == rows_at_kill  # continued from the checkpoint, not restarted
-    assert _sha(out / "actor.safetensors") == _sha(short_run / "actor.safetensors")
+    assert _sha(out / "actor.safetensors") == _sha(reference / "actor.safetensors")
     strip = [{k: v for k, v in r.items() if k != "wall_s"} for r in _rows(out)]
-    assert strip == [{k: v for k, v in r.items() if k != "wall_s"} for r in _rows(short_run)]
+    assert strip == [{k: v for k, v in r.items() if k != "wall_s"} for r in _rows(reference)]
+    if cfg.eval_every:
+        a, b = (json.loads((d / "result.json").read_text()) for d in (out, reference))
+        assert a["validations"] == b["validations"] and len(a["validations"]) >= 5
 
 
 def test_cli_trains_on_the_hfi_env_and_refuses_to_overwrite(tmp_path) -> None:

@@ -125,3 +125,16 @@ class ToyAmplitudeVecEnv(VectorEnv):
 def make_toy_env(num_envs: int, lam: float = 0.0) -> ToyAmplitudeVecEnv:
     """The trainer's ``make_env(num_envs)`` hook for the toy task (lam: its amplitude cost)."""
     return ToyAmplitudeVecEnv(num_envs, lam)
+
+
+def toy_validate(actor) -> float:
+    """A deterministic validation score of an actor on the toy task (no random draws): the mean
+    squared gap between its step and the step that closes the error, on fixed observations."""
+    import torch
+
+    err = torch.linspace(-0.9, 0.9, 19)
+    obs = torch.stack([2.0 + 0 * err, 2.0 + err, err, 0 * err, 1.0 + 0 * err], dim=1)
+    with torch.no_grad():
+        step = actor(obs)[:, 0]
+    want = err.clamp(-float(actor.dv_max), float(actor.dv_max))
+    return float(torch.mean((step - want) ** 2))

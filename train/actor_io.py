@@ -92,19 +92,20 @@ def load_actor(source: str | Path):
     return actor.eval(), hashlib.sha256(raw).hexdigest()
 
 
-def save_actor(actor, run_dir: str | Path, meta: dict | None = None) -> None:
-    """Write ``actor.safetensors`` + ``actor.json`` into run_dir (the format load_actor reads):
+def save_actor(actor, run_dir: str | Path, meta: dict | None = None, name: str = "actor") -> None:
+    """Write ``<name>.safetensors`` + ``<name>.json`` into run_dir (the format load_actor reads;
+    name "actor" is the run's actor):
     the tensors (normalization included) and n_obs, hidden, dv_max (V), plus the JSON-able
     ``meta`` entries (the trainer adds algo and seed)."""
     from safetensors.torch import save
 
     run_dir = Path(run_dir)
     state = {k: v.detach().contiguous() for k, v in actor.state_dict().items()}
-    write_bytes_atomic(run_dir / "actor.safetensors", save(state))
+    write_bytes_atomic(run_dir / f"{name}.safetensors", save(state))
     info = {"n_obs": actor.n_obs, "hidden": list(actor.hidden), "dv_max": float(actor.dv_max)}
     info["command"] = actor.command
     info |= meta or {}
-    write_text_atomic(run_dir / "actor.json", json.dumps(info, indent=2) + "\n")
+    write_text_atomic(run_dir / f"{name}.json", json.dumps(info, indent=2) + "\n")
 
 
 class IntegerActor(NamedTuple):

@@ -78,24 +78,30 @@ def run_info(folder: Path) -> tuple[str, dict]:
     return str(meta.get("algo", "")), training
 
 
-def _actor_policy(spec: str, base: CtrlPars) -> Policy:
+def actor_policy(actor, base: CtrlPars, name: str, algo: str = "", training=None) -> Policy:
+    """A float actor (networks.Actor) driving the controller's external input every 1 ms, on
+    the controller's own observation, exactly as in training."""
     import torch
 
-    folder = Path(spec.split(":", 1)[1])
-    actor, _ = actor_io.load_actor(folder)
     n_obs = actor.n_obs
-    algo, training = run_info(folder)
     if n_obs not in (5, 6):
-        raise ModelFileError(f"{spec}: actor takes {n_obs} inputs; the controller offers 5 or 6")
+        raise ModelFileError(f"{name}: actor takes {n_obs} inputs; the controller offers 5 or 6")
 
     def act(obs_vec: np.ndarray) -> np.ndarray:
         with torch.no_grad():
             x = torch.from_numpy(obs_si(obs_vec, n_obs))
             return actor(x).numpy()[:, 0].astype(np.float64)
 
-    name = f"{ALGO_LABEL.get(algo, 'actor')} [{folder.name}]"
     ctrl = base.with_changes(policy="external", vh_command=actor.command)
-    return Policy(name, ctrl, act, float(actor.dv_max), PAPER_ROW.get(algo, ""), training)
+    return Policy(name, ctrl, act, float(actor.dv_max), PAPER_ROW.get(algo, ""), training or {})
+
+
+def _actor_policy(spec: str, base: CtrlPars) -> Policy:
+    folder = Path(spec.split(":", 1)[1])
+    actor, _ = actor_io.load_actor(folder)
+    algo, training = run_info(folder)
+    name = f"{ALGO_LABEL.get(algo, 'actor')} [{folder.name}]"
+    return actor_policy(actor, base, name, algo, training)
 
 
 def embedded_policy(

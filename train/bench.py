@@ -157,7 +157,7 @@ def _our_update_block(make_env, args: TrainBenchOptions):
     def block(n: int) -> None:
         for _ in range(n):
             rb.sample_into(idx, batch, gen)
-            learner.update(batch)
+            learner.update(batch, gen)
 
     return block
 

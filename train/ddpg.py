@@ -102,12 +102,16 @@ class Learner:
             torch.as_tensor(obs_mean), torch.as_tensor(obs_scale), dv_max, cfg.hidden, command
         )
         self.critic = Critic(self.actor, cfg.hidden)
+        self.critics = [self.critic] + ([Critic(self.actor, cfg.hidden)] if cfg.td3 else [])
         self.actor_target = copy.deepcopy(self.actor)
-        self.critic_target = copy.deepcopy(self.critic)
+        self.critic_targets = [copy.deepcopy(c) for c in self.critics]
         self.actor_params = list(self.actor.parameters())
-        self.critic_params = list(self.critic.parameters())
-        self.target_params = [*self.actor_target.parameters(), *self.critic_target.parameters()]
+        self.critic_params = [p for c in self.critics for p in c.parameters()]
+        self.target_params = [*self.actor_target.parameters()]
+        self.target_params += [p for c in self.critic_targets for p in c.parameters()]
         self.online_params = [*self.actor_params, *self.critic_params]
+        self.dv_max = float(dv_max)
+        self.n_updates = 0
         for p in self.target_params:
             p.requires_grad_(False)
         self.actor_opt = torch.optim.Adam(self.actor_params, lr=cfg.actor_lr, fused=True)
@@ -120,17 +124,33 @@ class Learner:
         for group in self.critic_opt.param_groups:
             group["lr"] = critic_lr
 
-    def update(self, b: dict[str, torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor]:
-        """One critic step, one actor step, one soft target update on batch ``b``; the two losses."""
+    def update(
+        self, b: dict[str, torch.Tensor], gen: torch.Generator
+    ) -> tuple[torch.Tensor, torch.Tensor | None]:
+        """One critic step on batch ``b`` and (DDPG: every time; TD3: every policy_delay-th)
+        one actor step and soft target update; the critic loss and the actor loss (None when
+        the actor did not step). gen draws TD3's target smoothing noise."""
         cfg = self.cfg
         with torch.no_grad():
-            q_next = self.critic_target(b["next_obs"], self.actor_target(b["next_obs"]))
+            a_next = self.actor_target(b["next_obs"])
+            if cfg.td3 and cfg.target_noise > 0:
+                eps = torch.randn(a_next.shape, generator=gen) * (cfg.target_noise * self.dv_max)
+                clip = cfg.target_noise_clip * self.dv_max
+                a_next = (a_next + eps.clamp(-clip, clip)).clamp(-self.dv_max, self.dv_max)
+            q_next = self.critic_targets[0](b["next_obs"], a_next)
+            for c in self.critic_targets[1:]:  # TD3: the smaller of the twin estimates
+                q_next = torch.minimum(q_next, c(b["next_obs"], a_next))
             target = b["reward"] + cfg.gamma * (1.0 - b["terminated"]) * q_next
-        critic_loss = torch.nn.functional.mse_loss(self.critic(b["obs"], b["action"]), target)
+        critic_loss = sum(
+            torch.nn.functional.mse_loss(c(b["obs"], b["action"]), target) for c in self.critics
+        )
         critic_grads = torch.autograd.grad(critic_loss, self.critic_params)
         for p, g in zip(self.critic_params, critic_grads, strict=True):
             p.grad = g
         self.critic_opt.step()
+        self.n_updates += 1
+        if cfg.td3 and self.n_updates % cfg.policy_delay:
+            return critic_loss.detach(), None
         # The actor's loss differentiates through the critic; grad() w.r.t. the actor's
         # parameters only leaves the critic's .grad untouched.
         actor_loss = -self.critic(b["obs"], self.actor(b["obs"])).mean()
@@ -144,21 +164,30 @@ class Learner:
 
     def state_dict(self) -> dict:
         """Networks and optimizers, for a checkpoint."""
-        return {
+        state = {
             "actor": self.actor.state_dict(),
-            "critic": self.critic.state_dict(),
             "actor_target": self.actor_target.state_dict(),
-            "critic_target": self.critic_target.state_dict(),
             "actor_opt": self.actor_opt.state_dict(),
             "critic_opt": self.critic_opt.state_dict(),
+            "n_updates": self.n_updates,
         }
+        for k, (c, t) in enumerate(zip(self.critics, self.critic_targets, strict=True)):
+            suffix = "" if k == 0 else str(k + 1)
+            state[f"critic{suffix}"] = c.state_dict()
+            state[f"critic{suffix}_target"] = t.state_dict()
+        return state
 
     def load_state_dict(self, state: dict) -> None:
         """Restore what ``state_dict`` returned."""
-        for name in ("actor", "critic", "actor_target", "critic_target"):
-            getattr(self, name).load_state_dict(state[name])
+        self.actor.load_state_dict(state["actor"])
+        self.actor_target.load_state_dict(state["actor_target"])
+        for k, (c, t) in enumerate(zip(self.critics, self.critic_targets, strict=True)):
+            suffix = "" if k == 0 else str(k + 1)
+            c.load_state_dict(state[f"critic{suffix}"])
+            t.load_state_dict(state[f"critic{suffix}_target"])
         self.actor_opt.load_state_dict(state["actor_opt"])
         self.critic_opt.load_state_dict(state["critic_opt"])
+        self.n_updates = int(state["n_updates"])
 
 
 def converged(rewards: list[float], window: int, tol: float) -> bool:
@@ -184,6 +213,17 @@ def _check_env(envs) -> None:
         raise ParameterError(f"action space must be (1,), got {envs.single_action_space.shape}")
 
 
+EVAL_COLUMNS = ("episode", "env_steps", "wall_s", "score", "best_score")
+
+
+def _trim_evals(path: Path, n: int) -> None:
+    """Keep the header and the first n validation rows (rows after the checkpoint go)."""
+    lines = path.read_text(encoding="utf-8").splitlines(keepends=True) if path.exists() else []
+    if len(lines) < 1 + n:
+        raise ModelFileError(f"{path} has {max(len(lines) - 1, 0)} rows, checkpoint needs {n}")
+    write_text_atomic(path, "".join(lines[: 1 + n]))
+
+
 def _trim_log(path: Path, episodes: int) -> None:
     """Keep the header and the first ``episodes`` rows (rows written after the checkpoint go)."""
     lines = path.read_text(encoding="utf-8").splitlines(keepends=True) if path.exists() else []
@@ -202,8 +242,16 @@ def train(
     resume: bool = False,
     progress: bool = True,
     env_meta: dict | None = None,
+    validate: Callable[[Actor], float] | None = None,
 ) -> dict:
     """Train per ``cfg`` on ``make_env(cfg.num_envs)``, writing everything into ``out``.
+
+    validate (needed when cfg.eval_every > 0): the validation score of a deterministic actor,
+    lower is better (e.g. the mean cost J on a fixed set of training-distribution episodes);
+    it must not draw from torch's global generator. Every eval_every episodes the actor is
+    scored (eval_log.csv); the best scored actor is the run's actor.safetensors (the last one
+    actor_last.safetensors), and with stop_on_plateau the run ends after that many
+    validations without a better score.
 
     With ``resume`` a committed checkpoint in ``out/checkpoint`` is continued exactly (same
     config and ``env_meta`` required); without it, ``out`` must not already hold one.
@@ -247,7 +295,11 @@ def train(
     ep_vh_sum = np.zeros(n)
     ep_len = np.zeros(n, dtype=np.int64)
     loss_sum = torch.zeros(2)  # critic, actor losses summed since the last logged episode
-    loss_count = 0
+    loss_count = torch.zeros(2)  # how many of each were summed
+    evals: list[list[float]] = []  # [episode, score] of every validation
+    best_score, best_actor, since_best = math.inf, None, 0
+    if cfg.eval_every and validate is None:
+        raise ParameterError("eval_every > 0 needs a validate function")
 
     if resume and checkpoint.exists(ckpt_dir):
         state = checkpoint.load(ckpt_dir)
@@ -277,10 +329,17 @@ def train(
         obs, ep_return = loop["obs"], loop["ep_return"]
         ep_vh_sum, ep_len = loop["ep_vh_sum"], loop["ep_len"]
         loss_sum, loss_count = loop["loss_sum"], loop["loss_count"]
+        evals = [[float(e), float(s)] for e, s in loop["evals"]]
+        best_score, since_best = float(loop["best_score"]), int(loop["since_best"])
+        best_actor = state["best_actor"]
         _trim_log(log_path, episodes)
+        if cfg.eval_every:
+            _trim_evals(out / "eval_log.csv", len(evals))
     else:
         out.mkdir(parents=True, exist_ok=True)
         write_text_atomic(log_path, ",".join(LOG_COLUMNS) + "\n")
+        if cfg.eval_every:
+            write_text_atomic(out / "eval_log.csv", ",".join(EVAL_COLUMNS) + "\n")
 
     def save_checkpoint(wall_s: float) -> None:
         checkpoint.save(
@@ -295,6 +354,7 @@ def train(
                     "trainer": gen.get_state(),
                 },
                 "env": envs.get_state(),
+                "best_actor": best_actor,
                 "loop": {
                     "episodes": episodes,
                     "env_steps": env_steps,
@@ -309,6 +369,9 @@ def train(
                     "ep_len": ep_len,
                     "loss_sum": loss_sum,
                     "loss_count": loss_count,
+                    "evals": np.array(evals, dtype=np.float64).reshape(-1, 2),
+                    "best_score": best_score,
+                    "since_best": since_best,
                 },
             },
             tag=f"{episodes:07d}",
@@ -318,8 +381,11 @@ def train(
     bar = tqdm(total=cfg.episodes, initial=episodes, disable=not progress, unit="ep", desc=cfg.algo)
     with open(log_path, "a", newline="", encoding="utf-8") as log_file:
         log = csv.writer(log_file)
-        while episodes < cfg.episodes and not (
-            cfg.stop_at_convergence and converged_at is not None
+        plateau = bool(cfg.stop_on_plateau) and since_best >= cfg.stop_on_plateau
+        while (
+            episodes < cfg.episodes
+            and not plateau
+            and not (cfg.stop_at_convergence and converged_at is not None)
         ):
             frac = episodes / cfg.episodes
             sigma = cfg.noise_start + (cfg.noise_end - cfg.noise_start) * frac
@@ -343,7 +409,7 @@ def train(
             real_next = np.array(next_obs, dtype=np.float32, copy=True)
             if done.any():
                 real_next[done] = np.stack(infos["final_obs"][done])
-            rb.add(obs, action_np, reward, real_next, terminated)
+            rb.add(obs, action_np, reward * cfg.reward_scale, real_next, terminated)
             obs = next_obs
             env_steps += n
 
@@ -351,10 +417,12 @@ def train(
             due = math.floor(max(0, env_steps - cfg.learning_starts) * cfg.updates_per_transition)
             while updates < due:
                 rb.sample_into(idx, batch, gen)
-                critic_loss, actor_loss = learner.update(batch)
+                critic_loss, actor_loss = learner.update(batch, gen)
                 loss_sum[0] += critic_loss
-                loss_sum[1] += actor_loss
-                loss_count += 1
+                loss_count[0] += 1
+                if actor_loss is not None:
+                    loss_sum[1] += actor_loss
+                    loss_count[1] += 1
                 updates += 1
 
             # Book-keep finished episodes.
@@ -364,7 +432,7 @@ def train(
             if not done.any():
                 continue
             wall_s = wall_before + time.perf_counter() - t0
-            losses = (loss_sum / loss_count).tolist() if loss_count else [math.nan, math.nan]
+            losses = (loss_sum / loss_count).tolist()  # NaN where none were summed
             before = episodes
             for i in np.flatnonzero(done):
                 episodes += 1
@@ -382,7 +450,19 @@ def train(
                 ep_return[i] = ep_vh_sum[i] = ep_len[i] = 0
             log_file.flush()
             loss_sum.zero_()
-            loss_count = 0
+            loss_count.zero_()
+            if cfg.eval_every and episodes // cfg.eval_every > before // cfg.eval_every:
+                with torch.no_grad():
+                    score = float(validate(learner.actor))
+                evals.append([float(episodes), score])
+                if score < best_score:
+                    best_score, since_best = score, 0
+                    best_actor = {k: v.clone() for k, v in learner.actor.state_dict().items()}
+                else:
+                    since_best += 1
+                with open(out / "eval_log.csv", "a", encoding="utf-8") as f:
+                    f.write(f"{episodes},{env_steps},{wall_s:.3f},{score:.6g},{best_score:.6g}\n")
+                plateau = bool(cfg.stop_on_plateau) and since_best >= cfg.stop_on_plateau
             bar.update(episodes - before)
             bar.set_postfix(reward=f"{rewards[-1]:.3g}", V_h=f"{mean_vh:.2f}")
             if episodes // cfg.checkpoint_every > before // cfg.checkpoint_every:
@@ -391,7 +471,13 @@ def train(
 
     wall_s = wall_before + time.perf_counter() - t0
     save_checkpoint(wall_s)
-    save_actor(learner.actor, out, {"algo": cfg.algo, "seed": cfg.seed})
+    meta = {"algo": cfg.algo, "seed": cfg.seed}
+    if cfg.eval_every:
+        save_actor(learner.actor, out, meta, name="actor_last")
+        if best_actor is not None:
+            learner.actor.load_state_dict(best_actor)
+        meta["validation_score"] = best_score if best_actor is not None else None
+    save_actor(learner.actor, out, meta)
     window = rewards[-cfg.convergence_window :]
     result = {
         "algo": cfg.algo,
@@ -402,6 +488,11 @@ def train(
         "converged_at_episode": converged_at,
         "converged_wall_s": converged_wall,
         "final_reward_mean": float(np.mean(window)) if window else None,
+        "stopped_on_plateau": bool(plateau),
+        "validations": evals,
+        "best_validation": None
+        if best_actor is None
+        else {"score": best_score, "episode": evals[int(np.argmin([e[1] for e in evals]))][0]},
         "wall_s": wall_s,
         "config": asdict(cfg),
         "env": env_meta or {},

@@ -36,6 +36,18 @@ class DDPGConfig:
     convergence_tol: float = 0.005  # relative change of the windowed mean reward
     stop_at_convergence: bool = False
     checkpoint_every: int = 100  # episodes
+    reward_scale: float = 1.0  # rewards are multiplied by this before the critic sees them
+    td3: bool = False  # TD3 (Fujimoto 2018): twin critics (the smaller target Q), target
+    # policy smoothing, delayed actor and target updates; off: the paper's DDPG
+    policy_delay: int = 2  # TD3: critic updates per actor and target update
+    target_noise: float = 0.2  # TD3: target smoothing noise σ, fraction of the action bound
+    target_noise_clip: float = 0.5  # TD3: its clip, fraction of the action bound
+    eval_every: int = 0  # episodes between validations of the deterministic actor (0: none);
+    # with it the run keeps the best validated actor (actor.safetensors; the last one in
+    # actor_last.safetensors)
+    stop_on_plateau: int = 0  # stop after this many validations without a better score (0: no)
+    eval_episodes: int = 16  # validation set: training-distribution episodes (fixed profiles)
+    eval_seed: int = 7777  # their seed (profiles and sensor noise), apart from the training's
 
     def __post_init__(self) -> None:
         if self.algo not in rw.ALGOS:
@@ -59,6 +71,22 @@ class DDPGConfig:
             )
         if not (0 < self.convergence_tol < 1):
             raise ParameterError(f"convergence_tol must be in (0, 1), got {self.convergence_tol}")
+        if not (math.isfinite(self.reward_scale) and self.reward_scale > 0):
+            raise ParameterError(f"reward_scale must be finite and > 0, got {self.reward_scale}")
+        if not (isinstance(self.policy_delay, int) and self.policy_delay >= 1):
+            raise ParameterError(f"policy_delay must be an integer >= 1, got {self.policy_delay}")
+        for name in ("target_noise", "target_noise_clip"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0):
+                raise ParameterError(f"{name} must be finite and >= 0, got {v!r}")
+        if not (isinstance(self.eval_episodes, int) and self.eval_episodes >= 1):
+            raise ParameterError(f"eval_episodes must be an integer >= 1, got {self.eval_episodes}")
+        for name in ("eval_every", "stop_on_plateau", "eval_seed"):
+            v = getattr(self, name)
+            if not (isinstance(v, int) and v >= 0):
+                raise ParameterError(f"{name} must be an integer >= 0, got {v!r}")
+        if self.stop_on_plateau and not self.eval_every:
+            raise ParameterError("stop_on_plateau needs eval_every > 0 (it counts validations)")
         if not self.hidden or any(int(h) < 1 for h in self.hidden):
             raise ParameterError(
                 f"hidden must be a non-empty tuple of sizes >= 1, got {self.hidden}"

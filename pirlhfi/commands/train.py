@@ -61,6 +61,7 @@ def run(args: argparse.Namespace) -> int:
         resume=args.resume,
         progress=not args.quiet,
         env_meta=cfg.env_meta(args.algo),
+        validate=cfg.validator(args.algo),
     )
     print(
         f"{result['episodes']} episodes in {result['wall_s']:.1f} s; converged at episode "

@@ -1,0 +1,41 @@
+"""The trainer's validation score: the mean cost J of a deterministic actor on a fixed set of
+training-distribution episodes (scenarios.training_set, its own seed), the evaluation's
+closed loop (evaluate.run_policy) with the actor driving the controller's external input."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from pirlhfi.sim.ctrl_pars import CtrlPars
+from pirlhfi.sim.params import SimPars
+from pirlhfi.train import reward as rw
+from pirlhfi.train import scenarios
+from pirlhfi.train.baselines import actor_policy
+from pirlhfi.train.evaluate import run_policy
+
+__all__ = ["Validator"]
+
+
+class Validator:
+    """``Validator(pars, ctrl, rp, max_rpm, episode_s, n, seed)(actor) -> mean J``: n episodes
+    of episode_s seconds drawn (seed) as the training environment draws them; the same
+    episodes and sensor noise at every call (lower is better)."""
+
+    def __init__(
+        self,
+        pars: SimPars,
+        ctrl: CtrlPars,
+        rp: rw.RewardPars,
+        max_rpm: float,
+        episode_s: float,
+        n: int,
+        seed: int,
+    ) -> None:
+        self.pars, self.ctrl, self.rp, self.seed = pars, ctrl, rp, seed
+        self.sset = scenarios.training_set(pars, ctrl, max_rpm, episode_s, n, seed)
+
+    def __call__(self, actor) -> float:
+        """The actor's mean J over the validation episodes."""
+        p = actor_policy(actor, self.ctrl, "validation")
+        rows = run_policy(p, self.sset, self.pars, self.seed, self.rp, progress=False).rows
+        return float(np.mean([r["mean_cost_J"] for r in rows]))
