@@ -166,7 +166,7 @@ def test_td3_update_matches_a_textbook_td3_step() -> None:
         "a": torch.optim.Adam(nets["a"].parameters(), lr=cfg.actor_lr),
         "c": torch.optim.Adam(
             [*nets["c"].parameters(), *nets["c2"].parameters()], lr=cfg.critic_lr
-        ),  # fmt: skip
+        ),
     }
     g = torch.Generator().manual_seed(1)
     for k in range(1, 13):
