@@ -305,6 +305,26 @@ def lock_losses(theta_err: Any, threshold_deg: float = 45.0) -> tuple[Any, Metri
     return n, _out(np.mean(out, axis=0))
 
 
+def event_response(
+    w_m: Any, w_ref_e: Any, n_p: int, T_s: float, event_s: float, band_rpm: float = 5.0
+) -> tuple[float, float | None]:
+    """Speed response to a load or speed step at event_s (s): the largest |reference − speed|
+    after it (mechanical rpm) and the time (s) from the step until the speed stays within
+    band_rpm of the reference to the end of the trace (None if it never does). w_m: true
+    mechanical speed (rad/s); w_ref_e: the electrical speed reference (rad/s, the trace's
+    w_ref); one motor's 1-D arrays from t = 0."""
+    k0 = settle_index(T_s, event_s)
+    rpm = 60.0 / (2.0 * math.pi)
+    err = np.abs(_trace(w_ref_e, "w_ref")[k0:] / n_p - _trace(w_m, "w_m")[k0:]) * rpm
+    if err.size == 0:
+        raise ParameterError(f"event_response: no samples after {event_s} s")
+    outside = np.flatnonzero(err > band_rpm)
+    if outside.size == 0:
+        return float(err.max()), 0.0
+    last = int(outside[-1])
+    return float(err.max()), (None if last == err.size - 1 else (last + 1) * T_s)
+
+
 def vh_stats(V_h: Any) -> tuple[Metric, Metric, Metric]:
     """Mean, minimum and maximum of the carrier amplitude V_h (V) over the given samples."""
     v = _trace(V_h, "V_h")

@@ -321,3 +321,20 @@ def test_summarize_rejects_bad_traces():
         metrics.summarize(tr | {"T_e": np.where(tr["t"] > 0.2, np.inf, 5.0)}, PARS, 0.0)
     with pytest.raises(ValueError, match="empty window"):
         metrics.summarize(tr, PARS, settle_s=1.0)
+
+
+def test_event_response_by_hand():
+    """A speed that dips 30 rpm below a 100 rpm reference after a step at 0.1 s and is back
+    within 5 rpm from 0.15 s on: deviation 30 rpm, recovery 50 ms; never back: None."""
+    T_s, n_p = 1e-4, 4
+    t = np.arange(3000) * T_s
+    rpm = np.full(t.shape, 100.0)
+    dip = (t >= 0.1) & (t < 0.15)
+    rpm[dip] = 100.0 - 30.0 * np.sin(np.pi * (t[dip] - 0.1) / 0.05) - 6.0
+    w_m = rpm * 2 * np.pi / 60
+    w_ref = np.full(t.shape, 100.0 * 2 * np.pi / 60 * n_p)
+    dev, rec = metrics.event_response(w_m, w_ref, n_p, T_s, 0.1)
+    assert dev == pytest.approx(36.0, rel=1e-3)
+    assert rec == pytest.approx(0.05, abs=2 * T_s)
+    w_m[-1] = 0.0
+    assert metrics.event_response(w_m, w_ref, n_p, T_s, 0.1)[1] is None

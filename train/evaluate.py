@@ -22,7 +22,7 @@ import numpy as np
 
 from pirlhfi.sim import loop, profiles
 from pirlhfi.sim.errors import ParameterError
-from pirlhfi.sim.metrics import settle_index, summarize
+from pirlhfi.sim.metrics import event_response, settle_index, summarize
 from pirlhfi.sim.params import SimPars
 from pirlhfi.train import reward as rw
 from pirlhfi.train import scenarios
@@ -77,6 +77,7 @@ def mean_cost(trace: dict, pars: SimPars, rp: rw.RewardPars, settle_s: float) ->
     terms = rw.combine(c["theta_err_sq"], c["dT_hf"], c["P_loss"], 0.0, 0.0, rp)
     out = {k: float(np.mean(terms[k])) for k in ("cost_theta", "cost_torque", "cost_loss")}
     out["mean_cost_J"] = float(np.mean(terms["J"]))
+    out["cost_dT_nm"] = float(np.mean(c["dT_hf"]))  # the reward mode's ΔT_hf, mean per step
     for key, name in (("P_cu", "carrier_cu_w"), ("P_fe", "carrier_fe_w")):
         if key in c:
             out[name] = float(np.mean(c[key]))
@@ -127,6 +128,9 @@ def run_policy(
         row |= summarize(one, pp, sset.settle_s, thd_max_speed_spread=THD_SPEED_SPREAD)
         row |= mean_cost(one, pp, rp, sset.settle_s)
         row["lost"] = bool(row["lock_losses"] > 0)
+        if s.event_s is not None:
+            dev, rec = event_response(one["w_m"], one["w_ref"], pars.motor.n_p, T_s, s.event_s)
+            row["event_deviation_rpm"], row["event_recovery_ms"] = dev, rec and 1e3 * rec
         rows.append(row)
         if s.name in keep:
             traces[s.name] = {key: one[key].copy() for key in FIGURE_KEYS}
@@ -158,9 +162,13 @@ def aggregate(results: list[PolicyResult], sset: ScenarioSet, T_n: float) -> dic
     """Per policy: per-scenario means and standard deviations over the seeds, and the averages
     Table 2 uses. Returns {policy: {"scenarios": {name: {metric: (mean, std)}},
     "summary": {...}}}. Summary (means over seeds of per-seed averages, with the spread):
-    rms_pos_err_deg, hf_loss_w, mean_cost_J over the nominal scenarios (steady + dynamic);
-    torque_ripple_pct over the nominal scenarios with |mean torque| >= LOADED_PU T_n (N·m),
-    where eq. (12)'s ratio to the mean torque means something; thd_pct at the THD point; lock_losses summed over all scenarios;
+    rms_pos_err_deg, hf_loss_w, mean_cost_J, cost_dT_nm and the carrier's carrier_cu_w,
+    carrier_fe_w (reward mode "carrier") over the nominal scenarios (steady + dynamic);
+    torque_ripple_pct over the *steady* scenarios with |mean torque| >= LOADED_PU T_n (N·m),
+    where eq. (12)'s ratio to the mean torque means something (in a load step or ramp,
+    T_max − T_min is the commanded change); loadstep_deviation_rpm, loadstep_recovery_ms and
+    speedstep_recovery_ms: the speed response of the load-step and speed-step scenarios;
+    thd_pct at the THD point; lock_losses summed over all scenarios;
     vh_mean, vh_min, vh_max over the nominal scenarios; robust_R_pct / robust_noise_pct: mean
     change of the RMS position error of each robust scenario against its twin, in %."""
     metrics = ("rms_pos_err_deg", "torque_ripple_pct", "hf_loss_w", "mean_cost_J", "thd_pct")
@@ -180,9 +188,20 @@ def aggregate(results: list[PolicyResult], sset: ScenarioSet, T_n: float) -> dic
         for r in runs:
             rows = {row["scenario"]: row for row in r.rows}
             nom = [rows[n] for n in nominal if n in rows]
-            for m in ("rms_pos_err_deg", "hf_loss_w", "mean_cost_J"):
+            for m in ("rms_pos_err_deg", "hf_loss_w", "mean_cost_J", "cost_dT_nm"):
                 summ.setdefault(m, []).append(float(np.mean([x[m] for x in nom])))
-            loaded = [x for x in nom if abs(x["torque_mean_nm"]) >= LOADED_PU * T_n]
+            for m in ("carrier_cu_w", "carrier_fe_w"):
+                if all(m in x for x in nom):
+                    summ.setdefault(m, []).append(float(np.mean([x[m] for x in nom])))
+            for name, key, m in (
+                ("loadstep_100rpm", "loadstep_deviation_rpm", "event_deviation_rpm"),
+                ("loadstep_100rpm", "loadstep_recovery_ms", "event_recovery_ms"),
+                ("step_100-400rpm", "speedstep_recovery_ms", "event_recovery_ms"),
+            ):
+                if name in rows and rows[name].get(m) is not None:
+                    summ.setdefault(key, []).append(float(rows[name][m]))
+            steady = [x for x in nom if x["group"] == "steady"]
+            loaded = [x for x in steady if abs(x["torque_mean_nm"]) >= LOADED_PU * T_n]
             if loaded:
                 tr = float(np.mean([x["torque_ripple_pct"] for x in loaded]))
                 summ.setdefault("torque_ripple_pct", []).append(tr)

@@ -62,14 +62,25 @@ def _training(policy) -> tuple[str, str]:
     return ("not converged" if ep is None else str(ep)), ("–" if wall is None else f"{wall:.0f}")
 
 
+def added_loss(summary: dict) -> tuple:
+    """(mean, std) of the added loss: the carrier's copper + iron where measured (reward mode
+    carrier), else the HF copper loss of all HF current."""
+    cu, fe = summary.get("carrier_cu_w"), summary.get("carrier_fe_w")
+    if cu is None or fe is None or cu[0] is None:
+        return summary["hf_loss_w"]
+    return (cu[0] + fe[0], math.hypot(cu[1] or 0.0, fe[1] or 0.0))
+
+
 def table2_markdown(agg: dict, policies: list, sset: ScenarioSet, meta: dict) -> str:
     """The Markdown report text (see the module docstring)."""
     lines = ["# Evaluation: Table 2 (ours beside the paper's)", ""]
     lines += [
         f"Preset `{meta['preset']}`, seeds {meta['seeds']}, {len(sset.scenarios)} scenarios, "
         f"{sset.duration:g} s each, metrics from {sset.settle_s:g} s. Ours: mean over the "
-        f"steady and dynamic scenarios (torque ripple: those loaded with >= {LOADED_PU:g} T_n), "
-        "± std over seeds; paper: Table 2 / text.",
+        f"steady and dynamic scenarios (torque ripple: the steady ones loaded with >= "
+        f"{LOADED_PU:g} T_n), ± std over seeds; added loss: the carrier's copper + iron loss "
+        "(the HF copper loss of all HF current where the reward counts all of it); paper: "
+        "Table 2 / text.",
         "",
         "| controller | RMS pos. error (°e) ours | paper | torque ripple (%) ours | paper "
         "| added loss (W) ours | paper | episodes ours | paper | convergence (s) ours | paper |",
@@ -81,8 +92,8 @@ def table2_markdown(agg: dict, policies: list, sset: ScenarioSet, meta: dict) ->
         ep, wall = _training(p)
         lines.append(
             f"| {p.name} | {_fmt(s['rms_pos_err_deg'])} | {_paper(pap[0])} "
-            f"| {_fmt(s['torque_ripple_pct'], 1)} | {_paper(pap[1])} "
-            f"| {_fmt(s['hf_loss_w'], 3)} | {_paper(pap[2])} | {ep} | {_paper(pap[3])} "
+            f"| {_fmt(s.get('torque_ripple_pct', (None, None)), 1)} | {_paper(pap[1])} "
+            f"| {_fmt(added_loss(s), 3)} | {_paper(pap[2])} | {ep} | {_paper(pap[3])} "
             f"| {wall} | {_paper(pap[4])} |"
         )
     lines += [
@@ -103,6 +114,22 @@ def table2_markdown(agg: dict, policies: list, sset: ScenarioSet, meta: dict) ->
             f"| {_fmt(s.get('robust_noise_pct', (None, None)), 0)} "
             f"| {PAPER_ROBUST.get(p.paper, '–')} |"
         )
+    lines += [
+        "",
+        "| controller | carrier copper (W) | carrier iron (W) | ΔT_hf per step (N·m) "
+        "| load step: speed dip (rpm) | recovery (ms) | speed step: recovery (ms) |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for p in policies:
+        s = agg[p.name]["summary"]
+        none = (None, None)
+        lines.append(
+            f"| {p.name} | {_fmt(s.get('carrier_cu_w', none), 3)} "
+            f"| {_fmt(s.get('carrier_fe_w', none), 3)} | {_fmt(s['cost_dT_nm'], 4)} "
+            f"| {_fmt(s.get('loadstep_deviation_rpm', none), 1)} "
+            f"| {_fmt(s.get('loadstep_recovery_ms', none), 0)} "
+            f"| {_fmt(s.get('speedstep_recovery_ms', none), 0)} |"
+        )
     lines += ["", "## RMS position error per scenario (°e)", ""]
     lines.append("| scenario | group | " + " | ".join(p.name for p in policies) + " |")
     lines.append("|---|---|" + "---|" * len(policies))
@@ -112,8 +139,11 @@ def table2_markdown(agg: dict, policies: list, sset: ScenarioSet, meta: dict) ->
     lines += [
         "",
         "Definitions: RMS position error eq. (11) over the window; torque ripple eq. (12) "
-        "(T_max − T_min)/max(|T_avg|, 0.1 T_n); added loss 1.5 R_s mean(i_dh² + i_qh²) with the "
-        "HF part by an exact carrier-nulling moving average (sim/metrics.py); THD of the phase "
+        "(T_max − T_min)/max(|T_avg|, 0.1 T_n) on steady windows; carrier copper and iron loss: "
+        "the carrier-attributable HF (sim/hf.py: synchronous demodulation with the carrier's "
+        "phase) through R_s and the laminations' Bertotti loss; ΔT_hf: the reward's HF torque "
+        "ripple per 1 ms step; speed dip and recovery: the largest |reference − speed| after "
+        "the step and the time until the speed stays within 5 rpm; THD of the phase "
         "current over whole electrical periods (THD+N); lock losses: entries into "
         "|θ_err| > 45° e; mean cost J: eq. (5) per 1 ms step with the training weights; "
         "Δ: change of the RMS position error against the nominal twin scenario. "

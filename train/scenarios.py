@@ -52,6 +52,7 @@ class Scenario:
     noise_factor: float = 1.0  # plant sigma_i / nominal
     twin: str = ""  # name of the nominal scenario a robust one is compared with
     thd: bool = False  # the THD reporting point (100 rpm, nominal torque)
+    event_s: float | None = None  # s: a load or speed step whose speed response is reported
 
 
 @dataclass(frozen=True)
@@ -120,7 +121,7 @@ def full(pars: SimPars, ctrl: CtrlPars | None = None) -> ScenarioSet:
     out += [
         Scenario(
             "step_100-400rpm", "dynamic", "ramp:0:0.15:0:100,step:0.5:100:400",
-            f"ramp:0.1:0.2:0:{min(half, load_cap(pars, 400.0, vh_max)):.4g}",
+            f"ramp:0.1:0.2:0:{min(half, load_cap(pars, 400.0, vh_max)):.4g}", event_s=0.5,
         ),
         Scenario(
             "ramp_0-500rpm", "dynamic", "ramp:0.35:0.75:0:500",
@@ -128,7 +129,7 @@ def full(pars: SimPars, ctrl: CtrlPars | None = None) -> ScenarioSet:
         ),
         Scenario(
             "loadstep_100rpm", "dynamic", "ramp:0:0.15:0:100",
-            f"step:0.5:0:{min(T_n, load_cap(pars, 100.0, vh_max)):.4g}",
+            f"step:0.5:0:{min(T_n, load_cap(pars, 100.0, vh_max)):.4g}", event_s=0.5,
         ),
         Scenario(
             "loadramp_50rpm", "dynamic", "ramp:0:0.1:0:50",
