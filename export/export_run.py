@@ -25,7 +25,7 @@ import numpy as np
 from pirlhfi.sim.atomic import write_bytes_atomic, write_text_atomic
 from pirlhfi.sim.errors import ModelFileError, ParameterError
 from pirlhfi.sim.fw_ref.formats import OBS_LSB
-from pirlhfi.train.actor_io import MODEL_FILE, load_actor, model_bytes, save_actor
+from pirlhfi.train.actor_io import MODEL_FILE, actor_meta, load_actor, model_bytes, save_actor
 
 __all__ = ["export", "load_actor", "save_actor"]
 
@@ -87,8 +87,9 @@ def _check_inputs(q, x_cal: np.ndarray, seed: int) -> np.ndarray:
 
 
 def manifest(
-    q, actor, src_name, src_sha, calib_name, calib, x_cal, x_check, onnx_check, onnx_ops, files
-):
+    q, actor, src_name, src_sha, calib_name, calib, x_cal, x_check, onnx_check, onnx_ops, files,
+    algo="",
+):  # fmt: skip
     """The manifest.json content (deterministic for the same inputs: no times, no paths)."""
     from pirlhfi.export.codegen import GENERATOR, format_lines, model_sha256
     from pirlhfi.export.onnx_export import OPSET
@@ -107,6 +108,7 @@ def manifest(
             "n_obs": actor.n_obs,
             "hidden": list(actor.hidden),
             "dv_max_V": float(actor.dv_max),
+            "algo": algo,  # the training run's algorithm ("" when its actor.json does not say)
         },
         "model_sha256": model_sha256(m),
         "formats": format_lines(q),
@@ -225,9 +227,11 @@ def export(
         os.umask(umask)
         os.chmod(tmp, 0o777 & ~umask)  # mkdtemp makes it 0700; the export is an ordinary folder
         try:
+            algo = str(actor_meta(source).get("algo", ""))
             man = _write_export(
-                tmp, q, actor, Path(source).name, src_sha, states, calib_name, prefix, seed, bar
-            )
+                tmp, q, actor, Path(source).name, src_sha, states, calib_name, prefix, seed, bar,
+                algo,
+            )  # fmt: skip
             _replace_dir(tmp, out)
         except BaseException:
             shutil.rmtree(tmp, ignore_errors=True)
@@ -236,7 +240,7 @@ def export(
     return man
 
 
-def _write_export(tmp, q, actor, src_name, src_sha, states, calib_name, prefix, seed, bar):
+def _write_export(tmp, q, actor, src_name, src_sha, states, calib_name, prefix, seed, bar, algo):
     """Write every export file into tmp; returns the manifest."""
     from pirlhfi.export import codegen, onnx_export, quantize
 
@@ -266,7 +270,8 @@ def _write_export(tmp, q, actor, src_name, src_sha, states, calib_name, prefix, 
     write_bytes_atomic(tmp / MODEL_FILE, model_bytes(q.model, q.opts.out_lsb, actor.command))
     files = {p.name: hashlib.sha256(p.read_bytes()).hexdigest() for p in sorted(tmp.iterdir())}
     man = manifest(
-        q, actor, src_name, src_sha, calib_name, states, x_cal, x_check, onnx_check, ops, files
-    )
+        q, actor, src_name, src_sha, calib_name, states, x_cal, x_check, onnx_check, ops, files,
+        algo,
+    )  # fmt: skip
     write_text_atomic(tmp / "manifest.json", json.dumps(man, indent=2, sort_keys=True) + "\n")
     return man

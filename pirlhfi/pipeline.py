@@ -1,4 +1,4 @@
-"""The main job: train -> evaluate -> export -> SIL -> latency budget -> report, in one folder.
+"""The main job: train -> export -> evaluate -> SIL -> latency budget -> report, in one folder.
 
 Each stage writes into its own sub-folder of OUT and finishes by writing ``done.json`` there
 (atomically, last): a rerun reuses every stage whose ``done.json`` exists and was made with the
@@ -7,9 +7,12 @@ resumed from its checkpoint.
 
 OUT/config.toml            the effective configuration
 OUT/train/<algo>_s<seed>/  one DDPG run each (pirlhfi train's folder layout)
-OUT/evaluate/              Table 2 (Markdown + CSV), per-scenario CSV, figures, results.json
-OUT/export/                actor.onnx, the generated C, manifest.json (pirlhfi export)
-OUT/sil/                   the C firmware with the exported actor in the loop: lock-step
+OUT/export/<algo>_s<seed>/ every trained actor exported: actor.onnx, the generated C,
+                           manifest.json (pirlhfi export), calibrated on its own states
+OUT/evaluate/              Table 2 (Markdown + CSV), per-scenario CSV, figures, results.json:
+                           the baselines, every exported integer actor (as deployed) and its
+                           float actor beside it
+OUT/sil/                   the first PIRL run's export in the loop: lock-step
                            against the golden model, closed-loop metrics, host latency (sil.json)
 OUT/latency/               Cortex-M4 cycles of the actor and the ISR tick vs the budget
                            (latency.json, latency.md); skipped, and said so, without
@@ -34,7 +37,7 @@ from pirlhfi import config as config_mod
 from pirlhfi.sim.atomic import write_atomic, write_bytes_atomic, write_text_atomic
 from pirlhfi.sim.errors import ParameterError
 
-STAGES: tuple[str, ...] = ("train", "evaluate", "export", "sil", "latency", "report")
+STAGES: tuple[str, ...] = ("train", "export", "evaluate", "sil", "latency", "report")
 
 
 def _log(msg: str) -> None:
@@ -116,13 +119,55 @@ def stage_train(cfg: config_mod.RunConfig, out: Path, progress: bool) -> dict:
     return {"runs": results}
 
 
-def stage_evaluate(cfg: config_mod.RunConfig, out: Path, train_dir: Path, progress: bool) -> dict:
-    """The baselines and every trained actor on the evaluation scenarios (Table 2)."""
+def primary_run(cfg: config_mod.RunConfig) -> str:
+    """The run whose export goes through SIL and the latency budget: the first PIRL run (else
+    the first run)."""
+    algo, seed = next(((a, s) for a, s in run_names(cfg) if a == "pirl"), run_names(cfg)[0])
+    return f"{algo}_s{seed}"
+
+
+def stage_export(cfg: config_mod.RunConfig, out: Path, train_dir: Path, progress: bool) -> dict:
+    """Every trained actor -> ONNX + C in OUT/export/<run>/, each calibrated on states it
+    meets in the training env (its own recorded episodes)."""
+    from pirlhfi.export import export_run
+    from pirlhfi.train.actor_io import load_actor
+    from pirlhfi.train.calibration import record_states
+
+    result = {}
+    for algo, seed in run_names(cfg):
+        name = f"{algo}_s{seed}"
+        run_dir = train_dir / name
+        actor, _ = load_actor(run_dir)
+        states = record_states(
+            actor, cfg.make_env("rl", 16), cfg.pipeline.calib_episodes, cfg.env.n_steps,
+            1000 + seed,
+        )  # fmt: skip
+        calib = out / f"{name}_calib_states.npy"
+
+        def save(p: Path, states=states) -> None:
+            with open(p, "wb") as f:
+                np.save(f, states, allow_pickle=False)
+
+        write_atomic(calib, save)  # beside the export folder, which the export replaces whole
+        man = export_run.export(run_dir, out / name, calib=calib, progress=progress)
+        result[name] = {"source": str(run_dir), "calib_states": int(states.shape[0])}
+        result[name]["manifest"] = man
+    return {"runs": result, "primary": primary_run(cfg)}
+
+
+def stage_evaluate(cfg: config_mod.RunConfig, out: Path, root: Path, progress: bool) -> dict:
+    """The baselines and every trained actor as deployed (the exported integer actor inside the
+    controller, ``embedded:``) and as trained (the float actor, ``actor:``) on the evaluation
+    scenarios (Table 2)."""
     from pirlhfi.export.policies import make_policy
     from pirlhfi.train.suite import run_suite
 
     specs = ["fixed", "heuristic", "vesc"]
-    specs += [f"actor:{train_dir / f'{a}_s{s}'}" for a, s in run_names(cfg)]
+    for a, s in run_names(cfg):
+        specs += [
+            f"embedded:{root / 'export' / f'{a}_s{s}'}",
+            f"actor:{root / 'train' / f'{a}_s{s}'}",
+        ]
     raw = run_suite(
         [make_policy(s, cfg.ctrl) for s in specs],
         cfg.pars,
@@ -136,29 +181,6 @@ def stage_evaluate(cfg: config_mod.RunConfig, out: Path, train_dir: Path, progre
     return {"summary": raw["summary"], "policies": specs}
 
 
-def stage_export(cfg: config_mod.RunConfig, out: Path, train_dir: Path, progress: bool) -> dict:
-    """The first PIRL (else first) actor -> ONNX + C, calibrated on its own recorded states."""
-    from pirlhfi.export import export_run
-    from pirlhfi.train.actor_io import load_actor
-    from pirlhfi.train.calibration import record_states
-
-    algo, seed = next(((a, s) for a, s in run_names(cfg) if a == "pirl"), run_names(cfg)[0])
-    run_dir = train_dir / f"{algo}_s{seed}"
-    actor, _ = load_actor(run_dir)
-    states = record_states(
-        actor, cfg.make_env("rl", 16), cfg.pipeline.calib_episodes, cfg.env.n_steps, 1000 + seed
-    )
-    calib = out.parent / "calib_states.npy"
-
-    def save(p: Path) -> None:
-        with open(p, "wb") as f:
-            np.save(f, states, allow_pickle=False)
-
-    write_atomic(calib, save)  # beside the export folder, which the export replaces whole
-    man = export_run.export(run_dir, out, calib=calib, progress=progress)
-    return {"source": str(run_dir), "calib_states": int(states.shape[0]), "manifest": man}
-
-
 def stage_sil(cfg: config_mod.RunConfig, out: Path, root: Path, progress: bool) -> dict:
     """The C firmware with the exported actor in the loop on the (quick) scenarios, lock-step
     against the golden model (export/harness/sil.py)."""
@@ -166,7 +188,7 @@ def stage_sil(cfg: config_mod.RunConfig, out: Path, root: Path, progress: bool) 
     from pirlhfi.export.harness.c_controller import build_ctrl, load_export
     from pirlhfi.train import scenarios
 
-    actor = load_export(root / "export")
+    actor = load_export(root / "export" / primary_run(cfg))
     sset = scenarios.select(cfg.pars, ["quick" if cfg.pipeline.sil_quick else "all"], cfg.ctrl)
     cp = actor.ctrl(cfg.ctrl)
     summary = sil.run_scenarios(
@@ -188,7 +210,7 @@ def stage_latency(cfg: config_mod.RunConfig, out: Path, root: Path, progress: bo
         return {"skipped": "arm-none-eabi-gcc not installed (apt-get install gcc-arm-none-eabi)"}
     p = cfg.pipeline
     opts = latency.LatencyOptions(
-        export=root / "export", clock_mhz=p.clock_mhz, budget_us=p.budget_us
+        export=root / "export" / primary_run(cfg), clock_mhz=p.clock_mhz, budget_us=p.budget_us
     )
     result = latency.measure(opts, progress)
     write_text_atomic(out / "latency.json", json.dumps(result, indent=2, sort_keys=True) + "\n")
@@ -215,10 +237,23 @@ def _report(cfg: config_mod.RunConfig, out: Path, done: dict[str, dict]) -> str:
     lines += [(out / "evaluate" / "table2.md").read_text(encoding="utf-8").strip(), ""]
     figs = sorted(p.name for p in (out / "evaluate").glob("*.png"))
     lines += [f"![{f}](evaluate/{f})" for f in figs] + [""]
-    man = done["export"]["manifest"]
-    lines += ["## Export", "", f"Source: `{done['export']['source']}`; calibration states: "]
-    lines[-1] += f"{done['export']['calib_states']}."
-    lines += ["", "```json", json.dumps(_export_summary(man), indent=1), "```", ""]
+    lines += ["## Export", ""]
+    lines += [
+        "| run | model sha256 | calibration states | fixed vs float on them, max / bound (V) "
+        "| ONNX vs torch max (V) | manifest |",
+        "|---|---|---|---|---|---|",
+    ]
+    for name, r in done["export"]["runs"].items():
+        m = r["manifest"]
+        cal = m["fixed_vs_float"]["calibration"]
+        lines.append(
+            f"| {name} | `{m['model_sha256'][:16]}` | {r['calib_states']} "
+            f"| {cal['max_abs_error_V']:.2e} / {cal['bound_V']:.2e} "
+            f"| {m['onnx']['max_abs_error_V']:.1e} | [manifest](export/{name}/manifest.json) |"
+        )
+    primary = done["export"]["primary"]
+    lines += ["", f"Formats of `{primary}` (the run SIL and the latency budget use):", ""]
+    lines += [f"    {f}" for f in done["export"]["runs"][primary]["manifest"]["formats"]] + [""]
     sil = done["sil"]
     lines += ["## Software in the loop (C firmware + Python plant)", ""]
     verdict = "identical on every tick, every output and state field"
@@ -238,11 +273,6 @@ def _report(cfg: config_mod.RunConfig, out: Path, done: dict[str, dict]) -> str:
     else:
         lines += [(out / "latency" / "latency.md").read_text(encoding="utf-8").strip(), ""]
     return "\n".join(lines)
-
-
-def _export_summary(man: dict) -> dict:
-    keep = ("model_sha256", "layers", "float_vs_fixed", "onnx", "overflow_proof")
-    return {k: man[k] for k in keep if k in man}
 
 
 def run(
@@ -274,8 +304,8 @@ def run(
     write_text_atomic(old, config_mod.show(cfg))
     stages: dict[str, Callable[[Path], dict]] = {
         "train": lambda d: stage_train(cfg, d, progress),
-        "evaluate": lambda d: stage_evaluate(cfg, d, out / "train", progress),
         "export": lambda d: stage_export(cfg, d, out / "train", progress),
+        "evaluate": lambda d: stage_evaluate(cfg, d, out, progress),
         "sil": lambda d: stage_sil(cfg, d, out, progress),
         "latency": lambda d: stage_latency(cfg, d, out, progress),
     }

@@ -32,7 +32,7 @@ def test_every_stage_writes_its_artifacts_and_the_report_has_every_section(run_d
         assert (run_dir / "evaluate" / name).is_file(), name
     assert list((run_dir / "evaluate").glob("fig*.png"))
     for name in ("actor.onnx", "actor_weights.c", "actor_weights.h", "manifest.json"):
-        assert (run_dir / "export" / name).is_file(), name
+        assert (run_dir / "export" / "pirl_s0" / name).is_file(), name
     sil = (run_dir / "sil" / "done.json").read_text(encoding="utf-8")
     assert '"bit_exact": true' in sil
     assert (run_dir / "sil" / "sil.json").is_file()
@@ -43,6 +43,8 @@ def test_every_stage_writes_its_artifacts_and_the_report_has_every_section(run_d
         assert section in report, section
     assert "## Latency budget" in report
     assert "fixed 2 V" in report and "PIRL" in report
+    assert "embedded PIRL [pirl_s0]" in report  # the deployed integer actor is evaluated
+    assert "manifest](export/pirl_s0/manifest.json)" in report  # linked, not inlined
 
 
 def test_a_rerun_reuses_every_finished_stage(run_dir: Path, capsys) -> None:

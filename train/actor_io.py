@@ -92,6 +92,16 @@ def load_actor(source: str | Path):
     return actor.eval(), hashlib.sha256(raw).hexdigest()
 
 
+def actor_meta(source: str | Path) -> dict:
+    """The actor.json of a run folder or .safetensors file (n_obs, hidden, dv_max, command and
+    what the trainer added: algo, seed)."""
+    js = _paths(source)[1]
+    try:
+        return json.loads(js.read_text(encoding="utf-8"))
+    except (OSError, ValueError) as e:
+        raise ModelFileError(f"{js}: not a readable actor description: {e}") from e
+
+
 def save_actor(actor, run_dir: str | Path, meta: dict | None = None, name: str = "actor") -> None:
     """Write ``<name>.safetensors`` + ``<name>.json`` into run_dir (the format load_actor reads;
     name "actor" is the run's actor):

@@ -127,7 +127,14 @@ def _embedded_policy(spec: str, base: CtrlPars) -> Policy:
             hint="a run folder is quantized by pirlhfi.export.policies.make_policy "
             "(the command line's --policy embedded:RUN does that)",
         )
-    return embedded_policy(actor_io.load_model(folder), base, folder)
+    algo = ""
+    if (folder / "manifest.json").is_file():
+        try:
+            man = json.loads((folder / "manifest.json").read_text(encoding="utf-8"))
+            algo = str(man.get("source", {}).get("algo", ""))
+        except ValueError as e:
+            raise ModelFileError(f"{folder / 'manifest.json'}: not valid JSON: {e}") from e
+    return embedded_policy(actor_io.load_model(folder), base, folder, algo)
 
 
 def make_policy(spec: str, base: CtrlPars | None = None) -> Policy:
