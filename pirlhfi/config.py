@@ -108,11 +108,8 @@ class RunConfig:
         from pirlhfi.train.validation import Validator
 
         t = self.train
-        episode_s = self.env.n_steps * self.pars.timing.n_slow * self.pars.timing.T_s
-        return Validator(
-            self.pars, self.ctrl, self.reward(algo), self.env.max_rpm, episode_s,
-            t.eval_episodes, t.eval_seed,
-        )  # fmt: skip
+        env = dataclasses.replace(self.env, reward=self.reward(algo))
+        return Validator(self.pars, self.ctrl, env, t.eval_episodes, t.eval_seed)
 
     def env_meta(self, algo: str) -> dict[str, Any]:
         """What a training run records about its environment (result.json, checkpoint): the

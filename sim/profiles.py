@@ -132,13 +132,16 @@ def parse(spec: str) -> Profile:
     return sequence([_parse_part(p, spec) for p in spec.split(",")])
 
 
-def _random_levels(rng: np.random.Generator, duration: float, lo: float, hi: float) -> Profile:
-    """A random mix of steps and ramps within [lo, hi] over [0, duration]."""
+def _random_levels(
+    rng: np.random.Generator, duration: float, lo: float, hi: float, ramp_in: float = 0.0
+) -> Profile:
+    """A random mix of steps and ramps within [lo, hi] over [0, duration]; ramp_in > 0 (s):
+    the first level is reached by a ramp from 0 over ramp_in instead of a step at t = 0."""
     n_events = int(rng.integers(1, 4))
     starts = np.sort(rng.uniform(0.0, duration, n_events))
     level = float(rng.uniform(lo, hi))
-    parts = [constant(level)]
-    t_free = 0.0
+    parts = [constant(level) if ramp_in <= 0 else ramp(0.0, ramp_in, 0.0, level)]
+    t_free = max(ramp_in, 0.0)
     for t0 in starts:
         t0 = max(float(t0), t_free)
         new = float(rng.uniform(lo, hi))
@@ -155,26 +158,40 @@ def _random_levels(rng: np.random.Generator, duration: float, lo: float, hi: flo
     return sequence(parts)
 
 
-def random_speed_profile(rng: np.random.Generator, duration: float, max_rpm: float = 500.0):
-    """Seeded random speed reference in rpm over [0, duration] s: a start level and 1-3 steps or
-    ramps, every level uniform in [0, max_rpm]."""
-    return _random_levels(rng, duration, 0.0, max_rpm)
+def random_speed_profile(
+    rng: np.random.Generator, duration: float, max_rpm: float = 500.0, ramp_in: float = 0.0
+):
+    """Seeded random speed reference in rpm over [0, duration] s: a start level (stepped to at
+    t = 0, or ramped to from 0 over ramp_in s) and 1-3 steps or ramps, every level uniform in
+    [0, max_rpm]."""
+    return _random_levels(rng, duration, 0.0, max_rpm, ramp_in)
 
 
-def random_load_profile(rng: np.random.Generator, duration: float, T_max: float):
-    """Seeded random load torque in N·m over [0, duration] s: a start level and 1-3 steps or
-    ramps, every level uniform in [0, T_max]."""
-    return _random_levels(rng, duration, 0.0, T_max)
+def random_load_profile(
+    rng: np.random.Generator, duration: float, T_max: float, ramp_in: float = 0.0
+):
+    """Seeded random load torque in N·m over [0, duration] s: a start level (as for the speed)
+    and 1-3 steps or ramps, every level uniform in [0, T_max]."""
+    return _random_levels(rng, duration, 0.0, T_max, ramp_in)
 
 
 def random_episode(
-    rng: np.random.Generator, t: np.ndarray, max_rpm: float, rpm_grid, load_top
+    rng: np.random.Generator,
+    t: np.ndarray,
+    max_rpm: float,
+    rpm_grid,
+    load_top,
+    ramp_in: tuple[float, float] | None = None,
 ) -> tuple[Profile, Profile]:
     """The (speed, load) profiles of one training episode sampled at the times t (s, from 0;
     the episode lasts one sample past the last): a random speed reference (rpm) up to max_rpm,
     then a random load (N·m) up to the largest load the table (rpm_grid -> load_top,
-    machine.load_limit_table) allows at the speed reference's top over t."""
+    machine.load_limit_table) allows at the speed reference's top over t. ramp_in (s, lo, hi):
+    both reach their first level by a ramp from 0 over a time uniform in [lo, hi] (the load's
+    drawn apart) instead of a step at t = 0 (None: the step)."""  # fmt: skip
     duration = float(t[-1] + (t[1] - t[0]))
-    speed = random_speed_profile(rng, duration, max_rpm)
+    r_speed = 0.0 if ramp_in is None else float(rng.uniform(*ramp_in))
+    speed = random_speed_profile(rng, duration, max_rpm, r_speed)
     top = float(np.interp(np.max(speed.at(t)), rpm_grid, load_top))
-    return speed, random_load_profile(rng, duration, top)
+    r_load = 0.0 if ramp_in is None else float(rng.uniform(*ramp_in))
+    return speed, random_load_profile(rng, duration, top, r_load)

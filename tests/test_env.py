@@ -105,13 +105,15 @@ def test_observation_is_what_the_controller_forms():
 
 
 def test_action_is_clipped_quantized_and_applied():
-    env = HfiAmplitudeVecEnv(2, EnvConfig(vh0_min=2.0, vh0_max=2.0))
+    # lock_deg near 180 °: no lock-loss reset may hide the bound at 0.5 V
+    env = HfiAmplitudeVecEnv(2, EnvConfig(vh0_min=2.0, vh0_max=2.0, lock_deg=179.0))
     _, info = env.reset(seed=0)
     assert np.all(info["V_h"] == 2.0)
     _, _, _, _, info = env.step(np.array([[10.0], [-0.1]]))
     np.testing.assert_allclose(info["V_h"], [2.25, 1.9], atol=0.5 / 1024)
     for _ in range(20):
-        _, _, _, _, info = env.step(np.array([[10.0], [-10.0]]))
+        _, _, te, tr, info = env.step(np.array([[10.0], [-10.0]]))
+        assert not (te.any() or tr.any())
     np.testing.assert_allclose(info["V_h"], [4.0, 0.5])  # the controller's bounds
     with pytest.raises(ParameterError, match="finite"):
         env.step(np.array([[np.nan], [0.0]]))

@@ -76,6 +76,7 @@ from pirlhfi.sim.params import SimPars
 from pirlhfi.train import reward as rw
 
 OBS_MODES = {"paper": 5, "paper+vh": 6}
+START_MODES = {"ramp": (0.03, 0.15), "step": None}  # ramp-in time range (s) of each start
 # Centre and scale per observation entry (SI units): mean and standard deviation measured over
 # 600 steps × 64 motors of the training distribution under random actions (seed 1), rounded;
 # V_h: the centre and spread of its 0.5-4 V range.
@@ -94,6 +95,9 @@ class EnvConfig:
     vh0_min: float | None = None  # V, initial V_h drawn uniform in [vh0_min, vh0_max];
     vh0_max: float | None = None  # None: the controller's clip range [vh_min, vh_max]
     theta0_deg: float = 10.0  # ° e, initial angle error bound (uniform)
+    start: str = "ramp"  # how an episode's speed and load reach their first levels: "ramp"
+    # (from 0 over 30-150 ms, as a drive starts and as the evaluation scenarios do) or "step"
+    # (at t = 0, the first design: every standstill state then precedes a large transient)
     lock_deg: float = 45.0  # ° e, |θ_err| above this ends the episode (lock loss)
     rand_R: float = 0.0  # relative half-width of the per-episode R_s draw
     rand_L: float = 0.0  # relative half-width of the L_d, L_q draws (< 0.2: L_d stays < L_q)
@@ -109,6 +113,8 @@ class EnvConfig:
             raise ParameterError(f"env.n_steps: must be an integer >= 1, got {self.n_steps!r}")
         if not 0 < self.max_rpm <= 3000:
             raise ParameterError(f"env.max_rpm: must be in (0, 3000], got {self.max_rpm!r}")
+        if self.start not in START_MODES:
+            raise ParameterError(f"env.start: {self.start!r} unknown; allowed {list(START_MODES)}")
         if not 0 <= self.theta0_deg <= 45:
             raise ParameterError(f"env.theta0_deg: must be in [0, 45], got {self.theta0_deg!r}")
         if not 0 < self.lock_deg < 180:
@@ -204,7 +210,7 @@ class HfiAmplitudeVecEnv(VectorEnv):
         t = np.arange(self._w_table.shape[0]) * self._T_s
         for i in idx:  # profile draws of the restarting motors only
             speed, load = profiles.random_episode(
-                rng, t, cfg.max_rpm, self._rpm_grid, self._load_top
+                rng, t, cfg.max_rpm, self._rpm_grid, self._load_top, START_MODES[cfg.start]
             )
             self._w_table[:, i] = speed.at(t)
             self._l_table[:, i] = load.at(t)

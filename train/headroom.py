@@ -139,19 +139,13 @@ def fit_schedule(
     }
 
 
-def headroom(
-    pars: SimPars,
-    ctrl: CtrlPars,
-    rp: rw.RewardPars,
-    max_rpm: float,
-    episode_s: float,
-    o: HeadroomOptions,
-    progress: bool = True,
-) -> dict:
-    """The analysis of the module docstring: a JSON-able result (every number; per-scenario
-    arrays in scenario order, per grid value in grid order)."""
+def headroom(pars: SimPars, ctrl: CtrlPars, env, o: HeadroomOptions, progress: bool = True) -> dict:
+    """The analysis of the module docstring on the drive pars, the controller tuning ctrl and
+    the training distribution and reward of env (an env.EnvConfig): a JSON-able result (every
+    number; per-scenario arrays in scenario order, per grid value in grid order)."""
     from pirlhfi.train.baselines import make_policy
 
+    rp = env.reward
     sset = scenarios.quick(pars, ctrl) if o.quick else scenarios.full(pars, ctrl)
     nom = _nominal(sset)
     grid = np.array(o.grid)
@@ -161,7 +155,7 @@ def headroom(
     g_best = int(np.argmin(mean_J))
     oracle_g = np.argmin(J, axis=0)  # per scenario
     J_oracle = float(np.mean(np.min(J, axis=0)[nom]))
-    train_set = scenarios.training_set(pars, ctrl, max_rpm, episode_s, o.fit_episodes, o.fit_seed)
+    train_set = scenarios.training_set(pars, ctrl, env, o.fit_episodes, o.fit_seed)
     fit = fit_schedule(pars, ctrl, rp, train_set, float(grid[g_best]), o.fit_seed,
                        o.fit_maxfev, progress)  # fmt: skip
     laws = {"tuned schedule": Policy("tuned schedule", fit.pop("ctrl"))}

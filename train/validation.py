@@ -8,7 +8,6 @@ import numpy as np
 
 from pirlhfi.sim.ctrl_pars import CtrlPars
 from pirlhfi.sim.params import SimPars
-from pirlhfi.train import reward as rw
 from pirlhfi.train import scenarios
 from pirlhfi.train.baselines import actor_policy
 from pirlhfi.train.evaluate import run_policy
@@ -17,22 +16,13 @@ __all__ = ["Validator"]
 
 
 class Validator:
-    """``Validator(pars, ctrl, rp, max_rpm, episode_s, n, seed)(actor) -> mean J``: n episodes
-    of episode_s seconds drawn (seed) as the training environment draws them; the same
+    """``Validator(pars, ctrl, env, n, seed)(actor) -> mean J``: n episodes drawn (seed) as
+    the training environment of env (an env.EnvConfig, its reward) draws them; the same
     episodes and sensor noise at every call (lower is better)."""
 
-    def __init__(
-        self,
-        pars: SimPars,
-        ctrl: CtrlPars,
-        rp: rw.RewardPars,
-        max_rpm: float,
-        episode_s: float,
-        n: int,
-        seed: int,
-    ) -> None:
-        self.pars, self.ctrl, self.rp, self.seed = pars, ctrl, rp, seed
-        self.sset = scenarios.training_set(pars, ctrl, max_rpm, episode_s, n, seed)
+    def __init__(self, pars: SimPars, ctrl: CtrlPars, env, n: int, seed: int) -> None:
+        self.pars, self.ctrl, self.rp, self.seed = pars, ctrl, env.reward, seed
+        self.sset = scenarios.training_set(pars, ctrl, env, n, seed)
 
     def __call__(self, actor) -> float:
         """The actor's mean J over the validation episodes."""

@@ -38,8 +38,9 @@ def run(args: argparse.Namespace) -> int:
     from pirlhfi.train import headroom
 
     cfg = config.load(args.preset)
-    if not 0 < args.step <= 1:
-        raise ParameterError(f"--step: must be in (0, 1] V, got {args.step}")
+    span = cfg.ctrl.vh_max - cfg.ctrl.vh_min
+    if not 0 < args.step <= span:
+        raise ParameterError(f"--step: must be in (0, {span:g}] V (the V_h range), got {args.step}")
     grid = np.arange(cfg.ctrl.vh_min, cfg.ctrl.vh_max + 1e-9, args.step)
     opts = headroom.HeadroomOptions(
         grid=tuple(float(round(v, 6)) for v in grid),
@@ -48,11 +49,7 @@ def run(args: argparse.Namespace) -> int:
         fit_episodes=args.fit_episodes,
         fit_maxfev=args.fit_evals,
     )
-    e = cfg.env
-    episode_s = e.n_steps * cfg.pars.timing.n_slow * cfg.pars.timing.T_s
-    result = headroom.headroom(
-        cfg.pars, cfg.ctrl, e.reward, e.max_rpm, episode_s, opts, progress=not args.no_progress
-    )
+    result = headroom.headroom(cfg.pars, cfg.ctrl, cfg.env, opts, progress=not args.no_progress)
     result["preset"] = args.preset
     title = args.title or f"preset {args.preset}"
     out = Path(args.out)
