@@ -25,6 +25,10 @@ COMMANDS: dict[str, tuple[str, str]] = {
         "policies on the evaluation scenarios: Table 2, figures",
     ),
     "headroom": ("pirlhfi.commands.headroom", "what an adaptive V_h can gain at most on a drive"),
+    "sweep": (
+        "pirlhfi.commands.sweep",
+        "a grid of runs (presets × variants × algos × seeds) on Ray or in-process; resumable",
+    ),
     "sil": (
         "pirlhfi.commands.sil",
         "C firmware + plant in the loop, lock-step vs the golden model",

@@ -13,6 +13,7 @@ from pirlhfi.sim.params import SimPars
 from pirlhfi.train import report, scenarios
 from pirlhfi.train.baselines import Policy
 from pirlhfi.train.evaluate import aggregate, evaluate
+from pirlhfi.train.reward import RewardPars
 
 __all__ = ["run_suite"]
 
@@ -27,13 +28,15 @@ def run_suite(
     ctrl: CtrlPars | None = None,
     meta: dict | None = None,
     progress: bool = True,
+    rp: RewardPars | None = None,
 ) -> dict:
     """Evaluate the policies on the full suite (or the quick subset) with the noise seeds, and
     write the report (table2.md/.csv, scenarios.csv, figures, results.json) into ``out``;
-    ctrl: the controller tuning the scenario set is capped for (default CtrlPars()). Returns
-    results.json's dict."""
+    ctrl: the controller tuning the scenario set is capped for (default CtrlPars()); rp: the
+    reward whose weights score mean_cost_J (default RewardPars(), as in training by default).
+    Returns results.json's dict."""
     sset = scenarios.quick(pars, ctrl) if quick else scenarios.full(pars, ctrl)
-    results = evaluate(policies, sset, pars, seeds, progress=progress)
+    results = evaluate(policies, sset, pars, seeds, rp, progress=progress)
     agg = aggregate(results, sset, pars.motor.T_n)
     out = Path(out)
     meta = {**(meta or {}), "seeds": seeds, "quick": bool(quick), "pars": asdict(pars)}
