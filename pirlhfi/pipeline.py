@@ -126,32 +126,44 @@ def primary_run(cfg: config_mod.RunConfig) -> str:
     return f"{algo}_s{seed}"
 
 
-def stage_export(cfg: config_mod.RunConfig, out: Path, train_dir: Path, progress: bool) -> dict:
-    """Every trained actor -> ONNX + C in OUT/export/<run>/, each calibrated on states it
-    meets in the training env (its own recorded episodes)."""
+def export_trained(
+    cfg: config_mod.RunConfig,
+    run_dir: Path,
+    out_dir: Path,
+    calib: Path,
+    seed: int,
+    progress: bool = False,
+) -> tuple[dict, int]:
+    """A trained run's actor -> ONNX + C in out_dir, calibrated on states it meets in the
+    training env (cfg.pipeline.calib_episodes of its own episodes, seed 1000 + seed, saved to
+    calib, which must lie outside out_dir: the export replaces that folder whole). Returns the
+    manifest and the number of calibration states."""  # fmt: skip
     from pirlhfi.export import export_run
     from pirlhfi.train.actor_io import load_actor
     from pirlhfi.train.calibration import record_states
 
+    actor, _ = load_actor(run_dir)
+    states = record_states(
+        actor, cfg.make_env("rl", 16), cfg.pipeline.calib_episodes, cfg.env.n_steps, 1000 + seed
+    )
+
+    def save(p: Path) -> None:
+        with open(p, "wb") as f:
+            np.save(f, states, allow_pickle=False)
+
+    write_atomic(calib, save)
+    return export_run.export(run_dir, out_dir, calib=calib, progress=progress), states.shape[0]
+
+
+def stage_export(cfg: config_mod.RunConfig, out: Path, train_dir: Path, progress: bool) -> dict:
+    """Every trained actor -> ONNX + C in OUT/export/<run>/ (export_trained)."""
     result = {}
     for algo, seed in run_names(cfg):
         name = f"{algo}_s{seed}"
         run_dir = train_dir / name
-        actor, _ = load_actor(run_dir)
-        states = record_states(
-            actor, cfg.make_env("rl", 16), cfg.pipeline.calib_episodes, cfg.env.n_steps,
-            1000 + seed,
-        )  # fmt: skip
         calib = out / f"{name}_calib_states.npy"
-
-        def save(p: Path, states=states) -> None:
-            with open(p, "wb") as f:
-                np.save(f, states, allow_pickle=False)
-
-        write_atomic(calib, save)  # beside the export folder, which the export replaces whole
-        man = export_run.export(run_dir, out / name, calib=calib, progress=progress)
-        result[name] = {"source": str(run_dir), "calib_states": int(states.shape[0])}
-        result[name]["manifest"] = man
+        man, n = export_trained(cfg, run_dir, out / name, calib, seed, progress)
+        result[name] = {"source": str(run_dir), "calib_states": int(n), "manifest": man}
     return {"runs": result, "primary": primary_run(cfg)}
 
 

@@ -304,29 +304,9 @@ def _train_summary(r: dict) -> dict:
     return {k: r.get(k) for k in keep}
 
 
-def _export(cfg: config_mod.RunConfig, run_dir: Path, seed: int) -> dict:
-    """The run's actor -> ONNX + C in run_dir/export, calibrated on its own recorded states (as
-    the pipeline's export stage)."""
-    from pirlhfi.export import export_run
-    from pirlhfi.train.actor_io import load_actor
-    from pirlhfi.train.calibration import record_states
-
-    actor, _ = load_actor(run_dir)
-    states = record_states(
-        actor, cfg.make_env("rl", 16), cfg.pipeline.calib_episodes, cfg.env.n_steps, 1000 + seed
-    )
-    calib = run_dir / "calib_states.npy"
-
-    def save(p: Path) -> None:
-        with open(p, "wb") as f:
-            np.save(f, states, allow_pickle=False)
-
-    write_atomic(calib, save)
-    return export_run.export(run_dir, run_dir / "export", calib=calib)
-
-
 def _run_body(spec: SweepSpec, preset: str, variant: str, algo: str, seed: int, out: Path):
     from pirlhfi.export.policies import make_policy
+    from pirlhfi.pipeline import export_trained
     from pirlhfi.train import checkpoint, ddpg
     from pirlhfi.train.suite import run_suite
 
@@ -341,7 +321,7 @@ def _run_body(spec: SweepSpec, preset: str, variant: str, algo: str, seed: int, 
     specs = {"actor": f"actor:{out}"}
     if spec.evaluate.embedded:
         if not (out / "export" / "manifest.json").is_file():
-            _export(cfg, out, seed)
+            export_trained(cfg, out, out / "export", out / "calib_states.npy", seed)
         specs["embedded"] = f"embedded:{out / 'export'}"
     raw = _read_json(out / "eval" / "results.json")
     if raw is None:
@@ -386,10 +366,7 @@ def _baselines_body(spec: SweepSpec, preset: str, out: Path) -> dict:
                 quick=e.quick, fit_episodes=e.headroom_fit_episodes,
                 fit_maxfev=e.headroom_fit_evals,
             )  # fmt: skip
-            episode_s = cfg.env.n_steps * cfg.pars.timing.n_slow * cfg.pars.timing.T_s
-            hr = headroom.headroom(
-                cfg.pars, cfg.ctrl, cfg.env.reward, cfg.env.max_rpm, episode_s, opts, False
-            )
+            hr = headroom.headroom(cfg.pars, cfg.ctrl, cfg.env, opts, False)
             hr["preset"] = spec.label(preset)
             title = f"preset {spec.label(preset)}"
             write_text_atomic(out / "headroom.md", headroom.markdown(hr, title))

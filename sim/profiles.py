@@ -132,12 +132,21 @@ def parse(spec: str) -> Profile:
     return sequence([_parse_part(p, spec) for p in spec.split(",")])
 
 
+EVENTS = (1, 3)  # steps or ramps per random profile: uniform from ... to ... (inclusive)
+
+
 def _random_levels(
-    rng: np.random.Generator, duration: float, lo: float, hi: float, ramp_in: float = 0.0
+    rng: np.random.Generator,
+    duration: float,
+    lo: float,
+    hi: float,
+    ramp_in: float = 0.0,
+    events: tuple[int, int] = EVENTS,
 ) -> Profile:
     """A random mix of steps and ramps within [lo, hi] over [0, duration]; ramp_in > 0 (s):
-    the first level is reached by a ramp from 0 over ramp_in instead of a step at t = 0."""
-    n_events = int(rng.integers(1, 4))
+    the first level is reached by a ramp from 0 over ramp_in instead of a step at t = 0; the
+    number of later steps or ramps uniform in events (min, max)."""
+    n_events = int(rng.integers(events[0], events[1] + 1))
     starts = np.sort(rng.uniform(0.0, duration, n_events))
     level = float(rng.uniform(lo, hi))
     parts = [constant(level) if ramp_in <= 0 else ramp(0.0, ramp_in, 0.0, level)]
@@ -159,20 +168,28 @@ def _random_levels(
 
 
 def random_speed_profile(
-    rng: np.random.Generator, duration: float, max_rpm: float = 500.0, ramp_in: float = 0.0
+    rng: np.random.Generator,
+    duration: float,
+    max_rpm: float = 500.0,
+    ramp_in: float = 0.0,
+    events: tuple[int, int] = EVENTS,
 ):
     """Seeded random speed reference in rpm over [0, duration] s: a start level (stepped to at
-    t = 0, or ramped to from 0 over ramp_in s) and 1-3 steps or ramps, every level uniform in
-    [0, max_rpm]."""
-    return _random_levels(rng, duration, 0.0, max_rpm, ramp_in)
+    t = 0, or ramped to from 0 over ramp_in s) and events (min, max; 1-3) steps or ramps, every
+    level uniform in [0, max_rpm]."""
+    return _random_levels(rng, duration, 0.0, max_rpm, ramp_in, events)
 
 
 def random_load_profile(
-    rng: np.random.Generator, duration: float, T_max: float, ramp_in: float = 0.0
+    rng: np.random.Generator,
+    duration: float,
+    T_max: float,
+    ramp_in: float = 0.0,
+    events: tuple[int, int] = EVENTS,
 ):
     """Seeded random load torque in N·m over [0, duration] s: a start level (as for the speed)
-    and 1-3 steps or ramps, every level uniform in [0, T_max]."""
-    return _random_levels(rng, duration, 0.0, T_max, ramp_in)
+    and events (1-3) steps or ramps, every level uniform in [0, T_max]."""
+    return _random_levels(rng, duration, 0.0, T_max, ramp_in, events)
 
 
 def random_episode(
@@ -182,16 +199,18 @@ def random_episode(
     rpm_grid,
     load_top,
     ramp_in: tuple[float, float] | None = None,
+    events: tuple[int, int] = EVENTS,
 ) -> tuple[Profile, Profile]:
     """The (speed, load) profiles of one training episode sampled at the times t (s, from 0;
     the episode lasts one sample past the last): a random speed reference (rpm) up to max_rpm,
     then a random load (N·m) up to the largest load the table (rpm_grid -> load_top,
     machine.load_limit_table) allows at the speed reference's top over t. ramp_in (s, lo, hi):
     both reach their first level by a ramp from 0 over a time uniform in [lo, hi] (the load's
-    drawn apart) instead of a step at t = 0 (None: the step)."""  # fmt: skip
+    drawn apart) instead of a step at t = 0 (None: the step). events: the (min, max) number of
+    later steps or ramps of each."""  # fmt: skip
     duration = float(t[-1] + (t[1] - t[0]))
     r_speed = 0.0 if ramp_in is None else float(rng.uniform(*ramp_in))
-    speed = random_speed_profile(rng, duration, max_rpm, r_speed)
+    speed = random_speed_profile(rng, duration, max_rpm, r_speed, events)
     top = float(np.interp(np.max(speed.at(t)), rpm_grid, load_top))
     r_load = 0.0 if ramp_in is None else float(rng.uniform(*ramp_in))
-    return speed, random_load_profile(rng, duration, top, r_load)
+    return speed, random_load_profile(rng, duration, top, r_load, events)

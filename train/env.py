@@ -26,7 +26,7 @@ One step is one 1 ms action (``timing.n_slow`` = 10 controller ticks of 100 µs)
   ±theta0_deg (10° e) of the controller's initial estimate 0, V_h uniform in [vh0_min, vh0_max] (default the
   controller's clip range, 0.5-4 V; the controller's per-motor initial amplitude), speed reference and load from
   sim/profiles.py's seeded random draws over the episode (speed levels 0-500 rpm, load levels
-  0..T_max, each a start level and 1-3 steps or ramps), T_max the largest load in [0, T_n] that
+  0..T_max, each a start level and env.events, 1-3, steps or ramps), T_max the largest load in [0, T_n] that
   the 48 V limit allows at the profile's top speed (machine.voltage_margin >= HEADROOM_V = 2 V
   with V_h = 4 V: the current loop needs dynamic headroom; with less, fixed 2 V loses lock).
   Optional per-episode randomization (``EnvConfig.rand_*``): R_s and L_d, L_q uniform within
@@ -98,6 +98,8 @@ class EnvConfig:
     start: str = "ramp"  # how an episode's speed and load reach their first levels: "ramp"
     # (from 0 over 30-150 ms, as a drive starts and as the evaluation scenarios do) or "step"
     # (at t = 0, the first design: every standstill state then precedes a large transient)
+    events: tuple[int, int] = profiles.EVENTS  # later steps or ramps of the speed and of the
+    # load per episode: uniform from events[0] to events[1] (inclusive)
     lock_deg: float = 45.0  # ° e, |θ_err| above this ends the episode (lock loss)
     rand_R: float = 0.0  # relative half-width of the per-episode R_s draw
     rand_L: float = 0.0  # relative half-width of the L_d, L_q draws (< 0.2: L_d stays < L_q)
@@ -115,6 +117,9 @@ class EnvConfig:
             raise ParameterError(f"env.max_rpm: must be in (0, 3000], got {self.max_rpm!r}")
         if self.start not in START_MODES:
             raise ParameterError(f"env.start: {self.start!r} unknown; allowed {list(START_MODES)}")
+        ev = self.events
+        if not (len(ev) == 2 and all(isinstance(e, int) for e in ev) and 0 <= ev[0] <= ev[1]):
+            raise ParameterError(f"env.events: two integers 0 <= min <= max, got {ev!r}")
         if not 0 <= self.theta0_deg <= 45:
             raise ParameterError(f"env.theta0_deg: must be in [0, 45], got {self.theta0_deg!r}")
         if not 0 < self.lock_deg < 180:
@@ -210,8 +215,9 @@ class HfiAmplitudeVecEnv(VectorEnv):
         t = np.arange(self._w_table.shape[0]) * self._T_s
         for i in idx:  # profile draws of the restarting motors only
             speed, load = profiles.random_episode(
-                rng, t, cfg.max_rpm, self._rpm_grid, self._load_top, START_MODES[cfg.start]
-            )
+                rng, t, cfg.max_rpm, self._rpm_grid, self._load_top, START_MODES[cfg.start],
+                cfg.events,
+            )  # fmt: skip
             self._w_table[:, i] = speed.at(t)
             self._l_table[:, i] = load.at(t)
         m = self.pars.motor

@@ -183,7 +183,7 @@ def training_set(pars: SimPars, ctrl: CtrlPars, env, n: int, seed: int) -> Scena
     rng = np.random.default_rng(seed)
     out = []
     for k in range(n):
-        speed, load = profiles.random_episode(rng, t, max_rpm, grid, top, ramp_in)
+        speed, load = profiles.random_episode(rng, t, max_rpm, grid, top, ramp_in, env.events)
         out.append(Scenario(f"train{k}", "train", speed.spec(), load.spec()))
     return ScenarioSet(tuple(out), duration, TRAIN_SETTLE_S)
 
