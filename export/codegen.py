@@ -2,8 +2,9 @@
 
 The output depends only on the quantized model and the strings passed in (no timestamps, no
 paths), so the same model gives byte-identical files. The .c holds static const arrays (weights
-row-major int16 [n_out][stride], 4-byte aligned, rows zero-padded to an even stride; see
-firmware_c/include/fw_mlp.h) and one ``const fw_mlp_model_t <prefix>_model``; the .h carries the
+int16, rows zero-padded to an even stride, in blocks of BLOCK_ROWS rows interleaved by int16
+pairs for the SMLAD kernel: ``interleave_rows``; see firmware_c/include/fw_mlp.h; 4-byte
+aligned) and one ``const fw_mlp_model_t <prefix>_model``; the .h carries the
 model hash, the generator version, how the model was made and the Q-format of every layer, plus a
 ``/* cffi-begin */`` block (sizes and the model declaration) for the cffi harness.
 """
@@ -21,7 +22,7 @@ from pirlhfi.export.quantize import Quantized
 from pirlhfi.sim.errors import ParameterError
 from pirlhfi.sim.fw_ref import mlp
 
-CODEGEN_VERSION = 1
+CODEGEN_VERSION = 2  # 2: block-interleaved weight rows
 GENERATOR = f"pirlhfi {__version__}, fw_mlp codegen {CODEGEN_VERSION}"
 _PREFIX = re.compile(r"[a-z_][a-z0-9_]{0,30}")
 
@@ -33,6 +34,33 @@ def model_sha256(model: mlp.MlpModel) -> str:
         h.update(name.encode() + b"=")
         h.update(np.asarray(value, dtype="<i8").tobytes())
     return h.hexdigest()
+
+
+BLOCK_ROWS = 4  # rows per interleaved weight block: FW_MLP_BLOCK_ROWS of fw_mlp.h
+
+
+def interleave_rows(w: np.ndarray, n_out: int, stride: int) -> np.ndarray:
+    """Row-major int16 [n_out][stride] weights -> the C layout of fw_mlp.h: blocks of
+    BLOCK_ROWS rows (the last one the n_out % BLOCK_ROWS rest), inside a block of R rows pair k
+    of row i at int16 offset 2 (k R + i) from the block start (CMSIS-NN-style reordering: one
+    run of loads feeds R accumulators)."""
+    rows = np.asarray(w).reshape(n_out, stride // 2, 2)
+    blocks = [
+        rows[r0 : r0 + BLOCK_ROWS].transpose(1, 0, 2).ravel()
+        for r0 in range(0, n_out, BLOCK_ROWS)
+    ]
+    return np.concatenate(blocks) if blocks else np.zeros(0, dtype=np.asarray(w).dtype)
+
+
+def deinterleave_rows(w: np.ndarray, n_out: int, stride: int) -> np.ndarray:
+    """The inverse of ``interleave_rows``: row-major [n_out * stride] again."""
+    w = np.asarray(w)
+    out = np.empty(n_out * stride, dtype=w.dtype)
+    for r0 in range(0, n_out, BLOCK_ROWS):
+        n = min(BLOCK_ROWS, n_out - r0)
+        block = w[r0 * stride : (r0 + n) * stride].reshape(stride // 2, n, 2)
+        out[r0 * stride : (r0 + n) * stride] = block.transpose(1, 0, 2).ravel()
+    return out
 
 
 def _array(ctype: str, name: str, values: np.ndarray, per_line: int = 12) -> str:
@@ -92,8 +120,9 @@ def render_header(q: Quantized, prefix: str, source_sha256: str, made: str) -> s
         "",
         *format_lines(q),
         "",
-        "Weight layout: row-major int16 [n_out][stride], stride = n_in rounded up to even,",
-        "pad column 0, arrays 4-byte aligned (packed int16 pairs for SMLAD).",
+        "Weight layout: rows of stride = n_in rounded up to even int16 (pad column 0), in",
+        f"blocks of {BLOCK_ROWS} rows interleaved by int16 pairs (fw_mlp.h), arrays 4-byte",
+        "aligned (packed int16 pairs for SMLAD).",
     ]
     wrapped = [w for c in comment for w in (textwrap.wrap(c, 95, subsequent_indent="    ") or [""])]
     text = "/*\n" + "".join(f" * {c}".rstrip() + "\n" for c in wrapped) + " */\n"
@@ -123,9 +152,12 @@ def render_source(q: Quantized, prefix: str) -> str:
         n_in, n_out, stride = int(m.sizes[li]), int(m.sizes[li + 1]), int(m.stride[li])
         w0, b0 = int(m.w_off[li]), int(m.b_off[li])
         k = li + 1
-        parts.append(f"/* layer {k}: weights [{n_out}][{stride}], Q per row in the header */")
-        per_line = stride if stride <= 12 else 8
-        parts.append(_array("int16_t", f"{prefix}_w{k}", m.w[w0 : w0 + n_out * stride], per_line))
+        parts.append(
+            f"/* layer {k}: weights [{n_out}][{stride}] in blocks of {BLOCK_ROWS} rows "
+            "interleaved by pairs, Q per row in the header */"
+        )
+        w = interleave_rows(m.w[w0 : w0 + n_out * stride], n_out, stride)
+        parts.append(_array("int16_t", f"{prefix}_w{k}", w, 2 * BLOCK_ROWS))
         parts.append(_array("int32_t", f"{prefix}_b{k}", m.b[b0 : b0 + n_out], 8))
         parts.append(_array("uint8_t", f"{prefix}_shift{k}", m.shift[b0 : b0 + n_out], 16))
         rows.append(

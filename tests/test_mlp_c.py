@@ -206,8 +206,9 @@ def test_ubsan_reports_the_overflow_the_proof_excludes_once_the_clamp_is_removed
 
 
 def c_model(ffi, m: mlp.MlpModel):
-    """A C fw_mlp_model_t of the Python model m by the twin mapping of mlp.validate's docstring:
-    an empty array is a NULL pointer (the four per-layer arrays are ``layers``), the C scalars
+    """A C fw_mlp_model_t of the Python model m by the twin mapping of mlp.validate's docstring
+    (the weights of well-formed layers in the C's block-interleaved layout): an empty array is
+    a NULL pointer (the four per-layer arrays are ``layers``), the C scalars
     come from the arrays (n_in sizes[0], n_out sizes[-1], widest max(sizes), layer l's
     n_in/n_out sizes[l]/sizes[l + 1], tanh_len len(tanh_table), relu on all but the last layer).
     Returns (pointer, the cffi buffers it points into: keep them alive while it is used)."""
@@ -221,7 +222,14 @@ def c_model(ffi, m: mlp.MlpModel):
 
     sizes = [int(v) for v in m.sizes]
     n_layers = max(len(sizes) - 1, 0)
-    w, b, shift = buf("int16_t", m.w), buf("int32_t", m.b), buf("uint8_t", m.shift)
+    w = m.w
+    if len(m.stride) == n_layers and len(m.w_off) == n_layers and n_layers > 0:
+        spans = [(int(m.w_off[k]), sizes[k + 1], int(m.stride[k])) for k in range(n_layers)]
+        if all(o + n * s <= len(w) and s % 2 == 0 for o, n, s in spans):
+            w = w.copy()  # the C layout: rows block-interleaved (codegen.interleave_rows)
+            for o, n, s in spans:
+                w[o : o + n * s] = codegen.interleave_rows(m.w[o : o + n * s], n, s)
+    w, b, shift = buf("int16_t", w), buf("int32_t", m.b), buf("uint8_t", m.shift)
     layers = ffi.NULL
     if all(len(a) for a in (m.stride, m.w_off, m.b_off, m.acc64)):
         layers = ffi.new("fw_mlp_layer_t[]", max(n_layers, 1))
@@ -389,3 +397,20 @@ def test_ctrl_init_with_the_actor_agrees_and_rejects_invalid_models(ctrl_mod, va
         assert lib.fw_ctrl_actor_ok(p) == int(ctrl.actor_ok(m)), what
         codes.add(int(st_c))
     assert codes == {status.OK, status.ERR_ACTOR}
+
+
+def test_weight_layout_of_codegen_is_the_c_index(built) -> None:
+    """codegen.interleave_rows puts w[r][j] where the C's fw_mlp_w_index says it is (every
+    row of full and short last blocks, both strides), and deinterleave_rows undoes it."""
+    _, mod, _, _ = built(5, (16, 16))
+    ffi, lib = mod.ffi, mod.lib
+    L = ffi.new("fw_mlp_layer_t *")
+    for n_out, stride in ((1, 6), (3, 2), (4, 6), (9, 64), (15, 20)):
+        w = np.arange(n_out * stride, dtype=np.int16)
+        packed = codegen.interleave_rows(w, n_out, stride)
+        assert sorted(packed.tolist()) == w.tolist()  # a permutation
+        L.n_out, L.stride = n_out, stride
+        for r in range(n_out):
+            for j in range(stride):
+                assert packed[lib.fw_mlp_w_index(L, r, j)] == w[r * stride + j], (n_out, r, j)
+        np.testing.assert_array_equal(codegen.deinterleave_rows(packed, n_out, stride), w)

@@ -190,6 +190,7 @@ def test_dsp_layer_bit_exact_on_every_shift(tmp_path: Path, acc64: int) -> None:
     pair counts with and without a rest after the groups of eight."""
     import struct
 
+    from pirlhfi.export import codegen
     from pirlhfi.export.harness.pil import OPT_VARIANTS
     from pirlhfi.sim.fw_ref import mlp
 
@@ -204,12 +205,13 @@ def test_dsp_layer_bit_exact_on_every_shift(tmp_path: Path, acc64: int) -> None:
     pil = Pil(image.elf)
     rng = np.random.default_rng(11 + acc64)
     shifts = np.array([0, 1, 2, 15, 16, 17, 30, 31, 32, 33, 34, 40, 47, 61, 62])
-    n_out = 15  # 4-row blocks + 3 leftover (int32), 2-row blocks + 1 leftover (int64)
+    n_out = 15  # three 4-row blocks + a last block of 3 rows
     seen = {"max": 0, "min": 0, "inside": 0}
     for stride in (6, 20, 64):  # pairs 3 (rest only), 10 (8 + 2), 32 (groups only)
         w_max, x_max, b_max = (1 << 15, 1 << 15, 1 << 31) if acc64 else (1 << 9, 1 << 15, 1 << 27)
         w = rng.integers(-w_max, w_max, n_out * stride).astype(np.int16)
-        w_addr, y_addr = pil.put(w), pil.alloc(2 * (n_out + 1))
+        w_addr = pil.put(codegen.interleave_rows(w, n_out, stride))
+        y_addr = pil.alloc(2 * (n_out + 1))
         for relu in (0, 1):
             for _ in range(40):
                 b = rng.integers(-b_max, b_max, n_out).astype(np.int32)

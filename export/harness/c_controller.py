@@ -23,6 +23,7 @@ from types import ModuleType
 import numpy as np
 
 from pirlhfi.export import cbuild
+from pirlhfi.export.codegen import deinterleave_rows
 from pirlhfi.export.firmware import ctrl_headers, ctrl_sources, firmware_dir
 from pirlhfi.sim.ctrl_pars import CtrlPars
 from pirlhfi.sim.errors import ModelFileError
@@ -139,7 +140,8 @@ def actor_pointer(mod: ModuleType, actor: ExportedActor | None):
 
 def mlp_model_from_c(mod: ModuleType, ptr) -> mlp.MlpModel:
     """The golden mlp.MlpModel of a compiled fw_mlp_model_t, read from the C's own tables (so
-    both sides run the very same integers)."""
+    both sides run the very same integers; the weights back to row-major from the C's
+    block-interleaved layout)."""
     ffi = mod.ffi
     m = ptr[0]
     sizes = [m.n_in] + [m.layers[k].n_out for k in range(m.n_layers)]
@@ -147,7 +149,8 @@ def mlp_model_from_c(mod: ModuleType, ptr) -> mlp.MlpModel:
     nw = nb = 0
     for k in range(m.n_layers):
         L = m.layers[k]
-        ws.append(np.array(ffi.unpack(L.w, L.n_out * L.stride), dtype=np.int16))
+        w = np.array(ffi.unpack(L.w, L.n_out * L.stride), dtype=np.int16)
+        ws.append(deinterleave_rows(w, L.n_out, L.stride))
         bs.append(np.array(ffi.unpack(L.b, L.n_out), dtype=np.int32))
         sh.append(np.array(ffi.unpack(L.shift, L.n_out), dtype=np.int32))
         strides.append(L.stride)

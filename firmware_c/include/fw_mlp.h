@@ -16,11 +16,15 @@
  * |b| + sum |w| max|x| < 2^31 over the declared input box (the clamp guarantees the box);
  * otherwise int64. Both are exact, so the result does not depend on the width.
  *
- * Weight layout: row-major int16 [n_out][stride], stride = n_in rounded up to even, the pad
- * column zero; weight arrays are 4-byte aligned (FW_MLP_ALIGN4) and activation buffers are
- * even-length with a zero pad, so a packed kernel can read (w[2k], w[2k+1]) and
- * (x[2k], x[2k+1]) as one 32-bit word each (SMLAD / SMLALD on Cortex-M4). The caller's scratch
- * buffer should be 4-byte aligned too (declare it with FW_MLP_ALIGN4).
+ * Weight layout: rows in blocks of FW_MLP_BLOCK_ROWS (4; the last block holds the n_out % 4
+ * rest), each row of stride int16 words (n_in rounded up to even, the pad column zero); inside
+ * a block of R rows the rows are interleaved by int16 pairs: pair k of row i of the block is at
+ * int16 offset r0 * stride + 2 (k R + i) from the block's first row r0 (fw_mlp_w_index). So one
+ * run of loads feeds R accumulators with consecutive words, as CMSIS-NN's reordered q15 weights
+ * do (export/codegen.py interleave_rows writes it). Weight arrays are 4-byte aligned
+ * (FW_MLP_ALIGN4) and activation buffers are even-length with a zero pad, so a packed kernel
+ * reads weight and activation pairs as one 32-bit word each (SMLAD / SMLALD on Cortex-M4). The
+ * caller's scratch buffer should be 4-byte aligned too (declare it with FW_MLP_ALIGN4).
  */
 #ifndef FW_MLP_H
 #define FW_MLP_H
@@ -35,6 +39,9 @@
 #define FW_MLP_ALIGN4
 #endif
 
+/** Rows per interleaved weight block (the layout above; export/codegen.py BLOCK_ROWS). */
+#define FW_MLP_BLOCK_ROWS 4u
+
 /** int16 words of scratch fw_mlp_step needs for a widest layer width w (inputs included). */
 #define FW_MLP_SCRATCH_LEN(w) (2 * ((w) + ((w)&1)))
 
@@ -46,7 +53,7 @@ typedef struct {
     uint16_t stride;      /* row length in int16 words: n_in rounded up to even */
     uint8_t acc64;        /* 1: accumulate in int64; 0: int32 proven sufficient */
     uint8_t relu;         /* 1: ReLU after requantization (hidden layers) */
-    const int16_t *w;     /* [n_out][stride], Q(fw_r) per row, pad column 0 */
+    const int16_t *w;     /* n_out rows of stride, block-interleaved (above), Q(fw_r) per row */
     const int32_t *b;     /* [n_out], Q(fw_r + fa) */
     const uint8_t *shift; /* [n_out], accumulator Q(fw_r + fa) -> output Q(fo) */
 } fw_mlp_layer_t;
@@ -67,6 +74,23 @@ typedef struct {
     int32_t out_mul;              /* output multiplier, see the header comment */
     int32_t out_max;              /* |output| clamp, output LSBs */
 } fw_mlp_model_t;
+
+/* cffi-end */
+
+/* Block start r0 = r - r % FW_MLP_BLOCK_ROWS, R = rows of that block, i = r - r0. */
+static inline uint32_t fw_mlp_w_index(const fw_mlp_layer_t *L, uint32_t r, uint32_t j)
+{
+    uint32_t r0 = r - r % FW_MLP_BLOCK_ROWS;
+    uint32_t rows = (uint32_t)L->n_out - r0;
+    if (rows > FW_MLP_BLOCK_ROWS) {
+        rows = FW_MLP_BLOCK_ROWS;
+    }
+    return r0 * L->stride + 2u * ((j >> 1) * rows + (r - r0)) + (j & 1u);
+}
+
+/* cffi-begin */
+/** Offset in L->w of weight (r, j) in the block-interleaved layout (header comment). */
+uint32_t fw_mlp_w_index(const fw_mlp_layer_t *L, uint32_t r, uint32_t j);
 
 /**
  * Check a model and a scratch length once, before the first fw_mlp_step: FW_OK, or the first

@@ -30,27 +30,46 @@ static void fw_mlp_clamp_input(const int16_t *in_lo, const int16_t *in_hi, uint1
 #define fw_mlp_layer fw_mlp_dsp_layer /* src/fw_mlp_dsp.c: SMLAD/SMLALD kernel */
 #else
 /**
+ * b + sum_j w[j] x[j] over a row whose pair k starts at w + k step (int16 words); acc64 == 0:
+ * int32 accumulation, overflow excluded by the exporter's interval proof. Inlined with a
+ * constant step for the rows of full blocks.
+ */
+static inline int64_t fw_mlp_row(const int16_t *w, uint32_t step, const int16_t *x, uint16_t stride,
+                                 int32_t b, uint8_t acc64)
+{
+    if (acc64 != 0u) {
+        int64_t a = b;
+        for (uint16_t j = 0; j < stride; j += 2u) {
+            a += (int32_t)w[0] * (int32_t)x[j];
+            a += (int32_t)w[1] * (int32_t)x[j + 1u];
+            w += step;
+        }
+        return a;
+    }
+    int32_t a = b;
+    for (uint16_t j = 0; j < stride; j += 2u) {
+        a += (int32_t)w[0] * (int32_t)x[j];
+        a += (int32_t)w[1] * (int32_t)x[j + 1u];
+        w += step;
+    }
+    return a;
+}
+
+/**
  * One dense layer: y[r] = sat16(rshift_round(b[r] + sum_j w[r][j] x[j], shift[r])), ReLU if
  * L->relu. x: int16 [stride] (pad zero); y: int16 [n_out rounded up to even], pad set to 0.
- * acc64 == 0: int32 accumulation, overflow excluded by the exporter's interval proof.
+ * w[r][j] is L->w[fw_mlp_w_index(L, r, j)]: row r's pairs are 2 R words apart in its block.
  */
 static void fw_mlp_layer(const fw_mlp_layer_t *L, const int16_t *x, int16_t *y)
 {
+    uint16_t full = (uint16_t)(L->n_out - L->n_out % FW_MLP_BLOCK_ROWS);
     for (uint16_t r = 0; r < L->n_out; r++) {
-        const int16_t *w = L->w + (uint32_t)r * L->stride;
+        const int16_t *w = L->w + fw_mlp_w_index(L, r, 0u);
         int64_t acc;
-        if (L->acc64 != 0u) {
-            int64_t a = L->b[r];
-            for (uint16_t j = 0; j < L->stride; j++) {
-                a += (int32_t)w[j] * (int32_t)x[j];
-            }
-            acc = a;
+        if (r < full) {
+            acc = fw_mlp_row(w, 2u * FW_MLP_BLOCK_ROWS, x, L->stride, L->b[r], L->acc64);
         } else {
-            int32_t a = L->b[r];
-            for (uint16_t j = 0; j < L->stride; j++) {
-                a += (int32_t)w[j] * (int32_t)x[j];
-            }
-            acc = a;
+            acc = fw_mlp_row(w, 2u * (uint32_t)(L->n_out - full), x, L->stride, L->b[r], L->acc64);
         }
         int16_t v = fw_sat16(fw_rshift_round(acc, (int32_t)L->shift[r]));
         if ((L->relu != 0u) && (v < 0)) {
