@@ -46,8 +46,7 @@ def interleave_rows(w: np.ndarray, n_out: int, stride: int) -> np.ndarray:
     run of loads feeds R accumulators)."""
     rows = np.asarray(w).reshape(n_out, stride // 2, 2)
     blocks = [
-        rows[r0 : r0 + BLOCK_ROWS].transpose(1, 0, 2).ravel()
-        for r0 in range(0, n_out, BLOCK_ROWS)
+        rows[r0 : r0 + BLOCK_ROWS].transpose(1, 0, 2).ravel() for r0 in range(0, n_out, BLOCK_ROWS)
     ]
     return np.concatenate(blocks) if blocks else np.zeros(0, dtype=np.asarray(w).dtype)
 

@@ -25,6 +25,12 @@ def test_sin_table_header_is_the_generator_output():
     assert vals == qmath.sin_table().tolist()
 
 
+def test_sin_table_steps_fit_the_int32_interpolation():
+    """fw_sin_q15 interpolates in int32: |t[i+1] - t[i]| * (2^16 - 1) + 2^15 must stay < 2^31."""
+    steps = np.abs(np.diff(qmath.sin_table().astype(np.int64)))
+    assert steps.max() * 0xFFFF + (1 << 15) < 1 << 31
+
+
 def test_sin_cos_equal_python_and_near_exact(lib):
     rng = np.random.default_rng(1)
     angles = rng.integers(0, 1 << 32, 20000, dtype=np.uint64).tolist()
@@ -38,7 +44,8 @@ def test_sin_cos_equal_python_and_near_exact(lib):
 def test_isqrt_div_round_sat_equal_python(lib):
     rng = np.random.default_rng(2)
     xs = rng.integers(0, 1 << 62, 5000, dtype=np.int64).tolist()
-    xs += [0, 1, 2, 3, 4, 15, 16, 17, (1 << 62) - 1, -5]
+    xs += rng.integers(0, 1 << 32, 5000, dtype=np.int64).tolist()  # the C's 32-bit path
+    xs += [0, 1, 2, 3, 4, 15, 16, 17, (1 << 32) - 1, 1 << 32, (1 << 62) - 1, -5]
     for x in xs:
         r = lib.fw_isqrt(x)
         assert r == qmath.isqrt(x)
@@ -55,5 +62,14 @@ def test_isqrt_div_round_sat_equal_python(lib):
         assert lib.fw_sat32(a) == qmath.sat32(a)
         lim = abs(b)
         assert lib.fw_clamp(a, lim) == qmath.clamp(a, lim) == min(max(a, -lim), lim)
+    # fw_mul_div_trunc: both its 32-bit path and its 64-bit path
+    for a, b, c in zip(
+        rng.integers(-40000, 40000, 4000).tolist(),
+        rng.integers(0, 70000, 4000).tolist(),
+        rng.integers(1, 1 << 33, 4000).tolist(),
+        strict=True,
+    ):
+        assert lib.fw_mul_div_trunc(a, b, c) == qmath.mul_div_trunc(a, b, c)
+        assert qmath.mul_div_trunc(a, b, c) == qmath.div_trunc(a * b, c)
     # the truncation rule is C's: toward zero for negative quotients
     assert lib.fw_div_trunc(-7, 2) == -3 and lib.fw_div_trunc(7, -2) == -3

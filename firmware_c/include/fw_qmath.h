@@ -91,6 +91,19 @@ static inline int64_t fw_div_trunc(int64_t a, int64_t b)
     return a / b;
 }
 
+/**
+ * trunc(a b / c) for c > 0 (C99 division of the exact product); Python twin
+ * qmath.mul_div_trunc. With |a| <= 32767, 0 <= b <= 65535 and c < 2^31 the product fits int32
+ * and one 32-bit SDIV gives the same quotient as the 64-bit division (a libgcc call).
+ */
+static inline int64_t fw_mul_div_trunc(int64_t a, int64_t b, int64_t c)
+{
+    if (a >= -32767 && a <= 32767 && b >= 0 && b <= 65535 && c <= INT32_MAX) {
+        return (int32_t)(a * b) / (int32_t)c;
+    }
+    return a * b / c;
+}
+
 /* cffi-begin */
 int16_t fw_sat16(int64_t x);
 int32_t fw_sat32(int64_t x);
@@ -101,6 +114,7 @@ int32_t fw_sub_sat32(int32_t a, int32_t b);
 int32_t fw_angle_diff(uint32_t a, uint32_t b);
 int64_t fw_div_trunc(int64_t a, int64_t b);
 int64_t fw_clamp(int64_t x, int64_t lim);
+int64_t fw_mul_div_trunc(int64_t a, int64_t b, int64_t c);
 
 /** sin of a binary angle (2^32 = one turn), Q15 in [-32767, 32767]: table of
  * FW_SIN_TABLE_LEN entries (fw_sin_table.h), index = angle >> 22, linear interpolation with
@@ -110,7 +124,8 @@ int32_t fw_sin_q15(uint32_t angle);
 /** cos of a binary angle in Q15: fw_sin_q15(angle + 2^30). */
 int32_t fw_cos_q15(uint32_t angle);
 
-/** floor(sqrt(x)) for 0 <= x < 2^62 (0 for x <= 0), bit by bit. */
+/** floor(sqrt(x)) for 0 <= x < 2^62 (0 for x <= 0), bit by bit; in 32-bit arithmetic from the
+ * highest power of 4 <= x when x < 2^32 (same result, the 64-bit loop otherwise). */
 int64_t fw_isqrt(int64_t x);
 /* cffi-end */
 

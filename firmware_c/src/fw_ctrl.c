@@ -221,10 +221,13 @@ void fw_ctrl_step(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t *restrict c,
                         vmax - ff_q);
     v_d = fw_clamp(pd + ff_d, vmax);
     v_q = fw_clamp(pq + ff_q, vmax);
-    mag = fw_isqrt(v_d * v_d + v_q * v_q);
-    if (mag > vmax) {
-        v_d = fw_div_trunc(v_d * vmax, mag);
-        v_q = fw_div_trunc(v_q * vmax, mag);
+    /* isqrt(v_d^2 + v_q^2) > vmax exactly when v_d^2 + v_q^2 >= (vmax + 1)^2: the root only
+     * on the scale-back branch */
+    mag = v_d * v_d + v_q * v_q;
+    if (mag > vmax * vmax + 2 * vmax) {
+        mag = fw_isqrt(mag);
+        v_d = fw_mul_div_trunc(v_d, vmax, mag);
+        v_q = fw_mul_div_trunc(v_q, vmax, mag);
     }
     v_d += fw_rshift_round((int64_t)s->vh.vh * fw_sin_q15(phase), 15);
     s->v_d = (int32_t)v_d;

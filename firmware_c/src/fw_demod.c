@@ -16,7 +16,13 @@ fw_status_t fw_demod_init(fw_demod_state_t *s, const fw_demod_cfg_t *c)
 
 void fw_demod_set_vh(fw_demod_state_t *s, const fw_demod_cfg_t *c, int64_t v_h)
 {
-    s->gain = fw_sat32(fw_div_trunc(c->k_norm, v_h > 1 ? v_h : 1));
+    int64_t vh = v_h > 1 ? v_h : 1;
+    if (c->k_norm <= INT32_MAX && vh <= INT32_MAX) {
+        /* both int32 (k_norm > 0, vh >= 1): one SDIV, the quotient of div_trunc exactly */
+        s->gain = (int32_t)c->k_norm / (int32_t)vh;
+    } else {
+        s->gain = fw_sat32(fw_div_trunc(c->k_norm, vh));
+    }
 }
 
 int32_t fw_demod_step(fw_demod_state_t *s, const fw_demod_cfg_t *c, int64_t i_qh, uint32_t phase)

@@ -43,9 +43,9 @@ void fw_svpwm_step(const fw_svpwm_cfg_t *c, int64_t v_al, int64_t v_be, uint16_t
     vb += v0;
     vc += v0;
     if (span > vdc) {
-        va = fw_div_trunc(va * vdc, span);
-        vb = fw_div_trunc(vb * vdc, span);
-        vc = fw_div_trunc(vc * vdc, span);
+        va = fw_mul_div_trunc(va, vdc, span);
+        vb = fw_mul_div_trunc(vb, vdc, span);
+        vc = fw_mul_div_trunc(vc, vdc, span);
     }
     duty[0] = fw_svpwm_duty(va, c->k_duty);
     duty[1] = fw_svpwm_duty(vb, c->k_duty);

@@ -50,7 +50,7 @@ from pirlhfi.sim.fw_ref import (
 )
 from pirlhfi.sim.fw_ref.qmath import (
     clamp,
-    div_trunc,
+    mul_div_trunc,
     isqrt,
     rshift_round,
     sat16,
@@ -327,10 +327,13 @@ def step(s, c, actor, inp, out) -> None:
     pq = pi.step_lim(s.iq_pi, c.iq_pi, np.int64(s.iq_cmd) - i_q_lf, -vmax - ff_q, vmax - ff_q)
     v_d = clamp(pd + ff_d, vmax)
     v_q = clamp(pq + ff_q, vmax)
-    mag = isqrt(v_d * v_d + v_q * v_q)
-    if mag > vmax:
-        v_d = div_trunc(v_d * vmax, mag)
-        v_q = div_trunc(v_q * vmax, mag)
+    # isqrt(v_d^2 + v_q^2) > vmax exactly when v_d^2 + v_q^2 >= (vmax + 1)^2: the root only on
+    # the scale-back branch
+    mag = v_d * v_d + v_q * v_q
+    if mag > vmax * vmax + 2 * vmax:
+        mag = isqrt(mag)
+        v_d = mul_div_trunc(v_d, vmax, mag)
+        v_q = mul_div_trunc(v_q, vmax, mag)
     v_d += rshift_round(np.int64(s.vh.vh) * sin_q15(phase), 15)
     s.v_d = v_d
     s.v_q = v_q

@@ -113,6 +113,13 @@ def div_trunc(a: int, b: int) -> np.int64:
     return q
 
 
+@_jit
+def mul_div_trunc(a: int, b: int, c: int) -> np.int64:
+    """trunc(a * b / c) for c > 0: div_trunc of the exact product (C fw_mul_div_trunc, which
+    takes one 32-bit division when the product fits int32: the same quotient)."""
+    return div_trunc(np.int64(a) * np.int64(b), c)
+
+
 SIN_TABLE_BITS = 10  # 1024 entries per electrical turn
 SIN_TABLE_LEN = 1 << SIN_TABLE_BITS
 
@@ -157,7 +164,8 @@ def cos_q15(angle: int) -> np.int64:
 
 @_jit
 def isqrt(x: int) -> np.int64:
-    """floor(sqrt(x)) for 0 <= x < 2^62 (0 for x <= 0), bit by bit (31 iterations at most)."""
+    """floor(sqrt(x)) for 0 <= x < 2^62 (0 for x <= 0), bit by bit (31 iterations at most).
+    The C runs the same digit loop in 32 bits when x < 2^32 (fw_isqrt32): the same floor."""
     x = np.int64(x)
     if x <= 0:
         return np.int64(0)

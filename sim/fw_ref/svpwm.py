@@ -12,7 +12,7 @@ import numba
 import numpy as np
 
 from pirlhfi.sim.fw_ref.formats import DUTY_ONE
-from pirlhfi.sim.fw_ref.qmath import div_trunc, rshift_round
+from pirlhfi.sim.fw_ref.qmath import mul_div_trunc, rshift_round
 from pirlhfi.sim.fw_ref.transforms import K_SQRT3_2
 
 svpwm_cfg_t = np.dtype(
@@ -53,9 +53,9 @@ def step(c, v_al, v_be, duty) -> None:
     span = vmax - vmin
     vdc = np.int64(c.v_dc)
     if span > vdc:
-        va = div_trunc(va * vdc, span)
-        vb = div_trunc(vb * vdc, span)
-        vc = div_trunc(vc * vdc, span)
+        va = mul_div_trunc(va, vdc, span)
+        vb = mul_div_trunc(vb, vdc, span)
+        vc = mul_div_trunc(vc, vdc, span)
     duty[0] = _duty(va, c.k_duty)
     duty[1] = _duty(vb, c.k_duty)
     duty[2] = _duty(vc, c.k_duty)
