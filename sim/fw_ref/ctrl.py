@@ -50,8 +50,8 @@ from pirlhfi.sim.fw_ref import (
 )
 from pirlhfi.sim.fw_ref.qmath import (
     clamp,
-    mul_div_trunc,
     isqrt,
+    mul_div_trunc,
     rshift_round,
     sat16,
     sat32,
