@@ -33,6 +33,10 @@ COMMANDS: dict[str, tuple[str, str]] = {
         "pirlhfi.commands.sil",
         "C firmware + plant in the loop, lock-step vs the golden model",
     ),
+    "pil": (
+        "pirlhfi.commands.pil",
+        "the ISR with the actor on the emulated Cortex-M4, lock-step; worst case, coverage",
+    ),
     "firmware": (
         "pirlhfi.commands.firmware",
         "generated C of the firmware: controller cfg, tables",
