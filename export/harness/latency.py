@@ -48,8 +48,21 @@ from pirlhfi.sim.fw_ref import mlp
 
 __all__ = ["LatencyOptions", "markdown", "measure"]
 
-# Target of the ISR tick without the slow task, cycles; with it the ISR must fit the period.
+# Targets (issue "speed to the floor"): the ISR tick without / with the slow task, cycles; the
+# 64-64 actor, cycles and cycles per MAC; the floor of an int16 MAC with streamed weights on a
+# single-issue M4 (one weight word per SMLAD, loads pipelined: ~1.1-1.25 cycles per MAC).
 TICK_TARGET_CYCLES = 1500
+TICK_SLOW_TARGET_CYCLES = 2200
+ACTOR_TARGET_CYCLES = 6000
+ACTOR_TARGET_CYCLES_PER_MAC = 1.35
+MAC_FLOOR_CYCLES = (1.1, 1.25)
+CYCLE_MODEL = (
+    "executed basic blocks of each call (Unicorn block hook), every instruction costed once "
+    "per execution by the Cortex-M4 TRM timing table (harness/cycles.py): 1-cycle ALU and "
+    "multiplies incl. SMLAD/SMLALD, loads 2 cycles or 1 when pipelined after a load, LDM/STM "
+    "N+1, taken branches + refill (1/2/3 low/central/high), SDIV/UDIV 12 central; no interrupt "
+    "entry, no bus contention, zero flash wait states unless wait_states > 0"
+)
 VARIANTS = ("O2", "O3-unroll", "dsp-O2", "dsp-O3-unroll")
 
 
@@ -69,6 +82,7 @@ class LatencyOptions:
     hidden: tuple[int, ...] = PAPER_HIDDEN  # hidden sizes of the random actor
     min_weight_bits: int | None = None  # quantizer option of the random actor
     tick_ticks: int = 1000  # ticks of the closed-loop episode through fw_ctrl_step (0: none)
+    worst_ticks: int = 1000  # fuzzed-ADC / raised-v_lim ticks through fw_ctrl_step (0: none)
     build_dir: Path = Path("build/pil")  # cross-build cache folder
 
     def __post_init__(self) -> None:
@@ -86,8 +100,8 @@ class LatencyOptions:
         bad = [v for v in self.variants if v not in known]
         if bad:
             raise ParameterError(f"latency: unknown build variant(s) {bad}; choose from {known}")
-        if self.tick_ticks < 0 or self.wait_states < 0:
-            raise ParameterError("latency: tick_ticks and wait_states must be >= 0")
+        if self.tick_ticks < 0 or self.wait_states < 0 or self.worst_ticks < 0:
+            raise ParameterError("latency: tick_ticks, worst_ticks and wait_states must be >= 0")
         if not self.hidden or any(h < 1 for h in self.hidden):
             raise ParameterError(f"latency: hidden sizes must be >= 1, got {self.hidden}")
 
@@ -106,9 +120,36 @@ def tick_measurement(o: LatencyOptions, opts: list[str]) -> dict:
         results[opt] = r
     best = min(results, key=lambda v: results[v]["cycles"][o.band])
     worst = results[best]["cycles"][o.band]
+    fast = results[best]["cycles_fast_tick"][o.band]
+    slow = results[best]["cycles_slow_tick"][o.band]
+    fuzz = {}
+    if o.worst_ticks > 0:
+        from pirlhfi.export.harness.pil_isr_actor import worst_case_inputs
+
+        cw, iw = worst_case_inputs(cfg, o.worst_ticks, o.seed + 1)
+        host_w = lockstep_inputs(build_ctrl(o.build_dir / "cffi"), cw, iw)
+        for opt in opts:
+            r = measure_tick(cw, iw, opt, o.wait_states, o.build_dir)
+            r["bit_exact"] = r["mismatches_vs_golden"] == 0 and host_w.mismatch is None
+            fuzz[opt] = r
     return {
         "label": "ISR tick (fw_ctrl_step, no actor)",
         "ticks": len(ins),
+        "fast_tick_cycles": fast,
+        "slow_tick_cycles": slow,
+        "target_slow_tick_cycles": TICK_SLOW_TARGET_CYCLES,
+        "meets_targets": fast <= TICK_TARGET_CYCLES and slow <= TICK_SLOW_TARGET_CYCLES,
+        "worst_case_inputs": {
+            "what": "fuzzed ADC codes (uniform 0..65535), w_ref stepping +-w_max, vh_cmd "
+            "uniform +-2 V, v_lim raised to 1.2 v_dc/sqrt3 (voltage-circle and SVPWM "
+            "scale-back), the slow task every n_slow ticks",
+            "ticks": o.worst_ticks,
+            "variants": fuzz,
+            "max_cycles": max((r["cycles"][o.band] for r in fuzz.values()), default=None),
+            "max_fast_tick_cycles": max(
+                (r["cycles_fast_tick"][o.band] for r in fuzz.values()), default=None
+            ),
+        },
         "host_c_mismatch": None if host.mismatch is None else str(host.mismatch),
         "budget_us": T_s * 1e6,
         "budget_cycles": period_cycles,
@@ -117,7 +158,8 @@ def tick_measurement(o: LatencyOptions, opts: list[str]) -> dict:
         "worst_cycles": worst,
         "share_of_period": worst / period_cycles,
         "fits": worst <= period_cycles,
-        "bit_exact": host.mismatch is None and all(r["bit_exact"] for r in results.values()),
+        "bit_exact": host.mismatch is None
+        and all(r["bit_exact"] for r in [*results.values(), *fuzz.values()]),
         "variants": results,
     }
 
@@ -164,6 +206,12 @@ def measure(o: LatencyOptions, progress: bool = True) -> dict:
         "budget_cycles": budget_cycles,
         "best_variant": best,
         "worst_cycles": results[best]["cycles"][o.band],
+        "cycles_per_mac": results[best]["cycles"][o.band] / macs,
+        "floor_cycles_per_mac": list(MAC_FLOOR_CYCLES),
+        "floor_cycles": [round(f * macs) for f in MAC_FLOOR_CYCLES],
+        "target_cycles": ACTOR_TARGET_CYCLES if tuple(src.sizes[1:-1]) == (64, 64) else None,
+        "target_cycles_per_mac": ACTOR_TARGET_CYCLES_PER_MAC,
+        "meets_targets": results[best]["cycles"][o.band] / macs <= ACTOR_TARGET_CYCLES_PER_MAC,
         "fits": results[best]["cycles"][o.band] <= budget_cycles,
         "bit_exact": all(r["bit_exact"] for r in results.values()),
         "variants": results,
@@ -172,8 +220,12 @@ def measure(o: LatencyOptions, progress: bool = True) -> dict:
     if o.tick_ticks > 0:
         opts = sorted({v.removeprefix("dsp-") for v in variants})
         measurements["tick"] = tick_measurement(o, opts)
+    import os
+
     result = {
         "bench": "latency",
+        "cycle_model": CYCLE_MODEL,
+        "load_avg": list(os.getloadavg()),
         "clock_mhz": o.clock_mhz,
         "band": o.band,
         "wait_states": o.wait_states,
@@ -214,6 +266,13 @@ def markdown(result: dict) -> str:
             f"{r['cycles_slow_tick']['central']:,} with it; worst "
             f"{r['cycles']['central'] / tick['budget_cycles']:.1%} of the "
             f"{tick['budget_us']:g} µs period."
+        )
+    fz = (tick or {}).get("worst_case_inputs", {})
+    for v, r in fz.get("variants", {}).items():
+        lines.append(
+            f"\nISR tick {v}, worst-case inputs ({fz['ticks']:,} ticks): "
+            f"{r['cycles']['central']:,} cycles central, {r['cycles_fast_tick']['central']:,} "
+            f"without the slow task; bit-exact: {'yes' if r['bit_exact'] else 'NO'}."
         )
     lines += ["", f"pass: {result['pass']}", ""]
     return "\n".join(lines)

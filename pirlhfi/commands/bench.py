@@ -87,6 +87,12 @@ def _options(name: str, p: argparse.ArgumentParser) -> None:
             default=1000,
             help="ticks of the closed-loop episode run through fw_ctrl_step (0: no ISR tick)",
         )
+        p.add_argument(
+            "--worst-ticks",
+            type=int,
+            default=1000,
+            help="fuzzed-ADC / forced-saturation ticks through fw_ctrl_step (0: none)",
+        )
         p.add_argument("--md", default=None, help="also write a Markdown table to this file")
         p.add_argument("--build-dir", default="build/pil", help="cross-build cache folder")
 
@@ -154,6 +160,7 @@ def measure(args: argparse.Namespace) -> dict:
         hidden=_ints(args.hidden, "--hidden"),
         min_weight_bits=args.min_weight_bits,
         tick_ticks=args.tick_ticks,
+        worst_ticks=args.worst_ticks,
         build_dir=Path(args.build_dir),
     )
     result = latency.measure(opts)
