@@ -18,7 +18,7 @@ The spec (a TOML file, ``load_spec``)::
     embedded = true    # also export the actor and evaluate the integer one in the controller
     headroom = true    # per preset: best constant, per-scenario oracle, tuned schedule, VESC
     fixed = [2.0]      # constant V_h baselines per preset
-    headroom_step = 0.25, headroom_fit_episodes = 64, headroom_fit_evals = 150
+    headroom_points = 15, headroom_fit_episodes = 64, headroom_fit_evals = 150
 
 The output folder::
 
@@ -82,7 +82,8 @@ class EvalSpec:
     embedded: bool = True  # export the actor and evaluate the integer one too
     headroom: bool = True  # train.headroom per preset
     fixed: tuple[float, ...] = (2.0,)  # constant V_h baselines, V
-    headroom_step: float = 0.25  # V, the constants' grid step
+    headroom_points: int = 15  # constants from vh_min to vh_max of each preset (0.25 V steps
+    # over Table 1's 0.5-4 V, 0.129 V over the IPM preset's 0.2-2 V)
     headroom_fit_episodes: int = 64  # training-distribution episodes of the schedule fit
     headroom_fit_evals: int = 150  # its Nelder-Mead evaluations
 
@@ -360,7 +361,8 @@ def _baselines_body(spec: SweepSpec, preset: str, out: Path) -> dict:
     if e.headroom:
         hr = _read_json(out / "headroom.json")
         if hr is None:
-            grid = np.arange(cfg.ctrl.vh_min, cfg.ctrl.vh_max + 1e-9, e.headroom_step)
+            lo, hi = cfg.ctrl.vh_min, cfg.ctrl.vh_max
+            grid = np.linspace(lo, hi, e.headroom_points)
             opts = headroom.HeadroomOptions(
                 grid=tuple(float(round(v, 6)) for v in grid), seeds=tuple(range(e.seeds)),
                 quick=e.quick, fit_episodes=e.headroom_fit_episodes,

@@ -188,6 +188,81 @@ def test_td3_update_matches_a_textbook_td3_step() -> None:
             torch.testing.assert_close(p, q, rtol=1e-5, atol=1e-6, msg=name)
 
 
+def test_caps_terms_match_their_definition() -> None:
+    """The actor step with CAPS (Mysore et al. 2021) equals an Adam step on −Q + smooth_t ·
+    mean(((π(s) − π(s′)) / a_max)²) + smooth_s · mean(((π(s) − π(s + ε)) / a_max)²), ε the
+    generator's N(0, 1) draws times smooth_sigma · obs_scale, written apart from Learner."""
+    cfg = DDPGConfig(smooth_t=0.7, smooth_s=1.3, smooth_sigma=0.2)
+    scale = np.array([2.0, 1.0, 0.5])
+    torch.manual_seed(0)
+    learner = Learner(cfg, np.array([1.0, -2.0, 0.0]), scale, 0.3)
+    a_ref, c_ref = copy.deepcopy(learner.actor), copy.deepcopy(learner.critic)
+    ct_ref, at_ref = copy.deepcopy(learner.critic_targets[0]), copy.deepcopy(learner.actor_target)
+    opt_a = torch.optim.Adam(a_ref.parameters(), lr=cfg.actor_lr)
+    opt_c = torch.optim.Adam(c_ref.parameters(), lr=cfg.critic_lr)
+    g = torch.Generator().manual_seed(1)
+    for _ in range(5):
+        b = {
+            "obs": torch.randn(64, 3, generator=g),
+            "action": 0.3 * torch.rand(64, 1, generator=g) - 0.15,
+            "reward": torch.randn(64, 1, generator=g),
+            "next_obs": torch.randn(64, 3, generator=g),
+            "terminated": torch.zeros(64, 1),
+        }
+        state = g.get_state()
+        eps = torch.randn(64, 3, generator=g) * torch.as_tensor(0.2 * scale, dtype=torch.float32)
+        g.set_state(state)  # the learner draws the same perturbation
+        learner.update(b, g)
+        with torch.no_grad():
+            y = b["reward"] + cfg.gamma * ct_ref(b["next_obs"], at_ref(b["next_obs"]))
+        opt_c.zero_grad()
+        ((c_ref(b["obs"], b["action"]) - y) ** 2).mean().backward()
+        opt_c.step()
+        opt_a.zero_grad()
+        a = a_ref(b["obs"])
+        loss = -c_ref(b["obs"], a).mean()
+        loss = loss + 0.7 * (((a - a_ref(b["next_obs"])) / 0.3) ** 2).mean()
+        loss = loss + 1.3 * (((a - a_ref(b["obs"] + eps)) / 0.3) ** 2).mean()
+        loss.backward()
+        opt_a.step()
+        with torch.no_grad():
+            for net, tgt in ((a_ref, at_ref), (c_ref, ct_ref)):
+                for p, pt in zip(net.parameters(), tgt.parameters(), strict=True):
+                    pt.copy_(cfg.tau * p + (1 - cfg.tau) * pt)
+    for p, q in zip(learner.actor.parameters(), a_ref.parameters(), strict=True):
+        torch.testing.assert_close(p, q, rtol=1e-5, atol=1e-6)
+
+
+def test_skip_steps_keeps_episode_starts_out_of_the_replay(monkeypatch, tmp_path) -> None:
+    """With skip_steps = k the replay gets the transitions at step index >= k of their
+    episode, all of them: the toy env is made to show its step index in the observation."""
+    from toy_env import ToyAmplitudeVecEnv
+
+    from pirlhfi.train import replay
+
+    class Indexed(ToyAmplitudeVecEnv):
+        def _obs(self):
+            obs = super()._obs()
+            obs[:, 3] = self.t  # the step index within the episode
+            return obs
+
+    seen = []
+    real_add = replay.ReplayBuffer.add
+
+    def spy(self, obs, action, reward, next_obs, terminated):
+        seen.append(np.asarray(obs)[:, 3].copy())
+        return real_add(self, obs, action, reward, next_obs, terminated)
+
+    monkeypatch.setattr(replay.ReplayBuffer, "add", spy)
+    cfg = DDPGConfig(episodes=4, num_envs=2, learning_starts=200, buffer_size=5000,
+                     checkpoint_every=50, skip_steps=7, seed=1)  # fmt: skip
+    train(cfg, lambda n: Indexed(n, horizon=40), tmp_path / "run", progress=False)
+    idx = np.concatenate(seen)
+    assert idx.min() == 7 and set(range(7, 40)) <= set(idx.astype(int).tolist())
+    with pytest.raises(ParameterError, match="skip_steps"):
+        DDPGConfig(skip_steps=-1)
+
+
 def test_validation_keeps_the_best_actor_and_stops_on_a_plateau(tmp_path) -> None:
     """eval_every with a scripted score: the run keeps the actor of the best score, logs every
     validation, and stops after stop_on_plateau validations without a better one."""

@@ -26,7 +26,8 @@ def quantized(make_actor, in_lsb, rollouts):
     def get(n_obs, hidden, narrowed=False):
         key = (n_obs, hidden, narrowed)
         if key not in cache:
-            actor = make_actor(n_obs, hidden, seed=len(cache))
+            # the same actor with and without the narrowed range, whatever the test order
+            actor = make_actor(n_obs, hidden, seed=n_obs + sum(hidden))
             calib = rollouts(4000, n_obs, seed=1)
             lsb = in_lsb(n_obs)
             rng = None

@@ -25,6 +25,9 @@ exploration σ = noise_start + (noise_end − noise_start)·progress (V, Gaussia
 ±dv_max); learning rates linear from lr to lr·lr_final_ratio. Before ``learning_starts``
 transitions the actions are uniform in ±dv_max and no update runs; after it,
 ``updates_per_transition`` updates per collected transition (1 = the paper; N per vector step).
+Options beside the paper's DDPG (DDPGConfig): TD3, CAPS smoothness terms in the actor loss,
+the first ``skip_steps`` transitions of each episode kept out of the replay, reward scale,
+periodic validation keeping the best actor.
 
 Convergence (Algorithm 1, "average episode reward changes < 0.5 % over 100 episodes"): after
 each finished episode, once ≥ 2·W exist (W = convergence_window = 100),
@@ -111,6 +114,7 @@ class Learner:
         self.target_params += [p for c in self.critic_targets for p in c.parameters()]
         self.online_params = [*self.actor_params, *self.critic_params]
         self.dv_max = float(dv_max)
+        self.obs_scale = torch.as_tensor(obs_scale, dtype=torch.float32)
         self.n_updates = 0
         for p in self.target_params:
             p.requires_grad_(False)
@@ -153,7 +157,15 @@ class Learner:
             return critic_loss.detach(), None
         # The actor's loss differentiates through the critic; grad() w.r.t. the actor's
         # parameters only leaves the critic's .grad untouched.
-        actor_loss = -self.critic(b["obs"], self.actor(b["obs"])).mean()
+        a = self.actor(b["obs"])
+        actor_loss = -self.critic(b["obs"], a).mean()
+        if cfg.smooth_t > 0:  # CAPS temporal: the action changes little from step to step
+            d = (a - self.actor(b["next_obs"])) / self.dv_max
+            actor_loss = actor_loss + cfg.smooth_t * d.square().mean()
+        if cfg.smooth_s > 0:  # CAPS spatial: nearby states get nearby actions
+            eps = torch.randn(b["obs"].shape, generator=gen) * (cfg.smooth_sigma * self.obs_scale)
+            d = (a - self.actor(b["obs"] + eps)) / self.dv_max
+            actor_loss = actor_loss + cfg.smooth_s * d.square().mean()
         actor_grads = torch.autograd.grad(actor_loss, self.actor_params)
         for p, g in zip(self.actor_params, actor_grads, strict=True):
             p.grad = g
@@ -409,12 +421,22 @@ def train(
             real_next = np.array(next_obs, dtype=np.float32, copy=True)
             if done.any():
                 real_next[done] = np.stack(infos["final_obs"][done])
-            rb.add(obs, action_np, reward * cfg.reward_scale, real_next, terminated)
+            keep = ep_len >= cfg.skip_steps  # this step's index in its episode
+            if keep.all():
+                rb.add(obs, action_np, reward * cfg.reward_scale, real_next, terminated)
+            elif keep.any():
+                rb.add(obs[keep], action_np[keep], reward[keep] * cfg.reward_scale,
+                       real_next[keep], terminated[keep])  # fmt: skip
             obs = next_obs
             env_steps += n
 
             # Learn.
             due = math.floor(max(0, env_steps - cfg.learning_starts) * cfg.updates_per_transition)
+            if due > updates and rb.size == 0:
+                raise ParameterError(
+                    f"train.skip_steps = {cfg.skip_steps}: no transition reached the replay by "
+                    f"{env_steps} env steps (episodes shorter than skip_steps?)"
+                )
             while updates < due:
                 rb.sample_into(idx, batch, gen)
                 critic_loss, actor_loss = learner.update(batch, gen)

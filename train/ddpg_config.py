@@ -42,6 +42,13 @@ class DDPGConfig:
     policy_delay: int = 2  # TD3: critic updates per actor and target update
     target_noise: float = 0.2  # TD3: target smoothing noise σ, fraction of the action bound
     target_noise_clip: float = 0.5  # TD3: its clip, fraction of the action bound
+    smooth_t: float = 0.0  # CAPS (Mysore et al. 2021) temporal smoothness weight: the actor
+    # loss adds smooth_t · mean(((π(s) − π(s′)) / a_max)²), s′ the next observation
+    smooth_s: float = 0.0  # CAPS spatial smoothness weight: + smooth_s · mean(((π(s) −
+    # π(s + ε)) / a_max)²), ε ~ N(0, (smooth_sigma · obs_scale)²) per entry
+    smooth_sigma: float = 0.1  # the spatial perturbation σ, fraction of each entry's obs_scale
+    skip_steps: int = 0  # the first skip_steps transitions of every episode stay out of the
+    # replay (its start from rest looks like a standstill at no load, with other costs)
     eval_every: int = 0  # episodes between validations of the deterministic actor (0: none);
     # with it the run keeps the best validated actor (actor.safetensors; the last one in
     # actor_last.safetensors)
@@ -75,6 +82,12 @@ class DDPGConfig:
             raise ParameterError(f"reward_scale must be finite and > 0, got {self.reward_scale}")
         if not (isinstance(self.policy_delay, int) and self.policy_delay >= 1):
             raise ParameterError(f"policy_delay must be an integer >= 1, got {self.policy_delay}")
+        for name in ("smooth_t", "smooth_s", "smooth_sigma"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0):
+                raise ParameterError(f"{name} must be finite and >= 0, got {v!r}")
+        if not (isinstance(self.skip_steps, int) and self.skip_steps >= 0):
+            raise ParameterError(f"skip_steps must be an integer >= 0, got {self.skip_steps!r}")
         for name in ("target_noise", "target_noise_clip"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0):

@@ -45,10 +45,8 @@ One step is one 1 ms action (``timing.n_slow`` = 10 controller ticks of 100 µs)
   checkpoint), as JSON-able values and numpy arrays.
 
 No Python loop over motors in ``step`` except drawing the profiles of restarting motors.
-The reward weights (reward.RewardPars) were measured here at V_h = 2 V: 64 motors × 250 steps
-of the training distribution (steps 50-300 of an episode, seed 0, Table 1, 1 lock loss in
-16000 steps), mean θ_err² = 3.4e-3 rad², mean ΔT_hf² = 7.2e-3 (N·m)², mean P_loss = 0.28 W,
-mean r̄_d² + r̄_q² = 0.81 V² (so λ = 0.1 makes the residual term ~0.08, a few % of J ≈ 3).
+The reward weights (reward.RewardPars) were measured on this environment at V_h = 2 V (their
+values and the measurement are in reward.py).
 
 Restarts use the Runner's partial reset (``reset(mask=...)``: the other motors' plant,
 controller and noise streams run on untouched) and Plant.set_motor_pars; get_state/set_state
@@ -79,7 +77,7 @@ OBS_MODES = {"paper": 5, "paper+vh": 6}
 START_MODES = {"ramp": (0.03, 0.15), "step": None}  # ramp-in time range (s) of each start
 # Centre and scale per observation entry (SI units): mean and standard deviation measured over
 # 600 steps × 64 motors of the training distribution under random actions (seed 1), rounded;
-# V_h: the centre and spread of its 0.5-4 V range.
+# V_h: the centre and spread of its 0.5-4 V range (the env follows the controller's range).
 OBS_MEAN = np.array([0.0, 24.0, 70.0, 4.3, 3.8, 2.25], dtype=np.float32)
 OBS_SCALE = np.array([1.0, 15.0, 90.0, 2.7, 2.4, 1.0], dtype=np.float32)
 
@@ -169,6 +167,8 @@ class HfiAmplitudeVecEnv(VectorEnv):
         self.dv_max = float(cfg.dv_max) if self.command == "delta" else float(half)
         self.obs_mean = OBS_MEAN[: self.n_obs].copy()
         self.obs_scale = OBS_SCALE[: self.n_obs].copy()
+        if self.n_obs > 5:  # V_h: the centre of the controller's range, its half width / 1.75
+            self.obs_mean[5], self.obs_scale[5] = 0.5 * (cp.vh_min + cp.vh_max), half / 1.75
         lsb = np.asarray(OBS_LSB[: self.n_obs], dtype=np.float64)
         self._lsb = lsb
         self.single_observation_space = gym.spaces.Box(
