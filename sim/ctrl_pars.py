@@ -28,9 +28,10 @@ class CtrlPars:
     vh_fixed: float = 2.0  # V, the fixed amplitude and the initial V_h of every policy
     vh_min: float = 0.5  # V, lower clip of V_h (paper: exploration range 0.5-4 V)
     vh_max: float = 4.0  # V, upper clip of V_h
-    vh_command: str = "delta"  # what the external / actor command is: "delta" (the paper's
-    # ΔV_h per slow task) or "target" (V_h's target as an offset from the range's centre,
-    # approached at most vh_slew per slow task: fw_ref/vh_law.py command_dvh)
+    vh_command: str = "target"  # what the external / actor command is: "target" (V_h's
+    # target as an offset from the range's centre, approached at most vh_slew per slow task:
+    # fw_ref/vh_law.py command_dvh; the learner does better with it, README "Learned
+    # amplitude") or "delta" (the paper's ΔV_h per slow task, eq. 9; the paper preset)
     vh_slew: float = 0.25  # V per slow task, the rate limit of a target command
     heur_va: float = 1.5  # V, heuristic: amplitude at zero current and zero speed
     heur_vi: float = 1.5  # V, heuristic: added at rated |i_q| (negative: removed)

@@ -4,7 +4,9 @@ plant for every command."""
 from __future__ import annotations
 
 import json
+import tomllib
 from dataclasses import replace
+from importlib import resources
 
 import pytest
 
@@ -14,19 +16,24 @@ from pirlhfi.sim import presets
 from pirlhfi.sim.ctrl_pars import CtrlPars
 from pirlhfi.sim.errors import ParameterError
 from pirlhfi.sim.trace import read_trace
+from pirlhfi.train.ddpg_config import DDPGConfig
 
 LOW_R = presets.plant("lowR").motor.R_s
 
 
 def test_sources_pipeline_preset_plant_preset_and_file(tmp_path):
     quick = config.load("quick")
-    assert quick.pipeline.plant == "table1" and quick.train.episodes == 200
+    shipped = tomllib.loads(resources.files("pirlhfi.presets").joinpath("quick.toml").read_text())
+    assert (
+        quick.pipeline.plant == "table1" and shipped["train"]["episodes"] != DDPGConfig().episodes
+    )
+    assert quick.train.episodes == shipped["train"]["episodes"]  # the file over the defaults
     assert quick.pars == presets.plant("table1")
     low = config.load("lowR")  # a plant preset: that plant, every other section's defaults
     assert low.pars == presets.plant("lowR") and low.pipeline.plant == "lowR"
     assert low.train == config.load("table1").train and low.ctrl == CtrlPars()
     sat = config.load("saturated")  # the pipeline preset, on the saturated plant
-    assert sat.pars == presets.plant("saturated") and sat.train.episodes == 4000
+    assert sat.pars == presets.plant("saturated") and sat.pipeline.seeds == (0, 1, 2, 3, 4)
     f = tmp_path / "run.toml"
     f.write_text('[pipeline]\nplant = "lowR"\n[motor]\nJ = 4e-3\n[ctrl]\nvh_max = 3.5\n')
     cfg = config.load(f)

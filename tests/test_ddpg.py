@@ -27,7 +27,13 @@ sys.path.insert(0, str(Path(__file__).parent))
 from toy_env import A_MAX, A_MIN, make_toy_env, toy_validate
 
 # 4 envs; random warm-up episodes lose lock within tens of steps, learnt ones last 300 steps.
-SHORT = DDPGConfig(
+SHORT = DDPGConfig(  # the paper's DDPG (no TD3, CAPS, skip or validation), 1 update/transition
+    td3=False,
+    eval_every=0,
+    smooth_t=0.0,
+    smooth_s=0.0,
+    skip_steps=0,
+    updates_per_transition=1.0,
     episodes=20,
     num_envs=4,
     learning_starts=600,
@@ -94,7 +100,7 @@ def _reference_update(nets: dict, opts: dict, b: dict, gamma: float, tau: float)
 
 
 def test_update_matches_a_textbook_ddpg_step() -> None:
-    cfg = DDPGConfig()
+    cfg = DDPGConfig(td3=False, smooth_t=0.0, smooth_s=0.0)
     torch.manual_seed(0)
     learner = Learner(cfg, np.array([1.0, -2.0, 0.0]), np.array([2.0, 1.0, 0.5]), 0.3)
     nets = {
@@ -154,7 +160,7 @@ def _reference_td3(nets: dict, opts: dict, b: dict, cfg, k: int, noise: torch.Te
 
 
 def test_td3_update_matches_a_textbook_td3_step() -> None:
-    cfg = DDPGConfig(td3=True)
+    cfg = DDPGConfig(td3=True, smooth_t=0.0, smooth_s=0.0)
     torch.manual_seed(0)
     learner = Learner(cfg, np.array([1.0, -2.0, 0.0]), np.array([2.0, 1.0, 0.5]), 0.3)
     assert len(learner.critics) == 2
@@ -192,7 +198,7 @@ def test_caps_terms_match_their_definition() -> None:
     """The actor step with CAPS (Mysore et al. 2021) equals an Adam step on −Q + smooth_t ·
     mean(((π(s) − π(s′)) / a_max)²) + smooth_s · mean(((π(s) − π(s + ε)) / a_max)²), ε the
     generator's N(0, 1) draws times smooth_sigma · obs_scale, written apart from Learner."""
-    cfg = DDPGConfig(smooth_t=0.7, smooth_s=1.3, smooth_sigma=0.2)
+    cfg = DDPGConfig(td3=False, smooth_t=0.7, smooth_s=1.3, smooth_sigma=0.2)
     scale = np.array([2.0, 1.0, 0.5])
     torch.manual_seed(0)
     learner = Learner(cfg, np.array([1.0, -2.0, 0.0]), scale, 0.3)
@@ -255,7 +261,7 @@ def test_skip_steps_keeps_episode_starts_out_of_the_replay(monkeypatch, tmp_path
 
     monkeypatch.setattr(replay.ReplayBuffer, "add", spy)
     cfg = DDPGConfig(episodes=4, num_envs=2, learning_starts=200, buffer_size=5000,
-                     checkpoint_every=50, skip_steps=7, seed=1)  # fmt: skip
+                     checkpoint_every=50, skip_steps=7, seed=1, eval_every=0)  # fmt: skip
     train(cfg, lambda n: Indexed(n, horizon=40), tmp_path / "run", progress=False)
     idx = np.concatenate(seen)
     assert idx.min() == 7 and set(range(7, 40)) <= set(idx.astype(int).tolist())

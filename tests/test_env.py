@@ -13,6 +13,7 @@ from gymnasium.utils.env_checker import check_env
 from gymnasium.vector import AutoresetMode
 
 import pirlhfi.train  # noqa: F401  (registers the environment)
+from pirlhfi.sim.ctrl_pars import CtrlPars
 from pirlhfi.sim.errors import ParameterError
 from pirlhfi.sim.fw_ref.formats import OBS_LSB
 from pirlhfi.sim.machine import HEADROOM_V, load_limit_table
@@ -44,6 +45,8 @@ def test_check_env_passes_on_the_single_env():
     env = gym.make(ENV_ID).unwrapped
     with warnings.catch_warnings():
         warnings.simplefilter("error")
+        # the action is in volts (±1.75 V target offset), as the embedded actor's output format
+        warnings.filterwarnings("ignore", ".*For Box action spaces, we recommend", UserWarning)
         check_env(env, skip_render_check=True)
 
 
@@ -106,7 +109,8 @@ def test_observation_is_what_the_controller_forms():
 
 def test_action_is_clipped_quantized_and_applied():
     # lock_deg near 180 °: no lock-loss reset may hide the bound at 0.5 V
-    env = HfiAmplitudeVecEnv(2, EnvConfig(vh0_min=2.0, vh0_max=2.0, lock_deg=179.0))
+    delta = CtrlPars(vh_command="delta")  # the paper's ΔV_h command
+    env = HfiAmplitudeVecEnv(2, EnvConfig(vh0_min=2.0, vh0_max=2.0, lock_deg=179.0), None, delta)
     _, info = env.reset(seed=0)
     assert np.all(info["V_h"] == 2.0)
     _, _, _, _, info = env.step(np.array([[10.0], [-0.1]]))

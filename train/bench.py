@@ -38,6 +38,9 @@ from pirlhfi.sim.errors import ParameterError
 
 __all__ = ["TrainBenchOptions", "env", "trainer"]
 
+# The paper's DDPG, what Stable-Baselines3's DDPG implements (no TD3, CAPS, skip, validation).
+PLAIN_DDPG = {"td3": False, "eval_every": 0, "smooth_t": 0.0, "smooth_s": 0.0, "skip_steps": 0}
+
 
 @dataclass(frozen=True)
 class TrainBenchOptions:
@@ -136,7 +139,7 @@ def _our_update_block(make_env, args: TrainBenchOptions):
     from pirlhfi.train.replay import ReplayBuffer
 
     torch.set_num_threads(1)
-    cfg = DDPGConfig(seed=args.seed)
+    cfg = DDPGConfig(seed=args.seed, **PLAIN_DDPG)
     envs = make_env(args.num_envs)
     obs, _ = envs.reset(seed=args.seed)
     learner = Learner(cfg, envs.obs_mean, envs.obs_scale, float(envs.dv_max))
@@ -228,7 +231,7 @@ def _sb3_model(make_env, args: TrainBenchOptions):
             return [False] * self.num_envs
 
     torch.set_num_threads(1)
-    cfg = DDPGConfig(seed=args.seed)
+    cfg = DDPGConfig(seed=args.seed, **PLAIN_DDPG)
     venv = Adapter(make_env(args.num_envs))
     # SB3 adds its noise to the action scaled to [-1, 1]: σ in volts / dv_max.
     sigma = 0.5 * (cfg.noise_start + cfg.noise_end) / float(venv.envs.dv_max)
@@ -278,6 +281,7 @@ def _our_time_to_reward(make_env, args: TrainBenchOptions) -> dict:
     from pirlhfi.train.ddpg import DDPGConfig, train
 
     cfg = DDPGConfig(
+        **PLAIN_DDPG,
         seed=args.seed,
         episodes=args.episodes,
         num_envs=args.num_envs,

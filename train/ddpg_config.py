@@ -18,7 +18,7 @@ class DDPGConfig:
 
     algo: str = "pirl"  # "pirl" or "rl" (reward.ALGOS): the run's label; make_env sets λ
     seed: int = 0
-    episodes: int = 4000  # budget, finished episodes
+    episodes: int = 240  # budget, finished episodes (the paper's 4000 of 0.3 s: paper preset)
     num_envs: int = 16  # environments stepped together
     gamma: float = rw.GAMMA
     tau: float = 0.005  # soft target update
@@ -30,26 +30,26 @@ class DDPGConfig:
     lr_final_ratio: float = 0.1  # lr decays linearly to lr·ratio over the budget
     noise_start: float = 0.2  # V, exploration σ at the start
     noise_end: float = 0.01  # V, exploration σ at the end of the budget
-    learning_starts: int = 10_000  # transitions of uniform actions before the first update
-    updates_per_transition: float = 1.0
+    learning_starts: int = 4000  # transitions of uniform actions before the first update
+    updates_per_transition: float = 0.25  # (the paper: 1)
     convergence_window: int = 100  # episodes
     convergence_tol: float = 0.005  # relative change of the windowed mean reward
     stop_at_convergence: bool = False
     checkpoint_every: int = 100  # episodes
     reward_scale: float = 1.0  # rewards are multiplied by this before the critic sees them
-    td3: bool = False  # TD3 (Fujimoto 2018): twin critics (the smaller target Q), target
+    td3: bool = True  # TD3 (Fujimoto 2018): twin critics (the smaller target Q), target
     # policy smoothing, delayed actor and target updates; off: the paper's DDPG
     policy_delay: int = 2  # TD3: critic updates per actor and target update
     target_noise: float = 0.2  # TD3: target smoothing noise σ, fraction of the action bound
     target_noise_clip: float = 0.5  # TD3: its clip, fraction of the action bound
-    smooth_t: float = 0.0  # CAPS (Mysore et al. 2021) temporal smoothness weight: the actor
+    smooth_t: float = 1.0  # CAPS (Mysore et al. 2021) temporal smoothness weight: the actor
     # loss adds smooth_t · mean(((π(s) − π(s′)) / a_max)²), s′ the next observation
-    smooth_s: float = 0.0  # CAPS spatial smoothness weight: + smooth_s · mean(((π(s) −
+    smooth_s: float = 1.0  # CAPS spatial smoothness weight: + smooth_s · mean(((π(s) −
     # π(s + ε)) / a_max)²), ε ~ N(0, (smooth_sigma · obs_scale)²) per entry
     smooth_sigma: float = 0.1  # the spatial perturbation σ, fraction of each entry's obs_scale
-    skip_steps: int = 0  # the first skip_steps transitions of every episode stay out of the
+    skip_steps: int = 20  # the first skip_steps transitions of every episode stay out of the
     # replay (its start from rest looks like a standstill at no load, with other costs)
-    eval_every: int = 0  # episodes between validations of the deterministic actor (0: none);
+    eval_every: int = 16  # episodes between validations of the deterministic actor (0: none);
     # with it the run keeps the best validated actor (actor.safetensors; the last one in
     # actor_last.safetensors)
     stop_on_plateau: int = 0  # stop after this many validations without a better score (0: no)

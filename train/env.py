@@ -88,7 +88,7 @@ class EnvConfig:
 
     obs: str = "paper+vh"  # "paper" (eq. 6) or "paper+vh"
     dv_max: float = 0.25  # V per 1 ms step
-    n_steps: int = 300  # steps per episode (0.3 s)
+    n_steps: int = 800  # steps per episode (0.8 s; the paper's 0.3 s in the paper preset)
     max_rpm: float = 500.0  # top of the speed-reference draws, mechanical rpm
     vh0_min: float | None = None  # V, initial V_h drawn uniform in [vh0_min, vh0_max];
     vh0_max: float | None = None  # None: the controller's clip range [vh_min, vh_max]
@@ -96,8 +96,10 @@ class EnvConfig:
     start: str = "ramp"  # how an episode's speed and load reach their first levels: "ramp"
     # (from 0 over 30-150 ms, as a drive starts and as the evaluation scenarios do) or "step"
     # (at t = 0, the first design: every standstill state then precedes a large transient)
-    events: tuple[int, int] = profiles.EVENTS  # later steps or ramps of the speed and of the
-    # load per episode: uniform from events[0] to events[1] (inclusive)
+    events: tuple[int, int] = (0, 1)  # later steps or ramps of the speed and of the load per
+    # episode: uniform from events[0] to events[1] (inclusive); mostly steady operating points
+    # as a drive has them and the evaluation scores them (profiles.EVENTS = 1-3: the first
+    # design's, in the paper preset)
     lock_deg: float = 45.0  # ° e, |θ_err| above this ends the episode (lock loss)
     rand_R: float = 0.0  # relative half-width of the per-episode R_s draw
     rand_L: float = 0.0  # relative half-width of the L_d, L_q draws (< 0.2: L_d stays < L_q)

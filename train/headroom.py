@@ -268,10 +268,10 @@ def figure(r: dict, path: Path, title: str) -> None:
         if ks:
             lo = float(np.min(J[:, ks]))
             ax.set_ylim(0.8 * lo, 2.5 * lo + 0.5)
+            ax.legend(fontsize=6)
         ax.set_title(f"steady, {b} (dot: each one's optimum)")
         ax.set_xlabel("V_h (V)")
         ax.set_ylabel("mean cost J")
-        ax.legend(fontsize=6)
     ax = axes[-1]
     mean = np.array(r["mean_J_per_constant"])
     ax.plot(grid, mean, "k-", label="constant")

@@ -53,7 +53,8 @@ HF_MODES = ("carrier", "all")
 # the per-tick signals step_costs reads (each with its history before the first step)
 STEP_KEYS = ("theta_e", "theta_e_hat", "T_e", "i_d", "i_q", "carrier_phase")
 ALGOS = ("pirl", "rl")  # PIRL (λ of RewardPars) and standard RL (λ = 0), nothing else differs
-GAMMA = 0.99  # the paper's discount (3.4.1): DDPGConfig.gamma's default, the lock penalty's
+GAMMA = 0.9  # the discount: DDPGConfig.gamma's default, the lock penalty's (the paper's 0.99,
+# 3.4.1, in the paper preset; measured: 0.9 learns better, README "Learned amplitude")
 
 
 @dataclass(frozen=True)
