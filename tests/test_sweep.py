@@ -16,7 +16,7 @@ from pathlib import Path
 
 import pytest
 
-from pirlhfi import sweep
+from pirlhfi import config, sweep
 from pirlhfi.cli import main
 from pirlhfi.sim.errors import ParameterError
 from pirlhfi.train import checkpoint
@@ -93,7 +93,8 @@ def test_the_normalized_spec_reads_back_and_the_committed_experiment_is_valid() 
     docs = sweep.load_spec(DOCS)
     assert docs.presets == ("table1", "saturated", "ipm48") and len(docs.runs()) == 30
     assert not docs.evaluate.quick and docs.evaluate.seeds == 2
-    assert docs.config("table1", "base").train.episodes == 4000
+    assert docs.config("table1", "base").pipeline.calib_episodes == 8  # the spec's override
+    assert docs.config("ipm48", "base").ctrl.vh_max == config.load("ipm48").ctrl.vh_max
 
 
 def test_the_sweep_writes_runs_baselines_and_a_summary(reference: Path) -> None:
