@@ -83,7 +83,7 @@ class EvalSpec:
     headroom: bool = True  # train.headroom per preset
     fixed: tuple[float, ...] = (2.0,)  # constant V_h baselines, V
     headroom_points: int = 15  # constants from vh_min to vh_max of each preset (0.25 V steps
-    # over Table 1's 0.5-4 V, 0.129 V over the IPM preset's 0.2-2 V)
+    # over Table 1's 0.5-4 V, 0.129 V over the IPM preset's 0.2-2 V), plus the fixed baselines
     headroom_fit_episodes: int = 64  # training-distribution episodes of the schedule fit
     headroom_fit_evals: int = 150  # its Nelder-Mead evaluations
 
@@ -362,9 +362,11 @@ def _baselines_body(spec: SweepSpec, preset: str, out: Path) -> dict:
         hr = _read_json(out / "headroom.json")
         if hr is None:
             lo, hi = cfg.ctrl.vh_min, cfg.ctrl.vh_max
-            grid = np.linspace(lo, hi, e.headroom_points)
+            # the points over the range plus the fixed baselines (checked to lie inside it), so
+            # the headroom table and the baselines share those constants
+            grid = np.unique(np.round([*np.linspace(lo, hi, e.headroom_points), *e.fixed], 6))
             opts = headroom.HeadroomOptions(
-                grid=tuple(float(round(v, 6)) for v in grid), seeds=tuple(range(e.seeds)),
+                grid=tuple(float(v) for v in grid), seeds=tuple(range(e.seeds)),
                 quick=e.quick, fit_episodes=e.headroom_fit_episodes,
                 fit_maxfev=e.headroom_fit_evals,
             )  # fmt: skip

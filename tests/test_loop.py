@@ -90,7 +90,8 @@ def test_same_seed_same_run_and_blocks_equal_one_run():
 def test_runner_blocks_for_an_environment_external_policy():
     """Policy 'external': each slow task adds vh_cmd; the observation's V_h entry equals the
     V_h in use, and the other entries agree with the recorded per-tick signals."""
-    r = loop.Runner(PARS, loop.golden(PARS, CtrlPars(policy="external"), n=4), seed=3)
+    ext = CtrlPars(policy="external", vh_command="delta")
+    r = loop.Runner(PARS, loop.golden(PARS, ext, n=4), seed=3)
     r.reset()
     step_q10 = math.floor(0.1 * 1024 + 0.5) / 1024  # the action in V_h format
     for _ in range(10):
@@ -110,7 +111,7 @@ def test_runner_blocks_for_an_environment_external_policy():
     # (the slow task sums w_hat before each tick's observer update, the record after it)
     w_blk = b["w_e_hat"].mean(axis=0)
     assert np.all(np.abs(obs[:, 2] * OBS_LSB[2] - w_blk) < 0.1 * np.abs(w_blk) + 1.0)
-    r2 = loop.Runner(PARS, loop.golden(PARS, CtrlPars(policy="external")), seed=3)
+    r2 = loop.Runner(PARS, loop.golden(PARS, ext), seed=3)
     r2.reset()
     b = r2.advance(10, vh_cmd=-5.0)
     assert np.allclose(b["V_h"][1:], 0.5, atol=1e-3)  # clipped at V_h,min

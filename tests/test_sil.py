@@ -68,8 +68,8 @@ def test_other_policies_lockstep(mod, policy):
 
 def test_actor_lockstep_every_scenario(actor_mod, actor_export):
     """The embedded actor inside the C ISR equals the golden one on every scenario, and its
-    dV_h really moves V_h (the comparison is not vacuous)."""
-    cp = CtrlPars(policy="actor", actor_out_lsb=actor_export.out_lsb)
+    dV_h (read as a delta) really moves V_h (the comparison is not vacuous)."""
+    cp = CtrlPars(policy="actor", actor_out_lsb=actor_export.out_lsb, vh_command="delta")
     vh_span = 0.0
     for sc in scenarios.full(PARS).scenarios:
         res = sil.run_scenario(actor_mod, PARS, cp, sc, 0.2, actor=actor_export)
@@ -80,8 +80,8 @@ def test_actor_lockstep_every_scenario(actor_mod, actor_export):
 
 
 def test_actor_target_command_lockstep(actor_mod, actor_export):
-    """The embedded actor's output read as a target (vh_command target): C == golden too."""
-    cp = CtrlPars(policy="actor", actor_out_lsb=actor_export.out_lsb, vh_command="target")
+    """The embedded actor's output read as a target (the default vh_command): C == golden too."""
+    cp = CtrlPars(policy="actor", actor_out_lsb=actor_export.out_lsb)
     for sc in scenarios.quick(PARS).scenarios[:3]:
         res = sil.run_scenario(actor_mod, PARS, cp, sc, 0.2, actor=actor_export)
         assert res.mismatch is None, (sc.name, str(res.mismatch))
