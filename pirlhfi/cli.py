@@ -29,6 +29,10 @@ COMMANDS: dict[str, tuple[str, str]] = {
         "pirlhfi.commands.sweep",
         "a grid of runs (presets × variants × algos × seeds) on Ray or in-process; resumable",
     ),
+    "startup": (
+        "pirlhfi.commands.startup",
+        "start from any angle, lock loss, back-EMF handover: scenarios and tables",
+    ),
     "sil": (
         "pirlhfi.commands.sil",
         "C firmware + plant in the loop, lock-step vs the golden model",

@@ -15,7 +15,7 @@ from dataclasses import dataclass, fields
 import numpy as np
 
 from pirlhfi.sim.errors import ParameterError
-from pirlhfi.sim.fw_ref import bpf, carrier, ctrl, vh_law
+from pirlhfi.sim.fw_ref import bpf, carrier, ctrl, handover, vh_law
 from pirlhfi.sim.fw_ref.formats import ACTOR_OUT_LSB, Q_I, Q_V, speed_lsb
 from pirlhfi.sim.params import SimPars
 
@@ -54,6 +54,35 @@ class CtrlPars:
     # observer noise into the torque (6x the i_q noise at the default noise); off by default
     actor_out_lsb: float = ACTOR_OUT_LSB  # V per LSB of the embedded actor's output (the export's
     # out_lsb): 2^-(Q_V + k), k = 0..20, so the controller converts it by a right shift of k
+    # -- start-up, lock loss, back-EMF handover (fw_ref/startup.py, lockloss.py, emf.py,
+    # handover.py); the pipeline presets pin all three off (the paper's setup)
+    startup: bool = True  # start with the angle and polarity from voltage pulses; False: at
+    # theta_hat = 0 (the rotor must then start within ±90° e, or HFI locks at theta + pi)
+    su_pulse_v: float = 20.0  # V, start-up pulse voltage (V_dc/√3 = 27.7 V at 48 V)
+    su_pulse_pu: float = 0.25  # the pulse's current rise per unit of I_n: sets its length from
+    # the nominal L_d (4 ticks on Table 1: 13 A; big enough for the saturation asymmetry)
+    su_sweeps: int = 1  # passes over the six pulse directions (6.6 ms each on Table 1)
+    su_thr: float = 0.002  # polarity decided when |Re B_1 e^{-i θ}| >= su_thr Σ a_j, else kept
+    # (measured, 24 angles: at rest ≤ 0.004 without d-axis saturation, ≥ 0.010 with the
+    # DSaturationPars default on table1, lowR, saturated, ipm48; a hanging half load moves the
+    # rotor during the pulses: ≤ 0.011 without, ≥ 0.003 with, every sign right)
+    su_hold_ms: float = 100.0  # ms of load-torque feed-forward after the pulses (load hold)
+    lock_recovery: bool = True  # detect lock losses and re-acquire (fw_ref/lockloss.py)
+    lock_v_pol: float = 1.5  # V of back-EMF ŵ ψ_f from which its sign is checked (polarity)
+    lock_tl_pu: float = 1.5  # |T_L_hat| beyond this (per unit T_n) means a lock at theta + pi
+    lock_err_rad: float = 0.25  # block mean |e_HFI| beyond this (rad) means HFI lost track
+    lock_emf_deg: float = 60.0  # °e of EMF/estimate disagreement that counts in the blend
+    lock_ms: float = 5.0  # ms a condition must hold before the detector acts
+    lock_holdoff_ms: float = 50.0  # ms without detection after an action
+    handover: bool = True  # blend in the back-EMF angle above emf_v_lo, carrier off above emf_v_hi
+    emf_v_lo: float = 2.5  # V of back-EMF ψ_f ω_e where the blend starts (≈ 200 rpm on Table 1)
+    emf_v_hi: float = 4.0  # V of back-EMF from where the EMF angle alone steers (≈ 320 rpm)
+    emf_hyst_v: float = 0.5  # V of back-EMF the way down is shifted lower (hysteresis)
+    emf_fade_ms: float = 20.0  # ms the handover weight needs at least from 0 to 1 (and back)
+    emf_gain_hz: float = 80.0  # Hz, rate γ ψ_f² / 2π of the flux-magnitude correction
+    emf_pll_hz: float = 100.0  # Hz, natural frequency of the EMF observer's PLL (ζ = 0.707)
+    injection: str = "sine"  # "sine" (the paper's V_h sin ω_h t at f_h) or "square" (±V_h on
+    # alternate ticks, f_s / 2: fw_ref/sqdemod.py)
 
     def __post_init__(self) -> None:
         if self.vh_command not in vh_law.COMMAND_NAMES:
@@ -99,6 +128,47 @@ class CtrlPars:
         if not 0 <= self.iq_filt_shift <= 15:
             raise ParameterError(f"ctrl.iq_filt_shift: must be in 0..15, got {self.iq_filt_shift}")
         actor_shift(self.actor_out_lsb)
+        for name in ("startup", "lock_recovery", "handover"):
+            if not isinstance(getattr(self, name), bool):
+                raise ParameterError(f"ctrl.{name}: must be true or false")
+        if not 0.0 < self.su_pulse_v <= 100.0:
+            raise ParameterError(f"ctrl.su_pulse_v: must be in (0, 100] V, got {self.su_pulse_v}")
+        if not 0.0 < self.su_pulse_pu <= 1.0:
+            raise ParameterError(f"ctrl.su_pulse_pu: must be in (0, 1], got {self.su_pulse_pu}")
+        if not (isinstance(self.su_sweeps, int) and 1 <= self.su_sweeps <= 8):
+            raise ParameterError(f"ctrl.su_sweeps: an integer in 1..8, got {self.su_sweeps!r}")
+        if not 0.0 <= self.su_thr < 1.0:
+            raise ParameterError(f"ctrl.su_thr: must be in [0, 1), got {self.su_thr}")
+        if not 0.0 < self.lock_err_rad < 0.5:
+            raise ParameterError(f"ctrl.lock_err_rad: must be in (0, 0.5), got {self.lock_err_rad}")
+        if not 0.0 < self.lock_emf_deg < 180.0:
+            raise ParameterError(f"ctrl.lock_emf_deg: must be in (0, 180), got {self.lock_emf_deg}")
+        for name in ("lock_tl_pu", "lock_v_pol", "lock_ms", "emf_v_lo", "emf_gain_hz"):
+            if not getattr(self, name) > 0.0:
+                raise ParameterError(f"ctrl.{name}: must be > 0, got {getattr(self, name)}")
+        for name in ("emf_fade_ms",):
+            if not getattr(self, name) > 0.0:
+                raise ParameterError(f"ctrl.{name}: must be > 0, got {getattr(self, name)}")
+        if not self.emf_pll_hz > 0.0:
+            raise ParameterError(f"ctrl.emf_pll_hz: must be > 0, got {self.emf_pll_hz}")
+        if not self.su_hold_ms >= 0.0:
+            raise ParameterError(f"ctrl.su_hold_ms: must be >= 0, got {self.su_hold_ms}")
+        if not self.lock_holdoff_ms >= 0.0:
+            raise ParameterError(f"ctrl.lock_holdoff_ms: must be >= 0, got {self.lock_holdoff_ms}")
+        if not self.emf_v_lo < self.emf_v_hi:
+            raise ParameterError(
+                f"ctrl.emf_v_lo/emf_v_hi: need emf_v_lo < emf_v_hi, got {self.emf_v_lo}, "
+                f"{self.emf_v_hi}"
+            )
+        if not 0.0 <= self.emf_hyst_v < self.emf_v_lo:
+            raise ParameterError(
+                f"ctrl.emf_hyst_v: must be in [0, emf_v_lo = {self.emf_v_lo}) V, got "
+                f"{self.emf_hyst_v}"
+            )
+        if self.injection not in ctrl.INJECTION_NAMES:
+            raise ParameterError(
+                f"ctrl.injection: {self.injection!r} unknown; allowed {sorted(ctrl.INJECTION_NAMES)}"
+            )
         if not 1 <= self.demod_lpf_shift <= 15:
             raise ParameterError(
                 f"ctrl.demod_lpf_shift: must be in 1..15, got {self.demod_lpf_shift}"
@@ -109,6 +179,16 @@ class CtrlPars:
         from dataclasses import replace
 
         return replace(self, **kw)
+
+
+PAPER_OFF = ("startup", "lock_recovery", "handover")  # what the paper's controller has not
+
+
+def paper_setup(cp: CtrlPars) -> CtrlPars:
+    """cp with the paper's controller setup (3.4): no start-up pulses (a known start angle),
+    no lock-loss recovery, no back-EMF handover (the HF carrier steers at every speed). The
+    pipeline presets (pirlhfi/presets/) pin the same three fields off."""
+    return cp.with_changes(**dict.fromkeys(PAPER_OFF, False))
 
 
 def actor_shift(out_lsb: float) -> int:
@@ -241,7 +321,86 @@ def build_cfg(cp: CtrlPars, pars: SimPars, n: int = 1) -> np.ndarray:
     c["iq_filt_shift"] = cp.iq_filt_shift
     c["k_adv"] = _q((inv.delay_periods + 0.5) * 256.0, "k_adv")
     c["k_obs_w"] = _q(speed_lsb(T_s) * 2.0**6 * 2.0**30, "k_obs_w")
+    _startup_cfg(c, cp, pars, bapt)
+    c["injection"] = ctrl.INJECTION_NAMES[cp.injection]
+    c["sq"]["k_norm"] = _q(2.0**29 / square_transfer(pars), "sq k_norm", 1, 1 << 62)
+    # the sign of the signal: the delay (one tick: the step seen now is this tick's sign's) and
+    # the saliency (L_d < L_q: the current is larger along d)
+    c["sq"]["pol"] = (1 if inv.delay_periods == 1 else -1) * (1 if m.L_d < m.L_q else -1)
+    c["sq"]["lpf_shift"] = cp.demod_lpf_shift
     return c
+
+
+def square_transfer(pars: SimPars) -> float:
+    """A/V: the amplitude of the alternating estimated-q current the square wave (±1 V on
+    alternate ticks along d) draws per unit of sin(2 theta_err), as the ADC sees it: g (h_d −
+    h_q) / 1, h_x = (1 − α_x) / (R_s (1 + α_x)) the zero-order-hold response at f_s / 2 of
+    1/(R_s + s L_x) (α_x = exp(−R_s T_s / L_x)), g = a / (2 − a) the sensors' IIR there. Nominal
+    parameters; linear magnetics (sqdemod.py's k_norm = 2^29 / it)."""
+    m, t, s = pars.motor, pars.timing, pars.sensors
+
+    def h(L: float) -> float:
+        a = math.exp(-m.R_s * t.T_s / L)
+        return (1.0 - a) / (m.R_s * (1.0 + a))
+
+    a_iir = 1.0 - math.exp(-2.0 * math.pi * s.f_iir * t.T_s)
+    return a_iir / (2.0 - a_iir) * abs(h(m.L_d) - h(m.L_q))
+
+
+SU_GAP_TICKS = 3  # ticks of current control to zero after each start-up pulse pair
+LOCK_R_MARGIN = 0.2  # share of R_s the polarity check allows as R_s error (fw_ref/lockloss.py)
+ZETA_EMF_PLL = 1.0 / math.sqrt(2.0)  # damping of the EMF observer's PLL
+
+
+def _startup_cfg(c: np.ndarray, cp: CtrlPars, pars: SimPars, bapt: float) -> None:
+    """The cfg of start-up, back-EMF observer, handover and lock-loss detector (ctrl.py)."""
+    m, t, inv = pars.motor, pars.timing, pars.inverter
+    T_s, T_slow = t.T_s, t.n_slow * t.T_s
+    c["startup_on"] = int(cp.startup)
+    c["k_tl_hold"] = _q(2.0**16 / (1.5 * m.n_p * m.psi_f), "k_tl_hold")
+    c["n_hold"] = _q(cp.su_hold_ms * 1e-3 / T_slow, "su_hold_ms")
+    su = c["su"]
+    su["v_pulse"] = _q(cp.su_pulse_v * 2**Q_V, "su_pulse_v")
+    su["n_on"] = max(1, _q(cp.su_pulse_pu * m.i_n * m.L_d / (cp.su_pulse_v * T_s), "su n_on"))
+    su["n_gap"] = SU_GAP_TICKS
+    su["k_gap"] = _q(0.5 * m.L_d / T_s * 2.0**16, "su k_gap")
+    su["n_sweeps"] = cp.su_sweeps
+    su["delay"] = inv.delay_periods
+    su["thr"] = _q(cp.su_thr * 2**15, "su_thr")
+    su["axis_off"] = 0 if m.L_d < m.L_q else 1 << 31
+    e = c["emf"]
+    e["k_ts"] = _q(T_s * 2.0**36, "emf k_ts")
+    e["k_r"] = _q(m.R_s * 2.0**16, "emf k_r")
+    e["k_lq"] = _q(m.L_q * 2.0**28, "emf k_lq")
+    e["k_g"] = _q(math.pi * cp.emf_gain_hz * T_s / m.psi_f**2 * 2.0**16, "emf_gain_hz", 0, 1 << 24)
+    e["psi_f"] = _q(m.psi_f * 2.0**30, "emf psi_f")
+    e["x_max"] = min(_q(8.0 * m.psi_f * 2.0**30, "emf x_max", 0, 1 << 62), (1 << 31) - 1)
+    w_n = 2.0 * math.pi * cp.emf_pll_hz
+    e["pll_kp"] = _q(2.0 * ZETA_EMF_PLL * w_n * T_s * 2.0**16, "emf_pll_hz")
+    e["pll_ki"] = _q((w_n * T_s) ** 2 * 2.0**16, "emf_pll_hz")
+    e["w_max"] = c["obs"]["w_max"]
+    e["delay"] = inv.delay_periods
+    e["v_dt"] = _q(inv.V_dc * inv.t_dead / T_s * 2**Q_V, "emf v_dt")
+    e["k_idead"] = _q(2.0**31 / (inv.i_dead * 2**Q_I), "emf k_idead")  # Q15 per Q10 A, Q16
+    e["k_sal"] = _q((m.L_d - m.L_q) / m.psi_f * 2.0**20, "emf k_sal")
+    w_lo = cp.emf_v_lo / m.psi_f * bapt  # BAPT of the electrical speed with that back-EMF
+    w_hi = cp.emf_v_hi / m.psi_f * bapt
+    h = c["ho"]
+    h["enabled"] = int(cp.handover)
+    h["w_lo"] = _q(w_lo, "emf_v_lo")
+    h["k_ramp"] = _q(handover.ONE / (w_hi - w_lo) * 2.0**16, "emf_v_hi")
+    h["w_hyst"] = _q(cp.emf_hyst_v / m.psi_f * bapt, "emf_hyst_v")
+    h["slew"] = max(1, _q(handover.ONE * T_slow / (cp.emf_fade_ms * 1e-3), "emf_fade_ms"))
+    lk = c["lock"]
+    lk["enabled"] = int(cp.lock_recovery)
+    lk["tl_trip"] = _q(cp.lock_tl_pu * m.T_n * 2**10, "lock_tl_pu")
+    lk["e_trip"] = _q(cp.lock_err_rad * 2**15, "lock_err_rad")
+    lk["emf_trip"] = _q(cp.lock_emf_deg / 360.0 * 2.0**32, "lock_emf_deg")
+    lk["w_slow"] = _q(w_lo, "emf_v_lo")
+    lk["n_trip"] = max(1, _q(cp.lock_ms * 1e-3 / T_slow, "lock_ms"))
+    lk["n_holdoff"] = _q(cp.lock_holdoff_ms * 1e-3 / T_slow, "lock_holdoff_ms")
+    lk["v_pol"] = _q(cp.lock_v_pol * 2**Q_V, "lock_v_pol")
+    lk["r_marg"] = _q(LOCK_R_MARGIN * m.R_s * 2.0**16, "lock r_marg")
 
 
 def build_cfgs(cp: CtrlPars | Sequence[CtrlPars], pars: SimPars, n: int) -> np.ndarray:

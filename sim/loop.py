@@ -21,6 +21,7 @@ scenario from speed and load profiles.
 
 from __future__ import annotations
 
+import itertools
 import math
 from typing import Protocol
 
@@ -36,11 +37,13 @@ from pirlhfi.sim.params import SimPars
 from pirlhfi.sim.plant import Plant
 
 __all__ = ["Controller", "GoldenController", "Runner", "concat", "drive", "golden", "run"]
+__all__ += ["upset_estimate"]
 
 _jit = numba.njit(cache=True, nogil=True)
 # controller quantities recorded per tick, in the order _record_ctrl writes them
 _RECORDED = ("i_d_meas", "i_q_meas", "v_d", "v_q", "v_alpha_cmd", "v_beta_cmd", "V_h", "w_e_hat")
 _RECORDED += ("T_e_hat", "T_L_hat", "i_q_ref", "err_demod", "theta_e_hat", "carrier_phase")
+_RECORDED += ("mode", "blend", "lock_events", "theta_emf", "V_h_policy")
 _PLANT_KEYS = ("i_d", "i_q", "w_e", "w_m", "theta_e", "T_e", "T_L", "w_ref", "v_alpha", "v_beta")
 
 
@@ -149,7 +152,7 @@ def _record_ctrl(states, used, row, out, w_lsb) -> None:
         out[3, row, k] = s.v_q * qv
         out[4, row, k] = s.v_alpha * qv
         out[5, row, k] = s.v_beta * qv
-        out[6, row, k] = s.vh.vh * qv
+        out[6, row, k] = s.vh_app * qv
         out[7, row, k] = s.obs.w * w_lsb
         out[8, row, k] = s.te_hat * qt
         out[9, row, k] = s.obs.tl * qt
@@ -157,6 +160,11 @@ def _record_ctrl(states, used, row, out, w_lsb) -> None:
         out[11, row, k] = s.demod.e * 2.0**-Q_ERR
         out[12, row, k] = used[0, k] * two_pi_32
         out[13, row, k] = used[1, k] * two_pi_32
+        out[14, row, k] = s.mode
+        out[15, row, k] = s.blend * 2.0**-15
+        out[16, row, k] = s.lock.events
+        out[17, row, k] = s.emf.theta * two_pi_32
+        out[18, row, k] = s.vh.vh * qv
 
 
 def _per_motor(x, n: int, name: str) -> np.ndarray:
@@ -219,8 +227,9 @@ class Runner:
 
     def reset(self, theta_e=0.0, w_m=0.0, seed: int | None = None, *, vh0=None, mask=None) -> None:
         """Plant at rest state (currents 0) with electrical angle theta_e (rad, scalar or (n,),
-        within ±45° e of the controller's initial estimate 0) and speed w_m (rad/s); the
-        controller re-initialized (theta_hat = 0); seed restarts the sensor noise.
+        any angle) and speed w_m (rad/s); the controller re-initialized (theta_hat = 0, then
+        its start-up finds the angle; with CtrlPars.startup off the rotor must be within ±90° e
+        of 0, or the HF signal locks at theta + pi); seed restarts the sensor noise.
 
         vh0: initial carrier amplitude V_h (V, scalar or (n,), within each motor's cfg range
         [vh_min, vh_max]); it is written into the cfg's vh_fixed, the initial amplitude of
@@ -232,12 +241,6 @@ class Runner:
         if sel.shape != (self.n,):
             raise ParameterError(f"loop.reset: mask must have shape ({self.n},)")
         th = _per_motor(theta_e, self.n, "theta_e")
-        err = np.angle(np.exp(1j * th[sel]))
-        if np.any(np.abs(err) > math.pi / 4 + 1e-12):
-            raise ParameterError(
-                "loop.reset: theta_e must be within ±45° e of the initial estimate 0 "
-                "(start-up assumption, no polarity detection)"
-            )
         w = _per_motor(w_m, self.n, "w_m")
         cfg_vh = self.controller.cfgs["vh"]
         if vh0 is not None:
@@ -356,6 +359,18 @@ class Runner:
         return rec
 
 
+def upset_estimate(controller: Controller, mask, angle_rad: float) -> None:
+    """Fault injection: turn the angle estimate of the masked motors by angle_rad (a
+    provoked lock loss: a corrupted estimate the controller must detect and recover from),
+    through load_states, so a lock-step pair gets the same bytes."""
+    sel = np.asarray(mask, dtype=bool)
+    raw = controller.states.copy()
+    step = np.int64(math.floor(angle_rad / (2.0 * math.pi) * 2.0**32 + 0.5))
+    theta = raw["obs"]["theta"].astype(np.int64)
+    raw["obs"]["theta"] = np.where(sel, (theta + step) % (1 << 32), theta).astype(np.uint32)
+    controller.load_states(raw.view(np.uint8))
+
+
 def _profile_values(profile, t: np.ndarray, name: str) -> np.ndarray:
     """Evaluate a profile (number, string in sim/profiles.py syntax, object with .at(t), or
     callable) at the times t."""
@@ -387,10 +402,12 @@ def run(
     theta_e0: float = 0.0,
     progress: bool = False,
     desc: str = "closed loop",
+    upset: tuple[float, float] | None = None,
 ):
     """One scenario: speed reference (rpm) and load (N·m) profiles over duration (s), the same
-    for every motor. controller: a Controller, or the CtrlPars of n golden motors (None:
-    CtrlPars()).
+    for every motor, from the electrical angle theta_e0 (rad). controller: a Controller, or
+    the CtrlPars of n golden motors (None: CtrlPars()). upset: (t in s, angle in rad) turns
+    every motor's angle estimate at t (upset_estimate).
 
     Returns (trace, runner): trace is {key: (K, n) array} ('t' is (K,)) or None when record is
     False (the fast path); runner holds the final plant and controller states.
@@ -399,7 +416,7 @@ def run(
         controller = golden(pars, controller, n)
     runner = Runner(pars, controller, seed, plant_overrides)
     runner.reset(theta_e=theta_e0)
-    trace = drive(runner, speed_profile, load_profile, duration, record, progress, desc)
+    trace = drive(runner, speed_profile, load_profile, duration, record, progress, desc, upset)
     return trace, runner
 
 
@@ -411,10 +428,12 @@ def drive(
     record: bool = True,
     progress: bool = False,
     desc: str = "closed loop",
+    upset: tuple[float, float] | None = None,
 ) -> dict | None:
     """Advance a reset runner over ``duration`` s with the speed reference (rpm) and load
     (N·m) profiles, the same for every motor, in 0.1 s chunks; returns the concatenated
-    trace ({key: (K, n)}) or None when record is False."""
+    trace ({key: (K, n)}) or None when record is False. upset: (t in s, angle in rad), every
+    motor's angle estimate turned by the angle before the tick at t (upset_estimate)."""
     if not (math.isfinite(duration) and duration > 0):
         raise ParameterError(f"{desc}: duration must be > 0 s, got {duration}")
     T_s = runner.pars.timing.T_s
@@ -425,6 +444,7 @@ def drive(
     n = runner.n
     chunk = 1000
     parts = []
+    k_upset = -1 if upset is None else round(upset[0] / T_s)
     rng = range(0, K, chunk)
     if progress:
         from tqdm import tqdm
@@ -432,11 +452,15 @@ def drive(
         rng = tqdm(rng, desc=desc, unit="ms", unit_scale=chunk * T_s * 1e3)
     for k0 in rng:
         k1 = min(K, k0 + chunk)
-        w_c = np.repeat(w[k0:k1, None], n, axis=1)
-        l_c = np.repeat(load[k0:k1, None], n, axis=1)
-        r = runner.advance(k1 - k0, w_c, l_c, 0.0, record=record)
-        if record:
-            parts.append(r)
+        cuts = [k0, *([k_upset] if k0 < k_upset < k1 else []), k1]
+        for a, b in itertools.pairwise(cuts):
+            if a == k_upset:
+                upset_estimate(runner.controller, np.ones(n, dtype=bool), upset[1])
+            w_c = np.repeat(w[a:b, None], n, axis=1)
+            l_c = np.repeat(load[a:b, None], n, axis=1)
+            r = runner.advance(b - a, w_c, l_c, 0.0, record=record)
+            if record:
+                parts.append(r)
     if not record:
         return None
     return concat(parts)

@@ -18,6 +18,7 @@ sample j belonging to input sample j + h.
 
 from __future__ import annotations
 
+import itertools
 import math
 import warnings
 from dataclasses import dataclass
@@ -323,6 +324,44 @@ def event_response(
         return float(err.max()), 0.0
     last = int(outside[-1])
     return float(err.max()), (None if last == err.size - 1 else (last + 1) * T_s)
+
+
+def time_to_lock(theta_err: Any, T_s: float, tol_deg: float = 20.0, t0: float = 0.0):
+    """Time (s) from t0 until the position error (rad, one motor, 1-D from t = 0) stays within
+    ±tol_deg electrical degrees to the end of the trace; None if it never does."""
+    k0 = settle_index(T_s, t0)
+    err = np.abs(_trace(theta_err, "theta_err")[k0:])
+    if err.size == 0:
+        raise ParameterError(f"time_to_lock: no samples after {t0} s")
+    outside = np.flatnonzero(err > math.radians(tol_deg))
+    if outside.size == 0:
+        return 0.0
+    last = int(outside[-1])
+    return None if last == err.size - 1 else (last + 1) * T_s
+
+
+def wrong_way_deg(theta_e: Any, direction: float = 1.0) -> float:
+    """The largest rotation against ``direction`` (+1 forward, −1 backward) from the first
+    sample, electrical degrees (0 if the rotor never turned the wrong way); theta_e the true
+    angle (rad, one motor, wrapped, sampled fast enough to unwrap: < π per sample)."""
+    th = np.unwrap(_trace(theta_e, "theta_e"))
+    return float(max(0.0, -np.min(np.sign(direction) * (th - th[0]))) * 180.0 / math.pi)
+
+
+def band_rms_deg(theta_err: Any, w_e: Any, edges_rad_s) -> list[tuple[float, int]]:
+    """RMS position error (electrical degrees) in bands of |w_e| (rad/s): for band j the
+    samples with edges[j] <= |w_e| < edges[j+1]; (RMS or NaN when empty, sample count) per
+    band. theta_err (rad) and w_e of one or more motors, same shape."""
+    err = _trace(theta_err, "theta_err")
+    w = np.abs(_trace(w_e, "w_e"))
+    _same_shape(err, w, "theta_err, w_e")
+    out = []
+    for lo, hi in itertools.pairwise(edges_rad_s):
+        sel = (w >= lo) & (w < hi)
+        n = int(np.count_nonzero(sel))
+        rms = float(np.degrees(np.sqrt(np.mean(err[sel] ** 2)))) if n else float("nan")
+        out.append((rms, n))
+    return out
 
 
 def vh_stats(V_h: Any) -> tuple[Metric, Metric, Metric]:

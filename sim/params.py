@@ -31,6 +31,29 @@ class SaturationPars:
 
 
 @dataclass(frozen=True)
+class DSaturationPars:
+    """d-axis saturation by the magnet's bias (off by default); the form is in sim/machine.py
+    (``d_magnetization``).
+
+    The d flux follows the Fröhlich(-Kennelly) magnetization curve ψ = ψ_s i_m / (i_0 + |i_m|)
+    of the magnetizing current i_m = i_d + i_f, where the magnet acts as the equivalent current
+    i_f (ψ(i_f) = ψ_f) and ψ_s, i_0 follow from ψ_f, L_d and L_ratio; so ψ_d(0) = ψ_f and the
+    incremental L_dd(0) = L_d exactly, L_dd falls for i_d > 0 (the stator adds to the magnet's
+    flux) and rises for i_d < 0: L_dd(i_d) = L_d (i_t / (i_t + i_d))² with i_t = i_0 + i_f. This
+    N/S asymmetry is what start-up polarity detection measures; a linear machine has none.
+
+    ASSUMPTION (no motor was measured): L_ratio, the incremental d inductance at i_d = +I_n over
+    L_d, is 0.75 (the q-axis of the ``saturated`` preset loses 17 % at rated current).
+    """
+
+    L_ratio: float = 0.75  # L_dd(i_d = +I_n) / L_d, in (0, 1)
+
+    def i_t(self, i_n: float) -> float:
+        """The curve's current scale i_t (A) for rated current i_n (A): L_dd(i_n) = L_ratio L_d."""
+        return i_n / (1.0 / math.sqrt(self.L_ratio) - 1.0)
+
+
+@dataclass(frozen=True)
 class IronLossPars:
     """HF iron loss of the laminations carrying the carrier's flux (sim/hf.py ``iron_loss``):
     Bertotti p = k_h f B^α + k_e (f B)² + k_ex (f B)^1.5 in W/kg, f in Hz, B the flux-density
@@ -65,6 +88,7 @@ class MotorPars:
     J: float = 2.0e-3  # kg·m², not in the paper: rotor plus a small coupled load of a 10 N·m drive
     B: float = 1.0e-3  # N·m·s/rad, not in the paper: bearing friction, 0.05 N·m at 500 rpm
     saturation: SaturationPars | None = None  # None: linear magnetics (Table 1)
+    d_saturation: DSaturationPars | None = None  # None: no N/S asymmetry of L_d (Table 1)
     iron: IronLossPars | None = field(default_factory=IronLossPars)  # None: no iron-loss account
 
     @property
@@ -129,10 +153,15 @@ class SimPars:
         kwargs = {}
         for name, klass in sections.items():
             sub = dict(d.get(name, {}))
-            for key, sub_klass in (("saturation", SaturationPars), ("iron", IronLossPars)):
+            for key, sub_klass in (
+                ("saturation", SaturationPars),
+                ("d_saturation", DSaturationPars),
+                ("iron", IronLossPars),
+            ):
                 if name == "motor" and key in sub:
                     v = sub.pop(key)
-                    sub[key] = None if v is False else _build(sub_klass, v, f"motor.{key}")
+                    off = v is False or v is None  # false in TOML, None from asdict
+                    sub[key] = None if off else _build(sub_klass, v, f"motor.{key}")
             kwargs[name] = _build(klass, sub, name)
         return cls(**kwargs)
 
@@ -185,6 +214,9 @@ def validate(p: SimPars) -> None:
         for name in ("a_qq", "a_qd"):
             v = getattr(m.saturation, name)
             _check(0 <= v < 0.1, f"motor.saturation.{name}", f"must be in [0, 0.1) 1/A, got {v}")
+    if m.d_saturation is not None:
+        v = m.d_saturation.L_ratio
+        _check(0 < v < 1, "motor.d_saturation.L_ratio", f"must be in (0, 1), got {v}")
     if m.iron is not None:
         for name in ("mass", "B_at_psi_f", "alpha"):
             v = getattr(m.iron, name)

@@ -40,8 +40,8 @@ V_D0, V_Q0, TH_REL = range(16, 19)  # scratch of one step: held voltage (rotor f
 NROWS = 19
 # Entries of the scalar parameter vector p.
 V_DC, DT_RATIO, I_DEAD, PSI_F, N_P, J_M, B_M, A_QQ, A_QD, H, A_IIR, SIG_W = range(12)
-LSB, ADC_MID, ADC_TOP = range(12, 15)
-NPARS = 15
+LSB, ADC_MID, ADC_TOP, D_IT = range(12, 16)  # D_IT: d-saturation current i_t (0: off)
+NPARS = 16
 
 TWO_PI = 2.0 * math.pi
 SQRT3_2 = 0.5 * math.sqrt(3.0)
@@ -80,7 +80,7 @@ def _deriv(st, p, k, i_d, i_q, w_m, v_d, v_q, T_L, saturated):
     if saturated:
         return machine.deriv_sat(
             i_d, i_q, w_m, v_d, v_q, T_L, st[R_S, k], st[L_D, k], st[L_Q, k],
-            p[PSI_F], p[N_P], p[J_M], p[B_M], p[A_QQ], p[A_QD],
+            p[PSI_F], p[N_P], p[J_M], p[B_M], p[A_QQ], p[A_QD], p[D_IT],
         )  # fmt: skip
     return machine.deriv_linear(
         i_d, i_q, w_m, v_d, v_q, T_L, st[R_S, k], st[L_D, k], st[L_Q, k],
@@ -92,8 +92,9 @@ def _deriv(st, p, k, i_d, i_q, w_m, v_d, v_q, T_L, saturated):
 def _torque(st, p, k, saturated):
     if saturated:
         return machine.torque_sat(
-            st[I_D, k], st[I_Q, k], p[PSI_F], st[L_D, k], st[L_Q, k], p[N_P], p[A_QQ], p[A_QD]
-        )
+            st[I_D, k], st[I_Q, k], p[PSI_F], st[L_D, k], st[L_Q, k], p[N_P], p[A_QQ], p[A_QD],
+            p[D_IT],
+        )  # fmt: skip
     return machine.torque_linear(st[I_D, k], st[I_Q, k], p[PSI_F], st[L_D, k], st[L_Q, k], p[N_P])
 
 
@@ -289,10 +290,11 @@ class Plant:
         p[A_IIR], p[SIG_W] = sensors.iir_coeff(pars), sen.sigma_w
         p[LSB], p[ADC_MID] = sensors.adc_lsb(pars), float(1 << (sen.adc_bits - 1))
         p[ADC_TOP] = float((1 << sen.adc_bits) - 1)
+        p[D_IT] = machine.d_sat_current(pars)
         self._p = p
         self._n_sub = tim.n_substeps
         self._delay = inv.delay_periods
-        self._saturated = m.saturation is not None
+        self._saturated = m.saturation is not None or m.d_saturation is not None
         self._pending = np.full((self.n, 3), 0.5)
         self._adc = np.zeros((self.n, 3), dtype=np.int32)
         self._T_L = np.zeros(self.n)

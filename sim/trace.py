@@ -32,7 +32,7 @@ TRACE_KEYS: dict[str, tuple[str, str]] = {
     "v_q": ("V", "commanded q voltage, estimated frame"),
     "v_alpha": ("V", "voltage the inverter applies over [t, t + T_s), stationary frame"),
     "v_beta": ("V", "voltage the inverter applies over [t, t + T_s), stationary frame"),
-    "V_h": ("V", "HF carrier amplitude in use"),
+    "V_h": ("V", "HF carrier amplitude applied (the policy's V_h times 1 - blend)"),
     "w_e": ("rad/s", "true electrical speed"),
     "w_m": ("rad/s", "true mechanical speed"),
     "theta_e": ("rad", "true electrical angle in [0, 2π)"),
@@ -52,6 +52,11 @@ CTRL_KEYS: dict[str, tuple[str, str]] = {
     "i_q_ref": ("A", "q current reference i_q* of the speed loop"),
     "err_demod": ("rad", "demodulated, normalized angle error"),
     "carrier_phase": ("rad", "carrier phase of the tick (its d command carries V_h sin of it)"),
+    "mode": ("1", "controller mode: 0 detect (start-up pulses), 1 HFI, 2 blend, 3 EMF"),
+    "blend": ("1", "handover weight of the back-EMF angle (0 HFI alone, 1 EMF alone)"),
+    "lock_events": ("1", "lock losses the controller has detected (and acted on) so far"),
+    "theta_emf": ("rad", "back-EMF observer's angle (active flux)"),
+    "V_h_policy": ("V", "the amplitude policy's V_h (the carrier applied is V_h (1 - blend))"),
 }
 META_REQUIRED = ("pars", "seed", "controller")
 

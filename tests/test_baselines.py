@@ -59,10 +59,10 @@ def test_specs():
 @pytest.mark.parametrize("spec", ["fixed", "heuristic", "vesc"])
 def test_builtin_policies_stay_within_their_bounds(spec):
     tr = _run(baselines.make_policy(spec))
-    v = tr["V_h"][1500:]  # after the load ramp
+    v = tr["V_h_policy"][1500:]  # the policy's V_h (the carrier fades in the EMF region)
     assert np.all((v >= CP.vh_min) & (v <= CP.vh_max))
     if spec == "fixed":
-        assert np.all(tr["V_h"] == 2.0)
+        assert np.all(tr["V_h_policy"] == 2.0)
     elif spec == "vesc":
         # V_run at no load, rising with |i_q| towards V_max at rated current
         assert np.all((v >= CP.vesc_v_run) & (v <= CP.vesc_v_max))
@@ -96,7 +96,7 @@ def test_float_actor_policy_is_bounded_and_drives_the_external_input(tmp_path, m
     assert p.ctrl.policy == "external" and p.paper == "PIRL" and p.name == "PIRL [run]"
     assert p.training["converged_at_episode"] == 120 and p.dv_max == pytest.approx(0.5)
     tr = _run(p, seconds=0.2)
-    v = tr["V_h"]
+    v = tr["V_h_policy"]
     assert np.all((v >= CP.vh_min) & (v <= CP.vh_max))
     step = np.abs(np.diff(v, axis=0))
     assert step.max() <= p.dv_max + 1.0 / 1024 + 1e-12

@@ -15,11 +15,17 @@ from pirlhfi.sim.ctrl_pars import CtrlPars, build_cfg
 from pirlhfi.sim.fw_ref import (
     bpf,
     carrier,
+    cordic,
     ctrl,
     demod,
+    emf,
+    handover,
+    lockloss,
     mlp,
     observer,
     pi,
+    sqdemod,
+    startup,
     status,
     svpwm,
     transforms,
@@ -228,10 +234,35 @@ INIT_CASES = [
         ],
     ),
 ]
+INIT_CASES += [
+    (
+        "su",
+        startup,
+        "startup",
+        "fw_startup_cfg_t",
+        [{"v_pulse": 0}, {"n_on": 0}, {"n_gap": 0}, {"n_sweeps": 0}, {"delay": 2}, {"thr": -1}],
+    ),
+    (
+        "emf",
+        emf,
+        "emf",
+        "fw_emf_cfg_t",
+        [{"psi_f": 0}, {"k_ts": 0}, {"k_g": (1 << 24) + 1}, {"x_max": 1}, {"w_max": 0}],
+    ),
+    (
+        "lock",
+        lockloss,
+        "lockloss",
+        "fw_lockloss_cfg_t",
+        [{"enabled": 2}, {"tl_trip": 0}, {"n_trip": 0}, {"emf_trip": 0}, {"v_pol": 0}],
+    ),
+]
 _STATE = {pi: "pi_state_t", bpf: "bpf_state_t", carrier: "carrier_state_t"}
 _STATE |= {demod: "demod_state_t", observer: "observer_state_t", vh_law: "vh_state_t"}
+_STATE |= {startup: "startup_state_t", emf: "emf_state_t", lockloss: "lockloss_state_t"}
 _CODE = {pi: "ERR_PI", bpf: "ERR_BPF", carrier: "ERR_CARRIER", demod: "ERR_DEMOD"}
-_CODE |= {observer: "ERR_OBSERVER", vh_law: "ERR_VH"}
+_CODE |= {observer: "ERR_OBSERVER", vh_law: "ERR_VH", startup: "ERR_STARTUP", emf: "ERR_EMF"}
+_CODE |= {lockloss: "ERR_LOCK"}
 
 
 def _variant(rec, changes: dict):
@@ -293,4 +324,108 @@ def test_ctrl_init_reports_the_first_invalid_part_in_c_and_python(mod):
             alone[combo[0][0]] = int(st_c)
         else:
             assert st_c == min(alone[field] for field, _ in combo), combo
-    assert set(alone.values()) == set(range(status.ERR_PI, status.ERR_CTRL + 1))
+    new = {status.ERR_STARTUP, status.ERR_EMF, status.ERR_LOCK}
+    assert set(alone.values()) == set(range(status.ERR_PI, status.ERR_CTRL + 1)) | new
+
+
+def test_handover_init_and_weight(mod):
+    """The handover weight on random speeds and old weights (ramp, play, slew), and its
+    init status on valid and invalid cfgs."""
+    rng = np.random.default_rng(6)
+    cfg, pc = _cfg(mod, CFG[0]["ho"], "fw_handover_cfg_t")
+    assert mod.lib.fw_handover_init(pc) == handover.init(cfg[0]) == status.OK
+    for bad in ({"w_lo": 0}, {"k_ramp": 0}, {"w_hyst": -1}, {"slew": 0}, {"enabled": 2}):
+        b, pb = _cfg(mod, _variant(CFG[0]["ho"], bad), "fw_handover_cfg_t")
+        assert mod.lib.fw_handover_init(pb) == handover.init(b[0]) == status.ERR_HANDOVER
+    lo = int(cfg[0]["w_lo"])
+    for _ in range(N):
+        w_old = int(rng.integers(0, handover.ONE + 1))
+        w = int(rng.integers(-4 * lo, 4 * lo))
+        assert mod.lib.fw_handover_weight(pc, w_old, w) == handover.weight(cfg[0], w_old, w)
+
+
+def test_cordic_startup_emf_lockloss(mod):
+    """CORDIC on random vectors; the start-up sequence, the EMF observer and the lock-loss
+    detector on random inputs (currents, voltages, pins; signals around every threshold):
+    the same returns and the same state after every call."""
+    rng = np.random.default_rng(7)
+    for _ in range(N):
+        x, y = (int(v) >> int(rng.integers(0, 40)) for v in rng.integers(-(1 << 40), 1 << 40, 2))
+        assert mod.lib.fw_cordic_atan2(y, x) == cordic.atan2(y, x)
+    scfg, psc = _cfg(mod, CFG[0]["su"], "fw_startup_cfg_t")
+    g, c, ps = _pair(mod, startup.startup_state_t, "fw_startup_state_t")
+    assert mod.lib.fw_startup_init(ps, psc) == startup.init(g[0], scfg[0]) == status.OK
+    for k in range(N):
+        if k % 300 == 0:
+            prior = int(rng.integers(0, 1 << 32))
+            mod.lib.fw_startup_start(ps, prior)
+            startup.start(g[0], prior)
+        i_al, i_be = (int(v) for v in rng.integers(-(1 << 16), 1 << 16, 2))
+        assert mod.lib.fw_startup_step(ps, psc, i_al, i_be) == startup.step(
+            g[0], scfg[0], i_al, i_be
+        )
+        _same(g, c)
+    ecfg, pec = _cfg(mod, CFG[0]["emf"], "fw_emf_cfg_t")
+    g, c, ps = _pair(mod, emf.emf_state_t, "fw_emf_state_t")
+    assert mod.lib.fw_emf_init(ps, pec) == emf.init(g[0], ecfg[0]) == status.OK
+    for k in range(N):
+        i_al, i_be, v_al, v_be = (int(v) for v in rng.integers(-(1 << 16), 1 << 16, 4))
+        if k % 97 == 0:
+            th, w = int(rng.integers(0, 1 << 32)), int(rng.integers(-(1 << 24), 1 << 24))
+            mod.lib.fw_emf_pin(ps, pec, i_al, i_be, th, w)
+            emf.pin(g[0], ecfg[0], i_al, i_be, th, w)
+        mod.lib.fw_emf_step(ps, pec, i_al, i_be)
+        emf.step(g[0], ecfg[0], i_al, i_be)
+        mod.lib.fw_emf_command(ps, v_al >> 1, v_be >> 1)
+        emf.command(g[0], v_al >> 1, v_be >> 1)
+        _same(g, c)
+    lcfg, plc = _cfg(mod, CFG[0]["lock"], "fw_lockloss_cfg_t")
+    g, c, ps = _pair(mod, lockloss.lockloss_state_t, "fw_lockloss_state_t")
+    assert mod.lib.fw_lockloss_init(ps, plc) == lockloss.init(g[0], lcfg[0]) == status.OK
+    trips = [int(lcfg[0][f]) for f in ("e_trip", "tl_trip", "w_slow", "emf_trip", "v_pol")]
+    acts = set()
+    for k in range(N):
+        if k % 8 == 0:  # held for 8 slow tasks, so conditions last long enough to trip
+            e_abs, tl, w, diff, v_emf = (int(rng.integers(-2 * t, 2 * t)) for t in trips)
+            weight = int(rng.choice([0, 5000, 20000, handover.ONE]))
+            e_q = int(rng.integers(-3 * trips[4], 3 * trips[4]))
+            i_q = int(rng.integers(-60000, 60000))
+        args = (abs(e_abs), tl, w, diff, weight, e_q, v_emf, i_q)
+        a = mod.lib.fw_lockloss_step(ps, plc, *args)
+        assert a == lockloss.step(g[0], lcfg[0], *args)
+        acts.add(a)
+        _same(g, c)
+    assert acts == {lockloss.NONE, lockloss.FLIP, lockloss.REACQUIRE, lockloss.RESEED}
+
+
+def test_sqdemod_and_injection_status(mod):
+    """The square-wave demodulator on random currents and amplitudes (the same error and state
+    every call), its init on bad cfgs, and fw_ctrl_init's status for an unknown injection."""
+    rng = np.random.default_rng(8)
+    cfg0 = build_cfg(CtrlPars(injection="square"), SimPars(), 1)
+    cfg, pc = _cfg(mod, cfg0[0]["sq"], "fw_sqdemod_cfg_t")
+    g, c, ps = _pair(mod, sqdemod.sqdemod_state_t, "fw_sqdemod_state_t")
+    assert mod.lib.fw_sqdemod_init(ps, pc) == sqdemod.init(g[0], cfg[0]) == status.OK
+    for k in range(N):
+        if k % 10 == 0:
+            vh = int(rng.integers(-5, 5000))
+            mod.lib.fw_sqdemod_set_vh(ps, pc, vh)
+            sqdemod.set_vh(g[0], cfg[0], vh)
+        i_q = int(rng.integers(-(1 << 20), 1 << 20))
+        assert mod.lib.fw_sqdemod_step(ps, pc, i_q) == sqdemod.step(g[0], cfg[0], i_q)
+        _same(g, c)
+    for bad in ({"k_norm": 0}, {"pol": 0}, {"lpf_shift": 0}, {"lpf_shift": 16}):
+        b, pb = _cfg(mod, _variant(cfg0[0]["sq"], bad), "fw_sqdemod_cfg_t")
+        g, c, ps = _pair(mod, sqdemod.sqdemod_state_t, "fw_sqdemod_state_t")
+        assert mod.lib.fw_sqdemod_init(ps, pb) == sqdemod.init(g[0], b[0]) == status.ERR_SQDEMOD
+    for inj, bad_sq, want in ((2, False, status.ERR_SQDEMOD), (1, True, status.ERR_SQDEMOD),
+                              (0, True, status.OK)):  # fmt: skip
+        cc = cfg0.copy()
+        cc[0]["injection"] = inj
+        if bad_sq:
+            cc[0]["sq"]["k_norm"] = 0
+        sg = np.zeros(1, dtype=ctrl.ctrl_state_t)
+        sc = np.zeros(1, dtype=ctrl.ctrl_state_t)
+        st_c = mod.lib.fw_ctrl_init(mod.ffi.from_buffer("fw_ctrl_state_t *", sc, True),
+                                    mod.ffi.from_buffer("fw_ctrl_cfg_t *", cc), mod.ffi.NULL)  # fmt: skip
+        assert st_c == ctrl.init(sg[0], cc[0], mlp.EMPTY) == want

@@ -127,8 +127,8 @@ def test_bad_inputs_raise_clear_errors():
     r = loop.Runner(PARS, loop.golden(PARS, CtrlPars(), n=2))
     with pytest.raises(ParameterError, match="reset"):
         r.advance(10)
-    with pytest.raises(ParameterError, match="45"):
-        r.reset(theta_e=1.0)
+    with pytest.raises(ParameterError, match="theta_e"):
+        r.reset(theta_e=np.nan)
     r.reset()
     with pytest.raises(ParameterError, match="T_L"):
         r.advance(10, T_L=np.zeros(3))

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from pirlhfi.sim import machine, presets
-from pirlhfi.sim.params import SaturationPars, SimPars
+from pirlhfi.sim.params import DSaturationPars, SaturationPars, SimPars
 
 SAT = SimPars(motor=replace(SimPars().motor, saturation=SaturationPars()))
 
@@ -98,3 +98,44 @@ def test_voltage_margin():
     i_q = (10 + 1e-3 * w) / 0.18
     v = math.hypot(4 * w * 0.9e-3 * i_q + 2.0, 0.4 * i_q + 4 * w * 0.03)
     assert machine.voltage_margin(t1, 500.0, 10.0) == pytest.approx(48 / math.sqrt(3) - v)
+
+
+DSAT = SimPars(motor=replace(SimPars().motor, d_saturation=DSaturationPars()))
+BOTH = SimPars(
+    motor=replace(SimPars().motor, saturation=SaturationPars(), d_saturation=DSaturationPars())
+)
+
+
+def test_d_saturation_keeps_psi_f_and_L_d_at_zero_and_is_asymmetric():
+    """The Fröhlich curve of the magnet's d flux: psi_d(0) = psi_f, ∂psi_d/∂i_d(0) = L_d
+    (central differences of machine.flux), L_dd(+I_n) = L_ratio L_d, and the incremental
+    inductance falls monotonically over i_d above −i_f (where the magnetizing current turns
+    negative and the other saturation side begins; −44 A here), N side below S side."""
+    m = DSAT.motor
+    assert float(machine.flux(DSAT, 0.0, 0.0)[0]) == pytest.approx(m.psi_f, rel=1e-12)
+    n_dd = numeric_inductance(DSAT, 0.0, 0.0, e=1e-3)[0]
+    assert n_dd == pytest.approx(m.L_d, rel=1e-6)
+    n_dd = numeric_inductance(DSAT, m.i_n, 0.0, e=1e-3)[0]
+    assert n_dd == pytest.approx(m.d_saturation.L_ratio * m.L_d, rel=1e-6)
+    i_d = np.linspace(-40.0, 40.0, 81)
+    L = np.array([numeric_inductance(DSAT, x, 0.0, e=1e-3)[0] for x in i_d])
+    assert np.all(np.diff(L) < 0)
+    assert np.all(L[i_d > 0] < L[i_d < 0][::-1])
+
+
+@pytest.mark.parametrize("pars", [DSAT, BOTH], ids=["d-sat", "d+q-sat"])
+def test_d_saturation_inductance_is_the_flux_gradient(pars):
+    """inductance_sat with the d-axis saturation = central differences of machine.flux, and the
+    scalar numba flux = the array flux, on random currents (both branches of the curve)."""
+    m = pars.motor
+    a_qq, a_qd = (0.0, 0.0) if m.saturation is None else (m.saturation.a_qq, m.saturation.a_qd)
+    i_t = machine.d_sat_current(pars)
+    rng = np.random.default_rng(1)
+    for i_d, i_q in rng.uniform(-80, 80, (200, 2)):
+        L_dd, L_dq, L_qq = machine.inductance_sat(i_d, i_q, m.L_d, m.L_q, a_qq, a_qd, i_t, m.psi_f)
+        n_dd, n_dq, n_qd, n_qq = numeric_inductance(pars, i_d, i_q)
+        assert n_dq == pytest.approx(n_qd, rel=1e-6, abs=1e-12)
+        for got, want in ((L_dd, n_dd), (L_dq, n_dq), (L_qq, n_qq)):
+            assert got == pytest.approx(want, rel=1e-5, abs=1e-11)
+        pd, pq = machine.flux_sat(i_d, i_q, m.psi_f, m.L_d, m.L_q, a_qq, a_qd, i_t)
+        assert (pd, pq) == pytest.approx(tuple(float(x) for x in machine.flux(pars, i_d, i_q)))

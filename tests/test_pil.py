@@ -331,22 +331,30 @@ def test_field_bytes_skips_padding() -> None:
 
 
 def test_isr_tick_on_arm_in_lockstep_with_golden_and_host(tmp_path: Path) -> None:
-    """fw_ctrl_step on ARM over a closed-loop episode: every duty and state field equals the
-    golden model's after every tick; the slow-task ticks cost more than the others; the
-    worst-case inputs (fuzzed ADC, forced saturation) are exact too and cost at least as much
-    as the benign episode's fast ticks."""
+    """fw_ctrl_step on ARM over a closed-loop episode, in the paper's setup ("tick") and with
+    the default controller ("tick_drive": start-up pulses, lock-loss detector, handover):
+    every duty and state field equals the golden model's after every tick; in the paper's
+    setup the slow-task ticks cost more than the others and the new blocks cost cycles on top
+    of it; the worst-case inputs (fuzzed ADC, forced saturation) are exact too and cost at
+    least as much as the benign episode's fast ticks."""
     from pirlhfi.export.harness import latency
 
     args = _bench_args(
         tmp_path, variants=("O2",), n_inputs=8, n_timed=8, tick_ticks=300, worst_ticks=120
     )
-    tick = latency.measure(args)["measurements"]["tick"]
-    r = tick["variants"]["O2"]
-    assert tick["host_c_mismatch"] is None
-    assert r["mismatches_vs_golden"] == 0 and tick["bit_exact"]
-    assert r["cycles_slow_tick"]["central"] > r["cycles_fast_tick"]["central"] > 0
-    assert r["cycles"]["central"] == r["cycles_slow_tick"]["central"]
-    assert tick["share_of_period"] == pytest.approx(r["cycles"]["central"] / tick["budget_cycles"])
-    fz = tick["worst_case_inputs"]["variants"]["O2"]
-    assert fz["mismatches_vs_golden"] == 0 and fz["bit_exact"]
-    assert fz["cycles_fast_tick"]["central"] >= r["cycles_fast_tick"]["central"]
+    m = latency.measure(args)["measurements"]
+    for tick in (m["tick"], m["tick_drive"]):
+        r = tick["variants"]["O2"]
+        assert tick["host_c_mismatch"] is None
+        assert r["mismatches_vs_golden"] == 0 and tick["bit_exact"]
+        assert r["cycles_fast_tick"]["central"] > 0
+        assert tick["share_of_period"] == pytest.approx(
+            r["cycles"]["central"] / tick["budget_cycles"]
+        )
+        fz = tick["worst_case_inputs"]["variants"]["O2"]
+        assert fz["mismatches_vs_golden"] == 0 and fz["bit_exact"]
+        assert fz["cycles_fast_tick"]["central"] >= r["cycles_fast_tick"]["central"]
+    paper, full = m["tick"]["variants"]["O2"], m["tick_drive"]["variants"]["O2"]
+    assert paper["cycles_slow_tick"]["central"] > paper["cycles_fast_tick"]["central"]
+    assert paper["cycles"]["central"] == paper["cycles_slow_tick"]["central"]
+    assert full["cycles_fast_tick"]["central"] > paper["cycles_fast_tick"]["central"]

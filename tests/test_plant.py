@@ -14,7 +14,7 @@ from scipy.integrate import solve_ivp
 from pirlhfi.sim import machine, presets
 from pirlhfi.sim.errors import ParameterError
 from pirlhfi.sim.inverter import svpwm_duties
-from pirlhfi.sim.params import SaturationPars, SimPars
+from pirlhfi.sim.params import DSaturationPars, SaturationPars, SimPars
 from pirlhfi.sim.plant import COS_E, SIN_E, Plant
 
 RPM = 2.0 * math.pi / 60.0
@@ -462,3 +462,31 @@ def test_set_motor_pars_matches_constructor():
         plant.set_motor_pars([0], L_d=m.L_q)
     assert plant.L_d[0] == m.L_d  # a rejected change leaves the plant as it was
     assert np.array_equal(drive(plant, 300), a)
+
+
+def test_matches_solve_ivp_d_saturation_pulses():
+    """d-axis saturation: ±20 V pulse pairs along d at standstill (currents to ±20 A, where
+    the N/S asymmetry shows) against solve_ivp of the flux map; the +d pulse draws more current
+    than the −d pulse (current rise over the pulse, from where it started)."""
+    pars = quiet(
+        SimPars(motor=replace(SimPars().motor, d_saturation=DSaturationPars())),
+        delay_periods=0,
+    )
+    T_s = pars.timing.T_s
+    plant = Plant(pars, 1, seed=0)
+    plant.reset()
+    x = np.zeros(4)
+    err, peaks = 0.0, []
+    for sign in (1.0, -1.0):
+        start = plant.i_d[0]
+        for k in range(16):
+            v = sign * 20.0 * (1.0 if k < 6 else -1.0 if k < 12 else 0.0)
+            plant.step(svpwm_duties(v, 0.0, pars.inverter.V_dc).reshape(1, 3), 0.0)
+            f = ode_flux_map(pars, float(plant.v_alpha[0]), float(plant.v_beta[0]), 0.0)
+            x = solve_ivp(f, (0.0, T_s), x, method="DOP853", rtol=1e-12, atol=1e-12).y[:, -1]
+            err = max(err, abs(plant.i_d[0] - x[0]), abs(plant.i_q[0] - x[1]))
+            if k == 5:
+                peaks.append(plant.i_d[0] - start)
+    assert err < 1e-6
+    assert peaks[0] > 10.0 and -peaks[1] > 10.0
+    assert peaks[0] > 1.05 * -peaks[1]

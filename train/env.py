@@ -23,7 +23,9 @@ One step is one 1 ms action (``timing.n_slow`` = 10 controller ticks of 100 µs)
   paper's 5-entry state for the ablation.
   ``obs_mean``/``obs_scale`` (SI) center and scale each entry over the training distribution.
 - **Episode start**: the rotor at rest, currents zero, true angle uniform within
-  ±theta0_deg (10° e) of the controller's initial estimate 0, V_h uniform in [vh0_min, vh0_max] (default the
+  ±theta0_deg (10° e; up to 180°, any angle, for a controller with CtrlPars.startup on, which
+  finds it by its start-up pulses; with startup off beyond 90° the HF signal locks at θ + π)
+  of the controller's initial estimate 0, V_h uniform in [vh0_min, vh0_max] (default the
   controller's clip range, 0.5-4 V; the controller's per-motor initial amplitude), speed reference and load from
   sim/profiles.py's seeded random draws over the episode (speed levels 0-500 rpm, load levels
   0..T_max, each a start level and env.events, 1-3, steps or ramps), T_max the largest load in [0, T_n] that
@@ -32,9 +34,19 @@ One step is one 1 ms action (``timing.n_slow`` = 10 controller ticks of 100 µs)
   Optional per-episode randomization (``EnvConfig.rand_*``): R_s and L_d, L_q uniform within
   ±rand_R, ±rand_L of nominal, noise σ_i uniform in [1, 1 + rand_noise] × nominal. The
   controller always keeps the nominal model.
+- **Controller**: the given CtrlPars (RunConfig.ctrl), by default the paper's setup
+  (ctrl_pars.paper_setup: no start-up pulses, no lock-loss recovery, no handover).
+- **Back-EMF handover** (CtrlPars.handover, off in the pipeline presets, the paper's setup):
+  above the handover band the controller steers by its back-EMF observer and applies the
+  carrier V_h (1 − blend), blend the handover weight of its |ω̂| (0 below emf_v_lo, 1 above
+  emf_v_hi, sim/fw_ref/handover.py). The action still moves the policy's V_h (observation
+  entry 6 is that V_h, not the applied one); the agent sees the blend only through ω_e, and in
+  the EMF region its action changes nothing (no carrier, so no carrier cost in the reward; the
+  trace's V_h is the applied amplitude).
 - **Reward**: train/reward.py, computed from the step's ticks (true θ_e, T_e, currents for J;
   the controller's own signals for the residual). Every term is in ``infos``.
-- **Lock loss**: |θ_e − θ̂_e| > lock_deg (45° e) on any tick of a step terminates the episode;
+- **Lock loss**: |θ_e − θ̂_e| > lock_deg (45° e) on any tick of a step terminates the episode
+  (not while the start-up pulses run: the estimate is the prior until they end);
   that step's reward is reward.lock_penalty = r_min / (1 − γ) = −2000 at γ = 0.99 (never better than
   staying in the episode). Truncation after n_steps (bootstrap on truncation, not termination).
 - **Autoreset**: ``AutoresetMode.SAME_STEP``: an ended episode's motor restarts in the same
@@ -65,8 +77,9 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from pirlhfi.sim import loop, profiles
-from pirlhfi.sim.ctrl_pars import CtrlPars
+from pirlhfi.sim.ctrl_pars import CtrlPars, paper_setup
 from pirlhfi.sim.errors import ParameterError
+from pirlhfi.sim.fw_ref.ctrl import DETECT
 from pirlhfi.sim.fw_ref.formats import OBS_LSB, Q_V
 from pirlhfi.sim.machine import load_limit_table
 from pirlhfi.sim.metrics import position_error
@@ -92,7 +105,7 @@ class EnvConfig:
     max_rpm: float = 500.0  # top of the speed-reference draws, mechanical rpm
     vh0_min: float | None = None  # V, initial V_h drawn uniform in [vh0_min, vh0_max];
     vh0_max: float | None = None  # None: the controller's clip range [vh_min, vh_max]
-    theta0_deg: float = 10.0  # ° e, initial angle error bound (uniform)
+    theta0_deg: float = 10.0  # ° e, initial angle error bound (uniform, up to 180)
     start: str = "ramp"  # how an episode's speed and load reach their first levels: "ramp"
     # (from 0 over 30-150 ms, as a drive starts and as the evaluation scenarios do) or "step"
     # (at t = 0, the first design: every standstill state then precedes a large transient)
@@ -120,8 +133,8 @@ class EnvConfig:
         ev = self.events
         if not (len(ev) == 2 and all(isinstance(e, int) for e in ev) and 0 <= ev[0] <= ev[1]):
             raise ParameterError(f"env.events: two integers 0 <= min <= max, got {ev!r}")
-        if not 0 <= self.theta0_deg <= 45:
-            raise ParameterError(f"env.theta0_deg: must be in [0, 45], got {self.theta0_deg!r}")
+        if not 0 <= self.theta0_deg <= 180:
+            raise ParameterError(f"env.theta0_deg: must be in [0, 180], got {self.theta0_deg!r}")
         if not 0 < self.lock_deg < 180:
             raise ParameterError(f"env.lock_deg: must be in (0, 180), got {self.lock_deg!r}")
         for name, hi in (("rand_R", 0.9), ("rand_L", 0.19), ("rand_noise", 10.0)):
@@ -148,7 +161,8 @@ class HfiAmplitudeVecEnv(VectorEnv):
         cfg = config or EnvConfig()
         self.config = cfg
         self.pars = pars or SimPars()
-        self.ctrl_pars = (ctrl_pars or CtrlPars()).with_changes(policy="external")
+        base = ctrl_pars or paper_setup(CtrlPars())  # default: the paper's controller
+        self.ctrl_pars = base.with_changes(policy="external")
         cp = self.ctrl_pars
         lo = cp.vh_min if cfg.vh0_min is None else cfg.vh0_min
         hi = cp.vh_max if cfg.vh0_max is None else cfg.vh0_max
@@ -279,7 +293,8 @@ class HfiAmplitudeVecEnv(VectorEnv):
         blk = self._runner.advance(self._n_slow, w_ref, load, a)
         terms = self._reward(blk)
         err = position_error(blk["theta_e"], blk["theta_e_hat"])
-        lost = np.any(np.abs(err) > math.radians(self.config.lock_deg), axis=0)
+        out = (np.abs(err) > math.radians(self.config.lock_deg)) & (blk["mode"] != DETECT)
+        lost = np.any(out, axis=0)
         r = np.where(lost, self._lock_penalty, terms["reward"])
         self._step += 1
         terminated = lost

@@ -91,8 +91,11 @@ def run_policy(
     seed: int,
     rp: rw.RewardPars | None = None,
     progress: bool = True,
+    trace_keys: tuple[str, ...] = (),
 ) -> PolicyResult:
-    """Every scenario of sset under one policy and noise seed."""
+    """Every scenario of sset under one policy and noise seed, each from its start angle, its
+    estimate upset applied on its 1 ms step (Scenario.upset); trace_keys: keys kept for every
+    scenario (beside the figure scenarios' FIGURE_KEYS)."""
     rp = rp or rw.RewardPars()
     sc = sset.scenarios
     n = len(sc)
@@ -103,7 +106,11 @@ def run_policy(
     load = np.stack([profiles.parse(s.load).at(t) for s in sc], axis=1)
     overrides = scenarios.plant_overrides(pars, sc)
     runner = loop.Runner(pars, loop.golden(pars, policy.ctrl, n, policy.model), seed, overrides)
-    runner.reset(theta_e=0.0)
+    runner.reset(theta_e=np.radians([s.theta0_deg for s in sc]))
+    upsets = {}
+    for j, s in enumerate(sc):
+        if s.upset is not None:
+            upsets.setdefault(round(s.upset[0] / (T_s * n_slow)), []).append((j, s.upset[1]))
     obs = np.zeros((n, 6), dtype=np.int16)
     parts = []
     it = range(steps)
@@ -112,6 +119,8 @@ def run_policy(
 
         it = tqdm(it, desc=f"{policy.name} seed {seed}", unit="ms", leave=False)
     for k in it:
+        for j, angle in upsets.get(k, []):
+            loop.upset_estimate(runner.controller, np.arange(n) == j, angle)
         dvh = 0.0
         if policy.act is not None:
             runner.observation(obs)
@@ -132,8 +141,9 @@ def run_policy(
             dev, rec = event_response(one["w_m"], one["w_ref"], pars.motor.n_p, T_s, s.event_s)
             row["event_deviation_rpm"], row["event_recovery_ms"] = dev, rec and 1e3 * rec
         rows.append(row)
-        if s.name in keep:
-            traces[s.name] = {key: one[key].copy() for key in FIGURE_KEYS}
+        if s.name in keep or trace_keys:
+            keys = set(FIGURE_KEYS if s.name in keep else ()) | set(trace_keys)
+            traces[s.name] = {key: one[key].copy() for key in sorted(keys)}
     return PolicyResult(policy.name, seed, rows, traces)
 
 

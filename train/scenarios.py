@@ -16,10 +16,21 @@ up over 0-0.15 s and its load over 0.1-0.2 s, so the window holds the steady sta
 - ``thd``: the point the THD is reported at (100 rpm, nominal torque).
 
 ``quick`` is the 5-scenario subset for tests and CI (shorter run: 0.6 s, from 0.35 s).
+
+Two more sets, apart from the suite above (its scenarios and numbers stay as they are), for
+the start-up, lock-loss and handover features (CtrlPars.startup, lock_recovery, handover):
+- ``start``: starts from 24 rotor angles (every 15° e) at no load and with half load on the
+  shaft from t = 0 (a hanging load: the rotor rolls back until torque is built), each at rest
+  for 0.1 s, then 100 rpm forward (0.4 s);
+- ``range`` (2.6 s): 0 -> 2000 rpm -> 0 at no load; half load up to the voltage limit (carrier
+  off) and back; a reversal +500 -> −500 rpm under half load; a load step 0 -> half at the
+  middle of the handover band; a provoked lock loss (the angle estimate turned by 180° at
+  1.0 s, 50 rpm, half load).
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
 
@@ -28,7 +39,7 @@ import numpy as np
 from pirlhfi.sim import profiles
 from pirlhfi.sim.ctrl_pars import CtrlPars
 from pirlhfi.sim.errors import ParameterError
-from pirlhfi.sim.machine import load_limit_table
+from pirlhfi.sim.machine import load_limit_table, voltage_margin
 from pirlhfi.sim.params import SimPars
 
 FULL_TIMING = (0.85, 0.35)  # s: duration, settle_s
@@ -38,6 +49,13 @@ STEADY_LOAD = (0.0, 0.5, 1.0)  # per unit of T_n
 ROBUST_RPM = (20.0, 100.0, 250.0)
 THD_RPM = 100.0
 TRAIN_SETTLE_S = 0.05  # s: training-distribution episodes are scored from here
+START_ANGLES_DEG = tuple(float(a) for a in range(0, 360, 15))
+START_SPEED = "ramp:0.1:0.3:0:100"  # rest for 0.1 s, then 100 rpm forward
+START_TIMING = (0.4, 0.0)
+RANGE_TIMING = (2.6, 0.0)
+RANGE_TOP_RPM = 2000.0  # no-load ramp top (Table 1's no-load limit is about 2,200 rpm)
+LIMIT_MARGIN_V = 0.5  # V of voltage headroom left at the top of the loaded ramp
+UPSET_S = 1.0  # s: the provoked lock loss
 
 
 @dataclass(frozen=True)
@@ -53,6 +71,14 @@ class Scenario:
     twin: str = ""  # name of the nominal scenario a robust one is compared with
     thd: bool = False  # the THD reporting point (100 rpm, nominal torque)
     event_s: float | None = None  # s: a load or speed step whose speed response is reported
+    theta0_deg: float = 0.0  # ° e, the rotor's electrical angle at the start
+    upset_s: float | None = None  # s: the controller's angle estimate is turned by upset_deg
+    upset_deg: float = 180.0  # ° e of that upset (a provoked lock loss)
+
+    @property
+    def upset(self) -> tuple[float, float] | None:
+        """(t in s, angle in rad) of the estimate upset (sim/loop.py upset_estimate), or None."""
+        return None if self.upset_s is None else (self.upset_s, math.radians(self.upset_deg))
 
 
 @dataclass(frozen=True)
@@ -188,19 +214,86 @@ def training_set(pars: SimPars, ctrl: CtrlPars, env, n: int, seed: int) -> Scena
     return ScenarioSet(tuple(out), duration, TRAIN_SETTLE_S)
 
 
+def _rpm(pars: SimPars, v_emf: float) -> float:
+    """Mechanical rpm at which the back-EMF ψ_f ω_e is v_emf (V)."""
+    return v_emf / pars.motor.psi_f / pars.motor.n_p * 60.0 / (2.0 * math.pi)
+
+
+def voltage_limit_rpm(pars: SimPars, load: float, margin_v: float = LIMIT_MARGIN_V) -> float:
+    """Largest speed (rpm, 10 rpm grid, at most RANGE_TOP_RPM) at which the steady state at
+    i_d = 0 with load (N·m) and no carrier keeps margin_v of the linear voltage limit."""
+    rpm = np.arange(0.0, RANGE_TOP_RPM + 1.0, 10.0)
+    ok = voltage_margin(pars, rpm, load, 0.0) >= margin_v
+    return float(rpm[ok].max()) if ok.any() else 0.0
+
+
+def start(pars: SimPars, ctrl: CtrlPars | None = None) -> ScenarioSet:
+    """The start set (see the module docstring): 24 angles × {no load, half load}."""
+    vh_max = (ctrl or CtrlPars()).vh_max
+    half = min(0.5 * pars.motor.T_n, load_cap(pars, 100.0, vh_max))
+    out = []
+    for load in (0.0, half):
+        pu = round(100 * load / pars.motor.T_n)
+        for a in START_ANGLES_DEG:
+            out.append(
+                Scenario(f"start_{a:g}deg_{pu}%Tn", "start", START_SPEED, f"{load:.4g}",
+                         theta0_deg=a)
+            )  # fmt: skip
+    return ScenarioSet(tuple(out), *START_TIMING)
+
+
+def speed_range(pars: SimPars, ctrl: CtrlPars | None = None) -> ScenarioSet:
+    """The range set (see the module docstring); the handover band of ctrl (default
+    CtrlPars()) sets the load step's speed."""
+    cp = ctrl or CtrlPars()
+    half = 0.5 * pars.motor.T_n
+    top = voltage_limit_rpm(pars, half)
+    x = _rpm(pars, 0.5 * (cp.emf_v_lo + cp.emf_v_hi))
+    r = RANGE_TOP_RPM
+    out = [
+        Scenario(f"ramp_0-{r:g}rpm", "range", f"ramp:0.1:1.1:0:{r:g},ramp:1.4:2.4:{r:g}:0", "0"),
+        Scenario(
+            f"ramp_0-{top:g}rpm_50%Tn", "range",
+            f"ramp:0.2:1.1:0:{top:g},ramp:1.4:2.3:{top:g}:0", f"ramp:0.05:0.15:0:{half:.4g}",
+        ),
+        Scenario(
+            "reversal_500rpm_50%Tn", "range", "ramp:0.1:0.5:0:500,ramp:0.8:1.8:500:-500",
+            f"ramp:0.05:0.15:0:{half:.4g}",
+        ),
+        Scenario(
+            f"loadstep_{x:.0f}rpm", "range", f"ramp:0.1:0.4:0:{x:.1f}",
+            f"step:1:0:{half:.4g}", event_s=1.0,
+        ),
+        Scenario(
+            "lockloss_50rpm_50%Tn", "range", "ramp:0.1:0.2:0:50",
+            f"ramp:0.05:0.15:0:{half:.4g}", upset_s=UPSET_S,
+        ),
+    ]  # fmt: skip
+    return ScenarioSet(tuple(out), *RANGE_TIMING)
+
+
+SET_NAMES = ("quick", "all", "start", "range")
+
+
 def select(pars: SimPars, names: list[str] | None, ctrl: CtrlPars | None = None) -> ScenarioSet:
-    """Scenarios by name (from the full suite and the quick subset), or "quick" (the default)
-    or "all"; the set's duration and settle time are the quick subset's for "quick", else the
-    full suite's. ParameterError naming the unknown ones."""
+    """Scenarios by name (from the full suite and the quick subset), or one set name
+    (SET_NAMES: "quick", the default, "all", "start", "range"); the set's duration and settle
+    time are the quick subset's for "quick", the start or range set's for those, else the full
+    suite's. ParameterError naming the unknown ones."""
     q, f = quick(pars, ctrl), full(pars, ctrl)
     if not names or names == ["quick"]:
         return q
     if names == ["all"]:
         return f
+    if names == ["start"]:
+        return start(pars, ctrl)
+    if names == ["range"]:
+        return speed_range(pars, ctrl)
     by_name = {s.name: s for s in f.scenarios + q.scenarios}
     unknown = [n for n in names if n not in by_name]
     if unknown:
         raise ParameterError(
-            f"unknown scenario(s) {unknown}", hint="names: quick, all, " + ", ".join(by_name)
+            f"unknown scenario(s) {unknown}",
+            hint="names: quick, all, start, range, " + ", ".join(by_name),
         )
     return ScenarioSet(tuple(by_name[n] for n in names), f.duration, f.settle_s)

@@ -43,6 +43,7 @@ from pirlhfi.export.harness.pil_actor import (
     random_actor,
 )
 from pirlhfi.export.harness.pil_isr import episode_inputs, measure_tick
+from pirlhfi.sim.ctrl_pars import CtrlPars, paper_setup
 from pirlhfi.sim.errors import ParameterError
 from pirlhfi.sim.fw_ref import mlp
 
@@ -106,10 +107,13 @@ class LatencyOptions:
             raise ParameterError(f"latency: hidden sizes must be >= 1, got {self.hidden}")
 
 
-def tick_measurement(o: LatencyOptions, opts: list[str]) -> dict:
+def tick_measurement(
+    o: LatencyOptions, opts: list[str], ctrl_pars: CtrlPars | None = None, label: str = ""
+) -> dict:
     """The ISR tick entry of the bench: host C and ARM against the golden model per build;
-    the budget is the control period."""
-    cfg, ins, T_s = episode_inputs(o.tick_ticks, o.seed)
+    the budget is the control period. ctrl_pars: the controller tuning of the episode
+    (default CtrlPars(): start-up, lock-loss detector and handover on)."""
+    cfg, ins, T_s = episode_inputs(o.tick_ticks, o.seed, ctrl_pars)
     host = lockstep_inputs(build_ctrl(o.build_dir / "cffi"), cfg, ins)
     period_cycles = T_s * 1e6 * o.clock_mhz
     results = {}
@@ -133,7 +137,7 @@ def tick_measurement(o: LatencyOptions, opts: list[str]) -> dict:
             r["bit_exact"] = r["mismatches_vs_golden"] == 0 and host_w.mismatch is None
             fuzz[opt] = r
     return {
-        "label": "ISR tick (fw_ctrl_step, no actor)",
+        "label": label or "ISR tick (fw_ctrl_step, no actor)",
         "ticks": len(ins),
         "fast_tick_cycles": fast,
         "slow_tick_cycles": slow,
@@ -219,7 +223,12 @@ def measure(o: LatencyOptions, progress: bool = True) -> dict:
     measurements = {"actor": actor}
     if o.tick_ticks > 0:
         opts = sorted({v.removeprefix("dsp-") for v in variants})
-        measurements["tick"] = tick_measurement(o, opts)
+        measurements["tick"] = tick_measurement(
+            o, opts, paper_setup(CtrlPars()), "ISR tick (fw_ctrl_step, no actor; paper setup)"
+        )
+        measurements["tick_drive"] = tick_measurement(
+            o, opts, CtrlPars(), "ISR tick (fw_ctrl_step, no actor; start-up, lock loss, handover)"
+        )
     import os
 
     result = {
@@ -258,21 +267,22 @@ def markdown(result: dict) -> str:
                 f"{per_mac} | {r['flash_bytes']:,} | {m['budget_us']:g} | "
                 f"{'yes' if r['bit_exact'] else 'NO'} | {'yes' if fits else 'no'} |"
             )
-    tick = result["measurements"].get("tick")
-    for v, r in (tick or {}).get("variants", {}).items():
-        lines.append(
-            f"\nISR tick {v}: {r['cycles_fast_tick']['central']:,} cycles central without the "
-            f"slow task (target {tick['target_fast_tick_cycles']:,}), "
-            f"{r['cycles_slow_tick']['central']:,} with it; worst "
-            f"{r['cycles']['central'] / tick['budget_cycles']:.1%} of the "
-            f"{tick['budget_us']:g} µs period."
-        )
-    fz = (tick or {}).get("worst_case_inputs", {})
-    for v, r in fz.get("variants", {}).items():
-        lines.append(
-            f"\nISR tick {v}, worst-case inputs ({fz['ticks']:,} ticks): "
-            f"{r['cycles']['central']:,} cycles central, {r['cycles_fast_tick']['central']:,} "
-            f"without the slow task; bit-exact: {'yes' if r['bit_exact'] else 'NO'}."
-        )
+    for key in ("tick", "tick_drive"):
+        tick = result["measurements"].get(key)
+        for v, r in (tick or {}).get("variants", {}).items():
+            lines.append(
+                f"\n{tick['label']} {v}: {r['cycles_fast_tick']['central']:,} cycles central "
+                f"without the slow task (target {tick['target_fast_tick_cycles']:,}), "
+                f"{r['cycles_slow_tick']['central']:,} with it; worst "
+                f"{r['cycles']['central'] / tick['budget_cycles']:.1%} of the "
+                f"{tick['budget_us']:g} µs period."
+            )
+        fz = (tick or {}).get("worst_case_inputs", {})
+        for v, r in fz.get("variants", {}).items():
+            lines.append(
+                f"\n{tick['label']} {v}, worst-case inputs ({fz['ticks']:,} ticks): "
+                f"{r['cycles']['central']:,} cycles central, {r['cycles_fast_tick']['central']:,} "
+                f"without the slow task; bit-exact: {'yes' if r['bit_exact'] else 'NO'}."
+            )
     lines += ["", f"pass: {result['pass']}", ""]
     return "\n".join(lines)

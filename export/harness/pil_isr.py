@@ -9,6 +9,7 @@ the others.
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numpy as np
@@ -17,21 +18,26 @@ from pirlhfi.export.firmware import ctrl_sources, firmware_dir
 from pirlhfi.export.harness.cycles import BANDS, CycleModel
 from pirlhfi.export.harness.lockstep import golden_run
 from pirlhfi.export.harness.pil import OPT_VARIANTS, Pil, cross_build
-from pirlhfi.sim import loop
+from pirlhfi.sim import loop, profiles
 from pirlhfi.sim.ctrl_pars import CtrlPars
 from pirlhfi.sim.errors import ModelFileError, ParameterError
-from pirlhfi.sim.fw_ref import ctrl, status
+from pirlhfi.sim.fw_ref import ctrl, mlp, status
 from pirlhfi.sim.params import SimPars
+from pirlhfi.train import scenarios
 
-__all__ = ["episode_inputs", "field_bytes", "measure_tick"]
+__all__ = ["episode_inputs", "field_bytes", "lockstep_arm", "measure_tick", "scenario_inputs"]
 
 
-def episode_inputs(n_ticks: int, seed: int) -> tuple[np.ndarray, np.ndarray, float]:
+def episode_inputs(
+    n_ticks: int, seed: int, ctrl_pars: CtrlPars | None = None
+) -> tuple[np.ndarray, np.ndarray, float]:
     """A closed-loop episode of the golden controller on the plant (sim/loop.py, default
-    SimPars and CtrlPars, so no actor in the loop): speed ramp 0 -> 250 rpm over the
-    first half, 5 N·m load from 30 %. Returns (cfg record, ctrl_in_t of every tick, T_s in s)."""
+    SimPars, ctrl_pars or the default CtrlPars: start-up pulses, lock-loss detector and
+    handover on; no actor in the loop): speed ramp 0 -> 250 rpm over the first half (into the
+    handover band), 5 N·m load from 30 %. Returns (cfg record, ctrl_in_t of every tick, T_s
+    in s)."""
     pars = SimPars()
-    runner = loop.Runner(pars, loop.golden(pars, CtrlPars()), seed)
+    runner = loop.Runner(pars, loop.golden(pars, ctrl_pars or CtrlPars()), seed)
     runner.reset()
     ins = np.zeros(n_ticks, dtype=ctrl.ctrl_in_t)
     for k in range(n_ticks):
@@ -39,6 +45,29 @@ def episode_inputs(n_ticks: int, seed: int) -> tuple[np.ndarray, np.ndarray, flo
         runner.advance(1, w_ref, 5.0 if k >= 0.3 * n_ticks else 0.0, record=False)
         ins[k] = runner.controller.ins[0]
     return runner.controller.cfgs[:1].copy(), ins, pars.timing.T_s
+
+
+def scenario_inputs(
+    pars: SimPars, ctrl_pars: CtrlPars, sc: scenarios.Scenario, duration: float, seed: int = 0
+) -> tuple[np.ndarray, np.ndarray]:
+    """The controller inputs of an evaluation scenario (its profiles, plant factors, start
+    angle and estimate upset) run by the golden controller on the plant for duration s:
+    (cfg record, ctrl_in_t of every tick). A replay (lockstep_arm) applies the same upset at
+    the same tick (round(upset_s / T_s))."""
+    runner = loop.Runner(pars, loop.golden(pars, ctrl_pars), seed,
+                         scenarios.plant_overrides(pars, [sc]))  # fmt: skip
+    runner.reset(theta_e=math.radians(sc.theta0_deg))
+    n = round(duration / pars.timing.T_s)
+    t = np.arange(n) * pars.timing.T_s
+    w, load = profiles.parse(sc.speed).at(t), profiles.parse(sc.load).at(t)
+    k_up = -1 if sc.upset is None else round(sc.upset[0] / pars.timing.T_s)
+    ins = np.zeros(n, dtype=ctrl.ctrl_in_t)
+    for k in range(n):
+        if k == k_up:
+            loop.upset_estimate(runner.controller, np.ones(1, dtype=bool), sc.upset[1])
+        runner.advance(1, w[k], load[k], record=False)
+        ins[k] = runner.controller.ins[0]
+    return runner.controller.cfgs[:1].copy(), ins
 
 
 def field_bytes(dtype: np.dtype) -> np.ndarray:
@@ -116,3 +145,67 @@ def measure_tick(
         "ram_bytes": sum(o["ram"] for o in ctrl_objs),
         "objects": objects,
     }
+
+
+def lockstep_arm(
+    cfg: np.ndarray,
+    ins: np.ndarray,
+    build_dir: Path,
+    opt_name: str = "O2",
+    upset: tuple[int, float] | None = None,
+) -> dict:
+    """fw_ctrl_step on the emulated Cortex-M4 over the inputs ins (ctrl_in_t, e.g. recorded
+    from a closed loop), untraced, beside the golden ctrl.step on the same inputs; the duties
+    and every state byte compared after every tick. upset (tick, angle in rad): both angle
+    estimates turned before that tick, as loop.upset_estimate did in the recorded run.
+    Returns {"ticks", "mismatches", "first_mismatch_tick" (None: identical), "status",
+    "events" (the golden model's lock-loss events at the end)}."""
+    cfg = np.ascontiguousarray(np.atleast_1d(cfg), dtype=ctrl.ctrl_cfg_t)[:1]
+    ins = np.ascontiguousarray(ins, dtype=ctrl.ctrl_in_t)
+    image = cross_build(ctrl_sources(), build_dir, [firmware_dir() / "include"],
+                        OPT_VARIANTS[opt_name])  # fmt: skip
+    pil = Pil(image.elf)
+    n_state = ctrl.ctrl_state_t.itemsize
+    c_addr = pil.put(cfg.view(np.uint8))
+    s_addr = pil.alloc(n_state)
+    in_addr = pil.alloc(ctrl.ctrl_in_t.itemsize)
+    out_addr = pil.alloc(ctrl.ctrl_out_t.itemsize)
+    status_arm, _ = pil.call("fw_ctrl_init", s_addr, c_addr, 0)
+    sg = np.zeros(1, dtype=ctrl.ctrl_state_t)
+    og = np.zeros(1, dtype=ctrl.ctrl_out_t)
+    st = int(ctrl.init(sg[0], cfg[0], mlp.EMPTY))
+    res = {"ticks": len(ins), "mismatches": 0, "first_mismatch_tick": None, "status": status_arm}
+    in_state = field_bytes(ctrl.ctrl_state_t)
+
+    def same() -> bool:
+        arm = pil.read(s_addr, np.uint8, n_state)[in_state]
+        return np.array_equal(arm, sg.view(np.uint8)[in_state])
+
+    if status_arm != st or not same():
+        res["mismatches"], res["first_mismatch_tick"] = 1, -1
+        return res
+    k_up = -1 if upset is None else upset[0]
+    for k in range(len(ins)):
+        if k == k_up:
+            loop.upset_estimate(_Both(pil, s_addr, sg), np.ones(1, dtype=bool), upset[1])
+        pil.write(in_addr, ins[k : k + 1].view(np.uint8))
+        pil.call("fw_ctrl_step", s_addr, c_addr, 0, in_addr, out_addr)
+        ctrl.step(sg[0], cfg[0], mlp.EMPTY, ins[k], og[0])
+        if not (same() and np.array_equal(pil.read(out_addr, np.uint16, 3), og[0]["duty"])):
+            res["mismatches"] += 1
+            if res["first_mismatch_tick"] is None:
+                res["first_mismatch_tick"] = k
+    res["events"] = int(sg[0]["lock"]["events"])
+    return res
+
+
+class _Both:
+    """The golden state and the ARM state as one loop controller for loop.upset_estimate:
+    states read from the golden, load_states writes both."""
+
+    def __init__(self, pil: Pil, addr: int, golden: np.ndarray) -> None:
+        self.pil, self.addr, self.states = pil, addr, golden
+
+    def load_states(self, raw: np.ndarray) -> None:
+        self.states.view(np.uint8)[:] = raw
+        self.pil.write(self.addr, raw)

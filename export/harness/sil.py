@@ -10,6 +10,7 @@ drive it through ``loop.run`` (the very loop of the golden runs, the same trace 
 from __future__ import annotations
 
 import json
+import math
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -105,6 +106,7 @@ def run(
     actor: ExportedActor | None = None,
     lockstep: bool = True,
     progress: bool = False,
+    upset: tuple[float, float] | None = None,
 ) -> SilResult:
     """One scenario in SIL (one motor), the arguments as loop.run's; the same trace."""
     controller = sil_controller(mod, pars, ctrl_pars, 1, actor, lockstep)
@@ -112,6 +114,7 @@ def run(
     tr, _ = loop.run(
         pars, controller, speed_profile, load_profile, duration, seed=seed, record=record,
         plant_overrides=plant_overrides, theta_e0=theta_e0, progress=progress, desc="SIL",
+        upset=upset,
     )  # fmt: skip
     mismatch = first_mismatch(controller)
     wall = time.perf_counter() - t0
@@ -140,11 +143,13 @@ def run_scenario(
     record: bool = True,
     progress: bool = False,
 ) -> SilResult:
-    """An evaluation scenario (train/scenarios.Scenario) in SIL for duration s."""
+    """An evaluation scenario (train/scenarios.Scenario) in SIL for duration s: its profiles,
+    plant factors, start angle and estimate upset."""
     over = scenarios.plant_overrides(pars, [scenario])
     return run(
         mod, pars, ctrl_pars, scenario.speed, scenario.load, duration, seed=seed, record=record,
-        plant_overrides=over, actor=actor, lockstep=lockstep, progress=progress,
+        plant_overrides=over, theta_e0=math.radians(scenario.theta0_deg), actor=actor,
+        lockstep=lockstep, progress=progress, upset=scenario.upset,
     )  # fmt: skip
 
 

@@ -13,6 +13,12 @@
  * (which checks the pairing and runs fw_mlp_validate on the model, FW_ERR_ACTOR) and to every
  * step.
  *
+ * Modes (mode, a small state machine in the state): FW_CTRL_DETECT (the start-up pulses,
+ * fw_startup.h) -> FW_CTRL_HFI -> FW_CTRL_BLEND -> FW_CTRL_EMF (the handover weight blend,
+ * fw_handover.h) and back; the slow task runs the lock-loss detector (fw_lockloss.h) and
+ * re-aligns the estimate (flip, re-acquire, reseed from the EMF observer) without a reset of
+ * the controller; lock.events counts the lock losses detected.
+ *
  * Preconditions of fw_ctrl_step (what keeps every int64 intermediate exact): the cfg passed
  * fw_ctrl_init; adc codes in 0..65535.
  */
@@ -24,15 +30,28 @@
 #include "fw_bpf.h"
 #include "fw_carrier.h"
 #include "fw_demod.h"
+#include "fw_emf.h"
+#include "fw_handover.h"
+#include "fw_lockloss.h"
 #include "fw_mlp.h"
 #include "fw_observer.h"
 #include "fw_pi.h"
+#include "fw_sqdemod.h"
+#include "fw_startup.h"
 #include "fw_svpwm.h"
 #include "fw_types.h"
 #include "fw_vh_law.h"
 
 /* cffi-begin */
-#define FW_CTRL_MLP_MAX_WIDTH 64 /* widest actor layer (input included) mlp_scratch holds */
+#define FW_CTRL_MLP_MAX_WIDTH 64    /* widest actor layer (input included) mlp_scratch holds */
+#define FW_CTRL_DETECT        0     /* mode: start-up pulses (fw_startup.h) */
+#define FW_CTRL_HFI           1     /* mode: the HF carrier alone steers the observer */
+#define FW_CTRL_BLEND         2     /* mode: HFI and EMF angle errors mixed */
+#define FW_CTRL_EMF           3     /* mode: the back-EMF observer alone, no carrier */
+#define FW_CTRL_K_RAD_Q15     51472 /* 2 pi 2^13: binary angle * k >> 30 = Q15 rad */
+#define FW_CTRL_SETTLE_TICKS  30    /* ticks without e_HFI after a re-alignment */
+#define FW_CTRL_SINE          0     /* injection: V_h sin(carrier phase) on d (the paper's) */
+#define FW_CTRL_SQUARE        1     /* injection: +-V_h on alternate ticks (fw_sqdemod.h) */
 
 typedef struct {
     fw_pi_cfg_t id_pi;        /* d current PI: Q10 A in, Q10 V out */
@@ -59,6 +78,15 @@ typedef struct {
     int32_t k_adv;            /* inverse-Park angle advance in ticks of w_hat, Q8 */
     int32_t k_obs_w;          /* BAPT -> obs Q6 rad/s, Q30 */
     int32_t iq_filt_shift;    /* per-tick low-pass of i_q* -> i_q_cmd: 2^-shift (0..15) */
+    fw_startup_cfg_t su;      /* start-up pulses (polarity detection) */
+    fw_emf_cfg_t emf;         /* back-EMF observer */
+    fw_handover_cfg_t ho;     /* HFI/EMF handover weight */
+    fw_lockloss_cfg_t lock;   /* lock-loss detector */
+    int32_t startup_on;       /* 1: start (init) in FW_CTRL_DETECT; 0: in HFI at theta_hat 0 */
+    int32_t k_tl_hold;        /* 1 / K_t, Q16: T_L_hat feed-forward while hold counts down */
+    int32_t n_hold;           /* slow tasks of load feed-forward after the start-up pulses */
+    fw_sqdemod_cfg_t sq;      /* square-wave demodulator */
+    int32_t injection;        /* FW_CTRL_SINE or FW_CTRL_SQUARE */
 } fw_ctrl_cfg_t;
 
 typedef struct {
@@ -96,6 +124,18 @@ typedef struct {
     int16_t obs_vec[6];   /* actor observation, fw_formats.h FW_Q_OBS_* */
     int32_t actor_out[1]; /* last actor output (policy actor), actor output LSBs */
     int16_t mlp_scratch[2 * FW_CTRL_MLP_MAX_WIDTH]; /* actor activations (fw_mlp_step) */
+    fw_startup_state_t su;
+    fw_emf_state_t emf;
+    fw_lockloss_state_t lock;
+    int64_t acc_e;  /* block sum of |e_HFI|, Q15 rad */
+    int64_t acc_vq; /* block sum of the commanded v_q, Q10 V */
+    int32_t mode;   /* FW_CTRL_DETECT, _HFI, _BLEND or _EMF */
+    int32_t blend;  /* handover weight of the EMF angle, Q15 (0..FW_HANDOVER_ONE) */
+    int32_t vh_app; /* carrier amplitude applied, V_h (1 - blend), Q10 V */
+    int32_t e_emf;  /* theta_EMF - theta_hat, Q15 rad (saturated to +-1 rad) */
+    int32_t hold;   /* slow tasks of load feed-forward left (start-up load hold) */
+    int32_t settle; /* ticks left in which e_HFI is not used (after a re-alignment) */
+    fw_sqdemod_state_t sq;
 } fw_ctrl_state_t;
 
 typedef struct {
@@ -126,7 +166,8 @@ int32_t fw_ctrl_torque_estimate(const fw_ctrl_cfg_t *c, int64_t i_d, int64_t i_q
 /** The observation int16[6] from the block sums into out (no state change). */
 void fw_ctrl_form_obs(const fw_ctrl_state_t *s, const fw_ctrl_cfg_t *c, int16_t *out);
 
-/** The 1 ms task: observation, speed PI -> i_q*, amplitude law, demodulator 1/V_h. */
+/** The 1 ms task: observation, speed PI -> i_q*, amplitude law, demodulator 1/V_h, handover
+ * weight, lock-loss detector. */
 void fw_ctrl_slow_step(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t *restrict c,
                        const fw_mlp_model_t *actor, int64_t w_ref, int64_t vh_cmd);
 

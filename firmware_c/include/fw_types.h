@@ -9,7 +9,8 @@
 /* cffi-begin */
 /** Result of an init or validate call: FW_OK, or the code of the part that is invalid. A block
  * init returns its own code (fw_pi_init FW_ERR_PI, ...); fw_ctrl_init returns the first invalid
- * part of the cfg in the order of the codes 1..8; fw_mlp_validate returns FW_ERR_MLP_*. */
+ * part of the cfg in the order of the codes 1..8, 15..19; fw_mlp_validate returns
+ * FW_ERR_MLP_*. */
 typedef enum {
     FW_OK = 0,               /* cfg valid, state reset / model valid */
     FW_ERR_PI = 1,           /* current or speed PI cfg (fw_pi_init) */
@@ -26,7 +27,12 @@ typedef enum {
     FW_ERR_MLP_SHIFT = 11,   /* a requantization shift above 62 or an output shift not 1..62 */
     FW_ERR_MLP_RANGE = 12,   /* in_lo > in_hi, or out_max < 0 */
     FW_ERR_MLP_SCRATCH = 13, /* scratch_len below FW_MLP_SCRATCH_LEN(widest) */
-    FW_ERR_MLP_TANH = 14     /* tanh_frac_bits not 1..15, or tanh_len not matching it */
+    FW_ERR_MLP_TANH = 14,    /* tanh_frac_bits not 1..15, or tanh_len not matching it */
+    FW_ERR_STARTUP = 15,     /* start-up (polarity detection) cfg (fw_startup_init) */
+    FW_ERR_EMF = 16,         /* back-EMF observer cfg (fw_emf_init) */
+    FW_ERR_HANDOVER = 17,    /* HFI/EMF handover cfg (fw_handover_init) */
+    FW_ERR_LOCK = 18,        /* lock-loss detector cfg (fw_lockloss_init) */
+    FW_ERR_SQDEMOD = 19      /* square-wave demodulator cfg, or an injection not 0 or 1 */
 } fw_status_t;
 /* cffi-end */
 

@@ -33,6 +33,7 @@ fw_status_t fw_ctrl_init(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t *restr
 {
     /* every block init runs (each resets its state); the first non-FW_OK code is the status */
     fw_status_t st = fw_pi_init(&s->id_pi, &c->id_pi);
+    fw_status_t sq_st;
     int32_t bad;
     int k;
     st = fw_ctrl_first(st, fw_pi_init(&s->iq_pi, &c->iq_pi));
@@ -47,11 +48,22 @@ fw_status_t fw_ctrl_init(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t *restr
     bad = c->n_slow < 1 || c->adc_gain <= 0 || c->k_avg <= 0 || c->v_lim <= 0;
     bad = bad || c->iq_filt_shift < 0 || c->iq_filt_shift > 15;
     bad = bad || c->svpwm.v_dc <= 0 || c->svpwm.k_duty <= 0;
+    bad = bad || c->startup_on < 0 || c->startup_on > 1 || c->k_tl_hold < 0 || c->n_hold < 0;
     st = fw_ctrl_first(st, bad ? FW_ERR_CTRL : FW_OK);
     if (c->vh.policy == FW_VH_ACTOR && fw_ctrl_actor_ok(actor) == 0) {
         st = fw_ctrl_first(st, FW_ERR_ACTOR);
     }
+    st = fw_ctrl_first(st, fw_startup_init(&s->su, &c->su));
+    st = fw_ctrl_first(st, fw_emf_init(&s->emf, &c->emf));
+    st = fw_ctrl_first(st, fw_handover_init(&c->ho));
+    st = fw_ctrl_first(st, fw_lockloss_init(&s->lock, &c->lock));
+    sq_st = fw_sqdemod_init(&s->sq, &c->sq);
+    st = fw_ctrl_first(st, (c->injection == FW_CTRL_SQUARE) ? sq_st : FW_OK);
+    if (c->injection != FW_CTRL_SINE && c->injection != FW_CTRL_SQUARE) {
+        st = fw_ctrl_first(st, FW_ERR_SQDEMOD);
+    }
     fw_demod_set_vh(&s->demod, &c->demod, s->vh.vh);
+    fw_sqdemod_set_vh(&s->sq, &c->sq, s->vh.vh);
     s->acc_id = 0;
     s->acc_iq = 0;
     s->acc_w = 0;
@@ -80,6 +92,14 @@ fw_status_t fw_ctrl_init(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t *restr
     for (k = 0; k < 2 * FW_CTRL_MLP_MAX_WIDTH; k++) {
         s->mlp_scratch[k] = 0;
     }
+    s->acc_e = 0;
+    s->acc_vq = 0;
+    s->mode = (c->startup_on == 1) ? FW_CTRL_DETECT : FW_CTRL_HFI;
+    s->blend = 0;
+    s->vh_app = (c->startup_on == 1) ? 0 : s->vh.vh;
+    s->e_emf = 0;
+    s->hold = 0;
+    s->settle = 0;
     return st;
 }
 
@@ -105,12 +125,85 @@ void fw_ctrl_form_obs(const fw_ctrl_state_t *s, const fw_ctrl_cfg_t *c, int16_t 
     out[5] = fw_sat16((int64_t)s->vh.vh * 4); /* V_h Q10 -> Q12 */
 }
 
+/** The estimate jumps to (theta, w (BAPT)): load estimate, current and speed integrators,
+ * i_q*, filters and demodulator restart from zero; the measured d, q currents of this tick
+ * are turned into the new frame (ctrl._realign). */
+static void fw_ctrl_realign(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t *restrict c,
+                            uint32_t theta, int64_t w)
+{
+    int32_t i_d;
+    int32_t i_q;
+    s->obs.theta = theta;
+    s->obs.w_acc = w * 65536;
+    s->obs.w = fw_sat32(w);
+    s->obs.tl_acc = 0;
+    s->obs.tl = 0;
+    s->id_pi.integ = 0;
+    s->iq_pi.integ = 0;
+    s->w_pi.integ = 0;
+    s->iq_ref = 0;
+    s->iq_cmd = 0;
+    (void)fw_bpf_init(&s->bpf_d, &c->bpf);
+    (void)fw_bpf_init(&s->bpf_q, &c->bpf);
+    (void)fw_bpf_init(&s->bpf_h, &c->bpf_h);
+    s->demod.y = 0;
+    s->demod.e = 0;
+    fw_transforms_park(s->i_alpha, s->i_beta, s->obs.theta, &i_d, &i_q);
+    s->i_d = i_d;
+    s->i_q = i_q;
+    s->i_d_lf = i_d;
+    s->i_q_lf = i_q;
+    s->sq.y = 0;
+    s->sq.e = 0;
+    s->sq.i1 = i_q;
+    s->sq.i2 = i_q;
+    s->settle = FW_CTRL_SETTLE_TICKS;
+}
+
+/** One slow task of the start-up load hold (ctrl._load_hold): T_L_hat / K_t added to i_q*
+ * for n_hold slow tasks, then handed to the speed integrator. */
+static void fw_ctrl_load_hold(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t *restrict c)
+{
+    s->hold = s->hold - 1;
+    if (s->hold == 0) {
+        int64_t ff = fw_rshift_round((int64_t)s->obs.tl * c->k_tl_hold, 16);
+        int64_t one = (int64_t)1 << c->w_pi.ki_shift;
+        int64_t top = (int64_t)c->w_pi.out_max * one;
+        int64_t low = (int64_t)c->w_pi.out_min * one;
+        int64_t integ = s->w_pi.integ + ff * one;
+        integ = integ > low ? integ : low;
+        s->w_pi.integ = integ < top ? integ : top;
+    }
+}
+
+/** The lock-loss detector of the slow task and its action (ctrl._supervise). */
+static void fw_ctrl_supervise(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t *restrict c,
+                              int64_t e_abs, int64_t w_avg, int64_t vq_avg, int64_t iq_avg)
+{
+    int64_t diff = fw_angle_diff(s->emf.theta, s->obs.theta);
+    int64_t e_q = vq_avg - fw_rshift_round(iq_avg * c->emf.k_r, 16);
+    int64_t v_emf = fw_rshift_round(w_avg * c->k_psi, 24);
+    int32_t act = fw_lockloss_step(&s->lock, &c->lock, e_abs, s->obs.tl, w_avg, diff, s->blend, e_q,
+                                   v_emf, iq_avg);
+    if (act == FW_LOCK_FLIP) {
+        fw_ctrl_realign(s, c, s->obs.theta + 0x80000000u, s->obs.w);
+    } else if (act == FW_LOCK_RESEED) {
+        fw_ctrl_realign(s, c, s->emf.theta, s->emf.w);
+    } else if (act == FW_LOCK_REACQUIRE) {
+        s->mode = FW_CTRL_DETECT;
+        fw_startup_start(&s->su, s->obs.theta);
+        s->iq_ref = 0;
+    }
+}
+
 void fw_ctrl_slow_step(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t *restrict c,
                        const fw_mlp_model_t *actor, int64_t w_ref, int64_t vh_cmd)
 {
     int64_t k = c->k_avg;
     int64_t w_avg = fw_rshift_round(s->acc_w * k, 16);
     int64_t iq_avg = fw_rshift_round(s->acc_iq * k, 16);
+    int64_t e_abs = fw_rshift_round(s->acc_e * k, 16);
+    int64_t vq_avg = fw_rshift_round(s->acc_vq * k, 16);
     int64_t lim = c->w_pi.out_max;
     int64_t iq;
     int64_t dvh;
@@ -123,11 +216,21 @@ void fw_ctrl_slow_step(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t *restric
     s->acc_iq = 0;
     s->acc_w = 0;
     s->acc_te = 0;
+    s->acc_e = 0;
+    s->acc_vq = 0;
     s->acc_n = 0;
-    iq = fw_pi_step(&s->w_pi, &c->w_pi, w_ref - w_avg);
-    iq += fw_rshift_round((int64_t)s->obs.tl * c->k_tl_iq, 16);
-    iq = iq > -lim ? iq : -lim;
-    s->iq_ref = (int32_t)(iq < lim ? iq : lim);
+    if (s->mode == FW_CTRL_DETECT) {
+        s->iq_ref = 0;
+    } else {
+        iq = fw_pi_step(&s->w_pi, &c->w_pi, w_ref - w_avg);
+        iq += fw_rshift_round((int64_t)s->obs.tl * c->k_tl_iq, 16);
+        if (s->hold > 0) {
+            fw_ctrl_load_hold(s, c);
+            iq += fw_rshift_round((int64_t)s->obs.tl * c->k_tl_hold, 16);
+        }
+        iq = iq > -lim ? iq : -lim;
+        s->iq_ref = (int32_t)(iq < lim ? iq : lim);
+    }
     s->id_ref = 0;
     if (c->vh.policy == FW_VH_ACTOR) {
         fw_mlp_step(actor, s->obs_vec, s->mlp_scratch, s->actor_out);
@@ -137,6 +240,45 @@ void fw_ctrl_slow_step(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t *restric
     }
     vh = fw_vh_law_step(&s->vh, &c->vh, dvh);
     fw_demod_set_vh(&s->demod, &c->demod, vh);
+    fw_sqdemod_set_vh(&s->sq, &c->sq, vh);
+    if (s->mode != FW_CTRL_DETECT) {
+        s->blend = (int32_t)fw_handover_weight(&c->ho, s->blend, w_avg);
+        fw_ctrl_supervise(s, c, e_abs, w_avg, vq_avg, iq_avg);
+    }
+    s->vh_app =
+        (int32_t)fw_rshift_round((int64_t)s->vh.vh * (FW_HANDOVER_ONE - (int64_t)s->blend), 15);
+    if (s->mode == FW_CTRL_DETECT) {
+        s->vh_app = 0; /* no carrier during the start-up pulses */
+    } else {
+        s->mode = (s->blend == 0) ? FW_CTRL_HFI
+                                  : ((s->blend == FW_HANDOVER_ONE) ? FW_CTRL_EMF : FW_CTRL_BLEND);
+    }
+}
+
+/** A DETECT tick (ctrl._detect_tick): the start-up pulse straight to the modulator, the
+ * observer held; when the sequence completes, the estimate takes its angle, mode HFI. */
+static void fw_ctrl_detect_tick(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t *restrict c,
+                                int32_t al, int32_t be, uint32_t theta, fw_ctrl_out_t *restrict out)
+{
+    int32_t done = fw_startup_step(&s->su, &c->su, al, be);
+    int32_t v_d;
+    int32_t v_q;
+    fw_transforms_park(s->su.v[0], s->su.v[1], theta, &v_d, &v_q);
+    s->v_d = v_d;
+    s->v_q = v_q;
+    s->v_alpha = s->su.v[0];
+    s->v_beta = s->su.v[1];
+    fw_svpwm_step(&c->svpwm, s->su.v[0], s->su.v[1], out->duty);
+    fw_emf_command(&s->emf, s->su.v[0], s->su.v[1]);
+    if (done == 1) {
+        fw_ctrl_realign(s, c, s->su.theta, 0);
+        fw_emf_pin(&s->emf, &c->emf, al, be, s->obs.theta, 0);
+        s->blend = 0;
+        s->vh_app = s->vh.vh;
+        s->mode = FW_CTRL_HFI;
+        s->lock.holdoff = c->lock.n_holdoff; /* the filters and the observer settle first */
+        s->hold = c->n_hold;
+    }
 }
 
 void fw_ctrl_step(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t *restrict c,
@@ -157,7 +299,10 @@ void fw_ctrl_step(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t *restrict c,
     int32_t i_qh;
     int32_t te;
     uint32_t phase;
-    int32_t e;
+    int64_t e_hfi;
+    int64_t e_emf;
+    int32_t sq_sign;
+    int64_t e;
     int64_t w;
     int64_t wld;
     int64_t wlq;
@@ -175,9 +320,15 @@ void fw_ctrl_step(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t *restrict c,
 
     fw_transforms_clarke(ia, ib, ic, &al, &be);
     fw_transforms_park(al, be, theta, &i_d, &i_q);
-    i_d_lf = (int64_t)i_d - fw_bpf_step(&s->bpf_d, &c->bpf, i_d);
-    i_q_lf = (int64_t)i_q - fw_bpf_step(&s->bpf_q, &c->bpf, i_q);
-    i_qh = fw_bpf_step(&s->bpf_h, &c->bpf_h, (int64_t)i_q - s->i_q);
+    if (c->injection == FW_CTRL_SQUARE) { /* the two-tap mean is zero at f_s / 2 */
+        i_d_lf = fw_rshift_round((int64_t)i_d + s->i_d, 1);
+        i_q_lf = fw_rshift_round((int64_t)i_q + s->i_q, 1);
+        i_qh = 0;
+    } else { /* the notch takes the carrier out */
+        i_d_lf = (int64_t)i_d - fw_bpf_step(&s->bpf_d, &c->bpf, i_d);
+        i_q_lf = (int64_t)i_q - fw_bpf_step(&s->bpf_q, &c->bpf, i_q);
+        i_qh = fw_bpf_step(&s->bpf_h, &c->bpf_h, (int64_t)i_q - s->i_q);
+    }
     te = fw_ctrl_torque_estimate(c, i_d_lf, i_q_lf);
     s->i_alpha = al;
     s->i_beta = be;
@@ -187,6 +338,7 @@ void fw_ctrl_step(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t *restrict c,
     s->i_q_lf = (int32_t)i_q_lf;
     s->i_qh = i_qh;
     s->te_hat = te;
+    fw_emf_step(&s->emf, &c->emf, al, be);
 
     if (s->slow_count == 0) {
         fw_ctrl_slow_step(s, c, actor, in->w_ref, in->vh_cmd);
@@ -199,11 +351,30 @@ void fw_ctrl_step(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t *restrict c,
     s->acc_w += s->obs.w;
     s->acc_te += te;
     s->acc_n += 1;
+    phase = fw_carrier_step(&s->carrier, &c->carrier);
+    if (s->mode == FW_CTRL_DETECT) {
+        fw_ctrl_detect_tick(s, c, al, be, theta, out);
+        return;
+    }
 
     s->iq_cmd =
         (int32_t)(s->iq_cmd + fw_rshift_round((int64_t)s->iq_ref - s->iq_cmd, c->iq_filt_shift));
-    phase = fw_carrier_step(&s->carrier, &c->carrier);
-    e = fw_demod_step(&s->demod, &c->demod, i_qh, phase);
+    sq_sign = s->sq.sign;
+    if (c->injection == FW_CTRL_SQUARE) {
+        e_hfi = fw_sqdemod_step(&s->sq, &c->sq, i_q);
+    } else {
+        e_hfi = fw_demod_step(&s->demod, &c->demod, i_qh, phase);
+    }
+    if (s->settle > 0) { /* the filters restart from zero after a re-alignment */
+        s->settle = s->settle - 1;
+        e_hfi = 0;
+    }
+    s->acc_e += e_hfi < 0 ? -e_hfi : e_hfi;
+    /* s->obs.theta: this tick's theta unless the slow task just re-aligned the estimate */
+    e_emf = fw_sat16(fw_rshift_round(
+        (int64_t)fw_angle_diff(s->emf.theta, s->obs.theta) * FW_CTRL_K_RAD_Q15, 30));
+    s->e_emf = (int32_t)e_emf;
+    e = e_hfi + fw_rshift_round((int64_t)s->blend * e_emf, 15);
 
     w = s->obs.w;
     wld = fw_rshift_round(w * c->k_ld, 24);
@@ -213,7 +384,7 @@ void fw_ctrl_step(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t *restrict c,
     /* voltage limit: a circle of radius v_lim - V_h for (v_d*, v_q*) so the carrier always
      * fits; each PI limited to what its axis may use after its decoupling term; a vector
      * outside the circle is scaled back, keeping its angle */
-    vmax = (int64_t)c->v_lim - s->vh.vh;
+    vmax = (int64_t)c->v_lim - s->vh_app;
     vmax = vmax > 1 ? vmax : 1;
     pd = fw_pi_step_lim(&s->id_pi, &c->id_pi, (int64_t)s->id_ref - i_d_lf, -vmax - ff_d,
                         vmax - ff_d);
@@ -229,15 +400,24 @@ void fw_ctrl_step(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t *restrict c,
         v_d = fw_mul_div_trunc(v_d, vmax, mag);
         v_q = fw_mul_div_trunc(v_q, vmax, mag);
     }
-    v_d += fw_rshift_round((int64_t)s->vh.vh * fw_sin_q15(phase), 15);
+    if (c->injection == FW_CTRL_SQUARE) {
+        v_d += (int64_t)sq_sign * s->vh_app;
+    } else {
+        v_d += fw_rshift_round((int64_t)s->vh_app * fw_sin_q15(phase), 15);
+    }
     s->v_d = (int32_t)v_d;
     s->v_q = (int32_t)v_q;
+    s->acc_vq += v_q;
 
     adv = fw_rshift_round(w * ((int64_t)c->k_adv + FW_PERTURB_K_ADV), 8);
     fw_transforms_inv_park(v_d, v_q, theta + (uint32_t)adv, &v_al, &v_be);
     s->v_alpha = v_al;
     s->v_beta = v_be;
     fw_svpwm_step(&c->svpwm, v_al, v_be, out->duty);
+    fw_emf_command(&s->emf, v_al, v_be);
+    if (s->blend == 0) {
+        fw_emf_pin(&s->emf, &c->emf, al, be, theta, w);
+    }
 
     fw_observer_step(&s->obs, &c->obs, e, te);
 }

@@ -1,7 +1,7 @@
 """`pirlhfi sil [RUN_OR_EXPORT_DIR] --out DIR`: the C controller in the loop with the plant.
 
-Every chosen evaluation scenario (train/scenarios.py; ``--scenario NAME`` repeatable, or
-``quick`` / ``all``) runs the Python plant with the C firmware (firmware_c, built through
+Every chosen evaluation scenario (train/scenarios.py; ``--scenario NAME`` repeatable, or one
+set: ``quick``, ``all``, ``start``, ``range``) runs the Python plant with the C firmware (firmware_c, built through
 cffi) and, unless ``--no-lockstep``, the golden model on the same inputs every tick, all output
 and state fields compared (export/harness/sil.py). Writes per scenario DIR/<scenario>/ (the
 files of `pirlhfi simulate`) and DIR/sil.json. Exit 1 if any scenario mismatches.
@@ -20,7 +20,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Register the options of `pirlhfi sil`."""
     parser.add_argument("source", nargs="?", default=None, help="export or run folder (actor)")
     parser.add_argument("--scenario", action="append", default=None,
-                        help="scenario name (repeatable), 'quick' or 'all' (default: quick)")  # fmt: skip
+                        help="scenario name (repeatable), or one set: 'quick' (default), 'all', "
+                        "'start', 'range'")  # fmt: skip
     parser.add_argument("--policy", choices=("fixed", "heuristic", "vesc"), default="fixed",
                         help="amplitude policy when no actor folder is given")  # fmt: skip
     parser.add_argument("--vh", type=float, default=2.0, help="V_h in V (fixed; initial otherwise)")

@@ -27,8 +27,22 @@ init checks the pairing: policy ACTOR needs a model that passes mlp.validate wit
 scratch (2 MLP_MAX_WIDTH words: no layer wider than MLP_MAX_WIDTH) and has n_in 5 or 6 and
 n_out 1 (else status.ERR_ACTOR); other policies ignore the model.
 
-Start-up: theta_hat starts at 0 and the rotor's electrical angle must be within ±45° e of it
-(no polarity detection: the HF signal locks at theta or theta + pi).
+Injection (``injection``): SINE, the paper's carrier V_h sin(phase) on d with the notch and
+demodulator above; or SQUARE, ±V_h on alternate ticks with sqdemod.py's demodulator and the
+two-tap mean of the currents as PI feedback (no band-passes).
+
+Modes (``mode``, a small state machine in the state): DETECT (the start-up pulses of
+``startup``: the rotor angle with its polarity, open-loop voltage, the observer held) -> HFI
+(the carrier steers the observer) -> BLEND -> EMF (the handover weight ``blend`` of
+``handover``, from |w_hat| with hysteresis, mixes the back-EMF observer's angle error into
+the observer's, e = e_HFI + blend e_EMF, and scales the carrier by (1 − blend)) and back the
+same way. ``startup_on`` 0 starts in HFI at theta_hat = 0 (then the rotor must be within ±90° e
+of it, or the HF signal locks at theta + pi). The EMF observer (``emf``) runs every tick; while
+blend is 0 it is pinned to theta_hat. The slow task runs the lock-loss detector (``lockloss``):
+FLIP (theta_hat += pi), REACQUIRE (DETECT again) or RESEED (theta_hat, w_hat from the EMF
+observer), each a re-alignment of the estimate that resets the current and speed integrators,
+the filters and the load estimate and keeps everything else (``_realign``); ``lock.events``
+counts them.
 """
 
 from __future__ import annotations
@@ -40,15 +54,21 @@ from pirlhfi.sim.fw_ref import (
     bpf,
     carrier,
     demod,
+    emf,
+    handover,
+    lockloss,
     mlp,
     observer,
     pi,
+    sqdemod,
+    startup,
     status,
     svpwm,
     transforms,
     vh_law,
 )
 from pirlhfi.sim.fw_ref.qmath import (
+    angle_diff,
     clamp,
     isqrt,
     mul_div_trunc,
@@ -56,9 +76,21 @@ from pirlhfi.sim.fw_ref.qmath import (
     sat16,
     sat32,
     sin_q15,
+    wrap_u32,
 )
 
 MLP_MAX_WIDTH = 64  # widest actor layer (input included) the state's scratch holds (even)
+DETECT = 0  # mode: start-up pulses (startup.py)
+HFI = 1  # mode: the HF carrier alone steers the observer (blend 0)
+BLEND = 2  # mode: HFI and EMF angle errors mixed (0 < blend < ONE)
+EMF = 3  # mode: the back-EMF observer alone (blend ONE, no carrier)
+MODE_NAMES = {DETECT: "detect", HFI: "hfi", BLEND: "blend", EMF: "emf"}
+K_RAD_Q15 = 51472  # 2 pi 2^13: rshift_round(binary angle k_rad, 30) = the angle in Q15 rad
+HALF_TURN = 1 << 31
+SINE = 0  # injection: V_h sin(carrier phase) on the estimated d axis (the paper's)
+SQUARE = 1  # injection: ±V_h on alternate ticks (sqdemod.py)
+INJECTION_NAMES = {"sine": SINE, "square": SQUARE}
+SETTLE_TICKS = 30  # ticks after a re-alignment without e_HFI (3 ms: the band-pass rings ~1 ms)
 
 ctrl_cfg_t = np.dtype(
     [
@@ -86,6 +118,15 @@ ctrl_cfg_t = np.dtype(
         ("k_adv", np.int32),  # angle advance in ticks of w_hat for the inverse Park, Q8 (1.5)
         ("k_obs_w", np.int32),  # BAPT -> obs Q6 rad/s, Q30
         ("iq_filt_shift", np.int32),  # per-tick low-pass of i_q* -> i_q_cmd: 2^-shift (0..15)
+        ("su", startup.startup_cfg_t),  # start-up pulses (polarity detection)
+        ("emf", emf.emf_cfg_t),  # back-EMF observer
+        ("ho", handover.handover_cfg_t),  # HFI/EMF handover weight
+        ("lock", lockloss.lockloss_cfg_t),  # lock-loss detector
+        ("startup_on", np.int32),  # 1: start (init) in DETECT; 0: in HFI at theta_hat = 0
+        ("k_tl_hold", np.int32),  # 1 / K_t, Q16: T_L_hat feed-forward while hold counts down
+        ("n_hold", np.int32),  # slow tasks of load feed-forward after the start-up pulses
+        ("sq", sqdemod.sqdemod_cfg_t),  # square-wave demodulator
+        ("injection", np.int32),  # SINE (the paper's carrier) or SQUARE (±V_h, f_s / 2)
     ],
     align=True,
 )
@@ -126,6 +167,18 @@ ctrl_state_t = np.dtype(
         ("obs_vec", np.int16, (6,)),  # actor observation, formats.Q_OBS
         ("actor_out", np.int32, (1,)),  # last actor output (policy ACTOR), actor output LSBs
         ("mlp_scratch", np.int16, (2 * MLP_MAX_WIDTH,)),  # actor activations (mlp.step scratch)
+        ("su", startup.startup_state_t),
+        ("emf", emf.emf_state_t),
+        ("lock", lockloss.lockloss_state_t),
+        ("acc_e", np.int64),  # block sum of |e_HFI|, Q15 rad
+        ("acc_vq", np.int64),  # block sum of the commanded v_q, Q10 V
+        ("mode", np.int32),  # DETECT, HFI, BLEND or EMF
+        ("blend", np.int32),  # handover weight of the EMF angle, Q15 (0..handover.ONE)
+        ("vh_app", np.int32),  # carrier amplitude applied, V_h (1 − blend), Q10 V
+        ("e_emf", np.int32),  # theta_EMF − theta_hat, Q15 rad (saturated to ±1 rad)
+        ("hold", np.int32),  # slow tasks of load feed-forward left (start-up load hold)
+        ("settle", np.int32),  # ticks left in which e_HFI is not used (after a re-alignment)
+        ("sq", sqdemod.sqdemod_state_t),
     ],
     align=True,
 )
@@ -188,10 +241,20 @@ def init(s, c, actor) -> np.int64:
     bad = c.n_slow < 1 or c.adc_gain <= 0 or c.k_avg <= 0 or c.v_lim <= 0
     bad = bad or c.iq_filt_shift < 0 or c.iq_filt_shift > 15
     bad = bad or c.svpwm.v_dc <= 0 or c.svpwm.k_duty <= 0
+    bad = bad or c.startup_on < 0 or c.startup_on > 1 or c.k_tl_hold < 0 or c.n_hold < 0
     st = _first(st, status.ERR_CTRL if bad else status.OK)
     if c.vh.policy == vh_law.ACTOR and not actor_ok(actor):
         st = _first(st, status.ERR_ACTOR)
+    st = _first(st, startup.init(s.su, c.su))
+    st = _first(st, emf.init(s.emf, c.emf))
+    st = _first(st, handover.init(c.ho))
+    st = _first(st, lockloss.init(s.lock, c.lock))
+    sq_st = sqdemod.init(s.sq, c.sq)
+    st = _first(st, sq_st if c.injection == SQUARE else np.int64(status.OK))
+    if c.injection != SINE and c.injection != SQUARE:
+        st = _first(st, status.ERR_SQDEMOD)
     demod.set_vh(s.demod, c.demod, s.vh.vh)
+    sqdemod.set_vh(s.sq, c.sq, s.vh.vh)
     s.acc_id = 0
     s.acc_iq = 0
     s.acc_w = 0
@@ -218,6 +281,14 @@ def init(s, c, actor) -> np.int64:
     s.actor_out[0] = 0
     for k in range(2 * MLP_MAX_WIDTH):
         s.mlp_scratch[k] = 0
+    s.acc_e = 0
+    s.acc_vq = 0
+    s.mode = DETECT if c.startup_on == 1 else HFI
+    s.blend = 0
+    s.vh_app = 0 if c.startup_on == 1 else s.vh.vh
+    s.e_emf = 0
+    s.hold = 0
+    s.settle = 0
     return st
 
 
@@ -256,15 +327,25 @@ def slow_step(s, c, actor, w_ref, vh_cmd) -> None:
     iq_avg = rshift_round(s.acc_iq * k, 16)
     if s.acc_n == 0:
         w_avg = np.int64(s.obs.w)
+    e_abs = rshift_round(s.acc_e * k, 16)
+    vq_avg = rshift_round(s.acc_vq * k, 16)
     s.acc_id = 0
     s.acc_iq = 0
     s.acc_w = 0
     s.acc_te = 0
+    s.acc_e = 0
+    s.acc_vq = 0
     s.acc_n = 0
-    iq = pi.step(s.w_pi, c.w_pi, np.int64(w_ref) - w_avg)
-    iq += rshift_round(np.int64(s.obs.tl) * np.int64(c.k_tl_iq), 16)
-    lim = np.int64(c.w_pi.out_max)
-    s.iq_ref = min(max(iq, -lim), lim)
+    if s.mode == DETECT:
+        s.iq_ref = 0
+    else:
+        iq = pi.step(s.w_pi, c.w_pi, np.int64(w_ref) - w_avg)
+        iq += rshift_round(np.int64(s.obs.tl) * np.int64(c.k_tl_iq), 16)
+        if s.hold > 0:
+            _load_hold(s, c)
+            iq += rshift_round(np.int64(s.obs.tl) * np.int64(c.k_tl_hold), 16)
+        lim = np.int64(c.w_pi.out_max)
+        s.iq_ref = min(max(iq, -lim), lim)
     s.id_ref = 0
     if c.vh.policy == vh_law.ACTOR:
         mlp.step(actor, s.obs_vec, s.mlp_scratch, s.actor_out)
@@ -273,6 +354,81 @@ def slow_step(s, c, actor, w_ref, vh_cmd) -> None:
         dvh = vh_law.target_dvh(s.vh, c.vh, iq_avg, w_avg, vh_cmd)
     vh = vh_law.step(s.vh, c.vh, dvh)
     demod.set_vh(s.demod, c.demod, vh)
+    sqdemod.set_vh(s.sq, c.sq, vh)
+    if s.mode != DETECT:
+        s.blend = handover.weight(c.ho, s.blend, w_avg)
+        _supervise(s, c, e_abs, w_avg, vq_avg, iq_avg)
+    s.vh_app = rshift_round(np.int64(s.vh.vh) * (handover.ONE - np.int64(s.blend)), 15)
+    if s.mode == DETECT:
+        s.vh_app = 0  # no carrier during the start-up pulses
+    else:
+        s.mode = HFI if s.blend == 0 else (EMF if s.blend == handover.ONE else BLEND)
+
+
+@_jit
+def _load_hold(s, c) -> None:
+    """One slow task of the start-up load hold: after the pulses a load already on the shaft
+    (a hanging load) would roll the rotor back until the speed loop's integrator has built up
+    its torque, so for n_hold slow tasks T_L_hat / K_t is added to i_q*; on the last one it is
+    handed to the speed integrator (bumpless), and the loop goes on without it."""
+    s.hold = s.hold - 1
+    if s.hold == 0:
+        ff = rshift_round(np.int64(s.obs.tl) * np.int64(c.k_tl_hold), 16)
+        sh = np.int64(c.w_pi.ki_shift)
+        top = np.int64(c.w_pi.out_max) << sh
+        low = np.int64(c.w_pi.out_min) << sh
+        s.w_pi.integ = min(max(s.w_pi.integ + (ff << sh), low), top)
+
+
+@_jit
+def _supervise(s, c, e_abs, w_avg, vq_avg, iq_avg) -> None:
+    """The lock-loss detector of the slow task and its action (lockloss.py); the block means
+    of v_q (Q10 V) and i_q (Q10 A) give the back-EMF seen in the estimated frame."""
+    diff = angle_diff(s.emf.theta, s.obs.theta)
+    e_q = vq_avg - rshift_round(iq_avg * np.int64(c.emf.k_r), 16)
+    v_emf = rshift_round(w_avg * np.int64(c.k_psi), 24)
+    act = lockloss.step(s.lock, c.lock, e_abs, s.obs.tl, w_avg, diff, s.blend, e_q, v_emf, iq_avg)
+    if act == lockloss.FLIP:
+        _realign(s, c, np.int64(s.obs.theta) + HALF_TURN, np.int64(s.obs.w))
+    elif act == lockloss.RESEED:
+        _realign(s, c, np.int64(s.emf.theta), np.int64(s.emf.w))
+    elif act == lockloss.REACQUIRE:
+        s.mode = DETECT
+        startup.start(s.su, s.obs.theta)
+        s.iq_ref = 0
+
+
+@_jit
+def _realign(s, c, theta, w) -> None:
+    """The estimate jumps to (theta (binary angle), w (BAPT)): the observer's load estimate,
+    the current and speed integrators, i_q*, the filters and the demodulator restart from zero
+    (they hold the old frame); V_h, the carrier, the handover weight and the EMF observer stay.
+    The measured d, q currents of this tick are turned into the new frame."""
+    s.obs.theta = wrap_u32(theta)
+    s.obs.w_acc = np.int64(w) << np.int64(16)
+    s.obs.w = sat32(w)
+    s.obs.tl_acc = 0
+    s.obs.tl = 0
+    s.id_pi.integ = 0
+    s.iq_pi.integ = 0
+    s.w_pi.integ = 0
+    s.iq_ref = 0
+    s.iq_cmd = 0
+    bpf.init(s.bpf_d, c.bpf)
+    bpf.init(s.bpf_q, c.bpf)
+    bpf.init(s.bpf_h, c.bpf_h)
+    s.demod.y = 0
+    s.demod.e = 0
+    i_d, i_q = transforms.park(s.i_alpha, s.i_beta, s.obs.theta)
+    s.i_d = i_d
+    s.i_q = i_q
+    s.i_d_lf = i_d
+    s.i_q_lf = i_q
+    s.sq.y = 0
+    s.sq.e = 0
+    s.sq.i1 = i_q
+    s.sq.i2 = i_q
+    s.settle = SETTLE_TICKS
 
 
 @_jit
@@ -286,9 +442,14 @@ def step(s, c, actor, inp, out) -> None:
     al, be = transforms.clarke(ia, ib, ic)
     theta = np.int64(s.obs.theta)
     i_d, i_q = transforms.park(al, be, theta)
-    i_d_lf = i_d - bpf.step(s.bpf_d, c.bpf, i_d)
-    i_q_lf = i_q - bpf.step(s.bpf_q, c.bpf, i_q)
-    i_qh = bpf.step(s.bpf_h, c.bpf_h, i_q - np.int64(s.i_q))
+    if c.injection == SQUARE:  # the two-tap mean is zero at f_s / 2
+        i_d_lf = rshift_round(i_d + np.int64(s.i_d), 1)
+        i_q_lf = rshift_round(i_q + np.int64(s.i_q), 1)
+        i_qh = np.int64(0)
+    else:  # the notch takes the carrier out
+        i_d_lf = i_d - bpf.step(s.bpf_d, c.bpf, i_d)
+        i_q_lf = i_q - bpf.step(s.bpf_q, c.bpf, i_q)
+        i_qh = bpf.step(s.bpf_h, c.bpf_h, i_q - np.int64(s.i_q))
     te = torque_estimate(c, i_d_lf, i_q_lf)
     s.i_alpha = al
     s.i_beta = be
@@ -298,6 +459,7 @@ def step(s, c, actor, inp, out) -> None:
     s.i_q_lf = i_q_lf
     s.i_qh = i_qh
     s.te_hat = te
+    emf.step(s.emf, c.emf, al, be)
 
     if s.slow_count == 0:
         slow_step(s, c, actor, inp.w_ref, inp.vh_cmd)
@@ -309,10 +471,25 @@ def step(s, c, actor, inp, out) -> None:
     s.acc_w += s.obs.w
     s.acc_te += te
     s.acc_n += 1
+    phase = carrier.step(s.carrier, c.carrier)
+    if s.mode == DETECT:
+        _detect_tick(s, c, al, be, theta, out)
+        return
 
     s.iq_cmd = s.iq_cmd + rshift_round(np.int64(s.iq_ref) - s.iq_cmd, c.iq_filt_shift)
-    phase = carrier.step(s.carrier, c.carrier)
-    e = demod.step(s.demod, c.demod, i_qh, phase)
+    sq_sign = np.int64(s.sq.sign)
+    if c.injection == SQUARE:
+        e_hfi = sqdemod.step(s.sq, c.sq, i_q)
+    else:
+        e_hfi = demod.step(s.demod, c.demod, i_qh, phase)
+    if s.settle > 0:  # the band-pass and the demodulator restart from zero: their first
+        s.settle = s.settle - 1  # ticks answer the jump of the frame, not the angle
+        e_hfi = np.int64(0)
+    s.acc_e += abs(e_hfi)
+    # s.obs.theta: this tick's theta unless the slow task just re-aligned the estimate
+    e_emf = sat16(rshift_round(angle_diff(s.emf.theta, s.obs.theta) * K_RAD_Q15, 30))
+    s.e_emf = e_emf
+    e = e_hfi + rshift_round(np.int64(s.blend) * e_emf, 15)
 
     w = np.int64(s.obs.w)
     wld = rshift_round(w * np.int64(c.k_ld), 24)
@@ -322,7 +499,7 @@ def step(s, c, actor, inp, out) -> None:
     # voltage limit: a circle of radius v_lim - V_h for (v_d*, v_q*), so the carrier always
     # fits; each PI is limited to what its axis may use after its decoupling term (anti-windup)
     # and a vector outside the circle is scaled back, keeping its angle
-    vmax = max(np.int64(c.v_lim) - np.int64(s.vh.vh), np.int64(1))
+    vmax = max(np.int64(c.v_lim) - np.int64(s.vh_app), np.int64(1))
     pd = pi.step_lim(s.id_pi, c.id_pi, np.int64(s.id_ref) - i_d_lf, -vmax - ff_d, vmax - ff_d)
     pq = pi.step_lim(s.iq_pi, c.iq_pi, np.int64(s.iq_cmd) - i_q_lf, -vmax - ff_q, vmax - ff_q)
     v_d = clamp(pd + ff_d, vmax)
@@ -334,17 +511,49 @@ def step(s, c, actor, inp, out) -> None:
         mag = isqrt(mag)
         v_d = mul_div_trunc(v_d, vmax, mag)
         v_q = mul_div_trunc(v_q, vmax, mag)
-    v_d += rshift_round(np.int64(s.vh.vh) * sin_q15(phase), 15)
+    if c.injection == SQUARE:
+        v_d += sq_sign * np.int64(s.vh_app)
+    else:
+        v_d += rshift_round(np.int64(s.vh_app) * sin_q15(phase), 15)
     s.v_d = v_d
     s.v_q = v_q
+    s.acc_vq += v_q
 
     adv = rshift_round(w * np.int64(c.k_adv), 8)
     v_al, v_be = transforms.inv_park(v_d, v_q, theta + adv)
     s.v_alpha = v_al
     s.v_beta = v_be
     svpwm.step(c.svpwm, v_al, v_be, out.duty)
+    emf.command(s.emf, v_al, v_be)
+    if s.blend == 0:
+        emf.pin(s.emf, c.emf, al, be, theta, w)
 
     observer.step(s.obs, c.obs, e, te)
+
+
+@_jit
+def _detect_tick(s, c, al, be, theta, out) -> None:
+    """A DETECT tick: the start-up pulse of this tick (alpha, beta voltage straight to the
+    modulator, the observer held); when the sequence completes, the estimate is set to its
+    angle at standstill and the mode becomes HFI."""
+    done = startup.step(s.su, c.su, al, be)
+    v_al = np.int64(s.su.v[0])
+    v_be = np.int64(s.su.v[1])
+    v_d, v_q = transforms.park(v_al, v_be, theta)
+    s.v_d = v_d
+    s.v_q = v_q
+    s.v_alpha = v_al
+    s.v_beta = v_be
+    svpwm.step(c.svpwm, v_al, v_be, out.duty)
+    emf.command(s.emf, v_al, v_be)
+    if done == 1:
+        _realign(s, c, np.int64(s.su.theta), np.int64(0))
+        emf.pin(s.emf, c.emf, al, be, s.obs.theta, 0)
+        s.blend = 0
+        s.vh_app = s.vh.vh
+        s.mode = HFI
+        s.lock.holdoff = c.lock.n_holdoff  # the filters and the observer settle first
+        s.hold = c.n_hold
 
 
 @_jit

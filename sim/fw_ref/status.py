@@ -3,8 +3,10 @@
 One convention for every init and validate function on both sides: ``OK`` (0), or the code of
 the part that is invalid. A block's ``init`` returns its own code (pi.init ``ERR_PI``, bpf.init
 ``ERR_BPF``, carrier.init ``ERR_CARRIER``, demod.init ``ERR_DEMOD``, observer.init
-``ERR_OBSERVER``, vh_law.init ``ERR_VH``); ctrl.init returns the first invalid part in the order
-of the codes 1..8; mlp.validate returns ``OK`` or one of ``ERR_MLP_*`` (9..14). The names are
+``ERR_OBSERVER``, vh_law.init ``ERR_VH``, startup.init ``ERR_STARTUP``, emf.init ``ERR_EMF``,
+handover.init ``ERR_HANDOVER``, lockloss.init ``ERR_LOCK``, sqdemod.init ``ERR_SQDEMOD``);
+ctrl.init returns the first invalid part in the order of the codes 1..8, 15..19; mlp.validate returns ``OK`` or one of
+``ERR_MLP_*`` (9..14). The names are
 the C names without the ``FW_`` prefix, the numbers are the same (tests/test_struct_mirror.py).
 Plain ints, so numba compiles them as constants (the jitted inits return ``np.int64`` of them).
 """
@@ -26,6 +28,11 @@ ERR_MLP_SHIFT = 11
 ERR_MLP_RANGE = 12
 ERR_MLP_SCRATCH = 13
 ERR_MLP_TANH = 14
+ERR_STARTUP = 15
+ERR_EMF = 16
+ERR_HANDOVER = 17
+ERR_LOCK = 18
+ERR_SQDEMOD = 19
 
 NAMES = {
     OK: "ok",
@@ -44,6 +51,11 @@ NAMES = {
     ERR_MLP_RANGE: "MLP model: an input range with in_lo > in_hi, or out_max < 0",
     ERR_MLP_SCRATCH: "MLP model: scratch shorter than two buffers of the widest layer",
     ERR_MLP_TANH: "MLP model: tanh_frac_bits outside 1..15 or a tanh table of the wrong length",
+    ERR_STARTUP: "start-up (polarity detection) cfg",
+    ERR_EMF: "back-EMF observer cfg",
+    ERR_HANDOVER: "HFI/EMF handover cfg",
+    ERR_LOCK: "lock-loss detector cfg",
+    ERR_SQDEMOD: "square-wave demodulator cfg, or an injection other than sine or square",
 }
 """code -> one-line meaning."""
 

@@ -1,0 +1,36 @@
+/*
+ * fw_handover.h - HFI / back-EMF handover weight from the speed estimate with hysteresis;
+ * Python twin: sim/fw_ref/handover.py. r(w) ramps from 0 at |w_hat| = w_lo to FW_HANDOVER_ONE
+ * at w_hi; weight = clamp(weight, r(|w_hat|), r(|w_hat| + w_hyst)) (a play of w_hyst), moved
+ * by at most slew per call. The
+ * controller blends e = e_HFI + weight e_EMF / 2^15 and scales the carrier by (1 - weight).
+ */
+#ifndef FW_HANDOVER_H
+#define FW_HANDOVER_H
+
+#include <stdint.h>
+
+#include "fw_types.h"
+
+/* cffi-begin */
+#define FW_HANDOVER_ONE 32768 /* weight of the EMF angle alone, Q15 */
+
+typedef struct {
+    int32_t enabled; /* 1: blend above w_lo; 0: HFI alone (weight 0) */
+    int32_t w_lo;    /* |w_hat| where the ramp starts, BAPT */
+    int32_t k_ramp;  /* 2^15 / (w_hi - w_lo), Q16 per BAPT */
+    int32_t w_hyst;  /* play of the weight, BAPT (>= 0) */
+    int32_t slew;    /* largest change of the weight per call (slow task), Q15 (> 0) */
+} fw_handover_cfg_t;
+
+/** FW_ERR_HANDOVER if an enabled cfg is out of range, else FW_OK. */
+fw_status_t fw_handover_init(const fw_handover_cfg_t *c);
+
+/** r(w_abs) in [0, FW_HANDOVER_ONE] for a speed magnitude w_abs (BAPT). */
+int64_t fw_handover_ramp(const fw_handover_cfg_t *c, int64_t w_abs);
+
+/** The new weight (Q15) from the old one and the speed estimate w_hat (BAPT). */
+int64_t fw_handover_weight(const fw_handover_cfg_t *c, int64_t w_old, int64_t w_hat);
+/* cffi-end */
+
+#endif /* FW_HANDOVER_H */

@@ -1,0 +1,69 @@
+/*
+ * fw_startup.h - start-up: the rotor angle at standstill with its N/S polarity, from voltage
+ * pulses in six stationary-frame directions (saliency gives the axis from the second
+ * harmonic of the current responses, the magnet's saturation the polarity from the first:
+ * Nakashima, Inagaki, Miki, IEEE Trans. Ind. Appl. 36(6), 2000; Schmidt et al., IEEE IAS
+ * 1997). Python twin: sim/fw_ref/startup.py (the specification; read its module docstring for
+ * the sequence and the estimate). Call fw_startup_start, then fw_startup_step once per tick
+ * with the measured alpha, beta currents; command s->v; it returns 1 on the tick that
+ * completes the sequence, then s->theta and s->result hold the estimate.
+ */
+#ifndef FW_STARTUP_H
+#define FW_STARTUP_H
+
+#include <stdint.h>
+
+#include "fw_types.h"
+
+/* cffi-begin */
+#define FW_STARTUP_N_DIR           6
+#define FW_STARTUP_FROM_SATURATION 1  /* result: the polarity was measured */
+#define FW_STARTUP_INCONCLUSIVE    0  /* result: the axis was measured, polarity as the prior */
+#define FW_STARTUP_NO_RESPONSE     -1 /* result: no current answered; theta is the prior */
+
+typedef struct {
+    int32_t v_pulse;   /* pulse voltage, Q10 V (> 0) */
+    int32_t n_on;      /* ticks of +v_pulse (and of -v_pulse) per direction, >= 1 */
+    int32_t n_gap;     /* ticks of current control to zero after each pulse pair, >= 1 */
+    int32_t k_gap;     /* gain of that control, Q16 V/A (Q10 V per Q10 A) */
+    int32_t n_sweeps;  /* passes over the six directions, >= 1 */
+    int32_t delay;     /* computation delay in ticks (0 or 1) */
+    int32_t thr;       /* polarity threshold |p| / sum a_j, Q15 */
+    uint32_t axis_off; /* added to arg B_2: 0 (L_d < L_q) or 2^31 (L_d > L_q) */
+} fw_startup_cfg_t;
+
+typedef struct {
+    int64_t re1;                 /* Re B_1, Q25 A */
+    int64_t im1;                 /* Im B_1, Q25 A */
+    int64_t re2;                 /* Re B_2, Q25 A */
+    int64_t im2;                 /* Im B_2, Q25 A */
+    int64_t p;                   /* polarity metric Re(B_1 e^{-i theta_axis}), Q25 A */
+    int32_t a[FW_STARTUP_N_DIR]; /* summed current rise per direction, Q10 A */
+    int32_t v[2];                /* alpha, beta voltage to command this tick, Q10 V */
+    int32_t i0_al;               /* alpha current before the running pulse, Q10 A */
+    int32_t i0_be;               /* beta current before the running pulse, Q10 A */
+    int32_t tick;                /* ticks of the sequence done */
+    int32_t result;              /* FW_STARTUP_FROM_SATURATION, _INCONCLUSIVE, _NO_RESPONSE */
+    uint32_t prior;              /* estimate before the sequence (breaks a tie) */
+    uint32_t theta;              /* the estimated electrical angle, binary angle */
+} fw_startup_state_t;
+
+/** fw_startup_start(s, 0); FW_ERR_STARTUP if a cfg field is out of range, else FW_OK. */
+fw_status_t fw_startup_init(fw_startup_state_t *s, const fw_startup_cfg_t *c);
+
+/** Begin a new sequence; prior (binary angle) is kept by an inconclusive polarity. */
+void fw_startup_start(fw_startup_state_t *s, uint32_t prior);
+
+/** Ticks of the whole sequence: n_sweeps 6 (2 n_on + n_gap). */
+int64_t fw_startup_length(const fw_startup_cfg_t *c);
+
+/** One tick: measured alpha, beta currents (Q10 A) in, s->v the voltage to command; 1 on the
+ * tick that completes the sequence (after fw_startup_estimate), else 0. */
+int32_t fw_startup_step(fw_startup_state_t *s, const fw_startup_cfg_t *c, int64_t i_al,
+                        int64_t i_be);
+
+/** theta and result from the summed responses a[]. */
+void fw_startup_estimate(fw_startup_state_t *s, const fw_startup_cfg_t *c);
+/* cffi-end */
+
+#endif /* FW_STARTUP_H */

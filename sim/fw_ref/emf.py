@@ -1,0 +1,189 @@
+"""Back-EMF observer: the active flux by the voltage model with a magnitude correction, and its
+own PLL; C twin ``fw_emf.c``.
+
+Flux (stationary frame, Q30 Wb): x' = v − R_s i + (γ/2) η (λ² − |η|²), η = x − L_q i. η is
+the *active flux* (I. Boldea, M. C. Paicu, G.-D. Andreescu, "Active flux concept for
+motion-sensorless unified AC drives", IEEE Trans. Power Electron. 23(5), 2008): (ψ_f + (L_d −
+L_q) i_d) e^{iθ}, aligned with the rotor's d axis for any saliency. Its magnitude target is
+λ = ψ_f + (L_d − L_q) i_d with i_d the current along η (i·η / ψ_f to first order): a constant
+ψ_f would be wrong wherever the estimate is off and the current loop makes an i_d, and on
+Table 1 at half load that error turns the angle further away (measured: a 65° drift within
+0.2 s at 400 rpm). The correction term is the gradient observer of R. Ortega, L. Praly, A.
+Astolfi, J. Lee, K. Nam, "Estimation of rotor position and speed of permanent magnet
+synchronous motors with guaranteed stability", IEEE Trans. Control Syst. Technol. 19(3), 2011
+(the VESC "Ortega" observer), applied to η: it pulls |η| to λ at the rate γ ψ_f² = 2π gain_hz
+and so removes the integrator's drift and offset. The angle θ_emf = atan2(η) (cordic), no π ambiguity: the
+back-EMF carries the magnet's sign.
+
+Per tick (``step``, with the currents measured at this tick): the voltage applied over the
+last period (commanded ``delay`` + 1 ticks ago, ``command`` keeps two, corrected for the
+inverter's dead time: each phase loses v_dt clip(i_x / i_dead, −1, 1) with the phase current
+at the period's start, as the leg's diodes conduct; uncorrected this error, along the current,
+turns the angle by 15° e at 500 rpm and half load on Table 1), minus R_s times the mean of the
+last two currents, integrated (forward Euler); then the correction, η, θ_emf and
+the PLL: θ_pll += w + kp e, w_acc += ki e with e = θ_emf − θ_pll (binary angle), w the EMF speed
+estimate (BAPT). ``pin`` sets the flux to what an angle θ̂ and the currents imply (L_q i +
+ψ_f e^{iθ̂}) and the PLL to (θ̂, ŵ): the controller pins it while the HF carrier alone steers
+(below the handover speed), so it starts from the HFI angle when released.
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+from pirlhfi.sim.fw_ref import cordic, transforms
+from pirlhfi.sim.fw_ref.qmath import (
+    angle_diff,
+    clamp,
+    cos_q15,
+    rshift_round,
+    sat32,
+    sin_q15,
+    wrap_u32,
+)
+from pirlhfi.sim.fw_ref.status import ERR_EMF, OK
+
+emf_cfg_t = np.dtype(
+    [
+        ("k_ts", np.int32),  # T_s 2^36: rshift_round(v (Q10 V) k_ts, 16) = v T_s in Q30 Wb
+        ("k_r", np.int32),  # R_s, Q16 Ω: rshift_round(i k_r, 16) = R_s i in Q10 V
+        ("k_lq", np.int32),  # L_q 2^28: rshift_round(i (Q10 A) k_lq, 8) = L_q i in Q30 Wb
+        ("k_g", np.int32),  # (γ/2) T_s, Q16 (γ in 1/(Wb² s)), at most 2^24
+        ("psi_f", np.int32),  # ψ_f, Q30 Wb
+        ("x_max", np.int32),  # |x| limit per axis, Q30 Wb
+        ("pll_kp", np.int32),  # PLL angle gain 2 ζ ω_n T_s, Q16
+        ("pll_ki", np.int32),  # PLL speed gain ω_n² T_s², Q16 (BAPT Q16 per binary angle)
+        ("w_max", np.int32),  # |w| limit of the PLL, BAPT
+        ("delay", np.int32),  # computation delay in ticks (0 or 1)
+        ("v_dt", np.int32),  # dead-time voltage V_dc t_dead / T_s, Q10 V (0: no correction)
+        ("k_idead", np.int32),  # rshift_round(i (Q10 A) k_idead, 16) = i / i_dead in Q15
+        ("k_sal", np.int32),  # (L_d − L_q) / ψ_f, Q20 per A: λ − ψ_f = (i·η >> 10) k_sal >> 20
+    ],
+    align=True,
+)
+
+emf_state_t = np.dtype(
+    [
+        ("x_al", np.int64),  # stator flux estimate, alpha, Q30 Wb
+        ("x_be", np.int64),  # stator flux estimate, beta, Q30 Wb
+        ("w_acc", np.int64),  # PLL speed, BAPT Q16
+        ("v_al", np.int32, (2,)),  # commanded alpha voltage 1 and 2 ticks ago, Q10 V
+        ("v_be", np.int32, (2,)),  # commanded beta voltage 1 and 2 ticks ago, Q10 V
+        ("i_al", np.int32),  # alpha current of the last tick, Q10 A
+        ("i_be", np.int32),  # beta current of the last tick, Q10 A
+        ("eta_al", np.int32),  # active flux, alpha, Q20 Wb
+        ("eta_be", np.int32),  # active flux, beta, Q20 Wb
+        ("theta", np.uint32),  # angle of the active flux, binary angle
+        ("pll_theta", np.uint32),  # PLL angle, binary angle
+        ("w", np.int32),  # PLL speed, BAPT
+    ],
+    align=True,
+)
+
+_jit = numba.njit(cache=True, nogil=True)
+
+
+@_jit
+def init(s, c) -> np.int64:
+    """Zero the state; status.ERR_EMF if a gain or limit is out of range."""
+    s.x_al = 0
+    s.x_be = 0
+    s.w_acc = 0
+    for k in range(2):
+        s.v_al[k] = 0
+        s.v_be[k] = 0
+    s.i_al = 0
+    s.i_be = 0
+    s.eta_al = 0
+    s.eta_be = 0
+    s.theta = 0
+    s.pll_theta = 0
+    s.w = 0
+    if c.k_ts <= 0 or c.k_r < 0 or c.k_lq < 0 or not 0 <= c.k_g <= 1 << 24:
+        return np.int64(ERR_EMF)
+    if c.psi_f <= 0 or c.x_max <= c.psi_f or c.pll_kp < 0 or c.pll_ki < 0 or c.w_max <= 0:
+        return np.int64(ERR_EMF)
+    if c.delay < 0 or c.delay > 1 or c.v_dt < 0 or c.k_idead < 0:
+        return np.int64(ERR_EMF)
+    return np.int64(OK)
+
+
+@_jit
+def _angle(s, c, i_al, i_be) -> None:
+    """η from the flux and the currents, its angle, and the PLL update."""
+    s.eta_al = sat32(rshift_round(s.x_al - rshift_round(np.int64(i_al) * c.k_lq, 8), 10))
+    s.eta_be = sat32(rshift_round(s.x_be - rshift_round(np.int64(i_be) * c.k_lq, 8), 10))
+    s.theta = cordic.atan2(s.eta_be, s.eta_al)
+
+
+@_jit
+def _dead_time(c, i) -> np.int64:
+    """The voltage a leg loses to the dead time at phase current i (Q10 A), Q10 V."""
+    x = clamp(rshift_round(np.int64(i) * np.int64(c.k_idead), 16), np.int64(1) << np.int64(15))
+    return -rshift_round(np.int64(c.v_dt) * x, 15)
+
+
+@_jit
+def step(s, c, i_al, i_be) -> None:
+    """Advance over the last period with the currents measured now (Q10 A)."""
+    d = c.delay
+    i_b = rshift_round(np.int64(s.i_be) * transforms.K_SQRT3_2, 15) - (np.int64(s.i_al) >> 1)
+    i_c = -rshift_round(np.int64(s.i_be) * transforms.K_SQRT3_2, 15) - (np.int64(s.i_al) >> 1)
+    dt_al, dt_be = transforms.clarke(_dead_time(c, s.i_al), _dead_time(c, i_b), _dead_time(c, i_c))
+    v_al = np.int64(s.v_al[d]) + dt_al
+    v_be = np.int64(s.v_be[d]) + dt_be
+    r_al = rshift_round((np.int64(i_al) + s.i_al) * np.int64(c.k_r), 17)
+    r_be = rshift_round((np.int64(i_be) + s.i_be) * np.int64(c.k_r), 17)
+    x_al = s.x_al + rshift_round((v_al - r_al) * np.int64(c.k_ts), 16)
+    x_be = s.x_be + rshift_round((v_be - r_be) * np.int64(c.k_ts), 16)
+    # correction with the active flux of the new flux: (γ/2) T_s η (λ² − |η|²)
+    e_al = rshift_round(x_al - rshift_round(np.int64(i_al) * c.k_lq, 8), 10)  # Q20 Wb
+    e_be = rshift_round(x_be - rshift_round(np.int64(i_be) * c.k_lq, 8), 10)
+    e_al = clamp(e_al, np.int64(1) << np.int64(22))  # (|x| <= x_max < 2^31 keeps it below)
+    e_be = clamp(e_be, np.int64(1) << np.int64(22))
+    # λ = ψ_f + (L_d − L_q) i·η / ψ_f in Q20 Wb (i Q10 A, η Q20 Wb)
+    dot = np.int64(i_al) * e_al + np.int64(i_be) * e_be
+    lam = rshift_round(c.psi_f, 10) + rshift_round(rshift_round(dot, 10) * np.int64(c.k_sal), 20)
+    lam = min(max(lam, np.int64(0)), rshift_round(c.psi_f, 8))  # [0, 4 ψ_f]: int64 below
+    err = lam * lam - (e_al * e_al + e_be * e_be)  # Q40 Wb²
+    g = np.int64(c.k_g)
+    x_al += rshift_round(rshift_round(e_al * rshift_round(err, 10), 20) * g, 16)
+    x_be += rshift_round(rshift_round(e_be * rshift_round(err, 10), 20) * g, 16)
+    lim = np.int64(c.x_max)
+    s.x_al = clamp(x_al, lim)
+    s.x_be = clamp(x_be, lim)
+    s.i_al = i_al
+    s.i_be = i_be
+    _angle(s, c, i_al, i_be)
+    e = angle_diff(s.theta, s.pll_theta)
+    s.pll_theta = wrap_u32(
+        np.int64(s.pll_theta) + np.int64(s.w) + rshift_round(np.int64(c.pll_kp) * e, 16)
+    )
+    s.w_acc = clamp(s.w_acc + np.int64(c.pll_ki) * e, np.int64(c.w_max) << np.int64(16))
+    s.w = sat32(rshift_round(s.w_acc, 16))
+
+
+@_jit
+def command(s, v_al, v_be) -> None:
+    """Keep this tick's commanded alpha, beta voltage (Q10 V) for the next steps."""
+    s.v_al[1] = s.v_al[0]
+    s.v_be[1] = s.v_be[0]
+    s.v_al[0] = v_al
+    s.v_be[0] = v_be
+
+
+@_jit
+def pin(s, c, i_al, i_be, theta, w) -> None:
+    """Flux = L_q i + ψ_f e^{i theta} for the currents i (Q10 A, measured now) and the angle
+    theta (binary angle), PLL at (theta, w (BAPT))."""
+    s.x_al = rshift_round(np.int64(i_al) * c.k_lq, 8) + rshift_round(
+        np.int64(c.psi_f) * cos_q15(theta), 15
+    )
+    s.x_be = rshift_round(np.int64(i_be) * c.k_lq, 8) + rshift_round(
+        np.int64(c.psi_f) * sin_q15(theta), 15
+    )
+    _angle(s, c, i_al, i_be)
+    s.pll_theta = wrap_u32(theta)
+    s.w_acc = np.int64(w) << np.int64(16)
+    s.w = sat32(w)

@@ -1,0 +1,122 @@
+"""Lock-loss detection: which re-acquisition the controller needs, from signals it has; C twin
+``fw_lockloss.c``. Run once per slow task (1 ms).
+
+Four conditions, each must hold on n_trip consecutive slow tasks:
+- POLARITY: the back-EMF seen in the estimated frame, e_q = v_q − R_s i_q (block means, Q10
+  V), has the wrong sign: e_q sign(ŵ) < −(|ŵ ψ_f| / 2 + r_marg |i_q|) while |ŵ ψ_f| > v_pol.
+  Locked at θ + π (the HF signal is periodic in 2θ, so the demodulator sees no error there)
+  the estimated frame is turned by π and e_q = −ŵ ψ_f; r_marg (a share of R_s) keeps an R_s
+  error under braking current from tripping it. Action FLIP (θ̂ += π) while the HF carrier
+  steers (weight < ONE); RESEED in the EMF region.
+- TORQUE: |T_L_hat| > tl_trip. Locked at θ + π the torque acts against its command; the load
+  observer explains the wrong acceleration by a load of about 2 T_e_hat + T_L, beyond any
+  real load (the slower backstop of POLARITY). Action as POLARITY.
+- TRACKING: the block mean of |e_HFI| > e_trip while the carrier dominates (weight < ONE / 2):
+  the observer no longer follows the HF signal. Action REACQUIRE (the start-up pulses) below
+  w_slow, else RESEED.
+- EMF: |θ_EMF − θ̂| > emf_trip while the EMF angle is blended in (weight > 0). Action RESEED
+  (θ̂, ŵ from the EMF observer).
+After an action the detector waits n_holdoff slow tasks (the estimates settle) before it
+counts again; ``events`` counts the actions (the outputs' lock-loss event counter).
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+from pirlhfi.sim.fw_ref.qmath import rshift_round
+from pirlhfi.sim.fw_ref.status import ERR_LOCK, OK
+
+NONE = 0
+FLIP = 1
+REACQUIRE = 2
+RESEED = 3
+ONE = 1 << 15  # handover weight of the EMF angle alone (handover.ONE)
+
+lockloss_cfg_t = np.dtype(
+    [
+        ("enabled", np.int32),  # 1: detect and recover; 0: never act
+        ("tl_trip", np.int32),  # |T_L_hat| trip, Q10 N·m
+        ("e_trip", np.int32),  # block mean |e_HFI| trip, Q15 rad
+        ("emf_trip", np.int32),  # |θ_EMF − θ̂| trip, binary angle (< 2^31)
+        ("w_slow", np.int32),  # |w_hat| below which REACQUIRE, not RESEED, BAPT
+        ("n_trip", np.int32),  # consecutive slow tasks a condition must hold, >= 1
+        ("n_holdoff", np.int32),  # slow tasks without detection after an action, >= 0
+        ("v_pol", np.int32),  # |ŵ ψ_f| above which POLARITY is checked, Q10 V
+        ("r_marg", np.int32),  # R_s share of the POLARITY margin, Q16 Ω
+    ],
+    align=True,
+)
+
+lockloss_state_t = np.dtype(
+    [
+        ("n_pol", np.int32),  # slow tasks the POLARITY condition has held
+        ("n_tl", np.int32),  # slow tasks the TORQUE condition has held
+        ("n_e", np.int32),  # slow tasks the TRACKING condition has held
+        ("n_emf", np.int32),  # slow tasks the EMF condition has held
+        ("holdoff", np.int32),  # slow tasks left without detection
+        ("events", np.int32),  # actions taken since init (lock losses detected)
+        ("last", np.int32),  # the last action: NONE, FLIP, REACQUIRE or RESEED
+    ],
+    align=True,
+)
+
+_jit = numba.njit(cache=True, nogil=True)
+
+
+@_jit
+def init(s, c) -> np.int64:
+    """Zero the counters; status.ERR_LOCK if an enabled cfg is out of range."""
+    s.n_pol = 0
+    s.n_tl = 0
+    s.n_e = 0
+    s.n_emf = 0
+    s.holdoff = 0
+    s.events = 0
+    s.last = NONE
+    if c.enabled != 0 and c.enabled != 1:
+        return np.int64(ERR_LOCK)
+    if c.enabled == 1 and (c.tl_trip <= 0 or c.e_trip <= 0 or c.n_trip < 1):
+        return np.int64(ERR_LOCK)
+    if c.enabled == 1 and (c.emf_trip <= 0 or c.w_slow < 0 or c.n_holdoff < 0):
+        return np.int64(ERR_LOCK)
+    if c.enabled == 1 and (c.v_pol <= 0 or c.r_marg < 0):
+        return np.int64(ERR_LOCK)
+    return np.int64(OK)
+
+
+@_jit
+def step(s, c, e_abs, tl, w_hat, emf_diff, weight, e_q, v_emf, i_q) -> np.int64:
+    """One slow task: e_abs the block mean of |e_HFI| (Q15 rad), tl = T_L_hat (Q10 N·m), w_hat
+    (BAPT), emf_diff = θ_EMF − θ̂ (binary angle, int32), weight the handover weight (Q15),
+    e_q = v_q − R_s i_q and v_emf = ŵ ψ_f (Q10 V), i_q the block mean (Q10 A); returns the
+    action (NONE, FLIP, REACQUIRE, RESEED)."""
+    if c.enabled == 0:
+        return np.int64(NONE)
+    if s.holdoff > 0:
+        s.holdoff = s.holdoff - 1
+        return np.int64(NONE)
+    v = abs(np.int64(v_emf))
+    marg = (v >> np.int64(1)) + rshift_round(abs(np.int64(i_q)) * np.int64(c.r_marg), 16)
+    e_fwd = np.int64(e_q) if v_emf >= 0 else -np.int64(e_q)
+    s.n_pol = s.n_pol + 1 if v > c.v_pol and e_fwd < -marg else 0
+    s.n_tl = s.n_tl + 1 if abs(np.int64(tl)) > c.tl_trip else 0
+    s.n_e = s.n_e + 1 if np.int64(e_abs) > c.e_trip and weight < ONE // 2 else 0
+    s.n_emf = s.n_emf + 1 if weight > 0 and abs(np.int64(emf_diff)) > c.emf_trip else 0
+    act = NONE
+    if s.n_emf >= c.n_trip:
+        act = RESEED
+    elif s.n_pol >= c.n_trip or s.n_tl >= c.n_trip:
+        act = FLIP if weight < ONE else RESEED
+    elif s.n_e >= c.n_trip:
+        act = REACQUIRE if abs(np.int64(w_hat)) < c.w_slow else RESEED
+    if act != NONE:
+        s.events = s.events + 1
+        s.last = act
+        s.holdoff = c.n_holdoff
+        s.n_pol = 0
+        s.n_tl = 0
+        s.n_e = 0
+        s.n_emf = 0
+    return np.int64(act)

@@ -1,0 +1,196 @@
+"""The start-up, back-EMF, handover and lock-loss blocks of the golden model (sim/fw_ref)
+against independent computations: CORDIC against math.atan2, the start-up estimate on
+synthetic pulse responses, the handover weight's ramp, hysteresis and slew, the lock-loss
+conditions one by one."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from pirlhfi.sim.ctrl_pars import CtrlPars, build_cfg
+from pirlhfi.sim.fw_ref import cordic, handover, lockloss, startup
+from pirlhfi.sim.fw_ref.formats import speed_lsb
+from pirlhfi.sim.params import SimPars
+
+CFG = build_cfg(CtrlPars(), SimPars(), 1)
+TURN = 2.0**32
+
+
+def _deg(angle: int) -> float:
+    return angle * 360.0 / TURN
+
+
+def _wrap_deg(d: float) -> float:
+    return (d + 180.0) % 360.0 - 180.0
+
+
+def test_cordic_matches_atan2():
+    """Error below 2^-24 of a turn for inputs of magnitude 2^10 and more, any quadrant; (0, 0)
+    gives 0."""
+    rng = np.random.default_rng(0)
+    worst = 0.0
+    for _ in range(5000):
+        x, y = (int(v) >> int(rng.integers(0, 21)) for v in rng.integers(-(2**31), 2**31, 2))
+        if max(abs(x), abs(y)) < 1024:
+            continue
+        got = cordic.atan2(y, x)
+        want = (math.atan2(y, x) / (2 * math.pi)) % 1.0 * TURN
+        worst = max(worst, abs(((got - want + TURN / 2) % TURN) - TURN / 2))
+    assert worst < 2**8  # 2^-24 of a turn
+    assert cordic.atan2(0, 0) == 0
+    for y, x, want in ((0, 5000, 0), (7000, 0, 1 << 30), (0, -5000, 1 << 31)):
+        assert abs(((cordic.atan2(y, x) - want + (1 << 31)) % (1 << 32)) - (1 << 31)) < 2**8
+
+
+def _synthetic_run(theta_deg: float, a1: float, a2: float = 0.2, prior: int = 0) -> np.void:
+    """Feed startup.step with currents whose rise along γ is A0 (1 + a1 cos(γ − θ) +
+    a2 cos 2(γ − θ)) (20 A, sampled at the peak tick), the currents zero otherwise."""
+    c = CFG[0]["su"]
+    s = np.zeros(1, dtype=startup.startup_state_t)[0]
+    startup.init(s, c)
+    startup.start(s, prior)
+    per = 2 * int(c["n_on"]) + int(c["n_gap"])
+    th = math.radians(theta_deg)
+    for t in range(int(startup.length(c))):
+        j = startup.ORDER[(t // (per * 6)) % 2, (t // per) % 6]
+        u = t % per
+        g = 2 * math.pi * j / 6
+        i_al = i_be = 0
+        if u == c["n_on"] + c["delay"]:
+            amp = 20.0 * (1 + a1 * math.cos(g - th) + a2 * math.cos(2 * (g - th)))
+            i_al, i_be = round(1024 * amp * math.cos(g)), round(1024 * amp * math.sin(g))
+        done = startup.step(s, c, i_al, i_be)
+        assert done == (t == startup.length(c) - 1)
+    return s
+
+
+@pytest.mark.parametrize("theta_deg", [0.0, 37.0, 95.0, 181.0, 268.0, 333.0])
+def test_startup_estimate_recovers_angle_and_polarity(theta_deg):
+    """With a saturation asymmetry (a1 = 3 %) the angle comes back within 0.5° e and the
+    result says FROM_SATURATION; the polarity metric p has the sign of the true side."""
+    s = _synthetic_run(theta_deg, a1=0.03)
+    assert s["result"] == startup.FROM_SATURATION
+    assert abs(_wrap_deg(_deg(int(s["theta"])) - theta_deg)) < 0.5
+
+
+@pytest.mark.parametrize("theta_deg", [20.0, 160.0, 200.0, 340.0])
+def test_startup_without_asymmetry_keeps_the_prior_side(theta_deg):
+    """No first harmonic (a linear machine): the axis is found, the side is the one nearer
+    the prior, and the result says INCONCLUSIVE."""
+    s = _synthetic_run(theta_deg, a1=0.0, prior=0)
+    assert s["result"] == startup.INCONCLUSIVE
+    got = _deg(int(s["theta"]))
+    assert abs(_wrap_deg(got - theta_deg)) < 0.5 or abs(_wrap_deg(got - theta_deg - 180)) < 0.5
+    assert abs(_wrap_deg(got)) <= 90.0
+
+
+def test_startup_voltage_sequence():
+    """Per direction: n_on ticks of +v_pulse, n_on of −v_pulse along it, then the gap's
+    current control (zero volts at zero current); the six directions 60° apart."""
+    c = CFG[0]["su"]
+    s = np.zeros(1, dtype=startup.startup_state_t)[0]
+    startup.start(s, 0)
+    per = 2 * int(c["n_on"]) + int(c["n_gap"])
+    v = []
+    for _ in range(6 * per):
+        startup.step(s, c, 0, 0)
+        v.append((int(s["v"][0]), int(s["v"][1])))
+    v = np.array(v, dtype=float) / 1024.0
+    mag = np.hypot(v[:, 0], v[:, 1])
+    u = np.arange(len(v)) % per
+    assert np.allclose(mag[u < 2 * c["n_on"]], c["v_pulse"] / 1024.0, atol=2e-3)
+    assert np.all(mag[u >= 2 * c["n_on"]] == 0)
+    ang = np.degrees(np.arctan2(v[u == 0, 1], v[u == 0, 0])) % 360
+    assert np.allclose(np.sort(ang), [0, 60, 120, 180, 240, 300], atol=0.1)
+
+
+def _ho(enabled=1, lo=1000, hi=3000, hyst=400, slew=1 << 15) -> np.ndarray:
+    c = np.zeros(1, dtype=handover.handover_cfg_t)
+    c[0]["enabled"], c[0]["w_lo"], c[0]["w_hyst"], c[0]["slew"] = enabled, lo, hyst, slew
+    c[0]["k_ramp"] = round(handover.ONE / (hi - lo) * 2**16)
+    return c
+
+
+def test_handover_weight_ramp_and_hysteresis():
+    """Rising: the ramp (0 below w_lo, one above w_hi, either sign of speed); falling: the
+    ramp shifted down by w_hyst; a dither smaller than w_hyst does not move it; off: 0."""
+    c = _ho()[0]
+    up = [handover.weight(c, 0, w) for w in (0, 999, 2000, -2000, 3000, 5000)]
+    assert up == [0, 0, handover.ONE // 2, handover.ONE // 2, handover.ONE, handover.ONE]
+    w = handover.ONE // 2  # reached at 2000 on the way up
+    assert handover.weight(c, w, 2300) == handover.ramp(c, 2300)  # up again: follows r
+    assert handover.weight(c, w, 1800) == w  # down within the play: stays
+    assert handover.weight(c, w, 1700) == w
+    assert handover.weight(c, w, 1500) == handover.ramp(c, 1500 + 400)  # down: r shifted
+    assert handover.weight(_ho(enabled=0)[0], 12345, 9000) == 0
+
+
+def test_handover_weight_slew():
+    c = _ho(slew=1000)[0]
+    w, seen = 0, []
+    for _ in range(40):
+        w_new = handover.weight(c, w, 10_000)
+        seen.append(w_new - w)
+        w = w_new
+    assert max(seen) == 1000 and w == handover.ONE
+
+
+def test_handover_band_from_motor_parameters():
+    """The default band is where the back-EMF ψ_f ω_e is emf_v_lo..emf_v_hi (Table 1: 2.5 V,
+    4 V; ≈ 199 and 318 rpm)."""
+    cp, pars = CtrlPars(), SimPars()
+    h = CFG[0]["ho"]
+    w_lo = h["w_lo"] * speed_lsb(pars.timing.T_s)  # rad/s electrical
+    assert w_lo * pars.motor.psi_f == pytest.approx(cp.emf_v_lo, rel=1e-6)
+    w_hi = w_lo + handover.ONE / (h["k_ramp"] / 2**16) * speed_lsb(pars.timing.T_s)
+    assert w_hi * pars.motor.psi_f == pytest.approx(cp.emf_v_hi, rel=2e-3)
+
+
+def _lock_step(s, c, n, **kw):
+    args = dict(e_abs=0, tl=0, w_hat=0, emf_diff=0, weight=0, e_q=0, v_emf=0, i_q=0) | kw
+    acts = [lockloss.step(s, c, *args.values()) for _ in range(n)]
+    return acts
+
+
+@pytest.mark.parametrize(
+    ("kw", "action"),
+    [
+        (dict(tl=20 << 10), lockloss.FLIP),  # T_L_hat 20 N·m > 1.5 T_n
+        (dict(v_emf=3 << 10, e_q=-(3 << 10)), lockloss.FLIP),  # back-EMF of the wrong sign
+        (dict(e_abs=12000), lockloss.REACQUIRE),  # HFI lost track at standstill
+        (dict(weight=5000, emf_diff=1 << 30), lockloss.RESEED),  # EMF disagrees by 90°
+        (dict(tl=20 << 10, weight=handover.ONE), lockloss.RESEED),  # in the EMF region
+    ],
+)
+def test_lockloss_conditions(kw, action):
+    """Each condition acts after n_trip consecutive slow tasks, counts one event, then waits
+    n_holdoff slow tasks; healthy signals never act."""
+    c = CFG[0]["lock"]
+    s = np.zeros(1, dtype=lockloss.lockloss_state_t)[0]
+    lockloss.init(s, c)
+    n = int(c["n_trip"])
+    acts = _lock_step(s, c, n + int(c["n_holdoff"]) + 1, **kw)
+    assert acts[: n - 1] == [lockloss.NONE] * (n - 1) and acts[n - 1] == action
+    assert set(acts[n : n + int(c["n_holdoff"])]) == {lockloss.NONE}
+    assert s["events"] >= 1 and s["last"] == action
+    lockloss.init(s, c)
+    healthy = dict(tl=5 << 10, v_emf=3 << 10, e_q=3 << 10, e_abs=2000, weight=5000)
+    assert set(_lock_step(s, c, 50, **healthy)) == {lockloss.NONE} and s["events"] == 0
+
+
+def test_lockloss_polarity_margin_holds_an_r_error_under_braking():
+    """Braking at rated current with R_s 15 % high lowers e_q by 0.15 R_s I_n (3.3 V on
+    Table 1): at 2.5 V of back-EMF the margin keeps that from tripping POLARITY."""
+    c = CFG[0]["lock"]
+    s = np.zeros(1, dtype=lockloss.lockloss_state_t)[0]
+    lockloss.init(s, c)
+    m = SimPars().motor
+    i_q = -m.i_n
+    e_q = 2.5 + 0.15 * m.R_s * i_q
+    acts = _lock_step(
+        s, c, 20, v_emf=round(2.5 * 1024), e_q=round(e_q * 1024), i_q=round(i_q * 1024)
+    )
+    assert set(acts) == {lockloss.NONE}
