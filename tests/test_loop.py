@@ -114,7 +114,8 @@ def test_runner_blocks_for_an_environment_external_policy():
     r2 = loop.Runner(PARS, loop.golden(PARS, ext), seed=3)
     r2.reset()
     b = r2.advance(10, vh_cmd=-5.0)
-    assert np.allclose(b["V_h"][1:], 0.5, atol=1e-3)  # clipped at V_h,min
+    # clipped at V_h,min (the law's V_h: the start-up pulses run without a carrier)
+    assert np.allclose(b["V_h_policy"][1:], 0.5, atol=1e-3)
 
 
 def test_recorded_keys_are_the_trace_keys():
