@@ -34,8 +34,9 @@ def clamp01(x):
 
 @_jit
 def dead_time_duty(d, i, dt_ratio, i_dead):
-    """Effective duty of one leg after the clamp and dead time; dt_ratio = t_dead / T_s, i in A."""
-    s = min(max(i / i_dead, -1.0), 1.0)
+    """Effective duty of one leg after the clamp and dead time; dt_ratio = t_dead / T_s, i in A.
+    (i times 1/i_dead: in a motor loop the compiler computes the reciprocal once.)"""
+    s = min(max(i * (1.0 / i_dead), -1.0), 1.0)
     return clamp01(clamp01(d) - dt_ratio * s)
 
 
@@ -43,7 +44,7 @@ def dead_time_duty(d, i, dt_ratio, i_dead):
 def duties_to_alphabeta(d_a, d_b, d_c, V_dc):
     """Stationary-frame phase voltage (v_alpha, v_beta) in V of three pole duties."""
     v_a, v_b, v_c = d_a * V_dc, d_b * V_dc, d_c * V_dc
-    return (2.0 * v_a - v_b - v_c) / 3.0, (v_b - v_c) / SQRT3
+    return (2.0 * v_a - v_b - v_c) * (1.0 / 3.0), (v_b - v_c) * (1.0 / SQRT3)
 
 
 def svpwm_duties(v_alpha, v_beta, V_dc: float) -> np.ndarray:

@@ -27,21 +27,19 @@ from typing import Protocol
 import numba
 import numpy as np
 
-from pirlhfi.sim import profiles
+from pirlhfi.sim import fused, profiles
 from pirlhfi.sim.ctrl_pars import CtrlPars, build_cfgs
 from pirlhfi.sim.errors import ParameterError
 from pirlhfi.sim.fw_ref import ctrl, mlp, status
-from pirlhfi.sim.fw_ref.formats import DUTY_ONE, Q_ERR, Q_I, Q_T, Q_V, speed_lsb
+from pirlhfi.sim.fw_ref.formats import DUTY_ONE, Q_V, speed_lsb
 from pirlhfi.sim.params import SimPars
 from pirlhfi.sim.plant import Plant
 
 __all__ = ["Controller", "GoldenController", "Runner", "concat", "drive", "golden", "run"]
 
 _jit = numba.njit(cache=True, nogil=True)
-# controller quantities recorded per tick, in the order _record_ctrl writes them
-_RECORDED = ("i_d_meas", "i_q_meas", "v_d", "v_q", "v_alpha_cmd", "v_beta_cmd", "V_h", "w_e_hat")
-_RECORDED += ("T_e_hat", "T_L_hat", "i_q_ref", "err_demod", "theta_e_hat", "carrier_phase")
-_PLANT_KEYS = ("i_d", "i_q", "w_e", "w_m", "theta_e", "T_e", "T_L", "w_ref", "v_alpha", "v_beta")
+_RECORDED = fused.RECORDED  # controller quantities recorded per tick
+_PLANT_KEYS = ("i_d", "i_q", "w_e", "w_m", "theta_e", "T_e", "v_alpha", "v_beta")
 
 
 class Controller(Protocol):
@@ -137,26 +135,8 @@ def _before_tick(states, used) -> None:
 def _record_ctrl(states, used, row, out, w_lsb) -> None:
     """The controller quantities of this tick (SI) into out[:, row, k] (order _RECORDED); used
     holds the angle estimate and carrier phase the tick used (_before_tick)."""
-    qi = 2.0**-Q_I
-    qv = 2.0**-Q_V
-    qt = 2.0**-Q_T
-    two_pi_32 = 2.0 * math.pi / 4294967296.0
     for k in range(states.shape[0]):
-        s = states[k]
-        out[0, row, k] = s.i_d * qi
-        out[1, row, k] = s.i_q * qi
-        out[2, row, k] = s.v_d * qv
-        out[3, row, k] = s.v_q * qv
-        out[4, row, k] = s.v_alpha * qv
-        out[5, row, k] = s.v_beta * qv
-        out[6, row, k] = s.vh.vh * qv
-        out[7, row, k] = s.obs.w * w_lsb
-        out[8, row, k] = s.te_hat * qt
-        out[9, row, k] = s.obs.tl * qt
-        out[10, row, k] = s.iq_ref * qi
-        out[11, row, k] = s.demod.e * 2.0**-Q_ERR
-        out[12, row, k] = used[0, k] * two_pi_32
-        out[13, row, k] = used[1, k] * two_pi_32
+        fused.record_ctrl(states[k], used[0, k], used[1, k], out, row, k, w_lsb)
 
 
 def _per_motor(x, n: int, name: str) -> np.ndarray:
@@ -195,9 +175,12 @@ class Runner:
     """Plant + controller for controller.n motors, stepped in blocks with state kept between
     calls.
 
-    ``Runner(pars, controller, seed, plant_overrides)``: pars is the plant (the controller was
-    tuned for its nominal model, or another: see ``golden``); plant_overrides are Plant's
-    per-motor R_s, L_d, L_q, sigma_i; seed seeds the sensor noise.
+    ``Runner(pars, controller, seed, plant_overrides, parallel)``: pars is the plant (the
+    controller was tuned for its nominal model, or another: see ``golden``); plant_overrides
+    are Plant's per-motor R_s, L_d, L_q, sigma_i; seed seeds the sensor noise. With a
+    GoldenController, ``advance`` runs plant and controller fused in one numba call per block
+    (sim/fused.py), on numba's threads when ``parallel`` (same results); any other controller
+    goes tick by tick through Controller.tick and Plant.step.
     """
 
     def __init__(
@@ -206,9 +189,11 @@ class Runner:
         controller: Controller,
         seed: int = 0,
         plant_overrides: dict | None = None,
+        parallel: bool = False,
     ) -> None:
         self.pars = pars
         self.controller = controller
+        self.parallel = bool(parallel)
         self.n = int(controller.n)
         self.plant = Plant(pars, self.n, seed, **(plant_overrides or {}))
         self._duty = np.full((self.n, 3), 0.5)
@@ -326,10 +311,43 @@ class Runner:
         n_ticks = int(n_ticks)
         if n_ticks < 1:
             raise ParameterError(f"loop.advance: n_ticks must be >= 1, got {n_ticks}")
-        n, c, p = self.n, self.controller, self.plant
+        n, c = self.n, self.controller
         w_ref = _to_int32(_per_tick(w_ref_rpm, n_ticks, n, "w_ref_rpm") * self._rpm_to_bapt)
         load = _per_tick(T_L, n_ticks, n, "T_L")
         cmd = _to_int32(_per_tick(vh_cmd, n_ticks, n, "vh_cmd") * 2**Q_V)
+        if isinstance(c, GoldenController):
+            rec = self._advance_fused(w_ref, load, cmd, record)
+        else:
+            rec = self._advance_ticks(w_ref, load, cmd, record)
+        self.k += n_ticks
+        if not record:
+            return None
+        rec["T_L"] = np.array(load)
+        rec["w_ref"] = w_ref * self._w_lsb
+        rec["t"] = (self.k - n_ticks + np.arange(n_ticks)) * self.pars.timing.T_s
+        return rec
+
+    def _advance_fused(self, w_ref, load, cmd, record: bool) -> dict | None:
+        """The block in one numba call (sim/fused.py); the trace without T_L, w_ref, t."""
+        p = self.plant
+        rows, ctrl_rows = fused.run_block(
+            p, self.controller, w_ref, np.ascontiguousarray(load), cmd, self._duty, record,
+            self._w_lsb, self.parallel,
+        )  # fmt: skip
+        self._meas = p.measurement
+        if not record:
+            return None
+        rec = dict(zip(fused.PLANT_ROWS, rows, strict=True))
+        theta_m = rec.pop("theta_m")
+        rec["w_e"] = rec["w_m"] * self.pars.motor.n_p
+        rec["theta_e"] = np.mod(self.pars.motor.n_p * theta_m, 2.0 * np.pi)
+        return rec | dict(zip(_RECORDED, ctrl_rows, strict=True))
+
+    def _advance_ticks(self, w_ref, load, cmd, record: bool) -> dict | None:
+        """The block tick by tick through Controller.tick and Plant.step; the trace without
+        T_L, w_ref, t."""
+        n_ticks, n = w_ref.shape
+        c, p = self.controller, self.plant
         if record:
             rec = {key: np.zeros((n_ticks, n)) for key in _PLANT_KEYS}
             ctrl_rec = np.zeros((len(_RECORDED), n_ticks, n))
@@ -339,21 +357,16 @@ class Runner:
             if record:
                 rec["i_d"][i], rec["i_q"][i], rec["w_m"][i] = p.i_d, p.i_q, p.w_m
                 rec["w_e"][i] = p.w_m * n_p
-                rec["theta_e"][i], rec["T_e"][i], rec["T_L"][i] = p.theta_e, p.T_e, load[i]
+                rec["theta_e"][i], rec["T_e"][i] = p.theta_e, p.T_e
                 _before_tick(c.states, used)
             c.tick(self._meas.adc, w_ref[i], cmd[i], self._duty)
             self._meas = p.step(self._duty, load[i])
-            self.k += 1
             if record:
                 _record_ctrl(c.states, used, i, ctrl_rec, self._w_lsb)
                 rec["v_alpha"][i], rec["v_beta"][i] = p.v_alpha, p.v_beta
         if not record:
             return None
-        rec["w_ref"] = w_ref * self._w_lsb
-        rec["t"] = (self.k - n_ticks + np.arange(n_ticks)) * self.pars.timing.T_s
-        for j, key in enumerate(_RECORDED):
-            rec[key] = ctrl_rec[j]
-        return rec
+        return rec | dict(zip(_RECORDED, ctrl_rec, strict=True))
 
 
 def _profile_values(profile, t: np.ndarray, name: str) -> np.ndarray:

@@ -29,7 +29,7 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
-from pirlhfi.sim import inverter, machine, sensors
+from pirlhfi.sim import inverter, machine, noise, sensors
 from pirlhfi.sim.errors import ParameterError
 from pirlhfi.sim.params import SimPars
 
@@ -45,6 +45,8 @@ NPARS = 15
 
 TWO_PI = 2.0 * math.pi
 SQRT3_2 = 0.5 * math.sqrt(3.0)
+EXACT_EVERY = 256  # samples between exact recomputations of the cached cos/sin of theta_e
+TILE = 64  # motors stepped together: their state (19 rows) stays in the L1 cache
 
 
 @dataclass
@@ -60,6 +62,9 @@ class Measurement:
 
 
 _jit = numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+# the kernels that step motors: products and sums contract to FMA instructions (one rounding,
+# chosen by the compiler from the code's structure, so scalar and SIMD lanes agree bit for bit)
+_kernel = numba.njit(cache=True, nogil=True, error_model="numpy", fastmath={"contract"})
 
 
 @_jit
@@ -98,48 +103,64 @@ def _torque(st, p, k, saturated):
 
 
 @_jit
-def _sense(st, p, k, noise, j, adc):
-    """Sample motor k: true αβ current + noise -> IIR -> phase currents -> ADC codes."""
+def _noise_range(key0, key1, j, z, k0, k1):
+    """z[:, k] = the three standard normals (alpha, beta, speed) of motor k at sample j
+    (sim/noise.py), for k0 <= k < k1."""
+    for k in range(k0, k1):
+        z0, z1, z2 = noise.normals3(key0, key1, k, j)
+        z[0, k] = z0
+        z[1, k] = z1
+        z[2, k] = z2
+
+
+@_jit
+def _sense(st, p, k, z, codes):
+    """Sample motor k: true αβ current + noise z[:, k] -> IIR -> phase currents -> ADC codes
+    codes[:, k]."""
     c, s = st[COS_E, k], st[SIN_E, k]
     i_al = st[I_D, k] * c - st[I_Q, k] * s
     i_be = st[I_D, k] * s + st[I_Q, k] * c
     sig = st[SIG_I, k]
     a = p[A_IIR]
-    y_al = st[Y_AL, k] + a * (i_al + sig * noise[k, j, 0] - st[Y_AL, k])
-    y_be = st[Y_BE, k] + a * (i_be + sig * noise[k, j, 1] - st[Y_BE, k])
+    y_al = st[Y_AL, k] + a * (i_al + sig * z[0, k] - st[Y_AL, k])
+    y_be = st[Y_BE, k] + a * (i_be + sig * z[1, k] - st[Y_BE, k])
     st[Y_AL, k] = y_al
     st[Y_BE, k] = y_be
     lsb, mid, top = p[LSB], p[ADC_MID], p[ADC_TOP]
-    adc[k, 0] = np.int32(sensors.adc_code(y_al, lsb, mid, top))
-    adc[k, 1] = np.int32(sensors.adc_code(-0.5 * y_al + SQRT3_2 * y_be, lsb, mid, top))
-    adc[k, 2] = np.int32(sensors.adc_code(-0.5 * y_al - SQRT3_2 * y_be, lsb, mid, top))
-    st[W_MEAS, k] = st[W_M, k] + p[SIG_W] * noise[k, j, 2]
+    codes[0, k] = np.int32(sensors.adc_code(y_al, lsb, mid, top))
+    codes[1, k] = np.int32(sensors.adc_code(-0.5 * y_al + SQRT3_2 * y_be, lsb, mid, top))
+    codes[2, k] = np.int32(sensors.adc_code(-0.5 * y_al - SQRT3_2 * y_be, lsb, mid, top))
+    st[W_MEAS, k] = st[W_M, k] + p[SIG_W] * z[2, k]
 
 
-@numba.njit(cache=True, nogil=True, error_model="numpy")
-def _sample_all(st, p, noise, j, adc, saturated, mask):
-    """Angle cache, torque and a sensor sample of every motor where mask is set (reset)."""
-    for k in range(st.shape[1]):
-        if not mask[k]:
-            continue
-        th_e = p[N_P] * st[TH_M, k]
-        st[COS_E, k] = math.cos(th_e)
-        st[SIN_E, k] = math.sin(th_e)
-        st[T_E, k] = _torque(st, p, k, saturated)
-        _sense(st, p, k, noise, j, adc)
+@_kernel
+def _sample_all(st, p, key0, key1, j, z, codes, adc, saturated, mask):
+    """Angle cache, torque and a sensor sample (sample j) of every motor where mask is set
+    (reset); adc (n, 3) receives all codes."""
+    n = np.uint64(st.shape[1])
+    _noise_range(key0, key1, j, z, np.uint64(0), n)
+    for k in range(n):
+        if mask[k]:
+            th_e = p[N_P] * st[TH_M, k]
+            st[COS_E, k] = math.cos(th_e)
+            st[SIN_E, k] = math.sin(th_e)
+            st[T_E, k] = _torque(st, p, k, saturated)
+            _sense(st, p, k, z, codes)
+    adc_range(codes, adc, np.uint64(0), n)
 
 
 @_jit
-def _inverter_all(st, pending, duty, p, delay):
-    """Held stationary-frame voltage of every motor for this period (delay, clamp, dead time
-    from the phase currents at the start of the period); also its rotor-frame value."""
+def _inverter_range(st, pending, duty, p, delay, k0, k1):
+    """Held stationary-frame voltage of the motors k0 <= k < k1 for this period (delay, clamp,
+    dead time from the phase currents at the start of the period); also its rotor-frame
+    value. duty, pending: (3, n)."""
     dtr, idd, v_dc = p[DT_RATIO], p[I_DEAD], p[V_DC]
-    for k in range(st.shape[1]):
+    for k in range(k0, k1):
         if delay:
-            d_a, d_b, d_c = pending[k, 0], pending[k, 1], pending[k, 2]
-            pending[k, 0], pending[k, 1], pending[k, 2] = duty[k, 0], duty[k, 1], duty[k, 2]
+            d_a, d_b, d_c = pending[0, k], pending[1, k], pending[2, k]
+            pending[0, k], pending[1, k], pending[2, k] = duty[0, k], duty[1, k], duty[2, k]
         else:
-            d_a, d_b, d_c = duty[k, 0], duty[k, 1], duty[k, 2]
+            d_a, d_b, d_c = duty[0, k], duty[1, k], duty[2, k]
         c, s = st[COS_E, k], st[SIN_E, k]
         i_a = st[I_D, k] * c - st[I_Q, k] * s
         i_be = st[I_D, k] * s + st[I_Q, k] * c
@@ -159,16 +180,17 @@ def _inverter_all(st, pending, duty, p, delay):
 
 
 @_jit
-def _rk4_all(st, p, T_L, n_sub, saturated):
+def _rk4_range(st, p, T_L, r, n_sub, saturated, k0, k1):
     """n_sub classic RK4 substeps of (i_d, i_q, w_m, theta_m − theta_m at the period start) for
-    every motor; each stage's rotor-frame voltage is the held one turned by the stage angle."""
+    the motors k0 <= k < k1 under the loads T_L[r, k]; each stage's rotor-frame voltage is the
+    held one turned by the stage angle."""
     h = p[H]
     h2, h6 = 0.5 * h, h * (1 / 6)
     n_p = p[N_P]
     for _ in range(n_sub):
-        for k in range(st.shape[1]):
+        for k in range(k0, k1):
             i_d, i_q, w_m, th = st[I_D, k], st[I_Q, k], st[W_M, k], st[TH_REL, k]
-            vd0, vq0, tl = st[V_D0, k], st[V_Q0, k], T_L[k]
+            vd0, vq0, tl = st[V_D0, k], st[V_Q0, k], T_L[r, k]
             vd, vq = _turn(vd0, vq0, n_p * th)
             a1, b1, c1, _t = _deriv(st, p, k, i_d, i_q, w_m, vd, vq, tl, saturated)
             e1 = w_m
@@ -192,40 +214,70 @@ def _rk4_all(st, p, T_L, n_sub, saturated):
 
 
 @_jit
-def _angle_all(st, p, exact):
-    """theta_m += the period's turn (wrapped to [0, 2π)); the cached cos/sin of theta_e turned
-    by the same angle, or recomputed exactly when ``exact`` (every CHUNK periods, so rounding
-    never accumulates)."""
+def _angle_range(st, p, exact, k0, k1):
+    """theta_m += the period's turn (wrapped to [0, 2π)) of the motors k0 <= k < k1; the cached
+    cos/sin of theta_e turned by the same angle, or recomputed exactly when ``exact`` (every
+    EXACT_EVERY samples, so rounding never accumulates)."""
     n_p = p[N_P]
-    for k in range(st.shape[1]):
+    for k in range(k0, k1):
         th = st[TH_M, k] + st[TH_REL, k]
         st[TH_M, k] = th - TWO_PI * math.floor(th * (1 / TWO_PI))
         c, s = _turn(st[COS_E, k], st[SIN_E, k], -n_p * st[TH_REL, k])
         st[COS_E, k] = c
         st[SIN_E, k] = s
     if exact:
-        for k in range(st.shape[1]):
+        for k in range(k0, k1):
             st[COS_E, k] = math.cos(n_p * st[TH_M, k])
             st[SIN_E, k] = math.sin(n_p * st[TH_M, k])
 
 
-@numba.njit(cache=True, nogil=True, error_model="numpy")
-def _step_all(st, pending, duty, T_L, p, noise, j, adc, n_sub, delay, saturated):
-    """Advance every motor by one T_s and sample it; returns the number of motors with a
-    non-finite duty or load (then nothing is changed)."""
+@_jit
+def adc_range(codes, adc, k0, k1):
+    """adc[k, :] = codes[:, k] for k0 <= k < k1 (the kernels keep (3, n) rows, which vectorize;
+    the measurement is (n, 3))."""
+    for k in range(k0, k1):
+        adc[k, 0] = codes[0, k]
+        adc[k, 1] = codes[1, k]
+        adc[k, 2] = codes[2, k]
+
+
+@_jit
+def step_range(
+    st, pending, duty, T_L, r, p, key0, key1, j, z, codes, n_sub, delay, saturated, k0, k1
+):
+    """Advance the motors k0 <= k < k1 (uint64: unsigned indices let the loops vectorize) by
+    one T_s under the loads T_L[r, k] with the duties duty[:, k] ((3, n)), and sample them:
+    sample j of the noise streams (z: (3, n) scratch of the normals), ADC codes into codes
+    (3, n). The kernel of Plant.step, and of the fused closed loop (sim/fused.py) tile by
+    tile."""
+    _inverter_range(st, pending, duty, p, delay, k0, k1)
+    _rk4_range(st, p, T_L, r, n_sub, saturated, k0, k1)
+    _angle_range(st, p, j % np.uint64(EXACT_EVERY) == np.uint64(0), k0, k1)
+    _noise_range(key0, key1, j, z, k0, k1)
+    for k in range(k0, k1):
+        st[T_E, k] = _torque(st, p, k, saturated)
+        _sense(st, p, k, z, codes)
+
+
+@_kernel
+def _step_all(st, pending, duty_in, duty, T_L, p, key0, key1, j, z, codes, adc, n_sub, delay, sat):
+    """Advance every motor by one T_s and sample it, TILE motors at a time (their state stays
+    in the L1 cache over the RK4 substeps); returns the number of motors with a non-finite
+    duty or load (then nothing is changed). duty_in (n, 3) is copied into duty (3, n); T_L is
+    (1, n)."""
     n = st.shape[1]
     bad = 0
     for k in range(n):
-        x = duty[k, 0] + duty[k, 1] + duty[k, 2] + T_L[k]
+        x = duty_in[k, 0] + duty_in[k, 1] + duty_in[k, 2] + T_L[0, k]
         bad += 0 if math.isfinite(x) else 1
+        for i in range(3):
+            duty[i, k] = duty_in[k, i]
     if bad:
         return bad
-    _inverter_all(st, pending, duty, p, delay)
-    _rk4_all(st, p, T_L, n_sub, saturated)
-    _angle_all(st, p, j == 0)
-    for k in range(n):
-        st[T_E, k] = _torque(st, p, k, saturated)
-        _sense(st, p, k, noise, j, adc)
+    for k0 in range(0, n, TILE):
+        a, b = np.uint64(k0), np.uint64(min(n, k0 + TILE))
+        step_range(st, pending, duty, T_L, 0, p, key0, key1, j, z, codes, n_sub, delay, sat, a, b)
+        adc_range(codes, adc, a, b)
     return 0
 
 
@@ -267,8 +319,8 @@ class Plant:
     ) -> None:
         if not isinstance(n, int | np.integer) or n < 1:
             raise ParameterError(f"plant: number of motors n must be an integer >= 1, got {n!r}")
-        if not isinstance(seed, int | np.integer) or seed < 0:
-            raise ParameterError(f"plant: seed must be an integer >= 0, got {seed!r}")
+        if not isinstance(seed, int | np.integer) or not 0 <= seed < 2**64:
+            raise ParameterError(f"plant: seed must be an integer in [0, 2^64), got {seed!r}")
         self.pars = pars
         self.n = int(n)
         self.seed = int(seed)
@@ -293,10 +345,13 @@ class Plant:
         self._n_sub = tim.n_substeps
         self._delay = inv.delay_periods
         self._saturated = m.saturation is not None
-        self._pending = np.full((self.n, 3), 0.5)
+        self._pending = np.full((3, self.n), 0.5)  # duties in flight (3, n)
+        self._duty = np.zeros((3, self.n))  # the duties of this step (3, n)
+        self._codes = np.zeros((3, self.n), dtype=np.int32)  # ADC codes (3, n)
         self._adc = np.zeros((self.n, 3), dtype=np.int32)
         self._T_L = np.zeros(self.n)
-        self._noise = sensors.NoiseStreams(self.seed, self.n)
+        self._z = np.zeros((3, self.n))  # the normals of the latest sample (scratch)
+        self._j = 0  # samples drawn from the noise streams since the seed was set
         self._meas = Measurement(adc=self._adc, w_m_meas=self._st[W_MEAS])
         self._k = 0
         self.reset()
@@ -390,48 +445,63 @@ class Plant:
             raise ParameterError("per-motor L_d/L_q: L_d == L_q on some motor (no saliency)")
         self._st[R_S : SIG_I + 1] = new
 
+    def kernel_args(self) -> tuple:
+        """The plant's arrays and settings in the order of sim/fused.py's kernel: st, pending,
+        duty, codes, z, adc, p, key (2 words), sample count, n_sub, delay, saturated."""
+        k0, k1 = self.noise_key
+        return (
+            self._st, self._pending, self._duty, self._codes, self._z, self._adc, self._p,
+            k0, k1, np.uint64(self._j), self._n_sub, self._delay, self._saturated,
+        )  # fmt: skip
+
+    def advanced(self, n_ticks: int) -> None:
+        """Count n_ticks steps (and samples) that a kernel ran on kernel_args."""
+        self._k += int(n_ticks)
+        self._j += int(n_ticks)
+
+    @property
+    def noise_key(self) -> tuple[np.uint64, np.uint64]:
+        """The Philox key (low, high word) of the noise streams (sim/noise.py)."""
+        k0, k1 = noise.key(self.seed)
+        return np.uint64(k0), np.uint64(k1)
+
+    @property
+    def samples(self) -> int:
+        """Samples drawn from the noise streams since the seed was set (the next one's index)."""
+        return self._j
+
     def get_state(self) -> dict:
-        """Everything needed to continue exactly (arrays copied; noise generator states as
-        numpy's JSON-able dicts); restore with set_state."""
+        """Everything needed to continue exactly (arrays copied; the noise streams are the seed
+        and the sample count); restore with set_state."""
         return {
             "st": self._st.copy(),
             "pending": self._pending.copy(),
+            "codes": self._codes.copy(),
             "adc": self._adc.copy(),
             "k": self._k,
             "seed": self.seed,
-            "noise": [g.bit_generator.state for g in self._noise.generators],
-            "noise_buffer": self._noise.buffer.copy(),
-            "noise_index": self._noise.index,
+            "samples": self._j,
         }
 
     def set_state(self, state: dict) -> None:
         """Restore what get_state returned (from a plant of the same n and pars)."""
         try:
-            arrays = {k: np.asarray(state[k]) for k in ("st", "pending", "adc", "noise_buffer")}
-            for key, mine in (
-                ("st", self._st),
-                ("pending", self._pending),
-                ("adc", self._adc),
-                ("noise_buffer", self._noise.buffer),
-            ):
-                if arrays[key].shape != mine.shape:
+            mine = {"st": self._st, "pending": self._pending, "codes": self._codes}
+            mine["adc"] = self._adc
+            arrays = {k: np.asarray(state[k]) for k in mine}
+            for key in mine:
+                if arrays[key].shape != mine[key].shape:
                     raise ParameterError(
                         f"plant.set_state: {key} has shape {arrays[key].shape}, expected "
-                        f"{mine.shape}"
+                        f"{mine[key].shape}"
                     )
-            if len(state["noise"]) != self.n:
-                raise ParameterError(
-                    f"plant.set_state: {len(state['noise'])} noise streams, expected {self.n}"
-                )
-            self._st[:] = arrays["st"]
-            self._pending[:] = arrays["pending"]
-            self._adc[:] = arrays["adc"]
+            seed, samples = int(state["seed"]), int(state["samples"])
+            if not (0 <= seed < 2**64 and samples >= 0):
+                raise ParameterError(f"plant.set_state: bad seed {seed} or samples {samples}")
+            for key, a in mine.items():
+                a[:] = arrays[key]
             self._k = int(state["k"])
-            self.seed = int(state["seed"])
-            for g, s in zip(self._noise.generators, state["noise"], strict=True):
-                g.bit_generator.state = s
-            self._noise.buffer[:] = arrays["noise_buffer"]
-            self._noise.index = int(state["noise_index"])
+            self.seed, self._j = seed, samples
         except (KeyError, TypeError, ValueError) as e:
             if isinstance(e, ParameterError):
                 raise
@@ -448,7 +518,7 @@ class Plant:
         mask (bool (n,)): reset only these motors (values outside the mask are ignored); the
         others keep their state, in-flight duty, last sample and noise stream, and t runs on.
         The reset motors' first sample reuses their own stream's latest draw (the shared
-        stream index does not move), so no motor's noise sequence is shifted. seed must be
+        sample count does not move), so no motor's noise sequence is shifted. seed must be
         None with a mask (restarting streams is all motors or none)."""
         if mask is None:
             sel = np.ones(self.n, dtype=bool)
@@ -458,26 +528,40 @@ class Plant:
                 raise ParameterError(f"plant.reset: mask must have shape ({self.n},)")
             if seed is not None:
                 raise ParameterError("plant.reset: seed restarts every stream; not with a mask")
+        if seed is not None and not (isinstance(seed, int | np.integer) and 0 <= seed < 2**64):
+            raise ParameterError(f"plant.reset: seed must be an integer in [0, 2^64), got {seed!r}")
         for row, name, v in ((I_D, "i_d", i_d), (I_Q, "i_q", i_q), (W_M, "w_m", w_m)):
             self._st[row, sel] = _per_motor(name, v, 0.0, self.n, sign=None)[sel]
         th_m = np.mod(_per_motor("theta_m", theta_m, 0.0, self.n, sign=None), 2 * np.pi)
         self._st[TH_M, sel] = th_m[sel]
         if seed is not None:
-            self.seed = int(seed)
-            self._noise = sensors.NoiseStreams(self.seed, self.n)
+            self.seed, self._j = int(seed), 0
         th_e = self.pars.motor.n_p * self._st[TH_M, sel]
         i_d0, i_q0 = self._st[I_D, sel], self._st[I_Q, sel]
         self._st[Y_AL, sel] = i_d0 * np.cos(th_e) - i_q0 * np.sin(th_e)
         self._st[Y_BE, sel] = i_d0 * np.sin(th_e) + i_q0 * np.cos(th_e)
         self._st[V_AL, sel] = 0.0
         self._st[V_BE, sel] = 0.0
-        self._pending[sel] = 0.5
+        self._pending[:, sel] = 0.5
         if mask is None:
             self._k = 0
-            j = self._noise.take()
+            j = self._j
+            self._j += 1
         else:
-            j = self._noise.index - 1
-        _sample_all(self._st, self._p, self._noise.buffer, j, self._adc, self._saturated, sel)
+            j = max(self._j - 1, 0)
+        k0, k1 = self.noise_key
+        _sample_all(
+            self._st,
+            self._p,
+            k0,
+            k1,
+            np.uint64(j),
+            self._z,
+            self._codes,
+            self._adc,
+            self._saturated,
+            sel,
+        )
         return self._meas
 
     def step(self, duty_abc: np.ndarray, T_L) -> Measurement:
@@ -498,12 +582,14 @@ class Plant:
                 raise ParameterError(
                     f"plant.step: T_L must be a scalar or shape ({self.n},), got {load.shape}"
                 )
-        j = self._noise.take()
+        k0, k1 = self.noise_key
         bad = _step_all(
-            self._st, self._pending, duty, load, self._p, self._noise.buffer, j, self._adc,
-            self._n_sub, self._delay, self._saturated,
+            self._st, self._pending, duty, self._duty, load.reshape(1, self.n), self._p, k0, k1,
+            np.uint64(self._j), self._z, self._codes, self._adc, self._n_sub, self._delay,
+            self._saturated,
         )  # fmt: skip
         if bad:
             raise ParameterError(f"plant.step: non-finite duty or T_L on {bad} motor(s)")
+        self._j += 1
         self._k += 1
         return self._meas

@@ -311,3 +311,14 @@ def test_record_layouts_are_c_aligned():
 def test_isqrt_is_floor_sqrt(x):
     r = qmath.isqrt(x)
     assert r == math.isqrt(x)
+
+
+def test_isqrt_next_to_squares():
+    """At and beside perfect squares, where the double sqrt is closest to rounding across an
+    integer: k², k² − 1 and k² + 2k (the largest x with floor(sqrt(x)) = k), up to 2^62."""
+    ks = np.unique(np.concatenate([np.arange(1, 5000), 2**31 - np.arange(1, 5000)]))
+    ks = np.concatenate([ks, np.random.default_rng(0).integers(1, 2**31 - 1, 20000)])
+    for k in ks.tolist():
+        for x, want in ((k * k, k), (k * k - 1, k - 1), (k * k + 2 * k, k)):
+            if x < 2**62:
+                assert qmath.isqrt(x) == want, x

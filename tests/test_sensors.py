@@ -1,4 +1,4 @@
-"""Sensors: ADC quantizer, IIR response, noise statistics and stream seeding."""
+"""Sensors: ADC quantizer, IIR response, noise statistics and the noise streams' indices."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from pirlhfi.sim import sensors
+from pirlhfi.sim import noise, sensors
 from pirlhfi.sim.params import SensorPars, SimPars
 from pirlhfi.sim.plant import Plant
 
@@ -76,14 +76,23 @@ def test_noise_statistics():
     assert abs((w - plant.w_m).std() / sig_w - 1) < 0.05
 
 
-def test_streams_depend_on_seed_and_index_only():
-    a = sensors.NoiseStreams(5, 3)
-    b = sensors.NoiseStreams(5, 8)
-    a.take(), b.take()
-    assert np.array_equal(a.buffer, b.buffer[:3])
-    kid = np.random.SeedSequence(5).spawn(3)[2]
-    expect = np.random.Generator(np.random.PCG64(kid)).standard_normal((sensors.CHUNK, 3))
-    assert np.array_equal(a.buffer[2], expect)
+def test_noise_is_the_counter_stream_of_seed_motor_and_sample():
+    """The speed noise of motor k at the plant's j-th sample is sigma_w times the third normal
+    of noise.normals(seed, k, j): the constructor's reset draws sample 0, each step the next;
+    a reset with a new seed starts again at 0."""
+    sig_w = 0.5
+    pars = quiet_pars(sigma_w=sig_w)
+    plant = Plant(pars, 5, 7)
+    got = [plant.measurement.w_m_meas - plant.w_m]
+    for _ in range(3):
+        plant.step(np.full((5, 3), 0.5), 0.0)
+        got.append(plant.measurement.w_m_meas - plant.w_m)
+    motors, samples = np.meshgrid(np.arange(5), np.arange(4))
+    want = sig_w * noise.normals(7, motors, samples)[:, 2].reshape(4, 5)
+    assert np.allclose(np.array(got), want, rtol=0, atol=1e-12)
+    plant.reset(seed=8)
+    first = plant.measurement.w_m_meas - plant.w_m
+    assert np.allclose(first, sig_w * noise.normals(8, np.arange(5), 0)[:, 2], atol=1e-12)
 
 
 def test_sensor_pars_validation():

@@ -147,7 +147,10 @@ ctrl_out_t = np.dtype(
     align=True,
 )
 
-_jit = numba.njit(cache=True, nogil=True)
+# _nrt=False: compiled without numba's reference counting. These functions never allocate (a
+# compile error if one did); with it, every call paid an atomic incref and decref of each of
+# the actor model's 11 arrays, 60 % of the controller's time.
+_jit = numba.njit(cache=True, nogil=True, _nrt=False)
 
 
 @_jit
