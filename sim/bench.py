@@ -1,27 +1,29 @@
 """Speed of the simulator: the plant (``plant``) and the closed loop with the golden controller
 (``closed_loop``), in motor-steps per second, with where the time goes.
 
-Timing: every figure is the fastest of many short timed runs (``_best``: runs of about 20 ms
-for ``seconds`` s), by the wall clock and by the process's CPU clock, with
-``os.getloadavg()`` beside it: the machine is shared, and the fastest run is the one the
-other processes disturbed least. The headline is one core: the serial kernels run in this
-thread (numba's thread count set to 1, pin the process with ``taskset -c 1`` as well); the
-``parallel`` figures run the fused loop's tiles on numba's threads (all cores).
+Timing (``_race``): every figure is the fastest of many short timed runs (about 2 ms each, for
+``seconds`` s per figure), by the wall clock and by the thread's CPU clock, with
+``os.getloadavg()`` beside it: the machine is shared, and the fastest run is the one the other
+processes disturbed least. Figures that are compared (batch sizes, substep counts, the parts of
+a split) take turns run by run, so they see the same load. The headline is one core: the
+serial kernels run in the calling thread (numba's thread count set to 1; pinning the process,
+``taskset -c 1``, keeps it on one core); the ``parallel`` figures run the fused loop's tiles
+on numba's threads, on every core.
 
 ``plant``: the plant built, warmed up, then stepped with fixed duties and load (the per-step
 work does not depend on the values) at N = 1 ... 1024, and at N = 1024 for 1-4 RK4 substeps
 beside the largest current error against scipy's solve_ivp (DOP853, rtol = atol = 1e-12) over
-60 ticks at 500 and 3000 rpm, half load, 2 V carrier (``accuracy``). The split: the noise
-(three normals per motor-step, ``noise.normals``), the RK4 cost per substep (the slope over
-substep counts), the rest of a step (the intercept). Targets: >= 20 M motor-steps/s at
-N = 1024 and >= 200 k/s at N = 1.
+60 ticks at 500 and 3000 rpm, half load, 2 V carrier (``plant_error``). The split: the noise
+(three normals per motor-step, ``noise.draw``), the RK4 cost per substep (the slope over
+substep counts), the rest of a step. Targets: >= 20 M motor-steps/s at N = 1024 and >= 200 k/s
+at N = 1.
 
 ``closed_loop``: Runner.advance with record=False (the fused path, sim/fused.py) at N = 1, 64
 and 1024, fixed V_h = 2 V at 100 rpm and 0.5 T_n, blocks of max(10, 20000 / N) ticks, after a
-warm-up; also with record=True in 10-tick blocks (the environment's use), and with
-``parallel``. The split at N = 1024: the plant alone (Plant.step), the controller alone
-(ctrl.step_all on ADC codes recorded from the loop), the rest (the fused loop's glue and the
-per-block Python). Target: >= 10 M motor-steps/s at N = 1024.
+warm-up; also with record=True in 10-tick blocks (the environment's use), and ``parallel``.
+The split at N = 1024: the plant alone (Plant.step), the controller alone (ctrl.step_all on
+ADC codes recorded from the loop) and the rest (the fused loop's glue and the per-block
+Python). Target: >= 10 M motor-steps/s at N = 1024.
 """
 
 from __future__ import annotations
@@ -51,23 +53,32 @@ PLANT_TARGETS = {1: 200e3, 1024: 20e6}  # motor-steps/s
 LOOP_SIZES = (1, 64, 1024)
 LOOP_TARGET_1024 = 10e6  # motor-steps/s
 SUBSTEPS = (1, 2, 3, 4)
-RUN_S = 0.02  # length of one timed run, s
+RUN_S = 0.002  # s per timed run: short, so some runs escape the other processes
 
 
-def _best(run: Callable[[], None], motor_steps: int, seconds: float) -> dict:
-    """Motor-steps/s of the fastest timed call of run (which does motor_steps), by the wall
-    and the CPU clock, over about ``seconds`` s of calls (at least 5), and the load average."""
-    wall, cpu, t_end, calls = math.inf, math.inf, time.perf_counter() + seconds, 0
-    while calls < 5 or time.perf_counter() < t_end:
-        w0, c0 = time.perf_counter(), time.thread_time()
-        run()
-        c1, w1 = time.thread_time(), time.perf_counter()
-        wall, cpu, calls = min(wall, w1 - w0), min(cpu, c1 - c0), calls + 1
+def _race(cases: dict[str, tuple[Callable[[], None], int]], seconds: float) -> dict:
+    """For every case (name -> (run, motor-steps one call of run does)): the motor-steps/s of
+    its fastest timed call, by the wall and the CPU clock, and the load average. The cases take
+    turns, call by call, for about ``seconds`` s per case (at least 5 calls each), so they see
+    the same load and their ratios hold."""
+    best = {name: [math.inf, math.inf, 0] for name in cases}
+    t_end = time.perf_counter() + seconds * len(cases)
+    while min(b[2] for b in best.values()) < 5 or time.perf_counter() < t_end:
+        for name, (run, _) in cases.items():
+            w0, c0 = time.perf_counter(), time.thread_time()
+            run()
+            c1, w1 = time.thread_time(), time.perf_counter()
+            b = best[name]
+            b[0], b[1], b[2] = min(b[0], w1 - w0), min(b[1], c1 - c0), b[2] + 1
+    load = list(os.getloadavg())
     return {
-        "motor_steps_per_s": motor_steps / wall,
-        "cpu_motor_steps_per_s": motor_steps / max(cpu, 1e-9),
-        "timed_runs": calls,
-        "loadavg": list(os.getloadavg()),
+        name: {
+            "motor_steps_per_s": steps / best[name][0],
+            "cpu_motor_steps_per_s": steps / max(best[name][1], 1e-9),
+            "timed_runs": best[name][2],
+            "loadavg": load,
+        }
+        for name, (_, steps) in cases.items()
     }
 
 
@@ -76,7 +87,8 @@ def _repeats(per_call_s: float) -> int:
     return max(1, int(RUN_S / max(per_call_s, 1e-7)))
 
 
-def _plant_rate(pars: SimPars, n: int, seconds: float) -> dict:
+def _plant_case(pars: SimPars, n: int) -> tuple[Callable[[], None], int]:
+    """Plant.step of n motors with fixed duties and load, after a warm-up."""
     p = Plant(pars, n, seed=0)
     duty = np.tile([0.55, 0.48, 0.47], (n, 1))
     load = np.full(n, 1.0)
@@ -90,22 +102,25 @@ def _plant_rate(pars: SimPars, n: int, seconds: float) -> dict:
         for _ in range(reps):
             p.step(duty, load)
 
-    return _best(run, reps * n, seconds)
+    return run, reps * n
 
 
-def _noise_rate(n: int, seconds: float) -> dict:
-    """Three normals per motor-step (noise.draw over n motors, one sample each)."""
+def _noise_case(n: int) -> tuple[Callable[[], None], int]:
+    """Three normals per motor-step: noise.draw over n motors, one sample each."""
     motors = np.arange(n, dtype=np.uint64)
     samples = np.zeros(n, dtype=np.uint64)
-    out = np.empty((n, 3))
+    out = np.empty((3, n))
     k0, k1 = (np.uint64(w) for w in noise.key(0))
     noise.draw(k0, k1, motors, samples, out)
+    t0 = time.perf_counter()
+    noise.draw(k0, k1, motors, samples, out)
+    reps = _repeats(time.perf_counter() - t0)
 
     def run() -> None:
-        for _ in range(20):
+        for _ in range(reps):
             noise.draw(k0, k1, motors, samples, out)
 
-    return _best(run, 20 * n, seconds)
+    return run, reps * n
 
 
 def plant_error(pars: SimPars, rpm: float, load: float, n_ticks: int = 60) -> float:
@@ -166,18 +181,20 @@ def plant(pars: SimPars, seconds: float = 1.0, preset: str = "", accuracy: bool 
     t0 = time.perf_counter()
     Plant(pars, 1, seed=0).step(np.full((1, 3), 0.5), 0.0)
     t_first = time.perf_counter() - t0
-    rates = {str(n): _plant_rate(pars, n, seconds) for n in PLANT_SIZES}
-    by_sub = {}
+    rates = _race({str(n): _plant_case(pars, n) for n in PLANT_SIZES}, seconds)
+    cases = {"noise": _noise_case(1024)}
     for s in SUBSTEPS:
-        p = replace(pars, timing=replace(pars.timing, n_substeps=s))
-        by_sub[str(s)] = _plant_rate(p, 1024, seconds)
-        if accuracy:
+        cases[str(s)] = _plant_case(replace(pars, timing=replace(pars.timing, n_substeps=s)), 1024)
+    by_sub = _race(cases, seconds)
+    noise_ns = 1e9 / by_sub.pop("noise")["motor_steps_per_s"]
+    if accuracy:
+        for s in SUBSTEPS:
+            p = replace(pars, timing=replace(pars.timing, n_substeps=s))
             by_sub[str(s)]["max_current_error_A"] = {
                 f"{rpm:g}rpm": plant_error(p, rpm, 0.5) for rpm in (500.0, 3000.0)
             }
     ns = {s: 1e9 / by_sub[str(s)]["motor_steps_per_s"] for s in SUBSTEPS}
     per_sub = (ns[SUBSTEPS[-1]] - ns[SUBSTEPS[0]]) / (SUBSTEPS[-1] - SUBSTEPS[0])
-    noise_ns = 1e9 / _noise_rate(1024, seconds)["motor_steps_per_s"]
     n_sub = pars.timing.n_substeps
     total = 1e9 / rates["1024"]["motor_steps_per_s"]
     checks = {
@@ -209,7 +226,11 @@ def plant(pars: SimPars, seconds: float = 1.0, preset: str = "", accuracy: bool 
     }
 
 
-def _loop_rate(pars: SimPars, n: int, seconds: float, record: bool, parallel: bool) -> dict:
+def _loop_case(
+    pars: SimPars, n: int, record: bool, parallel: bool
+) -> tuple[Callable[[], None], int]:
+    """Runner.advance of n golden motors (100 rpm, 0.5 T_n), after a warm-up: blocks of
+    max(10, 20000 / n) ticks, or of 10 ticks recorded (the environment's use)."""
     r = loop.Runner(pars, loop.golden(pars, CtrlPars(), n), seed=0, parallel=parallel)
     r.reset()
     r.advance(200, 100.0, 5.0, record=False)  # warm-up
@@ -222,10 +243,10 @@ def _loop_rate(pars: SimPars, n: int, seconds: float, record: bool, parallel: bo
         for _ in range(reps):
             r.advance(block, 100.0, 5.0, record=record)
 
-    return _best(run, reps * block * n, seconds)
+    return run, reps * block * n
 
 
-def _ctrl_rate(pars: SimPars, n: int, seconds: float) -> dict:
+def _ctrl_case(pars: SimPars, n: int) -> tuple[Callable[[], None], int]:
     """ctrl.step_all of n golden motors over 100 ticks of inputs recorded from the closed loop
     (ADC codes, 100 rpm reference), from the state the loop had at their first tick."""
     r = loop.Runner(pars, loop.golden(pars, CtrlPars(), n), seed=0)
@@ -246,7 +267,7 @@ def _ctrl_rate(pars: SimPars, n: int, seconds: float) -> dict:
         for i in range(ticks):
             ctrl.step_all(c.states, c.cfgs, c.actor, ins[i], outs)
 
-    return _best(run, ticks * n, seconds)
+    return run, ticks * n
 
 
 def closed_loop(pars: SimPars, seconds: float = 1.0, preset: str = "") -> dict:
@@ -258,16 +279,22 @@ def closed_loop(pars: SimPars, seconds: float = 1.0, preset: str = "") -> dict:
     r.reset()
     r.advance(1, 0.0, 0.0)
     t_first = time.perf_counter() - t0
-    rates = {str(n): _loop_rate(pars, n, seconds, False, False) for n in LOOP_SIZES}
-    recorded = {str(n): _loop_rate(pars, n, seconds, True, False) for n in LOOP_SIZES[1:]}
+    n = LOOP_SIZES[-1]
+    rates = _race({str(k): _loop_case(pars, k, False, False) for k in LOOP_SIZES}, seconds)
+    recorded = _race({str(k): _loop_case(pars, k, True, False) for k in LOOP_SIZES[1:]}, seconds)
+    split = _race(
+        {
+            "total": _loop_case(pars, n, False, False),
+            "plant": _plant_case(pars, n),
+            "controller": _ctrl_case(pars, n),
+        },
+        seconds,
+    )
     threads = numba.config.NUMBA_NUM_THREADS
     numba.set_num_threads(threads)
-    par = {str(n): _loop_rate(pars, n, seconds, False, True) for n in LOOP_SIZES[1:]}
+    par = _race({str(k): _loop_case(pars, k, False, True) for k in LOOP_SIZES[1:]}, seconds)
     numba.set_num_threads(1)
-    n = LOOP_SIZES[-1]
-    total = 1e9 / rates[str(n)]["motor_steps_per_s"]
-    plant_ns = 1e9 / _plant_rate(pars, n, seconds)["motor_steps_per_s"]
-    ctrl_ns = 1e9 / _ctrl_rate(pars, n, seconds)["motor_steps_per_s"]
+    ns = {k: 1e9 / v["motor_steps_per_s"] for k, v in split.items()}
     measured = rates[str(n)]["motor_steps_per_s"]
     return {
         "bench": "closed-loop",
@@ -280,10 +307,9 @@ def closed_loop(pars: SimPars, seconds: float = 1.0, preset: str = "") -> dict:
         "parallel_threads": threads,
         "parallel_by_n": par,
         "split_ns_per_motor_step_n1024": {
-            "total": total,
-            "plant": plant_ns,
-            "controller": ctrl_ns,
-            "rest": total - plant_ns - ctrl_ns,
+            **ns,
+            "rest": ns["total"] - ns["plant"] - ns["controller"],
+            "loadavg": split["total"]["loadavg"],
         },
         "target_1024": {
             "target": LOOP_TARGET_1024,

@@ -9,8 +9,14 @@ other. Software in the loop is therefore this loop with the other controller.
 Timing of one tick k (t_k = k T_s): the plant's measurement at t_k (ADC codes) goes into
 ``controller.tick``; the duties it returns go into ``plant.step`` (which applies them one period
 later, the computation delay), giving the measurement at t_{k+1}. Recorded per tick
-(trace.TRACE_KEYS + trace.CTRL_KEYS; a test checks the two lists below cover them): the true plant state at t_k and the controller quantities
-of tick k (theta_e_hat is the estimate the controller used at tick k).
+(trace.TRACE_KEYS + trace.CTRL_KEYS; a test checks the recorded keys are those): the true
+plant state at t_k and the controller quantities of tick k (theta_e_hat is the estimate the
+controller used at tick k).
+
+Fast path: with the golden controller the Runner runs this same tick, plant and controller
+fused, for a whole block in one numba call (sim/fused.py; bit-identical, tested); any other
+controller (the C, a lock-step) goes through ``Controller.tick`` and ``Plant.step`` tick by
+tick.
 
 ``Runner`` keeps plant and controller between calls (``reset``, then ``advance`` any number of
 ticks): the API of the gymnasium environment. ``reset(mask=...)`` restarts some motors only
@@ -150,20 +156,23 @@ def _per_motor(x, n: int, name: str) -> np.ndarray:
     return a
 
 
-def _per_tick(x, n_ticks: int, n: int, name: str) -> np.ndarray:
-    """Broadcast a scalar, (n,) or (n_ticks, n) input to (n_ticks, n) float64."""
+def _per_tick(x, n_ticks: int, n: int, name: str, scale: float | None = None) -> np.ndarray:
+    """A scalar, (n,) or (n_ticks, n) input as a C-contiguous (n_ticks, n) array: float64, or
+    with ``scale`` the int32 _to_int32(x * scale). Checked and converted before it is
+    broadcast over the ticks (the same values, without converting copies)."""
     a = np.asarray(x, dtype=np.float64)
     if a.ndim == 2:
         if a.shape != (n_ticks, n):
             raise ParameterError(
                 f"loop: {name} must be a scalar, ({n},) or ({n_ticks}, {n}), got {a.shape}"
             )
-        out = a
+        if not np.all(np.isfinite(a)):
+            raise ParameterError(f"loop: {name} must be finite")
     else:
-        out = np.broadcast_to(_per_motor(a, n, name), (n_ticks, n))
-    if not np.all(np.isfinite(out)):
-        raise ParameterError(f"loop: {name} must be finite")
-    return out
+        a = _per_motor(a, n, name)
+    if scale is not None:
+        a = _to_int32(a * scale)
+    return np.ascontiguousarray(np.broadcast_to(a, (n_ticks, n)))
 
 
 def _to_int32(x: np.ndarray) -> np.ndarray:
@@ -312,9 +321,9 @@ class Runner:
         if n_ticks < 1:
             raise ParameterError(f"loop.advance: n_ticks must be >= 1, got {n_ticks}")
         n, c = self.n, self.controller
-        w_ref = _to_int32(_per_tick(w_ref_rpm, n_ticks, n, "w_ref_rpm") * self._rpm_to_bapt)
+        w_ref = _per_tick(w_ref_rpm, n_ticks, n, "w_ref_rpm", self._rpm_to_bapt)
         load = _per_tick(T_L, n_ticks, n, "T_L")
-        cmd = _to_int32(_per_tick(vh_cmd, n_ticks, n, "vh_cmd") * 2**Q_V)
+        cmd = _per_tick(vh_cmd, n_ticks, n, "vh_cmd", 2**Q_V)
         if isinstance(c, GoldenController):
             rec = self._advance_fused(w_ref, load, cmd, record)
         else:
@@ -322,7 +331,7 @@ class Runner:
         self.k += n_ticks
         if not record:
             return None
-        rec["T_L"] = np.array(load)
+        rec["T_L"] = load.copy()
         rec["w_ref"] = w_ref * self._w_lsb
         rec["t"] = (self.k - n_ticks + np.arange(n_ticks)) * self.pars.timing.T_s
         return rec
@@ -331,7 +340,7 @@ class Runner:
         """The block in one numba call (sim/fused.py); the trace without T_L, w_ref, t."""
         p = self.plant
         rows, ctrl_rows = fused.run_block(
-            p, self.controller, w_ref, np.ascontiguousarray(load), cmd, self._duty, record,
+            p, self.controller, w_ref, load, cmd, self._duty, record,
             self._w_lsb, self.parallel,
         )  # fmt: skip
         self._meas = p.measurement

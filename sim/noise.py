@@ -182,14 +182,15 @@ def normals3(k0, k1, motor, j):
     return r * c, r * s, r2 * c2
 
 
-@numba.njit(cache=True, nogil=True, error_model="numpy")
+@numba.njit(cache=True, nogil=True, error_model="numpy", fastmath={"contract"})
 def draw(k0, k1, motors, samples, out):
-    """out[i, :] = normals3(k0, k1, motors[i], samples[i]) for every i (float64 (m, 3))."""
+    """out[:, i] = normals3(k0, k1, motors[i], samples[i]) for every i (float64 (3, m): rows,
+    which vectorize, as in the plant)."""
     for i in range(motors.shape[0]):
         z0, z1, z2 = normals3(k0, k1, motors[i], samples[i])
-        out[i, 0] = z0
-        out[i, 1] = z1
-        out[i, 2] = z2
+        out[0, i] = z0
+        out[1, i] = z1
+        out[2, i] = z2
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
@@ -207,7 +208,7 @@ def normals(seed: int, motors, samples) -> np.ndarray:
     length integer arrays, or broadcastable) for a plant seeded with ``seed``."""
     mo, sa = np.broadcast_arrays(np.asarray(motors, np.uint64), np.asarray(samples, np.uint64))
     mo, sa = np.ascontiguousarray(mo.ravel()), np.ascontiguousarray(sa.ravel())
-    out = np.empty((mo.size, 3))
+    out = np.empty((3, mo.size))
     k0, k1 = key(seed)
     draw(np.uint64(k0), np.uint64(k1), mo, sa, out)
-    return out
+    return out.T

@@ -103,7 +103,9 @@ class TimingPars:
     T_s: float = 100e-6  # s, Table 1 (PWM and control rate 1/T_s = 10 kHz)
     f_h: float = 1200.0  # Hz, HF carrier, Table 1
     n_slow: int = 10  # ticks per speed-loop / RL step (1 ms)
-    n_substeps: int = 4  # RK4 substeps per T_s: 7e-9 A from solve_ivp at 500 rpm (2: 1e-7, 1: 2e-6)
+    # RK4 substeps per T_s. 2: 1.1e-7 A from solve_ivp at 500 rpm, 1.1e-5 A at 3000 rpm (4: 7e-9,
+    # 7e-7; 1: 2e-6, 2e-4), below 1/4000 of an ADC LSB and 1/1800 of sigma_i, 30 % faster than 4
+    n_substeps: int = 2
 
 
 @dataclass(frozen=True)

@@ -1,6 +1,6 @@
 """N independent PMSM drives (machine + inverter + sensors) stepped one control period at a time.
 
-Per ``step`` (one T_s, one numba call over all motors):
+Per ``step`` (one T_s, one numba call over all motors, TILE motors at a time):
 1. The inverter turns the applied duties (the ones given one step earlier when
    ``inverter.delay_periods == 1``, the given ones when 0) and the phase currents at the start
    of the period into a stationary-frame voltage (v_alpha, v_beta), held over the period.
@@ -8,17 +8,20 @@ Per ``step`` (one T_s, one numba call over all motors):
    ``timing.n_substeps`` substeps. The held voltage is turned into the rotor frame at every
    RK4 stage by the stage's angle: the cached cos/sin of theta_e at the period start, then a
    rotation by the small in-period angle δ (Taylor series to δ⁹: error < 1e-14 for
-   |δ| <= 0.1 rad, i.e. ω_e h <= 0.1, 9500 rpm at h = 25 µs). The cache is turned by the
-   period's angle each step and recomputed with cos/sin every sensors.CHUNK steps.
+   |δ| <= 0.1 rad, < 1e-11 at 0.5 rad). The cache is turned by the period's angle each step
+   and recomputed with cos/sin every EXACT_EVERY samples.
    Validated against scipy solve_ivp in tests/test_plant.py.
-3. The sensors sample the new state (see sim/sensors.py).
+3. The sensors sample the new state (see sim/sensors.py); the noise of motor k at the plant's
+   j-th sample is noise.normals3(seed, k, j) (sim/noise.py), so it depends on (seed, k, j)
+   only. Reset draws a sample, each step the next one (``samples`` counts them).
 
 Measurement arrays are views into buffers the next ``step``/``reset`` overwrites: copy what
 you keep. All quantities SI: A, V, rad/s, rad, N·m, s.
 
-Speed: the motor loops are branch-free so the compiler vectorizes them (AVX2); the sensor
-noise (3 normals per motor-step from per-motor numpy generators, drawn sensors.CHUNK steps at
-a time) costs about as much as the integration. Numbers: ``pirlhfi bench sim``.
+Speed: the motor loops are branch-free, index motors with unsigned integers and keep
+per-phase quantities in (3, n) rows, so the compiler vectorizes them (AVX2); products and
+sums contract to FMA. ``step_range`` (a tile of motors, one period) is also the plant half of
+the fused closed loop (sim/fused.py). Numbers: ``pirlhfi bench sim``.
 """
 
 from __future__ import annotations
@@ -63,7 +66,8 @@ class Measurement:
 
 _jit = numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
 # the kernels that step motors: products and sums contract to FMA instructions (one rounding,
-# chosen by the compiler from the code's structure, so scalar and SIMD lanes agree bit for bit)
+# chosen by the compiler from the code's structure, so scalar and SIMD lanes agree bit for bit);
+# compiled once each (not inlined) and called by Plant and by sim/fused.py
 _kernel = numba.njit(cache=True, nogil=True, error_model="numpy", fastmath={"contract"})
 
 
@@ -102,7 +106,7 @@ def _torque(st, p, k, saturated):
     return machine.torque_linear(st[I_D, k], st[I_Q, k], p[PSI_F], st[L_D, k], st[L_Q, k], p[N_P])
 
 
-@_jit
+@_kernel
 def _noise_range(key0, key1, j, z, k0, k1):
     """z[:, k] = the three standard normals (alpha, beta, speed) of motor k at sample j
     (sim/noise.py), for k0 <= k < k1."""
@@ -241,7 +245,7 @@ def adc_range(codes, adc, k0, k1):
         adc[k, 2] = codes[2, k]
 
 
-@_jit
+@_kernel
 def step_range(
     st, pending, duty, T_L, r, p, key0, key1, j, z, codes, n_sub, delay, saturated, k0, k1
 ):
@@ -303,7 +307,8 @@ class Plant:
 
     ``Plant(pars, n, seed, R_s=..., L_d=..., L_q=..., sigma_i=...)``: the optional per-motor
     values (scalars or (n,) arrays, SI units) override the ones in ``pars`` motor by motor,
-    e.g. R_s +15 % on some motors. Motor k's sensor noise depends on (seed, k) only.
+    e.g. R_s +15 % on some motors. Motor k's sensor noise depends on (seed, k) and the sample
+    count only, never on n.
     """
 
     def __init__(

@@ -87,6 +87,56 @@ def test_same_seed_same_run_and_blocks_equal_one_run():
         assert np.array_equal(outs[0][key], outs[1][key]), key
 
 
+class PerTick:
+    """A GoldenController seen only through the Controller interface: the Runner steps it tick
+    by tick (Controller.tick, Plant.step) instead of fusing it (sim/fused.py)."""
+
+    def __init__(self, golden: loop.GoldenController) -> None:
+        self.golden, self.n = golden, golden.n
+        self.cfgs, self.states = golden.cfgs, golden.states
+
+    def init(self, mask):
+        return self.golden.init(mask)
+
+    def tick(self, adc, w_ref, cmd, duty):
+        self.golden.tick(adc, w_ref, cmd, duty)
+
+    def load_states(self, raw):
+        self.golden.load_states(raw)
+
+
+def _mixed_run(controller, parallel=False) -> tuple[list, dict]:
+    """70 motors (two tiles) with their own angle, speed and load, external amplitude
+    commands, a restart of some motors midway, recorded and unrecorded blocks."""
+    n = 70
+    r = loop.Runner(PARS, controller, seed=5, parallel=parallel)
+    r.reset(theta_e=np.linspace(-0.6, 0.6, n))
+    w = np.linspace(-200.0, 500.0, n)
+    out = [r.advance(150, w, 4.0, vh_cmd=np.linspace(-0.2, 0.2, n))]
+    r.advance(57, 100.0, np.linspace(0.0, 9.0, n), record=False)
+    r.reset(theta_e=0.3, vh0=1.5, mask=np.arange(n) % 3 == 0)
+    out.append(r.advance(93, w[::-1], 2.0, vh_cmd=0.05))
+    return out, r.get_state()
+
+
+def test_fused_loop_equals_tick_by_tick_loop():
+    """The golden controller fused with the plant (one numba call per block, tile by tile, on
+    one or several threads) gives the same traces and final states, bit for bit, as the same
+    controller stepped tick by tick through the Controller interface."""
+    cp = CtrlPars(policy="external")
+    ref, ref_state = _mixed_run(PerTick(loop.golden(PARS, cp, 70)))
+    for parallel in (False, True):
+        got, state = _mixed_run(loop.golden(PARS, cp, 70), parallel)
+        for a, b in zip(ref, got, strict=True):
+            assert set(a) == set(b)
+            for key in a:
+                assert np.array_equal(a[key], b[key]), key
+        for key, v in ref_state["plant"].items():
+            assert np.array_equal(v, state["plant"][key]), key
+        for key, v in ref_state["ctrl"].items():
+            assert np.array_equal(v, state["ctrl"][key]), key
+
+
 def test_runner_blocks_for_an_environment_external_policy():
     """Policy 'external': each slow task adds vh_cmd; the observation's V_h entry equals the
     V_h in use, and the other entries agree with the recorded per-tick signals."""

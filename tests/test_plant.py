@@ -108,12 +108,14 @@ def max_error_vs_solve_ivp(pars, rpm, T_L, n_ticks, ode=ode_linear):
 @pytest.mark.parametrize("preset", ["table1", "lowR"])
 @pytest.mark.parametrize(("rpm", "load"), [(0.0, 0.2), (500.0, 0.5)])
 def test_matches_solve_ivp(preset, rpm, load):
-    """Default 4 substeps: < 1e-6 A and < 1e-9 of rated current (measured on Table 1 at 500 rpm,
-    half load: 1 substep 1.8e-6 A, 2: 1.1e-7, 3: 2.2e-8, 4: 6.9e-9, 8: 4.3e-10)."""
+    """Default 2 substeps: < 1e-6 A and < 5e-9 of rated current (measured on Table 1 at
+    500 rpm, half load: 1 substep 1.8e-6 A, 2: 1.1e-7 (2.0e-9 i_n), 3: 2.2e-8, 4: 6.9e-9,
+    8: 4.3e-10; the bound of 4 substeps was 1e-9 i_n)."""
     pars = quiet(SimPars.from_dict(presets.load(preset)))
+    assert pars.timing.n_substeps == 2
     err, err_w = max_error_vs_solve_ivp(pars, rpm, load * pars.motor.T_n, n_ticks=150)
     assert err < 1e-6, f"{preset} {rpm} rpm: max current error {err:.2e} A"
-    assert err < 1e-9 * pars.motor.i_n
+    assert err < 5e-9 * pars.motor.i_n
     assert err_w < 1e-6
 
 
@@ -125,13 +127,17 @@ def test_matches_solve_ivp_saturated():
     assert err_w < 1e-6
 
 
-def test_fewer_substeps_are_less_accurate():
-    """The substep count matters: one substep misses 1e-6 A where the default meets it."""
+def test_error_falls_with_the_fourth_power_of_the_substep():
+    """Classic RK4 is fourth order: halving the substep divides the error by about 16 (between
+    10 and 25, 1 -> 2 -> 4 substeps at 500 rpm)."""
     pars = quiet(SimPars())
-    one = replace(pars, timing=replace(pars.timing, n_substeps=1))
-    e1 = max_error_vs_solve_ivp(one, 500.0, 5.0, 60)[0]
-    e4 = max_error_vs_solve_ivp(pars, 500.0, 5.0, 60)[0]
-    assert e4 < e1 / 50
+    e = [
+        max_error_vs_solve_ivp(replace(pars, timing=replace(pars.timing, n_substeps=s)), 500.0,
+                               5.0, 60)[0]
+        for s in (1, 2, 4)
+    ]  # fmt: skip
+    assert 10 < e[0] / e[1] < 25
+    assert 10 < e[1] / e[2] < 25
 
 
 def run_injection(pars, V_h, offset, i_q_dc=0.0, n_settle=None, n_periods=30):

@@ -25,7 +25,9 @@ HELP = {
 
 def _options(name: str, p: argparse.ArgumentParser) -> None:
     if name in ("sim", "closed-loop"):
-        p.add_argument("--seconds", type=float, default=1.0, help="time per batch size (s)")
+        p.add_argument(
+            "--seconds", type=float, default=1.0, help="time per figure (s): the fastest 2 ms run"
+        )
         p.add_argument("--preset", default="table1", help="preset name or TOML file")
     elif name == "env":
         p.add_argument("--seconds", type=float, default=2.0, help="time per batch size (s)")
