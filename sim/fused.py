@@ -31,6 +31,7 @@ PLANT_ROWS = ("i_d", "i_q", "w_m", "theta_m", "T_e", "v_alpha", "v_beta")
 # controller quantities recorded per tick, in the order record_ctrl writes them
 RECORDED = ("i_d_meas", "i_q_meas", "v_d", "v_q", "v_alpha_cmd", "v_beta_cmd", "V_h", "w_e_hat")
 RECORDED += ("T_e_hat", "T_L_hat", "i_q_ref", "err_demod", "theta_e_hat", "carrier_phase")
+RECORDED += ("mode", "blend", "lock_events", "theta_emf", "V_h_policy")
 
 _TWO_PI_32 = 2.0 * math.pi / 4294967296.0
 
@@ -46,7 +47,7 @@ def record_ctrl(s, theta_used, phase_used, out, row, k, w_lsb) -> None:
     out[3, row, k] = s.v_q * 2.0**-Q_V
     out[4, row, k] = s.v_alpha * 2.0**-Q_V
     out[5, row, k] = s.v_beta * 2.0**-Q_V
-    out[6, row, k] = s.vh.vh * 2.0**-Q_V
+    out[6, row, k] = s.vh_app * 2.0**-Q_V  # the carrier applied: V_h (1 - blend)
     out[7, row, k] = s.obs.w * w_lsb
     out[8, row, k] = s.te_hat * 2.0**-Q_T
     out[9, row, k] = s.obs.tl * 2.0**-Q_T
@@ -54,6 +55,11 @@ def record_ctrl(s, theta_used, phase_used, out, row, k, w_lsb) -> None:
     out[11, row, k] = s.demod.e * 2.0**-Q_ERR
     out[12, row, k] = theta_used * _TWO_PI_32
     out[13, row, k] = phase_used * _TWO_PI_32
+    out[14, row, k] = s.mode
+    out[15, row, k] = s.blend * 2.0**-15
+    out[16, row, k] = s.lock.events
+    out[17, row, k] = s.emf.theta * _TWO_PI_32
+    out[18, row, k] = s.vh.vh * 2.0**-Q_V  # the amplitude law's V_h
 
 
 _kernel = numba.njit(cache=True, nogil=True, error_model="numpy", fastmath={"contract"})
