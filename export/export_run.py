@@ -12,6 +12,7 @@ failure leaves no partial output (an existing export folder is replaced only on 
 from __future__ import annotations
 
 import hashlib
+import itertools
 import json
 import os
 import shutil
@@ -31,7 +32,7 @@ __all__ = ["export", "load_actor", "save_actor"]
 
 # the MLP runtime the generated weights need (fw_mlp.h includes fw_types.h, fw_mlp.c fw_qmath.h)
 RUNTIME_FILES = ("include/fw_types.h", "include/fw_mlp.h", "include/fw_qmath.h", "src/fw_mlp.c")
-N_CHECK = 10_000  # ONNX check inputs beyond the calibration set
+N_BOX = 100_000  # uniform samples of the declared input box checked against the bound
 N_SYNTHETIC = 8192  # calibration states drawn when no recorded states are given
 
 
@@ -78,22 +79,52 @@ def _error_stats(q, x_int) -> dict:
     }
 
 
-def _check_inputs(q, x_cal: np.ndarray, seed: int) -> np.ndarray:
-    """ONNX/fixed check set: calibration inputs plus uniform random inputs over the box."""
-    rng = np.random.default_rng(seed + 1)
-    lo, hi = q.model.in_lo.astype(np.int64), q.model.in_hi.astype(np.int64)
-    rand = rng.integers(lo, hi + 1, size=(N_CHECK, len(lo)))
-    return np.concatenate([x_cal.astype(np.int64), rand]).astype(np.int16)
+def box_samples(lo, hi, n: int, seed: int) -> np.ndarray:
+    """int16 inputs of the box [lo, hi] (LSBs): its 2^n_in corners, then n drawn uniformly
+    over the integers (seeded)."""
+    lo, hi = np.asarray(lo, dtype=np.int64), np.asarray(hi, dtype=np.int64)
+    corners = np.array(list(itertools.product(*zip(lo, hi, strict=True))), dtype=np.int64)
+    rand = np.random.default_rng(seed).integers(lo, hi + 1, size=(n, len(lo)))
+    return np.concatenate([corners, rand]).astype(np.int16)
+
+
+def box_check(q, onnx_path: Path, x_box: np.ndarray, exact: float, stated: float) -> dict:
+    """The bounds against box samples: the integer reference (bit-exact with the C) vs the
+    float actor in float64 within ``exact`` (the proven bound) and vs onnxruntime within
+    ``stated`` (the proven bound + the ONNX check's allowance for float32); ``pass`` if both."""
+    from pirlhfi.export.onnx_export import run_onnx
+    from pirlhfi.export.quantize import fixed_action
+
+    stats = _error_stats(q, x_box)
+    fixed = fixed_action(q, x_box)
+    ort = run_onnx(onnx_path, x_box.astype(np.float64) * np.array(q.in_lsb))
+    vs_onnx = float(np.max(np.abs(fixed - ort)))
+    stats["max_abs_error_vs_onnx_V"] = vs_onnx
+    stats["pass"] = stats["max_abs_error_V"] <= exact and vs_onnx <= stated
+    return stats
+
+
+def bound_failure(man: dict) -> str | None:
+    """Why an export's box check failed (a sampled input beyond the stated bound), or None."""
+    f = man["fixed_vs_float"]
+    box = f["box_samples"]
+    if box["pass"]:
+        return None
+    return (
+        f"C vs float {box['max_abs_error_V']:.3g} V (vs onnxruntime "
+        f"{box['max_abs_error_vs_onnx_V']:.3g} V) on {box['n_inputs']} box samples exceeds the "
+        f"proven bound {f['bound_exact_V']:.3g} V (stated vs onnxruntime {f['bound_V']:.3g} V)"
+    )
 
 
 def manifest(
-    q, actor, src_name, src_sha, calib_name, calib, x_cal, x_check, onnx_check, onnx_ops, files,
+    q, actor, src_name, src_sha, calib_name, calib, x_cal, box, onnx_check, onnx_ops, files,
     algo="",
 ):  # fmt: skip
     """The manifest.json content (deterministic for the same inputs: no times, no paths)."""
     from pirlhfi.export.codegen import GENERATOR, format_lines, model_sha256
     from pirlhfi.export.onnx_export import OPSET
-    from pirlhfi.export.quantize import error_bound, tanh_max_error
+    from pirlhfi.export.quantize import tanh_max_error
 
     m = q.model
     n_layers = len(m.sizes) - 1
@@ -117,6 +148,8 @@ def manifest(
             "lsb_SI": q.in_lsb,
             "range_lsb": [m.in_lo.tolist(), m.in_hi.tolist()],
             "range_SI": [lo_si, hi_si],
+            "range_source": q.box_source,
+            "outside_range": "clamped to it by the firmware (fw_mlp_clamp_input)",
         },
         "output": {
             "type": "int32",
@@ -155,12 +188,20 @@ def manifest(
             "input_mean_SI": calib.mean(axis=0).tolist(),
             "clipped_fraction": clipped.tolist(),
             "activation_max": q.act_max,
-            "activation_range": [32767.0 * 2.0**-f for f in q.act_frac[1:]],
+        },
+        "activations": {
+            "proven_max": [float(np.max(b)) for b in q.act_bound],
+            "format_range": [32767.0 * 2.0**-f for f in q.act_frac[1:]],
+            "method": f"interval propagation over {_sub_boxes(q)} sub-boxes of the input range",
         },
         "fixed_vs_float": {
-            "calibration": {**_error_stats(q, x_cal), "bound_V": error_bound(q, x_cal)},
-            "check_set_incl_random_full_range": _error_stats(q, x_check),
-            "bound_note": "bound holds where float activations fit the formats (calibration)",
+            "bound_V": box["bound_V"],
+            "bound_exact_V": box["bound_exact_V"],
+            "bound_covers": "every int16 input inside input.range_lsb (any other input is "
+            "clamped into it first): |C - onnxruntime| <= bound_V, |C - float actor in exact "
+            "arithmetic| <= bound_exact_V (proven; bound_V adds onnx.bound_V for float32)",
+            "box_samples": box["samples"],
+            "calibration": _error_stats(q, x_cal),
         },
         "onnx": {
             **onnx_check,
@@ -170,6 +211,13 @@ def manifest(
         },
         "files_sha256": files,
     }
+
+
+def _sub_boxes(q) -> int:
+    from pirlhfi.export.intervals import splits_for
+
+    n = int(q.model.sizes[0])
+    return splits_for(n, q.opts.max_sub_boxes) ** n
 
 
 def _replace_dir(tmp: Path, out: Path) -> None:
@@ -247,8 +295,8 @@ def _write_export(tmp, q, actor, src_name, src_sha, states, calib_name, prefix, 
     x_cal = quantize.quantize_inputs(states, np.array(q.in_lsb), q.model.in_lo, q.model.in_hi)
     onnx_path = tmp / "actor.onnx"
     onnx_export.write_onnx(actor, onnx_path)
-    x_check = _check_inputs(q, x_cal, seed)
-    obs_check = x_check.astype(np.float64) * np.array(q.in_lsb)
+    x_box = box_samples(q.model.in_lo, q.model.in_hi, N_BOX, seed + 1)
+    obs_check = np.concatenate([x_cal, x_box]).astype(np.float64) * np.array(q.in_lsb)
     onnx_check = onnx_export.compare_with_torch(actor, onnx_path, obs_check)
     if not onnx_check["pass"]:
         raise ModelFileError(
@@ -256,10 +304,15 @@ def _write_export(tmp, q, actor, src_name, src_sha, states, calib_name, prefix, 
             f"(bound {onnx_check['bound_V']:.3g} V)"
         )
     ops = [n.op_type for n in onnx_export.load_checked(onnx_path, actor.n_obs).graph.node]
+    exact = quantize.error_bound(q)
+    stated = exact + onnx_check["bound_V"]
+    samples = box_check(q, onnx_path, x_box, exact, stated)
+    samples["seed"] = seed + 1
+    box = {"bound_V": stated, "bound_exact_V": exact, "samples": samples}
     bar.update()
     made = (
         f"weight scales {q.weight_scale}; calibration {calib_name} (N = {len(states)}); "
-        f"out_lsb {q.opts.out_lsb!r} V; act_headroom {q.opts.act_headroom!r}"
+        f"out_lsb {q.opts.out_lsb!r} V; input range {q.box_source}"
     )
     texts = codegen.generate(q, prefix, src_sha, made)
     fw = resources.files("pirlhfi.firmware_c")
@@ -270,7 +323,7 @@ def _write_export(tmp, q, actor, src_name, src_sha, states, calib_name, prefix, 
     write_bytes_atomic(tmp / MODEL_FILE, model_bytes(q.model, q.opts.out_lsb, actor.command))
     files = {p.name: hashlib.sha256(p.read_bytes()).hexdigest() for p in sorted(tmp.iterdir())}
     man = manifest(
-        q, actor, src_name, src_sha, calib_name, states, x_cal, x_check, onnx_check, ops, files,
+        q, actor, src_name, src_sha, calib_name, states, x_cal, box, onnx_check, ops, files,
         algo,
     )  # fmt: skip
     write_text_atomic(tmp / "manifest.json", json.dumps(man, indent=2, sort_keys=True) + "\n")

@@ -82,18 +82,25 @@ def load_checked(path: str | Path, n_obs: int):
     return model
 
 
+def run_onnx(path: str | Path, obs: np.ndarray) -> np.ndarray:
+    """onnxruntime (CPU) on obs [N, n_obs] (SI, passed as float32): ΔV_h [N, 1] in V."""
+    import onnxruntime as ort
+
+    sess = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
+    x = np.ascontiguousarray(obs, dtype=np.float32)
+    return sess.run([OUTPUT_NAME], {INPUT_NAME: x})[0].astype(np.float64)
+
+
 def compare_with_torch(actor, path: str | Path, obs: np.ndarray) -> dict:
     """onnxruntime vs torch on obs [N, n_obs] (SI): max and RMS abs error (V) and the bound.
 
     Bound: 1e-5 of the action range 2·dv_max.
     """
-    import onnxruntime as ort
     import torch
 
     load_checked(path, actor.n_obs)
-    sess = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
     x = np.ascontiguousarray(obs, dtype=np.float32)
-    got = sess.run([OUTPUT_NAME], {INPUT_NAME: x})[0]
+    got = run_onnx(path, x)
     with torch.no_grad():
         want = actor.eval()(torch.from_numpy(x)).numpy()
     if got.shape != want.shape:

@@ -6,8 +6,13 @@ Number formats (all power-of-two, "Qf" means real = integer · 2^-f):
   ``W1' = W1 · in_lsb/scale`` (per column), ``b1' = b1 − W1 · mean/scale``; its input format is Q0.
 - weights: int16, row i of layer l in Q(fw_i) (per output channel) or one Q(fw) for the layer
   (per layer), the larger fw with |w| ≤ 32767; bias int32 in the accumulator format Q(fw_i + fa).
-- activations: int16 Q(fa) per layer, from the calibration maximum times a headroom factor;
-  the last layer's output is the tanh input, Q(tanh_in_frac) (Q12: |z| < 8).
+- declared input box: per entry [in_lo, in_hi] in LSBs, given in SI (``in_range``) or, by
+  default, the calibration minimum and maximum widened by ``box_margin`` of their span on each
+  side; the firmware clamps every entry into it (C ``fw_mlp_clamp_input``) before layer 1.
+- activations: int16 Q(fa) per layer, the finest format that holds the layer's float range
+  proven over the whole box by interval propagation (export/intervals.py), so no activation of
+  any input inside the box saturates; the last layer's output is the tanh input,
+  Q(tanh_in_frac) (Q12: |z| < 8; beyond it tanh is 1 within 2.3e-7).
 - requantization ``sat16(rshift_round(acc, fw_i + fa − fo))``: the project's one rounding rule.
 - tanh: Q12 -> Q15 table with linear interpolation (see ``tanh_table``).
 - output: ΔV_h in LSBs of ``out_lsb`` volts, int32: ``rshift_round(y_Q15 · out_mul, out_shift)``,
@@ -29,6 +34,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from pirlhfi.export import intervals
 from pirlhfi.sim.errors import ModelFileError, ParameterError
 from pirlhfi.sim.fw_ref import mlp
 from pirlhfi.sim.fw_ref.formats import ACTOR_OUT_LSB
@@ -46,7 +52,8 @@ class QuantOptions:
 
     out_lsb: float = ACTOR_OUT_LSB  # V per LSB of the ΔV_h output integer (int32)
     weight_scale: str = "auto"  # per_layer, per_channel, or auto (the smaller max error)
-    act_headroom: float = 1.25  # activation format covers calibration max × this
+    box_margin: float = 0.25  # default input box: calibration range ± this fraction of its span
+    max_sub_boxes: int = 4096  # interval propagation cuts the box into at most this many parts
     min_weight_bits: int = 12  # keep at least this many bits of |w| when making int32 provable
     tanh_in_frac: int = 12  # tanh input Q12 int16: |z| < 8
     tanh_step_log2: int = 5  # table step 2^-5 in z: 257 entries
@@ -76,6 +83,8 @@ class Quantized:
     dropped_bits: list[int]  # bits of weight precision given up to prove int32 accumulation
     proof: list[LayerProof]
     act_max: list[float]  # calibration max |activation| per hidden layer (float), then max |z|
+    act_bound: list[np.ndarray]  # proven max |activation| per neuron over the box, then |z|
+    box_source: str  # how the input box was declared (manifest text)
     in_lsb: list[float]
     dv_max: float
     opts: QuantOptions
@@ -131,24 +140,26 @@ def fold_normalization(
     return [(w, b), *layers[1:]]
 
 
-def input_range(in_lsb: np.ndarray, in_range: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
-    """Declared input range in LSBs (int64 lo, hi), the full int16 range unless narrowed.
-
-    in_range: SI units, shape [2, n_obs] (lo row, hi row), or None.
-    """
+def input_range(in_lsb: np.ndarray, in_range) -> tuple[np.ndarray, np.ndarray]:
+    """Declared input range in LSBs (int64 lo, hi): the int16 codes inside in_range (SI units,
+    shape [2, n_obs]: lo row, hi row), clipped to int16."""
     n = in_lsb.shape[0]
-    lo = np.full(n, INT16_MIN, dtype=np.int64)
-    hi = np.full(n, INT16_MAX, dtype=np.int64)
-    if in_range is None:
-        return lo, hi
     r = np.asarray(in_range, dtype=np.float64)
     if r.shape != (2, n) or not np.all(np.isfinite(r)) or np.any(r[0] > r[1]):
         raise ParameterError(f"in_range must be finite [2, {n}] (lo <= hi per entry), got {r!r}")
-    lo = np.maximum(lo, np.ceil(r[0] / in_lsb).astype(np.int64))
-    hi = np.minimum(hi, np.floor(r[1] / in_lsb).astype(np.int64))
+    lo = np.clip(np.ceil(r[0] / in_lsb), INT16_MIN, INT16_MAX).astype(np.int64)
+    hi = np.clip(np.floor(r[1] / in_lsb), INT16_MIN, INT16_MAX).astype(np.int64)
     if np.any(lo > hi):
         raise ParameterError("in_range holds no representable int16 value for some entry")
     return lo, hi
+
+
+def calibration_box(calib: np.ndarray, in_lsb: np.ndarray, margin: float) -> np.ndarray:
+    """The default declared range (SI, [2, n_obs]): per entry the calibration minimum and
+    maximum widened by ``margin`` times their span on each side, rounded out to whole LSBs."""
+    lo, hi = calib.min(axis=0), calib.max(axis=0)
+    pad = margin * (hi - lo)
+    return np.stack([np.floor((lo - pad) / in_lsb), np.ceil((hi + pad) / in_lsb)]) * in_lsb
 
 
 def quantize_inputs(obs: np.ndarray, in_lsb: np.ndarray, lo: np.ndarray, hi: np.ndarray):
@@ -399,7 +410,9 @@ def quantize(
     """Quantize ``actor`` for int16 inputs with LSBs ``in_lsb`` (SI) calibrated on calib_obs.
 
     calib_obs: observations in SI units [N, n_obs] (recorded states), N >= 1, finite.
-    in_range: optional declared input range in SI units [2, n_obs]; default full int16.
+    in_range: optional declared input range in SI units [2, n_obs]; default the calibration
+    range widened by ``opts.box_margin`` (``calibration_box``). The activation formats and
+    ``error_bound`` hold for every int16 input inside it.
     weight_scale "auto" builds both variants and keeps the one with the smaller max error on
     the calibration set (ties: per layer).
     """
@@ -408,8 +421,10 @@ def quantize(
         raise ParameterError(
             f"weight_scale must be one of {WEIGHT_SCALES}, got {opts.weight_scale!r}"
         )
-    if not (math.isfinite(opts.act_headroom) and opts.act_headroom >= 1.0):
-        raise ParameterError(f"act_headroom must be >= 1, got {opts.act_headroom}")
+    if not (math.isfinite(opts.box_margin) and opts.box_margin >= 0.0):
+        raise ParameterError(f"box_margin must be a finite number >= 0, got {opts.box_margin}")
+    if not opts.max_sub_boxes >= 1:
+        raise ParameterError(f"max_sub_boxes must be >= 1, got {opts.max_sub_boxes}")
     layers = float_layers(actor)
     n_obs = layers[0][0].shape[1]
     mean = actor.obs_mean.detach().to(torch.float64).numpy()
@@ -424,13 +439,20 @@ def quantize(
     if not np.all(np.isfinite(calib)):
         raise ParameterError("calibration data contains NaN or infinite values")
     folded = fold_normalization(layers, mean, scale, lsb)
+    if in_range is None:
+        in_range = calibration_box(calib, lsb, opts.box_margin)
+        box_source = f"calibration min/max ± {opts.box_margin:g} × span per entry"
+    else:
+        box_source = "declared (in_range)"
     lo, hi = input_range(lsb, in_range)
     x_cal = quantize_inputs(calib, lsb, lo, hi)
-    acts = float_forward(folded, x_cal)
-    act_max = [float(np.max(np.abs(a))) for a in acts]
+    act_max = [float(np.max(np.abs(a))) for a in float_forward(folded, x_cal)]
+    splits = intervals.splits_for(n_obs, opts.max_sub_boxes)
+    ranges = intervals.layer_ranges(folded, lo, hi, splits)
+    act_bound = [np.maximum(np.abs(r_lo), np.abs(r_hi)) for r_lo, r_hi in ranges]
     act_frac = [0]
-    for amax in act_max[:-1]:
-        amax = max(amax * opts.act_headroom, 2.0**-15)
+    for bound in act_bound[:-1]:
+        amax = max(float(np.max(bound)), 2.0**-15)
         act_frac.append(int(np.floor(np.log2(INT16_MAX / amax))))
     act_frac.append(opts.tanh_in_frac)
     tab, frac_bits = tanh_table(opts.tanh_in_frac, opts.tanh_step_log2)
@@ -450,6 +472,8 @@ def quantize(
             dropped_bits=dropped,
             proof=proofs,
             act_max=act_max,
+            act_bound=act_bound,
+            box_source=box_source,
             in_lsb=[float(x) for x in lsb],
             dv_max=dv_max,
             opts=opts,
@@ -479,26 +503,38 @@ def fixed_minus_float(q: Quantized, x_int: np.ndarray) -> np.ndarray:
     return fixed_action(q, x_int) - float_action(q, x_int)
 
 
-def error_bound(q: Quantized, x_int: np.ndarray) -> float:
-    """A worst-case bound (V) on |fixed − float| for inputs whose float activations lie in the
-    formats' range (true on the calibration set by construction), by first-order propagation:
+def error_bound(q: Quantized) -> float:
+    """A worst-case bound (V) on |fixed − float| for every int16 input inside the declared box
+    (the float actor evaluated in exact arithmetic on the same int16 input), by first-order
+    propagation of the rounding errors, per sub-box of export/intervals.py (max over them):
 
-    e_l = |Ŵ_l| e_(l−1) + |Ŵ_l − W_l| max|a_(l−1)| + |b̂_l − b_l| + 2^-(fo+1)  (ReLU and
-    saturation into a range that holds the float value are 1-Lipschitz; e_0 = 0, the input is
-    exact), then dv_max (e_z + tanh table error) + output scaling and rounding + 1 LSB clamp.
-    max|a| is taken over x_int (pass the calibration inputs).
+    e_l = |Ŵ_l| e_(l−1) + |Ŵ_l − W_l| max|a_(l−1)| + |b̂_l − b_l| + 2^-(fo+1), e_0 = 0 (the
+    input is exact), with max|a| the proven per-neuron range over the sub-box. Sound because
+    every float activation lies inside its layer's format (the formats are chosen from those
+    ranges), so saturation, like ReLU, is 1-Lipschitz there; a hidden neuron whose proven
+    pre-activation maximum + e is < 0 is 0 in both (its e is 0). Then dv_max (e_z + tanh
+    table error + the tanh input saturation at |z| = 8) + output scaling and rounding + 1 LSB
+    clamp.
     """
     m = q.model
-    acts = [x_int.astype(np.float64), *float_forward(q.float_layers, x_int)]
-    e = np.zeros(int(m.sizes[0]))
+    n_layers = len(q.float_layers)
+    splits = intervals.splits_for(int(m.sizes[0]), q.opts.max_sub_boxes)
+    box_lo, box_hi = intervals.sub_boxes(m.in_lo, m.in_hi, splits)
+    pre = intervals.propagate(q.float_layers, box_lo, box_hi)
+    amax = np.maximum(np.abs(box_lo), np.abs(box_hi))  # [sub-box, neuron]
+    e = np.zeros_like(amax)
     for li, (w, b) in enumerate(q.float_layers):
         wq, bq, _ = _layer_arrays(m, li)
         fw = np.array(q.weight_frac[li], dtype=np.float64)
         fa, fo = q.act_frac[li], q.act_frac[li + 1]
         w_real = wq / np.exp2(fw)[:, None]
         b_real = bq / np.exp2(fw + fa)
-        amax = np.max(np.abs(acts[li]), axis=0)
-        e = np.abs(w_real) @ e + np.abs(w_real - w) @ amax + np.abs(b_real - b) + 2.0 ** -(fo + 1)
+        e = e @ np.abs(w_real).T + amax @ np.abs(w_real - w).T + np.abs(b_real - b)
+        e = e + 2.0 ** -(fo + 1)
+        if li < n_layers - 1:
+            p_hi = pre[li][1]
+            e = np.where(p_hi + e < 0.0, 0.0, e)
+            amax = np.maximum(p_hi, 0.0)
     tanh_err = tanh_max_error(m.tanh_table, m.tanh_frac_bits, q.opts.tanh_in_frac)
     tanh_err += 1.0 - math.tanh(INT16_MAX * 2.0**-q.opts.tanh_in_frac)  # z saturation
     k = q.dv_max / q.opts.out_lsb

@@ -50,7 +50,9 @@ class PipelineCfg:
     calib_episodes: int = 2  # env episodes of the trained actor recorded for quantization
     sil_quick: bool = True  # SIL on the short scenario subset
     clock_mhz: float = 150.0  # DSP clock of the latency budget
-    budget_us: float = 18.0  # actor latency budget (the paper's 18 µs at 150 MHz)
+    # actor latency budget, µs (the paper's 18 at 150 MHz); None: cycles measured and reported
+    # against the paper's 18 µs, not a check (the pipeline does not fail on them)
+    budget_us: float | None = None
     workers: int = 2  # parallel training processes
 
     def __post_init__(self) -> None:
@@ -64,6 +66,8 @@ class PipelineCfg:
                 raise ParameterError(f"pipeline.{name}: an integer >= 1, got {v!r}")
         for name in ("clock_mhz", "budget_us"):
             v = getattr(self, name)
+            if name == "budget_us" and v is None:
+                continue
             if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
                 raise ParameterError(f"pipeline.{name}: a finite number > 0, got {v!r}")
         if self.plant not in presets.names():

@@ -5,6 +5,12 @@ Each stage writes into its own sub-folder of OUT and finishes by writing ``done.
 same configuration, and redoes the rest (``force`` redoes everything). A killed training run is
 resumed from its checkpoint.
 
+The check stages (export: the C-vs-float bound on the sampled input box; sil: lock-step C vs
+golden; latency: emulated Cortex-M4 vs host and golden, the ISR tick within its period, the
+actor within ``pipeline.budget_us`` when one is asked for) list what failed in their summary's
+``failures``. A stage with failures writes ``failed.json`` instead of ``done.json``: it is
+reported (log, report.md, ``failures``) and redone on the next run, never reused as done.
+
 OUT/config.toml            the effective configuration
 OUT/train/<algo>_s<seed>/  one DDPG run each (pirlhfi train's folder layout)
 OUT/export/<algo>_s<seed>/ every trained actor exported: actor.onnx, the generated C,
@@ -57,9 +63,20 @@ def _done(folder: Path, cfg_hash: str) -> dict | None:
 
 
 def _finish(folder: Path, cfg_hash: str, summary: dict) -> dict:
+    """Write done.json (no failures) or failed.json (the stage's ``failures``), removing the
+    other one; returns what was written."""
     done = {"config": cfg_hash, **summary}
-    write_text_atomic(folder / "done.json", json.dumps(done, indent=1) + "\n")
+    name, other = (
+        ("failed.json", "done.json") if summary.get("failures") else ("done.json", "failed.json")
+    )
+    (folder / other).unlink(missing_ok=True)
+    write_text_atomic(folder / name, json.dumps(done, indent=1) + "\n")
     return done
+
+
+def failures(done: dict[str, dict]) -> list[str]:
+    """Every failed check of a pipeline result (``run``'s return), as ``stage: what``."""
+    return [f"{stage}: {f}" for stage, d in done.items() for f in d.get("failures", [])]
 
 
 def run_names(cfg: config_mod.RunConfig) -> list[tuple[str, int]]:
@@ -156,7 +173,10 @@ def export_trained(
 
 
 def stage_export(cfg: config_mod.RunConfig, out: Path, train_dir: Path, progress: bool) -> dict:
-    """Every trained actor -> ONNX + C in OUT/export/<run>/ (export_trained)."""
+    """Every trained actor -> ONNX + C in OUT/export/<run>/ (export_trained); a failure for
+    every export whose box samples exceed its stated bound."""
+    from pirlhfi.export.export_run import bound_failure
+
     result = {}
     for algo, seed in run_names(cfg):
         name = f"{algo}_s{seed}"
@@ -164,7 +184,8 @@ def stage_export(cfg: config_mod.RunConfig, out: Path, train_dir: Path, progress
         calib = out / f"{name}_calib_states.npy"
         man, n = export_trained(cfg, run_dir, out / name, calib, seed, progress)
         result[name] = {"source": str(run_dir), "calib_states": int(n), "manifest": man}
-    return {"runs": result, "primary": primary_run(cfg)}
+    bad = [f"{k}: {why}" for k, r in result.items() if (why := bound_failure(r["manifest"]))]
+    return {"runs": result, "primary": primary_run(cfg), "failures": bad}
 
 
 def stage_evaluate(cfg: config_mod.RunConfig, out: Path, root: Path, progress: bool) -> dict:
@@ -209,7 +230,13 @@ def stage_sil(cfg: config_mod.RunConfig, out: Path, root: Path, progress: bool) 
         progress=progress,
     )  # fmt: skip
     mismatches = {k: v["mismatch"] for k, v in summary["scenarios"].items() if v["mismatch"]}
-    return {"bit_exact": not mismatches, "mismatches": mismatches, "sil": summary}
+    bad = [f"lock-step mismatch C vs golden in scenario {k}: {_mismatch_text(m)}"
+           for k, m in mismatches.items()]  # fmt: skip
+    return {"bit_exact": not mismatches, "mismatches": mismatches, "sil": summary, "failures": bad}
+
+
+def _mismatch_text(m: dict) -> str:
+    return f"tick {m['tick']}, {m['field']} golden {m['golden']} != C {m['c']}"
 
 
 def stage_latency(cfg: config_mod.RunConfig, out: Path, root: Path, progress: bool) -> dict:
@@ -221,18 +248,85 @@ def stage_latency(cfg: config_mod.RunConfig, out: Path, root: Path, progress: bo
         _log("latency: arm-none-eabi-gcc is not installed; the Cortex-M4 budget is skipped")
         return {"skipped": "arm-none-eabi-gcc not installed (apt-get install gcc-arm-none-eabi)"}
     p = cfg.pipeline
+    budget = {} if p.budget_us is None else {"budget_us": p.budget_us}
     opts = latency.LatencyOptions(
-        export=root / "export" / primary_run(cfg), clock_mhz=p.clock_mhz, budget_us=p.budget_us
+        export=root / "export" / primary_run(cfg), clock_mhz=p.clock_mhz, **budget
     )
     result = latency.measure(opts, progress)
     write_text_atomic(out / "latency.json", json.dumps(result, indent=2, sort_keys=True) + "\n")
     write_text_atomic(out / "latency.md", latency.markdown(result))
-    return {"pass": result.get("pass"), "latency": result}
+    bad = latency_failures(result, budget_asked=p.budget_us is not None)
+    return {"pass": not bad, "budget_asked": p.budget_us is not None, "latency": result,
+            "failures": bad}  # fmt: skip
+
+
+def latency_failures(result: dict, budget_asked: bool) -> list[str]:
+    """What failed in a latency bench result: any measurement not bit-exact, the ISR tick
+    beyond its period, and (when a budget was asked for) the actor beyond it."""
+    bad = []
+    for key, m in result["measurements"].items():
+        if not m["bit_exact"]:
+            bad.append(f"{m['label']}: emulated Cortex-M4 output differs from host C / golden")
+        if (key != "actor" or budget_asked) and not m["fits"]:
+            bad.append(
+                f"{m['label']}: {m['worst_cycles']:,} cycles ({m['best_variant']}) exceed the "
+                f"budget {m['budget_cycles']:,.0f} cycles ({m['budget_us']:g} µs)"
+            )
+    return bad
+
+
+def export_section(export: dict) -> list[str]:
+    """The report's export summary: per run the model hash, the stated C-vs-float bound over
+    the declared input range and what the box samples and calibration states measured, the
+    per-layer formats and a link to the manifest (never the manifest inlined)."""
+    lines = [
+        "C vs float: the bound is proven for every int16 input inside the declared input range "
+        "(interval propagation; inputs outside are clamped into it by the firmware) and checked "
+        "on its corners plus uniform samples (integer reference = C vs onnxruntime).",
+        "",
+        "| run | model sha256 | input range | bound (V) | box samples: max vs ONNX (V) "
+        "| calibration: states, max (V) | ONNX vs torch max (V) | manifest |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for name, r in export["runs"].items():
+        m = r["manifest"]
+        f = m["fixed_vs_float"]
+        box, cal = f["box_samples"], f["calibration"]
+        lines.append(
+            f"| {name} | `{m['model_sha256'][:16]}` | {m['input']['range_source']} "
+            f"| {f['bound_V']:.2e} | {box['n_inputs']:,}: {box['max_abs_error_vs_onnx_V']:.2e} "
+            f"| {r['calib_states']:,}: {cal['max_abs_error_V']:.2e} "
+            f"| {m['onnx']['max_abs_error_V']:.1e} | [manifest](export/{name}/manifest.json) |"
+        )
+    lines += ["", "| run | layer | sizes | input Q | weight Q | output Q | accumulator |"]
+    lines += ["|---|---|---|---|---|---|---|"]
+    for name, r in export["runs"].items():
+        m = r["manifest"]
+        for k, (ly, p) in enumerate(zip(m["layers"], m["overflow_proof"], strict=True)):
+            wq = ly["weight_q"]
+            w_txt = f"Q{min(wq)}" if min(wq) == max(wq) else f"Q{min(wq)}..Q{max(wq)}"
+            lines.append(
+                f"| {name} | {k + 1} | {ly['n_in']} -> {ly['n_out']} | Q{ly['input_q']} "
+                f"| {w_txt} | Q{ly['output_q']} ({ly['activation']}) | int{p['acc_bits']} |"
+            )
+    return [*lines, ""]
 
 
 def _report(cfg: config_mod.RunConfig, out: Path, done: dict[str, dict]) -> str:
     lines = ["# pirlhfi pipeline report", ""]
     lines += [f"Configuration: `config.toml` (plant preset `{cfg.pipeline.plant}`).", ""]
+    lines += ["## Checks", ""]
+    bad = failures(done)
+    lines += [f"- FAILED {f}" for f in bad] or ["- every check passed"]
+    budget = cfg.pipeline.budget_us
+    lines += [
+        "",
+        "Checked: export (C vs float on the sampled input box within the stated bound), SIL "
+        "(lock-step C vs golden), latency (emulated Cortex-M4 vs host C and golden, ISR tick "
+        "within the control period"
+        + (f", actor within {budget:g} µs)." if budget else "; no actor budget asked for)."),
+        "",
+    ]
     lines += [
         "## Training",
         "",
@@ -250,22 +344,7 @@ def _report(cfg: config_mod.RunConfig, out: Path, done: dict[str, dict]) -> str:
     figs = sorted(p.name for p in (out / "evaluate").glob("*.png"))
     lines += [f"![{f}](evaluate/{f})" for f in figs] + [""]
     lines += ["## Export", ""]
-    lines += [
-        "| run | model sha256 | calibration states | fixed vs float on them, max / bound (V) "
-        "| ONNX vs torch max (V) | manifest |",
-        "|---|---|---|---|---|---|",
-    ]
-    for name, r in done["export"]["runs"].items():
-        m = r["manifest"]
-        cal = m["fixed_vs_float"]["calibration"]
-        lines.append(
-            f"| {name} | `{m['model_sha256'][:16]}` | {r['calib_states']} "
-            f"| {cal['max_abs_error_V']:.2e} / {cal['bound_V']:.2e} "
-            f"| {m['onnx']['max_abs_error_V']:.1e} | [manifest](export/{name}/manifest.json) |"
-        )
-    primary = done["export"]["primary"]
-    lines += ["", f"Formats of `{primary}` (the run SIL and the latency budget use):", ""]
-    lines += [f"    {f}" for f in done["export"]["runs"][primary]["manifest"]["formats"]] + [""]
+    lines += export_section(done["export"])
     sil = done["sil"]
     lines += ["## Software in the loop (C firmware + Python plant)", ""]
     verdict = "identical on every tick, every output and state field"
@@ -294,7 +373,8 @@ def run(
     force: bool = False,
     progress: bool = True,
 ) -> dict:
-    """Run every stage (reusing finished ones); returns the done.json of each stage."""
+    """Run every stage (reusing finished ones); returns the done.json (or failed.json) of each
+    stage: ``failures(result)`` lists the failed checks."""
     cfg = config_mod.load(preset_or_file, overrides)
     out = Path(out)
     try:
@@ -336,6 +416,8 @@ def run(
         folder.mkdir(parents=True, exist_ok=True)
         summary = fn(folder)
         done[name] = _finish(folder, h, {"wall_s": time.perf_counter() - t0, **summary})
+        for f in done[name].get("failures", []):
+            _log(f"{name}: FAILED: {f}")
     write_text_atomic(out / "report.md", _report(cfg, out, done))
     _log(f"report: {out / 'report.md'}")
     return done

@@ -89,9 +89,14 @@ def test_manifest_records_the_proof_and_errors(two_exports):
         assert p["acc_bits"] in (32, 64)
         assert (p["acc_bits"] == 32) == (p["abs_bound"] < 2**31)
         assert p["acc_lo"] >= -p["abs_bound"] and p["acc_hi"] <= p["abs_bound"]
-    err = man["fixed_vs_float"]["calibration"]
-    assert err["n_inputs"] == 2000 and err["max_abs_error_V"] <= err["bound_V"]
+    f = man["fixed_vs_float"]
+    assert f["calibration"]["n_inputs"] == 2000
+    assert f["calibration"]["max_abs_error_V"] <= f["bound_exact_V"] < f["bound_V"]
+    box = f["box_samples"]
+    assert box["n_inputs"] == export_run.N_BOX + 2**5 and box["pass"]
+    assert box["max_abs_error_vs_onnx_V"] <= f["bound_V"]
     assert man["onnx"]["pass"] and man["onnx"]["n_inputs"] >= 10_000
+    assert man["input"]["range_source"].startswith("calibration")
     assert man["calibration"]["source"] == "states.npy"
 
 
@@ -135,7 +140,7 @@ def test_the_export_folder_builds_alone_and_stays_within_the_bound(
     with torch.no_grad():
         want = actor(torch.from_numpy((x * lsb).astype(np.float32))).numpy()
     err = np.abs(got * man["output"]["lsb_V"] - want)
-    assert err.max() <= man["fixed_vs_float"]["calibration"]["bound_V"]
+    assert err.max() <= man["fixed_vs_float"]["bound_V"]
     assert err.max() == pytest.approx(
         man["fixed_vs_float"]["calibration"]["max_abs_error_V"], rel=1e-3
     )

@@ -124,11 +124,12 @@ def test_embedded_dvh_is_the_float_actor_within_the_quantizer_bound(exported):
     model, out_lsb, _ = actor_io.load_model(tmp / "exp")
     _, obs, out = _embedded_loop(model, out_lsb)
     x = obs[:, :, : actor.n_obs].reshape(-1, actor.n_obs)
+    x = np.clip(x, q.model.in_lo, q.model.in_hi)  # what the actor sees: clamped to its range
     with torch.no_grad():
         x_si = (x * np.array(OBS_LSB[: actor.n_obs])).astype(np.float32)  # exact: 2^-q LSBs
         ref = actor(torch.from_numpy(x_si)).numpy()[:, 0].astype(np.float64)
     fixed = out.reshape(-1) * out_lsb
-    bound = quantize.error_bound(q, x)
+    bound = quantize.error_bound(q)
     assert np.max(np.abs(fixed - ref)) <= bound + 1e-6
     assert np.unique(out).size >= 10  # the actor really acts (not a constant)
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import shutil
 import subprocess
 from pathlib import Path
@@ -179,13 +180,27 @@ def test_builds_are_warning_free(built, tmp_path, target):
     assert "-Wconversion" in res.stdout and "-Werror" in res.stdout
 
 
-def test_ubsan_reports_the_overflow_the_proof_excludes_once_the_clamp_is_removed(built, tmp_path):
-    """The sanitizer test can fail: the same all-int32 model without its input clamp overflows."""
+def test_ubsan_reports_the_overflow_the_proof_excludes_once_the_clamp_is_removed(
+    make_actor, in_lsb, rollouts, tmp_path
+):
+    """The sanitizer test can fail: a model whose layer 1 is proven int32 over its declared
+    box (mean ± 1 scale) overflows int32 once the input clamp is widened to the int16 range
+    (precondition: the int64 emulation of those inputs exceeds int32 in layer 1)."""
     if shutil.which("make") is None:
         pytest.skip("make is not installed")
-    q, _, _, x = built(5, (64, 64), True)
+    actor = make_actor(5, (64, 64), seed=7)
+    m, s = actor.obs_mean.double().numpy(), actor.obs_scale.double().numpy()
+    box = np.stack([m - s, m + s])
+    opts = Q.QuantOptions(weight_scale="per_channel")  # every row keeps 15 weight bits
+    q = Q.quantize(actor, in_lsb(5), rollouts(3000, 5, seed=2), in_range=box, opts=opts)
+    assert q.proof[0].acc_bits == 32
     full = np.full(len(q.model.in_lo), 32767, dtype=np.int16)
     unclamped = dataclasses.replace(q, model=q.model._replace(in_lo=-full - 1, in_hi=full))
+    corners = np.array(list(itertools.product((-32768, 32767), repeat=5)))
+    rand = np.random.default_rng(0).integers(-32768, 32768, size=(40_000, 5))
+    x = np.concatenate([corners, rand]).astype(np.int16)
+    w1, b1, _ = Q._layer_arrays(q.model, 0)
+    assert np.max(np.abs(x.astype(np.int64) @ w1.T + b1)) > (1 << 31) - 1
     gen = tmp_path / "gen"
     gen.mkdir()
     for name, text in codegen.generate(unclamped, "actor", "0" * 64, "no clamp").items():
@@ -193,7 +208,7 @@ def test_ubsan_reports_the_overflow_the_proof_excludes_once_the_clamp_is_removed
     build = tmp_path / "build"
     cmd = ["make", "-s", "-C", str(FW), "host-sanitized", f"GEN_DIR={gen}", f"BUILD_DIR={build}"]
     subprocess.run(cmd, check=True, capture_output=True, text=True)
-    (tmp_path / "in.bin").write_bytes(x[:40_000].astype("=i2").tobytes())
+    (tmp_path / "in.bin").write_bytes(x.astype("=i2").tobytes())
     res = subprocess.run(
         [str(build / "asan" / "mlp_driver"), str(tmp_path / "in.bin"), str(tmp_path / "out.bin")],
         capture_output=True,

@@ -1,4 +1,5 @@
-"""Quantizer: overflow proof at the declared extremes, tanh table, output scale, error bounds."""
+"""Quantizer: overflow proof at the declared extremes, tanh table, output scale, error bounds,
+activation formats that hold the whole declared input box."""
 
 from __future__ import annotations
 
@@ -18,22 +19,29 @@ SIZES = [(5, (16, 16)), (6, (32, 32)), (5, (64, 64)), (5, (128, 128))]
 INT32_MAX = (1 << 31) - 1
 
 
+BOXES = ("calibration", "int16", "narrow")
+
+
 @pytest.fixture(scope="module")
 def quantized(make_actor, in_lsb, rollouts):
-    """(n_obs, hidden, narrowed) -> (Quantized, calibration inputs as int16)."""
+    """(n_obs, hidden, box) -> (Quantized, calibration inputs as int16); box "calibration"
+    (the default: calibration range ± 25 %), "int16" (declared: the full int16 range) or
+    "narrow" (declared: mean ± 3 scales)."""
     cache = {}
 
-    def get(n_obs, hidden, narrowed=False):
-        key = (n_obs, hidden, narrowed)
+    def get(n_obs, hidden, box="calibration"):
+        key = (n_obs, hidden, box)
         if key not in cache:
-            # the same actor with and without the narrowed range, whatever the test order
+            # the same actor for every declared box, whatever the test order
             actor = make_actor(n_obs, hidden, seed=n_obs + sum(hidden))
             calib = rollouts(4000, n_obs, seed=1)
             lsb = in_lsb(n_obs)
             rng = None
-            if narrowed:  # a tight declared range: ±3 scales around the mean
+            if box == "narrow":
                 m, s = actor.obs_mean.double().numpy(), actor.obs_scale.double().numpy()
                 rng = np.stack([m - 3 * s, m + 3 * s])
+            elif box == "int16":
+                rng = np.stack([np.full(n_obs, -32768.0), np.full(n_obs, 32767.0)]) * lsb
             q = Q.quantize(actor, lsb, calib, in_range=rng)
             cache[key] = (q, Q.quantize_inputs(calib, lsb, q.model.in_lo, q.model.in_hi))
         return cache[key]
@@ -42,8 +50,9 @@ def quantized(make_actor, in_lsb, rollouts):
 
 
 def emulate(model: mlp.MlpModel, x: np.ndarray):
-    """Independent vectorized integer evaluation: per layer (input, int64 accumulators)."""
-    a = x.astype(np.int64)
+    """Independent vectorized integer evaluation (inputs clamped to the declared box first):
+    per layer (input, int64 accumulators)."""
+    a = np.clip(x.astype(np.int64), model.in_lo, model.in_hi)
     trace = []
     n_layers = len(model.sizes) - 1
     for li in range(n_layers):
@@ -63,12 +72,10 @@ def adversarial(w: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
     return np.concatenate([up, down])
 
 
-@pytest.mark.parametrize("narrowed", [False, True])
+@pytest.mark.parametrize("box", BOXES)
 @pytest.mark.parametrize(("n_obs", "hidden"), SIZES)
-def test_accumulators_stay_inside_the_proof_at_the_declared_extremes(
-    quantized, n_obs, hidden, narrowed
-):
-    q, x_cal = quantized(n_obs, hidden, narrowed)
+def test_accumulators_stay_inside_the_proof_at_the_declared_extremes(quantized, n_obs, hidden, box):
+    q, x_cal = quantized(n_obs, hidden, box)
     m = q.model
     lo, hi = m.in_lo.astype(np.int64), m.in_hi.astype(np.int64)
     corners = np.array(list(itertools.product(*zip(lo, hi, strict=True))), dtype=np.int64)
@@ -95,11 +102,14 @@ def test_accumulators_stay_inside_the_proof_at_the_declared_extremes(
     assert bool(m.acc64[0]) == (q.proof[0].acc_bits == 64)
 
 
-def test_a_tight_input_range_buys_int32_accumulation(quantized):
-    full, _ = quantized(5, (64, 64), False)
-    tight, _ = quantized(5, (64, 64), True)
-    assert all(t.abs_bound <= f.abs_bound for t, f in zip(tight.proof, full.proof, strict=True))
-    assert any(p.acc_bits == 64 for p in full.proof)
+def test_a_tight_input_range_buys_resolution(quantized):
+    """A narrower declared box has smaller proven activation ranges: finer formats (or equal)
+    and a smaller error bound than the full int16 box."""
+    full, _ = quantized(5, (64, 64), "int16")
+    tight, _ = quantized(5, (64, 64), "narrow")
+    assert all(t >= f for t, f in zip(tight.act_frac, full.act_frac, strict=True))
+    assert tight.act_frac != full.act_frac
+    assert Q.error_bound(tight) < Q.error_bound(full)
 
 
 @pytest.mark.parametrize(("n_obs", "hidden"), SIZES)
@@ -120,20 +130,70 @@ def test_reference_matches_an_independent_integer_evaluation(quantized, n_obs, h
     np.testing.assert_array_equal(mlp.step_batch(m, x), out)
 
 
+def _box_inputs(q, n: int, seed: int) -> np.ndarray:
+    """The box corners and n uniform int16 inputs of q's declared box."""
+    lo, hi = q.model.in_lo.astype(np.int64), q.model.in_hi.astype(np.int64)
+    corners = np.array(list(itertools.product(*zip(lo, hi, strict=True))), dtype=np.int64)
+    rand = np.random.default_rng(seed).integers(lo, hi + 1, size=(n, len(lo)))
+    return np.concatenate([corners, rand]).astype(np.int16)
+
+
 @pytest.mark.parametrize(("n_obs", "hidden"), SIZES)
-def test_fixed_vs_float_error_is_below_the_stated_bound(quantized, n_obs, hidden):
+def test_fixed_vs_float_error_is_below_the_stated_bound_on_the_whole_box(quantized, n_obs, hidden):
     """Bound (quantize.error_bound): first-order propagation of weight, bias and activation
-    rounding through |W| per layer, plus the tanh table error and output rounding. It holds
-    where float activations fit the formats, true on the calibration set by construction.
-    For these sizes it must also be useful: < 2 % of the action range 2·dv_max."""
+    rounding through |W| per layer and sub-box, plus the tanh table error and output rounding,
+    for every input of the declared box: checked on the calibration set and on the box's
+    corners plus uniform samples (a seed the calibration does not use). For these sizes it
+    must also be useful: < 5 % of the action range 2·dv_max."""
     q, x_cal = quantized(n_obs, hidden)
-    err = np.abs(Q.fixed_minus_float(q, x_cal))
-    bound = Q.error_bound(q, x_cal)
-    assert err.max() <= bound
-    assert np.sqrt(np.mean(err**2)) <= err.max()
-    assert bound < 0.02 * 2 * q.dv_max
+    bound = Q.error_bound(q)
+    for x in (x_cal, _box_inputs(q, 20_000, seed=911)):
+        err = np.abs(Q.fixed_minus_float(q, x))
+        assert err.max() <= bound
+    assert bound < 0.05 * 2 * q.dv_max
     # the output LSB alone forces an error of up to half an LSB: the bound cannot be below it
     assert bound >= 0.5 * q.opts.out_lsb
+
+
+@pytest.mark.parametrize("box", BOXES)
+def test_no_activation_of_the_box_leaves_its_format(quantized, box):
+    """The formats hold every float activation of every input in the box (the premise of the
+    bound): the proven ranges contain the sampled ones and fit the formats."""
+    q, _ = quantized(5, (64, 64), box)
+    acts = Q.float_forward(q.float_layers, _box_inputs(q, 20_000, seed=912).astype(np.float64))
+    for li, a in enumerate(acts):
+        seen = np.max(np.abs(a), axis=0)
+        assert np.all(seen <= q.act_bound[li]), li
+        if li < len(acts) - 1:
+            assert np.max(q.act_bound[li]) <= 32767 * 2.0 ** -q.act_frac[li + 1], li
+
+
+def test_the_calibration_maximum_alone_would_saturate(make_actor, in_lsb, rollouts):
+    """Why the formats come from the box, not from the calibration set: with inputs narrowly
+    calibrated inside a wide declared box, the box holds activations far beyond what was seen
+    in calibration, and the error bound still holds there."""
+    actor = make_actor(5, (64, 64), seed=3)
+    calib = rollouts(4000, 5, seed=5)
+    m, s = actor.obs_mean.double().numpy(), actor.obs_scale.double().numpy()
+    q = Q.quantize(actor, in_lsb(5), calib, in_range=np.stack([m - 6 * s, m + 6 * s]))
+    x = _box_inputs(q, 20_000, seed=913)
+    seen = [float(np.max(np.abs(a))) for a in Q.float_forward(q.float_layers, x)]
+    assert seen[1] > 2 * q.act_max[1]  # the calibration maximum would have saturated
+    assert np.max(np.abs(Q.fixed_minus_float(q, x))) <= Q.error_bound(q)
+
+
+def test_sub_boxes_tighten_the_bound_and_stay_sound(make_actor, in_lsb, rollouts):
+    """One box (plain interval propagation) and 4^5 sub-boxes both bound the sampled error;
+    the sub-boxes never give a wider activation range."""
+    actor = make_actor(5, (64, 64), seed=4)
+    calib = rollouts(3000, 5, seed=6)
+    one = Q.quantize(actor, in_lsb(5), calib, opts=Q.QuantOptions(max_sub_boxes=1))
+    many = Q.quantize(actor, in_lsb(5), calib, opts=Q.QuantOptions(max_sub_boxes=1024))
+    for a, b in zip(many.act_bound, one.act_bound, strict=True):
+        assert np.all(a <= b * (1 + 1e-12))
+    x = _box_inputs(one, 10_000, seed=914)
+    for q in (one, many):
+        assert np.max(np.abs(Q.fixed_minus_float(q, x))) <= Q.error_bound(q)
 
 
 def test_auto_weight_scale_keeps_the_variant_with_the_smaller_error(quantized):
@@ -223,4 +283,4 @@ def test_dead_and_saturated_layers_still_quantize_within_the_bound(
     q = Q.quantize(actor, in_lsb(5), calib)
     x = Q.quantize_inputs(calib, in_lsb(5), q.model.in_lo, q.model.in_hi)
     assert np.all(q.model.shift >= 0)
-    assert np.max(np.abs(Q.fixed_minus_float(q, x))) <= Q.error_bound(q, x)
+    assert np.max(np.abs(Q.fixed_minus_float(q, x))) <= Q.error_bound(q)

@@ -1,4 +1,7 @@
-"""`pirlhfi export RUN_OR_CHECKPOINT --out DIR`: ONNX, quantized C actor and manifest.json."""
+"""`pirlhfi export RUN_OR_CHECKPOINT --out DIR`: ONNX, quantized C actor and manifest.json.
+
+Exit 1 when a sampled input of the declared range exceeds the stated C-vs-float bound (the
+files are written; manifest.json's fixed_vs_float.box_samples says by how much)."""
 
 from __future__ import annotations
 
@@ -26,8 +29,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="LSB of each int16 observation entry in SI units, comma-separated "
         "(default: the golden controller's observation LSBs, formats.OBS_LSB)",
     )
-    parser.add_argument("--in-lo", type=_floats, default=None, help="declared input minimum (SI)")
-    parser.add_argument("--in-hi", type=_floats, default=None, help="declared input maximum (SI)")
+    parser.add_argument(
+        "--in-lo",
+        type=_floats,
+        default=None,
+        help="declared input minimum (SI; default the calibration minimum - 25 %% of its span)",
+    )
+    parser.add_argument(
+        "--in-hi",
+        type=_floats,
+        default=None,
+        help="declared input maximum (SI; default the calibration maximum + 25 %% of its span)",
+    )
     parser.add_argument(
         "--out-lsb",
         type=float,
@@ -85,8 +98,7 @@ def run(args: argparse.Namespace) -> int:
         seed=args.seed,
         progress=True,
     )
-    _summary(args, man)
-    return 0
+    return _summary(args, man)
 
 
 def _run_sized(args: argparse.Namespace, in_range, opts) -> int:
@@ -110,19 +122,29 @@ def _run_sized(args: argparse.Namespace, in_range, opts) -> int:
         seed=args.seed, progress=True, in_lsb=args.in_lsb, in_range=in_range, opts=opts,
         prefix=args.prefix,
     )  # fmt: skip
-    _summary(args, man)
+    code = _summary(args, man)
     print(sizing.markdown(man["sizing"]))
-    return 0
+    return code
 
 
-def _summary(args: argparse.Namespace, man: dict) -> None:
-    """Print the one-screen export summary."""
-    err = man["fixed_vs_float"]["calibration"]
+def _summary(args: argparse.Namespace, man: dict) -> int:
+    """Print the one-screen export summary; 1 when the box check failed (printed), else 0."""
+    import sys
+
+    from pirlhfi.export.export_run import bound_failure
+
+    f = man["fixed_vs_float"]
+    cal, box = f["calibration"], f["box_samples"]
     print(f"wrote {args.out}: model sha256 {man['model_sha256'][:16]}")
     for line in man["formats"]:
         print(f"  {line}")
     print(
-        f"  fixed vs float on calibration: max {err['max_abs_error_V']:.3g} V, "
-        f"RMS {err['rms_error_V']:.3g} V (bound {err['bound_V']:.3g} V); "
+        f"  C vs float, bound {f['bound_V']:.3g} V over the input range "
+        f"({man['input']['range_source']}): max {box['max_abs_error_V']:.3g} V on "
+        f"{box['n_inputs']} box samples, {cal['max_abs_error_V']:.3g} V on calibration; "
         f"ONNX vs torch max {man['onnx']['max_abs_error_V']:.3g} V"
     )
+    why = bound_failure(man)
+    if why:
+        print(f"error: check failed: {why}", file=sys.stderr)
+    return 1 if why else 0

@@ -1,7 +1,9 @@
 """`pirlhfi pipeline [--preset quick|paper|saturated] [--out DIR]`: the main job.
 
-Train -> evaluate -> export -> SIL -> latency budget -> report in DIR (see pirlhfi.pipeline); each stage reuses its
-finished output when rerun, ``--force`` redoes them all.
+Train -> export -> evaluate -> SIL -> latency budget -> report in DIR (see pirlhfi.pipeline);
+each stage reuses its finished output when rerun, ``--force`` redoes them all. Exit 1 when a
+check failed (each printed as ``error: check failed: STAGE: what``); a failed stage is redone
+on the next run, not reused.
 """
 
 from __future__ import annotations
@@ -30,10 +32,15 @@ def overrides(args: argparse.Namespace) -> dict:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Run the pipeline; prints where the report is."""
+    """Run the pipeline; prints where the report is and every failed check (exit 1)."""
+    import sys
+
     from pirlhfi import pipeline
 
-    pipeline.run(
+    done = pipeline.run(
         args.preset, args.out, overrides(args), force=args.force, progress=not args.no_progress
     )
-    return 0
+    bad = pipeline.failures(done)
+    for f in bad:
+        print(f"error: check failed: {f}", file=sys.stderr)
+    return 1 if bad else 0
