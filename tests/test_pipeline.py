@@ -1,4 +1,5 @@
-"""The main job end to end on a reduced budget: artifacts, report sections, reuse, errors."""
+"""The main job end to end on a reduced budget: artifacts, report sections, reuse, errors, and
+exit codes that hold (a failed check exits 1, says which, and is redone on a rerun)."""
 
 from __future__ import annotations
 
@@ -6,8 +7,9 @@ from pathlib import Path
 
 import pytest
 
-from pirlhfi import pipeline
+from pirlhfi import config, pipeline
 from pirlhfi.cli import main
+from pirlhfi.export.harness import c_controller
 from pirlhfi.sim.errors import ModelFileError
 
 SMALL = {
@@ -100,3 +102,72 @@ def test_an_unwritable_output_folder_is_one_clear_error(tmp_path: Path, capsys) 
 def test_an_unknown_preset_is_one_clear_error(capsys) -> None:
     assert main(["config", "show", "--preset", "no-such-preset"]) == 2
     assert "unknown preset" in capsys.readouterr().err
+
+
+def test_a_sil_mismatch_exits_1_says_so_and_is_redone_on_a_rerun(
+    run_dir: Path, tmp_path: Path, capsys, monkeypatch
+) -> None:
+    """The SIL stage with the deliberately wrong C build (FW_PERTURB_K_ADV, the one the
+    lock-step tests use) in the otherwise finished small pipeline: exit 1 naming the stage and
+    the mismatch, report.md says FAILED, no done.json; a rerun runs SIL again and fails again."""
+    import shutil
+
+    out = tmp_path / "copy"
+    shutil.copytree(run_dir, out)
+    (out / "sil" / "done.json").unlink()
+    preset = tmp_path / "small.toml"
+    preset.write_text(config.show(config.load("quick", SMALL)), encoding="utf-8")
+    build = c_controller.build_ctrl
+
+    def perturbed(build_dir=None, defines=(), actor=None):
+        return build(build_dir, (*defines, "FW_PERTURB_K_ADV=1"), actor)
+
+    monkeypatch.setattr(c_controller, "build_ctrl", perturbed)
+    argv = ["pipeline", "--preset", str(preset), "--out", str(out), "--no-progress"]
+    for _ in range(2):
+        assert main(argv) == 1
+        cap = capsys.readouterr()
+        assert "sil: running" in cap.out and "train: reusing" in cap.out
+        assert "error: check failed: sil: lock-step mismatch C vs golden" in cap.err
+        assert not (out / "sil" / "done.json").exists()
+        assert (out / "sil" / "failed.json").is_file()
+        assert "- FAILED sil: lock-step mismatch" in (out / "report.md").read_text()
+    monkeypatch.undo()  # the correct build: the stage passes and is done again
+    assert main(argv) == 0
+    assert (out / "sil" / "done.json").is_file() and not (out / "sil" / "failed.json").exists()
+    assert "- every check passed" in (out / "report.md").read_text()
+
+
+def test_a_latency_budget_fails_only_when_one_is_asked_for(run_dir: Path) -> None:
+    """The actor's cycles against a budget it misses by one cycle: a failure when the budget
+    was asked for, none otherwise; a bit-exactness miss always fails."""
+    import json
+
+    lat = json.loads((run_dir / "latency" / "done.json").read_text())
+    if "skipped" in lat:
+        pytest.skip(lat["skipped"])
+    result = lat["latency"]
+    actor = result["measurements"]["actor"]
+    actor["budget_cycles"], actor["fits"] = actor["worst_cycles"], True
+    assert pipeline.latency_failures(result, budget_asked=True) == []
+    actor["budget_cycles"], actor["fits"] = actor["worst_cycles"] - 1, False
+    assert pipeline.latency_failures(result, budget_asked=False) == []
+    (why,) = pipeline.latency_failures(result, budget_asked=True)
+    assert f"{actor['worst_cycles']:,} cycles" in why
+    result["measurements"]["tick"]["bit_exact"] = False
+    assert len(pipeline.latency_failures(result, budget_asked=False)) == 1
+
+
+def test_an_export_beyond_its_stated_bound_is_a_failed_check(run_dir: Path) -> None:
+    import json
+
+    man = json.loads((run_dir / "export" / "pirl_s0" / "manifest.json").read_text())
+    assert (
+        pipeline.failures({"export": json.loads((run_dir / "export" / "done.json").read_text())})
+        == []
+    )
+    from pirlhfi.export.export_run import bound_failure
+
+    assert bound_failure(man) is None
+    man["fixed_vs_float"]["box_samples"]["pass"] = False
+    assert "exceeds the proven bound" in bound_failure(man)
