@@ -14,16 +14,13 @@ from __future__ import annotations
 import hashlib
 import itertools
 import json
-import os
-import shutil
-import tempfile
 from dataclasses import asdict
 from importlib import resources
 from pathlib import Path
 
 import numpy as np
 
-from pirlhfi.sim.atomic import write_bytes_atomic, write_text_atomic
+from pirlhfi.sim.atomic import write_bytes_atomic, write_dir_atomic, write_text_atomic
 from pirlhfi.sim.errors import ModelFileError, ParameterError
 from pirlhfi.sim.fw_ref.formats import OBS_LSB
 from pirlhfi.train.actor_io import MODEL_FILE, actor_meta, load_actor, model_bytes, save_actor
@@ -220,17 +217,6 @@ def _sub_boxes(q) -> int:
     return splits_for(n, q.opts.max_sub_boxes) ** n
 
 
-def _replace_dir(tmp: Path, out: Path) -> None:
-    """Rename tmp to out; an existing out (an earlier export) is swapped away and removed."""
-    if out.exists():
-        old = Path(tempfile.mkdtemp(prefix=f".{out.name}.old.", dir=out.parent))
-        os.replace(out, old / out.name)
-        os.replace(tmp, out)
-        shutil.rmtree(old)
-    else:
-        os.replace(tmp, out)
-
-
 def export(
     source: str | Path,
     out: str | Path,
@@ -246,7 +232,7 @@ def export(
 
     calib: recorded observations (.npy [N, n_obs], SI); default: synthetic states (seed).
     in_lsb: int16 observation LSBs (SI); default ``default_in_lsb``. in_range: declared input
-    range [2, n_obs] (SI); default the full int16 range. opts: quantize.QuantOptions (default
+    range [2, n_obs] (SI); default the calibration range widened by opts.box_margin. opts: quantize.QuantOptions (default
     QuantOptions(): the controller's output LSB).
     """
     from tqdm import tqdm
@@ -269,21 +255,14 @@ def export(
     with tqdm(total=3, desc="export", disable=not progress, unit="step") as bar:
         q = quantize.quantize(actor, lsb, states, in_range, opts or quantize.QuantOptions())
         bar.update()
-        out.parent.mkdir(parents=True, exist_ok=True)
-        tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o777 & ~umask)  # mkdtemp makes it 0700; the export is an ordinary folder
-        try:
-            algo = str(actor_meta(source).get("algo", ""))
-            man = _write_export(
+        algo = str(actor_meta(source).get("algo", ""))
+        man = write_dir_atomic(
+            out,
+            lambda tmp: _write_export(
                 tmp, q, actor, Path(source).name, src_sha, states, calib_name, prefix, seed, bar,
                 algo,
-            )  # fmt: skip
-            _replace_dir(tmp, out)
-        except BaseException:
-            shutil.rmtree(tmp, ignore_errors=True)
-            raise
+            ),
+        )  # fmt: skip
         bar.update()
     return man
 

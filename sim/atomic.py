@@ -1,8 +1,10 @@
-"""Write files so that a crash never leaves a half-written one: temp file, fsync, rename."""
+"""Write files so that a crash never leaves a half-written one: temp file, fsync, rename; and
+folders so that a failure never leaves a partial one: temp folder, rename over the old."""
 
 from __future__ import annotations
 
 import os
+import shutil
 import tempfile
 from collections.abc import Callable
 from pathlib import Path
@@ -40,3 +42,26 @@ def write_text_atomic(path: str | Path, text: str) -> None:
 def write_bytes_atomic(path: str | Path, data: bytes) -> None:
     """Atomically write ``data`` to ``path``."""
     write_atomic(path, lambda p: p.write_bytes(data))
+
+
+def write_dir_atomic(out: str | Path, write: Callable[[Path], object]):
+    """Call ``write(tmp_dir)`` on a new folder beside ``out``, then rename it to ``out`` (an
+    existing ``out`` is swapped away and removed); on any error the temp folder is removed and
+    ``out`` is left as it was. Returns what ``write`` returned."""
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
+    os.chmod(tmp, 0o777 & ~_umask())  # mkdtemp makes it 0700; give an ordinary folder's mode
+    try:
+        result = write(tmp)
+        if out.exists():
+            old = Path(tempfile.mkdtemp(prefix=f".{out.name}.old.", dir=out.parent))
+            os.replace(out, old / out.name)
+            os.replace(tmp, out)
+            shutil.rmtree(old)
+        else:
+            os.replace(tmp, out)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return result

@@ -104,20 +104,29 @@ def build_ctrl(
     build_dir: str | Path | None = None,
     defines: tuple[str, ...] = (),
     actor: ExportedActor | None = None,
+    root: Path | None = None,
+    cfg_c: Path | None = None,
 ) -> ModuleType:
     """Compile the controller + timing wrappers (+ the actor's weights); returns the cffi
     module (``.ffi``, ``.lib``). defines: extra ``NAME=VALUE`` preprocessor definitions (e.g.
-    ``FW_PERTURB_K_ADV=1``, the deliberately wrong build of the lock-step test). Cached by a
-    hash of every input."""
+    ``FW_PERTURB_K_ADV=1``, the deliberately wrong build of the lock-step test). root: the
+    firmware folder whose include/ and src/ are built (default firmware_c; a bundle of
+    export/bundle.py). cfg_c: a generated ``ctrl_cfg.c`` to compile in, declared by the
+    ``ctrl_cfg.h`` beside it (then ``lib.ctrl_cfg`` is its const cfg). Cached by a hash of
+    every input."""
     fw = firmware_dir()
-    sources = [*ctrl_sources(), fw / "tools" / "sil_timing.c"]
-    headers = [*ctrl_headers(), fw / "tools" / "sil_timing.h"]
-    includes = [fw / "include", fw / "tools"]
+    sources = [*ctrl_sources(root), fw / "tools" / "sil_timing.c"]
+    headers = [*ctrl_headers(root), fw / "tools" / "sil_timing.h"]
+    includes = [(root or fw) / "include", fw / "tools"]
     name = "fw_ctrl_sil"
     if actor is not None:
         sources.append(actor.folder / f"{actor.prefix}_weights.c")
         headers.append(actor.folder / f"{actor.prefix}_weights.h")
         name += "_actor"
+    if cfg_c is not None:
+        sources.append(cfg_c)
+        headers.append(cfg_c.with_suffix(".h"))
+        name += "_cfg"
     if defines:
         name += "_def"
     return cbuild.build(
