@@ -41,12 +41,13 @@ from pirlhfi.sim.errors import ParameterError
 from pirlhfi.sim.fw_ref import ctrl, formats
 from pirlhfi.sim.params import SimPars
 
-__all__ = ["CFG_NAME", "LIB", "read_sizes", "write"]
+__all__ = ["CFG_NAME", "LIB", "PORT_OBJECT", "read_sizes", "write"]
 
 LIB = "pirlhfi_fw"  # library name: build/libpirlhfi_fw.a, CMake target pirlhfi_fw
 CFG_NAME = "ctrl_cfg"  # the const fw_ctrl_cfg_t of generated/ctrl_cfg.c
 GENERATOR = f"pirlhfi {__version__} firmware bundle"
 ACTOR_PREFIX = "actor"  # the port template links actor_model (actor_weights.h)
+PORT_OBJECT = "cortex_m_isr_example.o"  # the template's object: sized, not in the library
 
 
 def _tool_version(cc: str) -> str | None:
@@ -190,7 +191,7 @@ def _sizes_table(sizes: dict[str, dict[str, int]] | None, toolchain: str | None)
             f"| {name} | {s['text']:,} | {s['data']:,} | {s['bss']:,} | {s['flash']:,} "
             f"| {s['ram']:,} |"
         )
-        if name != "cortex_m_isr_example.o":
+        if name != PORT_OBJECT:
             total = {k: total[k] + s[k] for k in total}
     lines.append(
         f"| library total | {total['text']:,} | {total['data']:,} | {total['bss']:,} "

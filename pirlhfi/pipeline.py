@@ -23,6 +23,8 @@ OUT/sil/                   the first PIRL run's export in the loop: lock-step
 OUT/latency/               Cortex-M4 cycles of the actor and the ISR tick vs the budget
                            (latency.json, latency.md); skipped, and said so, without
                            arm-none-eabi-gcc
+OUT/firmware/bundle/       the first PIRL run's export as the firmware folder for a DSP
+                           project (export/bundle.py; its README quotes the latency cycles)
 OUT/report.md              everything above in one page
 """
 
@@ -43,7 +45,7 @@ from pirlhfi import config as config_mod
 from pirlhfi.sim.atomic import write_atomic, write_bytes_atomic, write_text_atomic
 from pirlhfi.sim.errors import ParameterError
 
-STAGES: tuple[str, ...] = ("train", "export", "evaluate", "sil", "latency", "report")
+STAGES: tuple[str, ...] = ("train", "export", "evaluate", "sil", "latency", "firmware", "report")
 
 
 def _log(msg: str) -> None:
@@ -260,6 +262,28 @@ def stage_latency(cfg: config_mod.RunConfig, out: Path, root: Path, progress: bo
             "failures": bad}  # fmt: skip
 
 
+def stage_firmware(cfg: config_mod.RunConfig, out: Path, root: Path, progress: bool) -> dict:
+    """The export SIL and the latency budget used, as a firmware bundle (export/bundle.py) in
+    OUT/firmware/bundle/: the plant's cfg with the pipeline's tuning, the actor, the latency
+    stage's cycles when it ran."""
+    from pirlhfi.export import bundle
+    from pirlhfi.export.harness.c_controller import load_export
+
+    actor = load_export(root / "export" / primary_run(cfg))
+    lat = root / "latency" / "latency.json"
+    meta = bundle.write(
+        out / "bundle", cfg.pars, actor.ctrl(cfg.ctrl), cfg.pipeline.plant, actor,
+        lat if lat.is_file() else None,
+    )  # fmt: skip
+    sizes = meta["object_sizes"]
+    flash = (
+        None
+        if sizes is None
+        else sum(v["flash"] for k, v in sizes.items() if k != bundle.PORT_OBJECT)
+    )
+    return {"files": len(meta["files_sha256"]), "library_flash_bytes": flash, "bundle": meta}
+
+
 def latency_failures(result: dict, budget_asked: bool) -> list[str]:
     """What failed in a latency bench result: any measurement not bit-exact, the ISR tick
     beyond its period, and (when a budget was asked for) the actor beyond it."""
@@ -363,6 +387,16 @@ def _report(cfg: config_mod.RunConfig, out: Path, done: dict[str, dict]) -> str:
         lines += [f"Skipped: {lat['skipped']}.", ""]
     else:
         lines += [(out / "latency" / "latency.md").read_text(encoding="utf-8").strip(), ""]
+    fw = done["firmware"]
+    flash = fw["library_flash_bytes"]
+    lines += ["## Firmware bundle", ""]
+    lines += [
+        f"[firmware/bundle/](firmware/bundle/README.md): {fw['files']} files, the controller "
+        f"and the `{done['export']['primary']}` actor as a static library for a DSP project"
+        + ("" if flash is None else f" ({flash:,} bytes of flash, arm-none-eabi-gcc -O2)")
+        + "; its README has the call order, timing, formats, sizes and cycles.",
+        "",
+    ]
     return "\n".join(lines)
 
 
@@ -400,6 +434,7 @@ def run(
         "evaluate": lambda d: stage_evaluate(cfg, d, out, progress),
         "sil": lambda d: stage_sil(cfg, d, out, progress),
         "latency": lambda d: stage_latency(cfg, d, out, progress),
+        "firmware": lambda d: stage_firmware(cfg, d, out, progress),
     }
     done: dict[str, dict] = {}
     for name, fn in stages.items():

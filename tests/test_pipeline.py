@@ -38,10 +38,13 @@ def test_every_stage_writes_its_artifacts_and_the_report_has_every_section(run_d
     sil = (run_dir / "sil" / "done.json").read_text(encoding="utf-8")
     assert '"bit_exact": true' in sil
     assert (run_dir / "sil" / "sil.json").is_file()
+    assert (run_dir / "firmware" / "bundle" / "README.md").is_file()
+    assert (run_dir / "firmware" / "bundle" / "generated" / "actor_weights.c").is_file()
     latency = (run_dir / "latency" / "done.json").read_text(encoding="utf-8")
     assert (run_dir / "latency" / "latency.md").is_file() or '"skipped"' in latency
     report = (run_dir / "report.md").read_text(encoding="utf-8")
-    for section in ("## Training", "## Evaluation", "## Export", "## Software in the loop"):
+    for section in ("## Checks", "## Training", "## Evaluation", "## Export", "## Software in the loop",
+                    "## Firmware bundle"):  # fmt: skip
         assert section in report, section
     assert "## Latency budget" in report
     assert "fixed 2 V" in report and "PIRL" in report
