@@ -31,6 +31,7 @@ OUT/report.md              everything above in one page
 from __future__ import annotations
 
 import json
+import os
 import shutil
 import time
 from collections.abc import Callable
@@ -336,9 +337,15 @@ def export_section(export: dict) -> list[str]:
     return [*lines, ""]
 
 
-def _report(cfg: config_mod.RunConfig, out: Path, done: dict[str, dict]) -> str:
+def _report(cfg: config_mod.RunConfig, out: Path, done: dict[str, dict], load: float) -> str:
     lines = ["# pirlhfi pipeline report", ""]
     lines += [f"Configuration: `config.toml` (plant preset `{cfg.pipeline.plant}`).", ""]
+    walls = ", ".join(f"{k} {d['wall_s']:.0f}" for k, d in done.items())
+    lines += [
+        f"Wall time per stage (s; a reused stage shows the run that made it): {walls}; 1-min "
+        f"load average {load:.1f} at the start of this run ({os.cpu_count()} cores).",
+        "",
+    ]
     lines += ["## Checks", ""]
     bad = failures(done)
     lines += [f"- FAILED {f}" for f in bad] or ["- every check passed"]
@@ -387,6 +394,13 @@ def _report(cfg: config_mod.RunConfig, out: Path, done: dict[str, dict]) -> str:
         lines += [f"Skipped: {lat['skipped']}.", ""]
     else:
         lines += [(out / "latency" / "latency.md").read_text(encoding="utf-8").strip(), ""]
+        if not lat["budget_asked"]:
+            lines += [
+                "No actor budget was asked for (`pipeline.budget_us` off): the table's "
+                '"fits" and the bench\'s "pass" compare the actor with the paper\'s 18 µs '
+                "and are not a pipeline check.",
+                "",
+            ]
     fw = done["firmware"]
     flash = fw["library_flash_bytes"]
     lines += ["## Firmware bundle", ""]
@@ -410,6 +424,7 @@ def run(
     """Run every stage (reusing finished ones); returns the done.json (or failed.json) of each
     stage: ``failures(result)`` lists the failed checks."""
     cfg = config_mod.load(preset_or_file, overrides)
+    load = os.getloadavg()[0]
     out = Path(out)
     try:
         out.mkdir(parents=True, exist_ok=True)
@@ -453,6 +468,6 @@ def run(
         done[name] = _finish(folder, h, {"wall_s": time.perf_counter() - t0, **summary})
         for f in done[name].get("failures", []):
             _log(f"{name}: FAILED: {f}")
-    write_text_atomic(out / "report.md", _report(cfg, out, done))
+    write_text_atomic(out / "report.md", _report(cfg, out, done, load))
     _log(f"report: {out / 'report.md'}")
     return done
