@@ -37,7 +37,7 @@ from pirlhfi.export.firmware import port_template, target_headers, target_source
 from pirlhfi.export.harness.c_controller import ExportedActor
 from pirlhfi.sim.atomic import write_dir_atomic
 from pirlhfi.sim.ctrl_pars import CtrlPars, build_cfg
-from pirlhfi.sim.errors import ParameterError
+from pirlhfi.sim.errors import ModelFileError, ParameterError
 from pirlhfi.sim.fw_ref import ctrl, formats
 from pirlhfi.sim.params import SimPars
 
@@ -401,11 +401,31 @@ def write(
         )
     if (actor is None) != (cp.policy != "actor"):
         raise ParameterError(f"policy {cp.policy!r} with{'out' if actor is None else ''} an actor")
+    if actor is not None:
+        man = json.loads((actor.folder / "manifest.json").read_text(encoding="utf-8"))
+        if "box_samples" not in man.get("fixed_vs_float", {}):
+            raise ModelFileError(
+                f"{actor.folder}: the manifest has no C-vs-float bound over a declared input "
+                "range (an export of an older pirlhfi)",
+                hint="export the run again",
+            )
     lat = lat_sha = None
     if latency is not None:
-        raw = Path(latency).read_bytes()
-        lat, lat_sha = json.loads(raw), hashlib.sha256(raw).hexdigest()
+        lat, lat_sha = _read_latency(Path(latency))
     return write_dir_atomic(out, lambda tmp: _fill(tmp, pars, cp, preset, actor, lat, lat_sha))
+
+
+def _read_latency(path: Path) -> tuple[dict, str]:
+    """A latency bench result (pirlhfi bench latency --out) and the sha256 of its bytes."""
+    try:
+        raw = path.read_bytes()
+        lat, sha = json.loads(raw), hashlib.sha256(raw).hexdigest()
+        _cycles_section(lat, sha)  # every field the README quotes is there
+    except (OSError, ValueError, KeyError, TypeError, AttributeError) as e:
+        raise ParameterError(
+            f"--latency {path}: not a `pirlhfi bench latency` result ({e!r})"
+        ) from e
+    return lat, sha
 
 
 def _fill(tmp: Path, pars, cp, preset, actor, latency, latency_sha) -> dict:

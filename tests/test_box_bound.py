@@ -80,3 +80,20 @@ def test_the_exported_c_is_the_integer_reference_on_box_samples(export_dir, cbui
         )
     model, _, _ = load_model(export_dir)
     np.testing.assert_array_equal(got, mlp.step_batch(model, x))
+
+
+def test_an_export_whose_samples_exceed_its_bound_exits_1(
+    make_actor, tmp_path, capsys, monkeypatch
+):
+    """The check can fail: with the bound replaced by one below a single output LSB, the box
+    samples exceed it; `pirlhfi export` still writes the files, says so and exits 1."""
+    from pirlhfi.cli import main
+    from pirlhfi.export import quantize
+
+    export_run.save_actor(make_actor(6, (16, 16), seed=2), tmp_path / "run")
+    monkeypatch.setattr(quantize, "error_bound", lambda q: 1e-6)
+    assert main(["export", str(tmp_path / "run"), "--out", str(tmp_path / "exp")]) == 1
+    assert "error: check failed: C vs float" in capsys.readouterr().err
+    man = json.loads((tmp_path / "exp" / "manifest.json").read_text())
+    assert man["fixed_vs_float"]["box_samples"]["pass"] is False
+    assert export_run.bound_failure(man) is not None

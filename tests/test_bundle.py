@@ -185,3 +185,8 @@ def test_a_bundle_without_an_actor_and_bad_folders(tmp_path) -> None:
     with pytest.raises(ParameterError, match="not a bundle folder"):
         bundle.write(blocker, PARS, CtrlPars(), "table1")
     assert (blocker / "x.txt").read_text() == "mine"
+    bad = tmp_path / "latency.json"
+    bad.write_text('{"measurements": {}}')
+    with pytest.raises(ParameterError, match="not a `pirlhfi bench latency` result"):
+        bundle.write(tmp_path / "new", PARS, CtrlPars(), "table1", latency=bad)
+    assert not (tmp_path / "new").exists()
