@@ -22,9 +22,14 @@ def test_simulate_writes_trace_and_metrics(tmp_path):
     k = round(0.1 / 1e-4)
     rms = metrics.rms_position_error_deg(arrays["theta_e"][k:], arrays["theta_e_hat"][k:])
     assert abs(summary["rms_pos_err_deg"] - rms) < 1e-9
-    assert summary["lock_losses"] == 0 and summary["vh_mean"] == 2.0
+    assert summary["lock_losses"] == 0
+    # the applied carrier: the law's 2 V times (1 - the handover weight)
+    assert abs(summary["vh_mean"] - float(np.mean(arrays["V_h"][k:]))) < 1e-12
     with np.load(out / "ctrl_trace.npz", allow_pickle=False) as z:
         assert z["w_e_hat"].shape == arrays["theta_e"].shape
+        assert np.all(z["V_h_policy"] == 2.0)
+        applied = 2.0 * (1.0 - z["blend"][k:])
+        assert np.allclose(arrays["V_h"][k:], applied, atol=2.0**-10)
     assert SimPars().motor.R_s == meta["pars"]["motor"]["R_s"]
 
 

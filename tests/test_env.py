@@ -13,7 +13,7 @@ from gymnasium.utils.env_checker import check_env
 from gymnasium.vector import AutoresetMode
 
 import pirlhfi.train  # noqa: F401  (registers the environment)
-from pirlhfi.sim.ctrl_pars import CtrlPars
+from pirlhfi.sim.ctrl_pars import CtrlPars, paper_setup
 from pirlhfi.sim.errors import ParameterError
 from pirlhfi.sim.fw_ref.formats import OBS_LSB
 from pirlhfi.sim.machine import HEADROOM_V, load_limit_table
@@ -109,7 +109,7 @@ def test_observation_is_what_the_controller_forms():
 
 def test_action_is_clipped_quantized_and_applied():
     # lock_deg near 180 °: no lock-loss reset may hide the bound at 0.5 V
-    delta = CtrlPars(vh_command="delta")  # the paper's ΔV_h command
+    delta = paper_setup(CtrlPars(vh_command="delta"))  # the paper's ΔV_h command, no pulses
     env = HfiAmplitudeVecEnv(2, EnvConfig(vh0_min=2.0, vh0_max=2.0, lock_deg=179.0), None, delta)
     _, info = env.reset(seed=0)
     assert np.all(info["V_h"] == 2.0)

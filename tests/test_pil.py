@@ -348,12 +348,17 @@ def test_isr_tick_on_arm_in_lockstep_with_golden_and_host(tmp_path: Path) -> Non
         assert tick["host_c_mismatch"] is None
         assert r["mismatches_vs_golden"] == 0 and tick["bit_exact"]
         assert r["cycles_fast_tick"]["central"] > 0
-        assert tick["share_of_period"] == pytest.approx(
-            r["cycles"]["central"] / tick["budget_cycles"]
-        )
         fz = tick["worst_case_inputs"]["variants"]["O2"]
         assert fz["mismatches_vs_golden"] == 0 and fz["bit_exact"]
-        assert fz["cycles_fast_tick"]["central"] >= r["cycles_fast_tick"]["central"]
+        worst = max(r["cycles"]["central"], fz["cycles"]["central"])
+        assert tick["worst_cycles"] == worst
+        assert tick["share_of_period"] == pytest.approx(worst / tick["budget_cycles"])
+    # in the paper's setup (no start-up) the fuzzed ticks cost at least the episode's
+    fz = m["tick"]["worst_case_inputs"]["variants"]["O2"]
+    assert (
+        fz["cycles_fast_tick"]["central"]
+        >= m["tick"]["variants"]["O2"]["cycles_fast_tick"]["central"]
+    )
     paper, full = m["tick"]["variants"]["O2"], m["tick_drive"]["variants"]["O2"]
     assert paper["cycles_slow_tick"]["central"] > paper["cycles_fast_tick"]["central"]
     assert paper["cycles"]["central"] == paper["cycles_slow_tick"]["central"]

@@ -1,5 +1,6 @@
-"""DDPG hyperparameters of one training run (paper 3.4.1 defaults); no torch import, so the run
-configuration (pirlhfi.config) loads without it."""
+"""DDPG/TD3 hyperparameters of one training run (the product's defaults; the paper's 3.4.1
+setup is the paper preset); no torch import, so the run configuration (pirlhfi.config) loads
+without it."""
 
 from __future__ import annotations
 
@@ -14,7 +15,9 @@ __all__ = ["DDPGConfig"]
 
 @dataclass(frozen=True)
 class DDPGConfig:
-    """Hyperparameters of a run (paper 3.4.1 defaults; actor/critic lr are CleanRL's)."""
+    """Hyperparameters of a run: the product's learner (README 'Learned amplitude': TD3, γ 0.9,
+    CAPS, skipped episode starts, validation); the paper preset pins 3.4.1's DDPG; actor/critic
+    lr are CleanRL's."""
 
     algo: str = "pirl"  # "pirl" or "rl" (reward.ALGOS): the run's label; make_env sets λ
     seed: int = 0

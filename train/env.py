@@ -1,15 +1,16 @@
 """The HFI-amplitude environment: N motors (plant + golden controller) as one gymnasium VectorEnv.
 
 One step is one 1 ms action (``timing.n_slow`` = 10 controller ticks of 100 µs). An episode is
-``n_steps`` = 300 steps (0.3 s), unless the observer loses lock.
+``n_steps`` = 800 steps (0.8 s; the paper's 300 in the paper preset), unless the observer loses
+lock.
 
 - **Action**: the controller's amplitude command (CtrlPars.vh_command, the attribute
   ``command``), quantized (Q10 V) into its external input and read by its 1 ms task on the
   first tick of the step:
-  - "delta" (the paper's): ΔV_h in [−dv_max, dv_max] V per step, dv_max = 0.25 V (the paper's
-    exploration σ is 0.2 V; 0.25 V crosses the 0.5-4 V range in 14 steps of 300); the
-    controller applies V_h = clip(V_h + ΔV_h, 0.5 V, 4 V) (eq. 9);
-  - "target": the target V_h as an offset from the centre of [vh_min, vh_max], within ± half
+  - "delta" (the paper's, the paper preset): ΔV_h in [−dv_max, dv_max] V per step, dv_max =
+    0.25 V (the paper's exploration σ is 0.2 V; 0.25 V crosses the 0.5-4 V range in 14 steps
+    of 300); the controller applies V_h = clip(V_h + ΔV_h, 0.5 V, 4 V) (eq. 9);
+  - "target" (the default): the target V_h as an offset from the centre of [vh_min, vh_max], within ± half
     its width (the action bound ``dv_max`` is then 1.75 V at the defaults); the controller moves
     V_h toward it by at most CtrlPars.vh_slew (0.25 V) per step (fw_ref/vh_law.py).
 - **Observation** eq. (6) [i_d, i_q, ω_e, T_e, T_L] (A, A, rad/s electrical, N·m, N·m) and, with
@@ -28,7 +29,7 @@ One step is one 1 ms action (``timing.n_slow`` = 10 controller ticks of 100 µs)
   of the controller's initial estimate 0, V_h uniform in [vh0_min, vh0_max] (default the
   controller's clip range, 0.5-4 V; the controller's per-motor initial amplitude), speed reference and load from
   sim/profiles.py's seeded random draws over the episode (speed levels 0-500 rpm, load levels
-  0..T_max, each a start level and env.events, 1-3, steps or ramps), T_max the largest load in [0, T_n] that
+  0..T_max, each a start level and env.events, default 0-1, steps or ramps), T_max the largest load in [0, T_n] that
   the 48 V limit allows at the profile's top speed (machine.voltage_margin >= HEADROOM_V = 2 V
   with V_h = 4 V: the current loop needs dynamic headroom; with less, fixed 2 V loses lock).
   Optional per-episode randomization (``EnvConfig.rand_*``): R_s and L_d, L_q uniform within
@@ -47,8 +48,8 @@ One step is one 1 ms action (``timing.n_slow`` = 10 controller ticks of 100 µs)
   the controller's own signals for the residual). Every term is in ``infos``.
 - **Lock loss**: |θ_e − θ̂_e| > lock_deg (45° e) on any tick of a step terminates the episode
   (not while the start-up pulses run: the estimate is the prior until they end);
-  that step's reward is reward.lock_penalty = r_min / (1 − γ) = −2000 at γ = 0.99 (never better than
-  staying in the episode). Truncation after n_steps (bootstrap on truncation, not termination).
+  that step's reward is reward.lock_penalty = r_min / (1 − γ) = −200 at γ = 0.9 (never better
+  than staying in the episode). Truncation after n_steps (bootstrap on truncation, not termination).
 - **Autoreset**: ``AutoresetMode.SAME_STEP``: an ended episode's motor restarts in the same
   step; ``infos["final_obs"][i]`` (where ``infos["_final_obs"][i]``) is its last observation.
 - **Seeding**: ``reset(seed=s)`` seeds the env's one numpy Generator and, from it, the plant's

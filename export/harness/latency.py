@@ -136,6 +136,10 @@ def tick_measurement(
             r = measure_tick(cw, iw, opt, o.wait_states, o.build_dir)
             r["bit_exact"] = r["mismatches_vs_golden"] == 0 and host_w.mismatch is None
             fuzz[opt] = r
+    # the worst case is over both input sets: the fuzzed ticks drive the saturation branches,
+    # the episode the start-up's completion and the mode changes, which fuzzing does not reach
+    if best in fuzz:
+        worst = max(worst, fuzz[best]["cycles"][o.band])
     return {
         "label": label or "ISR tick (fw_ctrl_step, no actor)",
         "ticks": len(ins),

@@ -14,8 +14,11 @@ FLAGS = ("episodes", "num_envs", "updates_per_transition", "learning_starts", "c
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """Register the training options; unset flags take the config's values (the paper's
-    defaults of pirlhfi.train.ddpg_config unless the config file's [train] says otherwise)."""
+    """Register the training options; unset flags take the config's values (the defaults of
+    pirlhfi.train.ddpg_config unless the config file's [train] says otherwise)."""
+    from pirlhfi.train.ddpg_config import DDPGConfig
+
+    d = DDPGConfig()
     parser.add_argument(
         "--algo", choices=("pirl", "rl"), default="pirl", help="λ of the reward or 0"
     )
@@ -29,12 +32,20 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default="table1",
         help="preset name or TOML file (plant sections, [ctrl], [env], [train]); default table1",
     )
-    parser.add_argument("--episodes", type=int, help="episode budget (default 4000)")
+    parser.add_argument("--episodes", type=int, help=f"episode budget (default {d.episodes})")
     parser.add_argument("--obs", choices=("paper", "paper+vh"), help="default paper+vh")
-    parser.add_argument("--num-envs", type=int, help="motors stepped together (default 16)")
-    parser.add_argument("--updates-per-transition", type=float, help="default 1")
-    parser.add_argument("--learning-starts", type=int, help="warm-up transitions (default 10000)")
-    parser.add_argument("--checkpoint-every", type=int, help="episodes (default 100)")
+    parser.add_argument(
+        "--num-envs", type=int, help=f"motors stepped together (default {d.num_envs})"
+    )
+    parser.add_argument(
+        "--updates-per-transition", type=float, help=f"default {d.updates_per_transition}"
+    )
+    parser.add_argument(
+        "--learning-starts", type=int, help=f"warm-up transitions (default {d.learning_starts})"
+    )
+    parser.add_argument(
+        "--checkpoint-every", type=int, help=f"episodes (default {d.checkpoint_every})"
+    )
     parser.add_argument(
         "--stop-at-convergence", action="store_true", help="end when Algorithm 1's rule fires"
     )
