@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from c_actor import c_actor_outputs
 
 from pirlhfi.export import cbuild, export_run, sizing
 from pirlhfi.export.onnx_export import run_onnx
@@ -67,17 +68,8 @@ def test_the_exported_c_is_the_integer_reference_on_box_samples(export_dir, cbui
         [export_dir / n for n in ("fw_types.h", "fw_mlp.h", "actor_weights.h")],
         build_dir=cbuild_dir,
     )
-    ffi, lib = mod.ffi, mod.lib
     x = np.ascontiguousarray(_box(man, 2000, SEED + 1))
-    got = np.zeros((len(x), 1), dtype=np.int32)
-    scratch = ffi.new("int16_t[]", lib.ACTOR_SCRATCH_LEN)
-    for k in range(len(x)):
-        lib.fw_mlp_step(
-            ffi.addressof(lib.actor_model),
-            ffi.from_buffer("int16_t[]", x[k]),
-            scratch,
-            ffi.from_buffer("int32_t[]", got[k]),
-        )
+    got = c_actor_outputs(mod, x)
     model, _, _ = load_model(export_dir)
     np.testing.assert_array_equal(got, mlp.step_batch(model, x))
 

@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+from c_actor import c_actor_outputs
 
 from pirlhfi import cli
 from pirlhfi.commands import export as cmd_export
@@ -126,16 +127,7 @@ def test_the_export_folder_builds_alone_and_stays_within_the_bound(
     lsb = np.array(man["input"]["lsb_SI"])
     lo, hi = (np.array(v) for v in man["input"]["range_lsb"])
     x = Q.quantize_inputs(rollouts(2000, 5, seed=4), lsb, lo, hi)  # the states.npy of the export
-    ffi, lib = mod.ffi, mod.lib
-    scratch = ffi.new("int16_t[]", lib.ACTOR_SCRATCH_LEN)
-    got = np.zeros((len(x), 1), dtype=np.int32)
-    for k in range(len(x)):
-        lib.fw_mlp_step(
-            ffi.addressof(lib.actor_model),
-            ffi.from_buffer("int16_t[]", x[k]),
-            scratch,
-            ffi.from_buffer("int32_t[]", got[k]),
-        )
+    got = c_actor_outputs(mod, x)
     actor, _ = export_run.load_actor(run_dir)
     with torch.no_grad():
         want = actor(torch.from_numpy((x * lsb).astype(np.float32))).numpy()

@@ -18,13 +18,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+from toy_env import A_MAX, A_MIN, make_toy_env, toy_validate
 
 from pirlhfi.sim.errors import ParameterError
 from pirlhfi.train import checkpoint
 from pirlhfi.train.ddpg import LOG_COLUMNS, DDPGConfig, Learner, converged, train
-
-sys.path.insert(0, str(Path(__file__).parent))
-from toy_env import A_MAX, A_MIN, make_toy_env, toy_validate
 
 # 4 envs; random warm-up episodes lose lock within tens of steps, learnt ones last 300 steps.
 SHORT = DDPGConfig(  # the paper's DDPG (no TD3, CAPS, skip or validation), 1 update/transition
