@@ -91,7 +91,7 @@ def test_the_normalized_spec_reads_back_and_the_committed_experiment_is_valid() 
         spec = sweep.load_spec(path)
         assert sweep.parse_spec(tomllib.loads(spec.toml())) == spec
     docs = sweep.load_spec(DOCS)
-    assert docs.presets == ("table1", "saturated", "ipm48") and len(docs.runs()) == 18
+    assert docs.presets == ("table1", "saturated", "ipm48") and len(docs.runs()) == 30
     assert not docs.evaluate.quick and docs.evaluate.seeds == 2
     assert docs.config("table1", "base").pipeline.calib_episodes == 8  # the spec's override
     assert docs.config("ipm48", "base").ctrl.vh_max == config.load("ipm48").ctrl.vh_max
