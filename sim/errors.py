@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import numpy as np
+
 
 class PirlhfiError(Exception):
     """A user-facing failure: bad input, a missing or corrupt file, a missing tool.
@@ -31,3 +33,14 @@ class ToolMissingError(PirlhfiError):
     """An external tool (a compiler, an emulator) that this step needs is not installed."""
 
     exit_code = 4
+
+
+def finite_array(x, name: str, ndim: int) -> np.ndarray:
+    """x as a float64 array of ndim dimensions with only finite entries, else ParameterError
+    naming ``name`` and what is wrong."""
+    a = np.asarray(x, dtype=np.float64)
+    if a.ndim != ndim:
+        raise ParameterError(f"{name}: expected a {ndim}-D array, got shape {a.shape}")
+    if not np.all(np.isfinite(a)):
+        raise ParameterError(f"{name}: contains NaN or inf")
+    return a

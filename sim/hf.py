@@ -35,26 +35,17 @@ from __future__ import annotations
 
 import numpy as np
 
-from pirlhfi.sim.errors import ParameterError
+from pirlhfi.sim.errors import ParameterError, finite_array
 from pirlhfi.sim.params import IronLossPars, MotorPars
 
 __all__ = ["carrier_hf", "copper_loss", "harmonics", "iron_loss", "iron_loss_density"]
 __all__ += ["mean_square", "torque_pp"]
 
 
-def _finite(x, name: str, ndim: int = 2) -> np.ndarray:
-    a = np.asarray(x, dtype=np.float64)
-    if a.ndim != ndim:
-        raise ParameterError(f"{name}: expected a {ndim}-D array, got shape {a.shape}")
-    if not np.all(np.isfinite(a)):
-        raise ParameterError(f"{name}: contains NaN or inf")
-    return a
-
-
 def carrier_hf(x, M: int) -> np.ndarray:
     """Causal HF part of x (M + K, N) for its last K samples, (K, N): see the module docstring.
     Exact nulling of any signal of period dividing M samples plus an affine trend."""
-    a = _finite(x, "x")
+    a = finite_array(x, "x", 2)
     k = a.shape[0] - M
     if M < 2 or k < 1:
         raise ParameterError(
@@ -69,8 +60,8 @@ def harmonics(x_hf, phase, n_harm: int, L: int, ends) -> np.ndarray:
     """Carrier harmonics c_h (complex, (H, S, N)) of x_hf over the windows [e − L, e) for each
     end index e in ends (S,); x_hf, phase: (K, N) over the same ticks; L must span a whole
     number of carrier periods (the caller's duty, see the module docstring)."""
-    x = _finite(x_hf, "x_hf")
-    ph = _finite(phase, "phase")
+    x = finite_array(x_hf, "x_hf", 2)
+    ph = finite_array(phase, "phase", 2)
     e = np.asarray(ends, dtype=np.int64)
     if x.shape != ph.shape:
         raise ParameterError(f"harmonics: x_hf {x.shape} and phase {ph.shape} differ")

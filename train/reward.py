@@ -45,7 +45,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from pirlhfi.sim import hf
-from pirlhfi.sim.errors import ParameterError
+from pirlhfi.sim.errors import ParameterError, finite_array
 from pirlhfi.sim.metrics import carrier_ma_length, position_error
 from pirlhfi.sim.params import MotorPars
 
@@ -106,15 +106,6 @@ def lock_penalty(rp: RewardPars, gamma: float) -> float:
     return rp.r_min / (1.0 - gamma)
 
 
-def _finite(x, name: str, ndim: int = 2) -> np.ndarray:
-    a = np.asarray(x, dtype=np.float64)
-    if a.ndim != ndim:
-        raise ParameterError(f"{name}: expected a {ndim}-D array, got shape {a.shape}")
-    if not np.all(np.isfinite(a)):
-        raise ParameterError(f"{name}: contains NaN or inf")
-    return a
-
-
 def history(rp: RewardPars, T_s: float, f_h: float, n_slow: int) -> int:
     """Ticks of history ``step_costs`` needs before the first step: the carrier pattern M of
     the causal HF filter, plus (mode "carrier") the demodulation window beyond the step. Also
@@ -148,7 +139,7 @@ def step_costs(
     ticks are history before the first step. motor: the plant's parameters (the iron-loss
     model and the inductances of the flux), R_s its (per-motor) true resistance (Ω)."""  # fmt: skip
     need = history(rp, T_s, f_h, n_slow)
-    a = {k: _finite(sig[k], k) for k in ("theta_e", "theta_e_hat", "T_e", "i_d", "i_q")}
+    a = {k: finite_array(sig[k], k, 2) for k in ("theta_e", "theta_e_hat", "T_e", "i_d", "i_q")}
     ticks = a["T_e"].shape[0] - n_hist
     if n_hist < need or ticks < n_slow or ticks % n_slow:
         raise ParameterError(
@@ -169,7 +160,7 @@ def step_costs(
     L = rp.window
     back = L - n_slow  # window ticks before the first step
     hf_part = {k: hf.carrier_hf(a[k][n_hist - back - M :], M) for k in ("T_e", "i_d", "i_q")}
-    phase = _finite(sig["carrier_phase"], "carrier_phase")[n_hist - back :]
+    phase = finite_array(sig["carrier_phase"], "carrier_phase", 2)[n_hist - back :]
     ends = back + n_slow * np.arange(1, S + 1)
     c = {k: hf.harmonics(x, phase, rp.n_harm, L, ends) for k, x in hf_part.items()}
     tail = np.lib.stride_tricks.sliding_window_view(phase, M, axis=0)[ends - M]  # (S, N, M)
@@ -189,8 +180,12 @@ def voltage_residuals(i_d, i_q, v_d, v_q, w_e, motor: MotorPars, T_s: float):
     r_d = v_d − R_s ī_d − L_d Δi_d/T_s + ω_e L_q ī_q,
     r_q = v_q − R_s ī_q − L_q Δi_q/T_s − ω_e (L_d ī_d + ψ_f).
     """
-    d, q = _finite(i_d, "i_d"), _finite(i_q, "i_q")
-    vd, vq, w = _finite(v_d, "v_d"), _finite(v_q, "v_q"), _finite(w_e, "w_e")
+    d, q = finite_array(i_d, "i_d", 2), finite_array(i_q, "i_q", 2)
+    vd, vq, w = (
+        finite_array(v_d, "v_d", 2),
+        finite_array(v_q, "v_q", 2),
+        finite_array(w_e, "w_e", 2),
+    )
     k = vd.shape[0]
     if d.shape != q.shape or d.shape[0] != k + 1 or vd.shape != vq.shape or vd.shape != w.shape:
         raise ParameterError(
