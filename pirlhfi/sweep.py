@@ -738,7 +738,7 @@ def _markdown(s: dict) -> str:
     lines += ["Per preset × variant × algorithm × policy (the float actor, the exported integer "
               "actor): mean ± std over the training seeds of each run's evaluation (means over "
               "its noise seeds, the nominal scenarios; torque ripple: the loaded steady ones). "
-              "J / best constant: the issue #13 yardstick (≤ 1.01: within 1 % of the best "
+              "J / best constant: the learner's yardstick (≤ 1.01: within 1 % of the best "
               "constant V_h); headroom captured: (J_best const − J) / (J_best const − J_oracle).",
               ""]  # fmt: skip
     lines += [
