@@ -234,6 +234,44 @@ def test_fuzzed_inputs_through_the_state_machine_identical(mod, kind):
     assert acts >= {1, 2, 3} and modes == {0, 1, 2, 3}
 
 
+@pytest.mark.parametrize("kind", ["random", "closed-loop"])
+def test_paper_setup_skips_the_emf_observer_and_keeps_every_output(mod, kind):
+    """With handover and lock recovery off the EMF observer does not run (ctrl.emf_used). The
+    same cfg with the detector enabled but unable to trip takes the drive path (the observer
+    runs and is pinned every tick, the detector every slow task) and must give the same
+    duties and the same state outside the observer, e_emf and the detector's counters; the C
+    equals the golden model on both paths."""
+    from pirlhfi.export.harness import lockstep
+    from pirlhfi.export.harness.pil_isr import episode_inputs
+    from pirlhfi.sim.ctrl_pars import build_cfg
+
+    skip = build_cfg(paper_setup(CtrlPars()), LINEAR, 1)
+    run = skip.copy()
+    run["lock"] = build_cfg(CtrlPars(), LINEAR, 1)["lock"]
+    never = (1 << 31) - 1
+    for f in ("tl_trip", "e_trip", "v_pol"):
+        run["lock"][f] = never  # no condition can hold; EMF needs a blend (handover is off)
+    assert not ctrl.emf_used(skip[0]) and ctrl.emf_used(run[0])
+    if kind == "random":
+        ins = fuzz_inputs("random", 3000, seed=4)
+    else:
+        ins = episode_inputs(3000, 0, paper_setup(CtrlPars()))[1]
+    hist = {}
+    for name, cfg in (("skip", skip), ("run", run)):
+        st, _, hist[name], out = lockstep.golden_run(cfg, ins)
+        assert st == 0
+        hist[name + "_duty"] = out["duty"]
+        res = lockstep.lockstep_inputs(mod, cfg, ins)
+        assert res.status_c == 0 and res.mismatch is None, str(res.mismatch)
+    assert np.array_equal(hist["skip_duty"], hist["run_duty"])
+    others = [f for f in ctrl.ctrl_state_t.names if f not in ("emf", "e_emf", "lock")]
+    for f in others:
+        assert np.array_equal(hist["skip"][f], hist["run"][f]), f
+    assert np.all(hist["skip"]["emf"]["theta"] == 0) and np.all(hist["skip"]["e_emf"] == 0)
+    assert np.count_nonzero(hist["run"]["emf"]["theta"]) > len(ins) // 2  # it did run
+    assert hist["run"]["lock"]["events"][-1] == 0
+
+
 def test_state_machine_sanitizer_clean(tmp_path):
     """The ASan + UBSan build of the controller over the same fuzz with the tripping
     detector: no sanitizer report, the same bytes as the golden model."""

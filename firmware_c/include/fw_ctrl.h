@@ -160,6 +160,11 @@ int32_t fw_ctrl_actor_ok(const fw_mlp_model_t *actor);
 fw_status_t fw_ctrl_init(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t *restrict c,
                          const fw_mlp_model_t *actor);
 
+/** 1 if the back-EMF observer can affect an output: the handover may blend its angle in
+ * (ho.enabled) or the lock-loss detector may read it and reseed from it (lock.enabled); with
+ * both off fw_ctrl_step does not run it (s->emf and s->e_emf keep their init values). */
+int32_t fw_ctrl_emf_used(const fw_ctrl_cfg_t *c);
+
 /** T_e_hat = 1.5 n_p (psi_f i_q + (L_d - L_q) i_d i_q), nominal parameters, Q10 N·m. */
 int32_t fw_ctrl_torque_estimate(const fw_ctrl_cfg_t *c, int64_t i_d, int64_t i_q);
 

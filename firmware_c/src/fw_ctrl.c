@@ -103,6 +103,11 @@ fw_status_t fw_ctrl_init(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t *restr
     return st;
 }
 
+int32_t fw_ctrl_emf_used(const fw_ctrl_cfg_t *c)
+{
+    return (c->ho.enabled != 0 || c->lock.enabled != 0) ? 1 : 0;
+}
+
 int32_t fw_ctrl_torque_estimate(const fw_ctrl_cfg_t *c, int64_t i_d, int64_t i_q)
 {
     int64_t t = fw_rshift_round(i_q * c->k_t, 16);
@@ -243,7 +248,9 @@ void fw_ctrl_slow_step(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t *restric
     fw_sqdemod_set_vh(&s->sq, &c->sq, vh);
     if (s->mode != FW_CTRL_DETECT) {
         s->blend = (int32_t)fw_handover_weight(&c->ho, s->blend, w_avg);
-        fw_ctrl_supervise(s, c, e_abs, w_avg, vq_avg, iq_avg);
+        if (c->lock.enabled != 0) { /* disabled, the detector never acts */
+            fw_ctrl_supervise(s, c, e_abs, w_avg, vq_avg, iq_avg);
+        }
     }
     s->vh_app =
         (int32_t)fw_rshift_round((int64_t)s->vh.vh * (FW_HANDOVER_ONE - (int64_t)s->blend), 15);
@@ -261,6 +268,7 @@ static void fw_ctrl_detect_tick(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t
                                 int32_t al, int32_t be, uint32_t theta, fw_ctrl_out_t *restrict out)
 {
     int32_t done = fw_startup_step(&s->su, &c->su, al, be);
+    int32_t use_emf = fw_ctrl_emf_used(c);
     int32_t v_d;
     int32_t v_q;
     fw_transforms_park(s->su.v[0], s->su.v[1], theta, &v_d, &v_q);
@@ -269,10 +277,14 @@ static void fw_ctrl_detect_tick(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t
     s->v_alpha = s->su.v[0];
     s->v_beta = s->su.v[1];
     fw_svpwm_step(&c->svpwm, s->su.v[0], s->su.v[1], out->duty);
-    fw_emf_command(&s->emf, s->su.v[0], s->su.v[1]);
+    if (use_emf != 0) {
+        fw_emf_command(&s->emf, s->su.v[0], s->su.v[1]);
+    }
     if (done == 1) {
         fw_ctrl_realign(s, c, s->su.theta, 0);
-        fw_emf_pin(&s->emf, &c->emf, al, be, s->obs.theta, 0);
+        if (use_emf != 0) {
+            fw_emf_pin(&s->emf, &c->emf, al, be, s->obs.theta, 0);
+        }
         s->blend = 0;
         s->vh_app = s->vh.vh;
         s->mode = FW_CTRL_HFI;
@@ -317,6 +329,7 @@ void fw_ctrl_step(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t *restrict c,
     int64_t adv;
     int32_t v_al;
     int32_t v_be;
+    int32_t use_emf = fw_ctrl_emf_used(c);
 
     fw_transforms_clarke(ia, ib, ic, &al, &be);
     fw_transforms_park(al, be, theta, &i_d, &i_q);
@@ -338,7 +351,9 @@ void fw_ctrl_step(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t *restrict c,
     s->i_q_lf = (int32_t)i_q_lf;
     s->i_qh = i_qh;
     s->te_hat = te;
-    fw_emf_step(&s->emf, &c->emf, al, be);
+    if (use_emf != 0) {
+        fw_emf_step(&s->emf, &c->emf, al, be);
+    }
 
     if (s->slow_count == 0) {
         fw_ctrl_slow_step(s, c, actor, in->w_ref, in->vh_cmd);
@@ -370,11 +385,14 @@ void fw_ctrl_step(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t *restrict c,
         e_hfi = 0;
     }
     s->acc_e += e_hfi < 0 ? -e_hfi : e_hfi;
-    /* s->obs.theta: this tick's theta unless the slow task just re-aligned the estimate */
-    e_emf = fw_sat16(fw_rshift_round(
-        (int64_t)fw_angle_diff(s->emf.theta, s->obs.theta) * FW_CTRL_K_RAD_Q15, 30));
-    s->e_emf = (int32_t)e_emf;
-    e = e_hfi + fw_rshift_round((int64_t)s->blend * e_emf, 15);
+    e = e_hfi;
+    if (use_emf != 0) {
+        /* s->obs.theta: this tick's theta unless the slow task just re-aligned the estimate */
+        e_emf = fw_sat16(fw_rshift_round(
+            (int64_t)fw_angle_diff(s->emf.theta, s->obs.theta) * FW_CTRL_K_RAD_Q15, 30));
+        s->e_emf = (int32_t)e_emf;
+        e += fw_rshift_round((int64_t)s->blend * e_emf, 15);
+    }
 
     w = s->obs.w;
     wld = fw_rshift_round(w * c->k_ld, 24);
@@ -414,9 +432,11 @@ void fw_ctrl_step(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t *restrict c,
     s->v_alpha = v_al;
     s->v_beta = v_be;
     fw_svpwm_step(&c->svpwm, v_al, v_be, out->duty);
-    fw_emf_command(&s->emf, v_al, v_be);
-    if (s->blend == 0) {
-        fw_emf_pin(&s->emf, &c->emf, al, be, theta, w);
+    if (use_emf != 0) {
+        fw_emf_command(&s->emf, v_al, v_be);
+        if (s->blend == 0) {
+            fw_emf_pin(&s->emf, &c->emf, al, be, theta, w);
+        }
     }
 
     fw_observer_step(&s->obs, &c->obs, e, te);

@@ -37,8 +37,12 @@ Modes (``mode``, a small state machine in the state): DETECT (the start-up pulse
 ``handover``, from |w_hat| with hysteresis, mixes the back-EMF observer's angle error into
 the observer's, e = e_HFI + blend e_EMF, and scales the carrier by (1 − blend)) and back the
 same way. ``startup_on`` 0 starts in HFI at theta_hat = 0 (then the rotor must be within ±90° e
-of it, or the HF signal locks at theta + pi). The EMF observer (``emf``) runs every tick; while
-blend is 0 it is pinned to theta_hat. The slow task runs the lock-loss detector (``lockloss``):
+of it, or the HF signal locks at theta + pi). The EMF observer (``emf``) runs every tick when
+the handover or the lock-loss detector is enabled (``emf_used``); while blend is 0 it is pinned
+to theta_hat. With both off (the paper's setup) nothing reads it (blend stays 0, the detector
+never acts), so it does not run: s.emf and s.e_emf hold their init values (the recorded
+theta_emf is 0) and every other state field and the duties are what they would be with it
+running. The slow task runs the lock-loss detector (``lockloss``, when enabled):
 FLIP (theta_hat += pi), REACQUIRE (DETECT again) or RESEED (theta_hat, w_hat from the EMF
 observer), each a re-alignment of the estimate that resets the current and speed integrators,
 the filters and the load estimate and keeps everything else (``_realign``); ``lock.events``
@@ -296,6 +300,13 @@ def init(s, c, actor) -> np.int64:
 
 
 @_jit
+def emf_used(c) -> bool:
+    """True if the back-EMF observer can affect an output: the handover may blend its angle in
+    (c.ho.enabled) or the lock-loss detector may read it and reseed from it (c.lock.enabled)."""
+    return c.ho.enabled != 0 or c.lock.enabled != 0
+
+
+@_jit
 def torque_estimate(c, i_d, i_q) -> np.int64:
     """T_e_hat = 1.5 n_p (psi_f i_q + (L_d - L_q) i_d i_q) with nominal parameters, Q10 N·m."""
     t = rshift_round(np.int64(i_q) * np.int64(c.k_t), 16)
@@ -360,7 +371,8 @@ def slow_step(s, c, actor, w_ref, vh_cmd) -> None:
     sqdemod.set_vh(s.sq, c.sq, vh)
     if s.mode != DETECT:
         s.blend = handover.weight(c.ho, s.blend, w_avg)
-        _supervise(s, c, e_abs, w_avg, vq_avg, iq_avg)
+        if c.lock.enabled != 0:  # (disabled, lockloss.step acts never and changes nothing)
+            _supervise(s, c, e_abs, w_avg, vq_avg, iq_avg)
     s.vh_app = rshift_round(np.int64(s.vh.vh) * (handover.ONE - np.int64(s.blend)), 15)
     if s.mode == DETECT:
         s.vh_app = 0  # no carrier during the start-up pulses
@@ -462,7 +474,9 @@ def step(s, c, actor, inp, out) -> None:
     s.i_q_lf = i_q_lf
     s.i_qh = i_qh
     s.te_hat = te
-    emf.step(s.emf, c.emf, al, be)
+    use_emf = emf_used(c)
+    if use_emf:
+        emf.step(s.emf, c.emf, al, be)
 
     if s.slow_count == 0:
         slow_step(s, c, actor, inp.w_ref, inp.vh_cmd)
@@ -489,10 +503,12 @@ def step(s, c, actor, inp, out) -> None:
         s.settle = s.settle - 1  # ticks answer the jump of the frame, not the angle
         e_hfi = np.int64(0)
     s.acc_e += abs(e_hfi)
-    # s.obs.theta: this tick's theta unless the slow task just re-aligned the estimate
-    e_emf = sat16(rshift_round(angle_diff(s.emf.theta, s.obs.theta) * K_RAD_Q15, 30))
-    s.e_emf = e_emf
-    e = e_hfi + rshift_round(np.int64(s.blend) * e_emf, 15)
+    e = e_hfi
+    if use_emf:
+        # s.obs.theta: this tick's theta unless the slow task just re-aligned the estimate
+        e_emf = sat16(rshift_round(angle_diff(s.emf.theta, s.obs.theta) * K_RAD_Q15, 30))
+        s.e_emf = e_emf
+        e += rshift_round(np.int64(s.blend) * e_emf, 15)
 
     w = np.int64(s.obs.w)
     wld = rshift_round(w * np.int64(c.k_ld), 24)
@@ -527,9 +543,10 @@ def step(s, c, actor, inp, out) -> None:
     s.v_alpha = v_al
     s.v_beta = v_be
     svpwm.step(c.svpwm, v_al, v_be, out.duty)
-    emf.command(s.emf, v_al, v_be)
-    if s.blend == 0:
-        emf.pin(s.emf, c.emf, al, be, theta, w)
+    if use_emf:
+        emf.command(s.emf, v_al, v_be)
+        if s.blend == 0:
+            emf.pin(s.emf, c.emf, al, be, theta, w)
 
     observer.step(s.obs, c.obs, e, te)
 
@@ -548,10 +565,13 @@ def _detect_tick(s, c, al, be, theta, out) -> None:
     s.v_alpha = v_al
     s.v_beta = v_be
     svpwm.step(c.svpwm, v_al, v_be, out.duty)
-    emf.command(s.emf, v_al, v_be)
+    use_emf = emf_used(c)
+    if use_emf:
+        emf.command(s.emf, v_al, v_be)
     if done == 1:
         _realign(s, c, np.int64(s.su.theta), np.int64(0))
-        emf.pin(s.emf, c.emf, al, be, s.obs.theta, 0)
+        if use_emf:
+            emf.pin(s.emf, c.emf, al, be, s.obs.theta, 0)
         s.blend = 0
         s.vh_app = s.vh.vh
         s.mode = HFI
