@@ -107,6 +107,18 @@ def test_startup_voltage_sequence():
     assert np.allclose(np.sort(ang), [0, 60, 120, 180, 240, 300], atol=0.1)
 
 
+def test_startup_direction_table_is_the_sine_table():
+    """DIR_CS (the constants the pulses and the estimate use) is cos_q15 / sin_q15 of each
+    direction and of twice it, and each direction is j 60° (within half an LSB)."""
+    from pirlhfi.sim.fw_ref.qmath import cos_q15, sin_q15
+
+    for j, g in enumerate(startup.DIRECTIONS):
+        assert abs(int(g) - j * TURN / 6) <= 0.5
+        want = [cos_q15(np.uint32(g)), sin_q15(np.uint32(g))]
+        want += [cos_q15(np.uint32(2 * g % (1 << 32))), sin_q15(np.uint32(2 * g % (1 << 32)))]
+        assert [int(v) for v in startup.DIR_CS[j]] == [int(v) for v in want], j
+
+
 def _ho(enabled=1, lo=1000, hi=3000, hyst=400, slew=1 << 15) -> np.ndarray:
     c = np.zeros(1, dtype=handover.handover_cfg_t)
     c[0]["enabled"], c[0]["w_lo"], c[0]["w_hyst"], c[0]["slew"] = enabled, lo, hyst, slew

@@ -3,17 +3,19 @@
 
 #include "fw_qmath.h"
 
-/* floor(atan(2^-i) 2^32 / (2 pi) + 0.5), i = 0 .. 23: cordic.ATAN_TABLE */
-static const int64_t fw_cordic_atan_table[FW_CORDIC_ITERATIONS] = {
-    536870912, 316933406, 167458907, 85004756, 42667331, 21354465, 10679838, 5340245,
-    2670163,   1335087,   667544,    333772,   166886,   83443,    41722,    20861,
-    10430,     5215,      2608,      1304,     652,      326,      163,      81};
+/* floor(atan(2^-i) 2^32 / (2 pi) + 0.5), i = 0 .. 23: cordic.ATAN_TABLE (all < 2^30) */
+static const uint32_t fw_cordic_atan_table[FW_CORDIC_ITERATIONS] = {
+    536870912u, 316933406u, 167458907u, 85004756u, 42667331u, 21354465u, 10679838u, 5340245u,
+    2670163u,   1335087u,   667544u,    333772u,   166886u,   83443u,    41722u,    20861u,
+    10430u,     5215u,      2608u,      1304u,     652u,      326u,      163u,      81u};
 
 uint32_t fw_cordic_atan2(int64_t y, int64_t x)
 {
     int64_t xs = fw_sat32(x);
     int64_t ys = fw_sat32(y);
-    int64_t z = 0;
+    /* the angle accumulates mod 2^32: the Python twin's int64 sum wrapped at the end
+     * (qmath.wrap_u32) is the same number, as wrapping commutes with + and - */
+    uint32_t z = 0u;
     int64_t t;
     int i;
     if (xs == 0 && ys == 0) {
@@ -22,10 +24,13 @@ uint32_t fw_cordic_atan2(int64_t y, int64_t x)
     if (xs < 0) {
         xs = -xs;
         ys = -ys;
-        z = (int64_t)1 << 31;
+        z = 0x80000000u;
     }
     xs *= (int64_t)1 << FW_CORDIC_PRESCALE;
     ys *= (int64_t)1 << FW_CORDIC_PRESCALE;
+    /* unrolled: every shift count a constant (a 64-bit shift by a variable count is a branchy
+     * sequence on the M4) */
+#pragma GCC unroll 24
     for (i = 0; i < FW_CORDIC_ITERATIONS; i++) {
         if (ys > 0) {
             t = xs + (ys >> i);
@@ -38,5 +43,5 @@ uint32_t fw_cordic_atan2(int64_t y, int64_t x)
         }
         xs = t;
     }
-    return (uint32_t)z; /* mod 2^32, as qmath.wrap_u32 */
+    return z;
 }

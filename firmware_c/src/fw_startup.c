@@ -4,9 +4,11 @@
 #include "fw_cordic.h"
 #include "fw_qmath.h"
 
-/* j 60 degrees as binary angles, rounded: startup.DIRECTIONS */
-static const uint32_t fw_startup_dir[FW_STARTUP_N_DIR] = {0u,          715827883u,  1431655765u,
-                                                          2147483648u, 2863311531u, 3579139413u};
+/* cos, sin of each direction g_j (j 60 degrees as binary angles, rounded: startup.DIRECTIONS)
+ * and of 2 g_j, Q15 (fw_cos_q15 / fw_sin_q15 of them): startup.DIR_CS */
+static const int32_t fw_startup_dir_cs[FW_STARTUP_N_DIR][4] = {
+    {32767, 0, 32767, 0},  {16383, 28377, -16383, 28377},   {-16383, 28377, -16383, -28377},
+    {-32767, 0, 32767, 0}, {-16383, -28377, -16383, 28377}, {16383, -28377, -16383, -28377}};
 /* direction order of the even and the odd sweeps: startup.ORDER */
 static const uint8_t fw_startup_order[2][FW_STARTUP_N_DIR] = {{0, 3, 1, 4, 2, 5},
                                                               {3, 0, 4, 1, 5, 2}};
@@ -54,11 +56,28 @@ int32_t fw_startup_step(fw_startup_state_t *s, const fw_startup_cfg_t *c, int64_
 {
     int64_t per = 2 * (int64_t)c->n_on + c->n_gap;
     int64_t t = s->tick;
-    int32_t j = fw_startup_order[(t / (per * FW_STARTUP_N_DIR)) % 2][(t / per) % FW_STARTUP_N_DIR];
-    int64_t u = t % per;
-    uint32_t g = fw_startup_dir[j];
-    int64_t cg = fw_cos_q15(g);
-    int64_t sg = fw_sin_q15(g);
+    int64_t sweep;
+    int64_t k;
+    int32_t j;
+    int64_t u;
+    int64_t cg;
+    int64_t sg;
+    if (t >= 0 && per * FW_STARTUP_N_DIR <= (int64_t)UINT32_MAX) {
+        /* both operands in [0, 2^32): the 32-bit unsigned quotients and remainder are the
+         * 64-bit ones (no libgcc 64-bit division) */
+        uint32_t t32 = (uint32_t)t;
+        uint32_t p32 = (uint32_t)per;
+        sweep = t32 / (p32 * FW_STARTUP_N_DIR);
+        k = t32 / p32;
+        u = t32 % p32;
+    } else {
+        sweep = t / (per * FW_STARTUP_N_DIR);
+        k = t / per;
+        u = t % per;
+    }
+    j = fw_startup_order[sweep % 2][k % FW_STARTUP_N_DIR];
+    cg = fw_startup_dir_cs[j][0];
+    sg = fw_startup_dir_cs[j][1];
     if (u == c->delay) {
         s->i0_al = (int32_t)i_al;
         s->i0_be = (int32_t)i_be;
@@ -97,11 +116,10 @@ void fw_startup_estimate(fw_startup_state_t *s, const fw_startup_cfg_t *c)
     int j;
     for (j = 0; j < FW_STARTUP_N_DIR; j++) {
         int64_t a = s->a[j];
-        uint32_t g = fw_startup_dir[j];
-        re1 += a * fw_cos_q15(g);
-        im1 += a * fw_sin_q15(g);
-        re2 += a * fw_cos_q15(2u * g);
-        im2 += a * fw_sin_q15(2u * g);
+        re1 += a * fw_startup_dir_cs[j][0];
+        im1 += a * fw_startup_dir_cs[j][1];
+        re2 += a * fw_startup_dir_cs[j][2];
+        im2 += a * fw_startup_dir_cs[j][3];
         m0 += a;
     }
     s->re1 = re1;

@@ -47,6 +47,19 @@ from pirlhfi.sim.fw_ref.status import ERR_STARTUP, OK
 N_DIR = 6
 DIRECTIONS = np.array([(j * (1 << 32) + N_DIR // 2) // N_DIR for j in range(N_DIR)], np.int64)
 ORDER = np.array([[0, 3, 1, 4, 2, 5], [3, 0, 4, 1, 5, 2]], np.int64)  # even, odd sweeps
+# cos_q15(g), sin_q15(g), cos_q15(2 g), sin_q15(2 g) of each direction g (Q15): the per-tick
+# and the estimate's trigonometry as constants (tests/test_startup_blocks.py checks them)
+DIR_CS = np.array(
+    [
+        [32767, 0, 32767, 0],
+        [16383, 28377, -16383, 28377],
+        [-16383, 28377, -16383, -28377],
+        [-32767, 0, 32767, 0],
+        [-16383, -28377, -16383, 28377],
+        [16383, -28377, -16383, -28377],
+    ],
+    np.int64,
+)
 FROM_SATURATION = 1  # result: the polarity was measured
 INCONCLUSIVE = 0  # result: the axis was measured, the polarity is the prior's side
 NO_RESPONSE = -1  # result: no current answered the pulses; theta is the prior
@@ -134,9 +147,8 @@ def step(s, c, i_al, i_be) -> np.int64:
     t = np.int64(s.tick)
     j = ORDER[(t // (per * N_DIR)) % 2, (t // per) % N_DIR]
     u = t % per
-    g = DIRECTIONS[j]
-    cg = cos_q15(g)
-    sg = sin_q15(g)
+    cg = DIR_CS[j, 0]
+    sg = DIR_CS[j, 1]
     if u == c.delay:
         s.i0_al = i_al
         s.i0_be = i_be
@@ -168,11 +180,10 @@ def estimate(s, c) -> None:
     m0 = np.int64(0)
     for j in range(N_DIR):
         a = np.int64(s.a[j])
-        g = DIRECTIONS[j]
-        re1 += a * cos_q15(g)
-        im1 += a * sin_q15(g)
-        re2 += a * cos_q15(2 * g)
-        im2 += a * sin_q15(2 * g)
+        re1 += a * DIR_CS[j, 0]
+        im1 += a * DIR_CS[j, 1]
+        re2 += a * DIR_CS[j, 2]
+        im2 += a * DIR_CS[j, 3]
         m0 += a
     s.re1 = re1
     s.im1 = im1
