@@ -127,8 +127,8 @@ typedef struct {
     fw_startup_state_t su;
     fw_emf_state_t emf;
     fw_lockloss_state_t lock;
-    int64_t acc_e;  /* block sum of |e_HFI|, Q15 rad */
-    int64_t acc_vq; /* block sum of the commanded v_q, Q10 V */
+    int64_t acc_e;  /* block sum of |e_HFI|, Q15 rad (lock-loss detector on; else 0) */
+    int64_t acc_vq; /* block sum of the commanded v_q, Q10 V (the same) */
     int32_t mode;   /* FW_CTRL_DETECT, _HFI, _BLEND or _EMF */
     int32_t blend;  /* handover weight of the EMF angle, Q15 (0..FW_HANDOVER_ONE) */
     int32_t vh_app; /* carrier amplitude applied, V_h (1 - blend), Q10 V */

@@ -183,8 +183,10 @@ static void fw_ctrl_load_hold(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t *
 
 /** The lock-loss detector of the slow task and its action (ctrl._supervise). */
 static void fw_ctrl_supervise(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t *restrict c,
-                              int64_t e_abs, int64_t w_avg, int64_t vq_avg, int64_t iq_avg)
+                              int64_t acc_e, int64_t acc_vq, int64_t w_avg, int64_t iq_avg)
 {
+    int64_t e_abs = fw_rshift_round(acc_e * c->k_avg, 16);
+    int64_t vq_avg = fw_rshift_round(acc_vq * c->k_avg, 16);
     int64_t diff = fw_angle_diff(s->emf.theta, s->obs.theta);
     int64_t e_q = vq_avg - fw_rshift_round(iq_avg * c->emf.k_r, 16);
     int64_t v_emf = fw_rshift_round(w_avg * c->k_psi, 24);
@@ -207,8 +209,8 @@ void fw_ctrl_slow_step(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t *restric
     int64_t k = c->k_avg;
     int64_t w_avg = fw_rshift_round(s->acc_w * k, 16);
     int64_t iq_avg = fw_rshift_round(s->acc_iq * k, 16);
-    int64_t e_abs = fw_rshift_round(s->acc_e * k, 16);
-    int64_t vq_avg = fw_rshift_round(s->acc_vq * k, 16);
+    int64_t acc_e = s->acc_e;
+    int64_t acc_vq = s->acc_vq;
     int64_t lim = c->w_pi.out_max;
     int64_t iq;
     int64_t dvh;
@@ -244,12 +246,15 @@ void fw_ctrl_slow_step(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t *restric
         dvh = fw_vh_law_target_dvh(&s->vh, &c->vh, iq_avg, w_avg, vh_cmd);
     }
     vh = fw_vh_law_step(&s->vh, &c->vh, dvh);
-    fw_demod_set_vh(&s->demod, &c->demod, vh);
-    fw_sqdemod_set_vh(&s->sq, &c->sq, vh);
+    if (c->injection == FW_CTRL_SQUARE) { /* the other demodulator's gain keeps its init value */
+        fw_sqdemod_set_vh(&s->sq, &c->sq, vh);
+    } else {
+        fw_demod_set_vh(&s->demod, &c->demod, vh);
+    }
     if (s->mode != FW_CTRL_DETECT) {
         s->blend = (int32_t)fw_handover_weight(&c->ho, s->blend, w_avg);
         if (c->lock.enabled != 0) { /* disabled, the detector never acts */
-            fw_ctrl_supervise(s, c, e_abs, w_avg, vq_avg, iq_avg);
+            fw_ctrl_supervise(s, c, acc_e, acc_vq, w_avg, iq_avg);
         }
     }
     s->vh_app =
@@ -384,7 +389,9 @@ void fw_ctrl_step(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t *restrict c,
         s->settle = s->settle - 1;
         e_hfi = 0;
     }
-    s->acc_e += e_hfi < 0 ? -e_hfi : e_hfi;
+    if (c->lock.enabled != 0) { /* the sums only the lock-loss detector reads */
+        s->acc_e += e_hfi < 0 ? -e_hfi : e_hfi;
+    }
     e = e_hfi;
     if (use_emf != 0) {
         /* s->obs.theta: this tick's theta unless the slow task just re-aligned the estimate */
@@ -425,7 +432,9 @@ void fw_ctrl_step(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t *restrict c,
     }
     s->v_d = (int32_t)v_d;
     s->v_q = (int32_t)v_q;
-    s->acc_vq += v_q;
+    if (c->lock.enabled != 0) {
+        s->acc_vq += v_q;
+    }
 
     adv = fw_rshift_round(w * ((int64_t)c->k_adv + FW_PERTURB_K_ADV), 8);
     fw_transforms_inv_park(v_d, v_q, theta + (uint32_t)adv, &v_al, &v_be);

@@ -15,7 +15,8 @@ Slow task (first tick of every block of n_slow ticks, i.e. every 1 ms): the obse
 obs[6] = block means of [i_d, i_q, w_hat, T_e_hat] and the current T_L_hat and V_h, from the
 block that just ended (``form_obs``); speed PI on the block-mean w_hat -> i_q* (+ T_L_hat / K_t
 feed-forward), i_d* = 0; amplitude law V_h = clip(V_h + dV_h) with dV_h from the policy (an
-external action is read from the input of this tick) and the demodulator's 1/V_h update.
+external action is read from the input of this tick) and the 1/V_h update of the demodulator
+in use (the other one's gain keeps its init value).
 
 Embedded actor (policy ACTOR): the slow task runs ``mlp.step(actor, obs_vec, mlp_scratch,
 actor_out)`` on the observation it just formed (the model's n_in = 5 or 6 first entries; the
@@ -42,7 +43,7 @@ the handover or the lock-loss detector is enabled (``emf_used``); while blend is
 to theta_hat. With both off (the paper's setup) nothing reads it (blend stays 0, the detector
 never acts), so it does not run: s.emf and s.e_emf hold their init values (the recorded
 theta_emf is 0) and every other state field and the duties are what they would be with it
-running. The slow task runs the lock-loss detector (``lockloss``, when enabled):
+running. The block sums acc_e, acc_vq only feed the detector and stay 0 while it is off. The slow task runs the lock-loss detector (``lockloss``, when enabled):
 FLIP (theta_hat += pi), REACQUIRE (DETECT again) or RESEED (theta_hat, w_hat from the EMF
 observer), each a re-alignment of the estimate that resets the current and speed integrators,
 the filters and the load estimate and keeps everything else (``_realign``); ``lock.events``
@@ -174,8 +175,8 @@ ctrl_state_t = np.dtype(
         ("su", startup.startup_state_t),
         ("emf", emf.emf_state_t),
         ("lock", lockloss.lockloss_state_t),
-        ("acc_e", np.int64),  # block sum of |e_HFI|, Q15 rad
-        ("acc_vq", np.int64),  # block sum of the commanded v_q, Q10 V
+        ("acc_e", np.int64),  # block sum of |e_HFI|, Q15 rad (lock-loss detector on; else 0)
+        ("acc_vq", np.int64),  # block sum of the commanded v_q, Q10 V (the same)
         ("mode", np.int32),  # DETECT, HFI, BLEND or EMF
         ("blend", np.int32),  # handover weight of the EMF angle, Q15 (0..handover.ONE)
         ("vh_app", np.int32),  # carrier amplitude applied, V_h (1 − blend), Q10 V
@@ -341,8 +342,8 @@ def slow_step(s, c, actor, w_ref, vh_cmd) -> None:
     iq_avg = rshift_round(s.acc_iq * k, 16)
     if s.acc_n == 0:
         w_avg = np.int64(s.obs.w)
-    e_abs = rshift_round(s.acc_e * k, 16)
-    vq_avg = rshift_round(s.acc_vq * k, 16)
+    acc_e = s.acc_e
+    acc_vq = s.acc_vq
     s.acc_id = 0
     s.acc_iq = 0
     s.acc_w = 0
@@ -367,12 +368,14 @@ def slow_step(s, c, actor, w_ref, vh_cmd) -> None:
     else:
         dvh = vh_law.target_dvh(s.vh, c.vh, iq_avg, w_avg, vh_cmd)
     vh = vh_law.step(s.vh, c.vh, dvh)
-    demod.set_vh(s.demod, c.demod, vh)
-    sqdemod.set_vh(s.sq, c.sq, vh)
+    if c.injection == SQUARE:  # the other demodulator's gain keeps its init value
+        sqdemod.set_vh(s.sq, c.sq, vh)
+    else:
+        demod.set_vh(s.demod, c.demod, vh)
     if s.mode != DETECT:
         s.blend = handover.weight(c.ho, s.blend, w_avg)
         if c.lock.enabled != 0:  # (disabled, lockloss.step acts never and changes nothing)
-            _supervise(s, c, e_abs, w_avg, vq_avg, iq_avg)
+            _supervise(s, c, acc_e, acc_vq, w_avg, iq_avg)
     s.vh_app = rshift_round(np.int64(s.vh.vh) * (handover.ONE - np.int64(s.blend)), 15)
     if s.mode == DETECT:
         s.vh_app = 0  # no carrier during the start-up pulses
@@ -396,9 +399,13 @@ def _load_hold(s, c) -> None:
 
 
 @_jit
-def _supervise(s, c, e_abs, w_avg, vq_avg, iq_avg) -> None:
-    """The lock-loss detector of the slow task and its action (lockloss.py); the block means
-    of v_q (Q10 V) and i_q (Q10 A) give the back-EMF seen in the estimated frame."""
+def _supervise(s, c, acc_e, acc_vq, w_avg, iq_avg) -> None:
+    """The lock-loss detector of the slow task and its action (lockloss.py), from the block
+    sums of |e_HFI| and v_q (acc_e, acc_vq) and the block means w_avg (BAPT) and iq_avg (Q10
+    A); the means of v_q and i_q give the back-EMF seen in the estimated frame."""
+    k = np.int64(c.k_avg)
+    e_abs = rshift_round(acc_e * k, 16)
+    vq_avg = rshift_round(acc_vq * k, 16)
     diff = angle_diff(s.emf.theta, s.obs.theta)
     e_q = vq_avg - rshift_round(iq_avg * np.int64(c.emf.k_r), 16)
     v_emf = rshift_round(w_avg * np.int64(c.k_psi), 24)
@@ -502,7 +509,8 @@ def step(s, c, actor, inp, out) -> None:
     if s.settle > 0:  # the band-pass and the demodulator restart from zero: their first
         s.settle = s.settle - 1  # ticks answer the jump of the frame, not the angle
         e_hfi = np.int64(0)
-    s.acc_e += abs(e_hfi)
+    if c.lock.enabled != 0:  # the sums only the lock-loss detector reads
+        s.acc_e += abs(e_hfi)
     e = e_hfi
     if use_emf:
         # s.obs.theta: this tick's theta unless the slow task just re-aligned the estimate
@@ -536,7 +544,8 @@ def step(s, c, actor, inp, out) -> None:
         v_d += rshift_round(np.int64(s.vh_app) * sin_q15(phase), 15)
     s.v_d = v_d
     s.v_q = v_q
-    s.acc_vq += v_q
+    if c.lock.enabled != 0:
+        s.acc_vq += v_q
 
     adv = rshift_round(w * np.int64(c.k_adv), 8)
     v_al, v_be = transforms.inv_park(v_d, v_q, theta + adv)
