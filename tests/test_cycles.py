@@ -103,6 +103,25 @@ def test_loop_taken_branches_and_refill(kernels, k: int) -> None:
         assert est.cycles[band] == k * 1 + (k - 1) * (1 + p) + 1 + (1 + p)
 
 
+def test_cycles_by_function_sum_to_the_estimate(kernels) -> None:
+    """by_function charges every block to the symbol holding it: all of loop_k's cycles in
+    loop_k, per band the estimate's total; a symbol table without it gives "?"."""
+    _, trace = kernels.call("loop_k", 5, trace=True)
+    model = CycleModel(kernels.read_code)
+    est = model.estimate(trace.block_addrs, trace.block_sizes, trace.return_addr)
+    syms = kernels.elf.symbols
+    for band in BANDS:
+        by = model.by_function(
+            trace.block_addrs, trace.block_sizes, trace.return_addr, syms, band=band
+        )
+        assert by == {"loop_k": est.cycles[band]}
+    other = {"split_loads": syms["split_loads"]}
+    by = model.by_function(trace.block_addrs, trace.block_sizes, trace.return_addr, other)
+    assert by == {"?": est.cycles["central"]}
+    with pytest.raises(ParameterError):
+        model.by_function(trace.block_addrs, trace.block_sizes, trace.return_addr, syms, "x")
+
+
 def test_pairing_across_a_page_split(kernels) -> None:
     """ldr; ldr across a 1 KiB boundary (two emulator blocks): 2 + 1, then adds 1, bx lr 1+P."""
     p = kernels.put(np.array([5, 7], dtype=np.int32))

@@ -360,6 +360,13 @@ def test_isr_tick_on_arm_in_lockstep_with_golden_and_host(tmp_path: Path) -> Non
         >= m["tick"]["variants"]["O2"]["cycles_fast_tick"]["central"]
     )
     paper, full = m["tick"]["variants"]["O2"], m["tick_drive"]["variants"]["O2"]
+    for r in (paper, full):  # the per-function cycles of the worst ticks add up to them
+        for g in ("fast", "slow"):
+            by = r[f"functions_{g}_tick"]
+            assert sum(by.values()) == r[f"cycles_{g}_tick"]["central"] and "fw_ctrl_step" in by
+    # the paper's setup does not run the back-EMF observer; the drive's does, every tick
+    assert "fw_emf_step" not in paper["functions_fast_tick"]
+    assert "fw_emf_step" in full["functions_fast_tick"]
     assert paper["cycles_slow_tick"]["central"] > paper["cycles_fast_tick"]["central"]
     assert paper["cycles"]["central"] == paper["cycles_slow_tick"]["central"]
     assert full["cycles_fast_tick"]["central"] > paper["cycles_fast_tick"]["central"]

@@ -242,24 +242,14 @@ class CycleModel:
             lines = (end - 1) // FLASH_LINE_BYTES - addr // FLASH_LINE_BYTES + 1
         return BlockCost(len(insns), base, last_writes_pc, dict(classes), lines, literals, prev)
 
-    def estimate(
-        self,
-        block_addrs: np.ndarray,
-        block_sizes: np.ndarray,
-        return_addr: int,
-        flash_reads: np.ndarray | None = None,
-    ) -> CycleEstimate:
-        """Cycles of a call that executed these blocks in order and then went to return_addr.
-
-        ``flash_reads`` (addresses of the const-table reads, in order) feeds the wait-state
-        model; it is required when wait_states > 0.
-        """
+    def _costed(self, block_addrs: np.ndarray, block_sizes: np.ndarray, return_addr: int):
+        """The trace's distinct (block, fell-through-from) pairs costed: (addresses, sizes,
+        costs per pair, pair index per executed block, executions per pair, taken branch per
+        executed block)."""
         a = np.asarray(block_addrs, dtype=np.int64)
         s = np.asarray(block_sizes, dtype=np.int64)
         if a.shape != s.shape or a.ndim != 1:
             raise ParameterError("block addresses and sizes must be 1-D arrays of equal length")
-        if self.wait_states and flash_reads is None:
-            raise ParameterError("flash wait states need the trace's flash data reads")
         keys, inverse = np.unique((a << 16) | s, return_inverse=True)
         alone = [self.block(int(k >> 16), int(k & 0xFFFF)) for k in keys]
         # A block entered by falling through (the emulator splits blocks at page boundaries)
@@ -276,7 +266,54 @@ class CycleModel:
         counts = np.bincount(inverse, minlength=len(pairs))
         nxt = np.append(a[1:], return_addr)
         pc_write = np.array([c.ends_in_pc_write for c in costs], dtype=bool)
-        taken = int(np.count_nonzero((nxt != a + s) & pc_write[inverse]))
+        taken_at = (nxt != a + s) & pc_write[inverse]
+        return a, s, costs, inverse, counts, taken_at
+
+    def by_function(
+        self,
+        block_addrs: np.ndarray,
+        block_sizes: np.ndarray,
+        return_addr: int,
+        functions: dict[str, tuple[int, int]],
+        band: str = "central",
+    ) -> dict[str, int]:
+        """Cycles of a traced call per function in ``band`` (self cycles: each executed block
+        and its taken-branch refill charged to the function whose [address, address + size)
+        holds it; code the compiler inlined counts in its caller). ``functions``: name ->
+        (address, size), e.g. the ELF symbols; blocks outside all of them go to "?". Without
+        flash wait states the values sum to ``estimate``'s cycles in that band."""
+        if band not in BANDS:
+            raise ParameterError(f"band must be one of {BANDS}, got {band!r}")
+        a, _s, costs, inverse, _counts, taken_at = self._costed(
+            block_addrs, block_sizes, return_addr
+        )
+        spans = sorted((lo, lo + size, name) for name, (lo, size) in functions.items() if size > 0)
+        starts = np.array([lo for lo, _hi, _n in spans], dtype=np.int64)
+        base = np.array([c.base[band] for c in costs], dtype=np.int64)[inverse]
+        per_block = base + taken_at * REFILL[band]
+        out: Counter[str] = Counter()
+        j = np.searchsorted(starts, a, side="right") - 1
+        for addr, k, cyc in zip(a.tolist(), j.tolist(), per_block.tolist(), strict=True):
+            inside = k >= 0 and addr < spans[k][1]
+            out[spans[k][2] if inside else "?"] += int(cyc)
+        return dict(out.most_common())
+
+    def estimate(
+        self,
+        block_addrs: np.ndarray,
+        block_sizes: np.ndarray,
+        return_addr: int,
+        flash_reads: np.ndarray | None = None,
+    ) -> CycleEstimate:
+        """Cycles of a call that executed these blocks in order and then went to return_addr.
+
+        ``flash_reads`` (addresses of the const-table reads, in order) feeds the wait-state
+        model; it is required when wait_states > 0.
+        """
+        _a, _s, costs, _inv, counts, taken_at = self._costed(block_addrs, block_sizes, return_addr)
+        if self.wait_states and flash_reads is None:
+            raise ParameterError("flash wait states need the trace's flash data reads")
+        taken = int(np.count_nonzero(taken_at))
         ws = 0
         if self.wait_states:
             fetch_lines = int(np.dot(counts, [c.flash_lines for c in costs]))

@@ -13,7 +13,9 @@ The ISR tick (``tick_ticks``, default 1,000): fw_ctrl_step with the default cont
 parameters (no actor in the loop) over a closed-loop episode recorded from the golden model on
 the plant, every tick traced, compared after every tick with the golden model (outputs and
 every state byte) and with the host C (harness/pil_isr.py); its budget is the control period,
-and the slow-task ticks (every n_slow) are reported apart from the others.
+and the slow-task ticks (every n_slow) are reported apart from the others, each with the
+cycles per function of its worst tick (CycleModel.by_function). Two controller setups: the
+paper's (start-up, lock recovery and handover off) and the drive's (all three on).
 
 ``pass`` is true when every measured function is bit-exact and the fastest variant's worst
 case in ``band`` (default central) fits its budget (you ship the fastest exact build).
@@ -288,5 +290,23 @@ def markdown(result: dict) -> str:
                 f"{r['cycles']['central']:,} cycles central, {r['cycles_fast_tick']['central']:,} "
                 f"without the slow task; bit-exact: {'yes' if r['bit_exact'] else 'NO'}."
             )
+    for key in ("tick", "tick_drive"):
+        tick = result["measurements"].get(key)
+        if tick is None:
+            continue
+        r = tick["variants"][tick["best_variant"]]
+        fast, slow = r.get("functions_fast_tick", {}), r.get("functions_slow_tick", {})
+        names = sorted(set(fast) | set(slow), key=lambda n: (-slow.get(n, 0), -fast.get(n, 0)))
+        lines += [
+            "",
+            f"{tick['label']} {tick['best_variant']}, central cycles per function (self: code "
+            "the compiler inlined counts in its caller) in the worst tick without / with the "
+            "slow task:",
+            "",
+            "| function | without slow task | with it |",
+            "|---|---|---|",
+            *(f"| `{n}` | {fast.get(n, 0):,} | {slow.get(n, 0):,} |" for n in names),
+            f"| total | {sum(fast.values()):,} | {sum(slow.values()):,} |",
+        ]
     lines += ["", f"pass: {result['pass']}", ""]
     return "\n".join(lines)

@@ -17,7 +17,7 @@ import numpy as np
 from pirlhfi.export.firmware import ctrl_sources, firmware_dir
 from pirlhfi.export.harness.cycles import BANDS, CycleModel
 from pirlhfi.export.harness.lockstep import golden_run
-from pirlhfi.export.harness.pil import OPT_VARIANTS, Pil, cross_build
+from pirlhfi.export.harness.pil import OPT_VARIANTS, Pil, cross_build, read_elf
 from pirlhfi.sim import loop, profiles
 from pirlhfi.sim.ctrl_pars import CtrlPars
 from pirlhfi.sim.errors import ModelFileError, ParameterError
@@ -91,7 +91,8 @@ def measure_tick(
 ) -> dict:
     """fw_ctrl_step on ARM over the episode, every tick traced and compared with the golden
     model (lockstep.golden_run: the duties and every state field after every tick).
-    Worst cycles over all ticks, over the slow-task ticks and over the others."""
+    Worst cycles over all ticks, over the slow-task ticks and over the others, and the
+    central-band cycles per function of the worst tick of the last two groups."""
     st, init_state, hist, outs = golden_run(cfg, ins)
     if st != status.OK:
         raise ParameterError(
@@ -101,6 +102,7 @@ def measure_tick(
                         OPT_VARIANTS[opt_name])  # fmt: skip
     pil = Pil(image.elf, watch_flash_data=wait_states > 0)
     model = CycleModel(pil.read_code, wait_states=wait_states)
+    functions = read_elf(image.elf).symbols
     n_state = ctrl.ctrl_state_t.itemsize
     c_addr = pil.put(cfg.view(np.uint8))
     s_addr = pil.alloc(n_state)
@@ -118,6 +120,7 @@ def measure_tick(
     mismatches, first = (0, None) if same_init else (1, -1)
     hist_bytes = hist.view(np.uint8).reshape(len(ins), n_state)[:, in_state]
     worst = {g: dict.fromkeys(BANDS, 0) for g in ("all", "slow", "fast")}
+    worst_trace = {}  # group -> trace of its worst tick, central band
     slow_before = np.concatenate([[init_state["slow_count"]], hist["slow_count"][:-1]]) == 0
     for k in range(len(ins)):
         pil.write(in_addr, ins[k : k + 1].view(np.uint8))
@@ -130,8 +133,19 @@ def measure_tick(
             first = k if first is None else first
         est = model.estimate(tr.block_addrs, tr.block_sizes, tr.return_addr, tr.flash_reads)
         for group in ("all", "slow" if slow_before[k] else "fast"):
+            if group not in worst_trace or est.cycles["central"] > worst[group]["central"]:
+                worst_trace[group] = tr
             for band in BANDS:
                 worst[group][band] = max(worst[group][band], est.cycles[band])
+    # self cycles per function (central band; inlined code counts in its caller) of the worst
+    # tick without and with the slow task (CycleModel.by_function)
+    profile = {}
+    for g in ("fast", "slow"):
+        tr = worst_trace.get(g)
+        if tr is not None:
+            profile[f"functions_{g}_tick"] = model.by_function(
+                tr.block_addrs, tr.block_sizes, tr.return_addr, functions
+            )
     objects = {k.split("_", 1)[1]: v for k, v in image.sizes.items() if k.endswith(".o")}
     ctrl_objs = [v for k, v in objects.items() if k != "startup_pil.o"]
     return {
@@ -139,6 +153,7 @@ def measure_tick(
         "cycles": worst["all"],
         "cycles_slow_tick": worst["slow"],
         "cycles_fast_tick": worst["fast"],
+        **profile,
         "mismatches_vs_golden": mismatches,
         "first_mismatch_tick": first,
         "flash_bytes": sum(o["flash"] for o in ctrl_objs),
