@@ -240,7 +240,7 @@ def test_paper_setup_skips_the_emf_observer_and_keeps_every_output(mod, kind):
     same cfg with the detector enabled but unable to trip takes the drive path (the observer
     runs and is pinned every tick, the detector every slow task) and must give the same
     duties and the same state outside the observer, e_emf and the detector's counters; the C
-    equals the golden model on both paths."""
+    equals the golden model on both paths; the detector's block sums stay 0 while it is off."""
     from pirlhfi.export.harness import lockstep
     from pirlhfi.export.harness.pil_isr import episode_inputs
     from pirlhfi.sim.ctrl_pars import build_cfg
@@ -264,10 +264,12 @@ def test_paper_setup_skips_the_emf_observer_and_keeps_every_output(mod, kind):
         res = lockstep.lockstep_inputs(mod, cfg, ins)
         assert res.status_c == 0 and res.mismatch is None, str(res.mismatch)
     assert np.array_equal(hist["skip_duty"], hist["run_duty"])
-    others = [f for f in ctrl.ctrl_state_t.names if f not in ("emf", "e_emf", "lock")]
-    for f in others:
+    held = ("emf", "e_emf", "lock", "acc_e", "acc_vq")
+    for f in [f for f in ctrl.ctrl_state_t.names if f not in held]:
         assert np.array_equal(hist["skip"][f], hist["run"][f]), f
     assert np.all(hist["skip"]["emf"]["theta"] == 0) and np.all(hist["skip"]["e_emf"] == 0)
+    assert np.all(hist["skip"]["acc_e"] == 0) and np.all(hist["skip"]["acc_vq"] == 0)
+    assert np.count_nonzero(hist["run"]["acc_e"]) > 0
     assert np.count_nonzero(hist["run"]["emf"]["theta"]) > len(ins) // 2  # it did run
     assert hist["run"]["lock"]["events"][-1] == 0
 
