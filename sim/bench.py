@@ -39,7 +39,7 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from pirlhfi.sim import loop, machine, noise
-from pirlhfi.sim.ctrl_pars import CtrlPars
+from pirlhfi.sim.ctrl_pars import CtrlPars, paper_setup
 from pirlhfi.sim.fw_ref import ctrl
 from pirlhfi.sim.fw_ref.formats import speed_lsb
 from pirlhfi.sim.inverter import svpwm_duties
@@ -227,11 +227,11 @@ def plant(pars: SimPars, seconds: float = 1.0, preset: str = "", accuracy: bool 
 
 
 def _loop_case(
-    pars: SimPars, n: int, record: bool, parallel: bool
+    pars: SimPars, cp: CtrlPars, n: int, record: bool, parallel: bool
 ) -> tuple[Callable[[], None], int]:
     """Runner.advance of n golden motors (100 rpm, 0.5 T_n), after a warm-up: blocks of
     max(10, 20000 / n) ticks, or of 10 ticks recorded (the environment's use)."""
-    r = loop.Runner(pars, loop.golden(pars, CtrlPars(), n), seed=0, parallel=parallel)
+    r = loop.Runner(pars, loop.golden(pars, cp, n), seed=0, parallel=parallel)
     r.reset()
     r.advance(200, 100.0, 5.0, record=False)  # warm-up
     block = 10 if record else max(10, int(20000 / n))
@@ -246,10 +246,10 @@ def _loop_case(
     return run, reps * block * n
 
 
-def _ctrl_case(pars: SimPars, n: int) -> tuple[Callable[[], None], int]:
+def _ctrl_case(pars: SimPars, cp: CtrlPars, n: int) -> tuple[Callable[[], None], int]:
     """ctrl.step_all of n golden motors over 100 ticks of inputs recorded from the closed loop
     (ADC codes, 100 rpm reference), from the state the loop had at their first tick."""
-    r = loop.Runner(pars, loop.golden(pars, CtrlPars(), n), seed=0)
+    r = loop.Runner(pars, loop.golden(pars, cp, n), seed=0)
     r.reset()
     r.advance(200, 100.0, 5.0, record=False)
     c = r.controller
@@ -270,35 +270,40 @@ def _ctrl_case(pars: SimPars, n: int) -> tuple[Callable[[], None], int]:
     return run, ticks * n
 
 
-def closed_loop(pars: SimPars, seconds: float = 1.0, preset: str = "") -> dict:
-    """Closed-loop motor-steps/s per batch size (fast path, recorded, parallel) and the split
-    at N = 1024 into plant, controller and the rest."""
+def closed_loop(pars: SimPars, cp: CtrlPars, seconds: float = 1.0, preset: str = "") -> dict:
+    """Closed-loop motor-steps/s of the controller tuning cp per batch size (fast path,
+    recorded, parallel) and the split at N = 1024 into plant, controller and the rest;
+    ``setup`` says whether cp is the paper's setup (CtrlPars.paper_setup: what the RL
+    environment runs) or the drive's (start-up, lock-loss recovery, back-EMF handover)."""
     numba.set_num_threads(1)
     t0 = time.perf_counter()
-    r = loop.Runner(pars, loop.golden(pars, CtrlPars()), seed=0)
+    r = loop.Runner(pars, loop.golden(pars, cp), seed=0)
     r.reset()
     r.advance(1, 0.0, 0.0)
     t_first = time.perf_counter() - t0
     n = LOOP_SIZES[-1]
-    rates = _race({str(k): _loop_case(pars, k, False, False) for k in LOOP_SIZES}, seconds)
-    recorded = _race({str(k): _loop_case(pars, k, True, False) for k in LOOP_SIZES[1:]}, seconds)
+    rates = _race({str(k): _loop_case(pars, cp, k, False, False) for k in LOOP_SIZES}, seconds)
+    recorded = _race(
+        {str(k): _loop_case(pars, cp, k, True, False) for k in LOOP_SIZES[1:]}, seconds
+    )
     split = _race(
         {
-            "total": _loop_case(pars, n, False, False),
+            "total": _loop_case(pars, cp, n, False, False),
             "plant": _plant_case(pars, n),
-            "controller": _ctrl_case(pars, n),
+            "controller": _ctrl_case(pars, cp, n),
         },
         seconds,
     )
     threads = numba.config.NUMBA_NUM_THREADS
     numba.set_num_threads(threads)
-    par = _race({str(k): _loop_case(pars, k, False, True) for k in LOOP_SIZES[1:]}, seconds)
+    par = _race({str(k): _loop_case(pars, cp, k, False, True) for k in LOOP_SIZES[1:]}, seconds)
     numba.set_num_threads(1)
     ns = {k: 1e9 / v["motor_steps_per_s"] for k, v in split.items()}
     measured = rates[str(n)]["motor_steps_per_s"]
     return {
         "bench": "closed-loop",
         "preset": preset,
+        "setup": "paper" if cp == paper_setup(cp) else "drive",
         "n_substeps": pars.timing.n_substeps,
         "first_call_s": t_first,
         "threads": 1,

@@ -185,37 +185,46 @@ def _inverter_range(st, pending, duty, p, delay, k0, k1):
 
 
 @_jit
-def _rk4_range(st, p, T_L, r, n_sub, saturated, k0, k1):
-    """n_sub classic RK4 substeps of (i_d, i_q, w_m, theta_m − theta_m at the period start) for
-    the motors k0 <= k < k1 under the loads T_L[r, k]; each stage's rotor-frame voltage is the
-    held one turned by the stage angle."""
+def _rk4_motor(st, p, T_L, r, k, saturated):
+    """One classic RK4 substep of (i_d, i_q, w_m, theta_m − theta_m at the period start) of
+    motor k under the load T_L[r, k]; each stage's rotor-frame voltage is the held one turned
+    by the stage angle."""
     h = p[H]
     h2, h6 = 0.5 * h, h * (1 / 6)
     n_p = p[N_P]
+    i_d, i_q, w_m, th = st[I_D, k], st[I_Q, k], st[W_M, k], st[TH_REL, k]
+    vd0, vq0, tl = st[V_D0, k], st[V_Q0, k], T_L[r, k]
+    vd, vq = _turn(vd0, vq0, n_p * th)
+    a1, b1, c1, _t = _deriv(st, p, k, i_d, i_q, w_m, vd, vq, tl, saturated)
+    e1 = w_m
+    e2 = w_m + h2 * c1
+    vd, vq = _turn(vd0, vq0, n_p * (th + h2 * e1))
+    a2, b2, c2, _t = _deriv(st, p, k, i_d + h2 * a1, i_q + h2 * b1, e2, vd, vq, tl, saturated)
+    e3 = w_m + h2 * c2
+    vd, vq = _turn(vd0, vq0, n_p * (th + h2 * e2))
+    a3, b3, c3, _t = _deriv(st, p, k, i_d + h2 * a2, i_q + h2 * b2, e3, vd, vq, tl, saturated)
+    e4 = w_m + h * c3
+    vd, vq = _turn(vd0, vq0, n_p * (th + h * e3))
+    a4, b4, c4, _t = _deriv(st, p, k, i_d + h * a3, i_q + h * b3, e4, vd, vq, tl, saturated)
+    st[I_D, k] = i_d + h6 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
+    st[I_Q, k] = i_q + h6 * (b1 + 2.0 * b2 + 2.0 * b3 + b4)
+    st[W_M, k] = w_m + h6 * (c1 + 2.0 * c2 + 2.0 * c3 + c4)
+    st[TH_REL, k] = th + h6 * (e1 + 2.0 * e2 + 2.0 * e3 + e4)
+
+
+@_jit
+def _rk4_range(st, p, T_L, r, n_sub, saturated, k0, k1):
+    """n_sub RK4 substeps (_rk4_motor) of the motors k0 <= k < k1. The flux model is chosen
+    outside the motor loop, with a constant flag inside, so the linear machine's loop
+    vectorizes (a flag tested per motor keeps the saturated flux map's code in the loop body,
+    and that made the loop scalar: 4x slower)."""
     for _ in range(n_sub):
-        for k in range(k0, k1):
-            i_d, i_q, w_m, th = st[I_D, k], st[I_Q, k], st[W_M, k], st[TH_REL, k]
-            vd0, vq0, tl = st[V_D0, k], st[V_Q0, k], T_L[r, k]
-            vd, vq = _turn(vd0, vq0, n_p * th)
-            a1, b1, c1, _t = _deriv(st, p, k, i_d, i_q, w_m, vd, vq, tl, saturated)
-            e1 = w_m
-            e2 = w_m + h2 * c1
-            vd, vq = _turn(vd0, vq0, n_p * (th + h2 * e1))
-            a2, b2, c2, _t = _deriv(
-                st, p, k, i_d + h2 * a1, i_q + h2 * b1, e2, vd, vq, tl, saturated
-            )
-            e3 = w_m + h2 * c2
-            vd, vq = _turn(vd0, vq0, n_p * (th + h2 * e2))
-            a3, b3, c3, _t = _deriv(
-                st, p, k, i_d + h2 * a2, i_q + h2 * b2, e3, vd, vq, tl, saturated
-            )
-            e4 = w_m + h * c3
-            vd, vq = _turn(vd0, vq0, n_p * (th + h * e3))
-            a4, b4, c4, _t = _deriv(st, p, k, i_d + h * a3, i_q + h * b3, e4, vd, vq, tl, saturated)
-            st[I_D, k] = i_d + h6 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
-            st[I_Q, k] = i_q + h6 * (b1 + 2.0 * b2 + 2.0 * b3 + b4)
-            st[W_M, k] = w_m + h6 * (c1 + 2.0 * c2 + 2.0 * c3 + c4)
-            st[TH_REL, k] = th + h6 * (e1 + 2.0 * e2 + 2.0 * e3 + e4)
+        if saturated:
+            for k in range(k0, k1):
+                _rk4_motor(st, p, T_L, r, k, True)
+        else:
+            for k in range(k0, k1):
+                _rk4_motor(st, p, T_L, r, k, False)
 
 
 @_jit

@@ -126,8 +126,10 @@ def measure(args: argparse.Namespace) -> dict:
     if args.bench in ("sim", "closed-loop"):
         from pirlhfi.sim import bench
 
-        fn = bench.plant if args.bench == "sim" else bench.closed_loop
-        return fn(config.load(args.preset).pars, args.seconds, args.preset)
+        cfg = config.load(args.preset)
+        if args.bench == "sim":
+            return bench.plant(cfg.pars, args.seconds, args.preset)
+        return bench.closed_loop(cfg.pars, cfg.ctrl, args.seconds, args.preset)
     if args.bench == "env":
         from pirlhfi.train import bench
 

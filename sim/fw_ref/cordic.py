@@ -51,10 +51,8 @@ def atan2(y, x) -> np.int64:
     y = y << np.int64(PRESCALE)
     for i in range(ITERATIONS):
         sh = np.int64(i)
-        if y > 0:
-            x, y = x + (y >> sh), y - (x >> sh)
-            z += ATAN_TABLE[i]
-        else:
-            x, y = x - (y >> sh), y + (x >> sh)
-            z -= ATAN_TABLE[i]
+        # the rotation's direction d = +1 if y > 0 else -1, branch-free (|y| < 2^56: -y fits)
+        d = -(((-y) >> np.int64(63)) | np.int64(1))
+        x, y = x + d * (y >> sh), y - d * (x >> sh)
+        z += d * ATAN_TABLE[i]
     return wrap_u32(z)
