@@ -38,7 +38,8 @@ import numpy as np
 from pirlhfi.sim.errors import ParameterError, finite_array
 from pirlhfi.sim.params import IronLossPars, MotorPars
 
-__all__ = ["carrier_hf", "copper_loss", "harmonics", "iron_loss", "iron_loss_density"]
+__all__ = ["carrier_hf", "copper_loss", "harmonics", "harmonics_of", "iron_loss"]
+__all__ += ["iron_loss_density"]
 __all__ += ["mean_square", "torque_pp"]
 
 
@@ -60,19 +61,29 @@ def harmonics(x_hf, phase, n_harm: int, L: int, ends) -> np.ndarray:
     """Carrier harmonics c_h (complex, (H, S, N)) of x_hf over the windows [e − L, e) for each
     end index e in ends (S,); x_hf, phase: (K, N) over the same ticks; L must span a whole
     number of carrier periods (the caller's duty, see the module docstring)."""
-    x = finite_array(x_hf, "x_hf", 2)
+    return harmonics_of((x_hf,), phase, n_harm, L, ends)[0]
+
+
+def harmonics_of(signals, phase, n_harm: int, L: int, ends) -> list[np.ndarray]:
+    """harmonics() of several signals (K, N) on the same ticks and carrier phase, one array
+    each: the basis e^{−jhφ} is computed once for all of them (the same numbers)."""
+    xs = [finite_array(x, "x_hf", 2) for x in signals]
     ph = finite_array(phase, "phase", 2)
     e = np.asarray(ends, dtype=np.int64)
-    if x.shape != ph.shape:
-        raise ParameterError(f"harmonics: x_hf {x.shape} and phase {ph.shape} differ")
+    for x in xs:
+        if x.shape != ph.shape:
+            raise ParameterError(f"harmonics: x_hf {x.shape} and phase {ph.shape} differ")
     if not (isinstance(n_harm, int) and n_harm >= 1):
         raise ParameterError(f"harmonics: n_harm must be an integer >= 1, got {n_harm!r}")
-    if e.size and (e.min() < L or e.max() > x.shape[0]):
-        raise ParameterError(f"harmonics: windows of {L} ticks ending at {e} exceed {x.shape[0]}")
-    out = np.empty((n_harm, e.size, x.shape[1]), dtype=np.complex128)
+    if e.size and (e.min() < L or e.max() > ph.shape[0]):
+        raise ParameterError(f"harmonics: windows of {L} ticks ending at {e} exceed {ph.shape[0]}")
+    out = [np.empty((n_harm, e.size, ph.shape[1]), dtype=np.complex128) for _ in xs]
+    zero = np.zeros((1, ph.shape[1]))
     for h in range(1, n_harm + 1):
-        cs = np.concatenate([np.zeros((1, x.shape[1])), np.cumsum(x * np.exp(-1j * h * ph), 0)])
-        out[h - 1] = (2.0 / L) * (cs[e] - cs[e - L])
+        basis = np.exp(-1j * h * ph)
+        for x, c in zip(xs, out, strict=True):
+            cs = np.concatenate([zero, np.cumsum(x * basis, 0)])
+            c[h - 1] = (2.0 / L) * (cs[e] - cs[e - L])
     return out
 
 

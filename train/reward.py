@@ -162,7 +162,8 @@ def step_costs(
     hf_part = {k: hf.carrier_hf(a[k][n_hist - back - M :], M) for k in ("T_e", "i_d", "i_q")}
     phase = finite_array(sig["carrier_phase"], "carrier_phase", 2)[n_hist - back :]
     ends = back + n_slow * np.arange(1, S + 1)
-    c = {k: hf.harmonics(x, phase, rp.n_harm, L, ends) for k, x in hf_part.items()}
+    parts = hf.harmonics_of(hf_part.values(), phase, rp.n_harm, L, ends)
+    c = dict(zip(hf_part, parts, strict=True))
     tail = np.lib.stride_tricks.sliding_window_view(phase, M, axis=0)[ends - M]  # (S, N, M)
     out["dT_hf"] = hf.torque_pp(c["T_e"], np.swapaxes(tail, 1, 2))
     out["P_cu"] = hf.copper_loss(c["i_d"], c["i_q"], R_s)
