@@ -73,3 +73,32 @@ def test_isqrt_div_round_sat_equal_python(lib):
         assert qmath.mul_div_trunc(a, b, c) == qmath.div_trunc(a * b, c)
     # the truncation rule is C's: toward zero for negative quotients
     assert lib.fw_div_trunc(-7, 2) == -3 and lib.fw_div_trunc(7, -2) == -3
+
+
+def test_sat_at_the_int32_and_int16_edges(lib):
+    """fw_sat32 (high word vs the low word's sign) and fw_sat16 at and around every edge,
+    against the clamp written out in Python ints."""
+    edges = [0, 1 << 15, 1 << 16, 1 << 31, 1 << 32, 1 << 33, 1 << 62, (1 << 63) - 1]
+    xs = [s * e + d for e in edges for d in (-2, -1, 0, 1, 2) for s in (1, -1)]
+    xs = [x for x in xs if -(1 << 63) <= x < 1 << 63] + [-(1 << 63)]
+    for x in xs:
+        assert lib.fw_sat32(x) == min(max(x, -(1 << 31)), (1 << 31) - 1)
+        assert lib.fw_sat16(x) == min(max(x, -(1 << 15)), (1 << 15) - 1)
+
+
+def test_shifts_of_a_count_below_32_equal_the_general_ones(lib):
+    """fw_asr64_31 and fw_rshift_round_31 (counts 0..31 in 32-bit halves) equal floor(x / 2^n)
+    and fw_rshift_round for every n in 0..31, also at the high-word carry and |x| near 2^62."""
+    rng = np.random.default_rng(3)
+    xs = rng.integers(-(1 << 62), 1 << 62, 600, dtype=np.int64).tolist()
+    xs += rng.integers(-(1 << 34), 1 << 34, 600, dtype=np.int64).tolist()
+    xs += [0, 1, -1, (1 << 32) - 1, 1 << 32, -(1 << 32), (1 << 31) - 1, -(1 << 31)]
+    xs += [(1 << 62) - 1, -(1 << 62) + 1]
+    for n in range(32):
+        for x in [*xs, (1 << 32) - (1 << n) // 2, -(1 << n) // 2]:
+            assert lib.fw_asr64_31(x, n) == x >> n
+            assert (
+                lib.fw_rshift_round_31(x, n)
+                == lib.fw_rshift_round(x, n)
+                == qmath.rshift_round(x, n)
+            )

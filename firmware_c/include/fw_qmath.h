@@ -15,28 +15,34 @@
 /* Compile-time check that >> of a negative value is arithmetic on this compiler. */
 typedef char fw_qmath_arith_shift_check[((-8 >> 1) == -4) ? 1 : -1];
 
-/** Saturate to int16 [-32768, 32767]. */
-static inline int16_t fw_sat16(int64_t x)
-{
-    if (x > INT16_MAX) {
-        return INT16_MAX;
-    }
-    if (x < INT16_MIN) {
-        return INT16_MIN;
-    }
-    return (int16_t)x;
-}
-
-/** Saturate to int32 [-2^31, 2^31 - 1]. */
+/**
+ * Saturate to int32 [-2^31, 2^31 - 1]. x fits int32 exactly when its high word is the sign
+ * extension of its low word; otherwise x > INT32_MAX when the high word is >= 0, else
+ * x < INT32_MIN, and (hi >> 31) ^ INT32_MAX is INT32_MAX or INT32_MIN accordingly (32-bit
+ * operations only: the compiler keeps the result as one register). The narrowing of x to its
+ * low word is modulo 2^32 on gcc and arm-none-eabi-gcc (implementation-defined in C99, as >>).
+ */
 static inline int32_t fw_sat32(int64_t x)
 {
-    if (x > INT32_MAX) {
-        return INT32_MAX;
+    int32_t lo = (int32_t)x;
+    int32_t hi = (int32_t)(x >> 32);
+    if (hi != (lo >> 31)) {
+        lo = (hi >> 31) ^ INT32_MAX;
     }
-    if (x < INT32_MIN) {
-        return INT32_MIN;
+    return lo;
+}
+
+/** Saturate to int16 [-32768, 32767] (through fw_sat32: the same value, a 32-bit clamp). */
+static inline int16_t fw_sat16(int64_t x)
+{
+    int32_t v = fw_sat32(x);
+    if (v > INT16_MAX) {
+        return INT16_MAX;
     }
-    return (int32_t)x;
+    if (v < INT16_MIN) {
+        return INT16_MIN;
+    }
+    return (int16_t)v;
 }
 
 /** Shift right by n >= 1 bits rounding half up; n == 0 returns x. Exact for |x| < 2^62. */
@@ -46,6 +52,26 @@ static inline int64_t fw_rshift_round(int64_t x, int32_t n)
         return x;
     }
     return (x + ((int64_t)1 << (n - 1))) >> n;
+}
+
+/**
+ * x >> n (arithmetic) for a count 0 <= n <= 31 known at run time only (a cfg shift validated to
+ * that range): the same value as x >> n, in 32-bit halves, without the n >= 32 case of the
+ * general 64-bit shift. (hi << 1) << (31 - n) is hi << (32 - n), and 0 for n == 0.
+ */
+static inline int64_t fw_asr64_31(int64_t x, uint32_t n)
+{
+    uint32_t lo = (uint32_t)((uint64_t)x & 0xFFFFFFFFu);
+    int32_t hi = (int32_t)(x >> 32);
+    lo = (lo >> n) | (((uint32_t)hi << 1) << (31u - n));
+    return (int64_t)(hi >> n) * 4294967296 + (int64_t)lo;
+}
+
+/** fw_rshift_round(x, n) for a run-time count 0 <= n <= 31 (as fw_asr64_31): the same value;
+ * the half (1 << n) >> 1 is 0 for n == 0. Exact for |x| < 2^62. */
+static inline int64_t fw_rshift_round_31(int64_t x, uint32_t n)
+{
+    return fw_asr64_31(x + (int64_t)((UINT32_C(1) << n) >> 1), n);
 }
 
 /** Clamp x to [-lim, lim] (lim >= 0); Python twin qmath.clamp. */
@@ -108,6 +134,8 @@ static inline int64_t fw_mul_div_trunc(int64_t a, int64_t b, int64_t c)
 int16_t fw_sat16(int64_t x);
 int32_t fw_sat32(int64_t x);
 int64_t fw_rshift_round(int64_t x, int32_t n);
+int64_t fw_asr64_31(int64_t x, uint32_t n);
+int64_t fw_rshift_round_31(int64_t x, uint32_t n);
 int32_t fw_mul_q(int32_t a, int32_t b, int32_t n);
 int32_t fw_add_sat32(int32_t a, int32_t b);
 int32_t fw_sub_sat32(int32_t a, int32_t b);

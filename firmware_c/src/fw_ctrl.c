@@ -377,8 +377,8 @@ void fw_ctrl_step(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t *restrict c,
         return;
     }
 
-    s->iq_cmd =
-        (int32_t)(s->iq_cmd + fw_rshift_round((int64_t)s->iq_ref - s->iq_cmd, c->iq_filt_shift));
+    s->iq_cmd = (int32_t)(s->iq_cmd + fw_rshift_round_31((int64_t)s->iq_ref - s->iq_cmd,
+                                                         (uint32_t)c->iq_filt_shift)); /* 0..15 */
     sq_sign = s->sq.sign;
     if (c->injection == FW_CTRL_SQUARE) {
         e_hfi = fw_sqdemod_step(&s->sq, &c->sq, i_q);

@@ -30,7 +30,8 @@ int32_t fw_demod_step(fw_demod_state_t *s, const fw_demod_cfg_t *c, int64_t i_qh
     int64_t ref = fw_sin_q15(phase + c->phase_off);
     int64_t x = i_qh * ref;
     int32_t e;
-    s->y = s->y + fw_rshift_round(x - s->y, c->lpf_shift);
+    /* lpf_shift in 1..15 (fw_demod_init) */
+    s->y = s->y + fw_rshift_round_31(x - s->y, (uint32_t)c->lpf_shift);
     e = fw_sat16(fw_rshift_round(s->y * s->gain, 16));
     s->e = e;
     return e;

@@ -22,10 +22,13 @@ int64_t fw_pi_step(fw_pi_state_t *s, const fw_pi_cfg_t *c, int64_t err)
 
 int64_t fw_pi_step_lim(fw_pi_state_t *s, const fw_pi_cfg_t *c, int64_t err, int64_t lo, int64_t hi)
 {
-    int64_t e = fw_sat32(err);
-    int64_t scale = (int64_t)1 << c->ki_shift; /* lo << ki_shift without shifting a negative */
-    int64_t out = fw_rshift_round(e * c->kp, c->kp_shift) + (s->integ >> c->ki_shift);
-    int64_t integ = s->integ + e * c->ki;
+    /* kp_shift, ki_shift in 0..31 (fw_pi_init): the shifts of that range of fw_qmath.h */
+    uint32_t kps = (uint32_t)c->kp_shift;
+    uint32_t kis = (uint32_t)c->ki_shift;
+    int32_t e = fw_sat32(err);
+    int64_t scale = (int64_t)1 << kis; /* lo << ki_shift without shifting a negative */
+    int64_t out = fw_rshift_round_31((int64_t)e * c->kp, kps) + fw_asr64_31(s->integ, kis);
+    int64_t integ = s->integ + (int64_t)e * c->ki;
     if (out > hi) {
         out = hi;
     }

@@ -29,7 +29,7 @@ int32_t fw_sqdemod_step(fw_sqdemod_state_t *s, const fw_sqdemod_cfg_t *c, int64_
 {
     int64_t x = (int64_t)c->pol * s->sign * (i_q - 2 * (int64_t)s->i1 + s->i2);
     int32_t e;
-    s->y = s->y + fw_rshift_round(x * 1024 - s->y, c->lpf_shift);
+    s->y = s->y + fw_rshift_round_31(x * 1024 - s->y, (uint32_t)c->lpf_shift); /* 1..15 */
     e = fw_sat16(fw_rshift_round(s->y * s->gain, 26));
     s->e = e;
     s->i2 = s->i1;
