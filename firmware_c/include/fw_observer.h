@@ -35,9 +35,10 @@ typedef struct {
  * else FW_OK. */
 fw_status_t fw_observer_init(fw_observer_state_t *s, const fw_observer_cfg_t *c);
 
-/** Advance one tick with angle error e (Q15 rad) and torque estimate te_hat (Q10 N·m). */
-void fw_observer_step(fw_observer_state_t *s, const fw_observer_cfg_t *c, int64_t e,
-                      int64_t te_hat);
+/** Advance one tick with angle error e (Q15 rad; the controller's is within +-2^16) and
+ * torque estimate te_hat (Q10 N·m). */
+void fw_observer_step(fw_observer_state_t *s, const fw_observer_cfg_t *c, int32_t e,
+                      int32_t te_hat);
 /* cffi-end */
 
 #endif /* FW_OBSERVER_H */

@@ -15,8 +15,9 @@ typedef struct {
     int32_t k_duty; /* duty per volt: 2^15 / V_dc in Q16 per Q10 V, i.e. 2^21 / V_dc[V] */
 } fw_svpwm_cfg_t;
 
-/** Duties (Q15, 0..32768) of phases a, b, c into duty[0..2]. */
-void fw_svpwm_step(const fw_svpwm_cfg_t *c, int64_t v_al, int64_t v_be, uint16_t *duty);
+/** Duties (Q15, 0..32768) of phases a, b, c into duty[0..2] from the int32 (saturated)
+ * v_alpha, v_beta of the inverse Park or the start-up pulse. */
+void fw_svpwm_step(const fw_svpwm_cfg_t *c, int32_t v_al, int32_t v_be, uint16_t *duty);
 /* cffi-end */
 
 #endif /* FW_SVPWM_H */

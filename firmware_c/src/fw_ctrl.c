@@ -316,10 +316,10 @@ void fw_ctrl_step(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t *restrict c,
     int32_t i_qh;
     int32_t te;
     uint32_t phase;
-    int64_t e_hfi;
-    int64_t e_emf;
+    int32_t e_hfi; /* a demodulator's sat16 error or 0, Q15 rad */
+    int32_t e_emf;
     int32_t sq_sign;
-    int64_t e;
+    int32_t e; /* e_hfi + blend e_emf (blend <= 2^15, |e_emf| <= 2^15): |e| <= 2^16 */
     int64_t w;
     int64_t wld;
     int64_t wlq;
@@ -397,8 +397,8 @@ void fw_ctrl_step(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t *restrict c,
         /* s->obs.theta: this tick's theta unless the slow task just re-aligned the estimate */
         e_emf = fw_sat16(fw_rshift_round(
             (int64_t)fw_angle_diff(s->emf.theta, s->obs.theta) * FW_CTRL_K_RAD_Q15, 30));
-        s->e_emf = (int32_t)e_emf;
-        e += fw_rshift_round((int64_t)s->blend * e_emf, 15);
+        s->e_emf = e_emf;
+        e += (int32_t)fw_rshift_round((int64_t)s->blend * e_emf, 15);
     }
 
     w = s->obs.w;

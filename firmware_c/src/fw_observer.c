@@ -19,9 +19,9 @@ fw_status_t fw_observer_init(fw_observer_state_t *s, const fw_observer_cfg_t *c)
     return FW_OK;
 }
 
-void fw_observer_step(fw_observer_state_t *s, const fw_observer_cfg_t *c, int64_t e, int64_t te_hat)
+void fw_observer_step(fw_observer_state_t *s, const fw_observer_cfg_t *c, int32_t e, int32_t te_hat)
 {
-    int64_t acc = (int64_t)c->k_acc * (te_hat - s->tl);
+    int64_t acc = (int64_t)c->k_acc * ((int64_t)te_hat - s->tl);
     int64_t w_lim = (int64_t)c->w_max * 65536;
     int64_t tl_lim = (int64_t)c->tl_max * 65536;
     int64_t dtheta = (int64_t)s->w + fw_rshift_round((int64_t)c->k_theta * e, 15);

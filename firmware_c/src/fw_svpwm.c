@@ -27,10 +27,10 @@ static int64_t fw_svpwm_min(int64_t a, int64_t b)
     return a < b ? a : b;
 }
 
-void fw_svpwm_step(const fw_svpwm_cfg_t *c, int64_t v_al, int64_t v_be, uint16_t *duty)
+void fw_svpwm_step(const fw_svpwm_cfg_t *c, int32_t v_al, int32_t v_be, uint16_t *duty)
 {
     int64_t va = v_al;
-    int64_t hb = fw_rshift_round(v_be * FW_K_SQRT3_2, 15);
+    int64_t hb = fw_rshift_round((int64_t)v_be * FW_K_SQRT3_2, 15);
     int64_t ha = fw_rshift_round(va, 1);
     int64_t vb = -ha + hb;
     int64_t vc = -ha - hb;

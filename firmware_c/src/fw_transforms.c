@@ -9,12 +9,12 @@ void fw_transforms_clarke(int64_t a, int64_t b, int64_t c, int32_t *al, int32_t 
     *be = fw_sat32(fw_rshift_round((b - c) * FW_K_INV_SQRT3, 15));
 }
 
-void fw_transforms_park(int64_t al, int64_t be, uint32_t angle, int32_t *d, int32_t *q)
+void fw_transforms_park(int32_t al, int32_t be, uint32_t angle, int32_t *d, int32_t *q)
 {
-    int64_t s = fw_sin_q15(angle);
-    int64_t c = fw_cos_q15(angle);
-    *d = fw_sat32(fw_rshift_round(al * c + be * s, 15));
-    *q = fw_sat32(fw_rshift_round(be * c - al * s, 15));
+    int32_t s = fw_sin_q15(angle);
+    int32_t c = fw_cos_q15(angle);
+    *d = fw_sat32(fw_rshift_round((int64_t)al * c + (int64_t)be * s, 15));
+    *q = fw_sat32(fw_rshift_round((int64_t)be * c - (int64_t)al * s, 15));
 }
 
 void fw_transforms_inv_park(int64_t d, int64_t q, uint32_t angle, int32_t *al, int32_t *be)
