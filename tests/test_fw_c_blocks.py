@@ -140,6 +140,28 @@ def test_transforms_and_svpwm_with_overmodulation(mod):
     assert scaled > N // 4  # the over-modulation (scale-back) path ran often
 
 
+def test_svpwm_int32_path_edges(mod):
+    """fw_svpwm_step's int32 path (|v_alpha|, |v_beta| <= 2^28) and its int64 path agree with
+    the golden svpwm.step at and around the edge of the proven range, with and without the
+    hexagon scale-back (V_dc of the cfg and a raised one)."""
+    cfg, pc = _cfg(mod, CFG[0]["svpwm"], "fw_svpwm_cfg_t")
+    big = cfg.copy()
+    big["v_dc"], big["k_duty"] = (1 << 30) - 1, 1
+    _, pbig = _cfg(mod, big[0], "fw_svpwm_cfg_t")
+    duty = mod.ffi.new("uint16_t[3]")
+    want = np.zeros(3, dtype=np.uint16)
+    edge = 1 << 28
+    vals = [0, 1, -1, 4097, -4097]
+    vals += [s * (edge + d) for s in (1, -1) for d in (-1, 0, 1)]
+    vals += [(1 << 31) - 1, -(1 << 31)]
+    for (v_al, v_be), (c, p) in itertools.product(
+        itertools.product(vals, repeat=2), ((cfg, pc), (big, pbig))
+    ):
+        mod.lib.fw_svpwm_step(p, v_al, v_be, duty)
+        svpwm.step(c[0], v_al, v_be, want)
+        assert list(duty) == want.tolist(), (v_al, v_be, int(c[0]["v_dc"]))
+
+
 @pytest.mark.parametrize("cmd_mode", (vh_law.CMD_DELTA, vh_law.CMD_TARGET))
 def test_vh_law_every_policy(mod, cmd_mode):
     rng = np.random.default_rng(4)

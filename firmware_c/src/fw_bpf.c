@@ -33,5 +33,6 @@ int32_t fw_bpf_step(fw_bpf_state_t *s, const fw_bpf_cfg_t *c, int64_t x)
     s->x1 = fw_sat32(x);
     s->y2 = s->y1;
     s->y1 = y;
-    return (int32_t)fw_rshift_round(y, FW_BPF_Y_GUARD);
+    /* rshift_round(y, n) of an int32 y is (y >> n) + bit n-1 of y: the same value in 32 bits */
+    return (y >> FW_BPF_Y_GUARD) + ((y >> (FW_BPF_Y_GUARD - 1)) & 1);
 }
