@@ -1,5 +1,7 @@
 /*
  * fw_qmath.h - the fixed-point kit; Python twin: sim/fw_ref/qmath.py (same names, no fw_).
+ * Inline here: saturation, rounding shifts, clamps, the table sine/cosine; fw_qmath.c holds the
+ * sine table's definition and the integer square root.
  *
  * Intermediates are int64_t; results are saturated to the stated width. The one rounding rule
  * of the project is fw_rshift_round: (x + (1 << (n - 1))) >> n with an arithmetic shift of a
@@ -11,6 +13,8 @@
 #define FW_QMATH_H
 
 #include <stdint.h>
+
+#include "fw_sin_table.h"
 
 /* Compile-time check that >> of a negative value is arithmetic on this compiler. */
 typedef char fw_qmath_arith_shift_check[((-8 >> 1) == -4) ? 1 : -1];
@@ -128,6 +132,26 @@ static inline int64_t fw_mul_div_trunc(int64_t a, int64_t b, int64_t c)
         return (int32_t)(a * b) / (int32_t)c;
     }
     return a * b / c;
+}
+
+#define FW_SIN_FRAC_SHIFT (32 - FW_SIN_TABLE_BITS) /* angle bits below one table step (22) */
+#define FW_SIN_FRAC_USE   16                       /* interpolation weight bits, Q16 */
+
+/* fw_sin_q15 inline (it runs 4-6 times a tick). In int32: |t[i+1] - t[i]| <= 202 (one table
+ * step of a Q15 sine; tests/test_fw_c_qmath.py checks the table) and w < 2^16, so the product
+ * and its rounding stay far below 2^31. */
+static inline int32_t fw_sin_q15(uint32_t angle)
+{
+    uint32_t i = angle >> FW_SIN_FRAC_SHIFT;
+    int32_t w = (int32_t)((angle >> (FW_SIN_FRAC_SHIFT - FW_SIN_FRAC_USE)) & 0xFFFFu);
+    int32_t t0 = fw_sin_table[i];
+    int32_t t1 = fw_sin_table[i + 1u];
+    return t0 + (((t1 - t0) * w + (INT32_C(1) << (FW_SIN_FRAC_USE - 1))) >> FW_SIN_FRAC_USE);
+}
+
+static inline int32_t fw_cos_q15(uint32_t angle)
+{
+    return fw_sin_q15(angle + 0x40000000u);
 }
 
 /* cffi-begin */

@@ -1,29 +1,9 @@
 /*
- * fw_qmath.c - the out-of-line part of the fixed-point kit (fw_qmath.h): table sine/cosine
- * and integer square root. Python twin: sim/fw_ref/qmath.py (sin_q15, cos_q15, isqrt).
+ * fw_qmath.c - the out-of-line part of the fixed-point kit (fw_qmath.h): the sine table's one
+ * definition and the integer square root. Python twin: sim/fw_ref/qmath.py (isqrt).
  */
+#define FW_SIN_TABLE_DEFINE /* fw_sin_table.h: the table is defined here */
 #include "fw_qmath.h"
-
-#include "fw_sin_table.h"
-
-#define FW_SIN_FRAC_SHIFT (32 - FW_SIN_TABLE_BITS) /* angle bits below one table step (22) */
-#define FW_SIN_FRAC_USE   16                       /* interpolation weight bits, Q16 */
-
-/* In int32: |t[i+1] - t[i]| <= 202 (one table step of a Q15 sine; tests/test_fw_c_qmath.py
- * checks the table) and w < 2^16, so the product and its rounding stay far below 2^31. */
-int32_t fw_sin_q15(uint32_t angle)
-{
-    uint32_t i = angle >> FW_SIN_FRAC_SHIFT;
-    int32_t w = (int32_t)((angle >> (FW_SIN_FRAC_SHIFT - FW_SIN_FRAC_USE)) & 0xFFFFu);
-    int32_t t0 = fw_sin_table[i];
-    int32_t t1 = fw_sin_table[i + 1u];
-    return t0 + (((t1 - t0) * w + (INT32_C(1) << (FW_SIN_FRAC_USE - 1))) >> FW_SIN_FRAC_USE);
-}
-
-int32_t fw_cos_q15(uint32_t angle)
-{
-    return fw_sin_q15(angle + 0x40000000u);
-}
 
 /** fw_isqrt of 0 < v < 2^32: the same digit loop in 32 bits, from the highest power of 4 <= v. */
 static uint32_t fw_isqrt32(uint32_t v)
