@@ -87,8 +87,9 @@ def test_sat_at_the_int32_and_int16_edges(lib):
 
 
 def test_shifts_of_a_count_below_32_equal_the_general_ones(lib):
-    """fw_asr64_31 and fw_rshift_round_31 (counts 0..31 in 32-bit halves) equal floor(x / 2^n)
-    and fw_rshift_round for every n in 0..31, also at the high-word carry and |x| near 2^62."""
+    """fw_asr64_31, fw_rshift_round_31 and fw_mul_pow2_31 (counts 0..31 in 32-bit halves) equal
+    floor(x / 2^n), fw_rshift_round and x 2^n (where it fits int64) for every n in 0..31, also
+    at the high-word carry and |x| near 2^62."""
     rng = np.random.default_rng(3)
     xs = rng.integers(-(1 << 62), 1 << 62, 600, dtype=np.int64).tolist()
     xs += rng.integers(-(1 << 34), 1 << 34, 600, dtype=np.int64).tolist()
@@ -97,6 +98,8 @@ def test_shifts_of_a_count_below_32_equal_the_general_ones(lib):
     for n in range(32):
         for x in [*xs, (1 << 32) - (1 << n) // 2, -(1 << n) // 2]:
             assert lib.fw_asr64_31(x, n) == x >> n
+            if -(1 << 63) <= x * (1 << n) < 1 << 63:
+                assert lib.fw_mul_pow2_31(x, n) == x * (1 << n)
             assert (
                 lib.fw_rshift_round_31(x, n)
                 == lib.fw_rshift_round(x, n)

@@ -32,8 +32,9 @@ fw_status_t fw_demod_init(fw_demod_state_t *s, const fw_demod_cfg_t *c);
 /** Update the normalization for the carrier amplitude v_h (Q10 V; values < 1 count as 1). */
 void fw_demod_set_vh(fw_demod_state_t *s, const fw_demod_cfg_t *c, int64_t v_h);
 
-/** Demodulate one sample i_qh (Q10 A) at carrier phase; returns (and stores) e, Q15 rad. */
-int32_t fw_demod_step(fw_demod_state_t *s, const fw_demod_cfg_t *c, int64_t i_qh, uint32_t phase);
+/** Demodulate one sample i_qh (Q10 A, the int32 band-pass output) at carrier phase; returns
+ * (and stores) e, Q15 rad. */
+int32_t fw_demod_step(fw_demod_state_t *s, const fw_demod_cfg_t *c, int32_t i_qh, uint32_t phase);
 /* cffi-end */
 
 #endif /* FW_DEMOD_H */

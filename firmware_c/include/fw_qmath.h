@@ -78,6 +78,18 @@ static inline int64_t fw_rshift_round_31(int64_t x, uint32_t n)
     return fw_asr64_31(x + (int64_t)((UINT32_C(1) << n) >> 1), n);
 }
 
+/** x * 2^n for a run-time count 0 <= n <= 31 (as fw_asr64_31) when the product fits int64:
+ * the same value, shifted in 32-bit halves ((lo >> 1) >> (31 - n) is lo >> (32 - n), and 0
+ * for n == 0); the high word back to int32 modulo 2^32 as in fw_sat32. */
+static inline int64_t fw_mul_pow2_31(int64_t x, uint32_t n)
+{
+    uint32_t lo = (uint32_t)((uint64_t)x & 0xFFFFFFFFu);
+    uint32_t hi = (uint32_t)((uint64_t)x >> 32);
+    hi = (hi << n) | ((lo >> 1) >> (31u - n));
+    lo <<= n;
+    return (int64_t)(int32_t)hi * 4294967296 + (int64_t)lo;
+}
+
 /** Clamp x to [-lim, lim] (lim >= 0); Python twin qmath.clamp. */
 static inline int64_t fw_clamp(int64_t x, int64_t lim)
 {
@@ -160,6 +172,7 @@ int32_t fw_sat32(int64_t x);
 int64_t fw_rshift_round(int64_t x, int32_t n);
 int64_t fw_asr64_31(int64_t x, uint32_t n);
 int64_t fw_rshift_round_31(int64_t x, uint32_t n);
+int64_t fw_mul_pow2_31(int64_t x, uint32_t n);
 int32_t fw_mul_q(int32_t a, int32_t b, int32_t n);
 int32_t fw_add_sat32(int32_t a, int32_t b);
 int32_t fw_sub_sat32(int32_t a, int32_t b);

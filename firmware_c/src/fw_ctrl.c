@@ -302,10 +302,11 @@ void fw_ctrl_step(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t *restrict c,
                   const fw_mlp_model_t *actor, const fw_ctrl_in_t *restrict in,
                   fw_ctrl_out_t *restrict out)
 {
+    /* (adc - offset) gain as adc gain - offset gain: two 32x32 products, the same integer */
     int64_t g = c->adc_gain;
-    int64_t ia = fw_rshift_round(((int64_t)in->adc[0] - c->adc_offset[0]) * g, 16);
-    int64_t ib = fw_rshift_round(((int64_t)in->adc[1] - c->adc_offset[1]) * g, 16);
-    int64_t ic = fw_rshift_round(((int64_t)in->adc[2] - c->adc_offset[2]) * g, 16);
+    int64_t ia = fw_rshift_round((int64_t)in->adc[0] * g - (int64_t)c->adc_offset[0] * g, 16);
+    int64_t ib = fw_rshift_round((int64_t)in->adc[1] * g - (int64_t)c->adc_offset[1] * g, 16);
+    int64_t ic = fw_rshift_round((int64_t)in->adc[2] * g - (int64_t)c->adc_offset[2] * g, 16);
     uint32_t theta = s->obs.theta;
     int32_t al;
     int32_t be;

@@ -25,10 +25,10 @@ void fw_demod_set_vh(fw_demod_state_t *s, const fw_demod_cfg_t *c, int64_t v_h)
     }
 }
 
-int32_t fw_demod_step(fw_demod_state_t *s, const fw_demod_cfg_t *c, int64_t i_qh, uint32_t phase)
+int32_t fw_demod_step(fw_demod_state_t *s, const fw_demod_cfg_t *c, int32_t i_qh, uint32_t phase)
 {
-    int64_t ref = fw_sin_q15(phase + c->phase_off);
-    int64_t x = i_qh * ref;
+    int32_t ref = fw_sin_q15(phase + c->phase_off);
+    int64_t x = (int64_t)i_qh * ref;
     int32_t e;
     /* lpf_shift in 1..15 (fw_demod_init) */
     s->y = s->y + fw_rshift_round_31(x - s->y, (uint32_t)c->lpf_shift);

@@ -26,7 +26,8 @@ int64_t fw_pi_step_lim(fw_pi_state_t *s, const fw_pi_cfg_t *c, int64_t err, int6
     uint32_t kps = (uint32_t)c->kp_shift;
     uint32_t kis = (uint32_t)c->ki_shift;
     int32_t e = fw_sat32(err);
-    int64_t scale = (int64_t)1 << kis; /* lo << ki_shift without shifting a negative */
+    int64_t ihi = fw_mul_pow2_31(hi, kis); /* the integrator's limits, Q(ki_shift) */
+    int64_t ilo = fw_mul_pow2_31(lo, kis);
     int64_t out = fw_rshift_round_31((int64_t)e * c->kp, kps) + fw_asr64_31(s->integ, kis);
     int64_t integ = s->integ + (int64_t)e * c->ki;
     if (out > hi) {
@@ -35,11 +36,11 @@ int64_t fw_pi_step_lim(fw_pi_state_t *s, const fw_pi_cfg_t *c, int64_t err, int6
     if (out < lo) {
         out = lo;
     }
-    if (integ > hi * scale) {
-        integ = hi * scale;
+    if (integ > ihi) {
+        integ = ihi;
     }
-    if (integ < lo * scale) {
-        integ = lo * scale;
+    if (integ < ilo) {
+        integ = ilo;
     }
     s->integ = integ;
     return out;
