@@ -9,10 +9,3 @@ fw_status_t fw_carrier_init(fw_carrier_state_t *s, const fw_carrier_cfg_t *c)
     }
     return FW_OK;
 }
-
-uint32_t fw_carrier_step(fw_carrier_state_t *s, const fw_carrier_cfg_t *c)
-{
-    uint32_t ph = s->phase;
-    s->phase = ph + c->inc;
-    return ph;
-}
