@@ -19,6 +19,18 @@
 /* Compile-time check that >> of a negative value is arithmetic on this compiler. */
 typedef char fw_qmath_arith_shift_check[((-8 >> 1) == -4) ? 1 : -1];
 
+/** Saturate to int16 [-32768, 32767]. */
+static inline int16_t fw_sat16(int64_t x)
+{
+    if (x > INT16_MAX) {
+        return INT16_MAX;
+    }
+    if (x < INT16_MIN) {
+        return INT16_MIN;
+    }
+    return (int16_t)x;
+}
+
 /**
  * Saturate to int32 [-2^31, 2^31 - 1]. x fits int32 exactly when its high word is the sign
  * extension of its low word; otherwise x > INT32_MAX when the high word is >= 0, else
@@ -34,19 +46,6 @@ static inline int32_t fw_sat32(int64_t x)
         lo = (hi >> 31) ^ INT32_MAX;
     }
     return lo;
-}
-
-/** Saturate to int16 [-32768, 32767] (through fw_sat32: the same value, a 32-bit clamp). */
-static inline int16_t fw_sat16(int64_t x)
-{
-    int32_t v = fw_sat32(x);
-    if (v > INT16_MAX) {
-        return INT16_MAX;
-    }
-    if (v < INT16_MIN) {
-        return INT16_MIN;
-    }
-    return (int16_t)v;
 }
 
 /** Shift right by n >= 1 bits rounding half up; n == 0 returns x. Exact for |x| < 2^62. */
