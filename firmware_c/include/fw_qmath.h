@@ -16,8 +16,10 @@
 
 #include "fw_sin_table.h"
 
-/* Compile-time check that >> of a negative value is arithmetic on this compiler. */
+/* Compile-time checks that >> of a negative value is arithmetic and that narrowing to int32
+ * keeps the low word (modulo 2^32, fw_sat32) on this compiler. */
 typedef char fw_qmath_arith_shift_check[((-8 >> 1) == -4) ? 1 : -1];
+typedef char fw_qmath_wrap_check[((int32_t)(int64_t)0x180000000 == INT32_MIN) ? 1 : -1];
 
 /** Saturate to int16 [-32768, 32767]. */
 static inline int16_t fw_sat16(int64_t x)
@@ -36,7 +38,7 @@ static inline int16_t fw_sat16(int64_t x)
  * extension of its low word; otherwise x > INT32_MAX when the high word is >= 0, else
  * x < INT32_MIN, and (hi >> 31) ^ INT32_MAX is INT32_MAX or INT32_MIN accordingly (32-bit
  * operations only: the compiler keeps the result as one register). The narrowing of x to its
- * low word is modulo 2^32 on gcc and arm-none-eabi-gcc (implementation-defined in C99, as >>).
+ * low word is modulo 2^32 (implementation-defined in C99, as >>; checked above).
  */
 static inline int32_t fw_sat32(int64_t x)
 {
