@@ -27,8 +27,10 @@ from pirlhfi.train.actor_io import MODEL_FILE, actor_meta, load_actor, model_byt
 
 __all__ = ["export", "load_actor", "save_actor"]
 
-# the MLP runtime the generated weights need (fw_mlp.h includes fw_types.h, fw_mlp.c fw_qmath.h)
-RUNTIME_FILES = ("include/fw_types.h", "include/fw_mlp.h", "include/fw_qmath.h", "src/fw_mlp.c")
+# the MLP runtime the generated weights need (fw_mlp.h includes fw_types.h, fw_mlp.c fw_qmath.h,
+# fw_qmath.h the sine table's declaration for its inline sine)
+RUNTIME_FILES = ("include/fw_types.h", "include/fw_mlp.h", "include/fw_qmath.h",
+                 "include/fw_sin_table.h", "src/fw_mlp.c")  # fmt: skip
 N_BOX = 100_000  # uniform samples of the declared input box checked against the bound
 N_SYNTHETIC = 8192  # calibration states drawn when no recorded states are given
 
