@@ -320,7 +320,7 @@ void fw_ctrl_step(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t *restrict c,
     int32_t e_hfi; /* a demodulator's sat16 error or 0, Q15 rad */
     int32_t e_emf;
     int32_t sq_sign;
-    int32_t e; /* e_hfi + blend e_emf (blend <= 2^15, |e_emf| <= 2^15): |e| <= 2^16 */
+    int32_t e; /* e_hfi + rshift_round(blend e_emf, 15), blend <= 2^15: |e| <= 2^16 */
     int64_t w;
     int64_t wld;
     int64_t wlq;
