@@ -22,7 +22,7 @@ from pirlhfi.export.quantize import Quantized
 from pirlhfi.sim.errors import ParameterError
 from pirlhfi.sim.fw_ref import mlp
 
-CODEGEN_VERSION = 2  # 2: block-interleaved weight rows
+CODEGEN_VERSION = 3  # 2: block-interleaved weight rows; 3: rounding term folded into the bias
 GENERATOR = f"pirlhfi {__version__}, fw_mlp codegen {CODEGEN_VERSION}"
 _PREFIX = re.compile(r"[a-z_][a-z0-9_]{0,30}")
 

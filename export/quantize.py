@@ -13,12 +13,15 @@ Number formats (all power-of-two, "Qf" means real = integer · 2^-f):
   proven over the whole box by interval propagation (export/intervals.py), so no activation of
   any input inside the box saturates; the last layer's output is the tanh input,
   Q(tanh_in_frac) (Q12: |z| < 8; beyond it tanh is 1 within 2.3e-7).
-- requantization ``sat16(rshift_round(acc, fw_i + fa − fo))``: the project's one rounding rule.
+- requantization ``sat16(rshift_round(acc, fw_i + fa − fo))``: the project's one rounding rule,
+  with the rounding term folded into the int32 bias (``mlp.rounding_bias``): the model's bias
+  is ``round(b · 2^(fw_i + fa)) + 2^(shift − 1)`` and the runtime shifts down (floor).
 - tanh: Q12 -> Q15 table with linear interpolation (see ``tanh_table``).
 - output: ΔV_h in LSBs of ``out_lsb`` volts, int32: ``rshift_round(y_Q15 · out_mul, out_shift)``,
   clamped to ±floor(dv_max / out_lsb).
 
-Accumulator width: every partial sum of row i is bounded by ``|b_i| + Σ_j |w_ij| max|x_j|`` over
+Accumulator width: every partial sum of row i is bounded by ``|b_i| + Σ_j |w_ij| max|x_j|`` (b_i
+the bias with its rounding term) over
 the layer's proven input interval; if that bound is < 2^31 for every row, int32 accumulation is
 proven safe; otherwise the layer accumulates in int64 (SMLALD on Cortex-M4). To make int32
 provable the quantizer may drop low bits of a layer's weights while max |w| keeps ``min_weight_bits``
@@ -244,11 +247,11 @@ def _acc_bounds(w: np.ndarray, b: np.ndarray, lo: np.ndarray, hi: np.ndarray):
 
 
 def _requant(acc, shift: np.ndarray, relu: bool):
-    """Integer requantization of python-int accumulators (monotone: maps bounds to bounds)."""
+    """Integer requantization of python-int accumulators (bias with its rounding term: a floor
+    shift; monotone: maps bounds to bounds)."""
     out = []
     for a, s in zip(acc, shift, strict=True):
-        v = (int(a) + (1 << (int(s) - 1))) >> int(s) if s > 0 else int(a)
-        v = min(max(v, INT16_MIN), INT16_MAX)
+        v = min(max(int(a) >> int(s), INT16_MIN), INT16_MAX)
         out.append(max(v, 0) if relu else v)
     return np.array(out, dtype=np.int64)
 
@@ -279,7 +282,8 @@ def prove(model: mlp.MlpModel) -> list[LayerProof]:
 
 
 def _layer_arrays(model: mlp.MlpModel, li: int):
-    """Layer li of the flat model: w int64 [n_out, n_in] (padding dropped), b, shift."""
+    """Layer li of the flat model: w int64 [n_out, n_in] (padding dropped), b (with its
+    rounding term), shift."""
     n_in, n_out = int(model.sizes[li]), int(model.sizes[li + 1])
     stride, w0, b0 = int(model.stride[li]), int(model.w_off[li]), int(model.b_off[li])
     w = model.w[w0 : w0 + n_out * stride].astype(np.int64).reshape(n_out, stride)[:, :n_in]
@@ -298,16 +302,19 @@ def _weight_frac(w: np.ndarray, per_channel: bool) -> np.ndarray:
 
 
 def _quantize_layer(w, b, fw, fa, fo):
-    """Integers of one layer for weight formats fw (per row), input fa, output fo."""
+    """Integers of one layer for weight formats fw (per row), input fa, output fo; the bias
+    with its rounding term (mlp.rounding_bias of the row's shift)."""
     fw = np.minimum(fw, 62 + fo - fa)  # shift <= 62
     fw = np.maximum(fw, fo - fa)  # shift >= 0
+    shift = (fw + fa - fo).astype(np.int64)
     wq = np.floor(w * np.exp2(fw)[:, None] + 0.5)
     bq = np.floor(b * np.exp2(fw + fa) + 0.5)
     if np.any(np.abs(wq) > INT16_MAX):
         return None
-    if np.any(np.abs(bq) > INT32_MAX):
+    bq = [int(v) + mlp.rounding_bias(n) for v, n in zip(bq, shift.tolist(), strict=True)]
+    if any(abs(v) > INT32_MAX for v in bq):
         return None
-    return wq.astype(np.int64), bq.astype(np.int64), (fw + fa - fo).astype(np.int64), fw
+    return wq.astype(np.int64), np.array(bq, dtype=np.int64), shift, fw
 
 
 def _build(
@@ -524,7 +531,8 @@ def error_bound(q: Quantized) -> float:
     amax = np.maximum(np.abs(box_lo), np.abs(box_hi))  # [sub-box, neuron]
     e = np.zeros_like(amax)
     for li, (w, b) in enumerate(q.float_layers):
-        wq, bq, _ = _layer_arrays(m, li)
+        wq, bq, shift = _layer_arrays(m, li)
+        bq = bq - np.array([mlp.rounding_bias(n) for n in shift.tolist()], dtype=np.int64)
         fw = np.array(q.weight_frac[li], dtype=np.float64)
         fa, fo = q.act_frac[li], q.act_frac[li + 1]
         w_real = wq / np.exp2(fw)[:, None]

@@ -51,7 +51,8 @@ def quantized(make_actor, in_lsb, rollouts):
 
 def emulate(model: mlp.MlpModel, x: np.ndarray):
     """Independent vectorized integer evaluation (inputs clamped to the declared box first):
-    per layer (input, int64 accumulators)."""
+    per layer (input, int64 accumulators as the C sums them: the bias with its rounding term),
+    requantized by the project's rule round half up on the bias without that term."""
     a = np.clip(x.astype(np.int64), model.in_lo, model.in_hi)
     trace = []
     n_layers = len(model.sizes) - 1
@@ -59,7 +60,9 @@ def emulate(model: mlp.MlpModel, x: np.ndarray):
         w, b, s = Q._layer_arrays(model, li)
         acc = a @ w.T + b
         trace.append((a, acc))
-        y = np.where(s > 0, (acc + (np.int64(1) << np.maximum(s - 1, 0))) >> s, acc)
+        half = np.where(s > 0, np.int64(1) << np.maximum(s - 1, 0), 0)
+        plain = acc - half  # the accumulator of the bias alone
+        y = np.where(s > 0, (plain + half) // (np.int64(1) << s), plain)
         y = np.clip(y, -32768, 32767)
         a = np.maximum(y, 0) if li < n_layers - 1 else y
     return trace, a
@@ -100,6 +103,19 @@ def test_accumulators_stay_inside_the_proof_at_the_declared_extremes(quantized, 
         else:
             assert p.abs_bound > INT32_MAX
     assert bool(m.acc64[0]) == (q.proof[0].acc_bits == 64)
+
+
+@pytest.mark.parametrize(("n_obs", "hidden"), SIZES)
+def test_every_bias_carries_its_rounding_term(quantized, n_obs, hidden):
+    """The model's bias is the float bias in the accumulator format, rounded, plus 2^(s-1) (0
+    for s = 0): the runtime's floor shift then rounds half up (fw_mlp.h)."""
+    q, _ = quantized(n_obs, hidden)
+    for li, (_, b_float) in enumerate(q.float_layers):
+        _, b, s = Q._layer_arrays(q.model, li)
+        fw = np.array(q.weight_frac[li], dtype=np.float64)
+        exact = b_float * np.exp2(fw + q.act_frac[li])
+        half = np.array([0 if n == 0 else 1 << (int(n) - 1) for n in s], dtype=np.float64)
+        assert np.all(np.abs(b - half - exact) <= 0.5 + 1e-9 * np.abs(exact)), li
 
 
 def test_a_tight_input_range_buys_resolution(quantized):

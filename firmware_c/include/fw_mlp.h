@@ -6,15 +6,17 @@
  *   input      int16, entry j in LSBs of the firmware's observation format (Q0 here: the
  *              normalization and the LSBs are folded into layer 1), clamped to [in_lo, in_hi].
  *   weights    int16, row r of a layer in Q(fw_r); bias int32 in the accumulator format
- *              Q(fw_r + fa), fa the Q of the layer input.
- *   activation int16 Q(fa) per layer: y = sat16(rshift_round(acc, shift[r])), ReLU on hidden
- *              layers; the last layer's output is the tanh input (Q12 by default).
+ *              Q(fw_r + fa), fa the Q of the layer input, with the rounding term of the
+ *              requantization folded in: b[r] = bias + 2^(shift[r]-1) (0 for shift 0).
+ *   activation int16 Q(fa) per layer: y = sat16(acc >> shift[r]) (= the project's
+ *              rshift_round of bias + sum, the rounding being in b), ReLU on hidden layers;
+ *              the last layer's output is the tanh input (Q12 by default).
  *   tanh       table of Q15 values with linear interpolation over |z|, odd symmetric.
  *   output     int32 dV_h in LSBs of the V_h format: rshift_round(y_Q15 * out_mul, out_shift),
  *              clamped to +-out_max.
  * Overflow: a layer with acc64 == 0 accumulates in int32 because the exporter proved
- * |b| + sum |w| max|x| < 2^31 over the declared input box (the clamp guarantees the box);
- * otherwise int64. Both are exact, so the result does not depend on the width.
+ * |b| + sum |w| max|x| < 2^31 (b with its rounding term) over the declared input box (the clamp
+ * guarantees the box); otherwise int64. Both are exact, so the result does not depend on the width.
  *
  * Weight layout: rows in blocks of FW_MLP_BLOCK_ROWS (4; the last block holds the n_out % 4
  * rest), each row of stride int16 words (n_in rounded up to even, the pad column zero); inside
@@ -54,7 +56,7 @@ typedef struct {
     uint8_t acc64;        /* 1: accumulate in int64; 0: int32 proven sufficient */
     uint8_t relu;         /* 1: ReLU after requantization (hidden layers) */
     const int16_t *w;     /* n_out rows of stride, block-interleaved (above), Q(fw_r) per row */
-    const int32_t *b;     /* [n_out], Q(fw_r + fa) */
+    const int32_t *b;     /* [n_out], Q(fw_r + fa), rounding term included */
     const uint8_t *shift; /* [n_out], accumulator Q(fw_r + fa) -> output Q(fo) */
 } fw_mlp_layer_t;
 

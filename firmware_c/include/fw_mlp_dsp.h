@@ -10,7 +10,8 @@
 
 /**
  * One dense layer, the contract of fw_mlp_layer (fw_mlp.c) and mlp.layer (Python):
- * y[r] = sat16(rshift_round(b[r] + sum_j w[r][j] x[j], shift[r])), ReLU if L->relu;
+ * y[r] = sat16((b[r] + sum_j w[r][j] x[j]) >> shift[r]), ReLU if L->relu (b[r] holds the
+ * rounding term, fw_mlp.h);
  * x: int16 [stride] (pad zero), y: int16 [n_out rounded up to even] (pad set to 0).
  * x and L->w are read as packed int16 pairs (32-bit words, little-endian: low half = even
  * index), which the even stride and the zero pad of the weight layout allow.

@@ -56,9 +56,10 @@ static inline int64_t fw_mlp_row(const int16_t *w, uint32_t step, const int16_t 
 }
 
 /**
- * One dense layer: y[r] = sat16(rshift_round(b[r] + sum_j w[r][j] x[j], shift[r])), ReLU if
- * L->relu. x: int16 [stride] (pad zero); y: int16 [n_out rounded up to even], pad set to 0.
- * w[r][j] is L->w[fw_mlp_w_index(L, r, j)]: row r's pairs are 2 R words apart in its block.
+ * One dense layer: y[r] = sat16((b[r] + sum_j w[r][j] x[j]) >> shift[r]), ReLU if L->relu
+ * (b[r] carries the rounding term 2^(shift-1), fw_mlp.h: the shift rounds half up). x: int16
+ * [stride] (pad zero); y: int16 [n_out rounded up to even], pad set to 0. w[r][j] is
+ * L->w[fw_mlp_w_index(L, r, j)]: row r's pairs are 2 R words apart in its block.
  */
 static void fw_mlp_layer(const fw_mlp_layer_t *L, const int16_t *x, int16_t *y)
 {
@@ -71,7 +72,7 @@ static void fw_mlp_layer(const fw_mlp_layer_t *L, const int16_t *x, int16_t *y)
         } else {
             acc = fw_mlp_row(w, 2u * (uint32_t)(L->n_out - full), x, L->stride, L->b[r], L->acc64);
         }
-        int16_t v = fw_sat16(fw_rshift_round(acc, (int32_t)L->shift[r]));
+        int16_t v = fw_sat16(acc >> L->shift[r]);
         if ((L->relu != 0u) && (v < 0)) {
             v = 0;
         }

@@ -72,15 +72,10 @@ typedef struct {
     "smlad r7, r11, r3, r7\n\t"
 
 /* Requantization of one int32 row (acc in the register a, shift n in the register n), output
- * stored at [r2], r2 += 2: t = acc >> (n - 1), (t >> 1) + carry; n = 0 keeps acc; then sat.
- * Exact for n = 1..62: a register shift by 32 or more gives the sign, and rshift_round of an
- * int32 by n >= 32 is 0, as t = 0 or -1 gives. */
-#define FW_MLP_DSP_REQ32(a, n, sat, label)                                                         \
-    "subs " n ", " n ", #1\n\t"                                                                    \
-    "bmi " label "f\n\t"                                                                           \
-    "asr " a ", " a ", " n "\n\t"                                                                  \
-    "asrs " a ", " a ", #1\n\t"                                                                    \
-    "adc " a ", " a ", #0\n\t" label ":\n\t" sat "strh " a ", [r2], #2\n\t"
+ * stored at [r2], r2 += 2: sat(acc >> n). The bias holds the rounding term (fw_mlp.h), so the
+ * floor shift is the rounding one; exact for n = 0..62: ASR by a register of 32 or more gives
+ * the sign, the floor of an int32 divided by 2^n for those n. */
+#define FW_MLP_DSP_REQ32(a, n, sat) "asr " a ", " a ", " n "\n\t" sat "strh " a ", [r2], #2\n\t"
 
 /**
  * For each block of rows r..r+3: acc = b[r+i] + sum over pairs k of SMLAD(row r+i pair k,
@@ -125,23 +120,33 @@ fw_mlp_dsp_blocks4_32(FW_MLP_DSP_ASM_ARG const fw_mlp_dsp_job4_t *job)
         "ldrb r11, [r0], #1\n\t"
         "str r0, [sp, #12]\n\t"
         "cmp r3, #0\n\t"
-        "bne 6f\n\t" FW_MLP_DSP_REQ32("r4", "r8", "ssat r4, #16, r4\n\t", "20")
-            FW_MLP_DSP_REQ32("r5", "r9", "ssat r5, #16, r5\n\t", "21")
-                FW_MLP_DSP_REQ32("r6", "r10", "ssat r6, #16, r6\n\t", "22") FW_MLP_DSP_REQ32(
-                    "r7", "r11", "ssat r7, #16, r7\n\t",
-                    "23") "b 7f\n\t"
-                          "6:\n\t" FW_MLP_DSP_REQ32("r4", "r8", "usat r4, #15, r4\n\t", "24")
-                              FW_MLP_DSP_REQ32("r5", "r9", "usat r5, #15, r5\n\t", "25")
-                                  FW_MLP_DSP_REQ32("r6", "r10", "usat r6, #15, r6\n\t", "26")
-                                      FW_MLP_DSP_REQ32("r7", "r11", "usat r7, #15, r7\n\t",
-                                                       "27") "7:\n\t"
-                                                             "str r2, [sp, #16]\n\t"
-                                                             "ldr r0, [sp, #28]\n\t" /* n_blocks */
-                                                             "subs r0, r0, #1\n\t"
-                                                             "str r0, [sp, #28]\n\t"
-                                                             "bne 5b\n\t"
-                                                             "add sp, sp, #36\n\t"
-                                                             "pop {r4-r11, pc}\n\t");
+        "bne 6f\n\t" FW_MLP_DSP_REQ32("r4", "r8", "ssat r4, #16, r4\n\t")
+            FW_MLP_DSP_REQ32("r5", "r9", "ssat r5, #16, r5\n\t")
+                FW_MLP_DSP_REQ32("r6", "r10", "ssat r6, #16, r6\n\t") FW_MLP_DSP_REQ32(
+                    "r7", "r11",
+                    "ssat r7, #16, r7\n\t") "b 7f\n\t"
+                                            "6:\n\t" FW_MLP_DSP_REQ32("r4", "r8",
+                                                                      "usat r4, #15, r4\n\t")
+                                                FW_MLP_DSP_REQ32("r5", "r9", "usat r5, #15, r5\n\t")
+                                                    FW_MLP_DSP_REQ32("r6", "r10",
+                                                                     "usat r6, #15, r6\n\t")
+                                                        FW_MLP_DSP_REQ32(
+                                                            "r7", "r11",
+                                                            "usat r7, #15, r7\n\t") "7:\n\t"
+                                                                                    "str r2, [sp, "
+                                                                                    "#16]\n\t"
+                                                                                    "ldr r0, [sp, "
+                                                                                    "#28]\n\t" /* n_blocks
+                                                                                                */
+                                                                                    "subs r0, r0, "
+                                                                                    "#1\n\t"
+                                                                                    "str r0, [sp, "
+                                                                                    "#28]\n\t"
+                                                                                    "bne 5b\n\t"
+                                                                                    "add sp, sp, "
+                                                                                    "#36\n\t"
+                                                                                    "pop {r4-r11, "
+                                                                                    "pc}\n\t");
 }
 
 /* One pair of fw_mlp_dsp_blocks4_64: x pair in r2, rows 0-2 in r3, r12, lr, row 3 in r3;
@@ -159,11 +164,12 @@ fw_mlp_dsp_blocks4_32(FW_MLP_DSP_ASM_ARG const fw_mlp_dsp_job4_t *job)
     "smlald r10, r11, r3, r2\n\t"
 
 /* Requantization of one 64-bit row (lo, hi; shift n in r2, output stored at [r0], r0 += 2;
- * see fw_mlp_dsp_out64): t = sat32(acc >> (n - 1)), v = (t >> 1) + carry, then sat: SSAT #16,
- * or USAT #15 for ReLU (= max(sat16(v), 0)). n - 1 in 0..31 here; n = 0 and n >= 33 take the
- * slow label s (after the function's return), which comes back at r (t ready) or d (v ready). */
-#define FW_MLP_DSP_REQ64(lo, hi, sat, s, r, d)                                                     \
-    "subs r2, r2, #1\n\t"                                                                          \
+ * see fw_mlp_dsp_out64): t = sat32(acc >> n) (the bias holds the rounding term), then sat:
+ * SSAT #16, or USAT #15 for ReLU (= max(sat16(t), 0)). For n = 0..31 the low word of the
+ * shifted value is lo >> n | hi << (32 - n) (a register shift by 32 gives 0, so n = 0 is
+ * exact); n >= 32 takes the label s (after the function's return): t = hi >> (n - 32), which
+ * fits int32; it comes back at d. */
+#define FW_MLP_DSP_REQ64(lo, hi, sat, s, d)                                                        \
     "cmp r2, #31\n\t"                                                                              \
     "bhi " s "f\n\t"                                                                               \
     "lsr r3, " lo ", r2\n\t"                                                                       \
@@ -174,49 +180,37 @@ fw_mlp_dsp_blocks4_32(FW_MLP_DSP_ASM_ARG const fw_mlp_dsp_job4_t *job)
     "cmp r12, r3, asr #31\n\t"                                                                     \
     "itt ne\n\t"                                                                                   \
     "mvnne r3, #0x80000000\n\t"                                                                    \
-    "eorne r3, r3, r12, asr #31\n\t" r ":\n\t"                                                     \
-    "asrs r3, r3, #1\n\t"                                                                          \
-    "adc r3, r3, #0\n\t" d ":\n\t" sat "strh r3, [r0], #2\n\t"
+    "eorne r3, r3, r12, asr #31\n\t" d ":\n\t" sat "strh r3, [r0], #2\n\t"
 
 /* The four rows' requantization (shifts read at [r1], r1 += 4), labels from the prefix p. */
 #define FW_MLP_DSP_REQ64_BLOCK(sat, p)                                                             \
     "ldrb r2, [r1], #1\n\t" FW_MLP_DSP_REQ64(                                                      \
-        "r4", "r5", sat, p "0", p "1",                                                             \
-        p "2") "ldrb r2, [r1], #1\n\t" FW_MLP_DSP_REQ64("r6", "r7", sat, p "3", p "4",             \
-                                                        p "5") "ldrb r2, [r1], "                   \
+        "r4", "r5", sat, p "0",                                                                    \
+        p "1") "ldrb r2, [r1], #1\n\t" FW_MLP_DSP_REQ64("r6", "r7", sat, p "2",                    \
+                                                        p "3") "ldrb r2, [r1], "                   \
                                                                "#1\n\t" FW_MLP_DSP_REQ64(          \
-                                                                   "r8", "r9", sat, p "6", p "7",  \
-                                                                   p "8") "ldrb "                  \
+                                                                   "r8", "r9", sat, p "4",         \
+                                                                   p "5") "ldrb "                  \
                                                                           "r2, "                   \
                                                                           "[r1], "                 \
                                                                           "#1\n"                   \
                                                                           "\t" FW_MLP_DSP_REQ64(   \
                                                                               "r10", "r11", sat,   \
-                                                                              p "9", p "10",       \
-                                                                              p "11")
+                                                                              p "6", p "7")
 
-/* The rare shifts of FW_MLP_DSP_REQ64: n >= 33 (t = high word >> (n - 33)) and n = 0
- * (v = sat32(acc), no rounding). */
-#define FW_MLP_DSP_REQ64_SLOW(lo, hi, s, r, d)                                                     \
+/* The shifts n >= 32 of FW_MLP_DSP_REQ64: t = hi >> (n - 32). */
+#define FW_MLP_DSP_REQ64_SLOW(hi, s, d)                                                            \
     s ":\n\t"                                                                                      \
-      "adds r12, r2, #1\n\t"                                                                       \
-      "beq " s "0f\n\t"                                                                            \
       "sub r12, r2, #32\n\t"                                                                       \
       "asr r3, " hi ", r12\n\t"                                                                    \
-      "b " r "b\n\t" s "0:\n\t"                                                                    \
-      "mov r3, " lo "\n\t"                                                                         \
-      "cmp " hi ", " lo ", asr #31\n\t"                                                            \
-      "itt ne\n\t"                                                                                 \
-      "mvnne r3, #0x80000000\n\t"                                                                  \
-      "eorne r3, r3, " hi ", asr #31\n\t"                                                          \
       "b " d "b\n\t"
 
 /* The slow paths of FW_MLP_DSP_REQ64_BLOCK(sat, p). */
 #define FW_MLP_DSP_REQ64_SLOW_BLOCK(p)                                                             \
-    FW_MLP_DSP_REQ64_SLOW("r4", "r5", p "0", p "1", p "2")                                         \
-    FW_MLP_DSP_REQ64_SLOW("r6", "r7", p "3", p "4", p "5")                                         \
-    FW_MLP_DSP_REQ64_SLOW("r8", "r9", p "6", p "7", p "8")                                         \
-    FW_MLP_DSP_REQ64_SLOW("r10", "r11", p "9", p "10", p "11")
+    FW_MLP_DSP_REQ64_SLOW("r5", p "0", p "1")                                                      \
+    FW_MLP_DSP_REQ64_SLOW("r7", p "2", p "3")                                                      \
+    FW_MLP_DSP_REQ64_SLOW("r9", p "4", p "5")                                                      \
+    FW_MLP_DSP_REQ64_SLOW("r11", p "6", p "7")
 
 /**
  * For each block of rows r..r+3: acc = b[r+i] + sum over pairs k of SMLALD(row r+i pair k,
@@ -298,7 +292,7 @@ typedef struct {
 /* Row i of a block of fw_mlp_dsp_rows3_32 (its words at r2 + 4 i, + 16, + 32): bias, the
  * three pairs and the shift n in one run of loads, three SMLAD, then rshift_round as in
  * FW_MLP_DSP_REQ32; output at [r0], r0 += 2. */
-#define FW_MLP_DSP_ROW3(i, sat, label)                                                             \
+#define FW_MLP_DSP_ROW3(i, sat)                                                                    \
     "ldr r7, [r1], #4\n\t"                                                                         \
     "ldr r8, [r2, #" #i "*4]\n\t"                                                                  \
     "ldr r9, [r2, #16+" #i "*4]\n\t"                                                               \
@@ -307,17 +301,13 @@ typedef struct {
     "smlad r7, r8, r4, r7\n\t"                                                                     \
     "smlad r7, r9, r5, r7\n\t"                                                                     \
     "smlad r7, r10, r6, r7\n\t"                                                                    \
-    "subs r11, r11, #1\n\t"                                                                        \
-    "bmi " label "f\n\t"                                                                           \
-    "asr r7, r7, r11\n\t"                                                                          \
-    "asrs r7, r7, #1\n\t"                                                                          \
-    "adc r7, r7, #0\n\t" label ":\n\t" sat "strh r7, [r0], #2\n\t"
+    "asr r7, r7, r11\n\t" sat "strh r7, [r0], #2\n\t"
 
 /* A block of four rows of fw_mlp_dsp_rows3_32, then r2 to the next block. */
-#define FW_MLP_DSP_BLOCK3(sat, l0, l1, l2, l3)                                                     \
-    FW_MLP_DSP_ROW3(0, sat, l0)                                                                    \
-    FW_MLP_DSP_ROW3(1, sat, l1)                                                                    \
-    FW_MLP_DSP_ROW3(2, sat, l2) FW_MLP_DSP_ROW3(3, sat, l3) "add r2, r2, #48\n\t"
+#define FW_MLP_DSP_BLOCK3(sat)                                                                     \
+    FW_MLP_DSP_ROW3(0, sat)                                                                        \
+    FW_MLP_DSP_ROW3(1, sat)                                                                        \
+    FW_MLP_DSP_ROW3(2, sat) FW_MLP_DSP_ROW3(3, sat) "add r2, r2, #48\n\t"
 
 /**
  * y[r] = sat16(rshift_round(b[r] + sum_k SMLAD(row r pair k, x pair k), shift[r])), ReLU if
@@ -327,26 +317,26 @@ typedef struct {
 __attribute__((naked, noipa)) static void
 fw_mlp_dsp_rows3_32(FW_MLP_DSP_ASM_ARG const fw_mlp_dsp_job3_t *job)
 {
-    __asm__ volatile("push {r4-r11, lr}\n\t"
-                     "ldr r7, [r0, #0]\n\t"
-                     "ldr r2, [r0, #4]\n\t"
-                     "ldr r1, [r0, #8]\n\t"
-                     "ldr r3, [r0, #12]\n\t"
-                     "ldr r12, [r0, #16]\n\t"
-                     "ldr lr, [r0, #20]\n\t"
-                     "ldr r11, [r0, #24]\n\t"
-                     "ldm r7, {r4-r6}\n\t"
-                     "mov r0, r12\n\t"             /* y */
-                     "add lr, r12, lr, lsl #3\n\t" /* end of y: 8 bytes per block */
-                     "cmp r11, #0\n\t"
-                     "bne 2f\n\t"
-                     "1:\n\t" FW_MLP_DSP_BLOCK3("ssat r7, #16, r7\n\t", "10", "11", "12",
-                                                "13") "cmp r0, lr\n\t"
-                                                      "bne 1b\n\t"
-                                                      "pop {r4-r11, pc}\n\t"
-                                                      "2:\n\t" FW_MLP_DSP_BLOCK3(
-                                                          "usat r7, #15, r7\n\t", "14", "15", "16",
-                                                          "17") "cmp r0, lr\n\t"
+    __asm__ volatile(
+        "push {r4-r11, lr}\n\t"
+        "ldr r7, [r0, #0]\n\t"
+        "ldr r2, [r0, #4]\n\t"
+        "ldr r1, [r0, #8]\n\t"
+        "ldr r3, [r0, #12]\n\t"
+        "ldr r12, [r0, #16]\n\t"
+        "ldr lr, [r0, #20]\n\t"
+        "ldr r11, [r0, #24]\n\t"
+        "ldm r7, {r4-r6}\n\t"
+        "mov r0, r12\n\t"             /* y */
+        "add lr, r12, lr, lsl #3\n\t" /* end of y: 8 bytes per block */
+        "cmp r11, #0\n\t"
+        "bne 2f\n\t"
+        "1:\n\t" FW_MLP_DSP_BLOCK3(
+            "ssat r7, #16, r7\n\t") "cmp r0, lr\n\t"
+                                    "bne 1b\n\t"
+                                    "pop {r4-r11, pc}\n\t"
+                                    "2:\n\t" FW_MLP_DSP_BLOCK3(
+                                        "usat r7, #15, r7\n\t") "cmp r0, lr\n\t"
                                                                 "bne 2b\n\t"
                                                                 "pop {r4-r11, pc}\n\t");
 }
@@ -363,20 +353,13 @@ static inline int32_t fw_mlp_dsp_sat32(int64_t a)
 }
 
 /**
- * int64 accumulator -> int16 output: sat16(rshift_round(acc, n)), ReLU if relu (0 <= n <= 62).
- * With t = floor(acc / 2^(n-1)), rshift_round(acc, n) = floor((t + 1) / 2) = (t >> 1) + (t & 1);
- * the map from t to the output is monotone and saturated already at t = 2^31 - 1 (2^30) and
- * t = -2^31 (-2^30), so t may be saturated to int32 first: the rest is 32-bit.
+ * int64 accumulator -> int16 output: sat16(acc >> n), ReLU if relu (0 <= n <= 62; the bias
+ * holds the rounding term). sat16 of sat32 is sat16, so the shifted value may be saturated to
+ * int32 first: the rest is 32-bit.
  */
 static inline int16_t fw_mlp_dsp_out64(int64_t acc, uint32_t n, uint8_t relu)
 {
-    int32_t v;
-    if (n == 0u) {
-        v = fw_mlp_dsp_sat32(acc);
-    } else {
-        int32_t t = fw_mlp_dsp_sat32(acc >> (n - 1u));
-        v = (t >> 1) + (t & 1);
-    }
+    int32_t v = fw_mlp_dsp_sat32(acc >> n);
     return (int16_t)((relu != 0u) ? __builtin_arm_usat(v, 15) : __builtin_arm_ssat(v, 16));
 }
 

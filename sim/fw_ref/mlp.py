@@ -8,7 +8,9 @@ The specification of the C, function by function (C ``fw_mlp_<verb>``, here ``ml
 2. ``layer`` for every layer: ``acc_r = b[r] + sum_j w[r][j] * x[j]`` (int32 weights-times-int16
    products, accumulated in int32 where the proof says it cannot overflow, otherwise in int64;
    both are exact, so the reference computes int64), then
-   ``y[r] = sat16(rshift_round(acc_r, shift[r]))`` and ``max(y, 0)`` on hidden layers.
+   ``y[r] = sat16(acc_r >> shift[r])`` (arithmetic shift) and ``max(y, 0)`` on hidden layers.
+   The bias carries the rounding term: ``b[r] = bias + rounding_bias(shift[r])``, so the
+   floor shift is the project's rshift_round of ``bias + Σ``, and a kernel needs one shift.
 3. ``tanh`` on every output: input Q(tanh_in_frac) int16, output Q15, a table of
    ``(32767 >> tanh_frac_bits) + 2`` entries (step ``2^-(tanh_in_frac - tanh_frac_bits)``)
    over |z| (clamped to 32767) with linear interpolation, odd symmetry.
@@ -50,7 +52,8 @@ class MlpModel(NamedTuple):
     sizes: int32 [n_layers + 1], widths n_in, hidden..., n_out.
     stride: int32 [n_layers], row length of layer l in int16 words (n_in of l rounded to even).
     w: int16, all layers' rows concatenated; layer l starts at ``w_off[l]``.
-    b: int32 bias per row (Q of the accumulator), all layers; layer l starts at ``b_off[l]``.
+    b: int32 bias per row (Q of the accumulator) with the rounding term rounding_bias(shift)
+        folded in, all layers; layer l starts at ``b_off[l]``.
     shift: int32 per row: accumulator -> output format, right shift >= 0.
     acc64: uint8 [n_layers], 1 if layer l needs 64-bit accumulation (informative here: the
         reference is exact in int64 either way; the C chooses its loop by it).
@@ -76,6 +79,12 @@ class MlpModel(NamedTuple):
     out_mul: int
     out_shift: int
     out_max: int
+
+
+def rounding_bias(shift: int) -> int:
+    """The rounding term a bias carries for a requantization by ``shift`` bits: 2^(shift-1),
+    0 for shift 0, so ``(bias + rounding_bias(n) + acc) >> n == rshift_round(bias + acc, n)``."""
+    return (1 << (int(shift) - 1)) if shift > 0 else 0
 
 
 def scratch_len(sizes: np.ndarray) -> int:
@@ -264,7 +273,8 @@ def layer(
     x: np.ndarray,
     y: np.ndarray,
 ) -> None:
-    """One dense layer: y[r] = sat16(rshift_round(b[r] + Σ w[r, j] x[j], shift[r])), ReLU if asked.
+    """One dense layer: y[r] = sat16((b[r] + Σ w[r, j] x[j]) >> shift[r]), ReLU if asked (b holds
+    the rounding term, see rounding_bias: the shift rounds half up).
 
     w: int16 [n_out * stride] row-major; x: int16 activations [stride] (padding zero);
     y: int16 [n_out rounded up to even], the padding entry set to 0.
@@ -274,7 +284,7 @@ def layer(
         row = r * stride
         for j in range(stride):
             acc += np.int64(w[row + j]) * np.int64(x[j])
-        v = sat16(rshift_round(acc, shift[r]))
+        v = sat16(acc >> np.int64(shift[r]))
         if relu and v < 0:
             v = np.int64(0)
         y[r] = v
