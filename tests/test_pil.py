@@ -187,7 +187,8 @@ def test_dsp_layer_bit_exact_on_every_shift(tmp_path: Path, acc64: int) -> None:
     """fw_mlp_dsp_layer alone on ARM = mlp.layer, including the requantization branches the
     quantizer rarely produces (shift 0, 16/17, 31-34, up to 62), accumulators beyond int32
     (acc64 = 1: full-range weights, activations and bias), saturation both ways, leftover rows,
-    pair counts with and without a rest after the groups of eight."""
+    pair counts with and without a rest after the groups of eight (the 64-bit routine) and
+    with one, two and three chunks of the unrolled 32-pair body (the 32-bit one)."""
     import struct
 
     from pirlhfi.export import codegen
@@ -207,8 +208,10 @@ def test_dsp_layer_bit_exact_on_every_shift(tmp_path: Path, acc64: int) -> None:
     shifts = np.array([0, 1, 2, 15, 16, 17, 30, 31, 32, 33, 34, 40, 47, 61, 62])
     n_out = 15  # three 4-row blocks + a last block of 3 rows
     seen = {"max": 0, "min": 0, "inside": 0}
-    for stride in (6, 20, 64):  # pairs 3 (rest only), 10 (8 + 2), 32 (groups only)
+    for stride in (6, 20, 64, 74, 138):  # pairs 3 (rest only), 10 (8 + 2), 32, 5 + 32, 5 + 64
         w_max, x_max, b_max = (1 << 15, 1 << 15, 1 << 31) if acc64 else (1 << 9, 1 << 15, 1 << 27)
+        if not acc64 and stride > 64:
+            w_max = 1 << 8  # int32: |b| + stride w_max x_max < 2^31
         w = rng.integers(-w_max, w_max, n_out * stride).astype(np.int16)
         w_addr = pil.put(codegen.interleave_rows(w, n_out, stride))
         y_addr = pil.alloc(2 * (n_out + 1))

@@ -43,9 +43,9 @@ static inline int16x2_t fw_mlp_dsp_pair(const int16_t *p)
 }
 
 /**
- * Work of the block routines: n_blocks consecutive blocks of four rows. Pair counts are given
+ * Work of fw_mlp_dsp_blocks4_64: n_blocks consecutive blocks of four rows. Pair counts are given
  * in bytes of x (4 per pair), split into the groups of eight pairs the loop runs per iteration
- * and the rest. Field order = stack frame layout of the routines (sp+0 .. sp+32).
+ * and the rest. Field order = stack frame layout of the routine (sp+0 .. sp+32).
  */
 typedef struct {
     const int16_t *x;     /* activation pairs */
@@ -56,97 +56,126 @@ typedef struct {
     uint32_t group_bytes; /* 4 (n_pairs & ~7) */
     uint32_t rest_bytes;  /* 4 (n_pairs & 7) */
     uint32_t n_blocks;    /* >= 1 */
-    uint32_t relu;        /* int32: 1 ReLU (USAT #15), 0 SSAT #16; int64: mask ~0 / 0 */
+    uint32_t relu;        /* 1: ReLU (USAT #15), 0: SSAT #16 */
 } fw_mlp_dsp_job4_t;
 
-/* One pair of fw_mlp_dsp_blocks4_32: x pair in r3, the four rows' pairs in r8-r11. */
-#define FW_MLP_DSP_STEP32                                                                          \
-    "ldr r3, [r0], #4\n\t"                                                                         \
-    "ldr r8, [r1], #4\n\t"                                                                         \
-    "ldr r9, [r1], #4\n\t"                                                                         \
-    "ldr r10, [r1], #4\n\t"                                                                        \
-    "ldr r11, [r1], #4\n\t"                                                                        \
+/**
+ * Work of fw_mlp_dsp_blocks4_32_relu / _lin: all full blocks of an int32-proven layer. The
+ * pairs run in chunks of 32 (FW_MLP_DSP_CHUNK), the fully unrolled loop body, which addresses
+ * x by immediate offsets from a chunk base; the first chunk holds the 1..32 pairs left over
+ * (n_pairs - 32 (chunks - 1)) and starts skip_bytes into the body, with its base that much
+ * (4 bytes per skipped pair) below x so that the offsets still match. The last four fields
+ * are the stack frame (sp+0 .. sp+12) of the routine.
+ */
+typedef struct {
+    const int16_t *w;     /* the first block; the next block follows the last pair */
+    const int32_t *b;     /* bias of its first row, int32 [4 n_blocks] */
+    const uint8_t *shift; /* its requantization shift, [4 n_blocks], 0..62 */
+    int16_t *y;           /* out: its output, int16 [4 n_blocks] */
+    uintptr_t x_first;    /* base of the first chunk: x - 4 (32 - pairs in it) */
+    uint32_t skip_bytes;  /* FW_MLP_DSP_STEP_BYTES (32 - pairs in the first chunk) */
+    uintptr_t x_last;     /* base of the last chunk: x + 4 n_pairs - 128 */
+    int16_t *y_end;       /* y + 4 n_blocks */
+} fw_mlp_dsp_job32_t;
+
+/** Pairs per unrolled chunk of fw_mlp_dsp_blocks4_32 and code bytes per pair (9 wide insns). */
+#define FW_MLP_DSP_CHUNK      32u
+#define FW_MLP_DSP_STEP_BYTES 36u
+
+/* Pair k of a chunk of fw_mlp_dsp_blocks4_32: x pair k from the chunk base r0 into r3, the four
+ * rows' pairs into r8-r11 (one run of five pipelined loads), four SMLAD into r4-r7. Every
+ * instruction is 32-bit (.w), so each pair is FW_MLP_DSP_STEP_BYTES of code. */
+#define FW_MLP_DSP_STEP32(k)                                                                       \
+    "ldr.w r3, [r0, #" #k "*4]\n\t"                                                                \
+    "ldr.w r8, [r1], #4\n\t"                                                                       \
+    "ldr.w r9, [r1], #4\n\t"                                                                       \
+    "ldr.w r10, [r1], #4\n\t"                                                                      \
+    "ldr.w r11, [r1], #4\n\t"                                                                      \
     "smlad r4, r8, r3, r4\n\t"                                                                     \
     "smlad r5, r9, r3, r5\n\t"                                                                     \
     "smlad r6, r10, r3, r6\n\t"                                                                    \
     "smlad r7, r11, r3, r7\n\t"
+#define FW_MLP_DSP_STEPS8(a, b, c, d, e, f, g, h)                                                  \
+    FW_MLP_DSP_STEP32(a)                                                                           \
+    FW_MLP_DSP_STEP32(b)                                                                           \
+    FW_MLP_DSP_STEP32(c)                                                                           \
+    FW_MLP_DSP_STEP32(d)                                                                           \
+    FW_MLP_DSP_STEP32(e) FW_MLP_DSP_STEP32(f) FW_MLP_DSP_STEP32(g) FW_MLP_DSP_STEP32(h)
 
-/* Requantization of one int32 row (acc in the register a, shift n in the register n), output
- * stored at [r2], r2 += 2: sat(acc >> n). The bias holds the rounding term (fw_mlp.h), so the
- * floor shift is the rounding one; exact for n = 0..62: ASR by a register of 32 or more gives
- * the sign, the floor of an int32 divided by 2^n for those n. */
-#define FW_MLP_DSP_REQ32(a, n, sat) "asr " a ", " a ", " n "\n\t" sat "strh " a ", [r2], #2\n\t"
-
-/**
- * For each block of rows r..r+3: acc = b[r+i] + sum over pairs k of SMLAD(row r+i pair k,
- * x pair k), y[r+i] = sat16(rshift_round(acc, shift[r+i])), ReLU if relu. The job is copied to
- * the stack frame and advanced there block by block; the weight pointer r1 runs on from block
- * to block. AAPCS: job in r0.
+/*
+ * fw_mlp_dsp_blocks4_32 with the saturation sat ("ssat rX, #16, rX" or "usat rX, #15, rX" for
+ * ReLU, rX = %0..%3 replaced below by name): for each block of rows r..r+3, acc = b[r+i] + sum
+ * over pairs k of SMLAD(row r+i pair k, x pair k), y[r+i] = sat(acc >> shift[r+i]).
+ * SMLAD adds both products and the accumulator and keeps the low 32 bits: exact, as the
+ * exporter's proof bounds every partial sum below 2^31. The bias holds the rounding term
+ * (fw_mlp.h), so the floor shift is the rounding one; ASR by a register of 32..62 gives the
+ * sign, the floor of an int32 divided by 2^n for those n. Registers: r0 chunk base, r1 w (runs
+ * on from block to block), r2 b, r12 shift, lr y, r3 x pair, r4-r7 accumulators, r8-r11 weight
+ * pairs, then the shifts. AAPCS: job in r0.
  */
+#define FW_MLP_DSP_BLOCKS4_32(sat4, sat5, sat6, sat7)                                              \
+    "push {r4-r11, lr}\n\t"                                                                        \
+    "ldm r0!, {r1, r2, r12, lr}\n\t"                                                               \
+    "ldm r0, {r3-r6}\n\t"                                                                          \
+    "sub sp, sp, #16\n\t"                                                                          \
+    "cbz r4, 4f\n\t"                                                                               \
+    "adr.w r7, 1f\n\t"                                                                             \
+    "add r4, r4, r7\n\t"                                                                           \
+    "orr r4, r4, #1\n\t" /* the entry address (Thumb) of the first chunk, 0: the body start */     \
+    "4:\n\t"                                                                                       \
+    "stm sp, {r3-r6}\n\t" /* x_first, entry, x_last, y_end */                                      \
+    "5:\n\t"                                                                                       \
+    "ldr r4, [r2], #4\n\t"                                                                         \
+    "ldr r5, [r2], #4\n\t"                                                                         \
+    "ldr r6, [r2], #4\n\t"                                                                         \
+    "ldr r7, [r2], #4\n\t"                                                                         \
+    "ldr r0, [sp, #0]\n\t"                                                                         \
+    "ldr r3, [sp, #4]\n\t"                                                                         \
+    "cmp r3, #0\n\t"                                                                               \
+    "it ne\n\t"                                                                                    \
+    "bxne r3\n\t"                                                                                  \
+    "1:\n\t" FW_MLP_DSP_STEPS8(0, 1, 2, 3, 4, 5, 6, 7)                                             \
+        FW_MLP_DSP_STEPS8(8, 9, 10, 11, 12, 13, 14, 15)                                            \
+            FW_MLP_DSP_STEPS8(16, 17, 18, 19, 20, 21, 22, 23) FW_MLP_DSP_STEPS8(                   \
+                24, 25, 26, 27, 28, 29, 30, 31) "ldr r3, [sp, #8]\n\t"                             \
+                                                "ldrb r8, [r12], #1\n\t"                           \
+                                                "ldrb r9, [r12], #1\n\t"                           \
+                                                "ldrb r10, [r12], #1\n\t"                          \
+                                                "ldrb r11, [r12], #1\n\t"                          \
+                                                "cmp r0, r3\n\t"                                   \
+                                                "bne 3f\n\t"                                       \
+                                                "asr r4, r4, r8\n\t"                               \
+                                                "asr r5, r5, r9\n\t"                               \
+                                                "asr r6, r6, r10\n\t"                              \
+                                                "asr r7, r7, r11\n\t" sat4 sat5 sat6 sat7          \
+                                                "strh r4, [lr], #2\n\t"                            \
+                                                "strh r5, [lr], #2\n\t"                            \
+                                                "strh r6, [lr], #2\n\t"                            \
+                                                "strh r7, [lr], #2\n\t"                            \
+                                                "ldr r3, [sp, #12]\n\t"                            \
+                                                "cmp lr, r3\n\t"                                   \
+                                                "bne 5b\n\t"                                       \
+                                                "add sp, sp, #16\n\t"                              \
+                                                "pop {r4-r11, pc}\n\t"                             \
+                                                "3:\n\t" /* next chunk */                          \
+                                                "sub r12, r12, #4\n\t"                             \
+                                                "add r0, r0, #128\n\t"                             \
+                                                "b 1b\n\t"
+
+/** fw_mlp_dsp_blocks4_32 of a hidden layer: ReLU (USAT #15 = max(sat16(v), 0)). */
 __attribute__((naked, noipa)) static void
-fw_mlp_dsp_blocks4_32(FW_MLP_DSP_ASM_ARG const fw_mlp_dsp_job4_t *job)
+fw_mlp_dsp_blocks4_32_relu(FW_MLP_DSP_ASM_ARG const fw_mlp_dsp_job32_t *job)
 {
-    __asm__ volatile(
-        "push {r4-r11, lr}\n\t"
-        "ldm r0, {r1-r9}\n\t"
-        "push {r1-r9}\n\t"
-        "mov r1, r2\n\t" /* w: runs on from block to block */
-        "5:\n\t"
-        "ldr r0, [sp, #0]\n\t"  /* x */
-        "ldr r2, [sp, #20]\n\t" /* group_bytes */
-        "ldr r3, [sp, #8]\n\t"  /* b */
-        "ldm r3!, {r4-r7}\n\t"
-        "str r3, [sp, #8]\n\t"
-        "add r2, r0, r2\n\t" /* end of the groups in x */
-        "cmp r0, r2\n\t"
-        "beq 2f\n\t"
-        "1:\n\t" FW_MLP_DSP_STEP32 FW_MLP_DSP_STEP32 FW_MLP_DSP_STEP32 FW_MLP_DSP_STEP32
-            FW_MLP_DSP_STEP32 FW_MLP_DSP_STEP32 FW_MLP_DSP_STEP32 FW_MLP_DSP_STEP32 "cmp r0, r2\n\t"
-        "bne 1b\n\t"
-        "2:\n\t"
-        "ldr r2, [sp, #24]\n\t" /* rest_bytes */
-        "add r2, r0, r2\n\t"    /* end of x */
-        "cmp r0, r2\n\t"
-        "beq 4f\n\t"
-        "3:\n\t" FW_MLP_DSP_STEP32 "cmp r0, r2\n\t"
-        "bne 3b\n\t"
-        "4:\n\t"
-        "ldr r0, [sp, #12]\n\t" /* shift */
-        "ldr r2, [sp, #16]\n\t" /* y */
-        "ldr r3, [sp, #32]\n\t" /* relu */
-        "ldrb r8, [r0], #1\n\t"
-        "ldrb r9, [r0], #1\n\t"
-        "ldrb r10, [r0], #1\n\t"
-        "ldrb r11, [r0], #1\n\t"
-        "str r0, [sp, #12]\n\t"
-        "cmp r3, #0\n\t"
-        "bne 6f\n\t" FW_MLP_DSP_REQ32("r4", "r8", "ssat r4, #16, r4\n\t")
-            FW_MLP_DSP_REQ32("r5", "r9", "ssat r5, #16, r5\n\t")
-                FW_MLP_DSP_REQ32("r6", "r10", "ssat r6, #16, r6\n\t") FW_MLP_DSP_REQ32(
-                    "r7", "r11",
-                    "ssat r7, #16, r7\n\t") "b 7f\n\t"
-                                            "6:\n\t" FW_MLP_DSP_REQ32("r4", "r8",
-                                                                      "usat r4, #15, r4\n\t")
-                                                FW_MLP_DSP_REQ32("r5", "r9", "usat r5, #15, r5\n\t")
-                                                    FW_MLP_DSP_REQ32("r6", "r10",
-                                                                     "usat r6, #15, r6\n\t")
-                                                        FW_MLP_DSP_REQ32(
-                                                            "r7", "r11",
-                                                            "usat r7, #15, r7\n\t") "7:\n\t"
-                                                                                    "str r2, [sp, "
-                                                                                    "#16]\n\t"
-                                                                                    "ldr r0, [sp, "
-                                                                                    "#28]\n\t" /* n_blocks
-                                                                                                */
-                                                                                    "subs r0, r0, "
-                                                                                    "#1\n\t"
-                                                                                    "str r0, [sp, "
-                                                                                    "#28]\n\t"
-                                                                                    "bne 5b\n\t"
-                                                                                    "add sp, sp, "
-                                                                                    "#36\n\t"
-                                                                                    "pop {r4-r11, "
-                                                                                    "pc}\n\t");
+    __asm__ volatile(FW_MLP_DSP_BLOCKS4_32("usat r4, #15, r4\n\t", "usat r5, #15, r5\n\t",
+                                           "usat r6, #15, r6\n\t", "usat r7, #15, r7\n\t"));
+}
+
+/** fw_mlp_dsp_blocks4_32 of an output layer: SSAT #16. */
+__attribute__((naked, noipa)) static void
+fw_mlp_dsp_blocks4_32_lin(FW_MLP_DSP_ASM_ARG const fw_mlp_dsp_job32_t *job)
+{
+    __asm__ volatile(FW_MLP_DSP_BLOCKS4_32("ssat r4, #16, r4\n\t", "ssat r5, #16, r5\n\t",
+                                           "ssat r6, #16, r6\n\t", "ssat r7, #16, r7\n\t"));
 }
 
 /* One pair of fw_mlp_dsp_blocks4_64: x pair in r2, rows 0-2 in r3, r12, lr, row 3 in r3;
@@ -389,14 +418,25 @@ void fw_mlp_dsp_layer(const fw_mlp_layer_t *L, const int16_t *x, int16_t *y)
     } else if ((L->acc64 == 0u) && (pairs == 3u)) {
         fw_mlp_dsp_job3_t job = {x, L->w, L->b, L->shift, y, n_blocks, L->relu};
         fw_mlp_dsp_rows3_32(&job);
+    } else if (L->acc64 == 0u) {
+        uint32_t first = pairs - FW_MLP_DSP_CHUNK * ((pairs - 1u) / FW_MLP_DSP_CHUNK);
+        fw_mlp_dsp_job32_t job = {L->w,
+                                  L->b,
+                                  L->shift,
+                                  y,
+                                  (uintptr_t)x - 4u * (FW_MLP_DSP_CHUNK - first),
+                                  FW_MLP_DSP_STEP_BYTES * (FW_MLP_DSP_CHUNK - first),
+                                  (uintptr_t)x + 4u * (pairs - FW_MLP_DSP_CHUNK),
+                                  y + FW_MLP_BLOCK_ROWS * n_blocks};
+        if (L->relu != 0u) {
+            fw_mlp_dsp_blocks4_32_relu(&job);
+        } else {
+            fw_mlp_dsp_blocks4_32_lin(&job);
+        }
     } else {
         fw_mlp_dsp_job4_t job = {
             x, L->w, L->b, L->shift, y, 4u * (pairs & ~7u), 4u * (pairs & 7u), n_blocks, L->relu};
-        if (L->acc64 == 0u) {
-            fw_mlp_dsp_blocks4_32(&job);
-        } else {
-            fw_mlp_dsp_blocks4_64(&job);
-        }
+        fw_mlp_dsp_blocks4_64(&job);
     }
     for (; r < n_out; r++) {
         fw_mlp_dsp_row1(L, r, pairs, x, y);
