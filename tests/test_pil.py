@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import shutil
 import subprocess
 from pathlib import Path
@@ -206,23 +207,28 @@ def test_dsp_layer_bit_exact_on_every_shift(tmp_path: Path, acc64: int) -> None:
     pil = Pil(image.elf)
     rng = np.random.default_rng(11 + acc64)
     shifts = np.array([0, 1, 2, 15, 16, 17, 30, 31, 32, 33, 34, 40, 47, 61, 62])
-    n_out = 15  # three 4-row blocks + a last block of 3 rows
     seen = {"max": 0, "min": 0, "inside": 0}
-    for stride in (6, 20, 64, 74, 138):  # pairs 3 (rest only), 10 (8 + 2), 32, 5 + 32, 5 + 64
+    # three 4-row blocks + a last block of 3 rows (strided) or of 1 row (contiguous);
+    # pairs 3 (rest only), 10 (8 + 2), 32, 5 + 32, 5 + 64
+    for n_out, stride in itertools.product((15, 13), (6, 20, 64, 74, 138)):
         w_max, x_max, b_max = (1 << 15, 1 << 15, 1 << 31) if acc64 else (1 << 9, 1 << 15, 1 << 27)
         if not acc64 and stride > 64:
             w_max = 1 << 8  # int32: |b| + stride w_max x_max < 2^31
         w = rng.integers(-w_max, w_max, n_out * stride).astype(np.int16)
         w_addr = pil.put(codegen.interleave_rows(w, n_out, stride))
-        y_addr = pil.alloc(2 * (n_out + 1))
+        y_addr, b_addr, sh_addr = pil.alloc(2 * (n_out + 1)), pil.alloc(4 * n_out), pil.alloc(n_out)
+        x_addr, layer = pil.alloc(2 * stride), pil.alloc(20)
         for relu in (0, 1):
             for _ in range(40):
                 b = rng.integers(-b_max, b_max, n_out).astype(np.int32)
                 sh = rng.permutation(shifts)[:n_out].astype(np.uint8)
                 x = rng.integers(-x_max, x_max, stride).astype(np.int16)
-                fields = (stride, n_out, stride, acc64, relu, w_addr, pil.put(b), pil.put(sh))
-                layer = pil.put(np.frombuffer(struct.pack("<HHHBBIII", *fields), np.uint8))
-                pil.call("fw_mlp_dsp_layer", layer, pil.put(x), y_addr)
+                fields = (stride, n_out, stride, acc64, relu, w_addr, b_addr, sh_addr)
+                pil.write(layer, np.frombuffer(struct.pack("<HHHBBIII", *fields), np.uint8))
+                pil.write(b_addr, b)
+                pil.write(sh_addr, sh)
+                pil.write(x_addr, x)
+                pil.call("fw_mlp_dsp_layer", layer, x_addr, y_addr)
                 y = pil.read(y_addr, np.int16, n_out + 1)
                 ref = np.full(n_out + 1, -1, dtype=np.int16)
                 mlp.layer(w, b, sh, n_out, stride, bool(relu), x, ref)

@@ -392,8 +392,59 @@ static inline int16_t fw_mlp_dsp_out64(int64_t acc, uint32_t n, uint8_t relu)
     return (int16_t)((relu != 0u) ? __builtin_arm_usat(v, 15) : __builtin_arm_ssat(v, 16));
 }
 
-/** Row r of the last block (rows r0.. with rows < 4 in it) alone with SMLALD (exact for either
- * accumulator width): its pairs are 2 rows words apart. */
+/* Four pairs of fw_mlp_dsp_dot1: x pairs into r4-r7, weight pairs into r8-r11 (one run of
+ * eight pipelined loads), four SMLALD into the 64-bit accumulator r3 (low), r12 (high). */
+#define FW_MLP_DSP_DOT4                                                                            \
+    "ldr r4, [r0], #4\n\t"                                                                         \
+    "ldr r5, [r0], #4\n\t"                                                                         \
+    "ldr r6, [r0], #4\n\t"                                                                         \
+    "ldr r7, [r0], #4\n\t"                                                                         \
+    "ldr r8, [r1], #4\n\t"                                                                         \
+    "ldr r9, [r1], #4\n\t"                                                                         \
+    "ldr r10, [r1], #4\n\t"                                                                        \
+    "ldr r11, [r1], #4\n\t"                                                                        \
+    "smlald r3, r12, r4, r8\n\t"                                                                   \
+    "smlald r3, r12, r5, r9\n\t"                                                                   \
+    "smlald r3, r12, r6, r10\n\t"                                                                  \
+    "smlald r3, r12, r7, r11\n\t"
+
+/**
+ * b + sum over k < pairs of SMLALD(w pair k, x pair k) in int64 (exact for either accumulator
+ * width): one row whose pairs are contiguous (a last block of one row: fw_mlp.h). Eight pairs
+ * per loop iteration, then the rest one by one. AAPCS: x r0, w r1, pairs r2 (>= 1), b r3;
+ * the int64 result in r0 (low), r1 (high).
+ */
+__attribute__((naked, noipa)) static int64_t fw_mlp_dsp_dot1(FW_MLP_DSP_ASM_ARG const int16_t *x,
+                                                             FW_MLP_DSP_ASM_ARG const int16_t *w,
+                                                             FW_MLP_DSP_ASM_ARG uint32_t pairs,
+                                                             FW_MLP_DSP_ASM_ARG int32_t b)
+{
+    __asm__ volatile("push {r4-r11, lr}\n\t"
+                     "asr r12, r3, #31\n\t"       /* acc = b, sign-extended */
+                     "add lr, r0, r2, lsl #2\n\t" /* end of x */
+                     "bic r2, r2, #7\n\t"         /* pairs in the groups of eight */
+                     "add r2, r0, r2, lsl #2\n\t" /* end of the groups in x */
+                     "cmp r0, r2\n\t"
+                     "beq 2f\n\t"
+                     "1:\n\t" FW_MLP_DSP_DOT4 FW_MLP_DSP_DOT4 "cmp r0, r2\n\t"
+                     "bne 1b\n\t"
+                     "2:\n\t"
+                     "cmp r0, lr\n\t"
+                     "beq 4f\n\t"
+                     "3:\n\t"
+                     "ldr r4, [r0], #4\n\t"
+                     "ldr r8, [r1], #4\n\t"
+                     "smlald r3, r12, r4, r8\n\t"
+                     "cmp r0, lr\n\t"
+                     "bne 3b\n\t"
+                     "4:\n\t"
+                     "mov r0, r3\n\t"
+                     "mov r1, r12\n\t"
+                     "pop {r4-r11, pc}\n\t");
+}
+
+/** Row r of a last block of 2 or 3 rows alone with SMLALD (exact for either accumulator width):
+ * its pairs are `rows` words apart. */
 static void fw_mlp_dsp_row1(const fw_mlp_layer_t *L, uint32_t r, uint32_t pairs, const int16_t *x,
                             int16_t *y)
 {
@@ -438,8 +489,13 @@ void fw_mlp_dsp_layer(const fw_mlp_layer_t *L, const int16_t *x, int16_t *y)
             x, L->w, L->b, L->shift, y, 4u * (pairs & ~7u), 4u * (pairs & 7u), n_blocks, L->relu};
         fw_mlp_dsp_blocks4_64(&job);
     }
-    for (; r < n_out; r++) {
-        fw_mlp_dsp_row1(L, r, pairs, x, y);
+    if (n_out - r == 1u) {
+        int64_t acc = fw_mlp_dsp_dot1(x, L->w + r * L->stride, pairs, L->b[r]);
+        y[r] = fw_mlp_dsp_out64(acc, L->shift[r], L->relu);
+    } else {
+        for (; r < n_out; r++) {
+            fw_mlp_dsp_row1(L, r, pairs, x, y);
+        }
     }
     if ((n_out & 1u) != 0u) {
         y[n_out] = 0;
