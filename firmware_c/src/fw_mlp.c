@@ -84,7 +84,11 @@ static void fw_mlp_layer(const fw_mlp_layer_t *L, const int16_t *x, int16_t *y)
 }
 #endif
 
-/** tanh by table + linear interpolation: z Q(tanh input) -> Q15, odd symmetric. */
+/**
+ * tanh by table + linear interpolation: z Q(tanh input) -> Q15, odd symmetric. The
+ * interpolation term is int32 exact: |t1 - t0| <= 65535 and f < 2^frac_bits <= 2^15, so
+ * |(t1 - t0) f| + 2^(frac_bits - 1) < 2^31 (frac_bits 1..15 by fw_mlp_validate).
+ */
 static int32_t fw_mlp_tanh(const int16_t *table, uint8_t frac_bits, int16_t z)
 {
     int32_t a = (z < 0) ? -(int32_t)z : (int32_t)z;
@@ -95,7 +99,7 @@ static int32_t fw_mlp_tanh(const int16_t *table, uint8_t frac_bits, int16_t z)
     int32_t f = a & ((INT32_C(1) << frac_bits) - 1);
     int32_t t0 = table[i];
     int32_t t1 = table[i + 1];
-    int32_t y = t0 + (int32_t)fw_rshift_round((int64_t)(t1 - t0) * f, (int32_t)frac_bits);
+    int32_t y = t0 + (((t1 - t0) * f + (INT32_C(1) << (frac_bits - 1u))) >> frac_bits);
     return (z < 0) ? -y : y;
 }
 
