@@ -5,27 +5,28 @@
  * The weights come block-interleaved (fw_mlp.h: four rows per block, pair k of the block's
  * rows 0..3 in four consecutive words), so the whole of a block is one forward stream: per
  * activation pair one LDR of x and four LDR of weights issued back to back (the M4 pipelines
- * a load after a load: 6 cycles for the five), then four dual MACs. The row loops are three
- * assembly routines (gcc 12 interleaves loads with MACs and spills accumulators, which costs
- * that pipelining; see the cycle model in export/harness/cycles.py). Each takes a job (a small
- * struct), copies it to its stack frame and runs all full blocks of the layer in one call:
- * - fw_mlp_dsp_blocks4_32 (acc64 == 0, int32 proven by the exporter): four SMLAD per pair into
- *   four int32 accumulators. SMLAD adds both products and the accumulator and keeps the low 32
- *   bits: exact, since the proof bounds every partial sum below 2^31. Requantized in the
- *   assembly (FW_MLP_DSP_REQ32).
+ * a load after a load: 6 cycles for the five), then four dual MACs: 10 cycles per 8 MACs. The
+ * bias holds the rounding term of the requantization (fw_mlp.h), so a row's output is
+ * sat(acc >> shift): one ASR by a register and one SSAT/USAT. The row loops are assembly
+ * routines (gcc 12 interleaves loads with MACs and spills accumulators, which costs that
+ * pipelining; see the cycle model in export/harness/cycles.py), each running all full blocks
+ * of a layer in one call:
+ * - fw_mlp_dsp_blocks4_32_relu / _lin (acc64 == 0, int32 proven by the exporter): four SMLAD
+ *   per pair into four int32 accumulators, the pairs fully unrolled in chunks of 32 (x by
+ *   immediate offsets, no loop counter; a computed entry for the leftover pairs), the block
+ *   state in registers. SMLAD adds both products and the accumulator and keeps the low 32
+ *   bits: exact, since the proof bounds every partial sum below 2^31.
  * - fw_mlp_dsp_blocks4_64 (acc64 == 1): four SMLALD per pair into four int64 accumulators
- *   (r4-r11), requantized in the assembly (FW_MLP_DSP_REQ64, the 32-bit form of
- *   fw_mlp_dsp_out64).
- * - fw_mlp_dsp_rows3_32 (acc64 == 0 and three pairs: the actor's layer 1, 5 observations): x
- *   in registers, one pass per row over its three interleaved words.
- * The pair loops run eight pairs per iteration, then the rest one by one. The rows of a last
- * block of 1-3 rows run in C with the ACLE intrinsic __smlald. Every accumulation and
- * requantization is exact, so the result equals the portable path (and sim/fw_ref/mlp.py) bit
- * for bit. Cycle figures: pirlhfi bench latency.
+ *   (r4-r11), eight pairs per loop iteration, then the rest one by one; requantized in the
+ *   assembly (FW_MLP_DSP_REQ64, the 32-bit form of fw_mlp_dsp_out64).
+ * - fw_mlp_dsp_rows3_32 (acc64 == 0 and three pairs: the actor's layer 1, 5 or 6
+ *   observations): x in registers, one pass per row over its three interleaved words.
+ * A last block of one row (the actor's output layer) has contiguous pairs: fw_mlp_dsp_dot1,
+ * SMLALD in runs of eight loads; the rows of a last block of 2-3 rows run in C with the ACLE
+ * intrinsic __smlald. Every accumulation and requantization is exact, so the result equals
+ * the portable path (and sim/fw_ref/mlp.py) bit for bit. Cycle figures: pirlhfi bench latency.
  */
 #include "fw_mlp_dsp.h"
-
-#include "fw_qmath.h"
 
 #if defined(__ARM_FEATURE_DSP)
 
@@ -243,7 +244,8 @@ fw_mlp_dsp_blocks4_32_lin(FW_MLP_DSP_ASM_ARG const fw_mlp_dsp_job32_t *job)
 
 /**
  * For each block of rows r..r+3: acc = b[r+i] + sum over pairs k of SMLALD(row r+i pair k,
- * x pair k) in int64, then y[r+i] = sat16(rshift_round(acc, shift[r+i])), ReLU if relu.
+ * x pair k) in int64, then y[r+i] = sat16(acc >> shift[r+i]), ReLU if relu (the bias holds
+ * the rounding term).
  * The job is copied to the stack frame (sp+0 .. sp+32, the loop end at sp+36; the weight
  * pointer is kept at sp+4 while r1 serves the requantization) and advanced there block by
  * block. AAPCS: job in r0.
@@ -319,8 +321,8 @@ typedef struct {
 } fw_mlp_dsp_job3_t;
 
 /* Row i of a block of fw_mlp_dsp_rows3_32 (its words at r2 + 4 i, + 16, + 32): bias, the
- * three pairs and the shift n in one run of loads, three SMLAD, then rshift_round as in
- * FW_MLP_DSP_REQ32; output at [r0], r0 += 2. */
+ * three pairs and the shift n in one run of loads, three SMLAD, then sat(acc >> n) as in
+ * fw_mlp_dsp_blocks4_32; output at [r0], r0 += 2. */
 #define FW_MLP_DSP_ROW3(i, sat)                                                                    \
     "ldr r7, [r1], #4\n\t"                                                                         \
     "ldr r8, [r2, #" #i "*4]\n\t"                                                                  \
@@ -339,8 +341,8 @@ typedef struct {
     FW_MLP_DSP_ROW3(2, sat) FW_MLP_DSP_ROW3(3, sat) "add r2, r2, #48\n\t"
 
 /**
- * y[r] = sat16(rshift_round(b[r] + sum_k SMLAD(row r pair k, x pair k), shift[r])), ReLU if
- * relu, for the rows of all full blocks of a layer with three pairs (the actor's layer 1: 5
+ * y[r] = sat16((b[r] + sum_k SMLAD(row r pair k, x pair k)) >> shift[r]), ReLU if relu, for
+ * the rows of all full blocks of a layer with three pairs (the actor's layer 1: 5 or 6
  * observations): the x pairs stay in r4-r6 and each row is one pass. AAPCS: job in r0.
  */
 __attribute__((naked, noipa)) static void
