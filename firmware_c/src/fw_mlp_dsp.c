@@ -309,6 +309,144 @@ fw_mlp_dsp_blocks4_64(FW_MLP_DSP_ASM_ARG const fw_mlp_dsp_job4_t *job)
                               FW_MLP_DSP_REQ64_SLOW_BLOCK("8"));
 }
 
+/**
+ * Work of fw_mlp_dsp_blocks8_p32_relu / _lin: an even number of full blocks of an int32-proven
+ * layer of exactly 32 pairs (64 inputs: the actor's hidden layer), two blocks per pass.
+ */
+typedef struct {
+    const int16_t *w;     /* the first block; block 2 m + 1 starts 512 bytes after block 2 m */
+    const int32_t *b;     /* bias of its first row, int32 [8 n_pairs_of_blocks] */
+    const uint8_t *shift; /* its requantization shift, [8 n_pairs_of_blocks], 0..62 */
+    int16_t *y;           /* out: its output, int16 [8 n_pairs_of_blocks] */
+    const int16_t *x;     /* the 32 activation pairs */
+    int16_t *y_end;       /* y + 8 n_pairs_of_blocks */
+} fw_mlp_dsp_job8_t;
+
+/* Pair k of fw_mlp_dsp_blocks8_p32: x pair k from its stack copy (sp + 16 + 4 k) into r3, then
+ * two runs of four pipelined loads, each followed by its four SMLAD: the second block's pairs
+ * (r1 + 512 ..: a block of 32 pairs is 512 bytes) into r8-r11, the first block's into r4-r7;
+ * the last load moves r1 to the next pair. 19 cycles per 16 MACs: the x load is shared by
+ * eight rows. */
+#define FW_MLP_DSP_STEP8ROWS(k)                                                                    \
+    "ldr.w r3, [sp, #16+" #k "*4]\n\t"                                                             \
+    "ldr.w r0, [r1, #512]\n\t"                                                                     \
+    "ldr.w r2, [r1, #516]\n\t"                                                                     \
+    "ldr.w r12, [r1, #520]\n\t"                                                                    \
+    "ldr.w lr, [r1, #524]\n\t"                                                                     \
+    "smlad r8, r0, r3, r8\n\t"                                                                     \
+    "smlad r9, r2, r3, r9\n\t"                                                                     \
+    "smlad r10, r12, r3, r10\n\t"                                                                  \
+    "smlad r11, lr, r3, r11\n\t"                                                                   \
+    "ldr.w r0, [r1, #4]\n\t"                                                                       \
+    "ldr.w r2, [r1, #8]\n\t"                                                                       \
+    "ldr.w r12, [r1, #12]\n\t"                                                                     \
+    "ldr.w lr, [r1], #16\n\t"                                                                      \
+    "smlad r4, lr, r3, r4\n\t"                                                                     \
+    "smlad r5, r0, r3, r5\n\t"                                                                     \
+    "smlad r6, r2, r3, r6\n\t"                                                                     \
+    "smlad r7, r12, r3, r7\n\t"
+#define FW_MLP_DSP_STEPS8ROWS(a, b, c, d)                                                          \
+    FW_MLP_DSP_STEP8ROWS(a)                                                                        \
+    FW_MLP_DSP_STEP8ROWS(b) FW_MLP_DSP_STEP8ROWS(c) FW_MLP_DSP_STEP8ROWS(d)
+
+/* Saturation of r to int16 (op "ssat", bits "16") or to 0..32767 for ReLU ("usat", "15"). */
+#define FW_MLP_DSP_SAT(op, bits, r) op " " r ", #" bits ", " r "\n\t"
+
+/*
+ * fw_mlp_dsp_blocks8_p32 with the saturation op/bits: for each two blocks, rows r..r+7,
+ * acc = b[r+i] + sum over the 32 pairs k of SMLAD(row r+i pair k, x pair k), y[r+i] =
+ * sat(acc >> shift[r+i]); exact as in fw_mlp_dsp_blocks4_32 (int32 proof, the rounding term in
+ * the bias, ASR by a register). With eight accumulators (r4-r11), the weight pointer r1 and
+ * four data registers all fourteen are taken, so x is copied once to the stack (addressed from
+ * sp) and b, shift, y and the end of y live in the frame sp+0 .. sp+12. AAPCS: job in r0.
+ */
+#define FW_MLP_DSP_BLOCKS8_P32(op, bits)                                                           \
+    "push {r4-r11, lr}\n\t"                                                                        \
+    "ldm r0, {r1-r6}\n\t" /* w, b, shift, y, x, y_end */                                           \
+    "sub sp, sp, #144\n\t"                                                                         \
+    "stm sp, {r2, r3, r4, r6}\n\t"                                                                 \
+    "add r0, sp, #16\n\t"                                                                          \
+    "mov r2, #4\n\t"                                                                               \
+    "6:\n\t" /* copy the 32 x pairs, 8 per pass (LDR: x may be unaligned) */                       \
+    "ldr r4, [r5], #4\n\t"                                                                         \
+    "ldr r6, [r5], #4\n\t"                                                                         \
+    "ldr r7, [r5], #4\n\t"                                                                         \
+    "ldr r8, [r5], #4\n\t"                                                                         \
+    "ldr r9, [r5], #4\n\t"                                                                         \
+    "ldr r10, [r5], #4\n\t"                                                                        \
+    "ldr r11, [r5], #4\n\t"                                                                        \
+    "ldr r12, [r5], #4\n\t"                                                                        \
+    "stm r0!, {r4, r6-r12}\n\t"                                                                    \
+    "subs r2, r2, #1\n\t"                                                                          \
+    "bne 6b\n\t"                                                                                   \
+    "5:\n\t"                                                                                       \
+    "ldr r0, [sp, #0]\n\t"                                                                         \
+    "ldr r4, [r0], #4\n\t"                                                                         \
+    "ldr r5, [r0], #4\n\t"                                                                         \
+    "ldr r6, [r0], #4\n\t"                                                                         \
+    "ldr r7, [r0], #4\n\t"                                                                         \
+    "ldr r8, [r0], #4\n\t"                                                                         \
+    "ldr r9, [r0], #4\n\t"                                                                         \
+    "ldr r10, [r0], #4\n\t"                                                                        \
+    "ldr r11, [r0], #4\n\t"                                                                        \
+    "str r0, [sp, #0]\n\t" FW_MLP_DSP_STEPS8ROWS(0, 1, 2, 3) FW_MLP_DSP_STEPS8ROWS(4, 5, 6, 7)     \
+        FW_MLP_DSP_STEPS8ROWS(8, 9, 10, 11) FW_MLP_DSP_STEPS8ROWS(12, 13, 14, 15)                  \
+            FW_MLP_DSP_STEPS8ROWS(16, 17, 18, 19) FW_MLP_DSP_STEPS8ROWS(20, 21, 22, 23)            \
+                FW_MLP_DSP_STEPS8ROWS(24, 25, 26, 27) FW_MLP_DSP_STEPS8ROWS(                       \
+                    28, 29, 30,                                                                    \
+                    31) "add r1, r1, #512\n\t" /* past the second block */                         \
+                        "ldr lr, [sp, #4]\n\t"                                                     \
+                        "ldrb r0, [lr, #0]\n\t"                                                    \
+                        "ldrb r2, [lr, #1]\n\t"                                                    \
+                        "ldrb r3, [lr, #2]\n\t"                                                    \
+                        "ldrb r12, [lr, #3]\n\t"                                                   \
+                        "asr r4, r4, r0\n\t"                                                       \
+                        "asr r5, r5, r2\n\t"                                                       \
+                        "asr r6, r6, r3\n\t"                                                       \
+                        "asr r7, r7, r12\n\t"                                                      \
+                        "ldrb r0, [lr, #4]\n\t"                                                    \
+                        "ldrb r2, [lr, #5]\n\t"                                                    \
+                        "ldrb r3, [lr, #6]\n\t"                                                    \
+                        "ldrb r12, [lr, #7]\n\t"                                                   \
+                        "asr r8, r8, r0\n\t"                                                       \
+                        "asr r9, r9, r2\n\t"                                                       \
+                        "asr r10, r10, r3\n\t"                                                     \
+                        "asr r11, r11, r12\n\t"                                                    \
+                        "add lr, lr, #8\n\t"                                                       \
+                        "str lr, [sp, #4]\n\t" FW_MLP_DSP_SAT(op, bits, "r4")                      \
+                            FW_MLP_DSP_SAT(op, bits, "r5") FW_MLP_DSP_SAT(op, bits, "r6")          \
+                                FW_MLP_DSP_SAT(op, bits, "r7") FW_MLP_DSP_SAT(op, bits, "r8")      \
+                                    FW_MLP_DSP_SAT(op, bits, "r9") FW_MLP_DSP_SAT(op, bits, "r10") \
+                                        FW_MLP_DSP_SAT(op, bits, "r11") "ldr lr, [sp, #8]\n\t"     \
+                                                                        "strh r4, [lr], #2\n\t"    \
+                                                                        "strh r5, [lr], #2\n\t"    \
+                                                                        "strh r6, [lr], #2\n\t"    \
+                                                                        "strh r7, [lr], #2\n\t"    \
+                                                                        "strh r8, [lr], #2\n\t"    \
+                                                                        "strh r9, [lr], #2\n\t"    \
+                                                                        "strh r10, [lr], #2\n\t"   \
+                                                                        "strh r11, [lr], #2\n\t"   \
+                                                                        "str lr, [sp, #8]\n\t"     \
+                                                                        "ldr r0, [sp, #12]\n\t"    \
+                                                                        "cmp lr, r0\n\t"           \
+                                                                        "bne 5b\n\t"               \
+                                                                        "add sp, sp, #144\n\t"     \
+                                                                        "pop {r4-r11, pc}\n\t"
+
+/** fw_mlp_dsp_blocks8_p32 of a hidden layer: ReLU (USAT #15 = max(sat16(v), 0)). */
+__attribute__((naked, noipa)) static void
+fw_mlp_dsp_blocks8_p32_relu(FW_MLP_DSP_ASM_ARG const fw_mlp_dsp_job8_t *job)
+{
+    __asm__ volatile(FW_MLP_DSP_BLOCKS8_P32("usat", "15"));
+}
+
+/** fw_mlp_dsp_blocks8_p32 of an output layer: SSAT #16. */
+__attribute__((naked, noipa)) static void
+fw_mlp_dsp_blocks8_p32_lin(FW_MLP_DSP_ASM_ARG const fw_mlp_dsp_job8_t *job)
+{
+    __asm__ volatile(FW_MLP_DSP_BLOCKS8_P32("ssat", "16"));
+}
+
 /** Work of fw_mlp_dsp_rows3_32: every full block of an int32-proven layer with three pairs. */
 typedef struct {
     const int16_t *x;     /* the three activation pairs */
@@ -472,19 +610,31 @@ void fw_mlp_dsp_layer(const fw_mlp_layer_t *L, const int16_t *x, int16_t *y)
         fw_mlp_dsp_job3_t job = {x, L->w, L->b, L->shift, y, n_blocks, L->relu};
         fw_mlp_dsp_rows3_32(&job);
     } else if (L->acc64 == 0u) {
-        uint32_t first = pairs - FW_MLP_DSP_CHUNK * ((pairs - 1u) / FW_MLP_DSP_CHUNK);
-        fw_mlp_dsp_job32_t job = {L->w,
-                                  L->b,
-                                  L->shift,
-                                  y,
-                                  (uintptr_t)x - 4u * (FW_MLP_DSP_CHUNK - first),
-                                  FW_MLP_DSP_STEP_BYTES * (FW_MLP_DSP_CHUNK - first),
-                                  (uintptr_t)x + 4u * (pairs - FW_MLP_DSP_CHUNK),
-                                  y + FW_MLP_BLOCK_ROWS * n_blocks};
-        if (L->relu != 0u) {
-            fw_mlp_dsp_blocks4_32_relu(&job);
-        } else {
-            fw_mlp_dsp_blocks4_32_lin(&job);
+        /* pairs of blocks of a 64-input layer two at a time, then any block left one by one */
+        uint32_t done = ((pairs == FW_MLP_DSP_CHUNK) ? n_blocks & ~1u : 0u) * FW_MLP_BLOCK_ROWS;
+        if (done != 0u) {
+            fw_mlp_dsp_job8_t job8 = {L->w, L->b, L->shift, y, x, y + done};
+            if (L->relu != 0u) {
+                fw_mlp_dsp_blocks8_p32_relu(&job8);
+            } else {
+                fw_mlp_dsp_blocks8_p32_lin(&job8);
+            }
+        }
+        if (done < r) {
+            uint32_t first = pairs - FW_MLP_DSP_CHUNK * ((pairs - 1u) / FW_MLP_DSP_CHUNK);
+            fw_mlp_dsp_job32_t job = {L->w + done * L->stride,
+                                      L->b + done,
+                                      L->shift + done,
+                                      y + done,
+                                      (uintptr_t)x - 4u * (FW_MLP_DSP_CHUNK - first),
+                                      FW_MLP_DSP_STEP_BYTES * (FW_MLP_DSP_CHUNK - first),
+                                      (uintptr_t)x + 4u * (pairs - FW_MLP_DSP_CHUNK),
+                                      y + r};
+            if (L->relu != 0u) {
+                fw_mlp_dsp_blocks4_32_relu(&job);
+            } else {
+                fw_mlp_dsp_blocks4_32_lin(&job);
+            }
         }
     } else {
         fw_mlp_dsp_job4_t job = {
