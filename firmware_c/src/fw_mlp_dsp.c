@@ -16,6 +16,10 @@
  *   immediate offsets, no loop counter; a computed entry for the leftover pairs), the block
  *   state in registers. SMLAD adds both products and the accumulator and keeps the low 32
  *   bits: exact, since the proof bounds every partial sum below 2^31.
+ * - fw_mlp_dsp_blocks8_p32_relu / _lin (acc64 == 0 and exactly 32 pairs: the actor's 64x64
+ *   layer): two blocks per pass into eight accumulators, so one x load serves eight rows
+ *   (19 cycles per 16 MACs instead of 20); x is copied to the stack, as all fourteen
+ *   registers are taken. An odd last block goes to fw_mlp_dsp_blocks4_32.
  * - fw_mlp_dsp_blocks4_64 (acc64 == 1): four SMLALD per pair into four int64 accumulators
  *   (r4-r11), eight pairs per loop iteration, then the rest one by one; requantized in the
  *   assembly (FW_MLP_DSP_REQ64, the 32-bit form of fw_mlp_dsp_out64).
