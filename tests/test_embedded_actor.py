@@ -213,13 +213,14 @@ def test_corrupt_integer_model_is_a_clear_error(exported, tmp_path):
 
 def test_integer_model_of_the_old_bias_format_is_refused(exported, tmp_path):
     """A file without the folded-rounding bias marker (written before the change) would run
-    half an output LSB off on every neuron: it is refused, naming the bias format."""
+    half an output LSB off on every neuron: it is refused, naming the marker."""
     from safetensors.numpy import load, save
 
     _, q, _, _ = exported
     tensors = load(actor_io.model_bytes(q.model, 2.0**-10))
+    del tensors[actor_io.BIAS_ROUNDING]
     (tmp_path / actor_io.MODEL_FILE).write_bytes(save(tensors, metadata={"command": "delta"}))
-    with pytest.raises(ModelFileError, match="bias format None"):
+    with pytest.raises(ModelFileError, match="no bias_rounding marker"):
         actor_io.load_model(tmp_path)
     (tmp_path / actor_io.MODEL_FILE).write_bytes(actor_io.model_bytes(q.model, 2.0**-10))
     assert actor_io.load_model(tmp_path).command == "delta"

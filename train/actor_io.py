@@ -10,8 +10,9 @@ A ``.safetensors`` file may be given directly; its JSON is the sibling with the 
 Integer actor (what the export writes beside the generated C): ``actor_model.safetensors``, the
 arrays of sim/fw_ref/mlp.MlpModel under their field names (scalars as int64 [1]) plus
 ``out_lsb`` (float64 [1], V per output LSB), loaded back into the model the golden controller
-runs. Its metadata names the command kind and the bias format (BIAS_FORMAT: the rounding term
-folded into the bias, sim/fw_ref/mlp.py); a file of another bias format is refused.
+runs. Its metadata names the command kind; the tensor ``bias_rounding`` (int64 [1], 1) marks
+the bias format: the rounding term folded into the bias (sim/fw_ref/mlp.py rounding_bias). A
+file without it (written before that format) is refused.
 """
 
 from __future__ import annotations
@@ -29,7 +30,7 @@ from pirlhfi.sim.errors import ModelFileError
 from pirlhfi.sim.fw_ref import mlp, status
 
 MODEL_FILE = "actor_model.safetensors"
-BIAS_FORMAT = "rounding-term-folded"  # b = bias + 2^(shift-1): mlp.rounding_bias
+BIAS_ROUNDING = "bias_rounding"  # tensor marking b = bias + 2^(shift-1) (mlp.rounding_bias)
 _SCALARS = ("tanh_frac_bits", "out_mul", "out_shift", "out_max")
 
 
@@ -139,7 +140,8 @@ def model_bytes(model: mlp.MlpModel, out_lsb: float, command: str = "delta") -> 
         arr = np.array([value], dtype=np.int64) if name in _SCALARS else value
         tensors[name] = np.ascontiguousarray(arr)
     tensors["out_lsb"] = np.array([out_lsb], dtype=np.float64)
-    return save(tensors, metadata={"command": command, "bias": BIAS_FORMAT})
+    tensors[BIAS_ROUNDING] = np.array([1], dtype=np.int64)
+    return save(tensors, metadata={"command": command})
 
 
 def load_model(path: str | Path) -> IntegerActor:
@@ -170,6 +172,13 @@ def load_model(path: str | Path) -> IntegerActor:
             raise ModelFileError(f"{f}: {name} must be 1-D {ref.dtype}, got {a.dtype} {a.shape}")
         else:
             fields[name] = np.ascontiguousarray(a)
+    folded = t.get(BIAS_ROUNDING)
+    if folded is None or folded.shape != (1,) or int(folded[0]) != 1:
+        raise ModelFileError(
+            f"{f}: no {BIAS_ROUNDING} marker: written before the rounding term was folded into "
+            "the bias (its outputs would be off by half an LSB per neuron)",
+            hint="export the run again (pirlhfi export)",
+        )
     lsb = t.get("out_lsb")
     if lsb is None or lsb.shape != (1,) or not (np.isfinite(lsb[0]) and lsb[0] > 0):
         raise ModelFileError(f"{f}: out_lsb must be one finite float > 0")
@@ -188,19 +197,11 @@ def load_model(path: str | Path) -> IntegerActor:
 
 
 def _command(f: Path) -> str:
-    """The command kind in a model file's metadata ("delta" when the file has none); a file
-    whose bias format is not BIAS_FORMAT is a ModelFileError."""
+    """The command kind in a model file's metadata ("delta" when the file has none)."""
     from safetensors import safe_open
 
     with safe_open(str(f), framework="np") as h:
-        meta = h.metadata() or {}
-    if meta.get("bias") != BIAS_FORMAT:
-        raise ModelFileError(
-            f"{f}: bias format {meta.get('bias')!r}, not {BIAS_FORMAT!r}: written before the "
-            "rounding term was folded into the bias",
-            hint="export the run again (pirlhfi export)",
-        )
-    command = meta.get("command", "delta")
+        command = (h.metadata() or {}).get("command", "delta")
     if command not in ("delta", "target"):
         raise ModelFileError(f"{f}: metadata command {command!r} is not 'delta' or 'target'")
     return command
