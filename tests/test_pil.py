@@ -187,8 +187,9 @@ def test_dsp_kernel_bit_exact(tmp_path: Path, hidden: tuple, min_weight_bits: in
 def test_dsp_layer_bit_exact_on_every_shift(tmp_path: Path, acc64: int) -> None:
     """fw_mlp_dsp_layer alone on ARM = mlp.layer, including the requantization branches the
     quantizer rarely produces (shift 0, 16/17, 31-34, up to 62), accumulators beyond int32
-    (acc64 = 1: full-range weights, activations and bias), saturation both ways, leftover rows,
-    pair counts with and without a rest after the groups of eight (the 64-bit routine) and
+    (acc64 = 1: full-range weights and bias, activations scaled down at times so that sums
+    inside int32 occur as well: both requantization paths of the 64-bit routines), saturation
+    both ways, leftover rows, pair counts with and without a rest after the groups of eight (the 64-bit routine) and
     with one, two and three chunks of the unrolled 32-pair body (the 32-bit one)."""
     import struct
 
@@ -207,7 +208,7 @@ def test_dsp_layer_bit_exact_on_every_shift(tmp_path: Path, acc64: int) -> None:
     pil = Pil(image.elf)
     rng = np.random.default_rng(11 + acc64)
     shifts = np.array([0, 1, 2, 15, 16, 17, 30, 31, 32, 33, 34, 40, 47, 61, 62])
-    seen = {"max": 0, "min": 0, "inside": 0}
+    seen = {"max": 0, "min": 0, "inside": 0, "acc_int32": 0, "acc_wide": 0}
     # three 4-row blocks + a last block of 3 rows (strided) or of 1 row (contiguous);
     # pairs 3 (rest only), 10 (8 + 2), 32, 5 + 32, 5 + 64
     for n_out, stride in itertools.product((15, 13), (6, 20, 64, 74, 138)):
@@ -222,7 +223,9 @@ def test_dsp_layer_bit_exact_on_every_shift(tmp_path: Path, acc64: int) -> None:
             for _ in range(40):
                 b = rng.integers(-b_max, b_max, n_out).astype(np.int32)
                 sh = rng.permutation(shifts)[:n_out].astype(np.uint8)
-                x = rng.integers(-x_max, x_max, stride).astype(np.int16)
+                # acc64: x scaled down at times so that sums inside int32 occur too
+                x_top = x_max >> int(rng.integers(0, 12)) if acc64 else x_max
+                x = rng.integers(-x_top, x_top, stride).astype(np.int16)
                 fields = (stride, n_out, stride, acc64, relu, w_addr, b_addr, sh_addr)
                 pil.write(layer, np.frombuffer(struct.pack("<HHHBBIII", *fields), np.uint8))
                 pil.write(b_addr, b)
@@ -236,6 +239,12 @@ def test_dsp_layer_bit_exact_on_every_shift(tmp_path: Path, acc64: int) -> None:
                 seen["max"] += int(np.sum(y == 32767))
                 seen["min"] += int(np.sum(y == (0 if relu else -32768)))
                 seen["inside"] += int(np.sum((y > -32768) & (y < 32767) & (y != 0)))
+                acc = b + w.reshape(n_out, stride).astype(np.int64) @ x.astype(np.int64)
+                fits = int(np.sum((acc >= -(1 << 31)) & (acc < (1 << 31))))
+                seen["acc_int32"] += fits
+                seen["acc_wide"] += n_out - fits
+    if not acc64:
+        del seen["acc_wide"]  # the int32 path has no sums beyond int32 by construction
     assert min(seen.values()) > 20, seen  # both saturations and unsaturated values were hit
 
 

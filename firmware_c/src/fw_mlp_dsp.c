@@ -451,6 +451,159 @@ fw_mlp_dsp_blocks8_p32_lin(FW_MLP_DSP_ASM_ARG const fw_mlp_dsp_job8_t *job)
     __asm__ volatile(FW_MLP_DSP_BLOCKS8_P32("ssat", "16"));
 }
 
+/**
+ * Work of fw_mlp_dsp_blocks4_64_p32_relu / _lin: all full blocks of a layer of exactly 32 pairs
+ * (64 inputs: the actor's hidden layer) that needs int64 accumulators (acc64 == 1).
+ */
+typedef struct {
+    const int16_t *w;     /* the first block; the next block follows its 32 pairs (512 bytes) */
+    const int32_t *b;     /* bias of its first row, int32 [4 n_blocks] */
+    const uint8_t *shift; /* its requantization shift, [4 n_blocks], 0..62 */
+    int16_t *y;           /* out: its output, int16 [4 n_blocks] */
+    const int16_t *x;     /* the 32 activation pairs */
+    int16_t *y_end;       /* y + 4 n_blocks */
+} fw_mlp_dsp_job64_t;
+
+/* Pair k of fw_mlp_dsp_blocks4_64_p32: x pair k from its stack copy (sp + 16 + 4 k) into r3
+ * and the four rows' pairs (r1 + 16 k + 4 i) into lr, r0, r2, r12 in one run of five pipelined
+ * loads, then four SMLALD into the 64-bit accumulators r4:r5 .. r10:r11 (low word first):
+ * 10 cycles per 8 MACs. */
+#define FW_MLP_DSP_STEP64X(k)                                                                      \
+    "ldr.w r3, [sp, #16+" #k "*4]\n\t"                                                             \
+    "ldr.w lr, [r1, #" #k "*16]\n\t"                                                               \
+    "ldr.w r0, [r1, #" #k "*16+4]\n\t"                                                             \
+    "ldr.w r2, [r1, #" #k "*16+8]\n\t"                                                             \
+    "ldr.w r12, [r1, #" #k "*16+12]\n\t"                                                           \
+    "smlald r4, r5, lr, r3\n\t"                                                                    \
+    "smlald r6, r7, r0, r3\n\t"                                                                    \
+    "smlald r8, r9, r2, r3\n\t"                                                                    \
+    "smlald r10, r11, r12, r3\n\t"
+#define FW_MLP_DSP_STEPS64X(a, b, c, d)                                                            \
+    FW_MLP_DSP_STEP64X(a)                                                                          \
+    FW_MLP_DSP_STEP64X(b) FW_MLP_DSP_STEP64X(c) FW_MLP_DSP_STEP64X(d)
+
+/* Requantization of one 64-bit row (lo, hi; shift n in sh) to t = sat32(acc >> n) in lo, then
+ * sat (op/bits as FW_MLP_DSP_SAT): if acc fits int32 (hi is the sign of lo), acc >> n is lo >> n
+ * (an ASR by a register of 32..62 gives the sign, the floor for those n too) and fits int32: two
+ * cycles more than the int32 path. Otherwise the label s (after the function's return) shifts
+ * the 64-bit value (FW_MLP_DSP_REQ64X_SLOW) and comes back at d. */
+#define FW_MLP_DSP_REQ64X(lo, hi, sh, op, bits, s, d)                                              \
+    "cmp " hi ", " lo ", asr #31\n\t"                                                              \
+    "bne " s "f\n\t"                                                                               \
+    "asr " lo ", " lo ", " sh "\n\t" d ":\n\t" FW_MLP_DSP_SAT(op, bits, lo)
+
+/* The rows of FW_MLP_DSP_REQ64X beyond int32 (lr is free): for n = 0..31 the low word of acc >> n
+ * is lo >> n | hi << (32 - n) (a register shift by 32 gives 0, so n = 0 is exact) and its high
+ * word hi >> n; that is saturated to int32 (to INT32_MAX, or INT32_MIN for a negative high word,
+ * when the high word is not the sign of the low word). For n = 32..62, acc >> n is
+ * hi >> (n - 32), which fits int32. */
+#define FW_MLP_DSP_REQ64X_SLOW(lo, hi, sh, s, d)                                                   \
+    s ":\n\t"                                                                                      \
+      "cmp " sh ", #31\n\t"                                                                        \
+      "bhi 9f\n\t"                                                                                 \
+      "lsr " lo ", " lo ", " sh "\n\t"                                                             \
+      "rsb lr, " sh ", #32\n\t"                                                                    \
+      "lsl lr, " hi ", lr\n\t"                                                                     \
+      "orr " lo ", " lo ", lr\n\t"                                                                 \
+      "asr " hi ", " hi ", " sh "\n\t"                                                             \
+      "cmp " hi ", " lo ", asr #31\n\t"                                                            \
+      "itt ne\n\t"                                                                                 \
+      "mvnne " lo ", #0x80000000\n\t"                                                              \
+      "eorne " lo ", " lo ", " hi ", asr #31\n\t"                                                  \
+      "b " d "b\n\t"                                                                               \
+      "9:\n\t"                                                                                     \
+      "sub lr, " sh ", #32\n\t"                                                                    \
+      "asr " lo ", " hi ", lr\n\t"                                                                 \
+      "b " d "b\n\t"
+
+/*
+ * fw_mlp_dsp_blocks4_64_p32 with the saturation op/bits: for each block of rows r..r+3,
+ * acc = b[r+i] + sum over the 32 pairs k of SMLALD(row r+i pair k, x pair k) in int64 (exact:
+ * 64 products of int16 and an int32 bias are far inside int64), y[r+i] = sat(acc >> shift[r+i])
+ * (the bias holds the rounding term, fw_mlp.h). The four int64 accumulators take r4-r11, the
+ * weight pointer r1 and five data registers the rest, so x is copied once to the stack
+ * (addressed from sp) and b, shift, y and the end of y live in the frame sp+0 .. sp+12; the 32
+ * pairs are fully unrolled (weights by immediate offsets, r1 += 512 per block). AAPCS: job in
+ * r0.
+ */
+#define FW_MLP_DSP_BLOCKS4_64_P32(op, bits)                                                        \
+    "push {r4-r11, lr}\n\t"                                                                        \
+    "ldm r0, {r1-r6}\n\t" /* w, b, shift, y, x, y_end */                                           \
+    "sub sp, sp, #144\n\t"                                                                         \
+    "stm sp, {r2, r3, r4, r6}\n\t"                                                                 \
+    "add r0, sp, #16\n\t"                                                                          \
+    "mov r2, #4\n\t"                                                                               \
+    "6:\n\t" /* copy the 32 x pairs, 8 per pass (LDR: x may be unaligned) */                       \
+    "ldr r4, [r5], #4\n\t"                                                                         \
+    "ldr r6, [r5], #4\n\t"                                                                         \
+    "ldr r7, [r5], #4\n\t"                                                                         \
+    "ldr r8, [r5], #4\n\t"                                                                         \
+    "ldr r9, [r5], #4\n\t"                                                                         \
+    "ldr r10, [r5], #4\n\t"                                                                        \
+    "ldr r11, [r5], #4\n\t"                                                                        \
+    "ldr r12, [r5], #4\n\t"                                                                        \
+    "stm r0!, {r4, r6-r12}\n\t"                                                                    \
+    "subs r2, r2, #1\n\t"                                                                          \
+    "bne 6b\n\t"                                                                                   \
+    "5:\n\t" /* a block: the accumulators = the bias, sign-extended */                             \
+    "ldr r0, [sp, #0]\n\t"                                                                         \
+    "ldr r4, [r0], #4\n\t"                                                                         \
+    "ldr r6, [r0], #4\n\t"                                                                         \
+    "ldr r8, [r0], #4\n\t"                                                                         \
+    "ldr r10, [r0], #4\n\t"                                                                        \
+    "str r0, [sp, #0]\n\t"                                                                         \
+    "asr r5, r4, #31\n\t"                                                                          \
+    "asr r7, r6, #31\n\t"                                                                          \
+    "asr r9, r8, #31\n\t"                                                                          \
+    "asr r11, r10, #31\n\t" FW_MLP_DSP_STEPS64X(0, 1, 2, 3) FW_MLP_DSP_STEPS64X(4, 5, 6, 7)        \
+        FW_MLP_DSP_STEPS64X(8, 9, 10, 11) FW_MLP_DSP_STEPS64X(12, 13, 14, 15) FW_MLP_DSP_STEPS64X( \
+            16, 17, 18, 19) FW_MLP_DSP_STEPS64X(20, 21, 22, 23)                                    \
+            FW_MLP_DSP_STEPS64X(24, 25, 26, 27) FW_MLP_DSP_STEPS64X(                               \
+                28, 29, 30,                                                                        \
+                31) "add r1, r1, #512\n\t" /* the next block */                                    \
+                    "ldr lr, [sp, #4]\n\t"                                                         \
+                    "ldrb r0, [lr, #0]\n\t"                                                        \
+                    "ldrb r2, [lr, #1]\n\t"                                                        \
+                    "ldrb r3, [lr, #2]\n\t"                                                        \
+                    "ldrb r12, [lr, #3]\n\t"                                                       \
+                    "add lr, lr, #4\n\t"                                                           \
+                    "str lr, [sp, #4]\n\t" FW_MLP_DSP_REQ64X(                                      \
+                        "r4", "r5", "r0", op, bits, "10",                                          \
+                        "20") FW_MLP_DSP_REQ64X("r6", "r7", "r2", op, bits, "11", "21")            \
+                        FW_MLP_DSP_REQ64X("r8", "r9", "r3", op, bits, "12", "22")                  \
+                            FW_MLP_DSP_REQ64X(                                                     \
+                                "r10", "r11", "r12", op, bits, "13",                               \
+                                "23") "ldr lr, [sp, #8]\n\t"                                       \
+                                      "strh r4, [lr], #2\n\t"                                      \
+                                      "strh r6, [lr], #2\n\t"                                      \
+                                      "strh r8, [lr], #2\n\t"                                      \
+                                      "strh r10, [lr], #2\n\t"                                     \
+                                      "str lr, [sp, #8]\n\t"                                       \
+                                      "ldr r0, [sp, #12]\n\t"                                      \
+                                      "cmp lr, r0\n\t"                                             \
+                                      "bne 5b\n\t"                                                 \
+                                      "add sp, sp, #144\n\t"                                       \
+                                      "pop {r4-r11, pc}\n\t" FW_MLP_DSP_REQ64X_SLOW(               \
+                                          "r4", "r5", "r0", "10", "20")                            \
+                                          FW_MLP_DSP_REQ64X_SLOW("r6", "r7", "r2", "11", "21")     \
+                                              FW_MLP_DSP_REQ64X_SLOW("r8", "r9", "r3", "12", "22") \
+                                                  FW_MLP_DSP_REQ64X_SLOW("r10", "r11", "r12",      \
+                                                                         "13", "23")
+
+/** fw_mlp_dsp_blocks4_64_p32 of a hidden layer: ReLU (USAT #15 = max(sat16(v), 0)). */
+__attribute__((naked, noipa)) static void
+fw_mlp_dsp_blocks4_64_p32_relu(FW_MLP_DSP_ASM_ARG const fw_mlp_dsp_job64_t *job)
+{
+    __asm__ volatile(FW_MLP_DSP_BLOCKS4_64_P32("usat", "15"));
+}
+
+/** fw_mlp_dsp_blocks4_64_p32 of an output layer: SSAT #16. */
+__attribute__((naked, noipa)) static void
+fw_mlp_dsp_blocks4_64_p32_lin(FW_MLP_DSP_ASM_ARG const fw_mlp_dsp_job64_t *job)
+{
+    __asm__ volatile(FW_MLP_DSP_BLOCKS4_64_P32("ssat", "16"));
+}
+
 /** Work of fw_mlp_dsp_rows3_32: every full block of an int32-proven layer with three pairs. */
 typedef struct {
     const int16_t *x;     /* the three activation pairs */
@@ -639,6 +792,13 @@ void fw_mlp_dsp_layer(const fw_mlp_layer_t *L, const int16_t *x, int16_t *y)
             } else {
                 fw_mlp_dsp_blocks4_32_lin(&job);
             }
+        }
+    } else if (pairs == FW_MLP_DSP_CHUNK) {
+        fw_mlp_dsp_job64_t job = {L->w, L->b, L->shift, y, x, y + r};
+        if (L->relu != 0u) {
+            fw_mlp_dsp_blocks4_64_p32_relu(&job);
+        } else {
+            fw_mlp_dsp_blocks4_64_p32_lin(&job);
         }
     } else {
         fw_mlp_dsp_job4_t job = {
