@@ -20,9 +20,16 @@
  *   layer): two blocks per pass into eight accumulators, so one x load serves eight rows
  *   (19 cycles per 16 MACs instead of 20); x is copied to the stack, as all fourteen
  *   registers are taken. An odd last block goes to fw_mlp_dsp_blocks4_32.
- * - fw_mlp_dsp_blocks4_64 (acc64 == 1): four SMLALD per pair into four int64 accumulators
- *   (r4-r11), eight pairs per loop iteration, then the rest one by one; requantized in the
- *   assembly (FW_MLP_DSP_REQ64, the 32-bit form of fw_mlp_dsp_out64).
+ * - fw_mlp_dsp_blocks4_64_p32_relu / _lin (acc64 == 1 and exactly 32 pairs: the 64x64 layer
+ *   of an actor whose proof needs int64): four SMLALD per pair into four int64 accumulators
+ *   (r4-r11); x copied to the stack, so one run of five loads per pair (10 cycles per 8 MACs),
+ *   the 32 pairs fully unrolled, the block state in the frame.
+ * - fw_mlp_dsp_blocks4_64 (acc64 == 1, other pair counts): the same MACs with x and w both
+ *   by pointer (two runs of loads per pair), eight pairs per loop iteration, then the rest one
+ *   by one.
+ *   Both requantize in the assembly (FW_MLP_DSP_REQ64, fw_mlp_dsp_out64 in 32-bit steps): a
+ *   sum that fits int32 (the usual case) is ASR + SAT as in the int32 path, a wider one takes
+ *   an out-of-line 64-bit shift and saturation to int32 first.
  * - fw_mlp_dsp_rows3_32 (acc64 == 0 and three pairs: the actor's layer 1, 5 or 6
  *   observations): x in registers, one pass per row over its three interleaved words.
  * A last block of one row (the actor's output layer) has contiguous pairs: fw_mlp_dsp_dot1,
@@ -197,54 +204,65 @@ fw_mlp_dsp_blocks4_32_lin(FW_MLP_DSP_ASM_ARG const fw_mlp_dsp_job32_t *job)
     "ldr r3, [r1], #4\n\t"                                                                         \
     "smlald r10, r11, r3, r2\n\t"
 
-/* Requantization of one 64-bit row (lo, hi; shift n in r2, output stored at [r0], r0 += 2;
- * see fw_mlp_dsp_out64): t = sat32(acc >> n) (the bias holds the rounding term), then sat:
- * SSAT #16, or USAT #15 for ReLU (= max(sat16(t), 0)). For n = 0..31 the low word of the
- * shifted value is lo >> n | hi << (32 - n) (a register shift by 32 gives 0, so n = 0 is
- * exact); n >= 32 takes the label s (after the function's return): t = hi >> (n - 32), which
- * fits int32; it comes back at d. */
-#define FW_MLP_DSP_REQ64(lo, hi, sat, s, d)                                                        \
-    "cmp r2, #31\n\t"                                                                              \
-    "bhi " s "f\n\t"                                                                               \
-    "lsr r3, " lo ", r2\n\t"                                                                       \
-    "rsb r12, r2, #32\n\t"                                                                         \
-    "lsl r12, " hi ", r12\n\t"                                                                     \
-    "orr r3, r3, r12\n\t"                                                                          \
-    "asr r12, " hi ", r2\n\t"                                                                      \
-    "cmp r12, r3, asr #31\n\t"                                                                     \
-    "itt ne\n\t"                                                                                   \
-    "mvnne r3, #0x80000000\n\t"                                                                    \
-    "eorne r3, r3, r12, asr #31\n\t" d ":\n\t" sat "strh r3, [r0], #2\n\t"
+/* Saturation of r to int16 (op "ssat", bits "16") or to 0..32767 for ReLU ("usat", "15"). */
+#define FW_MLP_DSP_SAT(op, bits, r) op " " r ", #" bits ", " r "\n\t"
 
-/* The four rows' requantization (shifts read at [r1], r1 += 4), labels from the prefix p. */
-#define FW_MLP_DSP_REQ64_BLOCK(sat, p)                                                             \
-    "ldrb r2, [r1], #1\n\t" FW_MLP_DSP_REQ64(                                                      \
-        "r4", "r5", sat, p "0",                                                                    \
-        p "1") "ldrb r2, [r1], #1\n\t" FW_MLP_DSP_REQ64("r6", "r7", sat, p "2",                    \
-                                                        p "3") "ldrb r2, [r1], "                   \
-                                                               "#1\n\t" FW_MLP_DSP_REQ64(          \
-                                                                   "r8", "r9", sat, p "4",         \
-                                                                   p "5") "ldrb "                  \
-                                                                          "r2, "                   \
-                                                                          "[r1], "                 \
-                                                                          "#1\n"                   \
-                                                                          "\t" FW_MLP_DSP_REQ64(   \
-                                                                              "r10", "r11", sat,   \
-                                                                              p "6", p "7")
+/* Requantization of one 64-bit row (lo, hi; shift n in sh) to t = sat32(acc >> n) in lo, then
+ * sat (op/bits as FW_MLP_DSP_SAT): if acc fits int32 (hi is the sign of lo), acc >> n is lo >> n
+ * (an ASR by a register of 32..62 gives the sign, the floor for those n too) and fits int32: two
+ * cycles more than the int32 path. Otherwise the label s (after the function's return) shifts
+ * the 64-bit value (FW_MLP_DSP_REQ64_SLOW) and comes back at d. */
+#define FW_MLP_DSP_REQ64(lo, hi, sh, op, bits, s, d)                                               \
+    "cmp " hi ", " lo ", asr #31\n\t"                                                              \
+    "bne " s "f\n\t"                                                                               \
+    "asr " lo ", " lo ", " sh "\n\t" d ":\n\t" FW_MLP_DSP_SAT(op, bits, lo)
 
-/* The shifts n >= 32 of FW_MLP_DSP_REQ64: t = hi >> (n - 32). */
-#define FW_MLP_DSP_REQ64_SLOW(hi, s, d)                                                            \
+/* The rows of FW_MLP_DSP_REQ64 beyond int32 (lr is free): for n = 0..31 the low word of acc >> n
+ * is lo >> n | hi << (32 - n) (a register shift by 32 gives 0, so n = 0 is exact) and its high
+ * word hi >> n; that is saturated to int32 (to INT32_MAX, or INT32_MIN for a negative high word,
+ * when the high word is not the sign of the low word). For n = 32..62, acc >> n is
+ * hi >> (n - 32), which fits int32. */
+#define FW_MLP_DSP_REQ64_SLOW(lo, hi, sh, s, d)                                                    \
     s ":\n\t"                                                                                      \
-      "sub r12, r2, #32\n\t"                                                                       \
-      "asr r3, " hi ", r12\n\t"                                                                    \
+      "cmp " sh ", #31\n\t"                                                                        \
+      "bhi 9f\n\t"                                                                                 \
+      "lsr " lo ", " lo ", " sh "\n\t"                                                             \
+      "rsb lr, " sh ", #32\n\t"                                                                    \
+      "lsl lr, " hi ", lr\n\t"                                                                     \
+      "orr " lo ", " lo ", lr\n\t"                                                                 \
+      "asr " hi ", " hi ", " sh "\n\t"                                                             \
+      "cmp " hi ", " lo ", asr #31\n\t"                                                            \
+      "itt ne\n\t"                                                                                 \
+      "mvnne " lo ", #0x80000000\n\t"                                                              \
+      "eorne " lo ", " lo ", " hi ", asr #31\n\t"                                                  \
+      "b " d "b\n\t"                                                                               \
+      "9:\n\t"                                                                                     \
+      "sub lr, " sh ", #32\n\t"                                                                    \
+      "asr " lo ", " hi ", lr\n\t"                                                                 \
       "b " d "b\n\t"
 
-/* The slow paths of FW_MLP_DSP_REQ64_BLOCK(sat, p). */
+/* The four rows' requantization of fw_mlp_dsp_blocks4_64 (shifts read at [r1], r1 += 4; outputs
+ * stored at [r0], r0 += 8), labels from the prefix p. */
+#define FW_MLP_DSP_REQ64_BLOCK(op, bits, p)                                                        \
+    "ldrb r2, [r1], #1\n\t" FW_MLP_DSP_REQ64(                                                      \
+        "r4", "r5", "r2", op, bits, p "0",                                                         \
+        p "1") "strh r4, [r0], #2\n\t"                                                             \
+               "ldrb r2, [r1], #1\n\t" FW_MLP_DSP_REQ64(                                           \
+                   "r6", "r7", "r2", op, bits, p "2",                                              \
+                   p "3") "strh r6, [r0], #2\n\t"                                                  \
+                          "ldrb r2, [r1], #1\n\t" FW_MLP_DSP_REQ64(                                \
+                              "r8", "r9", "r2", op, bits, p "4",                                   \
+                              p "5") "strh r8, [r0], #2\n\t"                                       \
+                                     "ldrb r2, [r1], #1\n\t" FW_MLP_DSP_REQ64(                     \
+                                         "r10", "r11", "r2", op, bits, p "6",                      \
+                                         p "7") "strh r10, [r0], #2\n\t"
+
+/* The slow paths of FW_MLP_DSP_REQ64_BLOCK(op, bits, p). */
 #define FW_MLP_DSP_REQ64_SLOW_BLOCK(p)                                                             \
-    FW_MLP_DSP_REQ64_SLOW("r5", p "0", p "1")                                                      \
-    FW_MLP_DSP_REQ64_SLOW("r7", p "2", p "3")                                                      \
-    FW_MLP_DSP_REQ64_SLOW("r9", p "4", p "5")                                                      \
-    FW_MLP_DSP_REQ64_SLOW("r11", p "6", p "7")
+    FW_MLP_DSP_REQ64_SLOW("r4", "r5", "r2", p "0", p "1")                                          \
+    FW_MLP_DSP_REQ64_SLOW("r6", "r7", "r2", p "2", p "3")                                          \
+    FW_MLP_DSP_REQ64_SLOW("r8", "r9", "r2", p "4", p "5")                                          \
+    FW_MLP_DSP_REQ64_SLOW("r10", "r11", "r2", p "6", p "7")
 
 /**
  * For each block of rows r..r+3: acc = b[r+i] + sum over pairs k of SMLALD(row r+i pair k,
@@ -297,20 +315,19 @@ fw_mlp_dsp_blocks4_64(FW_MLP_DSP_ASM_ARG const fw_mlp_dsp_job4_t *job)
         "ldr lr, [sp, #32]\n\t" /* relu */
         "cmp lr, #0\n\t"
         "bne 6f\n\t" FW_MLP_DSP_REQ64_BLOCK(
-            "ssat r3, #16, r3\n\t",
-            "7") "b 7f\n\t"
-                 "6:\n\t" FW_MLP_DSP_REQ64_BLOCK(
-                     "usat r3, #15, r3\n\t",
-                     "8") "7:\n\t"
-                          "str r1, [sp, #12]\n\t"
-                          "str r0, [sp, #16]\n\t"
-                          "ldr r0, [sp, #28]\n\t" /* n_blocks */
-                          "subs r0, r0, #1\n\t"
-                          "str r0, [sp, #28]\n\t"
-                          "bne 5b\n\t"
-                          "add sp, sp, #40\n\t"
-                          "pop {r4-r11, pc}\n\t" FW_MLP_DSP_REQ64_SLOW_BLOCK("7")
-                              FW_MLP_DSP_REQ64_SLOW_BLOCK("8"));
+            "ssat", "16", "7") "b 7f\n\t"
+                               "6:\n\t" FW_MLP_DSP_REQ64_BLOCK(
+                                   "usat", "15",
+                                   "8") "7:\n\t"
+                                        "str r1, [sp, #12]\n\t"
+                                        "str r0, [sp, #16]\n\t"
+                                        "ldr r0, [sp, #28]\n\t" /* n_blocks */
+                                        "subs r0, r0, #1\n\t"
+                                        "str r0, [sp, #28]\n\t"
+                                        "bne 5b\n\t"
+                                        "add sp, sp, #40\n\t"
+                                        "pop {r4-r11, pc}\n\t" FW_MLP_DSP_REQ64_SLOW_BLOCK("7")
+                                            FW_MLP_DSP_REQ64_SLOW_BLOCK("8"));
 }
 
 /**
@@ -352,9 +369,6 @@ typedef struct {
 #define FW_MLP_DSP_STEPS8ROWS(a, b, c, d)                                                          \
     FW_MLP_DSP_STEP8ROWS(a)                                                                        \
     FW_MLP_DSP_STEP8ROWS(b) FW_MLP_DSP_STEP8ROWS(c) FW_MLP_DSP_STEP8ROWS(d)
-
-/* Saturation of r to int16 (op "ssat", bits "16") or to 0..32767 for ReLU ("usat", "15"). */
-#define FW_MLP_DSP_SAT(op, bits, r) op " " r ", #" bits ", " r "\n\t"
 
 /*
  * fw_mlp_dsp_blocks8_p32 with the saturation op/bits: for each two blocks, rows r..r+7,
@@ -482,40 +496,6 @@ typedef struct {
     FW_MLP_DSP_STEP64X(a)                                                                          \
     FW_MLP_DSP_STEP64X(b) FW_MLP_DSP_STEP64X(c) FW_MLP_DSP_STEP64X(d)
 
-/* Requantization of one 64-bit row (lo, hi; shift n in sh) to t = sat32(acc >> n) in lo, then
- * sat (op/bits as FW_MLP_DSP_SAT): if acc fits int32 (hi is the sign of lo), acc >> n is lo >> n
- * (an ASR by a register of 32..62 gives the sign, the floor for those n too) and fits int32: two
- * cycles more than the int32 path. Otherwise the label s (after the function's return) shifts
- * the 64-bit value (FW_MLP_DSP_REQ64X_SLOW) and comes back at d. */
-#define FW_MLP_DSP_REQ64X(lo, hi, sh, op, bits, s, d)                                              \
-    "cmp " hi ", " lo ", asr #31\n\t"                                                              \
-    "bne " s "f\n\t"                                                                               \
-    "asr " lo ", " lo ", " sh "\n\t" d ":\n\t" FW_MLP_DSP_SAT(op, bits, lo)
-
-/* The rows of FW_MLP_DSP_REQ64X beyond int32 (lr is free): for n = 0..31 the low word of acc >> n
- * is lo >> n | hi << (32 - n) (a register shift by 32 gives 0, so n = 0 is exact) and its high
- * word hi >> n; that is saturated to int32 (to INT32_MAX, or INT32_MIN for a negative high word,
- * when the high word is not the sign of the low word). For n = 32..62, acc >> n is
- * hi >> (n - 32), which fits int32. */
-#define FW_MLP_DSP_REQ64X_SLOW(lo, hi, sh, s, d)                                                   \
-    s ":\n\t"                                                                                      \
-      "cmp " sh ", #31\n\t"                                                                        \
-      "bhi 9f\n\t"                                                                                 \
-      "lsr " lo ", " lo ", " sh "\n\t"                                                             \
-      "rsb lr, " sh ", #32\n\t"                                                                    \
-      "lsl lr, " hi ", lr\n\t"                                                                     \
-      "orr " lo ", " lo ", lr\n\t"                                                                 \
-      "asr " hi ", " hi ", " sh "\n\t"                                                             \
-      "cmp " hi ", " lo ", asr #31\n\t"                                                            \
-      "itt ne\n\t"                                                                                 \
-      "mvnne " lo ", #0x80000000\n\t"                                                              \
-      "eorne " lo ", " lo ", " hi ", asr #31\n\t"                                                  \
-      "b " d "b\n\t"                                                                               \
-      "9:\n\t"                                                                                     \
-      "sub lr, " sh ", #32\n\t"                                                                    \
-      "asr " lo ", " hi ", lr\n\t"                                                                 \
-      "b " d "b\n\t"
-
 /*
  * fw_mlp_dsp_blocks4_64_p32 with the saturation op/bits: for each block of rows r..r+3,
  * acc = b[r+i] + sum over the 32 pairs k of SMLALD(row r+i pair k, x pair k) in int64 (exact:
@@ -567,28 +547,26 @@ typedef struct {
                     "ldrb r3, [lr, #2]\n\t"                                                        \
                     "ldrb r12, [lr, #3]\n\t"                                                       \
                     "add lr, lr, #4\n\t"                                                           \
-                    "str lr, [sp, #4]\n\t" FW_MLP_DSP_REQ64X(                                      \
+                    "str lr, [sp, #4]\n\t" FW_MLP_DSP_REQ64(                                       \
                         "r4", "r5", "r0", op, bits, "10",                                          \
-                        "20") FW_MLP_DSP_REQ64X("r6", "r7", "r2", op, bits, "11", "21")            \
-                        FW_MLP_DSP_REQ64X("r8", "r9", "r3", op, bits, "12", "22")                  \
-                            FW_MLP_DSP_REQ64X(                                                     \
-                                "r10", "r11", "r12", op, bits, "13",                               \
-                                "23") "ldr lr, [sp, #8]\n\t"                                       \
-                                      "strh r4, [lr], #2\n\t"                                      \
-                                      "strh r6, [lr], #2\n\t"                                      \
-                                      "strh r8, [lr], #2\n\t"                                      \
-                                      "strh r10, [lr], #2\n\t"                                     \
-                                      "str lr, [sp, #8]\n\t"                                       \
-                                      "ldr r0, [sp, #12]\n\t"                                      \
-                                      "cmp lr, r0\n\t"                                             \
-                                      "bne 5b\n\t"                                                 \
-                                      "add sp, sp, #144\n\t"                                       \
-                                      "pop {r4-r11, pc}\n\t" FW_MLP_DSP_REQ64X_SLOW(               \
-                                          "r4", "r5", "r0", "10", "20")                            \
-                                          FW_MLP_DSP_REQ64X_SLOW("r6", "r7", "r2", "11", "21")     \
-                                              FW_MLP_DSP_REQ64X_SLOW("r8", "r9", "r3", "12", "22") \
-                                                  FW_MLP_DSP_REQ64X_SLOW("r10", "r11", "r12",      \
-                                                                         "13", "23")
+                        "20") FW_MLP_DSP_REQ64("r6", "r7", "r2", op, bits, "11", "21")             \
+                        FW_MLP_DSP_REQ64("r8", "r9", "r3", op, bits, "12", "22") FW_MLP_DSP_REQ64( \
+                            "r10", "r11", "r12", op, bits, "13",                                   \
+                            "23") "ldr lr, [sp, #8]\n\t"                                           \
+                                  "strh r4, [lr], #2\n\t"                                          \
+                                  "strh r6, [lr], #2\n\t"                                          \
+                                  "strh r8, [lr], #2\n\t"                                          \
+                                  "strh r10, [lr], #2\n\t"                                         \
+                                  "str lr, [sp, #8]\n\t"                                           \
+                                  "ldr r0, [sp, #12]\n\t"                                          \
+                                  "cmp lr, r0\n\t"                                                 \
+                                  "bne 5b\n\t"                                                     \
+                                  "add sp, sp, #144\n\t"                                           \
+                                  "pop {r4-r11, pc}\n\t" FW_MLP_DSP_REQ64_SLOW(                    \
+                                      "r4", "r5", "r0", "10",                                      \
+                                      "20") FW_MLP_DSP_REQ64_SLOW("r6", "r7", "r2", "11", "21")    \
+                                      FW_MLP_DSP_REQ64_SLOW("r8", "r9", "r3", "12", "22")          \
+                                          FW_MLP_DSP_REQ64_SLOW("r10", "r11", "r12", "13", "23")
 
 /** fw_mlp_dsp_blocks4_64_p32 of a hidden layer: ReLU (USAT #15 = max(sat16(v), 0)). */
 __attribute__((naked, noipa)) static void
