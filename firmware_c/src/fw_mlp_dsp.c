@@ -525,8 +525,8 @@ typedef struct {
     "stm r0!, {r4, r6-r12}\n\t"                                                                    \
     "subs r2, r2, #1\n\t"                                                                          \
     "bne 6b\n\t"                                                                                   \
-    "5:\n\t" /* a block: the accumulators = the bias, sign-extended */                             \
-    "ldr r0, [sp, #0]\n\t"                                                                         \
+    "ldr r0, [sp, #0]\n\t" /* b (in r0 at 5) */                                                    \
+    "5:\n\t"               /* a block: the accumulators = the bias, sign-extended */               \
     "ldr r4, [r0], #4\n\t"                                                                         \
     "ldr r6, [r0], #4\n\t"                                                                         \
     "ldr r8, [r0], #4\n\t"                                                                         \
@@ -558,8 +558,9 @@ typedef struct {
                                   "strh r8, [lr], #2\n\t"                                          \
                                   "strh r10, [lr], #2\n\t"                                         \
                                   "str lr, [sp, #8]\n\t"                                           \
-                                  "ldr r0, [sp, #12]\n\t"                                          \
-                                  "cmp lr, r0\n\t"                                                 \
+                                  "ldr r2, [sp, #12]\n\t"                                          \
+                                  "ldr r0, [sp, #0]\n\t" /* b of the next block */                 \
+                                  "cmp lr, r2\n\t"                                                 \
                                   "bne 5b\n\t"                                                     \
                                   "add sp, sp, #144\n\t"                                           \
                                   "pop {r4-r11, pc}\n\t" FW_MLP_DSP_REQ64_SLOW(                    \
