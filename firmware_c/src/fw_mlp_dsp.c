@@ -27,9 +27,10 @@
  * - fw_mlp_dsp_blocks4_64 (acc64 == 1, other pair counts): the same MACs with x and w both
  *   by pointer (two runs of loads per pair), eight pairs per loop iteration, then the rest one
  *   by one.
- *   Both requantize in the assembly (FW_MLP_DSP_REQ64, fw_mlp_dsp_out64 in 32-bit steps): a
- *   sum that fits int32 (the usual case) is ASR + SAT as in the int32 path, a wider one takes
- *   an out-of-line 64-bit shift and saturation to int32 first.
+ *   Both requantize in the assembly (FW_MLP_DSP_REQ64, the value of fw_mlp_dsp_out64, the C
+ *   form used for the rows of a last block): a sum that fits int32 (the usual case) is ASR +
+ *   SAT as in the int32 path after a 2-cycle check, a wider one takes an out-of-line 64-bit
+ *   shift and saturation to int32 first.
  * - fw_mlp_dsp_rows3_32 (acc64 == 0 and three pairs: the actor's layer 1, 5 or 6
  *   observations): x in registers, one pass per row over its three interleaved words.
  * A last block of one row (the actor's output layer) has contiguous pairs: fw_mlp_dsp_dot1,
