@@ -189,8 +189,9 @@ def test_dsp_layer_bit_exact_on_every_shift(tmp_path: Path, acc64: int) -> None:
     quantizer rarely produces (shift 0, 16/17, 31-34, up to 62), accumulators beyond int32
     (acc64 = 1: full-range weights and bias, activations scaled down at times so that sums
     inside int32 occur as well: both requantization paths of the 64-bit routines), saturation
-    both ways, leftover rows, pair counts with and without a rest after the groups of eight (the 64-bit routine) and
-    with one, two and three chunks of the unrolled 32-pair body (the 32-bit one)."""
+    both ways, leftover rows, pair counts with and without a rest after the groups of eight
+    (the generic 64-bit routine), exactly 32 (the unrolled 64-bit one) and with one, two and
+    three chunks of the unrolled 32-pair body (the 32-bit one)."""
     import struct
 
     from pirlhfi.export import codegen
