@@ -332,17 +332,42 @@ fw_mlp_dsp_blocks4_64(FW_MLP_DSP_ASM_ARG const fw_mlp_dsp_job4_t *job)
 }
 
 /**
- * Work of fw_mlp_dsp_blocks8_p32_relu / _lin: an even number of full blocks of an int32-proven
- * layer of exactly 32 pairs (64 inputs: the actor's hidden layer), two blocks per pass.
+ * Work of the routines that copy x to the stack (fw_mlp_dsp_blocks8_p32_*: an even number of
+ * full blocks of an int32-proven layer, two per pass; fw_mlp_dsp_blocks4_64_p32_*: all full
+ * blocks of an int64 layer): layers of exactly 32 pairs (64 inputs: the actor's hidden layer).
+ * Field order = the order FW_MLP_DSP_P32_ENTRY loads them in.
  */
 typedef struct {
-    const int16_t *w;     /* the first block; block 2 m + 1 starts 512 bytes after block 2 m */
-    const int32_t *b;     /* bias of its first row, int32 [8 n_pairs_of_blocks] */
-    const uint8_t *shift; /* its requantization shift, [8 n_pairs_of_blocks], 0..62 */
-    int16_t *y;           /* out: its output, int16 [8 n_pairs_of_blocks] */
+    const int16_t *w;     /* the first block; the next block follows its 32 pairs (512 bytes) */
+    const int32_t *b;     /* bias of its first row, int32 [one per row] */
+    const uint8_t *shift; /* its requantization shift, [one per row], 0..62 */
+    int16_t *y;           /* out: its output, int16 [one per row] */
     const int16_t *x;     /* the 32 activation pairs */
-    int16_t *y_end;       /* y + 8 n_pairs_of_blocks */
-} fw_mlp_dsp_job8_t;
+    int16_t *y_end;       /* y + the number of rows */
+} fw_mlp_dsp_job_p32_t;
+
+/* Entry of the routines on fw_mlp_dsp_job_p32_t (AAPCS: job in r0): r4-r11 and lr saved, w in
+ * r1, a 144-byte frame with b, shift, y, y_end at sp+0 .. sp+12 and the 32 x pairs copied to
+ * sp+16 .. sp+140, 8 per pass (LDR: x may be unaligned). */
+#define FW_MLP_DSP_P32_ENTRY                                                                       \
+    "push {r4-r11, lr}\n\t"                                                                        \
+    "ldm r0, {r1-r6}\n\t" /* w, b, shift, y, x, y_end */                                           \
+    "sub sp, sp, #144\n\t"                                                                         \
+    "stm sp, {r2, r3, r4, r6}\n\t"                                                                 \
+    "add r0, sp, #16\n\t"                                                                          \
+    "mov r2, #4\n\t"                                                                               \
+    "6:\n\t"                                                                                       \
+    "ldr r4, [r5], #4\n\t"                                                                         \
+    "ldr r6, [r5], #4\n\t"                                                                         \
+    "ldr r7, [r5], #4\n\t"                                                                         \
+    "ldr r8, [r5], #4\n\t"                                                                         \
+    "ldr r9, [r5], #4\n\t"                                                                         \
+    "ldr r10, [r5], #4\n\t"                                                                        \
+    "ldr r11, [r5], #4\n\t"                                                                        \
+    "ldr r12, [r5], #4\n\t"                                                                        \
+    "stm r0!, {r4, r6-r12}\n\t"                                                                    \
+    "subs r2, r2, #1\n\t"                                                                          \
+    "bne 6b\n\t"
 
 /* Pair k of fw_mlp_dsp_blocks8_p32: x pair k from its stack copy (sp + 16 + 4 k) into r3, then
  * two runs of four pipelined loads, each followed by its four SMLAD: the second block's pairs
@@ -380,24 +405,7 @@ typedef struct {
  * sp) and b, shift, y and the end of y live in the frame sp+0 .. sp+12. AAPCS: job in r0.
  */
 #define FW_MLP_DSP_BLOCKS8_P32(op, bits)                                                           \
-    "push {r4-r11, lr}\n\t"                                                                        \
-    "ldm r0, {r1-r6}\n\t" /* w, b, shift, y, x, y_end */                                           \
-    "sub sp, sp, #144\n\t"                                                                         \
-    "stm sp, {r2, r3, r4, r6}\n\t"                                                                 \
-    "add r0, sp, #16\n\t"                                                                          \
-    "mov r2, #4\n\t"                                                                               \
-    "6:\n\t" /* copy the 32 x pairs, 8 per pass (LDR: x may be unaligned) */                       \
-    "ldr r4, [r5], #4\n\t"                                                                         \
-    "ldr r6, [r5], #4\n\t"                                                                         \
-    "ldr r7, [r5], #4\n\t"                                                                         \
-    "ldr r8, [r5], #4\n\t"                                                                         \
-    "ldr r9, [r5], #4\n\t"                                                                         \
-    "ldr r10, [r5], #4\n\t"                                                                        \
-    "ldr r11, [r5], #4\n\t"                                                                        \
-    "ldr r12, [r5], #4\n\t"                                                                        \
-    "stm r0!, {r4, r6-r12}\n\t"                                                                    \
-    "subs r2, r2, #1\n\t"                                                                          \
-    "bne 6b\n\t"                                                                                   \
+    FW_MLP_DSP_P32_ENTRY                                                                           \
     "5:\n\t"                                                                                       \
     "ldr r0, [sp, #0]\n\t"                                                                         \
     "ldr r4, [r0], #4\n\t"                                                                         \
@@ -454,30 +462,17 @@ typedef struct {
 
 /** fw_mlp_dsp_blocks8_p32 of a hidden layer: ReLU (USAT #15 = max(sat16(v), 0)). */
 __attribute__((naked, noipa)) static void
-fw_mlp_dsp_blocks8_p32_relu(FW_MLP_DSP_ASM_ARG const fw_mlp_dsp_job8_t *job)
+fw_mlp_dsp_blocks8_p32_relu(FW_MLP_DSP_ASM_ARG const fw_mlp_dsp_job_p32_t *job)
 {
     __asm__ volatile(FW_MLP_DSP_BLOCKS8_P32("usat", "15"));
 }
 
 /** fw_mlp_dsp_blocks8_p32 of an output layer: SSAT #16. */
 __attribute__((naked, noipa)) static void
-fw_mlp_dsp_blocks8_p32_lin(FW_MLP_DSP_ASM_ARG const fw_mlp_dsp_job8_t *job)
+fw_mlp_dsp_blocks8_p32_lin(FW_MLP_DSP_ASM_ARG const fw_mlp_dsp_job_p32_t *job)
 {
     __asm__ volatile(FW_MLP_DSP_BLOCKS8_P32("ssat", "16"));
 }
-
-/**
- * Work of fw_mlp_dsp_blocks4_64_p32_relu / _lin: all full blocks of a layer of exactly 32 pairs
- * (64 inputs: the actor's hidden layer) that needs int64 accumulators (acc64 == 1).
- */
-typedef struct {
-    const int16_t *w;     /* the first block; the next block follows its 32 pairs (512 bytes) */
-    const int32_t *b;     /* bias of its first row, int32 [4 n_blocks] */
-    const uint8_t *shift; /* its requantization shift, [4 n_blocks], 0..62 */
-    int16_t *y;           /* out: its output, int16 [4 n_blocks] */
-    const int16_t *x;     /* the 32 activation pairs */
-    int16_t *y_end;       /* y + 4 n_blocks */
-} fw_mlp_dsp_job64_t;
 
 /* Pair k of fw_mlp_dsp_blocks4_64_p32: x pair k from its stack copy (sp + 16 + 4 k) into r3
  * and the four rows' pairs (r1 + 16 k + 4 i) into lr, r0, r2, r12 in one run of five pipelined
@@ -508,24 +503,7 @@ typedef struct {
  * r0.
  */
 #define FW_MLP_DSP_BLOCKS4_64_P32(op, bits)                                                        \
-    "push {r4-r11, lr}\n\t"                                                                        \
-    "ldm r0, {r1-r6}\n\t" /* w, b, shift, y, x, y_end */                                           \
-    "sub sp, sp, #144\n\t"                                                                         \
-    "stm sp, {r2, r3, r4, r6}\n\t"                                                                 \
-    "add r0, sp, #16\n\t"                                                                          \
-    "mov r2, #4\n\t"                                                                               \
-    "6:\n\t" /* copy the 32 x pairs, 8 per pass (LDR: x may be unaligned) */                       \
-    "ldr r4, [r5], #4\n\t"                                                                         \
-    "ldr r6, [r5], #4\n\t"                                                                         \
-    "ldr r7, [r5], #4\n\t"                                                                         \
-    "ldr r8, [r5], #4\n\t"                                                                         \
-    "ldr r9, [r5], #4\n\t"                                                                         \
-    "ldr r10, [r5], #4\n\t"                                                                        \
-    "ldr r11, [r5], #4\n\t"                                                                        \
-    "ldr r12, [r5], #4\n\t"                                                                        \
-    "stm r0!, {r4, r6-r12}\n\t"                                                                    \
-    "subs r2, r2, #1\n\t"                                                                          \
-    "bne 6b\n\t"                                                                                   \
+    FW_MLP_DSP_P32_ENTRY                                                                           \
     "ldr r0, [sp, #0]\n\t" /* b (in r0 at 5) */                                                    \
     "5:\n\t"               /* a block: the accumulators = the bias, sign-extended */               \
     "ldr r4, [r0], #4\n\t"                                                                         \
@@ -572,14 +550,14 @@ typedef struct {
 
 /** fw_mlp_dsp_blocks4_64_p32 of a hidden layer: ReLU (USAT #15 = max(sat16(v), 0)). */
 __attribute__((naked, noipa)) static void
-fw_mlp_dsp_blocks4_64_p32_relu(FW_MLP_DSP_ASM_ARG const fw_mlp_dsp_job64_t *job)
+fw_mlp_dsp_blocks4_64_p32_relu(FW_MLP_DSP_ASM_ARG const fw_mlp_dsp_job_p32_t *job)
 {
     __asm__ volatile(FW_MLP_DSP_BLOCKS4_64_P32("usat", "15"));
 }
 
 /** fw_mlp_dsp_blocks4_64_p32 of an output layer: SSAT #16. */
 __attribute__((naked, noipa)) static void
-fw_mlp_dsp_blocks4_64_p32_lin(FW_MLP_DSP_ASM_ARG const fw_mlp_dsp_job64_t *job)
+fw_mlp_dsp_blocks4_64_p32_lin(FW_MLP_DSP_ASM_ARG const fw_mlp_dsp_job_p32_t *job)
 {
     __asm__ volatile(FW_MLP_DSP_BLOCKS4_64_P32("ssat", "16"));
 }
@@ -750,7 +728,7 @@ void fw_mlp_dsp_layer(const fw_mlp_layer_t *L, const int16_t *x, int16_t *y)
         /* pairs of blocks of a 64-input layer two at a time, then any block left one by one */
         uint32_t done = ((pairs == FW_MLP_DSP_CHUNK) ? n_blocks & ~1u : 0u) * FW_MLP_BLOCK_ROWS;
         if (done != 0u) {
-            fw_mlp_dsp_job8_t job8 = {L->w, L->b, L->shift, y, x, y + done};
+            fw_mlp_dsp_job_p32_t job8 = {L->w, L->b, L->shift, y, x, y + done};
             if (L->relu != 0u) {
                 fw_mlp_dsp_blocks8_p32_relu(&job8);
             } else {
@@ -774,7 +752,7 @@ void fw_mlp_dsp_layer(const fw_mlp_layer_t *L, const int16_t *x, int16_t *y)
             }
         }
     } else if (pairs == FW_MLP_DSP_CHUNK) {
-        fw_mlp_dsp_job64_t job = {L->w, L->b, L->shift, y, x, y + r};
+        fw_mlp_dsp_job_p32_t job = {L->w, L->b, L->shift, y, x, y + r};
         if (L->relu != 0u) {
             fw_mlp_dsp_blocks4_64_p32_relu(&job);
         } else {
