@@ -1,11 +1,8 @@
-"""pirlhfi.export: the actor to ONNX (checked by onnxruntime) and to fixed-point C, and the
-harnesses that run the C against the golden model.
+"""pirlhfi.export: the actor to ONNX (checked by onnxruntime) and to fixed-point C.
 
 What a user imports: ``export_run`` (export), ``policies`` (make_policy, every spec),
-``quantize``, ``codegen``, ``cfg_codegen`` (the controller cfg as C), ``sizing`` (the
-budget-sized actor), ``firmware`` (where the C lives) and ``harness`` (C controller, lock-step,
-SIL, PIL, cycles, latency).
+``quantize``, ``codegen``, ``sizing`` (the budget-sized actor) and ``latency`` (the actor's and
+the ISR's cycle budget, through pirlhfi.verify's processor in the loop).
 """
 
-__all__ = ["cfg_codegen", "codegen", "export_run", "firmware", "harness", "policies", "quantize"]
-__all__ += ["sizing"]
+__all__ = ["codegen", "export_run", "latency", "policies", "quantize", "random_actor", "sizing"]

@@ -4,7 +4,7 @@ Each candidate (two hidden layers of the same width, ``CANDIDATES``) is a studen
 teacher's input normalization and dv_max, fitted by supervised regression (Adam, seeded, MSE in
 V) to the teacher's ΔV_h output on recorded states. Its quantized C (the export path:
 export/quantize.py, export/codegen.py) is cross-built as ``VARIANT`` and run in the emulator
-(export/harness/pil_actor.py ``measure_actor``): the worst case over the timed inputs, central band,
+(verify/pil_actor.py ``measure_actor``): the worst case over the timed inputs, central band,
 is its cost. The largest candidate whose cycles fit ``budget_us * clock_mhz`` is exported; the
 table (hidden sizes, cycles, µs, distillation RMS error, optional quick-evaluation mean cost J,
 the teacher included) goes into the manifest's ``sizing`` section and ``sizing.md``.
@@ -81,14 +81,15 @@ def actor_cycles(
     calibrated on states,
     as ``VARIANT`` in the emulator over n_timed inputs (int16 box corners first, then random),
     checked bit-exact against the integer reference (sim/fw_ref/mlp.py)."""
-    from pirlhfi.export.harness import pil_actor
-    from pirlhfi.export.harness.pil import PilError
+    from pirlhfi.export import random_actor
     from pirlhfi.export.quantize import QuantOptions, quantize
     from pirlhfi.sim.fw_ref import mlp
+    from pirlhfi.verify import pil_actor
+    from pirlhfi.verify.pil import PilError
 
     q = quantize(actor, np.asarray(in_lsb, dtype=np.float64), states, None, opts or QuantOptions())
     with tempfile.TemporaryDirectory(prefix="pirlhfi-sizing-") as tmp:
-        src = pil_actor.generated_sources(q, Path(tmp))
+        src = random_actor.generated_sources(q, Path(tmp))
         inputs = pil_actor.actor_inputs(src.sizes[0], max(n_timed, 2 ** (src.sizes[0] + 1)), 0)
         outs, res = pil_actor.measure_actor(src, VARIANT, inputs, n_timed, 0, build_dir)
     bad = int(np.count_nonzero(np.any(outs != mlp.step_batch(q.model, inputs), axis=1)))

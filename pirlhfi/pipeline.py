@@ -24,7 +24,7 @@ OUT/latency/               Cortex-M4 cycles of the actor and the ISR tick vs the
                            (latency.json, latency.md); skipped, and said so, without
                            arm-none-eabi-gcc
 OUT/firmware/bundle/       the first PIRL run's export as the firmware folder for a DSP
-                           project (export/bundle.py; its README quotes the latency cycles)
+                           project (verify/bundle.py; its README quotes the latency cycles)
 OUT/report.md              everything above in one page
 """
 
@@ -219,10 +219,10 @@ def stage_evaluate(cfg: config_mod.RunConfig, out: Path, root: Path, progress: b
 
 def stage_sil(cfg: config_mod.RunConfig, out: Path, root: Path, progress: bool) -> dict:
     """The C firmware with the exported actor in the loop on the (quick) scenarios, lock-step
-    against the golden model (export/harness/sil.py)."""
-    from pirlhfi.export.harness import sil
-    from pirlhfi.export.harness.c_controller import build_ctrl, load_export
-    from pirlhfi.train import scenarios
+    against the golden model (verify/sil.py)."""
+    from pirlhfi.sim import scenarios
+    from pirlhfi.verify import sil
+    from pirlhfi.verify.c_controller import build_ctrl, load_export
 
     actor = load_export(root / "export" / primary_run(cfg))
     sset = scenarios.select(cfg.pars, ["quick" if cfg.pipeline.sil_quick else "all"], cfg.ctrl)
@@ -244,8 +244,8 @@ def _mismatch_text(m: dict) -> str:
 
 def stage_latency(cfg: config_mod.RunConfig, out: Path, root: Path, progress: bool) -> dict:
     """Cycles of the exported actor and of the ISR tick on an emulated Cortex-M4 against the
-    budget (export/harness/latency.py): latency.json and latency.md."""
-    from pirlhfi.export.harness import latency
+    budget (export/latency.py): latency.json and latency.md."""
+    from pirlhfi.export import latency
 
     if shutil.which("arm-none-eabi-gcc") is None:
         _log("latency: arm-none-eabi-gcc is not installed; the Cortex-M4 budget is skipped")
@@ -264,11 +264,11 @@ def stage_latency(cfg: config_mod.RunConfig, out: Path, root: Path, progress: bo
 
 
 def stage_firmware(cfg: config_mod.RunConfig, out: Path, root: Path, progress: bool) -> dict:
-    """The export SIL and the latency budget used, as a firmware bundle (export/bundle.py) in
+    """The export SIL and the latency budget used, as a firmware bundle (verify/bundle.py) in
     OUT/firmware/bundle/: the plant's cfg with the pipeline's tuning, the actor, the latency
     stage's cycles when it ran."""
-    from pirlhfi.export import bundle
-    from pirlhfi.export.harness.c_controller import load_export
+    from pirlhfi.verify import bundle
+    from pirlhfi.verify.c_controller import load_export
 
     actor = load_export(root / "export" / primary_run(cfg))
     lat = root / "latency" / "latency.json"

@@ -669,7 +669,8 @@ def _table2(spec: SweepSpec, out: Path, preset: str) -> str:
     """tables/<preset>/table2.md/.csv: the report's Table 2 layout over the preset's baselines
     and every finished run's evaluated actors (from their results.json rows). Returns the
     folder, relative to out."""
-    from pirlhfi.train import report, scenarios
+    from pirlhfi.sim import scenarios
+    from pirlhfi.train import report
     from pirlhfi.train.baselines import ALGO_LABEL, PAPER_ROW, Policy
     from pirlhfi.train.evaluate import PolicyResult
     from pirlhfi.train.evaluate import aggregate as agg_results

@@ -2,8 +2,8 @@
 
 A *controller* is anything with the small interface of ``Controller`` below: the golden numba
 model (``GoldenController``, sim/fw_ref) and the C firmware through cffi
-(``pirlhfi.export.harness.c_controller.CController``) are its two implementations, and
-``pirlhfi.export.harness.lockstep.Lockstep`` runs one of them while checking it against the
+(``pirlhfi.verify.c_controller.CController``) are its two implementations, and
+``pirlhfi.verify.lockstep.Lockstep`` runs one of them while checking it against the
 other. Software in the loop is therefore this loop with the other controller.
 
 Timing of one tick k (t_k = k T_s): the plant's measurement at t_k (ADC codes) goes into

@@ -1,5 +1,6 @@
-"""The package's structure: layers import downwards only (sim <- train <- export <- the command
-layer), the module import graph has no cycle, no module uses another module's private name,
+"""The package's structure: a diamond of layers, sim <- {train, verify} <- export <- the
+command layer (pirlhfi), each importing only the layers below it (train and verify not each
+other); the module import graph has no cycle, no module uses another module's private name,
 and argparse lives in the command layer only."""
 
 from __future__ import annotations
@@ -10,19 +11,28 @@ from pathlib import Path
 import pytest
 
 REPO = Path(__file__).resolve().parents[1]
-# folder -> (import prefix, layer); a module may import its own layer and those below
+# folder -> import prefix
 FOLDERS = {
-    "sim": ("pirlhfi.sim", 0),
-    "train": ("pirlhfi.train", 1),
-    "export": ("pirlhfi.export", 2),
-    "pirlhfi": ("pirlhfi", 3),
+    "sim": "pirlhfi.sim",
+    "train": "pirlhfi.train",
+    "verify": "pirlhfi.verify",
+    "export": "pirlhfi.export",
+    "pirlhfi": "pirlhfi",
+}
+# layer -> the layers it may import (besides itself): the diamond
+MAY_IMPORT = {
+    "pirlhfi.sim": set(),
+    "pirlhfi.train": {"pirlhfi.sim"},
+    "pirlhfi.verify": {"pirlhfi.sim"},
+    "pirlhfi.export": {"pirlhfi.sim", "pirlhfi.train", "pirlhfi.verify"},
+    "pirlhfi": {"pirlhfi.sim", "pirlhfi.train", "pirlhfi.verify", "pirlhfi.export"},
 }
 
 
 def _modules() -> dict[str, Path]:
     """Every Python module of the package by its dotted name."""
     out = {}
-    for folder, (prefix, _) in FOLDERS.items():
+    for folder, prefix in FOLDERS.items():
         for path in sorted((REPO / folder).rglob("*.py")):
             parts = list(path.relative_to(REPO / folder).with_suffix("").parts)
             if parts[-1] == "__init__":
@@ -34,10 +44,11 @@ def _modules() -> dict[str, Path]:
 MODULES = _modules()
 
 
-def _layer(name: str) -> int:
-    for prefix, layer in sorted(FOLDERS.values(), key=lambda v: -len(v[0])):
+def _layer(name: str) -> str:
+    """The layer (its import prefix) a module belongs to."""
+    for prefix in sorted(FOLDERS.values(), key=len, reverse=True):
         if name == prefix or name.startswith(prefix + "."):
-            return layer
+            return prefix
     raise AssertionError(name)
 
 
@@ -73,18 +84,29 @@ def _edges() -> dict[str, set[str]]:
 
 
 def test_the_package_is_found():
-    assert {"pirlhfi.sim.loop", "pirlhfi.train.env", "pirlhfi.export.harness.sil"} <= set(MODULES)
+    assert {"pirlhfi.sim.loop", "pirlhfi.train.env", "pirlhfi.verify.sil"} <= set(MODULES)
+    assert {"pirlhfi.export.codegen", "pirlhfi.sim.scenarios"} <= set(MODULES)
     assert "pirlhfi.commands.sil" in MODULES and "pirlhfi.config" in MODULES
 
 
-def test_layers_import_downwards_only():
-    bad = [
-        f"{m} (layer {_layer(m)}) imports {d} (layer {_layer(d)})"
-        for m, deps in _edges().items()
+def _side_imports(edges: dict[str, set[str]]) -> list[str]:
+    return [
+        f"{m} imports {d}: {_layer(m)} may import only {sorted(MAY_IMPORT[_layer(m)]) or 'itself'}"
+        for m, deps in edges.items()
         for d in deps
-        if _layer(d) > _layer(m)
+        if _layer(d) != _layer(m) and _layer(d) not in MAY_IMPORT[_layer(m)]
     ]
+
+
+def test_layers_form_the_diamond():
+    bad = _side_imports(_edges())
     assert not bad, "\n".join(bad)
+
+
+def test_the_diamond_check_catches_a_side_or_upward_import():
+    """verify -> train (across the diamond) and sim -> export (upwards) are both reported."""
+    planted = {"pirlhfi.verify.sil": {"pirlhfi.train.env"}, "pirlhfi.sim.loop": {"pirlhfi.export"}}
+    assert len(_side_imports(planted)) == 2
 
 
 def test_the_import_graph_has_no_cycle():

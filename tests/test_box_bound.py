@@ -13,10 +13,11 @@ import numpy as np
 import pytest
 from c_actor import c_actor_outputs
 
-from pirlhfi.export import cbuild, export_run, sizing
+from pirlhfi.export import export_run, sizing
 from pirlhfi.export.onnx_export import run_onnx
 from pirlhfi.sim.fw_ref import mlp
 from pirlhfi.train.actor_io import load_model
+from pirlhfi.verify import cbuild
 
 SEED = 27_182  # box samples of this test: not the calibration's, not the export's (seed + 1)
 N = 100_000

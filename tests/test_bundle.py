@@ -1,4 +1,4 @@
-"""The firmware bundle (export/bundle.py, `pirlhfi firmware bundle`): byte-identical for the same
+"""The firmware bundle (verify/bundle.py, `pirlhfi firmware bundle`): byte-identical for the same
 model and config, builds as a static library with arm-none-eabi-gcc -Werror (Makefile and CMake)
 and with the host gcc, its README's sizes are the toolchain's, and its own sources run one SIL
 scenario on the host in lock-step with the golden model."""
@@ -14,16 +14,16 @@ import numpy as np
 import pytest
 
 from pirlhfi.cli import main
-from pirlhfi.export import bundle, export_run
-from pirlhfi.export.harness import sil
-from pirlhfi.export.harness.c_controller import build_ctrl, load_export
-from pirlhfi.export.harness.lockstep import first_difference
-from pirlhfi.export.harness.pil import object_sizes
+from pirlhfi.export import export_run
+from pirlhfi.sim import scenarios
 from pirlhfi.sim.ctrl_pars import CtrlPars, build_cfg
 from pirlhfi.sim.errors import ParameterError
 from pirlhfi.sim.fw_ref import ctrl
 from pirlhfi.sim.params import SimPars
-from pirlhfi.train import scenarios
+from pirlhfi.verify import bundle, sil
+from pirlhfi.verify.c_controller import build_ctrl, load_export
+from pirlhfi.verify.lockstep import first_difference
+from pirlhfi.verify.pil import object_sizes
 
 PARS = SimPars()
 NO_ARM = shutil.which("arm-none-eabi-gcc") is None

@@ -15,10 +15,11 @@ from c_actor import c_actor_outputs
 
 from pirlhfi import cli
 from pirlhfi.commands import export as cmd_export
-from pirlhfi.export import cbuild, codegen, export_run
+from pirlhfi.export import codegen, export_run
 from pirlhfi.export import quantize as Q
 from pirlhfi.sim.errors import ModelFileError, ParameterError
 from pirlhfi.sim.fw_ref import mlp
+from pirlhfi.verify import cbuild
 
 FW = Path(__file__).resolve().parents[1] / "firmware_c"
 

@@ -106,7 +106,7 @@ def test_one_plant_for_every_command(tmp_path, cbuild_dir):
     assert json.loads((run / "result.json").read_text())["env"]["plant"]["motor"]["R_s"] == LOW_R
     # the firmware cfg: its voltage-model constants follow the plant (k_psi ∝ ψ_f is shared,
     # the current PI's integral gain ∝ R_s is not)
-    from pirlhfi.export import cfg_codegen
+    from pirlhfi.verify import cfg_codegen
 
     c_low, c_t1 = tmp_path / "low.c", tmp_path / "t1.c"
     assert main(["firmware", "cfg", "--preset", str(f), "--out", str(c_low)]) == 0

@@ -9,8 +9,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pirlhfi.export.harness.cycles import BANDS, REFILL, CycleModel
 from pirlhfi.sim.errors import ParameterError
+from pirlhfi.verify.cycles import BANDS, REFILL, CycleModel
 
 pytestmark = pytest.mark.skipif(
     shutil.which("arm-none-eabi-as") is None, reason="arm-none-eabi binutils not installed"
@@ -82,7 +82,7 @@ def test_high_band_adds_address_generation_stall(tmp_path: Path) -> None:
 
 @pytest.fixture(scope="module")
 def kernels(tmp_path_factory: pytest.TempPathFactory):
-    from pirlhfi.export.harness.pil import Pil, cross_build
+    from pirlhfi.verify.pil import Pil, cross_build
 
     img = cross_build([HERE / "pil_c" / "cycles_kernels.S"], tmp_path_factory.mktemp("k"))
     return Pil(img.elf, watch_flash_data=True)

@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 
 from pirlhfi.cli import main
-from pirlhfi.sim import profiles
+from pirlhfi.sim import profiles, scenarios
 from pirlhfi.sim.machine import HEADROOM_V, voltage_margin
 from pirlhfi.sim.params import SimPars
-from pirlhfi.train import baselines, evaluate, scenarios
+from pirlhfi.train import baselines, evaluate
 from pirlhfi.train.reward import RewardPars
 
 PARS = SimPars()

@@ -9,8 +9,6 @@ import itertools
 import numpy as np
 import pytest
 
-from pirlhfi.export.harness.c_controller import build_ctrl
-from pirlhfi.export.harness.lockstep import first_difference
 from pirlhfi.sim.ctrl_pars import CtrlPars, build_cfg
 from pirlhfi.sim.fw_ref import (
     bpf,
@@ -32,6 +30,8 @@ from pirlhfi.sim.fw_ref import (
     vh_law,
 )
 from pirlhfi.sim.params import SimPars
+from pirlhfi.verify.c_controller import build_ctrl
+from pirlhfi.verify.lockstep import first_difference
 
 N = 3000
 CFG = build_cfg(CtrlPars(policy="heuristic"), SimPars(), 1)

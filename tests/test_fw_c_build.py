@@ -11,11 +11,11 @@ import numpy as np
 import pytest
 
 from pirlhfi.cli import main
-from pirlhfi.export.firmware import firmware_dir
-from pirlhfi.export.harness.lockstep import first_difference
 from pirlhfi.sim.ctrl_pars import CtrlPars, build_cfg
 from pirlhfi.sim.fw_ref import ctrl
 from pirlhfi.sim.params import SimPars
+from pirlhfi.verify.firmware import firmware_dir
+from pirlhfi.verify.lockstep import first_difference
 
 WARN = ["-std=c99", "-Wall", "-Wextra", "-Wpedantic", "-Wconversion", "-Werror"]
 M4 = ["-mcpu=cortex-m4", "-mthumb", "-O2"]

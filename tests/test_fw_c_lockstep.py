@@ -10,12 +10,12 @@ import subprocess
 import numpy as np
 import pytest
 
-from pirlhfi.export.firmware import firmware_dir
-from pirlhfi.export.harness import lockstep
-from pirlhfi.export.harness.c_controller import build_ctrl
 from pirlhfi.sim.ctrl_pars import CtrlPars, build_cfg
 from pirlhfi.sim.fw_ref import ctrl
 from pirlhfi.sim.params import SimPars
+from pirlhfi.verify import lockstep
+from pirlhfi.verify.c_controller import build_ctrl
+from pirlhfi.verify.firmware import firmware_dir
 
 POLICIES = ("fixed", "heuristic", "vesc", "external")
 N_TICKS = 4000

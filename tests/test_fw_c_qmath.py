@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from pirlhfi.export import sin_table
-from pirlhfi.export.firmware import firmware_dir
-from pirlhfi.export.harness.c_controller import build_ctrl
 from pirlhfi.sim.fw_ref import qmath
+from pirlhfi.verify import sin_table
+from pirlhfi.verify.c_controller import build_ctrl
+from pirlhfi.verify.firmware import firmware_dir
 
 
 @pytest.fixture(scope="module")

@@ -8,13 +8,15 @@ import numpy as np
 import pytest
 
 from pirlhfi.cli import main
+from pirlhfi.sim import scenarios
 from pirlhfi.sim.ctrl_pars import CtrlPars
 from pirlhfi.sim.errors import ParameterError
 from pirlhfi.sim.params import SimPars
-from pirlhfi.train import headroom, scenarios
+from pirlhfi.train import headroom
 from pirlhfi.train.baselines import Policy
 from pirlhfi.train.env import EnvConfig
 from pirlhfi.train.evaluate import run_policy
+from pirlhfi.train.training_set import training_set
 
 PARS, CTRL = SimPars(), CtrlPars()
 
@@ -58,7 +60,7 @@ def test_constant_costs_equal_independent_fixed_policy_runs(result):
 def test_schedule_fit_does_not_lose_to_its_start_on_the_fit_set(result):
     """Nelder-Mead starts at (best constant, 0, 0): the fitted law's training-set cost is at
     most that of the best constant on the same episodes and noise."""
-    train = scenarios.training_set(PARS, CTRL, EnvConfig(n_steps=100), 2, 12345)
+    train = training_set(PARS, CTRL, EnvConfig(n_steps=100), 2, 12345)
     p = Policy("c", CTRL.with_changes(policy="fixed", vh_fixed=result["best_constant_V"]))
     rows = run_policy(p, train, PARS, 12345, EnvConfig().reward, progress=False).rows
     start = float(np.mean([r["mean_cost_J"] for r in rows]))

@@ -11,10 +11,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pirlhfi.export import cbuild, codegen
+from pirlhfi.export import codegen
 from pirlhfi.export import quantize as Q
 from pirlhfi.sim.fw_ref import mlp, status
 from pirlhfi.sim.fw_ref import qmath as qmath_mod
+from pirlhfi.verify import cbuild
 
 REPO = Path(__file__).resolve().parents[1]
 OUT_LSB = 2.0**-12  # V per output LSB of the test models (finer than the export's 2^-10)
@@ -242,9 +243,9 @@ def c_model(ffi, m: mlp.MlpModel):
     if len(m.stride) == n_layers and len(m.w_off) == n_layers and n_layers > 0:
         spans = [(int(m.w_off[k]), sizes[k + 1], int(m.stride[k])) for k in range(n_layers)]
         if all(o + n * s <= len(w) and s % 2 == 0 for o, n, s in spans):
-            w = w.copy()  # the C layout: rows block-interleaved (codegen.interleave_rows)
+            w = w.copy()  # the C layout: rows block-interleaved (mlp.interleave_rows)
             for o, n, s in spans:
-                w[o : o + n * s] = codegen.interleave_rows(m.w[o : o + n * s], n, s)
+                w[o : o + n * s] = mlp.interleave_rows(m.w[o : o + n * s], n, s)
     w, b, shift = buf("int16_t", w), buf("int32_t", m.b), buf("uint8_t", m.shift)
     layers = ffi.NULL
     if all(len(a) for a in (m.stride, m.w_off, m.b_off, m.acc64)):
@@ -318,7 +319,7 @@ def broken_models(m: mlp.MlpModel) -> list[tuple[str, mlp.MlpModel]]:
 
 @pytest.fixture(scope="module")
 def ctrl_mod(cbuild_dir):
-    from pirlhfi.export.harness.c_controller import build_ctrl
+    from pirlhfi.verify.c_controller import build_ctrl
 
     return build_ctrl(cbuild_dir)
 
@@ -332,7 +333,7 @@ def valid_models(built):
 def test_c_model_of_the_twin_mapping_is_the_generated_one(built, ctrl_mod):
     """c_model (the test's Python -> C mapping) gives the struct the exporter generates, and
     mlp_model_from_c reads it back into the same Python model."""
-    from pirlhfi.export.harness.c_controller import mlp_model_from_c
+    from pirlhfi.verify.c_controller import mlp_model_from_c
 
     q, mod, _, _ = built(6, (32, 32))
     gen = mod.lib.actor_model
@@ -416,17 +417,17 @@ def test_ctrl_init_with_the_actor_agrees_and_rejects_invalid_models(ctrl_mod, va
 
 
 def test_weight_layout_of_codegen_is_the_c_index(built) -> None:
-    """codegen.interleave_rows puts w[r][j] where the C's fw_mlp_w_index says it is (every
+    """mlp.interleave_rows puts w[r][j] where the C's fw_mlp_w_index says it is (every
     row of full and short last blocks, both strides), and deinterleave_rows undoes it."""
     _, mod, _, _ = built(5, (16, 16))
     ffi, lib = mod.ffi, mod.lib
     L = ffi.new("fw_mlp_layer_t *")
     for n_out, stride in ((1, 6), (3, 2), (4, 6), (9, 64), (15, 20)):
         w = np.arange(n_out * stride, dtype=np.int16)
-        packed = codegen.interleave_rows(w, n_out, stride)
+        packed = mlp.interleave_rows(w, n_out, stride)
         assert sorted(packed.tolist()) == w.tolist()  # a permutation
         L.n_out, L.stride = n_out, stride
         for r in range(n_out):
             for j in range(stride):
                 assert packed[lib.fw_mlp_w_index(L, r, j)] == w[r * stride + j], (n_out, r, j)
-        np.testing.assert_array_equal(codegen.deinterleave_rows(packed, n_out, stride), w)
+        np.testing.assert_array_equal(mlp.deinterleave_rows(packed, n_out, stride), w)

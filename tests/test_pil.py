@@ -10,10 +10,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pirlhfi.export.firmware import firmware_dir
-from pirlhfi.export.harness import pil_actor
-from pirlhfi.export.harness.pil import Pil, PilError, cross_build, read_elf
+from pirlhfi.export import random_actor
 from pirlhfi.sim.errors import ModelFileError, ParameterError
+from pirlhfi.verify import pil_actor
+from pirlhfi.verify.firmware import firmware_dir
+from pirlhfi.verify.pil import Pil, PilError, cross_build, read_elf
 
 pytestmark = pytest.mark.skipif(
     shutil.which("arm-none-eabi-gcc") is None, reason="arm-none-eabi-gcc not installed"
@@ -117,7 +118,7 @@ def test_compile_error_is_reported(tmp_path: Path) -> None:
 
 def _bench_args(tmp_path: Path, **over):
     """LatencyOptions with a build folder under tmp_path, no ISR tick unless asked."""
-    from pirlhfi.export.harness.latency import LatencyOptions
+    from pirlhfi.export.latency import LatencyOptions
 
     return LatencyOptions(build_dir=tmp_path / "build", **({"tick_ticks": 0} | over))
 
@@ -126,7 +127,7 @@ def _bench_args(tmp_path: Path, **over):
 def actor_run(tmp_path_factory: pytest.TempPathFactory):
     """The paper-size random actor, portable C and DSP kernel at -O2: 10^4 inputs checked
     bit-exact, 32 of them timed."""
-    from pirlhfi.export.harness import latency
+    from pirlhfi.export import latency
 
     tmp = tmp_path_factory.mktemp("lat")
     md = tmp / "latency.md"
@@ -165,7 +166,7 @@ def test_actor_on_arm_equals_host_and_reference(actor_run) -> None:
     ],
 )
 def test_dsp_kernel_bit_exact(tmp_path: Path, hidden: tuple, min_weight_bits: int, n_inputs: int):
-    from pirlhfi.export.harness import latency
+    from pirlhfi.export import latency
 
     args = _bench_args(
         tmp_path,
@@ -194,9 +195,8 @@ def test_dsp_layer_bit_exact_on_every_shift(tmp_path: Path, acc64: int) -> None:
     three chunks of the unrolled 32-pair body (the 32-bit one)."""
     import struct
 
-    from pirlhfi.export import codegen
-    from pirlhfi.export.harness.pil import OPT_VARIANTS
     from pirlhfi.sim.fw_ref import mlp
+    from pirlhfi.verify.pil import OPT_VARIANTS
 
     fw = Path(__file__).parents[1] / "firmware_c"
     image = cross_build(
@@ -217,7 +217,7 @@ def test_dsp_layer_bit_exact_on_every_shift(tmp_path: Path, acc64: int) -> None:
         if not acc64 and stride > 64:
             w_max = 1 << 8  # int32: |b| + stride w_max x_max < 2^31
         w = rng.integers(-w_max, w_max, n_out * stride).astype(np.int16)
-        w_addr = pil.put(codegen.interleave_rows(w, n_out, stride))
+        w_addr = pil.put(mlp.interleave_rows(w, n_out, stride))
         y_addr, b_addr, sh_addr = pil.alloc(2 * (n_out + 1)), pil.alloc(4 * n_out), pil.alloc(n_out)
         x_addr, layer = pil.alloc(2 * stride), pil.alloc(20)
         for relu in (0, 1):
@@ -254,7 +254,7 @@ def test_outputs_vary_so_the_comparison_can_fail(tmp_path: Path) -> None:
     one changed bias gives different reference outputs on some inputs."""
     from pirlhfi.sim.fw_ref import mlp
 
-    q = pil_actor.random_actor(0)
+    q = random_actor.random_actor(0)
     xs = pil_actor.actor_inputs(5, 2000, 0)
     ref = mlp.step_batch(q.model, xs)
     assert len(np.unique(ref)) > 100
@@ -265,7 +265,7 @@ def test_outputs_vary_so_the_comparison_can_fail(tmp_path: Path) -> None:
 
 
 def test_budget_check_fails_below_measured_cycles(tmp_path: Path) -> None:
-    from pirlhfi.export.harness import latency
+    from pirlhfi.export import latency
 
     mhz = 150.0
     small = {"variants": ("O2",), "n_inputs": 64, "n_timed": 64, "clock_mhz": mhz}
@@ -283,10 +283,10 @@ def test_budget_check_fails_below_measured_cycles(tmp_path: Path) -> None:
 def test_makefile_image_loads_and_validates(tmp_path: Path) -> None:
     """`make cortex-m4-image` links an image the harness can load; its model validates."""
 
-    q = pil_actor.random_actor(0, hidden=(16, 16))
+    q = random_actor.random_actor(0, hidden=(16, 16))
     gen = tmp_path / "gen"
     gen.mkdir()
-    pil_actor.generated_sources(q, gen)
+    random_actor.generated_sources(q, gen)
     fw = firmware_dir()
     build = tmp_path / "build"
     subprocess.run(
@@ -302,8 +302,7 @@ def test_bench_on_an_export_folder(tmp_path: Path) -> None:
     """`--export DIR`: the exported C runs on ARM identically to its host build."""
     import torch
 
-    from pirlhfi.export import export_run
-    from pirlhfi.export.harness import latency
+    from pirlhfi.export import export_run, latency
     from pirlhfi.train.networks import Actor
 
     torch.manual_seed(3)
@@ -324,7 +323,7 @@ def test_bench_on_an_export_folder(tmp_path: Path) -> None:
 def test_wait_state_runs_stay_bit_exact(tmp_path: Path) -> None:
     """Recording const-table reads (MMIO pages) leaves every traced output exact, and W > 0
     adds cycles. (A Unicorn memory-read hook mis-executed these inputs: see Pil.)"""
-    from pirlhfi.export.harness import latency
+    from pirlhfi.export import latency
 
     small = {"variants": ("dsp-O2",), "n_inputs": 64, "n_timed": 64}
     zero = latency.measure(_bench_args(tmp_path, **small))["measurements"]["actor"]
@@ -336,7 +335,7 @@ def test_wait_state_runs_stay_bit_exact(tmp_path: Path) -> None:
 
 
 def test_field_bytes_skips_padding() -> None:
-    from pirlhfi.export.harness.pil_isr import field_bytes
+    from pirlhfi.verify.pil_isr import field_bytes
 
     inner = np.dtype([("a", np.int16), ("b", np.int32)], align=True)  # 2 B padding after a
     outer = np.dtype([("x", inner, (2,)), ("y", np.int8)], align=True)
@@ -356,7 +355,7 @@ def test_isr_tick_on_arm_in_lockstep_with_golden_and_host(tmp_path: Path) -> Non
     setup the slow-task ticks cost more than the others and the new blocks cost cycles on top
     of it; the worst-case inputs (fuzzed ADC, forced saturation) are exact too and cost at
     least as much as the benign episode's fast ticks."""
-    from pirlhfi.export.harness import latency
+    from pirlhfi.export import latency
 
     args = _bench_args(
         tmp_path, variants=("O2",), n_inputs=8, n_timed=8, tick_ticks=300, worst_ticks=120

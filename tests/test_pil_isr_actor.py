@@ -15,14 +15,14 @@ from pathlib import Path
 import pytest
 
 from pirlhfi.export import export_run
-from pirlhfi.export.harness import pil_isr_actor as P
-from pirlhfi.export.harness.c_controller import (
+from pirlhfi.sim.fw_ref.formats import OBS_LSB
+from pirlhfi.verify import pil_isr_actor as P
+from pirlhfi.verify.c_controller import (
     actor_pointer,
     build_ctrl,
     load_export,
     mlp_model_from_c,
 )
-from pirlhfi.sim.fw_ref.formats import OBS_LSB
 
 pytest.importorskip("unicorn")
 ACTOR = Path(__file__).parents[1] / "docs" / "results" / "pil" / "quick_pirl_s0"
@@ -85,7 +85,7 @@ def test_worst_case_inputs_drive_both_scale_backs_and_a_wrong_state_is_caught(
 
 
 def _quick():
+    from pirlhfi.sim import scenarios
     from pirlhfi.sim.params import SimPars
-    from pirlhfi.train import scenarios
 
     return list(scenarios.quick(SimPars()).scenarios)

@@ -9,8 +9,8 @@ import pytest
 
 from pirlhfi import config, pipeline
 from pirlhfi.cli import main
-from pirlhfi.export.harness import c_controller
 from pirlhfi.sim.errors import ModelFileError
+from pirlhfi.verify import c_controller
 
 SMALL = {
     "train": {"episodes": 16, "learning_starts": 1000, "checkpoint_every": 16},

@@ -11,15 +11,14 @@ import pytest
 import torch
 
 from pirlhfi.export import export_run
-from pirlhfi.export.firmware import firmware_dir
-from pirlhfi.export.harness import c_controller as cc
-from pirlhfi.export.harness import lockstep, sil
-from pirlhfi.sim import loop, metrics
+from pirlhfi.sim import loop, metrics, scenarios
 from pirlhfi.sim.ctrl_pars import CtrlPars
 from pirlhfi.sim.fw_ref.formats import OBS_LSB
 from pirlhfi.sim.params import SimPars
-from pirlhfi.train import scenarios
 from pirlhfi.train.networks import Actor
+from pirlhfi.verify import c_controller as cc
+from pirlhfi.verify import lockstep, sil
+from pirlhfi.verify.firmware import firmware_dir
 
 PARS = SimPars()
 SHORT = 0.3  # s per scenario in the full-suite lock-step (dynamic ones: their full duration)

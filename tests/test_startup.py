@@ -11,11 +11,11 @@ import numpy as np
 import pytest
 
 from pirlhfi import config
-from pirlhfi.sim import loop, metrics
+from pirlhfi.sim import loop, metrics, scenarios
 from pirlhfi.sim.ctrl_pars import PAPER_OFF, CtrlPars, paper_setup
 from pirlhfi.sim.fw_ref import ctrl, startup
 from pirlhfi.sim.params import DSaturationPars, SimPars
-from pirlhfi.train import scenarios, startup_eval, startup_report
+from pirlhfi.train import startup_eval, startup_report
 
 LINEAR = SimPars()
 DSAT = SimPars(motor=replace(SimPars().motor, d_saturation=DSaturationPars()))
@@ -166,7 +166,7 @@ def test_report_files(tmp_path):
 
 @pytest.fixture(scope="module")
 def mod(cbuild_dir):
-    from pirlhfi.export.harness.c_controller import build_ctrl
+    from pirlhfi.verify.c_controller import build_ctrl
 
     return build_ctrl(cbuild_dir)
 
@@ -179,7 +179,7 @@ SIL_CASES += ["reversal_500rpm_50%Tn"]
 def test_new_scenarios_lockstep(mod, name):
     """The C controller and the golden model identical on every tick of new scenarios (the
     range ones cut to 1.3 s: pulses, HFI, blend, EMF, the upset and the re-alignments)."""
-    from pirlhfi.export.harness import sil
+    from pirlhfi.verify import sil
 
     sets = (scenarios.start(DSAT), scenarios.speed_range(DSAT))
     sset, sc = next((s, c) for s in sets for c in s.scenarios if c.name == name)
@@ -218,8 +218,8 @@ REACQ = CtrlPars(lock_err_rad=0.001, lock_ms=1.0, lock_holdoff_ms=2.0, handover=
 def test_fuzzed_inputs_through_the_state_machine_identical(mod, kind):
     """Fuzzed ADC codes with detectors that trip on almost anything (every action, again and
     again, the pulses restarted, the blend moving): C and golden identical every tick."""
-    from pirlhfi.export.harness import lockstep
     from pirlhfi.sim.ctrl_pars import build_cfg
+    from pirlhfi.verify import lockstep
 
     acts, modes = set(), set()
     for cp in (TRIPPY, REACQ):
@@ -241,9 +241,9 @@ def test_paper_setup_skips_the_emf_observer_and_keeps_every_output(mod, kind):
     runs and is pinned every tick, the detector every slow task) and must give the same
     duties and the same state outside the observer, e_emf and the detector's counters; the C
     equals the golden model on both paths; the detector's block sums stay 0 while it is off."""
-    from pirlhfi.export.harness import lockstep
-    from pirlhfi.export.harness.pil_isr import episode_inputs
     from pirlhfi.sim.ctrl_pars import build_cfg
+    from pirlhfi.verify import lockstep
+    from pirlhfi.verify.pil_isr import episode_inputs
 
     skip = build_cfg(paper_setup(CtrlPars()), LINEAR, 1)
     run = skip.copy()
@@ -280,9 +280,9 @@ def test_state_machine_sanitizer_clean(tmp_path):
     import shutil
     import subprocess
 
-    from pirlhfi.export.firmware import firmware_dir
-    from pirlhfi.export.harness import lockstep
     from pirlhfi.sim.ctrl_pars import build_cfg
+    from pirlhfi.verify import lockstep
+    from pirlhfi.verify.firmware import firmware_dir
 
     if shutil.which("make") is None:
         pytest.skip("make not installed")
@@ -311,7 +311,7 @@ def test_new_scenario_on_the_emulated_cortex_m4(tmp_path):
     state byte and duty equal to the golden model's after every tick."""
     import shutil
 
-    from pirlhfi.export.harness.pil_isr import lockstep_arm, scenario_inputs
+    from pirlhfi.verify.pil_isr import lockstep_arm, scenario_inputs
 
     if shutil.which("arm-none-eabi-gcc") is None:
         pytest.skip("arm-none-eabi-gcc not installed")
@@ -330,7 +330,7 @@ def test_square_wave_injection_tracks_and_is_lockstep(mod):
     """Square-wave injection (±2 V on alternate ticks) at 100 rpm and half load: the RMS
     error within 8° e (the sine carrier's is about 3° e) with the paper's setup, and with the
     drive defaults from 200° e; C and golden identical every tick."""
-    from pirlhfi.export.harness import sil
+    from pirlhfi.verify import sil
 
     for cp, th in ((paper_setup(CtrlPars(injection="square")), 0.3),
                    (CtrlPars(injection="square"), math.radians(200.0))):  # fmt: skip

@@ -8,7 +8,7 @@ import re
 import numpy as np
 import pytest
 
-from pirlhfi.export.harness import c_controller
+from pirlhfi.verify import c_controller
 
 # numpy base type -> the C scalar type cffi reports
 C_SCALAR = {
@@ -94,8 +94,8 @@ def test_status_codes_match_python(mod):
     """fw_status_t of fw_types.h == sim/fw_ref/status.py: the same names (FW_ prefix) in the
     same order with the same numbers, read from the header text and from the compiled C, and
     a NAMES entry for every code."""
-    from pirlhfi.export.firmware import firmware_dir
     from pirlhfi.sim.fw_ref import status
+    from pirlhfi.verify.firmware import firmware_dir
 
     text = (firmware_dir() / "include" / "fw_types.h").read_text(encoding="utf-8")
     body = re.search(r"typedef enum \{(.*?)\} fw_status_t;", text, re.S)

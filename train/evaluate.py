@@ -20,14 +20,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from pirlhfi.sim import loop, profiles
+from pirlhfi.sim import loop, profiles, scenarios
 from pirlhfi.sim.errors import ParameterError
 from pirlhfi.sim.metrics import event_response, settle_index, summarize
 from pirlhfi.sim.params import SimPars
+from pirlhfi.sim.scenarios import ScenarioSet
 from pirlhfi.train import reward as rw
-from pirlhfi.train import scenarios
 from pirlhfi.train.baselines import Policy
-from pirlhfi.train.scenarios import ScenarioSet
 
 # The THD needs a steady speed; at a constant reference the speed still ripples by up to ±20 %
 # at 100 rpm (angle noise through the speed loop), so THD is computed where the speed spread

@@ -1,6 +1,6 @@
 """How much an adaptive carrier amplitude can gain at most on a drive, before any training.
 
-On the evaluation suite (train/scenarios.py), with the training cost J (reward.py, the
+On the evaluation suite (sim/scenarios.py), with the training cost J (reward.py, the
 configuration's reward) and the same noise seeds for every policy:
 
 - **J(V_h) for constants** on a grid (``HeadroomOptions.grid``, 0.5-4 V in 0.25 V steps): each
@@ -11,7 +11,7 @@ configuration's reward) and the same noise seeds for every policy:
 - **A tuned schedule**: the controller's heuristic law V_h = V_a + V_i min(|i_q|/I_n, 1)
   − V_w min(|ω̂|/ω_n, 1) (clipped to [vh_min, vh_max]; V_i, V_w of either sign), its three
   parameters fitted by Nelder-Mead (scipy) to the mean J over ``fit_episodes`` episodes drawn
-  from the *training* distribution (scenarios.training_set, common random numbers), then
+  from the *training* distribution (train/training_set.py, common random numbers), then
   evaluated on the evaluation suite like every other policy.
 
 The means run over the nominal scenarios (steady and dynamic: the set Table 2's mean cost J
@@ -27,13 +27,14 @@ from pathlib import Path
 
 import numpy as np
 
+from pirlhfi.sim import scenarios
 from pirlhfi.sim.ctrl_pars import CtrlPars
 from pirlhfi.sim.errors import ParameterError
 from pirlhfi.sim.params import SimPars
 from pirlhfi.train import reward as rw
-from pirlhfi.train import scenarios
 from pirlhfi.train.baselines import Policy
 from pirlhfi.train.evaluate import run_policy
+from pirlhfi.train.training_set import training_set
 
 __all__ = ["HeadroomOptions", "constant_costs", "fit_schedule", "headroom", "markdown"]
 
@@ -155,7 +156,7 @@ def headroom(pars: SimPars, ctrl: CtrlPars, env, o: HeadroomOptions, progress: b
     g_best = int(np.argmin(mean_J))
     oracle_g = np.argmin(J, axis=0)  # per scenario
     J_oracle = float(np.mean(np.min(J, axis=0)[nom]))
-    train_set = scenarios.training_set(pars, ctrl, env, o.fit_episodes, o.fit_seed)
+    train_set = training_set(pars, ctrl, env, o.fit_episodes, o.fit_seed)
     fit = fit_schedule(pars, ctrl, rp, train_set, float(grid[g_best]), o.fit_seed,
                        o.fit_maxfev, progress)  # fmt: skip
     laws = {"tuned schedule": Policy("tuned schedule", fit.pop("ctrl"))}

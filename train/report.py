@@ -25,8 +25,8 @@ import numpy as np
 
 from pirlhfi.sim.atomic import write_atomic, write_text_atomic
 from pirlhfi.sim.metrics import RAD2DEG, phase_current_a, position_error, settle_index, spectrum
+from pirlhfi.sim.scenarios import ScenarioSet
 from pirlhfi.train.evaluate import LOADED_PU, PolicyResult
-from pirlhfi.train.scenarios import ScenarioSet
 
 # The paper's Table 2 (RMS °e, ripple %, loss W, episodes, convergence s) and text claims.
 PAPER_TABLE2 = {

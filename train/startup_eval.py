@@ -1,5 +1,5 @@
 """The start-up, lock-loss and handover evaluation: the ``start`` and ``range`` scenario sets
-(train/scenarios.py) on one plant with the golden controller (train/evaluate.py run_policy:
+(sim/scenarios.py) on one plant with the golden controller (train/evaluate.py run_policy:
 every scenario a motor of one closed loop), scored per scenario from the traces.
 
 Per start: polarity right (the estimate is within 90° e of the rotor when the start-up pulses
@@ -20,11 +20,10 @@ import math
 
 import numpy as np
 
-from pirlhfi.sim import metrics
+from pirlhfi.sim import metrics, scenarios
 from pirlhfi.sim.ctrl_pars import CtrlPars
 from pirlhfi.sim.fw_ref import ctrl as fw_ctrl
 from pirlhfi.sim.params import SimPars
-from pirlhfi.train import scenarios
 from pirlhfi.train.baselines import Policy
 from pirlhfi.train.evaluate import run_policy
 

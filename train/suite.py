@@ -7,10 +7,11 @@ import json
 from dataclasses import asdict
 from pathlib import Path
 
+from pirlhfi.sim import scenarios
 from pirlhfi.sim.atomic import write_text_atomic
 from pirlhfi.sim.ctrl_pars import CtrlPars
 from pirlhfi.sim.params import SimPars
-from pirlhfi.train import report, scenarios
+from pirlhfi.train import report
 from pirlhfi.train.baselines import Policy
 from pirlhfi.train.evaluate import aggregate, evaluate
 from pirlhfi.train.reward import RewardPars

@@ -1,5 +1,5 @@
 """The trainer's validation score: the mean cost J of a deterministic actor on a fixed set of
-training-distribution episodes (scenarios.training_set, its own seed), the evaluation's
+training-distribution episodes (train/training_set.py, its own seed), the evaluation's
 closed loop (evaluate.run_policy) with the actor driving the controller's external input."""
 
 from __future__ import annotations
@@ -8,9 +8,9 @@ import numpy as np
 
 from pirlhfi.sim.ctrl_pars import CtrlPars
 from pirlhfi.sim.params import SimPars
-from pirlhfi.train import scenarios
 from pirlhfi.train.baselines import actor_policy
 from pirlhfi.train.evaluate import run_policy
+from pirlhfi.train.training_set import training_set
 
 __all__ = ["Validator"]
 
@@ -22,7 +22,7 @@ class Validator:
 
     def __init__(self, pars: SimPars, ctrl: CtrlPars, env, n: int, seed: int) -> None:
         self.pars, self.ctrl, self.rp, self.seed = pars, ctrl, env.reward, seed
-        self.sset = scenarios.training_set(pars, ctrl, env, n, seed)
+        self.sset = training_set(pars, ctrl, env, n, seed)
 
     def __call__(self, actor) -> float:
         """The actor's mean J over the validation episodes."""

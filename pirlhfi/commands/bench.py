@@ -1,7 +1,7 @@
 """`pirlhfi bench WHICH`: benchmarks that print JSON and can write it to a file.
 
 Each benchmark is a typed measurement function of its layer (sim/bench.py, train/bench.py,
-export/harness/sil.py, export/harness/latency.py); this module holds their options. The result
+verify/sil.py, export/latency.py); this module holds their options. The result
 is printed as JSON and, with ``--out FILE``, written there atomically. Exit 1 if the result
 reports ``"pass": false`` (a failed check: a latency budget, a bit-exactness comparison); speed
 targets are reported as ``meets_targets`` and do not change the exit code.
@@ -142,13 +142,13 @@ def measure(args: argparse.Namespace) -> dict:
         opts = bench.TrainBenchOptions(**{k: getattr(args, k) for k in keys}, sb3=not args.no_sb3)
         return bench.trainer(opts)
     if args.bench == "sil":
-        from pirlhfi.export.harness import sil
-        from pirlhfi.export.harness.c_controller import build_ctrl
         from pirlhfi.sim.params import SimPars
+        from pirlhfi.verify import sil
+        from pirlhfi.verify.c_controller import build_ctrl
 
         mod = build_ctrl(args.build_dir)
         return sil.speed(mod, SimPars(), args.duration, args.speed_rpm, args.load, args.repeats)
-    from pirlhfi.export.harness import latency
+    from pirlhfi.export import latency
     from pirlhfi.sim.atomic import write_text_atomic
 
     opts = latency.LatencyOptions(

@@ -2,7 +2,7 @@
 
 Policies: fixed (2 V), fixed:V, heuristic, vesc, actor:RUN_DIR (a trained float actor),
 embedded:RUN_OR_EXPORT_DIR (the integer actor inside the controller). Every policy runs the
-same seeded scenarios (train/scenarios.py; ``--quick`` for the short subset) on the plant and
+same seeded scenarios (sim/scenarios.py; ``--quick`` for the short subset) on the plant and
 controller tuning of --preset; DIR receives table2.md/.csv, scenarios.csv, results.json and the
 figures (train/report.py).
 """

@@ -3,7 +3,7 @@
 ``cfg`` writes a C file with the controller cfg (``const fw_ctrl_cfg_t NAME``) of the plant and
 controller tuning of --preset, with the amplitude policy of --policy/--vh (and, for policy
 actor, the export's output LSB); ``bundle`` writes the self-contained folder for a DSP project
-(export/bundle.py): sources, the generated cfg of --preset, the actor of an export folder (or
+(verify/bundle.py): sources, the generated cfg of --preset, the actor of an export folder (or
 the --policy without one), the port template, Makefile, CMake fragment and README (with the
 cycles of a --latency bench JSON); ``sin-table`` rewrites firmware_c/include/fw_sin_table.h
 from the golden model's table.
@@ -43,18 +43,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Write the file atomically; print its path."""
-    from pirlhfi.export.firmware import firmware_dir
     from pirlhfi.sim.atomic import write_text_atomic
+    from pirlhfi.verify.firmware import firmware_dir
 
     if args.firmware_cmd == "sin-table":
-        from pirlhfi.export import sin_table
+        from pirlhfi.verify import sin_table
 
         out = args.out or firmware_dir() / "include" / "fw_sin_table.h"
         write_text_atomic(out, sin_table.render())
         print(out)
         return 0
     from pirlhfi import config
-    from pirlhfi.export import cfg_codegen
+    from pirlhfi.verify import cfg_codegen
 
     cfg = config.load(args.preset)
     if args.firmware_cmd == "bundle":
@@ -72,8 +72,8 @@ def run(args: argparse.Namespace) -> int:
 
 def _bundle(args: argparse.Namespace, cfg) -> int:
     """Write the bundle folder; print its path and flash/RAM total."""
-    from pirlhfi.export import bundle
-    from pirlhfi.export.harness.c_controller import load_export
+    from pirlhfi.verify import bundle
+    from pirlhfi.verify.c_controller import load_export
 
     actor = None if args.export is None else load_export(args.export)
     base = cfg.ctrl.with_changes(vh_fixed=args.vh)

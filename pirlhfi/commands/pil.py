@@ -1,5 +1,5 @@
 """`pirlhfi pil EXPORT_OR_RUN... --out DIR`: the whole ISR with the actor on the emulated
-Cortex-M4, in lock-step with the host C and the golden model (export/harness/pil_isr_actor.py).
+Cortex-M4, in lock-step with the host C and the golden model (verify/pil_isr_actor.py).
 
 For every actor (an export folder, or a run folder exported here into DIR/export_<k>) and every
 chosen scenario (``--scenario`` repeatable, ``quick`` (default) or ``all``): the controller inputs
@@ -39,11 +39,11 @@ def run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from pirlhfi.commands.sil import exported_actor
-    from pirlhfi.export.harness.pil_isr_actor import run_suite
+    from pirlhfi.sim import scenarios
     from pirlhfi.sim.atomic import write_text_atomic
     from pirlhfi.sim.errors import ParameterError
     from pirlhfi.sim.params import SimPars
-    from pirlhfi.train import scenarios
+    from pirlhfi.verify.pil_isr_actor import run_suite
 
     if args.traced_ticks < 1 or args.worst_ticks < 1:
         raise ParameterError("--traced-ticks and --worst-ticks must be >= 1")

@@ -1,9 +1,9 @@
 """`pirlhfi sil [RUN_OR_EXPORT_DIR] --out DIR`: the C controller in the loop with the plant.
 
-Every chosen evaluation scenario (train/scenarios.py; ``--scenario NAME`` repeatable, or one
+Every chosen evaluation scenario (sim/scenarios.py; ``--scenario NAME`` repeatable, or one
 set: ``quick``, ``all``, ``start``, ``range``) runs the Python plant with the C firmware (firmware_c, built through
 cffi) and, unless ``--no-lockstep``, the golden model on the same inputs every tick, all output
-and state fields compared (export/harness/sil.py). Writes per scenario DIR/<scenario>/ (the
+and state fields compared (verify/sil.py). Writes per scenario DIR/<scenario>/ (the
 files of `pirlhfi simulate`) and DIR/sil.json. Exit 1 if any scenario mismatches.
 
 RUN_OR_EXPORT_DIR: an export folder (`pirlhfi export`, exported with the firmware's
@@ -39,9 +39,9 @@ def exported_actor(source, out):
     from pathlib import Path
 
     from pirlhfi.export import export_run
-    from pirlhfi.export.harness.c_controller import load_export
     from pirlhfi.sim.errors import ModelFileError
     from pirlhfi.sim.fw_ref.formats import OBS_LSB
+    from pirlhfi.verify.c_controller import load_export
 
     src = Path(source)
     if (src / "manifest.json").is_file():
@@ -59,10 +59,10 @@ def run(args: argparse.Namespace) -> int:
     import json
 
     from pirlhfi import config
-    from pirlhfi.export.harness import sil
-    from pirlhfi.export.harness.c_controller import build_ctrl
+    from pirlhfi.sim import scenarios
     from pirlhfi.sim.errors import ParameterError
-    from pirlhfi.train import scenarios
+    from pirlhfi.verify import sil
+    from pirlhfi.verify.c_controller import build_ctrl
 
     cfg = config.load(args.preset)
     sset = scenarios.select(cfg.pars, args.scenario, cfg.ctrl)

@@ -1,7 +1,7 @@
 """`pirlhfi startup [--preset P ...] --out DIR`: start-up from any angle, lock loss and
 back-EMF handover on each plant.
 
-Runs the ``start`` and ``range`` scenario sets (train/scenarios.py) with the golden controller
+Runs the ``start`` and ``range`` scenario sets (sim/scenarios.py) with the golden controller
 of each preset (a plant preset name: that plant with the default controller, whose start-up,
 lock recovery and handover are on; a pipeline preset or TOML file: as it is configured) (train/startup_eval.py) and writes DIR/startup.md, start.csv, range.csv,
 bands.csv, fig_start.png (train/startup_report.py) and DIR/results.json. Polarity detection
@@ -67,8 +67,8 @@ def plant(pars, d_saturation: str):
 def sil_check(mod, pars, ctrl, seed: int) -> dict:
     """Every scenario of both sets with the C controller in lock-step: {scenario: first
     mismatch as a string, or None}."""
-    from pirlhfi.export.harness import sil
-    from pirlhfi.train import scenarios
+    from pirlhfi.sim import scenarios
+    from pirlhfi.verify import sil
 
     out = {}
     for sset in (scenarios.start(pars, ctrl), scenarios.speed_range(pars, ctrl)):
@@ -83,8 +83,8 @@ def pil_check(pars, ctrl, seed: int, build_dir) -> dict:
     lockstep_arm result}."""
     from pathlib import Path
 
-    from pirlhfi.export.harness.pil_isr import lockstep_arm, scenario_inputs
-    from pirlhfi.train import scenarios
+    from pirlhfi.sim import scenarios
+    from pirlhfi.verify.pil_isr import lockstep_arm, scenario_inputs
 
     out = {}
     for sset in (scenarios.start(pars, ctrl), scenarios.speed_range(pars, ctrl)):
@@ -110,7 +110,7 @@ def run(args: argparse.Namespace) -> int:
     results, meta, sil, pil = {}, {"seed": args.seed, "presets": {}}, {}, {}
     mod = None
     if args.sil:
-        from pirlhfi.export.harness.c_controller import build_ctrl
+        from pirlhfi.verify.c_controller import build_ctrl
 
         mod = build_ctrl(args.build_dir)
     for name in names:

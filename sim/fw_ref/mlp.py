@@ -365,3 +365,29 @@ def step_batch(m: MlpModel, xs: np.ndarray) -> np.ndarray:
     for k in range(n):
         step(m, xs[k], scratch, out[k])
     return out
+
+
+BLOCK_ROWS = 4  # rows per interleaved weight block: FW_MLP_BLOCK_ROWS of fw_mlp.h
+
+
+def interleave_rows(w: np.ndarray, n_out: int, stride: int) -> np.ndarray:
+    """Row-major int16 [n_out][stride] weights -> the C layout of fw_mlp.h: blocks of
+    BLOCK_ROWS rows (the last one the n_out % BLOCK_ROWS rest), inside a block of R rows pair k
+    of row i at int16 offset 2 (k R + i) from the block start (CMSIS-NN-style reordering: one
+    run of loads feeds R accumulators)."""
+    rows = np.asarray(w).reshape(n_out, stride // 2, 2)
+    blocks = [
+        rows[r0 : r0 + BLOCK_ROWS].transpose(1, 0, 2).ravel() for r0 in range(0, n_out, BLOCK_ROWS)
+    ]
+    return np.concatenate(blocks) if blocks else np.zeros(0, dtype=np.asarray(w).dtype)
+
+
+def deinterleave_rows(w: np.ndarray, n_out: int, stride: int) -> np.ndarray:
+    """The inverse of ``interleave_rows``: row-major [n_out * stride] again."""
+    w = np.asarray(w)
+    out = np.empty(n_out * stride, dtype=w.dtype)
+    for r0 in range(0, n_out, BLOCK_ROWS):
+        n = min(BLOCK_ROWS, n_out - r0)
+        block = w[r0 * stride : (r0 + n) * stride].reshape(stride // 2, n, 2)
+        out[r0 * stride : (r0 + n) * stride] = block.transpose(1, 0, 2).ravel()
+    return out

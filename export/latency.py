@@ -2,17 +2,17 @@
 
 The actor (``LatencyOptions.export``: an export folder; otherwise a seeded, randomly
 initialized actor of the paper's sizes 5 -> 64 -> 64 -> 1, quantized and generated through the
-export path) is cross-compiled per build variant (harness/pil_actor.py), run in Unicorn on
+export path) is cross-compiled per build variant (verify/pil_actor.py), run in Unicorn on
 ``n_inputs`` inputs (full-range random int16 plus every corner of the int16 input box) and
 compared with the host build of the same C (cffi) and, when the quantized model is at hand,
 with the integer reference sim/fw_ref/mlp.py: every output must be identical. ``n_timed`` of
-those inputs are traced and costed by the cycle model (harness/cycles.py); the worst case over
+those inputs are traced and costed by the cycle model (verify/cycles.py); the worst case over
 them is reported per band (low / central / high) in cycles and µs at ``clock_mhz``.
 
 The ISR tick (``tick_ticks``, default 1,000): fw_ctrl_step with the default controller
 parameters (no actor in the loop) over a closed-loop episode recorded from the golden model on
 the plant, every tick traced, compared after every tick with the golden model (outputs and
-every state byte) and with the host C (harness/pil_isr.py); its budget is the control period,
+every state byte) and with the host C (verify/pil_isr.py); its budget is the control period,
 and the slow-task ticks (every n_slow) are reported apart from the others, each with the
 cycles per function of its worst tick (CycleModel.by_function). Two controller setups: the
 paper's (start-up, lock recovery and handover off) and the drive's (all three on).
@@ -31,23 +31,16 @@ from pathlib import Path
 
 import numpy as np
 
-from pirlhfi.export.harness.c_controller import build_ctrl
-from pirlhfi.export.harness.cycles import BANDS
-from pirlhfi.export.harness.lockstep import lockstep_inputs
-from pirlhfi.export.harness.pil import OPT_VARIANTS
-from pirlhfi.export.harness.pil_actor import (
-    PAPER_HIDDEN,
-    actor_inputs,
-    export_sources,
-    generated_sources,
-    host_outputs,
-    measure_actor,
-    random_actor,
-)
-from pirlhfi.export.harness.pil_isr import episode_inputs, measure_tick
+from pirlhfi.export.random_actor import PAPER_HIDDEN, generated_sources, random_actor
 from pirlhfi.sim.ctrl_pars import CtrlPars, paper_setup
 from pirlhfi.sim.errors import ParameterError
 from pirlhfi.sim.fw_ref import mlp
+from pirlhfi.verify.c_controller import build_ctrl
+from pirlhfi.verify.cycles import BANDS
+from pirlhfi.verify.lockstep import lockstep_inputs
+from pirlhfi.verify.pil import OPT_VARIANTS
+from pirlhfi.verify.pil_actor import actor_inputs, export_sources, host_outputs, measure_actor
+from pirlhfi.verify.pil_isr import episode_inputs, measure_tick
 
 __all__ = ["LatencyOptions", "markdown", "measure"]
 
@@ -61,7 +54,7 @@ ACTOR_TARGET_CYCLES_PER_MAC = 1.35
 MAC_FLOOR_CYCLES = (1.1, 1.25)
 CYCLE_MODEL = (
     "executed basic blocks of each call (Unicorn block hook), every instruction costed once "
-    "per execution by the Cortex-M4 TRM timing table (harness/cycles.py): 1-cycle ALU and "
+    "per execution by the Cortex-M4 TRM timing table (verify/cycles.py): 1-cycle ALU and "
     "multiplies incl. SMLAD/SMLALD, loads 2 cycles or 1 when pipelined after a load, LDM/STM "
     "N+1, taken branches + refill (1/2/3 low/central/high), SDIV/UDIV 12 central; no interrupt "
     "entry, no bus contention, zero flash wait states unless wait_states > 0"
@@ -130,7 +123,7 @@ def tick_measurement(
     slow = results[best]["cycles_slow_tick"][o.band]
     fuzz = {}
     if o.worst_ticks > 0:
-        from pirlhfi.export.harness.pil_isr_actor import worst_case_inputs
+        from pirlhfi.verify.pil_isr_actor import worst_case_inputs
 
         cw, iw = worst_case_inputs(cfg, o.worst_ticks, o.seed + 1)
         host_w = lockstep_inputs(build_ctrl(o.build_dir / "cffi"), cw, iw)

@@ -36,7 +36,6 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from pirlhfi.sim import profiles
 from pirlhfi.sim.ctrl_pars import CtrlPars
 from pirlhfi.sim.errors import ParameterError
 from pirlhfi.sim.machine import load_limit_table, voltage_margin
@@ -48,7 +47,6 @@ STEADY_RPM = (0.0, 20.0, 50.0, 100.0, 250.0, 400.0, 500.0)
 STEADY_LOAD = (0.0, 0.5, 1.0)  # per unit of T_n
 ROBUST_RPM = (20.0, 100.0, 250.0)
 THD_RPM = 100.0
-TRAIN_SETTLE_S = 0.05  # s: training-distribution episodes are scored from here
 START_ANGLES_DEG = tuple(float(a) for a in range(0, 360, 15))
 START_SPEED = "ramp:0.1:0.3:0:100"  # rest for 0.1 s, then 100 rpm forward
 START_TIMING = (0.4, 0.0)
@@ -190,28 +188,6 @@ def quick(pars: SimPars, ctrl: CtrlPars | None = None) -> ScenarioSet:
     ]
     out += _robust(pars, (100.0,), vh_max)
     return ScenarioSet(tuple(out), *QUICK_TIMING)
-
-
-def training_set(pars: SimPars, ctrl: CtrlPars, env, n: int, seed: int) -> ScenarioSet:
-    """n episodes of the training distribution of env (an env.EnvConfig) as scenarios (group
-    "train"): the speed and load profiles the environment draws (sim/profiles.py
-    random_episode: its top speed, episode length and start; loads capped as the env caps them
-    for the V_h ceiling of ctrl), seeded, nominal plant; scored from 50 ms on. The set a
-    schedule is fitted on (train/headroom.py) and the trainer validates on
-    (train/validation.py)."""
-    from pirlhfi.train.env import START_MODES
-
-    T_s = pars.timing.T_s
-    duration = env.n_steps * pars.timing.n_slow * T_s
-    max_rpm, ramp_in = env.max_rpm, START_MODES[env.start]
-    t = np.arange(round(duration / T_s)) * T_s
-    grid, top = load_limit_table(pars, max_rpm, ctrl.vh_max)
-    rng = np.random.default_rng(seed)
-    out = []
-    for k in range(n):
-        speed, load = profiles.random_episode(rng, t, max_rpm, grid, top, ramp_in, env.events)
-        out.append(Scenario(f"train{k}", "train", speed.spec(), load.spec()))
-    return ScenarioSet(tuple(out), duration, TRAIN_SETTLE_S)
 
 
 def _rpm(pars: SimPars, v_emf: float) -> float:

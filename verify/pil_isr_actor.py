@@ -2,12 +2,12 @@
 and the golden model; worst-case inputs and the branch coverage of the traced ticks.
 
 ``scenario_inputs`` records the controller inputs of every tick of one evaluation scenario
-(train/scenarios.py) run by the golden controller with the actor in the closed loop (sim/loop.py).
+(sim/scenarios.py) run by the golden controller with the actor in the closed loop (sim/loop.py).
 ``IsrBuild`` cross-builds fw_ctrl_step with the export's weights (portable or the SMLAD kernel);
 ``replay`` runs a sequence of inputs through it in Unicorn, one ``fw_ctrl_step`` call per tick,
 and compares the duties and every state byte with the golden model after every tick (the same
 inputs through the host C are compared by lockstep.lockstep_inputs); each traced tick is costed
-by the cycle model (harness/cycles.py) and its executed blocks are kept for the coverage.
+by the cycle model (verify/cycles.py) and its executed blocks are kept for the coverage.
 Since the controller is deterministic, equal states and duties on every tick of the recorded
 inputs is the same as equality in the closed loop.
 
@@ -33,18 +33,17 @@ from pathlib import Path
 
 import numpy as np
 
-from pirlhfi.export.firmware import ctrl_sources, firmware_dir
-from pirlhfi.export.harness.c_controller import ExportedActor
-from pirlhfi.export.harness.cycles import BANDS, CycleModel
-from pirlhfi.export.harness.lockstep import golden_run
-from pirlhfi.export.harness.pil import OPT_VARIANTS, Pil, PilError, cross_build
-from pirlhfi.export.harness.pil_isr import field_bytes
-from pirlhfi.sim import loop
+from pirlhfi.sim import loop, scenarios
 from pirlhfi.sim.ctrl_pars import CtrlPars, build_cfgs
 from pirlhfi.sim.errors import ModelFileError, ParameterError
 from pirlhfi.sim.fw_ref import ctrl, mlp, status
 from pirlhfi.sim.params import SimPars
-from pirlhfi.train import scenarios
+from pirlhfi.verify.c_controller import ExportedActor
+from pirlhfi.verify.cycles import BANDS, CycleModel
+from pirlhfi.verify.firmware import ctrl_sources, firmware_dir
+from pirlhfi.verify.lockstep import golden_run
+from pirlhfi.verify.pil import OPT_VARIANTS, Pil, PilError, cross_build
+from pirlhfi.verify.pil_isr import field_bytes
 
 __all__ = [
     "IsrBuild",
@@ -250,7 +249,7 @@ def _source_lines(elf: Path, addrs: list[int]) -> dict[int, str]:
 
 def executed_functions(build: IsrBuild, results: list[ReplayResult]) -> list[str]:
     """The functions of the image that ran a block in the replays (address order)."""
-    from pirlhfi.export.harness.pil import read_elf
+    from pirlhfi.verify.pil import read_elf
 
     syms = read_elf(build.image.elf).symbols
     starts = sorted((a, n) for n, (a, sz) in syms.items() if sz > 0 and not n.startswith("pil_"))
@@ -269,7 +268,7 @@ def coverage(build: IsrBuild, results: list[ReplayResult], functions: list[str])
     taken and not taken (fall-through edges of the block trace), over the replays."""
     import capstone
 
-    from pirlhfi.export.harness.pil import read_elf
+    from pirlhfi.verify.pil import read_elf
 
     elf = read_elf(build.image.elf)
     blocks: Counter = Counter()
@@ -356,8 +355,8 @@ def run_suite(
     build over all its traced ticks)."""
     from tqdm import tqdm
 
-    from pirlhfi.export.harness.c_controller import actor_pointer, build_ctrl, mlp_model_from_c
-    from pirlhfi.export.harness.lockstep import lockstep_inputs
+    from pirlhfi.verify.c_controller import actor_pointer, build_ctrl, mlp_model_from_c
+    from pirlhfi.verify.lockstep import lockstep_inputs
 
     pars = pars or SimPars()
     out: dict = {"duration_s": duration, "traced_ticks_per_scenario": traced_ticks,

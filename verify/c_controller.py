@@ -2,7 +2,7 @@
 
 ``build_ctrl`` compiles fw_ctrl and all its blocks, the MLP runtime, an exported actor's
 generated weights (optional) and the host timing wrappers (firmware_c/tools/sil_timing.c)
-through export/cbuild.py. The numpy structured arrays of sim/fw_ref/ctrl.py ARE the C
+through verify/cbuild.py. The numpy structured arrays of sim/fw_ref/ctrl.py ARE the C
 structs' bytes (tests/test_struct_mirror.py proves the layout), so the C reads and writes
 them in place through ``ffi.from_buffer``.
 
@@ -22,13 +22,12 @@ from types import ModuleType
 
 import numpy as np
 
-from pirlhfi.export import cbuild
-from pirlhfi.export.codegen import deinterleave_rows
-from pirlhfi.export.firmware import ctrl_headers, ctrl_sources, firmware_dir
 from pirlhfi.sim.ctrl_pars import CtrlPars
 from pirlhfi.sim.errors import ModelFileError
 from pirlhfi.sim.fw_ref import ctrl, mlp
 from pirlhfi.sim.fw_ref.formats import OBS_LSB
+from pirlhfi.verify import cbuild
+from pirlhfi.verify.firmware import ctrl_headers, ctrl_sources, firmware_dir
 
 __all__ = [
     "CController",
@@ -111,7 +110,7 @@ def build_ctrl(
     module (``.ffi``, ``.lib``). defines: extra ``NAME=VALUE`` preprocessor definitions (e.g.
     ``FW_PERTURB_K_ADV=1``, the deliberately wrong build of the lock-step test). root: the
     firmware folder whose include/ and src/ are built (default firmware_c; a bundle of
-    export/bundle.py). cfg_c: a generated ``ctrl_cfg.c`` to compile in, declared by the
+    verify/bundle.py). cfg_c: a generated ``ctrl_cfg.c`` to compile in, declared by the
     ``ctrl_cfg.h`` beside it (then ``lib.ctrl_cfg`` is its const cfg). Cached by a hash of
     every input."""
     fw = firmware_dir()
@@ -159,7 +158,7 @@ def mlp_model_from_c(mod: ModuleType, ptr) -> mlp.MlpModel:
     for k in range(m.n_layers):
         L = m.layers[k]
         w = np.array(ffi.unpack(L.w, L.n_out * L.stride), dtype=np.int16)
-        ws.append(deinterleave_rows(w, L.n_out, L.stride))
+        ws.append(mlp.deinterleave_rows(w, L.n_out, L.stride))
         bs.append(np.array(ffi.unpack(L.b, L.n_out), dtype=np.int32))
         sh.append(np.array(ffi.unpack(L.shift, L.n_out), dtype=np.int32))
         strides.append(L.stride)

@@ -14,16 +14,15 @@ from pathlib import Path
 
 import numpy as np
 
-from pirlhfi.export.firmware import ctrl_sources, firmware_dir
-from pirlhfi.export.harness.cycles import BANDS, CycleModel
-from pirlhfi.export.harness.lockstep import golden_run
-from pirlhfi.export.harness.pil import OPT_VARIANTS, Pil, cross_build, read_elf
-from pirlhfi.sim import loop, profiles
+from pirlhfi.sim import loop, profiles, scenarios
 from pirlhfi.sim.ctrl_pars import CtrlPars
 from pirlhfi.sim.errors import ModelFileError, ParameterError
 from pirlhfi.sim.fw_ref import ctrl, mlp, status
 from pirlhfi.sim.params import SimPars
-from pirlhfi.train import scenarios
+from pirlhfi.verify.cycles import BANDS, CycleModel
+from pirlhfi.verify.firmware import ctrl_sources, firmware_dir
+from pirlhfi.verify.lockstep import golden_run
+from pirlhfi.verify.pil import OPT_VARIANTS, Pil, cross_build, read_elf
 
 __all__ = ["episode_inputs", "field_bytes", "lockstep_arm", "measure_tick", "scenario_inputs"]
 

@@ -2,10 +2,9 @@
 against the host build and the integer reference, and cycles from the traced calls.
 
 ``ActorSources`` are the runtime + generated weights of one actor: of an export folder
-(``export_sources``) or generated here for a seeded random actor (``random_actor`` +
-``generated_sources``). ``measure_actor`` cross-builds one variant (harness/pil.py), runs it
+(``export_sources``) or of a seeded random actor (export/random_actor.py). ``measure_actor`` cross-builds one variant (verify/pil.py), runs it
 in Unicorn on the inputs, and costs the first traced calls with the cycle model
-(harness/cycles.py): the worst case per band.
+(verify/cycles.py): the worst case per band.
 """
 
 from __future__ import annotations
@@ -18,26 +17,21 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from pirlhfi.export import cbuild, codegen
-from pirlhfi.export.firmware import firmware_dir
-from pirlhfi.export.harness.cycles import BANDS, CycleModel
-from pirlhfi.export.harness.pil import OPT_VARIANTS, Pil, PilError, cross_build
-from pirlhfi.sim.atomic import write_text_atomic
 from pirlhfi.sim.errors import ModelFileError, ParameterError
 from pirlhfi.sim.fw_ref import status as fw_status
+from pirlhfi.verify import cbuild
+from pirlhfi.verify.cycles import BANDS, CycleModel
+from pirlhfi.verify.firmware import firmware_dir
+from pirlhfi.verify.pil import OPT_VARIANTS, Pil, PilError, cross_build
 
 __all__ = [
     "ActorSources",
     "actor_inputs",
     "export_sources",
-    "generated_sources",
     "host_outputs",
     "measure_actor",
-    "random_actor",
 ]
 
-PAPER_HIDDEN = (64, 64)
-PAPER_N_OBS = 5
 PREFIX = "actor"
 
 
@@ -50,50 +44,6 @@ class ActorSources:
     headers: tuple[Path, ...]  # with cffi blocks: fw_types.h, fw_mlp.h, <prefix>_weights.h
     prefix: str
     sizes: tuple[int, ...]  # n_in, hidden..., n_out
-
-
-def random_actor(
-    seed: int,
-    hidden: tuple[int, ...] = PAPER_HIDDEN,
-    n_obs: int = PAPER_N_OBS,
-    min_weight_bits: int | None = None,
-):
-    """A seeded, randomly initialized actor (dv_max 0.5 V), quantized (export/quantize.py).
-
-    Observations are dimensionless here (mean 0, scale 1, LSB 2^-12: the int16 range is ±8);
-    the calibration set is 4,096 standard-normal observations.
-    """
-    import torch
-
-    from pirlhfi.export.quantize import QuantOptions, quantize
-    from pirlhfi.train.networks import Actor
-
-    torch.manual_seed(seed)
-    actor = Actor(torch.zeros(n_obs), torch.ones(n_obs), dv_max=0.5, hidden=hidden)
-    calib = np.random.default_rng(seed).standard_normal((4096, n_obs))
-    opts = (
-        QuantOptions() if min_weight_bits is None else QuantOptions(min_weight_bits=min_weight_bits)
-    )
-    return quantize(actor, np.full(n_obs, 2.0**-12), calib, opts=opts)
-
-
-def generated_sources(q, out_dir: Path, prefix: str = PREFIX) -> ActorSources:
-    """Generate ``<prefix>_weights.{h,c}`` for ``q`` into out_dir; runtime from firmware_c."""
-
-    made = "random actor for pirlhfi bench latency"
-    for name, text in codegen.generate(q, prefix, "0" * 64, made).items():
-        write_text_atomic(out_dir / name, text)
-    fw = firmware_dir()
-    return ActorSources(
-        sources=(fw / "src" / "fw_mlp.c", out_dir / f"{prefix}_weights.c"),
-        include_dirs=(fw / "include", out_dir),
-        headers=(
-            *(fw / "include" / h for h in ("fw_types.h", "fw_mlp.h")),
-            out_dir / f"{prefix}_weights.h",
-        ),
-        prefix=prefix,
-        sizes=tuple(int(s) for s in q.model.sizes),
-    )
 
 
 def export_sources(export_dir: Path) -> ActorSources:
@@ -205,7 +155,7 @@ def measure(
 def variant_build(src: ActorSources, variant: str):
     """(sources, include dirs, compiler flags, defines) of a build variant.
 
-    ``<opt>`` is a flag set of harness/pil.py OPT_VARIANTS (O2, O3, O3-unroll) with the portable
+    ``<opt>`` is a flag set of verify/pil.py OPT_VARIANTS (O2, O3, O3-unroll) with the portable
     C; ``dsp-<opt>`` adds firmware_c/src/fw_mlp_dsp.c and -DFW_MLP_DSP (the SMLAD/SMLALD kernel).
     """
 

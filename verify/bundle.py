@@ -2,11 +2,11 @@
 
 ``write(out, pars, cp, preset, actor, latency)`` (`pirlhfi firmware bundle`) writes
 
-    include/, src/     the controller's headers and sources (export/firmware.py: the blocks,
+    include/, src/     the controller's headers and sources (verify/firmware.py: the blocks,
                        the MLP runtime, the Cortex-M4 actor kernel fw_mlp_dsp.c), firmware_c's
-                       layout, so export/harness/c_controller.build_ctrl builds it as it is
+                       layout, so verify/c_controller.build_ctrl builds it as it is
     generated/         ctrl_cfg.c + ctrl_cfg.h, the const cfg of the plant preset and tuning
-                       (export/cfg_codegen.py); with an actor, the export's actor_weights.{c,h}
+                       (verify/cfg_codegen.py); with an actor, the export's actor_weights.{c,h}
                        (input LSBs = the firmware's obs_vec formats) and its manifest.json
     port/              cortex_m_isr_example.c, the ADC-complete interrupt template
     Makefile           the static library build/libpirlhfi_fw.a (arm-none-eabi-gcc, -Werror)
@@ -32,14 +32,14 @@ import tempfile
 from pathlib import Path
 
 from pirlhfi import __version__
-from pirlhfi.export import cfg_codegen
-from pirlhfi.export.firmware import port_template, target_headers, target_sources
-from pirlhfi.export.harness.c_controller import ExportedActor
 from pirlhfi.sim.atomic import write_dir_atomic
 from pirlhfi.sim.ctrl_pars import CtrlPars, build_cfg
 from pirlhfi.sim.errors import ModelFileError, ParameterError
 from pirlhfi.sim.fw_ref import ctrl, formats
 from pirlhfi.sim.params import SimPars
+from pirlhfi.verify import cfg_codegen
+from pirlhfi.verify.c_controller import ExportedActor
+from pirlhfi.verify.firmware import port_template, target_headers, target_sources
 
 __all__ = ["CFG_NAME", "LIB", "PORT_OBJECT", "read_sizes", "write"]
 
@@ -156,7 +156,7 @@ def read_sizes(bundle: Path) -> dict[str, dict[str, int]] | None:
     """Flash and RAM per object of the bundle's Makefile build (``make size``: text, data,
     bss, flash = text + data, ram = data + bss, bytes), built in a temporary folder; None
     without make or arm-none-eabi-gcc."""
-    from pirlhfi.export.harness.pil import object_sizes
+    from pirlhfi.verify.pil import object_sizes
 
     if shutil.which("make") is None or shutil.which("arm-none-eabi-gcc") is None:
         return None

@@ -19,9 +19,9 @@ from typing import NamedTuple
 import numba
 import numpy as np
 
-from pirlhfi.export.harness.c_controller import ExportedActor, actor_pointer, mlp_model_from_c
 from pirlhfi.sim.fw_ref import ctrl, mlp, status
 from pirlhfi.sim.loop import Controller, GoldenController
+from pirlhfi.verify.c_controller import ExportedActor, actor_pointer, mlp_model_from_c
 
 __all__ = [
     "Lockstep",

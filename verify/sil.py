@@ -18,13 +18,12 @@ from types import ModuleType
 
 import numpy as np
 
-from pirlhfi.export.harness.c_controller import CController, ExportedActor
-from pirlhfi.export.harness.lockstep import Lockstep, Mismatch
-from pirlhfi.sim import loop, trace
+from pirlhfi.sim import loop, scenarios, trace
 from pirlhfi.sim.atomic import write_text_atomic
 from pirlhfi.sim.ctrl_pars import CtrlPars, build_cfgs
 from pirlhfi.sim.params import SimPars
-from pirlhfi.train import scenarios
+from pirlhfi.verify.c_controller import CController, ExportedActor
+from pirlhfi.verify.lockstep import Lockstep, Mismatch
 
 __all__ = ["SilResult", "first_mismatch", "latency_stats", "run", "run_scenario", "run_scenarios"]
 __all__ += ["sil_controller", "speed"]
@@ -143,7 +142,7 @@ def run_scenario(
     record: bool = True,
     progress: bool = False,
 ) -> SilResult:
-    """An evaluation scenario (train/scenarios.Scenario) in SIL for duration s: its profiles,
+    """An evaluation scenario (sim/scenarios.Scenario) in SIL for duration s: its profiles,
     plant factors, start angle and estimate upset."""
     over = scenarios.plant_overrides(pars, [scenario])
     return run(

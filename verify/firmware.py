@@ -1,7 +1,7 @@
 """Where the C firmware lives and what it is made of: the one place that knows firmware_c's
 layout (include/, src/, port/, tools/) for the host build, the cross build and the bundle.
 
-A firmware folder is firmware_c itself or a bundle (export/bundle.py), which keeps the same
+A firmware folder is firmware_c itself or a bundle (verify/bundle.py), which keeps the same
 include/ and src/ layout; ``root`` names it (default: the packaged firmware_c)."""
 
 from __future__ import annotations
