@@ -20,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
+from pirlhfi.sim.actor_contract import CONTRACT_KEY, contract_dict
 from pirlhfi.sim.atomic import write_bytes_atomic, write_dir_atomic, write_text_atomic
 from pirlhfi.sim.errors import ModelFileError, ParameterError
 from pirlhfi.sim.fw_ref.formats import OBS_LSB
@@ -132,6 +133,7 @@ def manifest(
     clipped = np.mean((calib < np.array(lo_si)) | (calib > np.array(hi_si)), axis=0)
     return {
         "generator": GENERATOR,
+        CONTRACT_KEY: contract_dict(actor.contract),
         "source": {
             "file": src_name,
             "sha256": src_sha,
@@ -153,7 +155,6 @@ def manifest(
         "output": {
             "type": "int32",
             "lsb_V": q.opts.out_lsb,
-            "command": actor.command,
             "out_mul": m.out_mul,
             "out_shift": m.out_shift,
             "out_max": m.out_max,
@@ -301,7 +302,7 @@ def _write_export(tmp, q, actor, src_name, src_sha, states, calib_name, prefix, 
         texts[Path(rel).name] = (fw / rel).read_text(encoding="utf-8")
     for name, text in sorted(texts.items()):
         write_text_atomic(tmp / name, text)
-    write_bytes_atomic(tmp / MODEL_FILE, model_bytes(q.model, q.opts.out_lsb, actor.command))
+    write_bytes_atomic(tmp / MODEL_FILE, model_bytes(q.model, q.opts.out_lsb, actor.contract))
     files = {p.name: hashlib.sha256(p.read_bytes()).hexdigest() for p in sorted(tmp.iterdir())}
     man = manifest(
         q, actor, src_name, src_sha, calib_name, states, x_cal, box, onnx_check, ops, files,

@@ -30,6 +30,6 @@ def make_policy(spec: str, base: CtrlPars | None = None) -> baselines.Policy:
         states = export_run.synthetic_states(actor, export_run.N_SYNTHETIC, 0)
         q = quantize.quantize(actor, export_run.default_in_lsb(actor), states)
         algo, training = baselines.run_info(folder)
-        ia = actor_io.IntegerActor(q.model, q.opts.out_lsb, actor.command)
+        ia = actor_io.IntegerActor(q.model, q.opts.out_lsb, actor.contract)
         return baselines.embedded_policy(ia, base, folder, algo, training)
     return baselines.make_policy(spec, base)

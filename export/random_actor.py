@@ -12,7 +12,9 @@ from pathlib import Path
 import numpy as np
 
 from pirlhfi.export import codegen
+from pirlhfi.sim.actor_contract import ActorContract
 from pirlhfi.sim.atomic import write_text_atomic
+from pirlhfi.sim.ctrl_pars import CtrlPars
 from pirlhfi.verify.firmware import firmware_dir
 from pirlhfi.verify.pil_actor import PREFIX, ActorSources
 
@@ -39,7 +41,8 @@ def random_actor(
     from pirlhfi.train.networks import Actor
 
     torch.manual_seed(seed)
-    actor = Actor(torch.zeros(n_obs), torch.ones(n_obs), dv_max=0.5, hidden=hidden)
+    delta = CtrlPars(vh_command="delta")
+    actor = Actor(ActorContract.make(delta, n_obs, 0.5, np.zeros(n_obs), np.ones(n_obs), hidden))
     calib = np.random.default_rng(seed).standard_normal((4096, n_obs))
     opts = (
         QuantOptions() if min_weight_bits is None else QuantOptions(min_weight_bits=min_weight_bits)

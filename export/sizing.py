@@ -53,7 +53,7 @@ def _fit(teacher, hidden, states, steps, seed):
     from pirlhfi.train.networks import Actor
 
     torch.manual_seed(seed)
-    student = Actor(teacher.obs_mean, teacher.obs_scale, float(teacher.dv_max), hidden)
+    student = Actor(teacher.contract.with_hidden(hidden))
     x = torch.from_numpy(np.asarray(states, dtype=np.float32))
     with torch.no_grad():
         y = teacher(x)

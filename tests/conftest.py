@@ -6,6 +6,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from contracts import contract
 
 # Paper observation [i_d (A), i_q (A), ω_e (rad/s), T_e (N·m), T_L (N·m)] (+ V_h (V)).
 OBS_MEAN = np.array([0.0, 10.0, 100.0, 2.0, 2.0, 2.0])
@@ -53,8 +54,7 @@ def make_actor():
 
     def make(n_obs: int = 5, hidden: tuple[int, ...] = (64, 64), seed: int = 0) -> Actor:
         torch.manual_seed(seed)
-        mean = torch.tensor(OBS_MEAN[:n_obs], dtype=torch.float32)
-        scale = torch.tensor(OBS_SCALE[:n_obs], dtype=torch.float32)
-        return Actor(mean, scale, dv_max=0.5, hidden=hidden).eval()
+        c = contract(n_obs, 0.5, hidden, OBS_MEAN[:n_obs], OBS_SCALE[:n_obs])
+        return Actor(c).eval()
 
     return make

@@ -155,11 +155,11 @@ def _break(run_dir: Path, tmp_path: Path, how: str) -> Path:
         save_file(t, st)
     elif how == "shape":
         meta = json.loads((bad / "actor.json").read_text())
-        meta["hidden"] = [16, 32]
+        meta["actor_contract"]["hidden"] = [16, 32]
         (bad / "actor.json").write_text(json.dumps(meta))
     elif how == "count":
         meta = json.loads((bad / "actor.json").read_text())
-        meta["n_obs"] = 6
+        meta["actor_contract"]["n_obs"] = 6
         (bad / "actor.json").write_text(json.dumps(meta))
     elif how == "missing":
         st.unlink()
@@ -172,7 +172,7 @@ def _break(run_dir: Path, tmp_path: Path, how: str) -> Path:
         ("corrupt", "not a readable safetensors"),
         ("nan", "net.2.weight has NaN or infinite"),
         ("shape", "does not match actor.json"),
-        ("count", "n_obs = 6"),
+        ("count", "must be 6 finite numbers"),
         ("missing", "does not exist"),
     ],
 )

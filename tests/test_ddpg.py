@@ -18,11 +18,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+from contracts import contract
 from toy_env import A_MAX, A_MIN, make_toy_env, toy_validate
 
 from pirlhfi.sim.errors import ParameterError
 from pirlhfi.train import checkpoint
 from pirlhfi.train.ddpg import LOG_COLUMNS, DDPGConfig, Learner, converged, train
+
+MEAN = np.array([1.0, -2.0, 0.0, 0.0, 0.0])  # normalization of the hand-made learners
+SCALE = np.array([2.0, 1.0, 0.5, 1.0, 1.0])
 
 # 4 envs; random warm-up episodes lose lock within tens of steps, learnt ones last 300 steps.
 SHORT = DDPGConfig(  # the paper's DDPG (no TD3, CAPS, skip or validation), 1 update/transition
@@ -100,7 +104,7 @@ def _reference_update(nets: dict, opts: dict, b: dict, gamma: float, tau: float)
 def test_update_matches_a_textbook_ddpg_step() -> None:
     cfg = DDPGConfig(td3=False, smooth_t=0.0, smooth_s=0.0)
     torch.manual_seed(0)
-    learner = Learner(cfg, np.array([1.0, -2.0, 0.0]), np.array([2.0, 1.0, 0.5]), 0.3)
+    learner = Learner(cfg, contract(5, 0.3, cfg.hidden, MEAN, SCALE))
     nets = {
         "a": copy.deepcopy(learner.actor),
         "c": copy.deepcopy(learner.critic),
@@ -114,10 +118,10 @@ def test_update_matches_a_textbook_ddpg_step() -> None:
     g = torch.Generator().manual_seed(1)
     for _ in range(20):
         b = {
-            "obs": torch.randn(128, 3, generator=g),
+            "obs": torch.randn(128, 5, generator=g),
             "action": 0.3 * torch.rand(128, 1, generator=g) - 0.15,
             "reward": torch.randn(128, 1, generator=g),
-            "next_obs": torch.randn(128, 3, generator=g),
+            "next_obs": torch.randn(128, 5, generator=g),
             "terminated": (torch.rand(128, 1, generator=g) < 0.1).float(),
         }
         learner.update(b, g)
@@ -160,7 +164,7 @@ def _reference_td3(nets: dict, opts: dict, b: dict, cfg, k: int, noise: torch.Te
 def test_td3_update_matches_a_textbook_td3_step() -> None:
     cfg = DDPGConfig(td3=True, smooth_t=0.0, smooth_s=0.0)
     torch.manual_seed(0)
-    learner = Learner(cfg, np.array([1.0, -2.0, 0.0]), np.array([2.0, 1.0, 0.5]), 0.3)
+    learner = Learner(cfg, contract(5, 0.3, cfg.hidden, MEAN, SCALE))
     assert len(learner.critics) == 2
     names = {"a": learner.actor, "c": learner.critics[0], "c2": learner.critics[1]}
     names |= {"at": learner.actor_target, "ct": learner.critic_targets[0]}
@@ -175,10 +179,10 @@ def test_td3_update_matches_a_textbook_td3_step() -> None:
     g = torch.Generator().manual_seed(1)
     for k in range(1, 13):
         b = {
-            "obs": torch.randn(128, 3, generator=g),
+            "obs": torch.randn(128, 5, generator=g),
             "action": 0.3 * torch.rand(128, 1, generator=g) - 0.15,
             "reward": torch.randn(128, 1, generator=g),
-            "next_obs": torch.randn(128, 3, generator=g),
+            "next_obs": torch.randn(128, 5, generator=g),
             "terminated": (torch.rand(128, 1, generator=g) < 0.1).float(),
         }
         state = g.get_state()
@@ -197,9 +201,9 @@ def test_caps_terms_match_their_definition() -> None:
     mean(((π(s) − π(s′)) / a_max)²) + smooth_s · mean(((π(s) − π(s + ε)) / a_max)²), ε the
     generator's N(0, 1) draws times smooth_sigma · obs_scale, written apart from Learner."""
     cfg = DDPGConfig(td3=False, smooth_t=0.7, smooth_s=1.3, smooth_sigma=0.2)
-    scale = np.array([2.0, 1.0, 0.5])
+    scale = SCALE
     torch.manual_seed(0)
-    learner = Learner(cfg, np.array([1.0, -2.0, 0.0]), scale, 0.3)
+    learner = Learner(cfg, contract(5, 0.3, cfg.hidden, MEAN, SCALE))
     a_ref, c_ref = copy.deepcopy(learner.actor), copy.deepcopy(learner.critic)
     ct_ref, at_ref = copy.deepcopy(learner.critic_targets[0]), copy.deepcopy(learner.actor_target)
     opt_a = torch.optim.Adam(a_ref.parameters(), lr=cfg.actor_lr)
@@ -207,14 +211,14 @@ def test_caps_terms_match_their_definition() -> None:
     g = torch.Generator().manual_seed(1)
     for _ in range(5):
         b = {
-            "obs": torch.randn(64, 3, generator=g),
+            "obs": torch.randn(64, 5, generator=g),
             "action": 0.3 * torch.rand(64, 1, generator=g) - 0.15,
             "reward": torch.randn(64, 1, generator=g),
-            "next_obs": torch.randn(64, 3, generator=g),
+            "next_obs": torch.randn(64, 5, generator=g),
             "terminated": torch.zeros(64, 1),
         }
         state = g.get_state()
-        eps = torch.randn(64, 3, generator=g) * torch.as_tensor(0.2 * scale, dtype=torch.float32)
+        eps = torch.randn(64, 5, generator=g) * torch.as_tensor(0.2 * scale, dtype=torch.float32)
         g.set_state(state)  # the learner draws the same perturbation
         learner.update(b, g)
         with torch.no_grad():
@@ -304,7 +308,11 @@ def test_output_folder_and_log(short_run: Path) -> None:
     assert result["updates"] == result["env_steps"] - SHORT.learning_starts
     sigmas = [float(r["noise_sigma"]) for r in rows]
     assert sigmas == sorted(sigmas, reverse=True) and SHORT.noise_end <= sigmas[-1] < 0.2
-    assert meta["n_obs"] == 5 and meta["hidden"] == [64, 64] and meta["algo"] == "pirl"
+    assert (
+        meta["actor_contract"]["n_obs"] == 5
+        and meta["actor_contract"]["hidden"] == [64, 64]
+        and meta["algo"] == "pirl"
+    )
     assert checkpoint.exists(short_run / "checkpoint")
 
 
@@ -415,7 +423,7 @@ def test_cli_trains_on_the_hfi_env_and_refuses_to_overwrite(tmp_path) -> None:
     argv += ["--learning-starts", "128", "--quiet"]
     assert main(argv) == 0
     meta = json.loads((tmp_path / "cli" / "actor.json").read_text())
-    assert meta["n_obs"] == 6 and meta["algo"] == "pirl"
+    assert meta["actor_contract"]["n_obs"] == 6 and meta["algo"] == "pirl"
     assert main(argv) == 2  # the folder holds a run: needs --resume
     assert main([*argv, "--resume"]) == 0  # a finished run resumes to the same end
     assert main([*argv, "--resume", "--obs", "paper"]) == 2  # not the run's environment

@@ -3,15 +3,18 @@ Runner's public partial reset and state snapshot."""
 
 from __future__ import annotations
 
+import json
 import math
 from fractions import Fraction
 
 import numpy as np
 import pytest
 import torch
+from contracts import contract
 
 from pirlhfi.export import export_run, quantize
 from pirlhfi.sim import loop
+from pirlhfi.sim.actor_contract import CONTRACT_KEY, contract_dict
 from pirlhfi.sim.ctrl_pars import CtrlPars
 from pirlhfi.sim.errors import ModelFileError, ParameterError
 from pirlhfi.sim.fw_ref import ctrl, mlp, vh_law
@@ -36,7 +39,7 @@ def _actor(n_obs: int) -> Actor:
     tanh stays mostly unsaturated; with V_h as input, two hidden units carry ±(V_h − 2.25 V)
     to the output, so V_h is held mid-range instead of running into a clip."""
     torch.manual_seed(11 + n_obs)
-    a = Actor(torch.tensor(OBS_MEAN[:n_obs]), torch.tensor(OBS_SCALE[:n_obs]), 0.25, (64, 64))
+    a = Actor(contract(n_obs, 0.25, (64, 64), OBS_MEAN[:n_obs], OBS_SCALE[:n_obs]))
     l1, l2, out = a.net[0], a.net[2], a.net[4]
     with torch.no_grad():
         out.weight.mul_(0.5)
@@ -189,7 +192,7 @@ def test_policy_actor_needs_a_fitting_model(exported):
     r = Runner(PARS, loop.golden(PARS, CtrlPars(policy="actor"), 1), 0)
     with pytest.raises(ParameterError, match="status 8"):
         r.reset()
-    wide = Actor(torch.tensor(OBS_MEAN), torch.tensor(OBS_SCALE), 0.25, (ctrl.MLP_MAX_WIDTH + 2,))
+    wide = Actor(contract(6, 0.25, (ctrl.MLP_MAX_WIDTH + 2,), OBS_MEAN, OBS_SCALE))
     states = OBS_MEAN + OBS_SCALE * np.random.default_rng(0).standard_normal((500, 6))
     qw = quantize.quantize(wide, np.array(OBS_LSB), states)
     assert not ctrl.actor_ok(qw.model) and ctrl.actor_ok(q.model)
@@ -200,13 +203,13 @@ def test_policy_actor_needs_a_fitting_model(exported):
 
 
 def test_corrupt_integer_model_is_a_clear_error(exported, tmp_path):
-    _, q, _, _ = exported
-    good = actor_io.model_bytes(q.model, 2.0**-10)
+    a, q, _, _ = exported
+    good = actor_io.model_bytes(q.model, 2.0**-10, a.contract)
     (tmp_path / actor_io.MODEL_FILE).write_bytes(good[:-7])
     with pytest.raises(ModelFileError, match="not a readable"):
         actor_io.load_model(tmp_path)
     broken = q.model._replace(w_off=q.model.w_off + 1)
-    (tmp_path / actor_io.MODEL_FILE).write_bytes(actor_io.model_bytes(broken, 2.0**-10))
+    (tmp_path / actor_io.MODEL_FILE).write_bytes(actor_io.model_bytes(broken, 2.0**-10, a.contract))
     with pytest.raises(ModelFileError, match="w_off"):
         actor_io.load_model(tmp_path)
 
@@ -216,14 +219,31 @@ def test_integer_model_of_the_old_bias_format_is_refused(exported, tmp_path):
     half an output LSB off on every neuron: it is refused, naming the marker."""
     from safetensors.numpy import load, save
 
-    _, q, _, _ = exported
-    tensors = load(actor_io.model_bytes(q.model, 2.0**-10))
+    a, q, _, _ = exported
+    good = actor_io.model_bytes(q.model, 2.0**-10, a.contract)
+    tensors = load(good)
     del tensors[actor_io.BIAS_ROUNDING]
-    (tmp_path / actor_io.MODEL_FILE).write_bytes(save(tensors, metadata={"command": "delta"}))
+    meta = {CONTRACT_KEY: json.dumps(contract_dict(a.contract))}
+    (tmp_path / actor_io.MODEL_FILE).write_bytes(save(tensors, metadata=meta))
     with pytest.raises(ModelFileError, match="no bias_rounding marker"):
         actor_io.load_model(tmp_path)
-    (tmp_path / actor_io.MODEL_FILE).write_bytes(actor_io.model_bytes(q.model, 2.0**-10))
-    assert actor_io.load_model(tmp_path).command == "delta"
+    (tmp_path / actor_io.MODEL_FILE).write_bytes(good)
+    assert actor_io.load_model(tmp_path).contract == a.contract
+
+
+def test_integer_model_keeps_its_contract_and_refuses_a_file_without_one(exported, tmp_path):
+    """The contract written into the model file is read back field for field; a file without
+    one (written before the contract existed) is refused: no reader defaults the command."""
+    from safetensors.numpy import load, save
+
+    a, q, _, _ = exported
+    target = a.contract.__class__(**{**a.contract.__dict__, "command": "target"})
+    (tmp_path / actor_io.MODEL_FILE).write_bytes(actor_io.model_bytes(q.model, 2.0**-10, target))
+    assert actor_io.load_model(tmp_path).contract == target
+    tensors = load(actor_io.model_bytes(q.model, 2.0**-10, a.contract))
+    (tmp_path / actor_io.MODEL_FILE).write_bytes(save(tensors, metadata={"command": "delta"}))
+    with pytest.raises(ModelFileError, match="no actor_contract"):
+        actor_io.load_model(tmp_path)
 
 
 # ---- Runner: partial reset, per-motor initial V_h, state snapshot ------------------------------

@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from contracts import contract
 
 from pirlhfi.export import random_actor
 from pirlhfi.sim.errors import ModelFileError, ParameterError
@@ -306,7 +307,7 @@ def test_bench_on_an_export_folder(tmp_path: Path) -> None:
     from pirlhfi.train.networks import Actor
 
     torch.manual_seed(3)
-    export_run.save_actor(Actor(torch.zeros(5), torch.ones(5), 0.5, (16, 16)), tmp_path / "run")
+    export_run.save_actor(Actor(contract(5, 0.5, (16, 16))), tmp_path / "run")
     export_run.export(tmp_path / "run", tmp_path / "export")
     args = _bench_args(
         tmp_path, export=tmp_path / "export", variants=("O2", "dsp-O2"), n_inputs=1000, n_timed=8

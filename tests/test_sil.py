@@ -9,6 +9,7 @@ import json
 import numpy as np
 import pytest
 import torch
+from contracts import contract
 
 from pirlhfi.export import export_run
 from pirlhfi.sim import loop, metrics, scenarios
@@ -33,9 +34,9 @@ def mod(cbuild_dir):
 def actor_export(tmp_path_factory):
     """A small random actor exported with the firmware's observation LSBs."""
     torch.manual_seed(0)
-    mean = torch.tensor([0.0, 10.0, 100.0, 2.0, 2.0, 2.0])
-    scale = torch.tensor([5.0, 20.0, 200.0, 5.0, 5.0, 1.0])
-    actor = Actor(mean, scale, 0.3, (16, 16))
+    mean = [0.0, 10.0, 100.0, 2.0, 2.0, 2.0]
+    scale = [5.0, 20.0, 200.0, 5.0, 5.0, 1.0]
+    actor = Actor(contract(6, 0.3, (16, 16), mean, scale))
     run_dir = tmp_path_factory.mktemp("run")
     export_run.save_actor(actor, run_dir)
     out = tmp_path_factory.mktemp("exp") / "export"

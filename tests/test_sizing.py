@@ -11,6 +11,7 @@ pytest.importorskip("unicorn")
 pytest.importorskip("capstone")
 
 import torch
+from contracts import contract
 
 from pirlhfi.export import sizing
 from pirlhfi.train.actor_io import save_actor
@@ -25,7 +26,7 @@ BUDGET_CYCLES = 1800.0  # at 1 MHz: between the emulated 8-8 and 16-16 actors
 @pytest.fixture(scope="module")
 def teacher():
     torch.manual_seed(3)
-    return Actor(torch.zeros(N_OBS), torch.ones(N_OBS), dv_max=0.5, hidden=(24, 24)).eval()
+    return Actor(contract(N_OBS, 0.5, (24, 24))).eval()
 
 
 @pytest.fixture(scope="module")

@@ -23,6 +23,8 @@ import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
+from pirlhfi.sim.ctrl_pars import CtrlPars
+
 A_MIN, A_MAX = 0.5, 4.0  # V, amplitude bounds
 LOSS_LIMIT = 1.0  # V, |a - target| beyond this terminates
 LOSS_PENALTY = -10.0
@@ -41,6 +43,7 @@ class ToyAmplitudeVecEnv(VectorEnv):
         self.num_envs = num_envs
         self.lam = lam
         self.command = "delta"  # the action is a step of the amplitude
+        self.ctrl_pars = CtrlPars(vh_command="delta")
         self.horizon = horizon
         self.dv_max = dv_max
         self.obs_mean = np.array([2.25, 2.25, 0.0, 0.0, 0.0], dtype=np.float32)

@@ -4,13 +4,15 @@ Float actor (what the trainer writes), a run folder ``runs/NAME/`` holding
 - ``actor.safetensors``: ``Actor.state_dict()`` as float32 tensors: ``obs_mean`` [n_obs],
   ``obs_scale`` [n_obs], ``dv_max`` [] (V), ``net.0.weight`` [h1, n_obs], ``net.0.bias`` [h1],
   ``net.2.weight``, ``net.2.bias``, …, the last Linear with 1 output;
-- ``actor.json``: ``{"n_obs": int, "hidden": [int, ...], "dv_max": float}``.
+- ``actor.json``: ``{"actor_contract": {...}, ...}``: the actor's contract
+  (sim/actor_contract.py: command, action bound, V_h range, observation layout, LSBs and
+  normalization, hidden widths) plus what the trainer adds (algo, seed).
 A ``.safetensors`` file may be given directly; its JSON is the sibling with the same stem.
 
 Integer actor (what the export writes beside the generated C): ``actor_model.safetensors``, the
 arrays of sim/fw_ref/mlp.MlpModel under their field names (scalars as int64 [1]) plus
 ``out_lsb`` (float64 [1], V per output LSB), loaded back into the model the golden controller
-runs. Its metadata names the command kind; the tensor ``bias_rounding`` (int64 [1], 1) marks
+runs. Its metadata holds the actor contract (JSON under ``actor_contract``); the tensor ``bias_rounding`` (int64 [1], 1) marks
 the bias format: the rounding term folded into the bias (sim/fw_ref/mlp.py rounding_bias). A
 file without it (written before that format) is refused.
 """
@@ -19,12 +21,12 @@ from __future__ import annotations
 
 import hashlib
 import json
-import math
 from pathlib import Path
 from typing import NamedTuple
 
 import numpy as np
 
+from pirlhfi.sim.actor_contract import CONTRACT_KEY, ActorContract, contract_dict, read_contract
 from pirlhfi.sim.atomic import write_bytes_atomic, write_text_atomic
 from pirlhfi.sim.errors import ModelFileError
 from pirlhfi.sim.fw_ref import mlp, status
@@ -62,13 +64,12 @@ def load_actor(source: str | Path):
             raise ModelFileError(f"checkpoint file {f} does not exist")
     try:
         meta = json.loads(js.read_text(encoding="utf-8"))
-        n_obs, hidden, dv_max = int(meta["n_obs"]), [int(h) for h in meta["hidden"]], meta["dv_max"]
-        dv_max = float(dv_max)
-        command = str(meta.get("command", "delta"))
-    except (ValueError, KeyError, TypeError) as e:
-        raise ModelFileError(
-            f"{js}: expected {{'n_obs': int, 'hidden': [int, ...], 'dv_max': float}}: {e}"
-        ) from e
+    except ValueError as e:
+        raise ModelFileError(f"{js}: not valid JSON: {e}") from e
+    if not isinstance(meta, dict):
+        raise ModelFileError(f"{js}: expected a JSON object")
+    contract = read_contract(meta.get(CONTRACT_KEY), str(js))
+    n_obs, hidden = contract.n_obs, list(contract.hidden)
     raw = st.read_bytes()
     try:
         tensors = load_file(str(st))
@@ -85,10 +86,11 @@ def load_actor(source: str | Path):
             f"{st}: obs_mean has shape {tuple(tensors['obs_mean'].shape)}, actor.json says "
             f"n_obs = {n_obs}"
         )
-    if not math.isclose(float(tensors["dv_max"]), dv_max, rel_tol=1e-6):
-        raise ModelFileError(f"{st}: dv_max {float(tensors['dv_max'])} != {dv_max} in {js.name}")
+    actor = Actor(contract)
+    for k in ("obs_mean", "obs_scale", "dv_max"):
+        if not torch.equal(tensors[k], getattr(actor, k)):
+            raise ModelFileError(f"{st}: tensor {k} differs from the contract in {js.name}")
     try:
-        actor = Actor(tensors["obs_mean"], tensors["obs_scale"], dv_max, tuple(hidden), command)
         actor.load_state_dict(tensors, strict=True)
     except (ValueError, RuntimeError) as e:
         raise ModelFileError(f"{st} does not match actor.json (hidden {hidden}): {e}") from e
@@ -96,8 +98,8 @@ def load_actor(source: str | Path):
 
 
 def actor_meta(source: str | Path) -> dict:
-    """The actor.json of a run folder or .safetensors file (n_obs, hidden, dv_max, command and
-    what the trainer added: algo, seed)."""
+    """The actor.json of a run folder or .safetensors file (the contract and what the trainer
+    added: algo, seed)."""
     js = _paths(source)[1]
     try:
         return json.loads(js.read_text(encoding="utf-8"))
@@ -107,32 +109,30 @@ def actor_meta(source: str | Path) -> dict:
 
 def save_actor(actor, run_dir: str | Path, meta: dict | None = None, name: str = "actor") -> None:
     """Write ``<name>.safetensors`` + ``<name>.json`` into run_dir (the format load_actor reads;
-    name "actor" is the run's actor):
-    the tensors (normalization included) and n_obs, hidden, dv_max (V), plus the JSON-able
-    ``meta`` entries (the trainer adds algo and seed)."""
+    name "actor" is the run's actor): the tensors (normalization included) and the actor's
+    contract, plus the JSON-able ``meta`` entries (the trainer adds algo and seed)."""
     from safetensors.torch import save
 
     run_dir = Path(run_dir)
     state = {k: v.detach().contiguous() for k, v in actor.state_dict().items()}
     write_bytes_atomic(run_dir / f"{name}.safetensors", save(state))
-    info = {"n_obs": actor.n_obs, "hidden": list(actor.hidden), "dv_max": float(actor.dv_max)}
-    info["command"] = actor.command
-    info |= meta or {}
+    info = {CONTRACT_KEY: contract_dict(actor.contract)}
+    info |= {k: v for k, v in (meta or {}).items() if k != CONTRACT_KEY}
     write_text_atomic(run_dir / f"{name}.json", json.dumps(info, indent=2) + "\n")
 
 
 class IntegerActor(NamedTuple):
-    """An exported integer actor: the model, V per output LSB, and what the output commands
-    ("delta" or "target", networks.Actor)."""
+    """An exported integer actor: the model, V per output LSB, and its contract (what the
+    output commands, the observation it takes: sim/actor_contract.py)."""
 
     model: mlp.MlpModel
     out_lsb: float
-    command: str
+    contract: ActorContract
 
 
-def model_bytes(model: mlp.MlpModel, out_lsb: float, command: str = "delta") -> bytes:
-    """The integer actor as safetensors bytes (deterministic for the same model); the command
-    kind goes into the file's metadata."""
+def model_bytes(model: mlp.MlpModel, out_lsb: float, contract: ActorContract) -> bytes:
+    """The integer actor as safetensors bytes (deterministic for the same model and contract);
+    the contract goes into the file's metadata as sorted JSON."""
     from safetensors.numpy import save
 
     tensors = {}
@@ -141,7 +141,9 @@ def model_bytes(model: mlp.MlpModel, out_lsb: float, command: str = "delta") -> 
         tensors[name] = np.ascontiguousarray(arr)
     tensors["out_lsb"] = np.array([out_lsb], dtype=np.float64)
     tensors[BIAS_ROUNDING] = np.array([1], dtype=np.int64)
-    return save(tensors, metadata={"command": command})
+    return save(
+        tensors, metadata={CONTRACT_KEY: json.dumps(contract_dict(contract), sort_keys=True)}
+    )
 
 
 def load_model(path: str | Path) -> IntegerActor:
@@ -192,16 +194,13 @@ def load_model(path: str | Path) -> IntegerActor:
             f"{f}: invalid integer model: mlp.validate status {st} ({status.name(st)}), "
             f"check on {mlp.FIELDS[where]}"
         )
-    command = _command(f)
-    return IntegerActor(model, float(lsb[0]), command)
+    return IntegerActor(model, float(lsb[0]), _contract(f))
 
 
-def _command(f: Path) -> str:
-    """The command kind in a model file's metadata ("delta" when the file has none)."""
+def _contract(f: Path) -> ActorContract:
+    """The actor contract in a model file's metadata."""
     from safetensors import safe_open
 
     with safe_open(str(f), framework="np") as h:
-        command = (h.metadata() or {}).get("command", "delta")
-    if command not in ("delta", "target"):
-        raise ModelFileError(f"{f}: metadata command {command!r} is not 'delta' or 'target'")
-    return command
+        text = (h.metadata() or {}).get(CONTRACT_KEY)
+    return read_contract(text, str(f))

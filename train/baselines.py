@@ -92,7 +92,7 @@ def actor_policy(actor, base: CtrlPars, name: str, algo: str = "", training=None
             x = torch.from_numpy(obs_si(obs_vec, n_obs))
             return actor(x).numpy()[:, 0].astype(np.float64)
 
-    ctrl = base.with_changes(policy="external", vh_command=actor.command)
+    ctrl = actor.contract.ctrl(base).with_changes(policy="external")
     return Policy(name, ctrl, act, float(actor.dv_max), PAPER_ROW.get(algo, ""), training or {})
 
 
@@ -111,10 +111,10 @@ def embedded_policy(
     algo: str = "",
     training: dict | None = None,
 ) -> Policy:
-    """The integer actor inside the golden controller (policy "actor", its command kind),
-    named after its folder."""
+    """The integer actor inside the golden controller (policy "actor", its contract's command
+    settings), named after its folder."""
     model = ia.model
-    ctrl = base.with_changes(policy="actor", actor_out_lsb=ia.out_lsb, vh_command=ia.command)
+    ctrl = ia.contract.ctrl(base).with_changes(policy="actor", actor_out_lsb=ia.out_lsb)
     name = f"embedded {ALGO_LABEL.get(algo, 'actor')} [{folder.name}]"
     return Policy(name, ctrl, paper=PAPER_ROW.get(algo, ""), training=training or {}, model=model)
 

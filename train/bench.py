@@ -135,14 +135,14 @@ def _our_update_block(make_env, args: TrainBenchOptions):
     """Our update (batch sampling included) on a replay filled by the env: block(n) runs n."""
     import torch
 
-    from pirlhfi.train.ddpg import DDPGConfig, Learner
+    from pirlhfi.train.ddpg import DDPGConfig, Learner, env_contract
     from pirlhfi.train.replay import ReplayBuffer
 
     torch.set_num_threads(1)
     cfg = DDPGConfig(seed=args.seed, **PLAIN_DDPG)
     envs = make_env(args.num_envs)
     obs, _ = envs.reset(seed=args.seed)
-    learner = Learner(cfg, envs.obs_mean, envs.obs_scale, float(envs.dv_max))
+    learner = Learner(cfg, env_contract(envs, cfg.hidden))
     rb = ReplayBuffer(args.fill, obs.shape[1], 1)
     rng = np.random.default_rng(args.seed)
     for _ in range(args.fill // args.num_envs):

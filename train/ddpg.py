@@ -6,8 +6,9 @@ returns a gymnasium 1.x ``VectorEnv`` with
 - ``single_observation_space`` Box(n_obs,) float32 in SI units, ``single_action_space``
   Box(-dv_max, dv_max, (1,)) in volts (ΔV_h per 1 ms step);
 - attributes ``obs_mean``, ``obs_scale`` (numpy (n_obs,)) and ``dv_max`` (V): the Actor's
-  normalization and output bound; ``command`` ("delta" or "target"): what the action means to
-  the controller (recorded with the actor);
+  normalization and output bound; ``ctrl_pars`` (sim CtrlPars): the controller tuning the
+  action drives, whose command settings (vh_command: what the action means) go with
+  the bound and the normalization into the actor's contract (``env_contract``);
 - ``metadata["autoreset_mode"] == AutoresetMode.SAME_STEP``: an ended episode restarts in the
   same step; ``infos["final_obs"][i]`` (where ``infos["_final_obs"][i]``) is its true last obs;
 - ``infos["V_h"]`` (N,) the amplitude in V after the step; rewards (N,) per env;
@@ -61,6 +62,7 @@ import torch
 from gymnasium.vector import AutoresetMode
 from tqdm import tqdm
 
+from pirlhfi.sim.actor_contract import ActorContract
 from pirlhfi.sim.atomic import write_text_atomic
 from pirlhfi.sim.errors import ModelFileError, ParameterError
 from pirlhfi.train import checkpoint
@@ -92,18 +94,11 @@ class Learner:
     freezing), one ``torch._foreach_lerp_`` for both soft target updates.
     """
 
-    def __init__(
-        self,
-        cfg: DDPGConfig,
-        obs_mean: np.ndarray,
-        obs_scale: np.ndarray,
-        dv_max: float,
-        command: str = "delta",
-    ):
+    def __init__(self, cfg: DDPGConfig, contract: ActorContract):
         self.cfg = cfg
-        self.actor = Actor(
-            torch.as_tensor(obs_mean), torch.as_tensor(obs_scale), dv_max, cfg.hidden, command
-        )
+        if contract.hidden != tuple(cfg.hidden):
+            raise ParameterError(f"contract hidden {contract.hidden} != ddpg.hidden {cfg.hidden}")
+        self.actor = Actor(contract)
         self.critic = Critic(self.actor, cfg.hidden)
         self.critics = [self.critic] + ([Critic(self.actor, cfg.hidden)] if cfg.td3 else [])
         self.actor_target = copy.deepcopy(self.actor)
@@ -113,8 +108,8 @@ class Learner:
         self.target_params = [*self.actor_target.parameters()]
         self.target_params += [p for c in self.critic_targets for p in c.parameters()]
         self.online_params = [*self.actor_params, *self.critic_params]
-        self.dv_max = float(dv_max)
-        self.obs_scale = torch.as_tensor(obs_scale, dtype=torch.float32)
+        self.dv_max = float(contract.action_bound)
+        self.obs_scale = self.actor.obs_scale.clone()
         self.n_updates = 0
         for p in self.target_params:
             p.requires_grad_(False)
@@ -211,10 +206,19 @@ def converged(rewards: list[float], window: int, tol: float) -> bool:
     return abs(recent - before) < tol * abs(before)
 
 
+def env_contract(envs, hidden: tuple[int, ...]) -> ActorContract:
+    """The contract of an actor of ``hidden`` widths acting on ``envs`` (its controller tuning,
+    observation size, action bound and normalization)."""
+    n_obs = envs.single_observation_space.shape[0]
+    return ActorContract.make(
+        envs.ctrl_pars, n_obs, float(envs.dv_max), envs.obs_mean, envs.obs_scale, hidden
+    )
+
+
 def _check_env(envs) -> None:
     missing = [
         a
-        for a in ("obs_mean", "obs_scale", "dv_max", "command", "get_state", "set_state")
+        for a in ("obs_mean", "obs_scale", "dv_max", "ctrl_pars", "get_state", "set_state")
         if not hasattr(envs, a)
     ]
     if missing:
@@ -293,7 +297,7 @@ def train(
     n, n_obs = cfg.num_envs, envs.single_observation_space.shape[0]
     dv_max = float(envs.dv_max)
 
-    learner = Learner(cfg, envs.obs_mean, envs.obs_scale, dv_max, envs.command)
+    learner = Learner(cfg, env_contract(envs, cfg.hidden))
     rb = ReplayBuffer(cfg.buffer_size, n_obs, 1)
     idx, batch = rb.new_batch(cfg.batch_size)
 

@@ -402,6 +402,7 @@ class HfiAmplitudeEnv(gym.Env):
             self._vec.dv_max,
         )
         self.command = self._vec.command
+        self.ctrl_pars = self._vec.ctrl_pars
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         """Start a new episode (``seed`` seeds it, see HfiAmplitudeVecEnv.reset)."""

@@ -4,13 +4,16 @@ The actor maps an observation in SI units to an amplitude command in volts: a st
 (``command`` "delta", the paper's action) or the target V_h as an offset from the V_h range's
 centre ("target"; the controller approaches it at its slew rate: fw_ref/vh_law.py). Normalization
 (``(obs - obs_mean) / obs_scale``) and the output scale ``dv_max * tanh(·)`` live inside the
-module as buffers, so the exported ONNX graph and the generated C see the same numbers.
+module as buffers, so the exported ONNX graph and the generated C see the same numbers; all of
+it comes from the actor's contract (sim/actor_contract.py), which the actor carries.
 """
 
 from __future__ import annotations
 
 import torch
 from torch import nn
+
+from pirlhfi.sim.actor_contract import ActorContract
 
 
 def _mlp(n_in: int, hidden: tuple[int, ...], n_out: int) -> nn.Sequential:
@@ -23,32 +26,19 @@ def _mlp(n_in: int, hidden: tuple[int, ...], n_out: int) -> nn.Sequential:
 
 
 class Actor(nn.Module):
-    """obs (…, n_obs) in SI units -> the amplitude command (…, 1) in volts, bounded by ±dv_max;
-    ``command`` ("delta" or "target") says what the controller does with it."""
+    """obs (…, n_obs) in SI units -> the amplitude command (…, 1) in volts, bounded by
+    ±contract.action_bound; the contract (sim/actor_contract.py) says what the command means
+    (``command``: "delta" or "target") and how the observation is normalized."""
 
-    def __init__(
-        self,
-        obs_mean: torch.Tensor,
-        obs_scale: torch.Tensor,
-        dv_max: float,
-        hidden: tuple[int, ...] = (64, 64),
-        command: str = "delta",
-    ) -> None:
+    def __init__(self, contract: ActorContract) -> None:
         super().__init__()
-        if obs_mean.shape != obs_scale.shape or obs_mean.ndim != 1:
-            raise ValueError("obs_mean and obs_scale must be 1-D tensors of the same length")
-        if not bool(torch.all(obs_scale > 0)):
-            raise ValueError("obs_scale must be > 0 everywhere")
-        if not dv_max > 0:
-            raise ValueError(f"dv_max must be > 0 V, got {dv_max}")
-        if command not in ("delta", "target"):
-            raise ValueError(f"command must be 'delta' or 'target', got {command!r}")
-        self.command = command
-        self.n_obs = int(obs_mean.numel())
-        self.hidden = tuple(int(h) for h in hidden)
-        self.register_buffer("obs_mean", obs_mean.to(torch.float32).clone())
-        self.register_buffer("obs_scale", obs_scale.to(torch.float32).clone())
-        self.register_buffer("dv_max", torch.tensor(float(dv_max), dtype=torch.float32))
+        self.contract = contract
+        self.command = contract.command
+        self.n_obs = contract.n_obs
+        self.hidden = contract.hidden
+        self.register_buffer("obs_mean", torch.tensor(contract.obs_mean, dtype=torch.float32))
+        self.register_buffer("obs_scale", torch.tensor(contract.obs_scale, dtype=torch.float32))
+        self.register_buffer("dv_max", torch.tensor(contract.action_bound, dtype=torch.float32))
         self.net = _mlp(self.n_obs, self.hidden, 1)
 
     def normalize(self, obs: torch.Tensor) -> torch.Tensor:

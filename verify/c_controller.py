@@ -22,6 +22,7 @@ from types import ModuleType
 
 import numpy as np
 
+from pirlhfi.sim.actor_contract import CONTRACT_KEY, ActorContract, read_contract
 from pirlhfi.sim.ctrl_pars import CtrlPars
 from pirlhfi.sim.errors import ModelFileError
 from pirlhfi.sim.fw_ref import ctrl, mlp
@@ -55,33 +56,35 @@ class ExportedActor:
     """An export folder (``pirlhfi export``): its generated weights and manifest.
 
     prefix: the C name prefix (``<prefix>_weights.{h,c}``, ``<prefix>_model``); out_lsb: V per
-    output LSB (the controller's actor_out_lsb); n_in: observation entries (5 or 6); command:
-    what the output commands ("delta" or "target": the controller's vh_command)."""
+    output LSB (the controller's actor_out_lsb); contract: the actor contract of its manifest
+    (sim/actor_contract.py: the command, V_h range, observation layout)."""
 
     folder: Path
     prefix: str
     out_lsb: float
-    n_in: int
-    command: str = "delta"
+    contract: ActorContract
+
+    @property
+    def n_in(self) -> int:
+        """Observation entries the actor takes (5 or 6)."""
+        return self.contract.n_obs
 
     def ctrl(self, base: CtrlPars) -> CtrlPars:
-        """The controller tuning base with policy actor for this export."""
-        return base.with_changes(
-            policy="actor", actor_out_lsb=self.out_lsb, vh_command=self.command
-        )
+        """The controller tuning base with policy actor for this export (its contract's
+        command settings, its output LSB)."""
+        return self.contract.ctrl(base).with_changes(policy="actor", actor_out_lsb=self.out_lsb)
 
 
 def load_export(folder: str | Path) -> ExportedActor:
-    """Read an export folder and check it fits the firmware: one ``*_weights.c``, and input
-    LSBs equal to the controller's observation formats (formats.OBS_LSB), else
-    ModelFileError naming the entry and the --in-lsb to export with."""
+    """Read an export folder and check it fits the firmware: one ``*_weights.c``, a manifest
+    with the actor contract, and input LSBs equal to the controller's observation formats
+    (formats.OBS_LSB), else ModelFileError naming the entry and the --in-lsb to export with."""
     folder = Path(folder)
     man_path = folder / "manifest.json"
     try:
         man = json.loads(man_path.read_text(encoding="utf-8"))
         in_lsb = [float(v) for v in man["input"]["lsb_SI"]]
         out_lsb = float(man["output"]["lsb_V"])
-        command = str(man["output"].get("command", "delta"))
     except (OSError, ValueError, KeyError, TypeError) as e:
         raise ModelFileError(f"{man_path}: not a readable export manifest ({e})") from e
     weights = sorted(folder.glob("*_weights.c"))
@@ -96,7 +99,10 @@ def load_export(folder: str | Path) -> ExportedActor:
             f"{folder}: input LSBs {in_lsb} are not the firmware's observation formats {want}",
             hint="export with --in-lsb " + ",".join(repr(v) for v in want),
         )
-    return ExportedActor(folder, weights[0].name[: -len("_weights.c")], out_lsb, n_in, command)
+    contract = read_contract(man.get(CONTRACT_KEY), str(man_path))
+    if contract.n_obs != n_in:
+        raise ModelFileError(f"{man_path}: contract n_obs {contract.n_obs} != {n_in} inputs")
+    return ExportedActor(folder, weights[0].name[: -len("_weights.c")], out_lsb, contract)
 
 
 def build_ctrl(
