@@ -75,15 +75,10 @@ def test_builtin_policies_stay_within_their_bounds(spec):
 
 
 def _save_actor(actor, folder, algo="pirl"):
-    from safetensors.torch import save_file
+    from pirlhfi.train.actor_io import save_actor
 
     folder.mkdir(parents=True, exist_ok=True)
-    save_file(
-        {k: v.contiguous() for k, v in actor.state_dict().items()}, folder / "actor.safetensors"
-    )
-    meta = {"n_obs": actor.n_obs, "hidden": list(actor.hidden), "dv_max": float(actor.dv_max)}
-    meta["algo"] = algo
-    (folder / "actor.json").write_text(json.dumps(meta))
+    save_actor(actor, folder, {"algo": algo})
 
 
 def test_float_actor_policy_is_bounded_and_drives_the_external_input(tmp_path, make_actor):

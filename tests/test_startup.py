@@ -311,6 +311,7 @@ def test_new_scenario_on_the_emulated_cortex_m4(tmp_path):
     state byte and duty equal to the golden model's after every tick."""
     import shutil
 
+    from pirlhfi.sim.scenario_run import upset_tick
     from pirlhfi.verify.pil_isr import lockstep_arm, scenario_inputs
 
     if shutil.which("arm-none-eabi-gcc") is None:
@@ -319,7 +320,7 @@ def test_new_scenario_on_the_emulated_cortex_m4(tmp_path):
     for name, duration in (("start_195deg_50%Tn", 0.1), ("lockloss_50rpm_50%Tn", 1.1)):
         sc = next(c for s in sets for c in s.scenarios if c.name == name)
         cfg, ins = scenario_inputs(DSAT, CtrlPars(), sc, duration)
-        up = None if sc.upset is None else (round(sc.upset[0] / DSAT.timing.T_s), sc.upset[1])
+        up = None if sc.upset is None else (upset_tick(DSAT, sc), sc.upset[1])
         res = lockstep_arm(cfg, ins, tmp_path / "pil", upset=up)
         assert res["status"] == 0 and res["mismatches"] == 0, res
         if up is not None:  # the replay is the recorded run: the same detection happened

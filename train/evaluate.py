@@ -20,10 +20,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from pirlhfi.sim import loop, profiles, scenarios
+from pirlhfi.sim import loop, scenarios
 from pirlhfi.sim.errors import ParameterError
 from pirlhfi.sim.metrics import event_response, settle_index, summarize
 from pirlhfi.sim.params import SimPars
+from pirlhfi.sim.scenario_run import ScenarioRun
 from pirlhfi.sim.scenarios import ScenarioSet
 from pirlhfi.train import reward as rw
 from pirlhfi.train.baselines import Policy
@@ -98,34 +99,24 @@ def run_policy(
     rp = rp or rw.RewardPars()
     sc = sset.scenarios
     n = len(sc)
-    T_s, n_slow = pars.timing.T_s, pars.timing.n_slow
-    steps = math.floor(sset.duration / (T_s * n_slow) + 0.5)
-    t = np.arange(steps * n_slow) * T_s
-    w_ref = np.stack([profiles.parse(s.speed).at(t) for s in sc], axis=1)
-    load = np.stack([profiles.parse(s.load).at(t) for s in sc], axis=1)
-    overrides = scenarios.plant_overrides(pars, sc)
-    runner = loop.Runner(pars, loop.golden(pars, policy.ctrl, n, policy.model), seed, overrides)
-    runner.reset(theta_e=np.radians([s.theta0_deg for s in sc]))
-    upsets = {}
-    for j, s in enumerate(sc):
-        if s.upset is not None:
-            upsets.setdefault(round(s.upset[0] / (T_s * n_slow)), []).append((j, s.upset[1]))
+    n_slow = pars.timing.n_slow
+    ctrl = loop.golden(pars, policy.ctrl, n, policy.model)
+    run = ScenarioRun(pars, ctrl, sc, sset.duration, seed)
+    if run.n_ticks % n_slow:
+        raise ParameterError(f"evaluate: duration {sset.duration} s is not whole 1 ms steps")
     obs = np.zeros((n, 6), dtype=np.int16)
     parts = []
-    it = range(steps)
+    it = range(run.n_ticks // n_slow)
     if progress:
         from tqdm import tqdm
 
         it = tqdm(it, desc=f"{policy.name} seed {seed}", unit="ms", leave=False)
-    for k in it:
-        for j, angle in upsets.get(k, []):
-            loop.upset_estimate(runner.controller, np.arange(n) == j, angle)
+    for _ in it:
         dvh = 0.0
         if policy.act is not None:
-            runner.observation(obs)
+            run.runner.observation(obs)
             dvh = np.clip(policy.act(obs), -policy.dv_max, policy.dv_max)
-        sl = slice(k * n_slow, (k + 1) * n_slow)
-        parts.append(runner.advance(n_slow, w_ref[sl], load[sl], dvh))
+        parts.append(run.advance(n_slow, dvh))
     trace = loop.concat(parts)
     keep = set(figure_scenarios(sset))
     rows, traces = [], {}
@@ -137,6 +128,7 @@ def run_policy(
         row |= mean_cost(one, pp, rp, sset.settle_s)
         row["lost"] = bool(row["lock_losses"] > 0)
         if s.event_s is not None:
+            T_s = pars.timing.T_s
             dev, rec = event_response(one["w_m"], one["w_ref"], pars.motor.n_p, T_s, s.event_s)
             row["event_deviation_rpm"], row["event_recovery_ms"] = dev, rec and 1e3 * rec
         rows.append(row)

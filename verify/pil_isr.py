@@ -1,7 +1,7 @@
 """The ISR (fw_ctrl_step) on an emulated Cortex-M4 in lock-step with the golden model.
 
-``episode_inputs`` records the controller inputs of a closed-loop episode of the golden
-controller on the plant; ``measure_tick`` cross-builds the controller, runs every tick of it in
+``scenario_inputs`` records the controller inputs of a scenario run by the golden controller on
+the plant (sim/scenario_run.py), ``episode_inputs`` those of the latency episode; ``measure_tick`` cross-builds the controller, runs every tick of it in
 Unicorn, compares the duties and every state byte with the golden model after every tick, and
 costs each traced tick with the cycle model: worst case over all ticks, the slow-task ticks and
 the others.
@@ -9,16 +9,16 @@ the others.
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import numpy as np
 
-from pirlhfi.sim import loop, profiles, scenarios
+from pirlhfi.sim import loop, scenarios
 from pirlhfi.sim.ctrl_pars import CtrlPars
 from pirlhfi.sim.errors import ModelFileError, ParameterError
 from pirlhfi.sim.fw_ref import ctrl, mlp, status
 from pirlhfi.sim.params import SimPars
+from pirlhfi.sim.scenario_run import ScenarioRun
 from pirlhfi.verify.cycles import BANDS, CycleModel
 from pirlhfi.verify.firmware import ctrl_sources, firmware_dir
 from pirlhfi.verify.lockstep import golden_run
@@ -30,43 +30,36 @@ __all__ = ["episode_inputs", "field_bytes", "lockstep_arm", "measure_tick", "sce
 def episode_inputs(
     n_ticks: int, seed: int, ctrl_pars: CtrlPars | None = None
 ) -> tuple[np.ndarray, np.ndarray, float]:
-    """A closed-loop episode of the golden controller on the plant (sim/loop.py, default
-    SimPars, ctrl_pars or the default CtrlPars: start-up pulses, lock-loss detector and
-    handover on; no actor in the loop): speed ramp 0 -> 250 rpm over the first half (into the
-    handover band), 5 N·m load from 30 %. Returns (cfg record, ctrl_in_t of every tick, T_s
-    in s)."""
+    """A closed-loop episode of the golden controller on the plant (default SimPars,
+    ctrl_pars or the default CtrlPars: start-up pulses, lock-loss detector and handover on;
+    no actor in the loop): speed ramp 0 -> 250 rpm over the first half (into the handover
+    band), 5 N·m load from 30 %. Returns (cfg record, ctrl_in_t of every tick, T_s in s)."""
     pars = SimPars()
-    runner = loop.Runner(pars, loop.golden(pars, ctrl_pars or CtrlPars()), seed)
-    runner.reset()
-    ins = np.zeros(n_ticks, dtype=ctrl.ctrl_in_t)
-    for k in range(n_ticks):
-        w_ref = 250.0 * min(1.0, 2.0 * k / n_ticks)
-        runner.advance(1, w_ref, 5.0 if k >= 0.3 * n_ticks else 0.0, record=False)
-        ins[k] = runner.controller.ins[0]
-    return runner.controller.cfgs[:1].copy(), ins, pars.timing.T_s
+    T = n_ticks * pars.timing.T_s
+    sc = scenarios.Scenario("episode", "custom", f"ramp:0:{T / 2!r}:0:250", f"step:{0.3 * T!r}:0:5")
+    cfg, ins = scenario_inputs(pars, ctrl_pars or CtrlPars(), sc, T, seed)
+    return cfg, ins, pars.timing.T_s
 
 
 def scenario_inputs(
-    pars: SimPars, ctrl_pars: CtrlPars, sc: scenarios.Scenario, duration: float, seed: int = 0
+    pars: SimPars,
+    ctrl_pars: CtrlPars,
+    sc: scenarios.Scenario,
+    duration: float,
+    seed: int = 0,
+    model: mlp.MlpModel | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """The controller inputs of an evaluation scenario (its profiles, plant factors, start
-    angle and estimate upset) run by the golden controller on the plant for duration s:
-    (cfg record, ctrl_in_t of every tick). A replay (lockstep_arm) applies the same upset at
-    the same tick (round(upset_s / T_s))."""
-    runner = loop.Runner(pars, loop.golden(pars, ctrl_pars), seed,
-                         scenarios.plant_overrides(pars, [sc]))  # fmt: skip
-    runner.reset(theta_e=math.radians(sc.theta0_deg))
-    n = round(duration / pars.timing.T_s)
-    t = np.arange(n) * pars.timing.T_s
-    w, load = profiles.parse(sc.speed).at(t), profiles.parse(sc.load).at(t)
-    k_up = -1 if sc.upset is None else round(sc.upset[0] / pars.timing.T_s)
-    ins = np.zeros(n, dtype=ctrl.ctrl_in_t)
-    for k in range(n):
-        if k == k_up:
-            loop.upset_estimate(runner.controller, np.ones(1, dtype=bool), sc.upset[1])
-        runner.advance(1, w[k], load[k], record=False)
-        ins[k] = runner.controller.ins[0]
-    return runner.controller.cfgs[:1].copy(), ins
+    """The controller inputs of a scenario run by the golden controller (with the actor
+    ``model``, if any) on the plant for duration s, through sim/scenario_run.py (profiles,
+    plant factors, start angle, estimate upset): (cfg record, ctrl_in_t of every tick). A
+    replay (lockstep_arm) applies the upset before the same tick (scenario_run.upset_tick)."""
+    golden = loop.golden(pars, ctrl_pars, 1, model)
+    run = ScenarioRun(pars, golden, [sc], duration, seed)
+    ins = np.zeros(run.n_ticks, dtype=ctrl.ctrl_in_t)
+    for k in range(run.n_ticks):
+        run.advance(1, record=False)
+        ins[k] = golden.ins[0]
+    return golden.cfgs[:1].copy(), ins
 
 
 def field_bytes(dtype: np.dtype) -> np.ndarray:

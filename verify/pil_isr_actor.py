@@ -1,15 +1,19 @@
 """The whole ISR with the embedded actor on the emulated Cortex-M4, in lock-step with the host C
 and the golden model; worst-case inputs and the branch coverage of the traced ticks.
 
-``scenario_inputs`` records the controller inputs of every tick of one evaluation scenario
-(sim/scenarios.py) run by the golden controller with the actor in the closed loop (sim/loop.py).
+verify/pil_isr.py ``scenario_inputs`` records the controller inputs of every tick of one
+scenario (sim/scenarios.py) run by the golden controller with the actor in the closed loop
+(sim/scenario_run.py: profiles, start angle, estimate upset, as SIL runs it). The replay feeds
+those inputs alone: an estimate upset (the provoked lock loss of the range set) is not applied
+again, so after it the C and the golden model are compared on the recorded inputs, not on the
+recorded loop's states.
 ``IsrBuild`` cross-builds fw_ctrl_step with the export's weights (portable or the SMLAD kernel);
 ``replay`` runs a sequence of inputs through it in Unicorn, one ``fw_ctrl_step`` call per tick,
 and compares the duties and every state byte with the golden model after every tick (the same
 inputs through the host C are compared by lockstep.lockstep_inputs); each traced tick is costed
 by the cycle model (verify/cycles.py) and its executed blocks are kept for the coverage.
 Since the controller is deterministic, equal states and duties on every tick of the recorded
-inputs is the same as equality in the closed loop.
+inputs is the same as equality in the closed loop (up to such an upset).
 
 ``worst_case_inputs`` makes the inputs that drive the branches a benign episode leaves alone:
 uniformly fuzzed ADC codes (every current the 16-bit ADC can report), a speed reference
@@ -33,7 +37,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pirlhfi.sim import loop, scenarios
+from pirlhfi.sim import scenarios
 from pirlhfi.sim.ctrl_pars import CtrlPars, build_cfgs
 from pirlhfi.sim.errors import ModelFileError, ParameterError
 from pirlhfi.sim.fw_ref import ctrl, mlp, status
@@ -43,7 +47,7 @@ from pirlhfi.verify.cycles import BANDS, CycleModel
 from pirlhfi.verify.firmware import ctrl_sources, firmware_dir
 from pirlhfi.verify.lockstep import golden_run
 from pirlhfi.verify.pil import OPT_VARIANTS, Pil, PilError, cross_build
-from pirlhfi.verify.pil_isr import field_bytes
+from pirlhfi.verify.pil_isr import field_bytes, scenario_inputs
 
 __all__ = [
     "IsrBuild",
@@ -52,45 +56,8 @@ __all__ = [
     "coverage_markdown",
     "executed_functions",
     "replay",
-    "scenario_inputs",
     "worst_case_inputs",
 ]
-
-
-class _Recorder:
-    """A loop controller that runs a golden controller and keeps every tick's ctrl_in_t."""
-
-    def __init__(self, inner: loop.GoldenController) -> None:
-        self.inner = inner
-        self.n, self.cfgs, self.states = inner.n, inner.cfgs, inner.states
-        self.ins: list[np.ndarray] = []
-
-    def init(self, mask: np.ndarray) -> np.ndarray:
-        return self.inner.init(mask)
-
-    def tick(self, adc, w_ref, cmd, duty) -> None:
-        self.inner.tick(adc, w_ref, cmd, duty)
-        self.ins.append(self.inner.ins[:1].copy())
-
-    def load_states(self, raw: np.ndarray) -> None:
-        self.inner.load_states(raw)
-
-
-def scenario_inputs(
-    pars: SimPars,
-    ctrl_pars: CtrlPars,
-    model: mlp.MlpModel,
-    scenario: scenarios.Scenario,
-    duration: float,
-    seed: int = 0,
-) -> tuple[np.ndarray, np.ndarray]:
-    """The golden controller with the actor ``model`` on the plant over one scenario for
-    duration s: (cfg record, ctrl_in_t of every tick)."""
-    rec = _Recorder(loop.golden(pars, ctrl_pars, 1, model))
-    over = scenarios.plant_overrides(pars, [scenario])
-    loop.run(pars, rec, scenario.speed, scenario.load, duration, seed=seed, record=False,
-             plant_overrides=over)  # fmt: skip
-    return rec.cfgs[:1].copy(), np.concatenate(rec.ins)
 
 
 def worst_case_inputs(
@@ -345,13 +312,15 @@ def run_suite(
     worst_ticks: int = 2000,
     seed: int = 0,
     pars: SimPars | None = None,
+    base: CtrlPars | None = None,
     progress: bool = True,
 ) -> tuple[dict, str]:
     """Every actor x scenario x build: the scenario's inputs recorded from the golden closed
     loop (duration s), through the host C (lockstep.lockstep_inputs) and the ARM build
     (``replay``) against the golden model, every tick; the first ``traced_ticks`` of each
     traced for cycles and coverage; then ``worst_ticks`` of ``worst_case_inputs`` per actor and
-    build, all traced. Returns (result dict, coverage Markdown of the first actor's first
+    build, all traced. pars / base: the plant and the controller tuning (default SimPars(),
+    CtrlPars()), the actor's contract applied to base. Returns (result dict, coverage Markdown of the first actor's first
     build over all its traced ticks)."""
     from tqdm import tqdm
 
@@ -365,14 +334,14 @@ def run_suite(
     for name, exp in actors.items():
         mod = build_ctrl(build_dir / "cffi", actor=exp)
         model = mlp_model_from_c(mod, actor_pointer(mod, exp))
-        cp = exp.ctrl(CtrlPars())
+        cp = exp.ctrl(base or CtrlPars())
         builds = {v: IsrBuild.make(exp, v, build_dir) for v in variants}
         entry: dict = {"folder": str(exp.folder), "sizes": [int(s) for s in model.sizes],
                        "acc64": [int(a) for a in model.acc64], "scenarios": {},
                        "worst_case": {}, "builds": {v: b.cflags for v, b in builds.items()}}  # fmt: skip
         traced: dict[str, list[ReplayResult]] = {v: [] for v in variants}
         for sc in tqdm(chosen, desc=f"PIL ISR {name}", unit="scenario", disable=not progress):
-            cfg, ins = scenario_inputs(pars, cp, model, sc, duration, seed)
+            cfg, ins = scenario_inputs(pars, cp, sc, duration, seed, model)
             host = lockstep_inputs(mod, cfg, ins, exp)
             row: dict = {"ticks": len(ins), "slow_ticks": int(np.ceil(len(ins) / int(cfg["n_slow"][0]))),
                          "host_c_mismatch": None if host.mismatch is None else str(host.mismatch)}  # fmt: skip

@@ -1,8 +1,9 @@
 """Software in the loop: the closed loop of sim/loop.py with the C controller in it.
 
 ``sil_controller`` makes the C controller (c_controller.CController), wrapped in a
-lockstep.Lockstep with the golden model unless ``lockstep=False``; ``run`` / ``run_scenario``
-drive it through ``loop.run`` (the very loop of the golden runs, the same trace keys);
+lockstep.Lockstep with the golden model unless ``lockstep=False``; ``run_scenario`` drives it
+through sim/scenario_run.py (the very loop of the golden runs and the evaluation, the same trace
+keys), ``run`` through an ad-hoc scenario of a speed and a load profile;
 ``run_scenarios`` is `pirlhfi sil`: every chosen evaluation scenario, its files (the files of
 `pirlhfi simulate`) and sil.json.
 """
@@ -22,6 +23,7 @@ from pirlhfi.sim import loop, scenarios, trace
 from pirlhfi.sim.atomic import write_text_atomic
 from pirlhfi.sim.ctrl_pars import CtrlPars, build_cfgs
 from pirlhfi.sim.params import SimPars
+from pirlhfi.sim.scenario_run import ScenarioRun
 from pirlhfi.verify.c_controller import CController, ExportedActor
 from pirlhfi.verify.lockstep import Lockstep, Mismatch
 
@@ -91,45 +93,6 @@ class SilResult:
     n_ticks: int
 
 
-def run(
-    mod: ModuleType,
-    pars: SimPars,
-    ctrl_pars: CtrlPars | None,
-    speed_profile,
-    load_profile,
-    duration: float,
-    seed: int = 0,
-    record: bool = True,
-    plant_overrides: dict | None = None,
-    theta_e0: float = 0.0,
-    actor: ExportedActor | None = None,
-    lockstep: bool = True,
-    progress: bool = False,
-    upset: tuple[float, float] | None = None,
-) -> SilResult:
-    """One scenario in SIL (one motor), the arguments as loop.run's; the same trace."""
-    controller = sil_controller(mod, pars, ctrl_pars, 1, actor, lockstep)
-    t0 = time.perf_counter()
-    tr, _ = loop.run(
-        pars, controller, speed_profile, load_profile, duration, seed=seed, record=record,
-        plant_overrides=plant_overrides, theta_e0=theta_e0, progress=progress, desc="SIL",
-        upset=upset,
-    )  # fmt: skip
-    mismatch = first_mismatch(controller)
-    wall = time.perf_counter() - t0
-    c = _c_part(controller)
-    K = round(duration / pars.timing.T_s)
-    return SilResult(
-        tr,
-        mismatch,
-        latency_stats(c.tick_ns),
-        latency_stats(c.slow_ns),
-        latency_stats(c.actor_ns),
-        K * pars.timing.T_s / wall,
-        K,
-    )
-
-
 def run_scenario(
     mod: ModuleType,
     pars: SimPars,
@@ -142,14 +105,48 @@ def run_scenario(
     record: bool = True,
     progress: bool = False,
 ) -> SilResult:
-    """An evaluation scenario (sim/scenarios.Scenario) in SIL for duration s: its profiles,
-    plant factors, start angle and estimate upset."""
-    over = scenarios.plant_overrides(pars, [scenario])
-    return run(
-        mod, pars, ctrl_pars, scenario.speed, scenario.load, duration, seed=seed, record=record,
-        plant_overrides=over, theta_e0=math.radians(scenario.theta0_deg), actor=actor,
-        lockstep=lockstep, progress=progress, upset=scenario.upset,
-    )  # fmt: skip
+    """One scenario (sim/scenarios.Scenario: profiles, plant factors, start angle, estimate
+    upset) in SIL for duration s, driven by sim/scenario_run.py as every scenario is."""
+    controller = sil_controller(mod, pars, ctrl_pars, 1, actor, lockstep)
+    t0 = time.perf_counter()
+    run = ScenarioRun(pars, controller, [scenario], duration, seed)
+    tr = run.drive(record, progress, "SIL")
+    mismatch = first_mismatch(controller)
+    wall = time.perf_counter() - t0
+    c = _c_part(controller)
+    K = run.n_ticks
+    return SilResult(
+        tr,
+        mismatch,
+        latency_stats(c.tick_ns),
+        latency_stats(c.slow_ns),
+        latency_stats(c.actor_ns),
+        K * pars.timing.T_s / wall,
+        K,
+    )
+
+
+def run(
+    mod: ModuleType,
+    pars: SimPars,
+    ctrl_pars: CtrlPars | None,
+    speed: str | float,
+    load: str | float,
+    duration: float,
+    seed: int = 0,
+    record: bool = True,
+    theta_e0: float = 0.0,
+    actor: ExportedActor | None = None,
+    lockstep: bool = True,
+    progress: bool = False,
+) -> SilResult:
+    """One motor in SIL with a speed reference (rpm) and load (N·m) profile (sim/profiles.py
+    strings or numbers) from the electrical angle theta_e0 (rad): ``run_scenario`` of that
+    ad-hoc scenario."""
+    sc = scenarios.Scenario(
+        "sil", "custom", str(speed), str(load), theta0_deg=math.degrees(theta_e0)
+    )
+    return run_scenario(mod, pars, ctrl_pars, sc, duration, seed, actor, lockstep, record, progress)
 
 
 def run_scenarios(

@@ -27,6 +27,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="ARM build: O2, O3, O3-unroll, dsp-<same> (default dsp-O3-unroll, O2)")  # fmt: skip
     parser.add_argument("--traced-ticks", type=int, default=300, help="ticks costed per scenario")
     parser.add_argument("--worst-ticks", type=int, default=2000, help="worst-case ticks per build")
+    parser.add_argument("--preset", default="table1",
+                        help="preset name or TOML file: plant, controller, scenarios (as `pirlhfi sil`)")  # fmt: skip
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--build-dir", default="build/pil", help="cache folder of the C builds")
     parser.add_argument("--out", required=True, help="output directory")
@@ -38,11 +40,9 @@ def run(args: argparse.Namespace) -> int:
     import os
     from pathlib import Path
 
-    from pirlhfi.commands.sil import exported_actor
-    from pirlhfi.sim import scenarios
+    from pirlhfi.commands.sil import exported_actor, scenario_setup
     from pirlhfi.sim.atomic import write_text_atomic
     from pirlhfi.sim.errors import ParameterError
-    from pirlhfi.sim.params import SimPars
     from pirlhfi.verify.pil_isr_actor import run_suite
 
     if args.traced_ticks < 1 or args.worst_ticks < 1:
@@ -53,12 +53,12 @@ def run(args: argparse.Namespace) -> int:
     for k, src in enumerate(args.sources):
         exp = exported_actor(src, out / f"export_{k}")
         actors[f"{Path(src).name}"] = exp
-    pars = SimPars()
-    chosen = scenarios.select(pars, args.scenario)
+    cfg, chosen = scenario_setup(args.preset, args.scenario)
     duration = args.duration or chosen.duration
     variants = tuple(args.variant or ("dsp-O3-unroll", "O2"))
     res, cov = run_suite(actors, list(chosen.scenarios), duration, variants, Path(args.build_dir),
-                         args.traced_ticks, args.worst_ticks, args.seed, pars)  # fmt: skip
+                         args.traced_ticks, args.worst_ticks, args.seed, cfg.pars, cfg.ctrl)  # fmt: skip
+    res["preset"] = args.preset
     res["scenario_set"] = args.scenario or ["quick"]
     res["load_avg"] = list(os.getloadavg())
     write_text_atomic(out / "pil_isr.json", json.dumps(res, indent=2, sort_keys=True) + "\n")

@@ -54,18 +54,26 @@ def exported_actor(source, out):
     return load_export(dest)
 
 
+def scenario_setup(preset: str, names: list[str] | None):
+    """What `pirlhfi sil` and `pirlhfi pil` run their scenarios with: (the run configuration of
+    the preset, the chosen scenario set: scenarios.select with the preset's plant and
+    controller)."""
+    from pirlhfi import config
+    from pirlhfi.sim import scenarios
+
+    cfg = config.load(preset)
+    return cfg, scenarios.select(cfg.pars, names, cfg.ctrl)
+
+
 def run(args: argparse.Namespace) -> int:
     """Run the scenarios in SIL, write traces, metrics and sil.json; print the summary."""
     import json
 
-    from pirlhfi import config
-    from pirlhfi.sim import scenarios
     from pirlhfi.sim.errors import ParameterError
     from pirlhfi.verify import sil
     from pirlhfi.verify.c_controller import build_ctrl
 
-    cfg = config.load(args.preset)
-    sset = scenarios.select(cfg.pars, args.scenario, cfg.ctrl)
+    cfg, sset = scenario_setup(args.preset, args.scenario)
     duration = sset.duration if args.duration is None else args.duration
     if not (duration > sset.settle_s or args.duration is not None):
         raise ParameterError(f"--duration ({duration} s) must be longer than {sset.settle_s} s")

@@ -84,13 +84,14 @@ def pil_check(pars, ctrl, seed: int, build_dir) -> dict:
     from pathlib import Path
 
     from pirlhfi.sim import scenarios
+    from pirlhfi.sim.scenario_run import upset_tick
     from pirlhfi.verify.pil_isr import lockstep_arm, scenario_inputs
 
     out = {}
     for sset in (scenarios.start(pars, ctrl), scenarios.speed_range(pars, ctrl)):
         for sc in sset.scenarios:
             cfg, ins = scenario_inputs(pars, ctrl, sc, sset.duration, seed)
-            up = None if sc.upset is None else (round(sc.upset[0] / pars.timing.T_s), sc.upset[1])
+            up = None if sc.upset is None else (upset_tick(pars, sc), sc.upset[1])
             out[sc.name] = lockstep_arm(cfg, ins, Path(build_dir or "build/pil"), upset=up)
     return out
 
