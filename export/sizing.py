@@ -1,15 +1,24 @@
-"""Budget-driven actor sizing: distil a trained actor into smaller ones, keep the largest that fits.
+"""Budget-driven actor sizing: distil a trained actor into smaller ones, export the smallest that
+fits the budget and costs what its teacher costs.
 
-Each candidate (two hidden layers of the same width, ``CANDIDATES``) is a student Actor with the
-teacher's input normalization and dv_max, fitted by supervised regression (Adam, seeded, MSE in
-V) to the teacher's ΔV_h output on recorded states. Its quantized C (the export path:
-export/quantize.py, export/codegen.py) is cross-built as ``VARIANT`` and run in the emulator
-(verify/pil_actor.py ``measure_actor``): the worst case over the timed inputs, central band,
-is its cost. The largest candidate whose cycles fit ``budget_us * clock_mhz`` is exported; the
-table (hidden sizes, cycles, µs, distillation RMS error, optional quick-evaluation mean cost J,
-the teacher included) goes into the manifest's ``sizing`` section and ``sizing.md``.
+Each candidate (two hidden layers of the same width, ``CANDIDATES``) is a student Actor with its
+teacher's contract (sim/actor_contract.py: command, action bound, observation layout and
+normalization; ``with_hidden``), fitted by supervised regression (Adam, seeded, MSE in V) to the
+teacher's output on recorded states, then, given a ``rollout`` (states the environment visits
+under an actor), by DAgger: ``dagger_rounds`` times the student is rolled out in closed loop,
+the states it visits are labelled by the teacher, aggregated with the earlier ones and the
+student refitted (warm start), so it learns the teacher's answer where its own errors take it.
+Its quantized C (the export path: export/quantize.py, export/codegen.py) is cross-built as
+``VARIANT`` and run in the emulator (verify/pil_actor.py ``measure_actor``): the worst case over
+the timed inputs, central band, is its latency.
 
-When no candidate fits, ``NoFitError`` (exit code 1) names the smallest candidate's cycles.
+Choice: with a plant to evaluate on (``pars``), every candidate that fits ``budget_us *
+clock_mhz`` and the teacher run as deployed (the integer actor inside the golden controller,
+quantized on the same states) on the quick scenario suite (``COST_SEEDS`` noise seeds); the
+smallest fitting candidate whose mean cost J is at most (1 + ``tol``) × the teacher's is
+exported (``NoFitError`` with the table when none is). Without a plant, the largest that fits
+(by cycles alone, marked so). The table (hidden sizes, cycles, µs, distillation RMS error, mean
+cost J, the teacher included) goes into the manifest's ``sizing`` section and ``sizing.md``.
 """
 
 from __future__ import annotations
@@ -23,6 +32,9 @@ import numpy as np
 from pirlhfi.sim.errors import ParameterError, PirlhfiError
 
 CANDIDATES = (8, 16, 24, 32, 48)  # hidden width per layer, 2 layers
+COST_SEEDS = (0, 1)  # noise seeds of the closed-loop cost of each candidate
+TOL = 0.01  # a student may cost at most 1 % more than its teacher
+DAGGER_ROUNDS = 3  # rollouts of each student in the training env (the pipeline's)
 VARIANT = "dsp-O3-unroll"  # the fastest exact build of the latency bench
 BAND = "central"
 
@@ -33,27 +45,50 @@ class NoFitError(PirlhfiError):
     exit_code = 1
 
 
-def distil(teacher, hidden: tuple[int, ...], states: np.ndarray, steps: int = 3000, seed: int = 0):
-    """A student Actor of ``hidden`` sizes regressed on the teacher's ΔV_h (V) over states (SI,
-    [N, n_obs]); Adam lr 3e-3, batches of 256, seeded. Returns (student, RMS error in V over
-    states). Runs on one thread (small batches: more threads only contend)."""
+def distil(
+    teacher,
+    hidden: tuple[int, ...],
+    states: np.ndarray,
+    steps: int = 3000,
+    seed: int = 0,
+    rollout=None,
+    dagger_rounds: int = 0,
+):
+    """A student Actor of ``hidden`` sizes (the teacher's contract) regressed on the teacher's
+    output (V) over states (SI, [N, n_obs]); Adam lr 3e-3, batches of 256, seeded; then
+    ``dagger_rounds`` DAgger rounds on ``rollout(student)`` (SI states the student visits),
+    aggregated. Returns (student, RMS error in V over all states it was fitted on). Runs on
+    one thread (small batches: more threads only contend)."""
     import torch
 
+    if dagger_rounds and rollout is None:
+        raise ParameterError("distil: DAgger rounds need a rollout")
     threads = torch.get_num_threads()
     torch.set_num_threads(1)
     try:
-        return _fit(teacher, hidden, states, steps, seed)
+        student, rms = _fit(teacher, hidden, states, steps, seed, None)
+        data = np.asarray(states, dtype=np.float64)
+        for r in range(dagger_rounds):
+            torch.set_num_threads(threads)
+            visited = np.asarray(rollout(student), dtype=np.float64)
+            torch.set_num_threads(1)
+            data = np.concatenate([data, visited])
+            student, rms = _fit(teacher, hidden, data, steps, seed + 1 + r, student)
+        return student, rms
     finally:
         torch.set_num_threads(threads)
 
 
-def _fit(teacher, hidden, states, steps, seed):
+def _fit(teacher, hidden, states, steps, seed, init):
+    import copy
+
     import torch
 
     from pirlhfi.train.networks import Actor
 
     torch.manual_seed(seed)
-    student = Actor(teacher.contract.with_hidden(hidden))
+    student = Actor(teacher.contract.with_hidden(hidden)) if init is None else copy.deepcopy(init)
+    student.train()
     x = torch.from_numpy(np.asarray(states, dtype=np.float32))
     with torch.no_grad():
         y = teacher(x)
@@ -111,11 +146,13 @@ def size(
     in_lsb=None,
     opts=None,
     progress: bool = False,
+    rollout=None,
+    dagger_rounds: int = 0,
 ) -> tuple[dict, list[dict]]:
-    """Distil and measure every candidate and the teacher; returns (students by hidden tuple,
-    table rows ``{"hidden", "cycles", "us", "fits", "rms_error_V", "teacher"}``, smallest first,
-    the teacher last; the largest fitting student's row has ``"chosen": True``). NoFitError when
-    none fits."""
+    """Distil (``distil``, with DAgger when rollout is given) and measure every candidate and the
+    teacher; returns (students by hidden tuple, table rows ``{"hidden", "cycles", "us", "fits",
+    "rms_error_V", "teacher"}``, smallest first, the teacher last). NoFitError when no
+    candidate fits the budget."""
     from tqdm import tqdm
 
     from pirlhfi.export.export_run import default_in_lsb
@@ -128,7 +165,7 @@ def size(
     budget = budget_us * clock_mhz
     rows, students = [], {}
     for h in tqdm(sorted(set(candidates)), desc="sizing", unit="actor", disable=not progress):
-        student, rms = distil(teacher, (h, h), states, steps, seed)
+        student, rms = distil(teacher, (h, h), states, steps, seed, rollout, dagger_rounds)
         cyc = actor_cycles(student, lsb, states, build_dir, n_timed, opts)
         students[(h, h)] = student
         rows.append({"hidden": [h, h], "rms_error_V": rms, "teacher": False, "cycles": cyc})
@@ -143,8 +180,7 @@ def size(
     for r in rows:
         r["us"] = r["cycles"][BAND] / clock_mhz
         r["fits"] = r["cycles"][BAND] <= budget
-    fitting = [r for r in rows[:-1] if r["fits"]]
-    if not fitting:
+    if not any(r["fits"] for r in rows[:-1]):
         small = rows[0]
         raise NoFitError(
             f"no candidate fits {budget_us:g} µs = {budget:,.0f} cycles at {clock_mhz:g} MHz: "
@@ -152,49 +188,76 @@ def size(
             f"({small['us']:.1f} µs, {BAND} band)",
             hint="raise --budget-us or --clock-mhz",
         )
-    best = max(fitting, key=lambda r: r["hidden"][0])
-    best["chosen"] = True
     return students, rows
 
 
-def add_costs(
-    rows: list[dict], teacher_dir: Path, students: dict, pars, preset: str, tmp: Path
-) -> None:
-    """Quick evaluation suite (seed 0) of every row's actor on plant ``pars`` (named ``preset``
-    in the report): ``mean_cost_J`` into each row."""
-    from pirlhfi.train import baselines
-    from pirlhfi.train.actor_io import save_actor
-    from pirlhfi.train.suite import run_suite
+def add_costs(rows, teacher, students, states, pars, ctrl, in_lsb=None, opts=None) -> None:
+    """Mean cost J (``mean_cost_J``) into the teacher's row and every fitting candidate's: each
+    run as deployed, its integer actor (quantized on ``states`` as the export quantizes it)
+    inside the golden controller tuned by ``ctrl`` with the actor's contract, on the quick
+    scenario suite of plant ``pars``, noise seeds COST_SEEDS; ``cost_seeds_J``: per seed."""
+    from pirlhfi.export.export_run import default_in_lsb
+    from pirlhfi.export.quantize import QuantOptions, quantize
+    from pirlhfi.sim import scenarios
+    from pirlhfi.train import actor_io, baselines
+    from pirlhfi.train.evaluate import evaluate
 
-    policies = []
+    policies, measured = [], []
     for r in rows:
-        if r["teacher"]:
-            policies.append(baselines.make_policy(f"actor:{teacher_dir}"))
-        else:
-            d = tmp / f"student_{r['hidden'][0]}x{r['hidden'][1]}"
-            save_actor(students[tuple(r["hidden"])], d)
-            policies.append(baselines.make_policy(f"actor:{d}"))
-    raw = run_suite(
-        policies, pars, quick=True, seeds=[0], out=tmp / "eval", meta={"preset": preset}
-    )
-    costs = [v["mean_cost_J"][0] for v in raw["summary"].values()]
-    for r, j in zip(rows, costs, strict=True):
-        r["mean_cost_J"] = float(j)
+        if not (r["fits"] or r["teacher"]):
+            continue
+        actor = teacher if r["teacher"] else students[tuple(r["hidden"])]
+        lsb = default_in_lsb(actor) if in_lsb is None else np.asarray(in_lsb, dtype=np.float64)
+        q = quantize(actor, lsb, states, None, opts or QuantOptions())
+        ia = actor_io.IntegerActor(q.model, q.opts.out_lsb, actor.contract)
+        name = "-".join(map(str, r["hidden"])) + (" teacher" if r["teacher"] else "")
+        policies.append(baselines.embedded_policy(ia, ctrl, Path(name)))
+        measured.append(r)
+    sset = scenarios.quick(pars, ctrl)
+    results = evaluate(policies, sset, pars, list(COST_SEEDS), progress=False)
+    nominal = {s.name for s in sset.scenarios if s.group in ("steady", "dynamic")}
+    for k, r in enumerate(measured):
+        per_seed = [
+            float(np.mean([row["mean_cost_J"] for row in res.rows if row["scenario"] in nominal]))
+            for res in results[k * len(COST_SEEDS) : (k + 1) * len(COST_SEEDS)]
+        ]
+        r["cost_seeds_J"] = per_seed
+        r["mean_cost_J"] = float(np.mean(per_seed))
 
 
-def markdown(sizing: dict) -> str:
-    """The sizing table as Markdown."""
+def choose(rows: list[dict], tol: float = TOL) -> dict:
+    """The row to export: with costs, the smallest fitting candidate whose mean_cost_J is at
+    most (1 + tol) × the teacher's (NoFitError naming the best one when none is); without
+    costs, the largest fitting candidate. Marks it ``"chosen": True`` and returns it."""
+    fitting = [r for r in rows if r["fits"] and not r["teacher"]]
+    teacher = rows[-1]
+    if "mean_cost_J" not in teacher:
+        best = max(fitting, key=lambda r: r["hidden"][0])
+        best["chosen_by"] = "cycles (no plant to evaluate on)"
+    else:
+        limit = (1.0 + tol) * teacher["mean_cost_J"]
+        good = [r for r in fitting if r["mean_cost_J"] <= limit]
+        if not good:
+            near = min(fitting, key=lambda r: r["mean_cost_J"])
+            raise NoFitError(
+                f"no candidate within the budget costs at most {1 + tol:g} × its teacher's J "
+                f"({teacher['mean_cost_J']:.4g}): the best, {near['hidden']}, costs "
+                f"{near['mean_cost_J']:.4g}\n" + markdown_table(rows),
+                hint="raise --budget-us, or --tol",
+            )
+        best = min(good, key=lambda r: r["hidden"][0])
+        best["chosen_by"] = f"cost: the smallest fitting with J <= {1 + tol:g} x the teacher's"
+    best["chosen"] = True
+    return best
+
+
+def markdown_table(rows: list[dict]) -> str:
+    """The candidates' rows as a Markdown table."""
     lines = [
-        f"Actor sizing for {sizing['budget_us']:g} µs at {sizing['clock_mhz']:g} MHz "
-        f"({sizing['budget_cycles']:,.0f} cycles), build {sizing['variant']}, "
-        f"{sizing['band']} band, worst case over {sizing['timed_inputs']} inputs; students "
-        f"distilled from {sizing['teacher']} ({sizing['steps']} Adam steps on "
-        f"{sizing['states']} recorded states, seed {sizing['seed']}).",
-        "",
         "| hidden | cycles central (low-high) | µs | distil RMS error V | mean cost J | fits |",
         "|---|---|---|---|---|---|",
     ]
-    for r in sizing["table"]:
+    for r in rows:
         c = r["cycles"]
         name = "-".join(map(str, r["hidden"])) + (" (teacher)" if r["teacher"] else "")
         name += " **chosen**" if r.get("chosen") else ""
@@ -204,6 +267,23 @@ def markdown(sizing: dict) -> str:
             f"{r['rms_error_V']:.2e} | {cost} | {'yes' if r['fits'] else 'no'} |"
         )
     return "\n".join([*lines, ""])
+
+
+def markdown(sizing: dict) -> str:
+    """The sizing report as Markdown: what was compared, then the table."""
+    chosen = next(r for r in sizing["table"] if r.get("chosen"))
+    lines = [
+        f"Actor sizing for {sizing['budget_us']:g} µs at {sizing['clock_mhz']:g} MHz "
+        f"({sizing['budget_cycles']:,.0f} cycles), build {sizing['variant']}, "
+        f"{sizing['band']} band, worst case over {sizing['timed_inputs']} inputs; students "
+        f"distilled from {sizing['teacher']} ({sizing['steps']} Adam steps on "
+        f"{sizing['states']} recorded states, {sizing['dagger_rounds']} DAgger rounds, seed "
+        f"{sizing['seed']}). Mean cost J: {sizing['evaluation'] or 'not evaluated'}. Chosen by "
+        f"{chosen['chosen_by']}.",
+        "",
+        markdown_table(sizing["table"]),
+    ]
+    return "\n".join(lines)
 
 
 def export_sized(
@@ -220,26 +300,36 @@ def export_sized(
     build_dir: Path = Path("build/pil"),
     n_timed: int = 128,
     progress: bool = False,
+    ctrl=None,
+    rollout=None,
+    dagger_rounds: int = 0,
+    tol: float = TOL,
     **export_kw,
 ) -> dict:
-    """Size (``size``), export the chosen student to ``out`` (export_run.export, calibrated on
-    states), add the ``sizing`` section to manifest.json and write sizing.md; returns the
-    manifest. ``pars`` (SimPars, plant preset name ``preset``): also run the quick evaluation
-    suite for mean cost J."""
+    """Size (``size``), choose (``add_costs`` on plant ``pars``, named ``preset``, with the
+    controller tuning ``ctrl`` (default CtrlPars()), then ``choose``), export the chosen student
+    to ``out`` (export_run.export, calibrated on states), add the ``sizing`` section to
+    manifest.json and write sizing.md; returns the manifest."""
     from pirlhfi.export.export_run import export
     from pirlhfi.sim.atomic import write_text_atomic
+    from pirlhfi.sim.ctrl_pars import CtrlPars
     from pirlhfi.train.actor_io import load_actor, save_actor
 
+    if not (tol >= 0 and np.isfinite(tol)):
+        raise ParameterError(f"--tol must be a finite number >= 0, got {tol}")
     teacher, teacher_sha = load_actor(source)
     students, rows = size(
         teacher, states, budget_us, clock_mhz, candidates, steps, seed, build_dir, n_timed,
-        export_kw.get("in_lsb"), export_kw.get("opts"), progress,
+        export_kw.get("in_lsb"), export_kw.get("opts"), progress, rollout, dagger_rounds,
     )  # fmt: skip
-    chosen = next(students[tuple(r["hidden"])] for r in rows if r.get("chosen"))
+    if pars is not None:
+        add_costs(rows, teacher, students, states, pars, ctrl or CtrlPars(),
+                  export_kw.get("in_lsb"), export_kw.get("opts"))  # fmt: skip
+    row = choose(rows, tol)
+    chosen = students[tuple(row["hidden"])]
+    teacher.contract.require_same(chosen.contract, "the chosen student", ignore_hidden=True)
     with tempfile.TemporaryDirectory(prefix="pirlhfi-sizing-") as tmp:
         tmp = Path(tmp)
-        if pars is not None:
-            add_costs(rows, Path(source), students, pars, preset, tmp)
         run = tmp / ("distilled_" + "x".join(map(str, chosen.hidden)))  # manifest source.file
         save_actor(chosen, run)
         calib = tmp / "states.npy"
@@ -255,10 +345,15 @@ def export_sized(
         "variant": VARIANT,
         "timed_inputs": n_timed,
         "steps": steps,
+        "dagger_rounds": dagger_rounds,
         "seed": seed,
         "states": len(states),
+        "tol": tol,
         "chosen_hidden": list(chosen.hidden),
-        "evaluation": None if pars is None else f"quick suite, seed 0, plant {preset}",
+        "evaluation": None
+        if pars is None
+        else f"the integer actors in the closed loop, quick suite (nominal scenarios), plant "
+        f"{preset}, noise seeds {list(COST_SEEDS)}",
         "table": rows,
     }
     out = Path(out)

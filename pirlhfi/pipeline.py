@@ -156,11 +156,13 @@ def export_trained(
 ) -> tuple[dict, int]:
     """A trained run's actor -> ONNX + C in out_dir, calibrated on states it meets in the
     training env (cfg.pipeline.calib_episodes of its own episodes, seed 1000 + seed, saved to
-    calib, which must lie outside out_dir: the export replaces that folder whole). Returns the
-    manifest and the number of calibration states."""  # fmt: skip
-    from pirlhfi.export import export_run
+    calib, which must lie outside out_dir: the export replaces that folder whole). With
+    cfg.pipeline.budget_us, the exported actor is the largest student distilled on those
+    states that fits the budget at cfg.pipeline.clock_mhz (export/sizing.py export_sized; its
+    contract is the teacher's). Returns the manifest and the number of calibration states."""  # fmt: skip
+    from pirlhfi.export import export_run, sizing
     from pirlhfi.train.actor_io import load_actor
-    from pirlhfi.train.calibration import record_states
+    from pirlhfi.train.calibration import record_states, rollout
 
     actor, _ = load_actor(run_dir)
     states = record_states(
@@ -172,6 +174,15 @@ def export_trained(
             np.save(f, states, allow_pickle=False)
 
     write_atomic(calib, save)
+    p = cfg.pipeline
+    if p.budget_us is not None:
+        roll = rollout(lambda: cfg.make_env("rl", 16), p.calib_episodes, cfg.env.n_steps,
+                       2000 + seed)  # fmt: skip
+        man = sizing.export_sized(
+            run_dir, out_dir, states, p.budget_us, p.clock_mhz, pars=cfg.pars, preset=p.plant,
+            ctrl=cfg.ctrl, rollout=roll, dagger_rounds=sizing.DAGGER_ROUNDS, progress=progress,
+        )  # fmt: skip
+        return man, states.shape[0]
     return export_run.export(run_dir, out_dir, calib=calib, progress=progress), states.shape[0]
 
 

@@ -14,6 +14,7 @@ import torch
 from contracts import contract
 
 from pirlhfi.export import sizing
+from pirlhfi.sim.errors import ParameterError
 from pirlhfi.train.actor_io import save_actor
 from pirlhfi.train.networks import Actor
 
@@ -95,3 +96,57 @@ def test_impossible_budget_names_the_smallest_cycles(teacher, states, build_dir,
         )  # fmt: skip
     assert e.value.exit_code == 1
     assert f"takes {smallest['cycles']['central']:,} cycles" in str(e.value)
+
+
+def _row(h: int, cycles: int, j: float | None, teacher: bool = False) -> dict:
+    c = {"low": cycles, "central": cycles, "high": cycles}
+    r = {"hidden": [h, h], "cycles": c, "us": cycles / 150, "fits": cycles <= 2700}
+    r |= {"teacher": teacher, "rms_error_V": 0.0}
+    return r if j is None else r | {"mean_cost_J": j}
+
+
+def test_by_cost_the_smallest_fitting_student_within_tol_of_its_teacher_is_chosen():
+    rows = [_row(8, 900, 3.30), _row(16, 1500, 3.02), _row(24, 2100, 2.99), _row(32, 2900, 2.9)]
+    rows.append(_row(64, 7000, 3.00, teacher=True))
+    assert sizing.choose(rows, tol=0.01)["hidden"] == [16, 16]  # 3.02 <= 3.03; 8-8 costs 10 % more
+    assert [r.get("chosen", False) for r in rows] == [False, True, False, False, False]
+    rows = [_row(8, 900, 3.30), _row(16, 1500, 3.2), _row(32, 2900, 2.9)]
+    rows.append(_row(64, 7000, 3.00, teacher=True))
+    with pytest.raises(sizing.NoFitError, match=r"the best, \[16, 16\], costs 3.2"):
+        sizing.choose(rows, tol=0.01)  # the only one within 1 % (32-32) does not fit
+
+
+def test_without_costs_the_largest_fitting_student_is_chosen():
+    rows = [
+        _row(8, 900, None),
+        _row(16, 1500, None),
+        _row(32, 2900, None),
+        _row(64, 7000, None, True),
+    ]
+    assert sizing.choose(rows)["hidden"] == [16, 16]
+
+
+def test_dagger_fits_the_teacher_where_the_rollout_goes(teacher, states):
+    """A rollout that visits a region the first fit never saw (here: observations shifted by 3
+    scales): after DAgger rounds the student matches the teacher there far better."""
+    far = states[:500] + 3.0
+    x = torch.from_numpy(far.astype(np.float32))
+    with torch.no_grad():
+        y = teacher(x)
+
+    def err(student) -> float:
+        with torch.no_grad():
+            return float(torch.sqrt(torch.mean((student(x) - y) ** 2)))
+
+    plain, _ = sizing.distil(teacher, (8, 8), states, steps=400, seed=2)
+    seen = []
+
+    def rollout(student):
+        seen.append(student.hidden)
+        return far
+
+    dagger, _ = sizing.distil(teacher, (8, 8), states, 400, 2, rollout, dagger_rounds=2)
+    assert seen == [(8, 8), (8, 8)] and dagger.contract == teacher.contract.with_hidden((8, 8))
+    assert err(dagger) < 0.5 * err(plain)
+    with pytest.raises(ParameterError, match="need a rollout"):
+        sizing.distil(teacher, (8, 8), states, 10, 0, None, dagger_rounds=1)

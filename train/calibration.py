@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-__all__ = ["record_states"]
+__all__ = ["record_states", "rollout"]
 
 
 def record_states(actor, envs, episodes: int, n_steps: int, seed: int) -> np.ndarray:
@@ -20,3 +20,9 @@ def record_states(actor, envs, episodes: int, n_steps: int, seed: int) -> np.nda
             obs, *_ = envs.step(act)
     envs.close()
     return np.concatenate(states, axis=0)
+
+
+def rollout(make_env, episodes: int, n_steps: int, seed: int):
+    """actor -> record_states of a fresh ``make_env()`` driven by it: the states an actor visits
+    in closed loop (the DAgger rollout of export/sizing.py)."""
+    return lambda actor: record_states(actor, make_env(), episodes, n_steps, seed)

@@ -64,6 +64,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "exit 1 when none fits",
     )
     parser.add_argument("--clock-mhz", type=float, default=150.0, help="core clock for --budget-us")
+    parser.add_argument("--tol", type=float, default=0.01,
+                        help="--budget-us: a student may cost at most (1 + tol) x its teacher's J")  # fmt: skip
+    parser.add_argument("--dagger-rounds", type=int, default=3,
+                        help="--budget-us: DAgger rounds of each student in the training env")  # fmt: skip
     parser.add_argument(
         "--preset",
         default="quick",
@@ -106,8 +110,9 @@ def _run_sized(args: argparse.Namespace, in_range, opts) -> int:
     from pirlhfi import config
     from pirlhfi.export import sizing
     from pirlhfi.export.export_run import load_calibration
+    from pirlhfi.sim.errors import ParameterError
     from pirlhfi.train.actor_io import load_actor
-    from pirlhfi.train.calibration import record_states
+    from pirlhfi.train.calibration import record_states, rollout
 
     cfg = config.load(args.preset)
     actor, _ = load_actor(args.source)
@@ -116,11 +121,15 @@ def _run_sized(args: argparse.Namespace, in_range, opts) -> int:
         states = record_states(actor, envs, cfg.pipeline.calib_episodes, cfg.env.n_steps, 1000)
     else:
         states = load_calibration(args.calib, actor.n_obs)
+    if args.dagger_rounds < 0:
+        raise ParameterError(f"--dagger-rounds must be >= 0, got {args.dagger_rounds}")
+    roll = rollout(lambda: cfg.make_env("rl", 16), cfg.pipeline.calib_episodes,
+                   cfg.env.n_steps, 2000)  # fmt: skip
     man = sizing.export_sized(
         args.source, args.out, states, args.budget_us, args.clock_mhz, pars=cfg.pars,
-        preset=cfg.pipeline.plant,
-        seed=args.seed, progress=True, in_lsb=args.in_lsb, in_range=in_range, opts=opts,
-        prefix=args.prefix,
+        preset=cfg.pipeline.plant, ctrl=cfg.ctrl, rollout=roll, dagger_rounds=args.dagger_rounds,
+        tol=args.tol, seed=args.seed, progress=True, in_lsb=args.in_lsb, in_range=in_range,
+        opts=opts, prefix=args.prefix,
     )  # fmt: skip
     code = _summary(args, man)
     print(sizing.markdown(man["sizing"]))

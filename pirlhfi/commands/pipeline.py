@@ -17,6 +17,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", default="runs/pipeline", help="run folder (default runs/pipeline)")
     parser.add_argument("--episodes", type=int, help="override train.episodes")
     parser.add_argument("--seeds", type=int, nargs="+", help="override pipeline.seeds")
+    parser.add_argument("--budget-us", type=float,
+                        help="override pipeline.budget_us: export the largest distilled actor "
+                        "that fits this many µs at pipeline.clock_mhz (export/sizing.py)")  # fmt: skip
     parser.add_argument("--force", action="store_true", help="redo every stage")
     parser.add_argument("--no-progress", action="store_true", help="no progress bars")
 
@@ -28,6 +31,8 @@ def overrides(args: argparse.Namespace) -> dict:
         tree.setdefault("train", {})["episodes"] = args.episodes
     if args.seeds is not None:
         tree.setdefault("pipeline", {})["seeds"] = args.seeds
+    if args.budget_us is not None:
+        tree.setdefault("pipeline", {})["budget_us"] = args.budget_us
     return tree
 
 
