@@ -174,3 +174,18 @@ def test_an_export_beyond_its_stated_bound_is_a_failed_check(run_dir: Path) -> N
     assert bound_failure(man) is None
     man["fixed_vs_float"]["box_samples"]["pass"] = False
     assert "exceeds the proven bound" in bound_failure(man)
+
+
+def test_the_budget_flag_is_the_config_key():
+    """`pirlhfi pipeline --budget-us 18` lays pipeline.budget_us = 18 over the preset (what the
+    export stage sizes by), as the TOML key would."""
+    import argparse
+
+    from pirlhfi.commands import pipeline as cmd
+
+    parser = argparse.ArgumentParser()
+    cmd.add_arguments(parser)
+    tree = cmd.overrides(parser.parse_args(["--budget-us", "18"]))
+    assert tree == {"pipeline": {"budget_us": 18.0}}
+    assert config.load("quick", tree).pipeline.budget_us == 18.0
+    assert cmd.overrides(parser.parse_args([])) == {}
