@@ -597,13 +597,6 @@ def step_all(states, cfgs, actor, inps, outs) -> None:
 
 
 @_jit
-def init_all(states, cfgs, actor, status) -> None:
-    """init() for every motor; status (int32 array) receives each motor's status."""
-    for k in range(states.shape[0]):
-        status[k] = init(states[k], cfgs[k], actor)
-
-
-@_jit
 def init_masked(states, cfgs, actor, mask, status) -> None:
     """init() on the motors where mask (bool array) is set; status receives their status (the
     others' entries are left as they are)."""
