@@ -27,7 +27,7 @@ from typing import Any
 
 from pirlhfi.sim import presets
 from pirlhfi.sim.ctrl_pars import CtrlPars
-from pirlhfi.sim.errors import ParameterError
+from pirlhfi.sim.errors import ParameterError, check_keys
 from pirlhfi.sim.params import SimPars
 from pirlhfi.train.ddpg_config import DDPGConfig
 from pirlhfi.train.env import EnvConfig, HfiAmplitudeVecEnv
@@ -158,12 +158,7 @@ def _source_tree(source: str | Path) -> dict[str, Any]:
 
 
 def _typed(klass: type, d: dict[str, Any], section: str) -> Any:
-    names = {f.name for f in fields(klass)}
-    unknown = set(d) - names
-    if unknown:
-        raise ParameterError(
-            f"[{section}]: unknown key(s) {sorted(unknown)}; allowed {sorted(names)}"
-        )
+    check_keys(d, (f.name for f in fields(klass)), f"[{section}]")
     kw = {k: tuple(v) if isinstance(v, list) else v for k, v in d.items()}
     try:
         return klass(**kw)

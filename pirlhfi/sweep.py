@@ -56,7 +56,7 @@ import numpy as np
 from pirlhfi import config as config_mod
 from pirlhfi.sim import presets
 from pirlhfi.sim.atomic import write_atomic, write_text_atomic
-from pirlhfi.sim.errors import ParameterError, ToolMissingError
+from pirlhfi.sim.errors import ParameterError, ToolMissingError, check_keys
 from pirlhfi.train.reward import ALGOS
 
 __all__ = ["EvalSpec", "SweepSpec", "Variant", "load_spec", "parse_spec", "run"]
@@ -158,12 +158,6 @@ def _toml_key(k: str) -> str:
     return k if re.fullmatch(r"[A-Za-z0-9_-]+", k) else json.dumps(k)
 
 
-def _keys(d: dict, allowed: tuple[str, ...], where: str) -> None:
-    unknown = sorted(set(d) - set(allowed))
-    if unknown:
-        raise ParameterError(f"{where}: unknown key(s) {unknown}; allowed {sorted(allowed)}")
-
-
 def _list(d: dict, key: str, where: str, kind: type | tuple[type, ...], required: bool = True):
     if key not in d:
         if required:
@@ -194,9 +188,9 @@ def parse_spec(tree: dict, base: Path | None = None) -> SweepSpec:
     """Validate a spec tree (errors name the key); TOML paths among the presets are resolved
     against ``base`` (the spec file's folder). Every (preset, variant) configuration is loaded
     here, so a bad override fails before anything runs."""
-    _keys(tree, ("sweep", "evaluate"), "spec")
+    check_keys(tree, ("sweep", "evaluate"), "spec")
     sw = _table(tree.get("sweep"), "[sweep]") if "sweep" in tree else {}
-    _keys(sw, ("presets", "algos", "seeds", "overrides", "variant"), "sweep")
+    check_keys(sw, ("presets", "algos", "seeds", "overrides", "variant"), "sweep")
     raw_presets = _list(sw, "presets", "sweep", str)
     algos = _list(sw, "algos", "sweep", str)
     if any(a not in ALGOS for a in algos):
@@ -211,7 +205,7 @@ def parse_spec(tree: dict, base: Path | None = None) -> SweepSpec:
         raise ParameterError("sweep.variant: a list of tables ([[sweep.variant]])")
     for i, v in enumerate(raw_variants):
         where = f"sweep.variant[{i}]"
-        _keys(_table(v, where), ("name", "overrides"), where)
+        check_keys(_table(v, where), ("name", "overrides"), where)
         name = v.get("name")
         if not isinstance(name, str) or not _NAME.match(name):
             raise ParameterError(f"{where}.name: a folder name ([A-Za-z0-9._-]), got {name!r}")
@@ -221,7 +215,7 @@ def parse_spec(tree: dict, base: Path | None = None) -> SweepSpec:
             f"sweep.variant: names must be distinct, got {[v.name for v in variants]}"
         )
     ev = _table(tree.get("evaluate", {}), "[evaluate]")
-    _keys(ev, tuple(f.name for f in dataclasses.fields(EvalSpec)), "evaluate")
+    check_keys(ev, tuple(f.name for f in dataclasses.fields(EvalSpec)), "evaluate")
     kw: dict[str, Any] = {}
     for name, v in ev.items():
         default, where = getattr(EvalSpec(), name), f"evaluate.{name}"

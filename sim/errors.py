@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterable
+
 import numpy as np
 
 
@@ -44,3 +46,12 @@ def finite_array(x, name: str, ndim: int) -> np.ndarray:
     if not np.all(np.isfinite(a)):
         raise ParameterError(f"{name}: contains NaN or inf")
     return a
+
+
+def check_keys(d: dict, allowed: Iterable[str], where: str) -> None:
+    """ParameterError naming the keys of ``d`` (a parsed config table) that are not in
+    ``allowed``, and the allowed ones; ``where`` names the table (e.g. ``[env]``)."""
+    allowed = sorted(allowed)
+    unknown = sorted(set(d) - set(allowed))
+    if unknown:
+        raise ParameterError(f"{where}: unknown key(s) {unknown}; allowed {allowed}")

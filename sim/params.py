@@ -12,7 +12,7 @@ import math
 from dataclasses import dataclass, field, fields, replace
 from typing import Any
 
-from pirlhfi.sim.errors import ParameterError
+from pirlhfi.sim.errors import ParameterError, check_keys
 
 
 @dataclass(frozen=True)
@@ -173,10 +173,7 @@ class SimPars:
 
 
 def _build(klass: type, d: dict[str, Any], where: str) -> Any:
-    names = {f.name for f in fields(klass)}
-    unknown = set(d) - names
-    if unknown:
-        raise ParameterError(f"{where}: unknown key(s) {sorted(unknown)}; allowed {sorted(names)}")
+    check_keys(d, (f.name for f in fields(klass)), where)
     return klass(**d)
 
 

@@ -50,8 +50,12 @@ def test_no_saliency_rejected():
 
 
 def test_from_dict_rejects_unknown_keys_and_bad_saturation():
-    with pytest.raises(ParameterError, match="unknown"):
+    # the unknown key and the allowed ones (errors.check_keys, also config's and the sweep's)
+    allowed = r"; allowed \[.*'R_s'.*\]"
+    with pytest.raises(ParameterError, match=r"^motor: unknown key\(s\) \['Rs'\]" + allowed):
         SimPars.from_dict({"motor": {"Rs": 0.4}})
+    with pytest.raises(ParameterError, match=r"^motor.iron: unknown key\(s\) \['k'\]"):
+        SimPars.from_dict({"motor": {"iron": {"k": 1.0}}})
     with pytest.raises(ParameterError, match="a_qq"):
         SimPars.from_dict({"motor": {"saturation": {"a_qq": -0.1}}})
     assert SimPars.from_dict({"motor": {"saturation": False}}).motor.saturation is None
