@@ -29,6 +29,7 @@ from pirlhfi.sim import presets
 from pirlhfi.sim.ctrl_pars import CtrlPars
 from pirlhfi.sim.errors import ParameterError, check_keys
 from pirlhfi.sim.params import SimPars
+from pirlhfi.toml_writer import toml_value
 from pirlhfi.train.ddpg_config import DDPGConfig
 from pirlhfi.train.env import EnvConfig, HfiAmplitudeVecEnv
 from pirlhfi.train.reward import ALGOS, RewardPars, for_algo
@@ -211,7 +212,7 @@ def show(cfg: RunConfig) -> str:
             elif v is None:  # off where the default is on (motor.iron): false turns it off
                 lines.append(f"{f.name} = false")
             elif not dataclasses.is_dataclass(v):
-                lines.append(f"{f.name} = {_toml_value(v)}")
+                lines.append(f"{f.name} = {toml_value(v)}")
         lines.append("")
         for f in fields(obj):
             v = getattr(obj, f.name)
@@ -225,13 +226,3 @@ def show(cfg: RunConfig) -> str:
     section("train", cfg.train)
     section("pipeline", cfg.pipeline)
     return "\n".join(lines).rstrip() + "\n"
-
-
-def _toml_value(v: Any) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, str):
-        return f'"{v}"'
-    if isinstance(v, tuple | list):
-        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
-    return repr(v)

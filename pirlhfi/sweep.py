@@ -57,6 +57,7 @@ from pirlhfi import config as config_mod
 from pirlhfi.sim import presets
 from pirlhfi.sim.atomic import write_atomic, write_text_atomic
 from pirlhfi.sim.errors import ParameterError, ToolMissingError, check_keys
+from pirlhfi.toml_writer import toml_value
 from pirlhfi.train.reward import ALGOS
 
 __all__ = ["EvalSpec", "SweepSpec", "Variant", "load_spec", "parse_spec", "run"]
@@ -125,37 +126,17 @@ class SweepSpec:
     def toml(self) -> str:
         """The normalized spec as TOML (what DIR/sweep.toml holds)."""
         lines = ["[sweep]"]
-        lines.append(f"presets = {_toml(list(self.presets))}")
-        lines.append(f"algos = {_toml(list(self.algos))}")
-        lines.append(f"seeds = {_toml(list(self.seeds))}")
-        lines.append(f"overrides = {_toml(self.overrides)}")
+        lines.append(f"presets = {toml_value(list(self.presets))}")
+        lines.append(f"algos = {toml_value(list(self.algos))}")
+        lines.append(f"seeds = {toml_value(list(self.seeds))}")
+        lines.append(f"overrides = {toml_value(self.overrides)}")
         for v in self.variants:
-            lines += ["", "[[sweep.variant]]", f"name = {_toml(v.name)}"]
-            lines.append(f"overrides = {_toml(v.overrides)}")
+            lines += ["", "[[sweep.variant]]", f"name = {toml_value(v.name)}"]
+            lines.append(f"overrides = {toml_value(v.overrides)}")
         lines += ["", "[evaluate]"]
         for f in dataclasses.fields(EvalSpec):
-            lines.append(f"{f.name} = {_toml(getattr(self.evaluate, f.name))}")
+            lines.append(f"{f.name} = {toml_value(getattr(self.evaluate, f.name))}")
         return "\n".join(lines) + "\n"
-
-
-def _toml(v: Any) -> str:
-    """A TOML value (tables inline, keys sorted)."""
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, str):
-        return json.dumps(v, ensure_ascii=False)
-    if isinstance(v, int | float):
-        return repr(v)
-    if isinstance(v, list | tuple):
-        return "[" + ", ".join(_toml(x) for x in v) + "]"
-    if isinstance(v, dict):
-        items = (f"{_toml_key(k)} = {_toml(v[k])}" for k in sorted(v))
-        return "{" + ", ".join(items) + "}"
-    raise ParameterError(f"sweep: cannot write {v!r} as TOML")
-
-
-def _toml_key(k: str) -> str:
-    return k if re.fullmatch(r"[A-Za-z0-9_-]+", k) else json.dumps(k)
 
 
 def _list(d: dict, key: str, where: str, kind: type | tuple[type, ...], required: bool = True):

@@ -16,6 +16,7 @@ from pirlhfi.sim import presets
 from pirlhfi.sim.ctrl_pars import CtrlPars
 from pirlhfi.sim.errors import ParameterError
 from pirlhfi.sim.trace import read_trace
+from pirlhfi.toml_writer import toml_key, toml_value
 from pirlhfi.train.ddpg_config import DDPGConfig
 
 LOW_R = presets.plant("lowR").motor.R_s
@@ -80,6 +81,18 @@ def test_show_is_a_complete_round_trip(tmp_path):
         cfg.pars, cfg.ctrl, cfg.env, cfg.train, cfg.pipeline,
     )  # fmt: skip
     assert again.digest() == cfg.digest()
+
+
+def test_the_toml_writer_escapes_strings_so_tomllib_reads_them_back():
+    """Quotes, backslashes, a newline and the other control characters, in values and keys
+    (config.show and the sweep's sweep.toml write with it)."""
+    s = 'a "quoted" C:\\dir\\ \\u0041\nnext line\ttab \x00\x1b\x7f é'
+    tree = {"s": s, "array": [s, 1, 2.5, -float("inf"), True], "table": {s: s, "bare_key": -1}}
+    text = "\n".join(f"{toml_key(k)} = {toml_value(v)}" for k, v in tree.items())
+    assert len(text.splitlines()) == len(tree)  # the newline escaped: one line per value
+    assert tomllib.loads(text) == tree
+    with pytest.raises(ParameterError, match="cannot write None"):
+        toml_value([None])
 
 
 def test_one_plant_for_every_command(tmp_path, cbuild_dir):
