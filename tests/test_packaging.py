@@ -19,7 +19,16 @@ def test_wheel_has_only_the_pirlhfi_package_and_ships_the_c_sources(tmp_path: Pa
     assert top == {"pirlhfi"}, f"unexpected top-level entries in the wheel: {sorted(top)}"
     assert "pirlhfi/firmware_c/include/fw_qmath.h" in names
     assert "pirlhfi/sim/presets/table1.toml" in names
-    for sub in ("sim", "sim/fw_ref", "train", "export", "firmware_c"):
+    for sub in (
+        "commands",
+        "sweep",
+        "sim",
+        "sim/fw_ref",
+        "train",
+        "verify",
+        "export",
+        "firmware_c",
+    ):
         assert f"pirlhfi/{sub}/__init__.py" in names
 
 

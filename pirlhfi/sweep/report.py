@@ -1,0 +1,203 @@
+"""The sweep's report from its summary (aggregate.summarize): summary.md, summary.csv,
+summary.png (mean cost J ± std per group beside the baselines) and each preset's Table 2
+(tables/<preset>/).
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+from pathlib import Path
+
+import numpy as np
+
+from pirlhfi.sim.atomic import write_atomic, write_text_atomic
+from pirlhfi.sweep.aggregate import METRICS
+from pirlhfi.sweep.layout import baseline_folder, read_json, run_folder
+from pirlhfi.sweep.spec import SweepSpec
+
+__all__ = ["write_report"]
+
+
+def write_report(spec: SweepSpec, out: Path, summary: dict) -> None:
+    """Write each preset's Table 2 (its folder or why not into summary["tables"]), then
+    summary.md, summary.csv and summary.png."""
+    tables = {}
+    for p in spec.presets:
+        try:
+            tables[spec.label(p)] = _table2(spec, out, p)
+        except Exception as e:  # a report that cannot be made is said, not fatal
+            tables[spec.label(p)] = f"not written: {type(e).__name__}: {e}"
+    summary["tables"] = tables
+    write_text_atomic(out / "summary.md", _markdown(summary))
+    write_text_atomic(out / "summary.csv", _csv(summary["groups"], summary["baselines"]))
+    _figure(summary, out / "summary.png")
+
+
+def _table2(spec: SweepSpec, out: Path, preset: str) -> str:
+    """tables/<preset>/table2.md/.csv: the report's Table 2 layout over the preset's baselines
+    and every finished run's evaluated actors (from their results.json rows). Returns the
+    folder, relative to out."""
+    from pirlhfi.sim import scenarios
+    from pirlhfi.train import report
+    from pirlhfi.train.baselines import ALGO_LABEL, PAPER_ROW, Policy
+    from pirlhfi.train.evaluate import PolicyResult
+    from pirlhfi.train.evaluate import aggregate as agg_results
+
+    cfg = spec.config(preset, None)
+    sset = (
+        scenarios.quick(cfg.pars, cfg.ctrl)
+        if spec.evaluate.quick
+        else scenarios.full(cfg.pars, cfg.ctrl)
+    )
+    results: list[PolicyResult] = []
+    policies: list[Policy] = []
+
+    def add(raw: dict, rename: dict[str, tuple[str, str, dict]]) -> None:
+        by: dict[tuple[str, int], list[dict]] = {}
+        for row in raw["rows"]:
+            by.setdefault((row["policy"], row["seed"]), []).append(row)
+        for (name, seed), rows in by.items():
+            if name not in rename or [r["scenario"] for r in rows] != sset.names:
+                continue
+            label = rename[name][0]
+            results.append(PolicyResult(label, seed, [{**r, "policy": label} for r in rows]))
+        for label, paper, training in rename.values():
+            if any(r.policy == label for r in results):
+                policies.append(Policy(label, cfg.ctrl, paper=paper, training=training))
+
+    base = read_json(baseline_folder(out, spec, preset) / "eval" / "results.json")
+    if base:
+        add(base, {n: (n, PAPER_ROW["fixed"] if n == "fixed 2 V" else PAPER_ROW.get(n, ""), {})
+                   for n in base["meta"]["policies"]})  # fmt: skip
+    for _, v, a, s in (r for r in spec.runs() if r[0] == preset):
+        folder = run_folder(out, spec, preset, v, a, s)
+        rec = read_json(folder / "run.json")
+        raw = read_json(folder / "eval" / "results.json")
+        if not rec or rec.get("status") != "ok" or not raw:
+            continue
+        tag = f"{ALGO_LABEL[a]} s{s}" + (f" {v}" if len(spec.variants) > 1 else "")
+        training = read_json(folder / "result.json") or {}
+        rename = {rec["policies"]["actor"]: (tag, PAPER_ROW[a], training)}
+        if "embedded" in rec["policies"]:
+            rename[rec["policies"]["embedded"]] = (f"{tag} embedded", PAPER_ROW[a], training)
+        add(raw, rename)
+    if not results:
+        return "no evaluation finished"
+    agg = agg_results(results, sset, cfg.pars.motor.T_n)
+    meta = {"preset": spec.label(preset), "seeds": list(range(spec.evaluate.seeds))}
+    folder = out / "tables" / spec.label(preset)
+    write_text_atomic(folder / "table2.md", report.table2_markdown(agg, policies, sset, meta))
+    write_text_atomic(folder / "table2.csv", report.table2_csv(agg, policies))
+    return str(folder.relative_to(out) / "table2.md")
+
+
+def _f(ms, digits: int = 3) -> str:
+    mean, std = ms
+    if mean is None:
+        return "–"
+    return f"{mean:.{digits}f}" + (f" ± {std:.{digits}f}" if std else "")
+
+
+BASELINE_COLUMNS = ("fixed 2 V", "vesc", "heuristic", "best constant", "tuned schedule",
+                    "per-scenario oracle")  # fmt: skip
+
+
+def _markdown(s: dict) -> str:
+    lines = ["# Sweep summary", ""]
+    lines += ["Per preset × variant × algorithm × policy (the float actor, the exported integer "
+              "actor): mean ± std over the training seeds of each run's evaluation (means over "
+              "its noise seeds, the nominal scenarios; torque ripple: the loaded steady ones). "
+              "J / best constant: the learner's yardstick (≤ 1.01: within 1 % of the best "
+              "constant V_h); headroom captured: (J_best const − J) / (J_best const − J_oracle).",
+              ""]  # fmt: skip
+    lines += [
+        "| preset | variant | algo | policy | seeds ok | mean cost J | J / best const | headroom "
+        "captured | RMS pos. err (°e) | torque ripple (%) | added loss (W) | lock losses | "
+        "episodes | train wall (s) |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for g in s["groups"]:
+        ok = f"{len(g['seeds_ok'])}/{len(g['seeds_ok']) + g['n_failed']}"
+        lines.append(
+            f"| {g['preset']} | {g['variant']} | {g['algo']} | {g['policy']} | {ok} "
+            f"| {_f(g['mean_cost_J'])} | {_f(g['J_over_best_constant'])} "
+            f"| {_f(g['headroom_captured'], 2)} | {_f(g['rms_pos_err_deg'], 2)} "
+            f"| {_f(g['torque_ripple_pct'], 1)} | {_f(g['added_loss_w'])} "
+            f"| {_f(g['lock_losses'], 1)} | {_f(g['train_episodes'], 0)} | {_f(g['train_wall_s'], 0)} |"
+        )
+    lines += ["", "## Baselines (mean cost J, same suite and noise seeds)", ""]
+    lines += ["| preset | " + " | ".join(BASELINE_COLUMNS) + " |"]
+    lines += ["|---|" + "---|" * len(BASELINE_COLUMNS)]
+    for preset, b in s["baselines"].items():
+        cells = []
+        for c in BASELINE_COLUMNS:
+            v = b.get(c)
+            cell = "–" if v is None else f"{v:.3f}"
+            if c == "best constant" and v is not None:
+                cell += f" ({b['best constant V']:g} V)"
+            cells.append(cell)
+        lines.append(f"| {preset} | " + " | ".join(cells) + " |")
+    lines += ["", "## Table 2 per preset", ""]
+    lines += [f"- {p}: {t}" for p, t in s["tables"].items()]
+    if s["failed"]:
+        lines += ["", f"## Failed or missing tasks ({len(s['failed'])})", ""]
+        lines += [f"- {f['task']}: {f['error']}" for f in s["failed"]]
+    lines += ["", "![summary](summary.png)", ""]
+    return "\n".join(lines)
+
+
+def _csv(groups: list[dict], baselines: dict) -> str:
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    stats = (
+        *METRICS,
+        "J_over_best_constant",
+        "headroom_captured",
+        "train_episodes",
+        "train_wall_s",
+    )
+    header = ["preset", "variant", "algo", "policy", "seeds_ok", "n_failed"]
+    header += [x for m in stats for x in (m, f"{m}_std")]
+    header += [f"baseline {c}" for c in BASELINE_COLUMNS]
+    w.writerow(header)
+    for g in groups:
+        row = [g["preset"], g["variant"], g["algo"], g["policy"], len(g["seeds_ok"]), g["n_failed"]]
+        row += [x for m in stats for x in g[m]]
+        row += [baselines.get(g["preset"], {}).get(c) for c in BASELINE_COLUMNS]
+        w.writerow(["" if v is None else v for v in row])
+    return buf.getvalue()
+
+
+def _figure(s: dict, path: Path) -> None:
+    """Per preset: mean cost J ± std over seeds of each group, the baselines as lines."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    names = list(s["baselines"])
+    fig, axes = plt.subplots(1, len(names), figsize=(5.5 * len(names), 4), squeeze=False)
+    styles = (("k", "--"), ("r", ":"), ("m", ":"), ("k", "-"), ("C1", "-."), ("g", "--"))
+    for ax, preset in zip(axes[0], names, strict=True):
+        gs = [g for g in s["groups"] if g["preset"] == preset and g["mean_cost_J"][0] is not None]
+        x = np.arange(len(gs))
+        ax.bar(x, [g["mean_cost_J"][0] for g in gs], yerr=[g["mean_cost_J"][1] for g in gs],
+               color=["C0" if g["algo"] == "pirl" else "C2" for g in gs], capsize=3)  # fmt: skip
+        labels = [f"{g['algo']} {g['policy']}" + (f"\n{g['variant']}" if g["variant"] != "base" else "")
+                  for g in gs]  # fmt: skip
+        ax.set_xticks(x, labels, fontsize=7, rotation=30)
+        for c, (color, ls) in zip(BASELINE_COLUMNS, styles, strict=True):
+            v = s["baselines"][preset].get(c)
+            if v is not None:
+                ax.axhline(v, ls=ls, color=color, lw=1, label=c)
+        vals = [g["mean_cost_J"][0] for g in gs] + [
+            v for c in BASELINE_COLUMNS if (v := s["baselines"][preset].get(c)) is not None
+        ]
+        if vals:
+            ax.set_ylim(0.9 * min(vals), 1.1 * max(vals))
+        ax.set(title=f"preset {preset}", ylabel="mean cost J (± std over seeds)")
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    write_atomic(path, lambda p: fig.savefig(p, format="png", dpi=110))
+    plt.close(fig)

@@ -1,0 +1,143 @@
+"""The tasks of a sweep, plain functions of picklable arguments run in a Ray worker or
+in-process: one run (training resumed from its checkpoint, export, evaluation) or one preset's
+baselines (the fixed, heuristic and VESC-style evaluation, the headroom). A task writes its
+``run.json`` last: status ``ok`` or ``failed`` (with the error); it never raises but on an
+interrupt, so a failed task is counted and reported, never fatal to the sweep.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+import traceback
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from pirlhfi.sim.atomic import write_text_atomic
+from pirlhfi.sweep.layout import read_json
+from pirlhfi.sweep.spec import SweepSpec
+
+__all__ = ["baseline_task", "run_task", "write_record"]
+
+
+def _train_summary(r: dict) -> dict:
+    keep = ("episodes", "env_steps", "updates", "converged_at_episode", "converged_wall_s")
+    keep += ("final_reward_mean", "stopped_on_plateau", "best_validation", "wall_s")
+    return {k: r.get(k) for k in keep}
+
+
+def _run_body(spec: SweepSpec, preset: str, variant: str, algo: str, seed: int, out: Path):
+    from pirlhfi.export.policies import make_policy
+    from pirlhfi.pipeline import export_trained
+    from pirlhfi.train import checkpoint, ddpg
+    from pirlhfi.train.suite import run_suite
+
+    cfg = spec.config(preset, variant)
+    train = read_json(out / "result.json")
+    if train is None:
+        train = ddpg.train(
+            cfg.ddpg(algo, seed), lambda n: cfg.make_env(algo, n), out,
+            resume=checkpoint.exists(out / "checkpoint"), progress=False,
+            env_meta=cfg.env_meta(algo), validate=cfg.validator(algo),
+        )  # fmt: skip
+    specs = {"actor": f"actor:{out}"}
+    if spec.evaluate.embedded:
+        if not (out / "export" / "manifest.json").is_file():
+            export_trained(cfg, out, out / "export", out / "calib_states.npy", seed)
+        specs["embedded"] = f"embedded:{out / 'export'}"
+    raw = read_json(out / "eval" / "results.json")
+    if raw is None:
+        e = spec.evaluate
+        policies = [make_policy(s, cfg.ctrl) for s in specs.values()]
+        meta = {"preset": spec.label(preset), "variant": variant, "specs": list(specs.values())}
+        raw = run_suite(
+            policies, cfg.pars, quick=e.quick, seeds=list(range(e.seeds)), out=out / "eval",
+            ctrl=cfg.ctrl, meta=meta, progress=False, rp=cfg.env.reward,
+        )  # fmt: skip
+    names = raw["meta"]["policies"]
+    return {
+        "train": _train_summary(train),
+        "eval": {kind: raw["summary"][name] for kind, name in zip(specs, names, strict=True)},
+        "policies": dict(zip(specs, names, strict=True)),
+    }
+
+
+def _baselines_body(spec: SweepSpec, preset: str, out: Path) -> dict:
+    from pirlhfi.export.policies import make_policy
+    from pirlhfi.train import headroom
+    from pirlhfi.train.suite import run_suite
+
+    cfg = spec.config(preset, None)
+    e = spec.evaluate
+    specs = [f"fixed:{v:g}" for v in e.fixed] + ["heuristic", "vesc"]
+    raw = read_json(out / "eval" / "results.json")
+    if raw is None:
+        raw = run_suite(
+            [make_policy(s, cfg.ctrl) for s in specs], cfg.pars, quick=e.quick,
+            seeds=list(range(e.seeds)), out=out / "eval", ctrl=cfg.ctrl,
+            meta={"preset": spec.label(preset), "specs": specs}, progress=False,
+            rp=cfg.env.reward,
+        )  # fmt: skip
+    body: dict[str, Any] = {"eval": raw["summary"], "specs": specs}
+    if e.headroom:
+        hr = read_json(out / "headroom.json")
+        if hr is None:
+            lo, hi = cfg.ctrl.vh_min, cfg.ctrl.vh_max
+            # the points over the range plus the fixed baselines (checked to lie inside it), so
+            # the headroom table and the baselines share those constants
+            grid = np.unique(np.round([*np.linspace(lo, hi, e.headroom_points), *e.fixed], 6))
+            opts = headroom.HeadroomOptions(
+                grid=tuple(float(v) for v in grid), seeds=tuple(range(e.seeds)),
+                quick=e.quick, fit_episodes=e.headroom_fit_episodes,
+                fit_maxfev=e.headroom_fit_evals,
+            )  # fmt: skip
+            hr = headroom.headroom(cfg.pars, cfg.ctrl, cfg.env, opts, False)
+            hr["preset"] = spec.label(preset)
+            title = f"preset {spec.label(preset)}"
+            write_text_atomic(out / "headroom.md", headroom.markdown(hr, title))
+            headroom.figure(hr, out / "fig_headroom.png", title)
+            write_text_atomic(out / "headroom.json", json.dumps(hr, indent=1) + "\n")
+        keep = ("best_constant_V", "best_constant_J", "oracle_J", "headroom", "laws_J")
+        body["headroom"] = {k: hr[k] for k in (*keep, "fixed_2V_J")}
+    return body
+
+
+def _task(kind: str, spec: SweepSpec, key: tuple, folder: str) -> dict:
+    """One task; never raises (but on an interrupt): its outcome is run.json."""
+    t0 = time.perf_counter()
+    out = Path(folder)
+    rec: dict[str, Any] = {"kind": kind, "key": list(key)}
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        if kind == "run":
+            body = _run_body(spec, *key, out)
+        else:
+            body = _baselines_body(spec, *key, out)
+        rec |= {"status": "ok", **body}
+    except Exception as e:
+        rec |= {"status": "failed", "error": f"{type(e).__name__}: {e}"}
+        rec["traceback"] = traceback.format_exc()
+    rec["wall_s"] = time.perf_counter() - t0
+    return write_record(out, rec)
+
+
+def write_record(out: Path, rec: dict) -> dict:
+    """Write a task's record as out/run.json; when it cannot be written, the record says so
+    (failed)."""
+    try:
+        write_text_atomic(out / "run.json", json.dumps(rec, indent=1) + "\n")
+    except OSError as e:
+        rec = {**rec, "status": "failed", "error": f"run.json not written: {e}"}
+    return rec
+
+
+def run_task(spec: SweepSpec, preset: str, variant: str, algo: str, seed: int, folder: str):
+    """One run: training (resumed from its checkpoint), export, evaluation; writes run.json."""
+    return _task("run", spec, (preset, variant, algo, seed), folder)
+
+
+def baseline_task(spec: SweepSpec, preset: str, folder: str) -> dict:
+    """One preset's baselines: the fixed, heuristic and VESC-style evaluation, the headroom."""
+    return _task("baselines", spec, (preset,), folder)
