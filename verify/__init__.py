@@ -4,10 +4,10 @@ learning in it. Imports pirlhfi.sim only.
 ``cbuild`` (C builds through cffi), ``firmware`` (where the C lives), ``cfg_codegen`` (the
 controller cfg as C), ``sin_table`` (the generated sine table), ``c_controller`` (the C
 controller on the host), ``lockstep`` (C and golden tick by tick), ``sil`` (software in the
-loop), ``pil`` / ``pil_actor`` / ``pil_isr`` / ``pil_isr_actor`` (processor in the loop on an
-emulated Cortex-M4), ``cycles`` (the Cortex-M4 cycle model) and ``bundle`` (the firmware bundle
-a DSP project takes).
+loop), ``pil`` / ``pil_actor`` / ``pil_ctrl`` / ``pil_isr`` / ``pil_isr_actor`` (processor in the
+loop on an emulated Cortex-M4), ``cycles`` (the Cortex-M4 cycle model) and ``bundle`` (the
+firmware bundle a DSP project takes).
 """
 
 __all__ = ["bundle", "c_controller", "cbuild", "cfg_codegen", "cycles", "firmware", "lockstep"]
-__all__ += ["pil", "pil_actor", "pil_isr", "pil_isr_actor", "sil", "sin_table"]
+__all__ += ["pil", "pil_actor", "pil_ctrl", "pil_isr", "pil_isr_actor", "sil", "sin_table"]

@@ -20,9 +20,9 @@ from pirlhfi.sim.errors import ModelFileError, ParameterError
 from pirlhfi.sim.fw_ref import ctrl, mlp, status
 from pirlhfi.sim.params import SimPars
 from pirlhfi.verify.cycles import BANDS, CycleModel
-from pirlhfi.verify.firmware import ctrl_sources, firmware_dir
 from pirlhfi.verify.lockstep import golden_run
-from pirlhfi.verify.pil import OPT_VARIANTS, Pil, cross_build, read_elf
+from pirlhfi.verify.pil import OPT_VARIANTS, read_elf
+from pirlhfi.verify.pil_ctrl import ArmCtrl, ctrl_image
 
 __all__ = ["episode_inputs", "field_bytes", "lockstep_arm", "measure_tick", "scenario_inputs"]
 
@@ -97,24 +97,19 @@ def measure_tick(
         raise ParameterError(
             f"the golden ctrl.init rejects the episode's cfg: status {st} ({status.name(st)})"
         )
-    image = cross_build(ctrl_sources(), build_dir, [firmware_dir() / "include"],
-                        OPT_VARIANTS[opt_name])  # fmt: skip
-    pil = Pil(image.elf, watch_flash_data=wait_states > 0)
-    model = CycleModel(pil.read_code, wait_states=wait_states)
+    image = ctrl_image(build_dir, OPT_VARIANTS[opt_name])
+    arm = ArmCtrl.load(image.elf, cfg, wait_states=wait_states)  # no actor (NULL)
+    model = CycleModel(arm.pil.read_code, wait_states=wait_states)
     functions = read_elf(image.elf).symbols
     n_state = ctrl.ctrl_state_t.itemsize
-    c_addr = pil.put(cfg.view(np.uint8))
-    s_addr = pil.alloc(n_state)
-    in_addr = pil.alloc(ctrl.ctrl_in_t.itemsize)
-    out_addr = pil.alloc(ctrl.ctrl_out_t.itemsize)
-    status_arm, _ = pil.call("fw_ctrl_init", s_addr, c_addr, 0)  # no actor (NULL)
+    status_arm = arm.init()
     if status_arm != status.OK:
         raise ModelFileError(
             f"fw_ctrl_init on ARM returned {status_arm} ({status.name(status_arm)}), golden "
             f"{status.OK}"
         )
     in_state = field_bytes(ctrl.ctrl_state_t)
-    arm_init = pil.read(s_addr, np.uint8, n_state)[in_state]
+    arm_init = arm.state_bytes()[in_state]
     same_init = np.array_equal(arm_init, np.frombuffer(init_state.tobytes(), np.uint8)[in_state])
     mismatches, first = (0, None) if same_init else (1, -1)
     hist_bytes = hist.view(np.uint8).reshape(len(ins), n_state)[:, in_state]
@@ -122,11 +117,9 @@ def measure_tick(
     worst_trace = {}  # group -> trace of its worst tick, central band
     slow_before = np.concatenate([[init_state["slow_count"]], hist["slow_count"][:-1]]) == 0
     for k in range(len(ins)):
-        pil.write(in_addr, ins[k : k + 1].view(np.uint8))
-        _, tr = pil.call("fw_ctrl_step", s_addr, c_addr, 0, in_addr, out_addr, trace=True,
-                         flash_reads=wait_states > 0)  # fmt: skip
-        ok = np.array_equal(pil.read(s_addr, np.uint8, n_state)[in_state], hist_bytes[k])
-        ok = ok and np.array_equal(pil.read(out_addr, np.uint16, 3), outs[k]["duty"])
+        tr = arm.step(ins[k : k + 1], trace=True, flash_reads=wait_states > 0)
+        ok = np.array_equal(arm.state_bytes()[in_state], hist_bytes[k])
+        ok = ok and np.array_equal(arm.duty(), outs[k]["duty"])
         if not ok:
             mismatches += 1
             first = k if first is None else first
@@ -176,15 +169,8 @@ def lockstep_arm(
     "events" (the golden model's lock-loss events at the end)}."""
     cfg = np.ascontiguousarray(np.atleast_1d(cfg), dtype=ctrl.ctrl_cfg_t)[:1]
     ins = np.ascontiguousarray(ins, dtype=ctrl.ctrl_in_t)
-    image = cross_build(ctrl_sources(), build_dir, [firmware_dir() / "include"],
-                        OPT_VARIANTS[opt_name])  # fmt: skip
-    pil = Pil(image.elf)
-    n_state = ctrl.ctrl_state_t.itemsize
-    c_addr = pil.put(cfg.view(np.uint8))
-    s_addr = pil.alloc(n_state)
-    in_addr = pil.alloc(ctrl.ctrl_in_t.itemsize)
-    out_addr = pil.alloc(ctrl.ctrl_out_t.itemsize)
-    status_arm, _ = pil.call("fw_ctrl_init", s_addr, c_addr, 0)
+    arm = ArmCtrl.load(ctrl_image(build_dir, OPT_VARIANTS[opt_name]).elf, cfg)
+    status_arm = arm.init()
     sg = np.zeros(1, dtype=ctrl.ctrl_state_t)
     og = np.zeros(1, dtype=ctrl.ctrl_out_t)
     st = int(ctrl.init(sg[0], cfg[0], mlp.EMPTY))
@@ -192,8 +178,7 @@ def lockstep_arm(
     in_state = field_bytes(ctrl.ctrl_state_t)
 
     def same() -> bool:
-        arm = pil.read(s_addr, np.uint8, n_state)[in_state]
-        return np.array_equal(arm, sg.view(np.uint8)[in_state])
+        return np.array_equal(arm.state_bytes()[in_state], sg.view(np.uint8)[in_state])
 
     if status_arm != st or not same():
         res["mismatches"], res["first_mismatch_tick"] = 1, -1
@@ -201,11 +186,10 @@ def lockstep_arm(
     k_up = -1 if upset is None else upset[0]
     for k in range(len(ins)):
         if k == k_up:
-            loop.upset_estimate(_Both(pil, s_addr, sg), np.ones(1, dtype=bool), upset[1])
-        pil.write(in_addr, ins[k : k + 1].view(np.uint8))
-        pil.call("fw_ctrl_step", s_addr, c_addr, 0, in_addr, out_addr)
+            loop.upset_estimate(_Both(arm, sg), np.ones(1, dtype=bool), upset[1])
+        arm.step(ins[k : k + 1])
         ctrl.step(sg[0], cfg[0], mlp.EMPTY, ins[k], og[0])
-        if not (same() and np.array_equal(pil.read(out_addr, np.uint16, 3), og[0]["duty"])):
+        if not (same() and np.array_equal(arm.duty(), og[0]["duty"])):
             res["mismatches"] += 1
             if res["first_mismatch_tick"] is None:
                 res["first_mismatch_tick"] = k
@@ -217,9 +201,9 @@ class _Both:
     """The golden state and the ARM state as one loop controller for loop.upset_estimate:
     states read from the golden, load_states writes both."""
 
-    def __init__(self, pil: Pil, addr: int, golden: np.ndarray) -> None:
-        self.pil, self.addr, self.states = pil, addr, golden
+    def __init__(self, arm: ArmCtrl, golden: np.ndarray) -> None:
+        self.arm, self.states = arm, golden
 
     def load_states(self, raw: np.ndarray) -> None:
         self.states.view(np.uint8)[:] = raw
-        self.pil.write(self.addr, raw)
+        self.arm.pil.write(self.arm.state, raw)

@@ -40,9 +40,10 @@ from pirlhfi.sim.fw_ref import ctrl, mlp, status
 from pirlhfi.sim.params import SimPars
 from pirlhfi.verify.c_controller import ExportedActor
 from pirlhfi.verify.cycles import BANDS, CycleModel
-from pirlhfi.verify.firmware import ctrl_sources, firmware_dir
+from pirlhfi.verify.firmware import firmware_dir
 from pirlhfi.verify.lockstep import golden_run
-from pirlhfi.verify.pil import OPT_VARIANTS, Pil, PilError, cross_build
+from pirlhfi.verify.pil import OPT_VARIANTS, PilError
+from pirlhfi.verify.pil_ctrl import ArmCtrl, ctrl_image
 from pirlhfi.verify.pil_isr import field_bytes
 
 __all__ = [
@@ -129,17 +130,16 @@ class IsrBuild:
         opt = variant.removeprefix("dsp-")
         if opt not in OPT_VARIANTS:
             raise ParameterError(f"unknown build variant {variant!r}")
-        fw = firmware_dir()
-        sources, includes = list(ctrl_sources()), [fw / "include"]
+        sources: tuple[Path, ...] = ()
+        includes: tuple[Path, ...] = ()
         defines: tuple[str, ...] = ()
         if actor is not None:
-            sources.append(actor.folder / f"{actor.prefix}_weights.c")
-            includes.append(actor.folder)
+            sources, includes = (actor.folder / f"{actor.prefix}_weights.c",), (actor.folder,)
         if dsp:
-            sources.append(fw / "src" / "fw_mlp_dsp.c")
+            sources += (firmware_dir() / "src" / "fw_mlp_dsp.c",)
             defines = ("FW_MLP_DSP",)
         flags = (*OPT_VARIANTS[opt], "-g")
-        image = cross_build(sources, build_dir, includes, flags, defines)
+        image = ctrl_image(build_dir, flags, sources, includes, defines)
         cflags = " ".join([*flags, *(f"-D{d}" for d in defines)])
         return cls(image, variant, cflags, None if actor is None else actor.prefix)
 
@@ -183,21 +183,16 @@ def replay(
     st, init_state, hist, outs = golden_run(cfg, ins, model)
     if st != status.OK:
         raise ParameterError(f"the golden ctrl.init rejects the cfg: {status.name(st)}")
-    pil = Pil(build.image.elf, watch_flash_data=wait_states > 0)
-    cm = CycleModel(pil.read_code, wait_states=wait_states)
+    arm = ArmCtrl.load(build.image.elf, cfg, build.prefix, wait_states)
+    cm = CycleModel(arm.pil.read_code, wait_states=wait_states)
     n_state = ctrl.ctrl_state_t.itemsize
-    c_addr = pil.put(np.ascontiguousarray(cfg[:1]).view(np.uint8))
-    s_addr = pil.alloc(n_state)
-    in_addr = pil.alloc(ctrl.ctrl_in_t.itemsize)
-    out_addr = pil.alloc(ctrl.ctrl_out_t.itemsize)
-    actor = 0 if build.prefix is None else pil.symbol(f"{build.prefix}_model")
-    st_arm, _ = pil.call("fw_ctrl_init", s_addr, c_addr, actor)
+    st_arm = arm.init()
     if st_arm != status.OK:
         raise ModelFileError(f"fw_ctrl_init on ARM returned {st_arm} ({status.name(st_arm)})")
     mask = field_bytes(ctrl.ctrl_state_t)
     first = None
     if not np.array_equal(
-        pil.read(s_addr, np.uint8, n_state)[mask],
+        arm.state_bytes()[mask],
         np.frombuffer(init_state.tobytes(), np.uint8)[mask],
     ):
         first = -1
@@ -207,12 +202,9 @@ def replay(
     res = ReplayResult(len(ins), None, worst["all"], worst["slow"], worst["fast"])
     raw_ins = np.ascontiguousarray(ins).view(np.uint8).reshape(len(ins), -1)
     for k in range(len(ins)):
-        pil.write(in_addr, raw_ins[k])
-        _, tr = pil.call("fw_ctrl_step", s_addr, c_addr, actor, in_addr, out_addr, trace=trace,
-                         flash_reads=trace and wait_states > 0)  # fmt: skip
-        ok = np.array_equal(pil.read(s_addr, np.uint8, n_state)[mask], hist_bytes[k])
-        if first is None and not (ok and np.array_equal(pil.read(out_addr, np.uint16, 3),
-                                                        outs[k]["duty"])):  # fmt: skip
+        tr = arm.step(raw_ins[k], trace=trace, flash_reads=trace and wait_states > 0)
+        ok = np.array_equal(arm.state_bytes()[mask], hist_bytes[k])
+        if first is None and not (ok and np.array_equal(arm.duty(), outs[k]["duty"])):
             first = k
         if tr is None:
             continue
