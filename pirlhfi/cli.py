@@ -1,5 +1,6 @@
 """The `pirlhfi` command line: one subcommand per module of pirlhfi/commands, imported when the
-parser is built.
+parser is built: pipeline, config, bench, train, simulate, export, evaluate, headroom, sweep,
+startup, sil, pil, firmware (``COMMANDS``).
 
 Exit codes: 0 success; 1 a check failed (a budget, a bit-exactness comparison); 2 bad input
 (config, arguments); 3 a missing or corrupt model/checkpoint file; 4 a missing external tool;

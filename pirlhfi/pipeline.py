@@ -1,4 +1,5 @@
-"""The main job: train -> export -> evaluate -> SIL -> latency budget -> report, in one folder.
+"""The main job: train -> export -> evaluate -> SIL -> latency budget -> firmware bundle ->
+report (``STAGES``), in one folder.
 
 Each stage writes into its own sub-folder of OUT and finishes by writing ``done.json`` there
 (atomically, last): a rerun reuses every stage whose ``done.json`` exists and was made with the

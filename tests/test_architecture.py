@@ -170,3 +170,11 @@ def test_argparse_only_in_the_command_layer():
 
 def test_the_firmware_folder_imports_no_python():
     assert not list((REPO / "firmware_c").rglob("*.py"))[1:], "only firmware_c/__init__.py"
+
+
+@pytest.mark.parametrize(
+    "package", [p for p in sorted(MODULES) if MODULES[p].name == "__init__.py"]
+)
+def test_every_name_in_a_packages_all_exists(package):
+    """``from package import *`` works: no __all__ names a module that moved away."""
+    exec(f"from {package} import *", {})

@@ -2,7 +2,7 @@
 
 What a user imports: ``env`` (HfiAmplitudeVecEnv, EnvConfig), ``reward`` (RewardPars),
 ``ddpg`` (train) and ``ddpg_config`` (DDPGConfig), ``baselines`` (Policy, make_policy),
-``scenarios``, ``evaluate`` and ``suite`` (run_suite), ``report``, ``actor_io`` (actor files),
+``training_set`` (the training distribution), ``evaluate`` and ``suite`` (run_suite), ``report``, ``actor_io`` (actor files),
 ``calibration`` (record_states); ``bench`` measures speed.
 
 Importing it registers the gymnasium environment ``pirlhfi/HfiAmplitude-v0``: ``gym.make`` gives
@@ -13,7 +13,7 @@ natively vectorized one (train/env.py).
 import gymnasium
 
 __all__ = ["actor_io", "baselines", "bench", "calibration", "ddpg", "ddpg_config", "env"]
-__all__ += ["evaluate", "report", "reward", "scenarios", "suite"]
+__all__ += ["evaluate", "report", "reward", "suite", "training_set"]
 
 gymnasium.register(
     id="pirlhfi/HfiAmplitude-v0",

@@ -12,7 +12,7 @@ lock.
     of 300); the controller applies V_h = clip(V_h + ΔV_h, 0.5 V, 4 V) (eq. 9);
   - "target" (the default): the target V_h as an offset from the centre of [vh_min, vh_max], within ± half
     its width (the action bound ``dv_max`` is then 1.75 V at the defaults); the controller moves
-    V_h toward it by at most CtrlPars.vh_slew (0.25 V) per step (fw_ref/vh_law.py).
+    V_h toward it by at most CtrlPars.vh_slew (0.25 V) per step (sim/fw_ref/vh_law.py).
 - **Observation** eq. (6) [i_d, i_q, ω_e, T_e, T_L] (A, A, rad/s electrical, N·m, N·m) and, with
   ``obs="paper+vh"`` (the default), V_h (V): exactly the controller's int16 obs vector
   (block means of its measured currents, estimated speed and torque; its load-torque observer;

@@ -2,7 +2,7 @@
 
 The actor maps an observation in SI units to an amplitude command in volts: a step ΔV_h
 (``command`` "delta", the paper's action) or the target V_h as an offset from the V_h range's
-centre ("target"; the controller approaches it at its slew rate: fw_ref/vh_law.py). Normalization
+centre ("target"; the controller approaches it at its slew rate: sim/fw_ref/vh_law.py). Normalization
 (``(obs - obs_mean) / obs_scale``) and the output scale ``dv_max * tanh(·)`` live inside the
 module as buffers, so the exported ONNX graph and the generated C see the same numbers.
 """

@@ -1,4 +1,4 @@
-"""Cortex-M4 cycle model: an executed-block trace (export/pil.py) -> cycles, as a band.
+"""Cortex-M4 cycle model: an executed-block trace (verify/pil.py) -> cycles, as a band.
 
 Each distinct basic block is disassembled once with capstone (Thumb-2, M-profile) and costed
 with the instruction timings of the ARM Cortex-M4 TRM (r0p1, "Instruction set summary",

@@ -8,7 +8,7 @@ firmware_c/port/startup_pil.c and firmware_c/port/cortex_m4.ld (flash 0x08000000
 r0-r3. Inputs are copied into an arena in SRAM above the static data; the stack grows down from
 the top of SRAM; every call returns to ``pil_halt``, where the emulation stops. With
 ``trace=True`` a call also records the executed basic blocks (address, size) for the cycle model
-in export/cycles.py, and, on request, the addresses of data reads from flash.
+in verify/cycles.py, and, on request, the addresses of data reads from flash.
 """
 
 from __future__ import annotations
@@ -212,7 +212,7 @@ class Pil:
     from the const tables, for the wait-state model. Unicorn's memory-read hooks are not used
     for that: with one installed, Unicorn 2.1 mis-executes instructions after a hooked load
     inside an IT block (seen as a skipped load and a fault). Literal-pool loads stay in the
-    code pages; export/cycles.py counts them from the disassembly.
+    code pages; verify/cycles.py counts them from the disassembly.
     """
 
     def __init__(self, elf_path: Path, watch_flash_data: bool = False) -> None:
