@@ -38,7 +38,7 @@ from pirlhfi.sim.fw_ref import mlp
 from pirlhfi.verify.c_controller import build_ctrl
 from pirlhfi.verify.cycles import BANDS
 from pirlhfi.verify.lockstep import lockstep_inputs
-from pirlhfi.verify.pil import OPT_VARIANTS
+from pirlhfi.verify.pil import BUILD_VARIANTS
 from pirlhfi.verify.pil_actor import actor_inputs, export_sources, host_outputs, measure_actor
 from pirlhfi.verify.pil_isr import episode_inputs, measure_tick
 
@@ -92,10 +92,11 @@ class LatencyOptions:
             raise ParameterError(f"latency: band must be one of {BANDS}, got {self.band!r}")
         if not self.variants:
             raise ParameterError("latency: no build variant")
-        known = [*OPT_VARIANTS, *(f"dsp-{v}" for v in OPT_VARIANTS)]
-        bad = [v for v in self.variants if v not in known]
+        bad = [v for v in self.variants if v not in BUILD_VARIANTS]
         if bad:
-            raise ParameterError(f"latency: unknown build variant(s) {bad}; choose from {known}")
+            raise ParameterError(
+                f"latency: unknown build variant(s) {bad}; choose from {list(BUILD_VARIANTS)}"
+            )
         if self.tick_ticks < 0 or self.wait_states < 0 or self.worst_ticks < 0:
             raise ParameterError("latency: tick_ticks, worst_ticks and wait_states must be >= 0")
         if not self.hidden or any(h < 1 for h in self.hidden):

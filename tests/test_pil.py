@@ -14,7 +14,7 @@ from pirlhfi.export import random_actor
 from pirlhfi.sim.errors import ModelFileError, ParameterError
 from pirlhfi.verify import pil_actor
 from pirlhfi.verify.firmware import firmware_dir
-from pirlhfi.verify.pil import Pil, PilError, cross_build, read_elf
+from pirlhfi.verify.pil import Pil, PilError, cross_build, read_elf, variant_flags
 
 pytestmark = pytest.mark.skipif(
     shutil.which("arm-none-eabi-gcc") is None, reason="arm-none-eabi-gcc not installed"
@@ -114,6 +114,14 @@ def test_compile_error_is_reported(tmp_path: Path) -> None:
     src.write_text("int broken(void) { return undeclared; }\n")
     with pytest.raises(PilError, match="undeclared"):
         cross_build([src], tmp_path / "build")
+
+
+def test_build_variants_give_their_flags_and_an_unknown_one_names_the_choices() -> None:
+    """One reading of the variant names for the actor bench, the ISR builds and the options."""
+    assert variant_flags("O3-unroll") == (("-O3", "-funroll-loops"), False)
+    assert variant_flags("dsp-O2") == (("-O2",), True)
+    with pytest.raises(ParameterError, match=r"'O4'; choose from \[.*'dsp-O3-unroll'\]"):
+        variant_flags("O4")
 
 
 def _bench_args(tmp_path: Path, **over):

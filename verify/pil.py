@@ -51,6 +51,19 @@ OPT_VARIANTS: dict[str, tuple[str, ...]] = {
     "O3": ("-O3",),
     "O3-unroll": ("-O3", "-funroll-loops"),
 }
+# Build variants: an OPT_VARIANTS name (the portable C) or dsp-<name> (the SMLAD kernel,
+# firmware_c/src/fw_mlp_dsp.c with -DFW_MLP_DSP).
+BUILD_VARIANTS = (*OPT_VARIANTS, *(f"dsp-{o}" for o in OPT_VARIANTS))
+
+
+def variant_flags(variant: str) -> tuple[tuple[str, ...], bool]:
+    """(compiler flags, DSP kernel on) of a build variant (BUILD_VARIANTS); ParameterError
+    naming the choices."""
+    if variant not in BUILD_VARIANTS:
+        raise ParameterError(
+            f"unknown build variant {variant!r}; choose from {list(BUILD_VARIANTS)}"
+        )
+    return OPT_VARIANTS[variant.removeprefix("dsp-")], variant.startswith("dsp-")
 
 
 class PilError(PirlhfiError):

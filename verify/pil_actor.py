@@ -17,12 +17,12 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from pirlhfi.sim.errors import ModelFileError, ParameterError
+from pirlhfi.sim.errors import ModelFileError
 from pirlhfi.sim.fw_ref import status as fw_status
 from pirlhfi.verify import cbuild
 from pirlhfi.verify.cycles import BANDS, CycleModel
 from pirlhfi.verify.firmware import firmware_dir
-from pirlhfi.verify.pil import OPT_VARIANTS, Pil, PilError, cross_build
+from pirlhfi.verify.pil import Pil, PilError, cross_build, variant_flags
 
 __all__ = [
     "ActorSources",
@@ -159,18 +159,14 @@ def variant_build(src: ActorSources, variant: str):
     C; ``dsp-<opt>`` adds firmware_c/src/fw_mlp_dsp.c and -DFW_MLP_DSP (the SMLAD/SMLALD kernel).
     """
 
-    dsp = variant.startswith("dsp-")
-    opt = variant.removeprefix("dsp-")
-    if opt not in OPT_VARIANTS:
-        choices = [*OPT_VARIANTS, *(f"dsp-{o}" for o in OPT_VARIANTS)]
-        raise ParameterError(f"unknown build variant {variant!r}; choose from {choices}")
+    opt, dsp = variant_flags(variant)
     if not dsp:
-        return src.sources, src.include_dirs, OPT_VARIANTS[opt], ()
+        return src.sources, src.include_dirs, opt, ()
     fw = firmware_dir()
     return (
         (*src.sources, fw / "src" / "fw_mlp_dsp.c"),
         (*src.include_dirs, fw / "include"),
-        OPT_VARIANTS[opt],
+        opt,
         ("FW_MLP_DSP",),
     )
 

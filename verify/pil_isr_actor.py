@@ -42,7 +42,7 @@ from pirlhfi.verify.c_controller import ExportedActor
 from pirlhfi.verify.cycles import BANDS, CycleModel
 from pirlhfi.verify.firmware import firmware_dir
 from pirlhfi.verify.lockstep import golden_run
-from pirlhfi.verify.pil import OPT_VARIANTS, PilError
+from pirlhfi.verify.pil import PilError, variant_flags
 from pirlhfi.verify.pil_ctrl import ArmCtrl, ctrl_image
 from pirlhfi.verify.pil_isr import field_bytes
 
@@ -126,10 +126,7 @@ class IsrBuild:
     @classmethod
     def make(cls, actor: ExportedActor | None, variant: str, build_dir: Path) -> IsrBuild:
         """Cross-build the controller with the actor's weights for ``variant``."""
-        dsp = variant.startswith("dsp-")
-        opt = variant.removeprefix("dsp-")
-        if opt not in OPT_VARIANTS:
-            raise ParameterError(f"unknown build variant {variant!r}")
+        opt, dsp = variant_flags(variant)
         sources: tuple[Path, ...] = ()
         includes: tuple[Path, ...] = ()
         defines: tuple[str, ...] = ()
@@ -138,7 +135,7 @@ class IsrBuild:
         if dsp:
             sources += (firmware_dir() / "src" / "fw_mlp_dsp.c",)
             defines = ("FW_MLP_DSP",)
-        flags = (*OPT_VARIANTS[opt], "-g")
+        flags = (*opt, "-g")
         image = ctrl_image(build_dir, flags, sources, includes, defines)
         cflags = " ".join([*flags, *(f"-D{d}" for d in defines)])
         return cls(image, variant, cflags, None if actor is None else actor.prefix)
