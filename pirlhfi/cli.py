@@ -15,7 +15,10 @@ import sys
 
 # name -> (module with add_arguments(parser) and run(args) -> int, one-line help)
 COMMANDS: dict[str, tuple[str, str]] = {
-    "pipeline": ("pirlhfi.commands.pipeline", "the main job: train, evaluate, export, SIL, report"),
+    "pipeline": (
+        "pirlhfi.commands.pipeline",
+        "the main job: train, export, evaluate, SIL, latency budget, firmware bundle, report",
+    ),
     "config": ("pirlhfi.commands.config", "show the effective configuration of a preset"),
     "bench": ("pirlhfi.commands.bench", "benchmarks; results as JSON"),
     "train": ("pirlhfi.commands.train", "DDPG (PIRL or standard RL) on the HFI env; resumable"),

@@ -1,9 +1,9 @@
-"""`pirlhfi pipeline [--preset quick|paper|saturated] [--out DIR]`: the main job.
+"""`pirlhfi pipeline [--preset quick|paper|saturated|ipm48|FILE.toml] [--out DIR]`: the main job.
 
-Train -> export -> evaluate -> SIL -> latency budget -> report in DIR (see pirlhfi.pipeline);
-each stage reuses its finished output when rerun, ``--force`` redoes them all. Exit 1 when a
-check failed (each printed as ``error: check failed: STAGE: what``); a failed stage is redone
-on the next run, not reused.
+Train -> export -> evaluate -> SIL -> latency budget -> firmware bundle -> report in DIR (see
+pirlhfi.pipeline); each stage reuses its finished output when rerun, ``--force`` redoes them
+all. Exit 1 when a check failed (each printed as ``error: check failed: STAGE: what``); a failed
+stage is redone on the next run, not reused.
 """
 
 from __future__ import annotations
@@ -13,7 +13,11 @@ import argparse
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of `pirlhfi pipeline`."""
-    parser.add_argument("--preset", default="quick", help="quick | paper | saturated | FILE.toml")
+    parser.add_argument(
+        "--preset",
+        default="quick",
+        help="quick | paper | saturated | ipm48 | FILE.toml (config.load)",
+    )
     parser.add_argument("--out", default="runs/pipeline", help="run folder (default runs/pipeline)")
     parser.add_argument("--episodes", type=int, help="override train.episodes")
     parser.add_argument("--seeds", type=int, nargs="+", help="override pipeline.seeds")
