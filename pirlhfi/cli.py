@@ -1,5 +1,6 @@
 """The `pirlhfi` command line: one subcommand per module of pirlhfi/commands, imported when the
-parser is built.
+parser is built: pipeline, config, bench, train, simulate, export, evaluate, headroom, sweep,
+startup, sil, pil, firmware (``COMMANDS``).
 
 Exit codes: 0 success; 1 a check failed (a budget, a bit-exactness comparison); 2 bad input
 (config, arguments); 3 a missing or corrupt model/checkpoint file; 4 a missing external tool;
@@ -14,7 +15,10 @@ import sys
 
 # name -> (module with add_arguments(parser) and run(args) -> int, one-line help)
 COMMANDS: dict[str, tuple[str, str]] = {
-    "pipeline": ("pirlhfi.commands.pipeline", "the main job: train, evaluate, export, SIL, report"),
+    "pipeline": (
+        "pirlhfi.commands.pipeline",
+        "the main job: train, export, evaluate, SIL, latency budget, firmware bundle, report",
+    ),
     "config": ("pirlhfi.commands.config", "show the effective configuration of a preset"),
     "bench": ("pirlhfi.commands.bench", "benchmarks; results as JSON"),
     "train": ("pirlhfi.commands.train", "DDPG (PIRL or standard RL) on the HFI env; resumable"),

@@ -2,9 +2,11 @@
 every command.
 
 Sources (``load(source)``), in this order:
-- a pipeline preset shipped in pirlhfi/presets/ (``quick``, ``paper``, ``saturated``),
-- a plant preset shipped in sim/presets/ (``table1``, ``lowR``, ``saturated``'s plant): the
-  defaults of every other section on that plant,
+- a pipeline preset shipped in pirlhfi/presets/ (``quick``, ``paper``, ``saturated``,
+  ``ipm48``),
+- a plant preset shipped in sim/presets/ (``table1``, ``lowR``, ``noisy``, ``saturated``,
+  ``ipm48``; a pipeline preset of the same name wins): the defaults of every other section on
+  that plant,
 - a path to a ``.toml`` file.
 A file has the plant sections of ``pirlhfi.sim.params`` (``[motor]``, ``[inverter]``,
 ``[sensors]``, ``[timing]``), ``[ctrl]`` (``CtrlPars``), ``[env]`` and ``[env.reward]``
@@ -27,8 +29,9 @@ from typing import Any
 
 from pirlhfi.sim import presets
 from pirlhfi.sim.ctrl_pars import CtrlPars
-from pirlhfi.sim.errors import ParameterError
+from pirlhfi.sim.errors import ParameterError, check_keys
 from pirlhfi.sim.params import SimPars
+from pirlhfi.toml_writer import toml_value
 from pirlhfi.train.ddpg_config import DDPGConfig
 from pirlhfi.train.env import EnvConfig, HfiAmplitudeVecEnv
 from pirlhfi.train.reward import ALGOS, RewardPars, for_algo
@@ -158,12 +161,7 @@ def _source_tree(source: str | Path) -> dict[str, Any]:
 
 
 def _typed(klass: type, d: dict[str, Any], section: str) -> Any:
-    names = {f.name for f in fields(klass)}
-    unknown = set(d) - names
-    if unknown:
-        raise ParameterError(
-            f"[{section}]: unknown key(s) {sorted(unknown)}; allowed {sorted(names)}"
-        )
+    check_keys(d, (f.name for f in fields(klass)), f"[{section}]")
     kw = {k: tuple(v) if isinstance(v, list) else v for k, v in d.items()}
     try:
         return klass(**kw)
@@ -216,7 +214,7 @@ def show(cfg: RunConfig) -> str:
             elif v is None:  # off where the default is on (motor.iron): false turns it off
                 lines.append(f"{f.name} = false")
             elif not dataclasses.is_dataclass(v):
-                lines.append(f"{f.name} = {_toml_value(v)}")
+                lines.append(f"{f.name} = {toml_value(v)}")
         lines.append("")
         for f in fields(obj):
             v = getattr(obj, f.name)
@@ -230,13 +228,3 @@ def show(cfg: RunConfig) -> str:
     section("train", cfg.train)
     section("pipeline", cfg.pipeline)
     return "\n".join(lines).rstrip() + "\n"
-
-
-def _toml_value(v: Any) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, str):
-        return f'"{v}"'
-    if isinstance(v, tuple | list):
-        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
-    return repr(v)

@@ -8,7 +8,7 @@ firmware_c/port/startup_pil.c and firmware_c/port/cortex_m4.ld (flash 0x08000000
 r0-r3. Inputs are copied into an arena in SRAM above the static data; the stack grows down from
 the top of SRAM; every call returns to ``pil_halt``, where the emulation stops. With
 ``trace=True`` a call also records the executed basic blocks (address, size) for the cycle model
-in export/cycles.py, and, on request, the addresses of data reads from flash.
+in verify/cycles.py, and, on request, the addresses of data reads from flash.
 """
 
 from __future__ import annotations
@@ -51,6 +51,19 @@ OPT_VARIANTS: dict[str, tuple[str, ...]] = {
     "O3": ("-O3",),
     "O3-unroll": ("-O3", "-funroll-loops"),
 }
+# Build variants: an OPT_VARIANTS name (the portable C) or dsp-<name> (the SMLAD kernel,
+# firmware_c/src/fw_mlp_dsp.c with -DFW_MLP_DSP).
+BUILD_VARIANTS = (*OPT_VARIANTS, *(f"dsp-{o}" for o in OPT_VARIANTS))
+
+
+def variant_flags(variant: str) -> tuple[tuple[str, ...], bool]:
+    """(compiler flags, DSP kernel on) of a build variant (BUILD_VARIANTS); ParameterError
+    naming the choices."""
+    if variant not in BUILD_VARIANTS:
+        raise ParameterError(
+            f"unknown build variant {variant!r}; choose from {list(BUILD_VARIANTS)}"
+        )
+    return OPT_VARIANTS[variant.removeprefix("dsp-")], variant.startswith("dsp-")
 
 
 class PilError(PirlhfiError):
@@ -212,7 +225,7 @@ class Pil:
     from the const tables, for the wait-state model. Unicorn's memory-read hooks are not used
     for that: with one installed, Unicorn 2.1 mis-executes instructions after a hooked load
     inside an IT block (seen as a skipped load and a fault). Literal-pool loads stay in the
-    code pages; export/cycles.py counts them from the disassembly.
+    code pages; verify/cycles.py counts them from the disassembly.
     """
 
     def __init__(self, elf_path: Path, watch_flash_data: bool = False) -> None:
