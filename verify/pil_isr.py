@@ -1,10 +1,12 @@
 """The ISR (fw_ctrl_step) on an emulated Cortex-M4 in lock-step with the golden model.
 
 ``scenario_inputs`` records the controller inputs of a scenario run by the golden controller on
-the plant (sim/scenario_run.py), ``episode_inputs`` those of the latency episode; ``measure_tick`` cross-builds the controller, runs every tick of it in
-Unicorn, compares the duties and every state byte with the golden model after every tick, and
-costs each traced tick with the cycle model: worst case over all ticks, the slow-task ticks and
-the others.
+the plant (sim/scenario_run.py), ``episode_inputs`` those of the latency episode.
+``measure_tick`` runs every tick of such inputs on the ARM build (verify/pil_ctrl.py), compares
+the duties and every state byte with the golden model after every tick, and costs each traced
+tick with the cycle model: worst case over all ticks, the slow-task ticks and the others.
+``lockstep_arm`` replays inputs untraced beside the golden model (with a scenario's estimate
+upset at its tick); ``field_bytes`` masks the padding out of a state's bytes.
 """
 
 from __future__ import annotations
