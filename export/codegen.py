@@ -133,7 +133,7 @@ def render_source(q: Quantized, prefix: str) -> str:
         w = interleave_rows(m.w[w0 : w0 + n_out * stride], n_out, stride)
         parts.append(_array("int16_t", f"{prefix}_w{k}", w, 2 * BLOCK_ROWS))
         parts.append(_array("int32_t", f"{prefix}_b{k}", m.b[b0 : b0 + n_out], 8))
-        parts.append(_array("uint8_t", f"{prefix}_shift{k}", m.shift[b0 : b0 + n_out], 16))
+        parts.append(_array("uint_least8_t", f"{prefix}_shift{k}", m.shift[b0 : b0 + n_out], 16))
         rows.append(
             f"    {{.n_in = {n_in}u, .n_out = {n_out}u, .stride = {stride}u, "
             f".acc64 = {int(m.acc64[li])}u, .relu = {1 if li < n_layers - 1 else 0}u,\n"

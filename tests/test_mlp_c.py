@@ -246,7 +246,7 @@ def c_model(ffi, m: mlp.MlpModel):
             w = w.copy()  # the C layout: rows block-interleaved (mlp.interleave_rows)
             for o, n, s in spans:
                 w[o : o + n * s] = mlp.interleave_rows(m.w[o : o + n * s], n, s)
-    w, b, shift = buf("int16_t", w), buf("int32_t", m.b), buf("uint8_t", m.shift)
+    w, b, shift = buf("int16_t", w), buf("int32_t", m.b), buf("uint_least8_t", m.shift)
     layers = ffi.NULL
     if all(len(a) for a in (m.stride, m.w_off, m.b_off, m.acc64)):
         layers = ffi.new("fw_mlp_layer_t[]", max(n_layers, 1))

@@ -50,14 +50,14 @@
 /* cffi-begin */
 /** One dense layer. */
 typedef struct {
-    uint16_t n_in;        /* inputs */
-    uint16_t n_out;       /* outputs (rows) */
-    uint16_t stride;      /* row length in int16 words: n_in rounded up to even */
-    uint8_t acc64;        /* 1: accumulate in int64; 0: int32 proven sufficient */
-    uint8_t relu;         /* 1: ReLU after requantization (hidden layers) */
-    const int16_t *w;     /* n_out rows of stride, block-interleaved (above), Q(fw_r) per row */
-    const int32_t *b;     /* [n_out], Q(fw_r + fa), rounding term included */
-    const uint8_t *shift; /* [n_out], accumulator Q(fw_r + fa) -> output Q(fo) */
+    uint16_t n_in;       /* inputs */
+    uint16_t n_out;      /* outputs (rows) */
+    uint16_t stride;     /* row length in int16 words: n_in rounded up to even */
+    uint_least8_t acc64; /* 1: accumulate in int64; 0: int32 proven sufficient */
+    uint_least8_t relu;  /* 1: ReLU after requantization (hidden layers) */
+    const int16_t *w;    /* n_out rows of stride, block-interleaved (above), Q(fw_r) per row */
+    const int32_t *b;    /* [n_out], Q(fw_r + fa), rounding term included */
+    const uint_least8_t *shift; /* [n_out], accumulator Q(fw_r + fa) -> output Q(fo) */
 } fw_mlp_layer_t;
 
 /** A quantized MLP: layers, input clamp, tanh table, output scaling. */
@@ -71,8 +71,8 @@ typedef struct {
     const int16_t *in_hi;         /* [n_in] */
     const int16_t *tanh_table;    /* [tanh_len] Q15 */
     uint16_t tanh_len;            /* (32767 >> tanh_frac_bits) + 2 */
-    uint8_t tanh_frac_bits;       /* bits of |z| below one table step */
-    uint8_t out_shift;            /* 1..62 */
+    uint_least8_t tanh_frac_bits; /* bits of |z| below one table step */
+    uint_least8_t out_shift;      /* 1..62 */
     int32_t out_mul;              /* output multiplier, see the header comment */
     int32_t out_max;              /* |output| clamp, output LSBs */
 } fw_mlp_model_t;

@@ -103,24 +103,6 @@ static inline int64_t fw_clamp(int64_t x, int64_t lim)
     return x;
 }
 
-/** a (Qa) * b (Qb) rounded to Q(a+b-n), saturated to int32. */
-static inline int32_t fw_mul_q(int32_t a, int32_t b, int32_t n)
-{
-    return fw_sat32(fw_rshift_round((int64_t)a * (int64_t)b, n));
-}
-
-/** Saturating int32 addition. */
-static inline int32_t fw_add_sat32(int32_t a, int32_t b)
-{
-    return fw_sat32((int64_t)a + (int64_t)b);
-}
-
-/** Saturating int32 subtraction. */
-static inline int32_t fw_sub_sat32(int32_t a, int32_t b)
-{
-    return fw_sat32((int64_t)a - (int64_t)b);
-}
-
 /** Signed difference a - b of two binary angles, in [-2^31, 2^31). */
 static inline int32_t fw_angle_diff(uint32_t a, uint32_t b)
 {
@@ -174,9 +156,6 @@ int64_t fw_rshift_round(int64_t x, int32_t n);
 int64_t fw_asr64_31(int64_t x, uint32_t n);
 int64_t fw_rshift_round_31(int64_t x, uint32_t n);
 int64_t fw_mul_pow2_31(int64_t x, uint32_t n);
-int32_t fw_mul_q(int32_t a, int32_t b, int32_t n);
-int32_t fw_add_sat32(int32_t a, int32_t b);
-int32_t fw_sub_sat32(int32_t a, int32_t b);
 int32_t fw_angle_diff(uint32_t a, uint32_t b);
 int64_t fw_div_trunc(int64_t a, int64_t b);
 int64_t fw_clamp(int64_t x, int64_t lim);

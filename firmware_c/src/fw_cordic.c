@@ -1,6 +1,7 @@
 /* fw_cordic.c - CORDIC atan2; Python twin: sim/fw_ref/cordic.py (formats in fw_cordic.h). */
 #include "fw_cordic.h"
 
+#include "fw_compiler.h"
 #include "fw_qmath.h"
 
 /* floor(atan(2^-i) 2^32 / (2 pi) + 0.5), i = 0 .. 23: cordic.ATAN_TABLE (all < 2^30) */
@@ -30,7 +31,7 @@ uint32_t fw_cordic_atan2(int64_t y, int64_t x)
     ys *= (int64_t)1 << FW_CORDIC_PRESCALE;
     /* unrolled: every shift count a constant (a 64-bit shift by a variable count is a branchy
      * sequence on the M4) */
-#pragma GCC unroll 24
+    FW_UNROLL_24
     for (i = 0; i < FW_CORDIC_ITERATIONS; i++) {
         if (ys > 0) {
             t = xs + (ys >> i);

@@ -22,7 +22,7 @@ fw_status_t fw_emf_init(fw_emf_state_t *s, const fw_emf_cfg_t *c)
     s->theta = 0;
     s->pll_theta = 0;
     s->w = 0;
-    if (c->k_ts <= 0 || c->k_r < 0 || c->k_lq < 0 || c->k_g < 0 || c->k_g > (1 << 24)) {
+    if (c->k_ts <= 0 || c->k_r < 0 || c->k_lq < 0 || c->k_g < 0 || c->k_g > (INT32_C(1) << 24)) {
         return FW_ERR_EMF;
     }
     if (c->psi_f <= 0 || c->x_max <= c->psi_f || c->pll_kp < 0 || c->pll_ki < 0 || c->w_max <= 0) {

@@ -35,7 +35,7 @@ static void fw_mlp_clamp_input(const int16_t *in_lo, const int16_t *in_hi, uint1
  * constant step for the rows of full blocks.
  */
 static inline int64_t fw_mlp_row(const int16_t *w, uint32_t step, const int16_t *x, uint16_t stride,
-                                 int32_t b, uint8_t acc64)
+                                 int32_t b, uint_least8_t acc64)
 {
     if (acc64 != 0u) {
         int64_t a = b;
@@ -89,7 +89,7 @@ static void fw_mlp_layer(const fw_mlp_layer_t *L, const int16_t *x, int16_t *y)
  * interpolation term is int32 exact: |t1 - t0| <= 65535 and f < 2^frac_bits <= 2^15, so
  * |(t1 - t0) f| + 2^(frac_bits - 1) < 2^31 (frac_bits 1..15 by fw_mlp_validate).
  */
-static int32_t fw_mlp_tanh(const int16_t *table, uint8_t frac_bits, int16_t z)
+static int32_t fw_mlp_tanh(const int16_t *table, uint_least8_t frac_bits, int16_t z)
 {
     int32_t a = (z < 0) ? -(int32_t)z : (int32_t)z;
     if (a > 32767) {
@@ -104,7 +104,8 @@ static int32_t fw_mlp_tanh(const int16_t *table, uint8_t frac_bits, int16_t z)
 }
 
 /** Q15 tanh value -> dV_h in output LSBs: rshift_round(y * out_mul, out_shift), +-out_max. */
-static int32_t fw_mlp_scale_output(int32_t out_mul, uint8_t out_shift, int32_t out_max, int32_t y)
+static int32_t fw_mlp_scale_output(int32_t out_mul, uint_least8_t out_shift, int32_t out_max,
+                                   int32_t y)
 {
     int32_t v = fw_sat32(fw_rshift_round((int64_t)y * out_mul, (int32_t)out_shift));
     if (v > out_max) {

@@ -44,6 +44,8 @@
 
 #include <arm_acle.h>
 
+#include "fw_qmath.h"
+
 /* The job parameter of the naked assembly routines is read from r0 by the asm. */
 #define FW_MLP_DSP_ASM_ARG __attribute__((unused))
 
@@ -625,17 +627,6 @@ fw_mlp_dsp_rows3_32(FW_MLP_DSP_ASM_ARG const fw_mlp_dsp_job3_t *job)
                                                                 "pop {r4-r11, pc}\n\t");
 }
 
-/** a saturated to int32 (a fits when its high word is the sign of its low word). */
-static inline int32_t fw_mlp_dsp_sat32(int64_t a)
-{
-    int32_t lo = (int32_t)a;
-    int32_t hi = (int32_t)(a >> 32);
-    if (hi != (lo >> 31)) {
-        lo = (hi >> 31) ^ INT32_MAX;
-    }
-    return lo;
-}
-
 /**
  * int64 accumulator -> int16 output: sat16(acc >> n), ReLU if relu (0 <= n <= 62; the bias
  * holds the rounding term). sat16 of sat32 is sat16, so the shifted value may be saturated to
@@ -643,7 +634,7 @@ static inline int32_t fw_mlp_dsp_sat32(int64_t a)
  */
 static inline int16_t fw_mlp_dsp_out64(int64_t acc, uint32_t n, uint8_t relu)
 {
-    int32_t v = fw_mlp_dsp_sat32(acc >> n);
+    int32_t v = fw_sat32(acc >> n);
     return (int16_t)((relu != 0u) ? __builtin_arm_usat(v, 15) : __builtin_arm_ssat(v, 16));
 }
 

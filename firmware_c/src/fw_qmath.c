@@ -5,12 +5,14 @@
 #define FW_SIN_TABLE_DEFINE /* fw_sin_table.h: the table is defined here */
 #include "fw_qmath.h"
 
+#include "fw_compiler.h"
+
 /** fw_isqrt of 0 < v < 2^32: the same digit loop in 32 bits, from the highest power of 4 <= v. */
 static uint32_t fw_isqrt32(uint32_t v)
 {
     uint32_t res = 0;
-#if defined(__GNUC__)
-    uint32_t bit = UINT32_C(1) << ((31u - (uint32_t)__builtin_clz(v)) & ~1u);
+#if FW_HAVE_CLZ32
+    uint32_t bit = UINT32_C(1) << ((31u - FW_CLZ32(v)) & ~UINT32_C(1));
 #else
     uint32_t bit = UINT32_C(1) << 30;
     while (bit > v) {

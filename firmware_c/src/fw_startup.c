@@ -10,8 +10,8 @@ static const int32_t fw_startup_dir_cs[FW_STARTUP_N_DIR][4] = {
     {32767, 0, 32767, 0},  {16383, 28377, -16383, 28377},   {-16383, 28377, -16383, -28377},
     {-32767, 0, 32767, 0}, {-16383, -28377, -16383, 28377}, {16383, -28377, -16383, -28377}};
 /* direction order of the even and the odd sweeps: startup.ORDER */
-static const uint8_t fw_startup_order[2][FW_STARTUP_N_DIR] = {{0, 3, 1, 4, 2, 5},
-                                                              {3, 0, 4, 1, 5, 2}};
+static const uint_least8_t fw_startup_order[2][FW_STARTUP_N_DIR] = {{0, 3, 1, 4, 2, 5},
+                                                                    {3, 0, 4, 1, 5, 2}};
 
 fw_status_t fw_startup_init(fw_startup_state_t *s, const fw_startup_cfg_t *c)
 {

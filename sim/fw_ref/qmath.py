@@ -67,24 +67,6 @@ def clamp(x: int, lim: int) -> np.int64:
 
 
 @_jit
-def mul_q(a: int, b: int, n: int) -> np.int64:
-    """Product of two int32 values in Qa and Qb, rounded to Q(a+b-n) and saturated to int32."""
-    return sat32(rshift_round(np.int64(a) * np.int64(b), n))
-
-
-@_jit
-def add_sat32(a: int, b: int) -> np.int64:
-    """Saturating int32 addition."""
-    return sat32(np.int64(a) + np.int64(b))
-
-
-@_jit
-def sub_sat32(a: int, b: int) -> np.int64:
-    """Saturating int32 subtraction."""
-    return sat32(np.int64(a) - np.int64(b))
-
-
-@_jit
 def wrap_u32(x: int) -> np.int64:
     """Reduce an integer modulo 2^32 (the uint32 binary angle: 2^32 = one electrical turn)."""
     return np.int64(x) & np.int64(UINT32_MASK)
