@@ -20,7 +20,7 @@ from pirlhfi.sim.ctrl_pars import CtrlPars, build_cfg
 from pirlhfi.sim.errors import ParameterError
 from pirlhfi.sim.fw_ref import ctrl
 from pirlhfi.sim.params import SimPars
-from pirlhfi.verify import bundle, sil
+from pirlhfi.verify import avr, bundle, sil
 from pirlhfi.verify.c_controller import build_ctrl, load_export
 from pirlhfi.verify.lockstep import first_difference
 from pirlhfi.verify.pil import object_sizes
@@ -131,6 +131,21 @@ def test_the_bundle_builds_with_the_host_gcc(bundles, tmp_path) -> None:
     )
     assert r.returncode == 0, r.stderr
     assert (tmp_path / f"lib{bundle.LIB}.a").is_file()
+
+
+@needs_make
+@pytest.mark.skipif(not avr.have_tools(), reason="avr-gcc not installed (.ci/install)")
+def test_the_bundle_builds_warning_free_with_a_16_bit_int(bundles, tmp_path) -> None:
+    """Its Makefile with avr-gcc (int and pointers 16 bits), -Wpedantic -Wconversion -Werror."""
+    cmd = ["make", "-C", str(bundles[0]), f"BUILD={tmp_path}", "-j2", "all", *bundle.AVR_MAKE_ARGS]
+    r = subprocess.run(cmd, capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    objs = {p.name for p in tmp_path.glob("*.o")}
+    assert {"actor_weights.o", "ctrl_cfg.o", "fw_ctrl.o", "fw_mlp.o"} <= objs
+    assert len(objs) == len(bundle._library_sources(True))
+    assert "warning" not in r.stderr
+    assert "avr-gcc" in r.stdout  # the compiler that ran
+    assert "16-bit int" in (bundles[0] / "README.md").read_text()
 
 
 @needs_arm

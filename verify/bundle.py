@@ -41,13 +41,15 @@ from pirlhfi.verify import cfg_codegen
 from pirlhfi.verify.c_controller import ExportedActor
 from pirlhfi.verify.firmware import port_template, target_headers, target_sources
 
-__all__ = ["CFG_NAME", "LIB", "PORT_OBJECT", "read_sizes", "write"]
+__all__ = ["AVR_MAKE_ARGS", "CFG_NAME", "LIB", "PORT_OBJECT", "read_sizes", "write"]
 
 LIB = "pirlhfi_fw"  # library name: build/libpirlhfi_fw.a, CMake target pirlhfi_fw
 CFG_NAME = "ctrl_cfg"  # the const fw_ctrl_cfg_t of generated/ctrl_cfg.c
 GENERATOR = f"pirlhfi {__version__} firmware bundle"
 ACTOR_PREFIX = "actor"  # the port template links actor_model (actor_weights.h)
 PORT_OBJECT = "cortex_m_isr_example.o"  # the template's object: sized, not in the library
+# make arguments of the 16-bit-int build (avr-gcc: int and pointers 16 bits; tests/test_avr.py)
+AVR_MAKE_ARGS = ("CROSS_COMPILE=avr-", "CPU=-mmcu=atmega1284", "DSP=0")
 
 
 def _tool_version(cc: str) -> str | None:
@@ -75,7 +77,8 @@ def makefile(sources: list[str], actor: bool) -> str:
 #   make size     flash and RAM per object (arm-none-eabi-size)
 #   make clean
 #
-# CROSS_COMPILE  toolchain prefix (arm-none-eabi-; empty: the host gcc)
+# CROSS_COMPILE  toolchain prefix (arm-none-eabi-; empty: the host gcc; avr- with
+#                CPU=-mmcu=atmega1284 DSP=0: a 16-bit-int build)
 # CPU            core flags (-mcpu=cortex-m4 -mthumb; e.g. add -mfloat-abi=hard -mfpu=... to
 #                match your application: the firmware uses no floating point)
 # OPT            optimization (-O2)
@@ -233,6 +236,30 @@ def _cycles_section(latency: dict | None, latency_sha: str | None) -> list[str]:
     return [*lines, ""]
 
 
+def _targets_section() -> list[str]:
+    """Which targets the C is checked on, and how (the README's "Targets" section)."""
+    return [
+        "## Targets and how they are checked",
+        "",
+        "The C assumes no width of `int`: every product and shift is widened explicitly, no "
+        "`uint8_t` (the least types instead: a C2000's `char` is 16 bits), compiler builtins "
+        "and pragmas behind `include/fw_compiler.h` with portable fallbacks.",
+        "",
+        "| target | how it is checked in pirlhfi's CI |",
+        "|---|---|",
+        "| Cortex-M4 (32-bit int) | built with arm-none-eabi-gcc -Werror (this Makefile), and "
+        "run in an emulator (Unicorn) bit-exact with the golden model; cycles from the "
+        "Cortex-M4 timing table (below) |",
+        "| 16-bit int (AVR atmega1284, avr-gcc) | every source and this bundle built with "
+        "-Wall -Wextra -Wpedantic -Wconversion -Werror, and run in an emulator (simavr): "
+        "the controller on recorded scenario windows and the actor on 10,000 inputs, "
+        "bit-exact with the host C and the golden model |",
+        "| C2000 (C28x, 16-bit int and char, 150 MHz) | not compiled here (no TI compiler): "
+        "cycles estimated from the C28x instruction timings (`pirlhfi bench c2000`) |",
+        "",
+    ]
+
+
 def _actor_section(actor: ExportedActor | None) -> list[str]:
     if actor is None:
         return ["## Embedded actor", "", "None: the cfg's amplitude policy needs no model.", ""]
@@ -299,8 +326,10 @@ def readme(
         f"make              # build/lib{LIB}.a with arm-none-eabi-gcc -mcpu=cortex-m4 -mthumb -O2",
         "make port size    # + the interrupt template's object; flash/RAM per object",
         "make CROSS_COMPILE= CPU=   # the same library with the host gcc",
+        f"make {' '.join(AVR_MAKE_ARGS)}   # with a 16-bit int (avr-gcc)",
         "```",
         "",
+        *_targets_section(),
         f"CMake: `include(path/to/bundle/{LIB}.cmake)` defines the static library target "
         f"`{LIB}` (option `PIRLHFI_FW_DSP`, default ON). Or add `src/*.c` and "
         "`generated/*.c` to your project with `include/` and `generated/` on the include "
