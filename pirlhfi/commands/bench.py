@@ -20,6 +20,7 @@ HELP = {
     "train": "DDPG ms/update and time to reward, ours vs SB3",
     "env": "environment transitions (1 ms actions) per second",
     "sil": "SIL closed loop (plant + C ctrl) x real time, C latency",
+    "c2000": "ESTIMATED actor + ISR cycles on a C2000-class C28x (not measured)",
 }
 
 
@@ -60,6 +61,19 @@ def _options(name: str, p: argparse.ArgumentParser) -> None:
             help="ours only, for the time-to-reward run (SB3 stays at 1, the paper's setting)",
         )
         p.add_argument("--no-sb3", action="store_true", help="measure our trainer only")
+    elif name == "c2000":
+        p.add_argument(
+            "--hidden", default="8,16,24,32,40,48,56,64", help="hidden sizes h of n_in-h-h-1"
+        )
+        p.add_argument("--n-in", type=int, default=6, help="actor inputs")
+        p.add_argument("--clock-mhz", type=float, default=150.0, help="core clock (MHz)")
+        p.add_argument("--budget-us", type=float, default=18.0, help="actor budget (µs)")
+        p.add_argument(
+            "--m4",
+            action="append",
+            default=[],
+            help="a `pirlhfi bench latency` JSON whose Cortex-M4 figures go beside (repeatable)",
+        )
     elif name == "latency":
         p.add_argument("--export", default=None, help="an export folder (default: random actor)")
         p.add_argument("--clock-mhz", type=float, default=150.0, help="core clock (MHz)")
@@ -104,7 +118,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     sub = parser.add_subparsers(dest="bench", required=True, metavar="WHICH")
     for name, help_text in HELP.items():
         p = sub.add_parser(name, help=help_text, description=help_text)
-        p.add_argument("--out", default=None, help="also write the JSON result to this file")
+        if name == "c2000":
+            p.add_argument(
+                "--out", default=None, help="also write c2000_estimate.json and .md to this folder"
+            )
+        else:
+            p.add_argument("--out", default=None, help="also write the JSON result to this file")
         _options(name, p)
 
 
@@ -141,6 +160,8 @@ def measure(args: argparse.Namespace) -> dict:
         keys += ("episodes", "learning_starts", "seed", "updates_per_transition")
         opts = bench.TrainBenchOptions(**{k: getattr(args, k) for k in keys}, sb3=not args.no_sb3)
         return bench.trainer(opts)
+    if args.bench == "c2000":
+        return _c2000(args)
     if args.bench == "sil":
         from pirlhfi.sim.params import SimPars
         from pirlhfi.verify import sil
@@ -173,6 +194,34 @@ def measure(args: argparse.Namespace) -> dict:
     return result
 
 
+def _c2000(args: argparse.Namespace) -> dict:
+    """The C2000 estimate (verify/c2000.py); with --out, its JSON and Markdown in that folder."""
+    from pathlib import Path
+
+    from pirlhfi.sim.atomic import write_text_atomic
+    from pirlhfi.sim.errors import ParameterError
+    from pirlhfi.verify import c2000
+
+    latency = []
+    for f in args.m4:
+        try:
+            latency.append(json.loads(Path(f).read_text(encoding="utf-8")))
+        except (OSError, ValueError) as e:
+            raise ParameterError(f"--m4 {f}: not a readable latency JSON ({e})") from e
+    result = c2000.estimate(_ints(args.hidden, "--hidden"), args.n_in, args.clock_mhz,
+                            args.budget_us, latency)  # fmt: skip
+    result["m4_sources"] = [Path(f).name for f in args.m4]
+    if args.out:
+        out = Path(args.out)
+        if out.exists() and not out.is_dir():
+            raise ParameterError(f"--out {out}: exists and is not a folder")
+        out.mkdir(parents=True, exist_ok=True)
+        text = json.dumps(result, indent=2, sort_keys=True) + "\n"
+        write_text_atomic(out / "c2000_estimate.json", text)
+        write_text_atomic(out / "c2000_estimate.md", c2000.markdown(result))
+    return result
+
+
 def run(args: argparse.Namespace) -> int:
     """Run the chosen benchmark, print its JSON; exit 1 if it reports ``"pass": false``."""
     from pirlhfi.sim.atomic import write_text_atomic
@@ -180,7 +229,7 @@ def run(args: argparse.Namespace) -> int:
     result = measure(args)
     text = json.dumps(result, indent=2, sort_keys=True)
     print(text)
-    if args.out:
+    if args.out and args.bench != "c2000":  # c2000: a folder, written by _c2000
         write_text_atomic(args.out, text + "\n")
     sys.stdout.flush()
     return 1 if result.get("pass") is False else 0
