@@ -6,12 +6,15 @@
 #                        and $(BUILD_DIR)/asan/ctrl_driver (the controller ISR, see
 #                        tools/ctrl_driver.c; `make ctrl-sanitized` builds only this one)
 #   make cortex-m4       objects for Cortex-M4: $(BUILD_DIR)/m4/*.o (arm-none-eabi-gcc)
+#   make avr             objects for a 16-bit-int target: $(BUILD_DIR)/avr/*.o (avr-gcc; the
+#                        emulated run is verify/avr.py)
 #
 # GEN_DIR holds the generated <prefix>_weights.{h,c} (pirlhfi export); MODEL_PREFIX names the
 # model the driver runs (<prefix>_model). Every build is warning-free under WARN.
 
 CC ?= gcc
 ARM_CC ?= arm-none-eabi-gcc
+AVR_CC ?= avr-gcc
 BUILD_DIR ?= build
 GEN_DIR ?= generated
 MODEL_PREFIX ?= actor
@@ -23,6 +26,7 @@ HOST_FLAGS := $(CSTD) $(WARN) -O2 $(INC)
 ASAN_FLAGS := $(CSTD) $(WARN) -O1 -g -fno-omit-frame-pointer \
               -fsanitize=address,undefined -fno-sanitize-recover=all $(INC)
 M4_FLAGS := $(CSTD) $(WARN) -O2 -mcpu=cortex-m4 -mthumb -ffunction-sections -fdata-sections $(INC)
+AVR_FLAGS := $(CSTD) $(WARN) -O2 -mmcu=atmega1284 $(INC)
 
 # the controller ISR (fw_ctrl_step and its blocks; Python twins in sim/fw_ref/)
 CTRL_SRCS := src/fw_qmath.c src/fw_pi.c src/fw_bpf.c src/fw_carrier.c src/fw_demod.c \
@@ -33,12 +37,13 @@ SRCS := $(CTRL_SRCS) src/fw_mlp.c $(wildcard $(GEN_DIR)/*_weights.c)
 HDRS := $(wildcard include/*.h) $(wildcard $(GEN_DIR)/*_weights.h)
 NAMES := $(notdir $(SRCS:.c=))
 
-.PHONY: host host-sanitized ctrl-sanitized cortex-m4 clean
+.PHONY: host host-sanitized ctrl-sanitized cortex-m4 avr clean
 
 host: $(BUILD_DIR)/host/libfw.a
 host-sanitized: $(BUILD_DIR)/asan/mlp_driver $(BUILD_DIR)/asan/ctrl_driver
 ctrl-sanitized: $(BUILD_DIR)/asan/ctrl_driver
 cortex-m4: $(NAMES:%=$(BUILD_DIR)/m4/%.o)
+avr: $(NAMES:%=$(BUILD_DIR)/avr/%.o) $(BUILD_DIR)/avr/fw_mlp_dsp.o
 
 vpath %.c src $(GEN_DIR)
 
@@ -64,6 +69,10 @@ $(BUILD_DIR)/asan/ctrl_driver: tools/ctrl_driver.c $(CTRL_SRCS) src/fw_mlp.c $(H
 $(BUILD_DIR)/m4/%.o: %.c $(HDRS)
 	@mkdir -p $(dir $@)
 	$(ARM_CC) $(M4_FLAGS) -c $< -o $@
+
+$(BUILD_DIR)/avr/%.o: %.c $(HDRS)
+	@mkdir -p $(dir $@)
+	$(AVR_CC) $(AVR_FLAGS) -c $< -o $@
 
 clean:
 	rm -rf $(BUILD_DIR)

@@ -69,9 +69,9 @@ def runs(export):
 
 @pytest.fixture(scope="module")
 def small_actor(tmp_path_factory):
-    """A seeded random 6-12-10-1 actor (a last block of 2 rows in layer 2, of 1 in layer 3)."""
+    """A seeded random 6-8-6-1 actor (a full and a 2-row block in layer 2, 1 row in layer 3)."""
     out = tmp_path_factory.mktemp("avr_actor")
-    return generated_sources(random_actor(3, (12, 10), 6), out)
+    return generated_sources(random_actor(3, (8, 6), 6), out)
 
 
 @needs_avr

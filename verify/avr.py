@@ -25,6 +25,7 @@ from __future__ import annotations
 import hashlib
 import shutil
 import subprocess
+import tempfile
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -216,21 +217,45 @@ def _build_image(
     return elf
 
 
+class _Emulation:
+    """simavr running an avr_driver image in the background (its output to a file, so the
+    host side can compute meanwhile); ``lines()`` waits for it."""
+
+    def __init__(self, elf: Path, timeout_s: float = TIMEOUT_S) -> None:
+        require_tools()
+        self.elf, self.timeout_s = elf, timeout_s
+        self._out = tempfile.TemporaryFile()
+        self.t0 = time.perf_counter()
+        self._proc = subprocess.Popen(
+            [SIMAVR, str(elf)], stdout=self._out, stderr=subprocess.STDOUT
+        )
+
+    def lines(self) -> tuple[list[str], float]:
+        """(the console lines, without simavr's "O:" prefix; the wall-clock seconds the run
+        took, from its start)."""
+        try:
+            self._proc.wait(timeout=max(1.0, self.timeout_s - (time.perf_counter() - self.t0)))
+        except subprocess.TimeoutExpired as e:
+            self._proc.kill()
+            self._proc.wait()
+            raise AvrError(
+                f"simavr did not stop within {self.timeout_s:g} s running {self.elf}"
+            ) from e
+        seconds = time.perf_counter() - self.t0
+        self._out.seek(0)
+        text = self._out.read().decode("utf-8", "replace")
+        self._out.close()
+        lines = [ln[2:] for ln in text.splitlines() if ln.startswith("O:")]
+        if not lines or lines[-1] != "E":
+            tail = text.strip().splitlines()[-5:]
+            raise AvrError(f"the AVR run of {self.elf} did not end with its E line: {tail}")
+        return lines, seconds
+
+
 def run_image(elf: Path, timeout_s: float = TIMEOUT_S) -> tuple[list[str], float]:
     """Run an avr_driver image in simavr until it stops: (the console lines it printed, without
     simavr's "O:" prefix; the wall-clock seconds the emulation took)."""
-    require_tools()
-    t0 = time.perf_counter()
-    try:
-        r = subprocess.run([SIMAVR, str(elf)], capture_output=True, text=True, timeout=timeout_s)
-    except subprocess.TimeoutExpired as e:
-        raise AvrError(f"simavr did not stop within {timeout_s:g} s running {elf}") from e
-    seconds = time.perf_counter() - t0
-    lines = [ln[2:] for ln in (r.stdout + r.stderr).splitlines() if ln.startswith("O:")]
-    if not lines or lines[-1] != "E":
-        tail = (r.stdout + r.stderr).strip().splitlines()[-5:]
-        raise AvrError(f"the AVR run of {elf} did not end with its E line: {tail}")
-    return lines, seconds
+    return _Emulation(elf, timeout_s).lines()
 
 
 def _check_sizes(line: str) -> None:
@@ -274,9 +299,10 @@ def lockstep_ctrl(
         include_dirs.append(actor.folder)
         defines.append(f"AVR_ACTOR={actor.prefix}_model")
     elf = _build_image(sources, include_dirs, _ctrl_data(runs), defines, build_dir)
-    lines, seconds = run_image(elf)
-    _check_sizes(lines[0])
+    emulation = _Emulation(elf)  # runs while the host C is built and stepped
     mod = build_ctrl(Path(build_dir) / "cffi", actor=actor, root=root)
+    lines, seconds = emulation.lines()
+    _check_sizes(lines[0])
     ffi, lib = mod.ffi, mod.lib
     ap = actor_pointer(mod, actor)
     model = mlp.EMPTY if actor is None else mlp_model_from_c(mod, ap)
@@ -394,9 +420,10 @@ def mlp_inputs(n: int, in_lo: np.ndarray, in_hi: np.ndarray, seed: int) -> np.nd
 
 def lockstep_actor(src: ActorSources, n: int, build_dir: Path, seed: int = 0x2545F491) -> dict:
     """The actor on the AVR over mlp_inputs(n, ...), beside the same C on the host (cffi) and
-    the golden mlp.step_batch on the model read from the host build's tables. Returns {"inputs",
-    "golden_distinct_outputs", "mismatches_avr_vs_golden", "mismatches_avr_vs_host", "mismatches_host_vs_golden" (inputs
-    whose outputs differ), "first_mismatch" (index, golden, AVR) or None, "avr_seconds"}."""
+    the golden mlp.step_batch on the model read from the host build's tables. Returns
+    {"inputs", "golden_distinct_outputs", "mismatches_avr_vs_golden", "mismatches_avr_vs_host",
+    "mismatches_host_vs_golden" (inputs whose outputs differ), "first_mismatch" (index, golden,
+    AVR) or None, "avr_seconds"}."""
     mod = cbuild.build(
         "avr_host_actor", src.sources, src.include_dirs, src.headers, build_dir=build_dir / "cffi"
     )
@@ -416,12 +443,7 @@ def lockstep_actor(src: ActorSources, n: int, build_dir: Path, seed: int = 0x254
     elf = _build_image(
         src.sources, include_dirs, data_h, [f"AVR_ACTOR={src.prefix}_model"], build_dir
     )
-    lines, seconds = run_image(elf)
-    _check_sizes(lines[0])
-    body = lines[1:-1]
-    if len(body) != n or any(not ln.startswith("A") for ln in body):
-        raise AvrError(f"the AVR printed {len(body)} lines for {n} actor inputs")
-    avr = np.frombuffer(bytes.fromhex("".join(ln[1:] for ln in body)), "<i4").reshape(n, n_out)
+    emulation = _Emulation(elf)  # runs while the golden model and the host C compute
     golden = mlp.step_batch(model, xs)
     host = np.zeros((n, n_out), dtype=np.int32)
     out = mod.ffi.new("int32_t[]", n_out)
@@ -431,6 +453,12 @@ def lockstep_actor(src: ActorSources, n: int, build_dir: Path, seed: int = 0x254
         xin[0:n_in] = x
         mod.lib.fw_mlp_step(ptr, xin, scratch, out)
         host[k] = list(out)
+    lines, seconds = emulation.lines()
+    _check_sizes(lines[0])
+    body = lines[1:-1]
+    if len(body) != n or any(not ln.startswith("A") for ln in body):
+        raise AvrError(f"the AVR printed {len(body)} lines for {n} actor inputs")
+    avr = np.frombuffer(bytes.fromhex("".join(ln[1:] for ln in body)), "<i4").reshape(n, n_out)
     bad = np.flatnonzero(np.any(avr != golden, axis=1))
     first = None if not len(bad) else (int(bad[0]), golden[bad[0]].tolist(), avr[bad[0]].tolist())
     return {
@@ -442,6 +470,29 @@ def lockstep_actor(src: ActorSources, n: int, build_dir: Path, seed: int = 0x254
         "first_mismatch": first,
         "avr_seconds": round(seconds, 2),
     }
+
+
+def _record(pars, cp, sc, duration: float, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """The controller inputs of scenario sc run for duration s by the golden controller (tuned
+    by cp) on the plant pars, the estimate upset applied at its tick: (cfg record, ctrl_in_t of
+    every tick)."""
+    import math
+
+    from pirlhfi.sim import loop, profiles, scenarios
+
+    runner = loop.Runner(pars, loop.golden(pars, cp), seed, scenarios.plant_overrides(pars, [sc]))
+    runner.reset(theta_e=math.radians(sc.theta0_deg))
+    n = round(duration / pars.timing.T_s)
+    t = np.arange(n) * pars.timing.T_s
+    w, load = profiles.parse(sc.speed).at(t), profiles.parse(sc.load).at(t)
+    k_up = -1 if sc.upset is None else round(sc.upset[0] / pars.timing.T_s)
+    ins = np.zeros(n, dtype=ctrl.ctrl_in_t)
+    for k in range(n):
+        if k == k_up:
+            loop.upset_estimate(runner.controller, np.ones(1, dtype=bool), sc.upset[1])
+        runner.advance(1, w[k], load[k], record=False)
+        ins[k] = runner.controller.ins[0]
+    return runner.controller.cfgs[:1].copy(), ins
 
 
 class _Upset:
@@ -456,7 +507,7 @@ class _Upset:
 
 def scenario_runs(pars, cp, n_ticks: int, actor_cp=None, seed: int = 0) -> list[CtrlRun]:
     """Windows of n_ticks of two recorded closed-loop runs of the range set (sim/scenarios.py,
-    the golden controller tuned by cp on the plant pars; pil_isr.scenario_inputs):
+    the golden controller tuned by cp on the plant pars, as pil_isr.scenario_inputs):
     ``startup`` from init (the start-up pulses, DETECT -> HFI), ``handover`` from the golden
     state just before the HFI/EMF blend begins (the load step at the handover band's middle),
     ``lockloss`` from the state at the provoked lock loss (the 180° estimate upset applied).
@@ -465,12 +516,11 @@ def scenario_runs(pars, cp, n_ticks: int, actor_cp=None, seed: int = 0) -> list[
     from pirlhfi.sim import loop, scenarios
     from pirlhfi.sim.ctrl_pars import build_cfg
     from pirlhfi.verify.lockstep import golden_run
-    from pirlhfi.verify.pil_isr import scenario_inputs
 
     by_name = {s.name.split("_")[0]: s for s in scenarios.speed_range(pars, cp).scenarios}
     step, lost = by_name["loadstep"], by_name["lockloss"]
-    # the blend starts well before the load step; record up to the step's time
-    cfg, ins = scenario_inputs(pars, cp, step, step.event_s, seed)
+    # the blend starts well before the load step (at 0.31 s with the default tuning)
+    cfg, ins = _record(pars, cp, step, min(step.event_s, 0.5), seed)
     _, _, hist, _ = golden_run(cfg, ins)
     blend = np.flatnonzero(hist["mode"] == ctrl.BLEND)
     if not len(blend) or blend[0] < 1 or blend[0] + n_ticks > len(ins):
@@ -482,7 +532,7 @@ def scenario_runs(pars, cp, n_ticks: int, actor_cp=None, seed: int = 0) -> list[
     ]
     t_up, angle = lost.upset
     k_up = round(t_up / pars.timing.T_s)
-    cfg_l, ins_l = scenario_inputs(pars, cp, lost, (k_up + n_ticks) * pars.timing.T_s, seed)
+    cfg_l, ins_l = _record(pars, cp, lost, (k_up + n_ticks) * pars.timing.T_s, seed)
     _, _, hist_l, _ = golden_run(cfg_l, ins_l[:k_up])
     start = hist_l[k_up - 1 : k_up].copy()
     loop.upset_estimate(_Upset(start), np.ones(1, dtype=bool), angle)
