@@ -69,9 +69,18 @@ def runs(export):
 
 @pytest.fixture(scope="module")
 def small_actor(tmp_path_factory):
-    """A seeded random 6-8-6-1 actor (a full and a 2-row block in layer 2, 1 row in layer 3)."""
+    """A seeded random 6-8-6-1 actor (a full and a 2-row block in layer 2, 1 row in layer 3),
+    its layer 2 switched to int64 accumulation (always exact, so both paths of fw_mlp_row run;
+    the quantizer proved int32 for all three)."""
     out = tmp_path_factory.mktemp("avr_actor")
-    return generated_sources(random_actor(3, (8, 6), 6), out)
+    src = generated_sources(random_actor(3, (8, 6), 6), out)
+    weights = out / "actor_weights.c"
+    text = weights.read_text(encoding="utf-8")
+    parts = text.split(".acc64 = 0u")
+    assert len(parts) == 4  # one flag per layer
+    flags = (".acc64 = 0u", ".acc64 = 1u", ".acc64 = 0u")
+    weights.write_text(parts[0] + "".join(f + t for f, t in zip(flags, parts[1:], strict=True)))
+    return src
 
 
 @needs_avr
