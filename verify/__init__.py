@@ -10,5 +10,6 @@ the emulated AVR run), ``c2000`` (the C28x cycle estimate) and ``bundle`` (the f
 a DSP project takes).
 """
 
-__all__ = ["avr", "bundle", "c2000", "c_controller", "cbuild", "cfg_codegen", "cycles", "firmware", "lockstep"]
+__all__ = ["avr", "bundle", "c2000", "c_controller", "cbuild", "cfg_codegen", "cycles"]
+__all__ += ["firmware", "lockstep"]
 __all__ += ["pil", "pil_actor", "pil_isr", "pil_isr_actor", "sil", "sin_table"]
