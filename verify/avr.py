@@ -56,6 +56,7 @@ __all__ = [
     "packed",
     "require_tools",
     "run_image",
+    "scenario_runs",
 ]
 
 AVR_CC = "avr-gcc"
