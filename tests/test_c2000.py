@@ -77,3 +77,14 @@ def test_bad_options_are_clear_errors(tmp_path: Path) -> None:
     assert main(["bench", "c2000", "--clock-mhz", "0"]) == 2
     with pytest.raises(ParameterError, match="one flag per layer"):
         c2000.actor_cycles((6, 8, 1), (0,))
+
+
+def test_every_block_named_after_a_function_names_one_of_the_firmware() -> None:
+    from pirlhfi.verify.firmware import firmware_dir
+
+    files = [*(firmware_dir() / "src").glob("*.c"), *(firmware_dir() / "include").glob("*.h")]
+    text = "".join(p.read_text(encoding="utf-8") for p in files)
+    for name in c2000.BLOCKS:
+        for word in name.replace(",", " ").split():
+            if word.startswith("fw_"):
+                assert f" {word}(" in text, f"{name}: no function {word} in firmware_c"
