@@ -5,6 +5,7 @@ per cycle), and the command's files."""
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 
 import pytest
@@ -85,6 +86,5 @@ def test_every_block_named_after_a_function_names_one_of_the_firmware() -> None:
     files = [*(firmware_dir() / "src").glob("*.c"), *(firmware_dir() / "include").glob("*.h")]
     text = "".join(p.read_text(encoding="utf-8") for p in files)
     for name in c2000.BLOCKS:
-        for word in name.replace(",", " ").split():
-            if word.startswith("fw_"):
-                assert f" {word}(" in text, f"{name}: no function {word} in firmware_c"
+        for word in re.findall(r"fw_\w+", name):
+            assert f" {word}(" in text, f"{name}: no function {word} in firmware_c"
