@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from contracts import contract
 
 from pirlhfi.export.quantize import ACTOR_OUT_LSB
 from pirlhfi.export.random_actor import generated_sources, random_actor
@@ -59,7 +60,7 @@ def export(tmp_path_factory) -> ExportedActor:
     actor_weights.{h,c}; bit-exactness does not depend on what its inputs mean)."""
     out = tmp_path_factory.mktemp("avr_ctrl_actor")
     generated_sources(random_actor(5, (16, 16), 6), out)
-    return ExportedActor(out, "actor", ACTOR_OUT_LSB, 6)
+    return ExportedActor(out, "actor", ACTOR_OUT_LSB, contract(6, 0.5, (16, 16)))
 
 
 @pytest.fixture(scope="module")

@@ -473,29 +473,6 @@ def lockstep_actor(src: ActorSources, n: int, build_dir: Path, seed: int = 0x254
     }
 
 
-def _record(pars, cp, sc, duration: float, seed: int) -> tuple[np.ndarray, np.ndarray]:
-    """The controller inputs of scenario sc run for duration s by the golden controller (tuned
-    by cp) on the plant pars, the estimate upset applied at its tick: (cfg record, ctrl_in_t of
-    every tick)."""
-    import math
-
-    from pirlhfi.sim import loop, profiles, scenarios
-
-    runner = loop.Runner(pars, loop.golden(pars, cp), seed, scenarios.plant_overrides(pars, [sc]))
-    runner.reset(theta_e=math.radians(sc.theta0_deg))
-    n = round(duration / pars.timing.T_s)
-    t = np.arange(n) * pars.timing.T_s
-    w, load = profiles.parse(sc.speed).at(t), profiles.parse(sc.load).at(t)
-    k_up = -1 if sc.upset is None else round(sc.upset[0] / pars.timing.T_s)
-    ins = np.zeros(n, dtype=ctrl.ctrl_in_t)
-    for k in range(n):
-        if k == k_up:
-            loop.upset_estimate(runner.controller, np.ones(1, dtype=bool), sc.upset[1])
-        runner.advance(1, w[k], load[k], record=False)
-        ins[k] = runner.controller.ins[0]
-    return runner.controller.cfgs[:1].copy(), ins
-
-
 class _Upset:
     """A state array as the loop controller loop.upset_estimate turns (states, load_states)."""
 
@@ -516,12 +493,14 @@ def scenario_runs(pars, cp, n_ticks: int, actor_cp=None, seed: int = 0) -> list[
     and the actor running (``actor-startup``, ``actor-handover``)."""
     from pirlhfi.sim import loop, scenarios
     from pirlhfi.sim.ctrl_pars import build_cfg
+    from pirlhfi.sim.scenario_run import upset_tick
     from pirlhfi.verify.lockstep import golden_run
+    from pirlhfi.verify.pil_isr import scenario_inputs
 
     by_name = {s.name.split("_")[0]: s for s in scenarios.speed_range(pars, cp).scenarios}
     step, lost = by_name["loadstep"], by_name["lockloss"]
     # the blend starts well before the load step (at 0.31 s with the default tuning)
-    cfg, ins = _record(pars, cp, step, min(step.event_s, 0.5), seed)
+    cfg, ins = scenario_inputs(pars, cp, step, min(step.event_s, 0.5), seed)
     _, _, hist, _ = golden_run(cfg, ins)
     blend = np.flatnonzero(hist["mode"] == ctrl.BLEND)
     if not len(blend) or blend[0] < 1 or blend[0] + n_ticks > len(ins):
@@ -531,9 +510,9 @@ def scenario_runs(pars, cp, n_ticks: int, actor_cp=None, seed: int = 0) -> list[
         CtrlRun("startup", cfg, ins[:n_ticks]),
         CtrlRun("handover", cfg, ins[k0 : k0 + n_ticks], hist[k0 - 1].copy()),
     ]
-    t_up, angle = lost.upset
-    k_up = round(t_up / pars.timing.T_s)
-    cfg_l, ins_l = _record(pars, cp, lost, (k_up + n_ticks) * pars.timing.T_s, seed)
+    angle = lost.upset[1]
+    k_up = upset_tick(pars, lost)
+    cfg_l, ins_l = scenario_inputs(pars, cp, lost, (k_up + n_ticks) * pars.timing.T_s, seed)
     _, _, hist_l, _ = golden_run(cfg_l, ins_l[:k_up])
     start = hist_l[k_up - 1 : k_up].copy()
     loop.upset_estimate(_Upset(start), np.ones(1, dtype=bool), angle)
