@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import hashlib
 import itertools
-import json
 from dataclasses import asdict
 from importlib import resources
 from pathlib import Path
@@ -23,6 +22,7 @@ import numpy as np
 from pirlhfi.sim.atomic import write_bytes_atomic, write_dir_atomic, write_text_atomic
 from pirlhfi.sim.errors import ModelFileError, ParameterError
 from pirlhfi.sim.fw_ref.formats import OBS_LSB
+from pirlhfi.sim.provenance import write_result_json
 from pirlhfi.train.actor_io import MODEL_FILE, actor_meta, load_actor, model_bytes, save_actor
 
 __all__ = ["export", "load_actor", "save_actor"]
@@ -307,5 +307,6 @@ def _write_export(tmp, q, actor, src_name, src_sha, states, calib_name, prefix, 
         q, actor, src_name, src_sha, calib_name, states, x_cal, box, onnx_check, ops, files,
         algo,
     )  # fmt: skip
-    write_text_atomic(tmp / "manifest.json", json.dumps(man, indent=2, sort_keys=True) + "\n")
-    return man
+    # no command in the manifest: the same model exported to two folders gives the same bytes
+    path = tmp / "manifest.json"
+    return write_result_json(path, man, "export", sort_keys=True, with_command=False)

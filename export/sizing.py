@@ -14,7 +14,6 @@ When no candidate fits, ``NoFitError`` (exit code 1) names the smallest candidat
 
 from __future__ import annotations
 
-import json
 import tempfile
 from pathlib import Path
 
@@ -228,6 +227,7 @@ def export_sized(
     suite for mean cost J."""
     from pirlhfi.export.export_run import export
     from pirlhfi.sim.atomic import write_text_atomic
+    from pirlhfi.sim.provenance import write_result_json
     from pirlhfi.train.actor_io import load_actor, save_actor
 
     teacher, teacher_sha = load_actor(source)
@@ -262,6 +262,8 @@ def export_sized(
         "table": rows,
     }
     out = Path(out)
-    write_text_atomic(out / "manifest.json", json.dumps(man, indent=2, sort_keys=True) + "\n")
+    man = write_result_json(
+        out / "manifest.json", man, "export", sort_keys=True, with_command=False
+    )
     write_text_atomic(out / "sizing.md", markdown(man["sizing"]))
     return man

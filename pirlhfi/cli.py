@@ -45,6 +45,10 @@ COMMANDS: dict[str, tuple[str, str]] = {
         "pirlhfi.commands.firmware",
         "generated C of the firmware: controller cfg, tables",
     ),
+    "results": (
+        "pirlhfi.commands.results",
+        "committed results against the code: which are stale, and the command that remakes them",
+    ),
 }
 
 
@@ -65,9 +69,11 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the console script; returns the exit code."""
+    from pirlhfi.sim import provenance
     from pirlhfi.sim.errors import PirlhfiError
 
     args = build_parser().parse_args(argv)
+    provenance.set_command(["pirlhfi", *(sys.argv[1:] if argv is None else argv)])
     try:
         return int(args._run(args) or 0)
     except PirlhfiError as e:
@@ -78,6 +84,8 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130
+    finally:
+        provenance.set_command(None)
 
 
 if __name__ == "__main__":

@@ -45,6 +45,7 @@ import numpy as np
 from pirlhfi import config as config_mod
 from pirlhfi.sim.atomic import write_atomic, write_bytes_atomic, write_text_atomic
 from pirlhfi.sim.errors import ParameterError
+from pirlhfi.sim.provenance import write_result_json
 
 STAGES: tuple[str, ...] = ("train", "export", "evaluate", "sil", "latency", "firmware", "report")
 
@@ -73,8 +74,7 @@ def _finish(folder: Path, cfg_hash: str, summary: dict) -> dict:
         ("failed.json", "done.json") if summary.get("failures") else ("done.json", "failed.json")
     )
     (folder / other).unlink(missing_ok=True)
-    write_text_atomic(folder / name, json.dumps(done, indent=1) + "\n")
-    return done
+    return write_result_json(folder / name, done, "pipeline", indent=1)
 
 
 def failures(done: dict[str, dict]) -> list[str]:
@@ -256,7 +256,7 @@ def stage_latency(cfg: config_mod.RunConfig, out: Path, root: Path, progress: bo
         export=root / "export" / primary_run(cfg), clock_mhz=p.clock_mhz, **budget
     )
     result = latency.measure(opts, progress)
-    write_text_atomic(out / "latency.json", json.dumps(result, indent=2, sort_keys=True) + "\n")
+    write_result_json(out / "latency.json", result, "latency", sort_keys=True)
     write_text_atomic(out / "latency.md", latency.markdown(result))
     bad = latency_failures(result, budget_asked=p.budget_us is not None)
     return {"pass": not bad, "budget_asked": p.budget_us is not None, "latency": result,

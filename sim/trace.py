@@ -161,13 +161,20 @@ def read_trace(path: str | Path) -> tuple[dict[str, np.ndarray], dict[str, Any]]
 
 
 def write_run(
-    folder: str | Path, trace: dict[str, np.ndarray], meta: dict[str, Any], pars, settle_s: float
+    folder: str | Path,
+    trace: dict[str, np.ndarray],
+    meta: dict[str, Any],
+    pars,
+    settle_s: float,
+    kind: str = "sim",
 ) -> dict:
     """The files of one single-motor closed-loop run in ``folder``: trace.npz + trace.json
     (TRACE_KEYS, write_trace), ctrl_trace.npz (CTRL_KEYS) and metrics.json
-    (metrics.summarize of the run with the plant's pars after settle_s); trace holds 1-D
-    arrays of every key. Returns the metrics."""
+    (metrics.summarize of the run with the plant's pars after settle_s, with its provenance of
+    ``kind``: pirlhfi.sim.provenance); trace holds 1-D arrays of every key. Returns the
+    metrics."""
     from pirlhfi.sim import metrics
+    from pirlhfi.sim.provenance import write_result_json
 
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
@@ -180,6 +187,5 @@ def write_run(
 
     write_atomic(folder / "ctrl_trace.npz", save)
     summary = metrics.summarize(trace, pars, settle_s)
-    text = json.dumps(summary, indent=2, sort_keys=True)
-    write_text_atomic(folder / "metrics.json", text + "\n")
+    write_result_json(folder / "metrics.json", summary, kind, sort_keys=True)
     return summary

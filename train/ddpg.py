@@ -49,7 +49,6 @@ from __future__ import annotations
 
 import copy
 import csv
-import json
 import math
 import time
 from collections.abc import Callable
@@ -63,6 +62,7 @@ from tqdm import tqdm
 
 from pirlhfi.sim.atomic import write_text_atomic
 from pirlhfi.sim.errors import ModelFileError, ParameterError
+from pirlhfi.sim.provenance import write_result_json
 from pirlhfi.train import checkpoint
 from pirlhfi.train.actor_io import save_actor
 from pirlhfi.train.ddpg_config import DDPGConfig
@@ -519,5 +519,4 @@ def train(
         "config": asdict(cfg),
         "env": env_meta or {},
     }
-    write_text_atomic(out / "result.json", json.dumps(result, indent=2) + "\n")
-    return result
+    return write_result_json(out / "result.json", result, "training")

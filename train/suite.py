@@ -3,14 +3,13 @@ aggregate, the report files (train/report.py) and results.json."""
 
 from __future__ import annotations
 
-import json
 from dataclasses import asdict
 from pathlib import Path
 
 from pirlhfi.sim import scenarios
-from pirlhfi.sim.atomic import write_text_atomic
 from pirlhfi.sim.ctrl_pars import CtrlPars
 from pirlhfi.sim.params import SimPars
+from pirlhfi.sim.provenance import write_result_json
 from pirlhfi.train import report
 from pirlhfi.train.baselines import Policy
 from pirlhfi.train.evaluate import aggregate, evaluate
@@ -46,5 +45,4 @@ def run_suite(
     raw = {"meta": meta, "summary": {k: v["summary"] for k, v in agg.items()}}
     raw["rows"] = [row for r in results for row in r.rows]
     raw["files"] = [*files, "results.json"]
-    write_text_atomic(out / "results.json", json.dumps(raw, indent=1) + "\n")
-    return raw
+    return write_result_json(out / "results.json", raw, "training", indent=1)

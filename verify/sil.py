@@ -9,7 +9,6 @@ drive it through ``loop.run`` (the very loop of the golden runs, the same trace 
 
 from __future__ import annotations
 
-import json
 import math
 import time
 from dataclasses import asdict, dataclass
@@ -19,9 +18,9 @@ from types import ModuleType
 import numpy as np
 
 from pirlhfi.sim import loop, scenarios, trace
-from pirlhfi.sim.atomic import write_text_atomic
 from pirlhfi.sim.ctrl_pars import CtrlPars, build_cfgs
 from pirlhfi.sim.params import SimPars
+from pirlhfi.sim.provenance import write_result_json
 from pirlhfi.verify.c_controller import CController, ExportedActor
 from pirlhfi.verify.lockstep import Lockstep, Mismatch
 
@@ -187,7 +186,8 @@ def run_scenarios(
         run_meta = {"pars": plant, "seed": seed, "duration_s": duration, **(meta or {})}
         run_meta |= {"controller": {"kind": "C firmware (SIL)", **asdict(ctrl_pars)}}
         run_meta |= {"speed_rpm": sc.speed, "load_nm": sc.load, "scenario": sc.name}
-        trace.write_run(out / sc.name, one, run_meta, plant, min(settle_s, 0.5 * duration))
+        settle = min(settle_s, 0.5 * duration)
+        trace.write_run(out / sc.name, one, run_meta, plant, settle, kind="firmware")
         mm = res.mismatch
         bad += mm is not None
         summary["scenarios"][sc.name] = {
@@ -199,8 +199,7 @@ def run_scenarios(
             "n_ticks": res.n_ticks,
         }
     summary["mismatches"] = bad
-    write_text_atomic(out / "sil.json", json.dumps(summary, indent=2, sort_keys=True) + "\n")
-    return summary
+    return write_result_json(out / "sil.json", summary, "firmware", sort_keys=True)
 
 
 TARGET_REALTIME = 20.0  # simulated s per wall s of the plain SIL loop (plant + C)

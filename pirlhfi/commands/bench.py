@@ -21,6 +21,15 @@ HELP = {
     "env": "environment transitions (1 ms actions) per second",
     "sil": "SIL closed loop (plant + C ctrl) x real time, C latency",
 }
+# benchmark -> the provenance kind of its JSON (what it depends on: pirlhfi.sim.provenance)
+KINDS = {
+    "sim": "sim",
+    "closed-loop": "sim",
+    "latency": "latency",
+    "train": "training",
+    "env": "training",
+    "sil": "firmware",
+}
 
 
 def _options(name: str, p: argparse.ArgumentParser) -> None:
@@ -176,8 +185,9 @@ def measure(args: argparse.Namespace) -> dict:
 def run(args: argparse.Namespace) -> int:
     """Run the chosen benchmark, print its JSON; exit 1 if it reports ``"pass": false``."""
     from pirlhfi.sim.atomic import write_text_atomic
+    from pirlhfi.sim.provenance import stamped
 
-    result = measure(args)
+    result = stamped(measure(args), KINDS[args.bench])
     text = json.dumps(result, indent=2, sort_keys=True)
     print(text)
     if args.out:

@@ -27,7 +27,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run the analysis, write the files, print the summary table."""
-    import json
     from pathlib import Path
 
     import numpy as np
@@ -35,6 +34,7 @@ def run(args: argparse.Namespace) -> int:
     from pirlhfi import config
     from pirlhfi.sim.atomic import write_text_atomic
     from pirlhfi.sim.errors import ParameterError
+    from pirlhfi.sim.provenance import write_result_json
     from pirlhfi.train import headroom
 
     cfg = config.load(args.preset)
@@ -54,7 +54,7 @@ def run(args: argparse.Namespace) -> int:
     title = args.title or f"preset {args.preset}"
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    write_text_atomic(out / "headroom.json", json.dumps(result, indent=1) + "\n")
+    write_result_json(out / "headroom.json", result, "training", indent=1)
     text = headroom.markdown(result, title)
     write_text_atomic(out / "headroom.md", text)
     headroom.figure(result, out / "fig_headroom.png", title)

@@ -34,7 +34,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run the PIL suite, write pil_isr.json and coverage.md; exit 1 on any mismatch."""
-    import json
     import os
     from pathlib import Path
 
@@ -43,6 +42,7 @@ def run(args: argparse.Namespace) -> int:
     from pirlhfi.sim.atomic import write_text_atomic
     from pirlhfi.sim.errors import ParameterError
     from pirlhfi.sim.params import SimPars
+    from pirlhfi.sim.provenance import write_result_json
     from pirlhfi.verify.pil_isr_actor import run_suite
 
     if args.traced_ticks < 1 or args.worst_ticks < 1:
@@ -61,7 +61,7 @@ def run(args: argparse.Namespace) -> int:
                          args.traced_ticks, args.worst_ticks, args.seed, pars)  # fmt: skip
     res["scenario_set"] = args.scenario or ["quick"]
     res["load_avg"] = list(os.getloadavg())
-    write_text_atomic(out / "pil_isr.json", json.dumps(res, indent=2, sort_keys=True) + "\n")
+    write_result_json(out / "pil_isr.json", res, "firmware", sort_keys=True)
     write_text_atomic(out / "coverage.md", cov)
     for name, a in res["actors"].items():
         for v, w in a["worst_case"].items():

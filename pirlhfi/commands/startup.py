@@ -97,12 +97,11 @@ def pil_check(pars, ctrl, seed: int, build_dir) -> dict:
 
 def run(args: argparse.Namespace) -> int:
     """Evaluate every preset, write the report; print the Markdown."""
-    import json
     from dataclasses import asdict
     from pathlib import Path
 
     from pirlhfi import config
-    from pirlhfi.sim.atomic import write_text_atomic
+    from pirlhfi.sim.provenance import write_result_json
     from pirlhfi.train import startup_eval, startup_report
 
     names = args.preset or list(DEFAULT_PRESETS)
@@ -135,13 +134,13 @@ def run(args: argparse.Namespace) -> int:
         "" if ds == "off" else f", with d-axis saturation L_ratio {ds} where they have none"
     )
     files = startup_report.write(out, results, meta)
-    write_text_atomic(out / "results.json", json.dumps({"meta": meta, **results}, indent=1) + "\n")
+    write_result_json(out / "results.json", {"meta": meta, **results}, "training", indent=1)
     bad = 0
     if mod is not None:
         bad = sum(m is not None for p in sil.values() for m in p.values())
         n = sum(len(p) for p in sil.values())
         summary = {"scenarios": n, "mismatches": bad, "per_preset": sil}
-        write_text_atomic(out / "sil.json", json.dumps(summary, indent=1) + "\n")
+        write_result_json(out / "sil.json", summary, "firmware", indent=1)
         files.append("sil.json")
         print(f"SIL lock-step: {n - bad}/{n} scenarios identical every tick")
     if args.pil:
@@ -149,9 +148,7 @@ def run(args: argparse.Namespace) -> int:
         bad_pil = sum(r["mismatches"] > 0 for p in pil.values() for r in p.values())
         ticks = sum(r["ticks"] for p in pil.values() for r in p.values())
         summary = {"scenarios": n, "ticks": ticks, "mismatching_scenarios": bad_pil}
-        write_text_atomic(
-            out / "pil.json", json.dumps({**summary, "per_preset": pil}, indent=1) + "\n"
-        )
+        write_result_json(out / "pil.json", {**summary, "per_preset": pil}, "firmware", indent=1)
         files.append("pil.json")
         print(f"PIL (emulated Cortex-M4): {n - bad_pil}/{n} scenarios, {ticks} ticks identical")
         bad += bad_pil
