@@ -469,5 +469,9 @@ def run(
         for f in done[name].get("failures", []):
             _log(f"{name}: FAILED: {f}")
     write_text_atomic(out / "report.md", _report(cfg, out, done, load))
+    # the JSON beside report.md: which stages it shows and the provenance of the run's code
+    stages_state = {n: "failed" if d.get("failures") else "done" for n, d in done.items()}
+    report = {"config": h, "report": "report.md", "stages": stages_state}
+    write_result_json(out / "report.json", {**report, "failures": failures(done)}, "pipeline")
     _log(f"report: {out / 'report.md'}")
     return done

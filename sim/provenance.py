@@ -31,12 +31,19 @@ What each writer depends on (the one place this is decided):
 
 | kind | depends | writers |
 |---|---|---|
-| ``sim`` | sim | ``pirlhfi bench sim``, ``closed-loop`` (sim/bench.py) |
-| ``training`` | sim, train | train/ddpg.py result.json; train/suite.py results.json (``pirlhfi evaluate``); ``pirlhfi headroom``; ``pirlhfi startup`` results.json; ``pirlhfi bench env``, ``train`` |
-| ``export`` | sim, train, verify, export, firmware_c | export/export_run.py and export/sizing.py manifest.json (``pirlhfi export``) |
-| ``firmware`` | sim, verify, firmware_c | verify/sil.py sil.json (``pirlhfi sil``); ``pirlhfi pil`` pil_isr.json; ``pirlhfi startup --sil/--pil`` sil.json, pil.json; ``pirlhfi bench sil`` |
-| ``latency`` | sim/fw_ref, verify, export, firmware_c | ``pirlhfi bench latency`` and the pipeline's latency.json (export/latency.py) |
-| ``pipeline`` | sim, train, verify, export, firmware_c, pirlhfi | the pipeline's done.json / failed.json per stage (pirlhfi/pipeline.py) |
+| ``sim`` | sim | ``pirlhfi bench sim``, ``closed-loop`` (sim/bench.py); ``pirlhfi simulate`` metrics.json (sim/trace.py) |
+| ``training`` | sim, train | train/ddpg.py result.json (``pirlhfi train``); train/suite.py results.json beside train/report.py's tables and figures (``pirlhfi evaluate``, the pipeline's evaluate stage); ``pirlhfi headroom`` headroom.json (train/headroom.py's result); ``pirlhfi startup`` results.json beside train/startup_report.py's files; ``pirlhfi bench env``, ``train`` (train/bench.py) |
+| ``export`` (no command) | sim, train, verify, export, firmware_c | export/export_run.py and export/sizing.py manifest.json (``pirlhfi export``) |
+| ``firmware`` | sim, verify, firmware_c | verify/sil.py sil.json and each scenario's metrics.json (``pirlhfi sil``, the pipeline's sil stage); ``pirlhfi pil`` pil_isr.json (verify/pil_isr_actor.py's result); ``pirlhfi startup --sil/--pil`` sil.json, pil.json; ``pirlhfi bench sil`` |
+| ``latency`` | sim/fw_ref, verify, export, firmware_c | ``pirlhfi bench latency`` JSON and the pipeline's latency.json (export/latency.py's result; the Markdown beside it) |
+| ``firmware`` (no command) | sim, verify, firmware_c | verify/bundle.py bundle.json (``pirlhfi firmware bundle``, the pipeline's firmware stage) |
+| ``pipeline`` | sim, train, verify, export, firmware_c, pirlhfi | the pipeline's done.json / failed.json per stage and report.json beside report.md (pirlhfi/pipeline.py) |
+
+Not stamped: generated C and headers (``pirlhfi export``'s tables, ``pirlhfi firmware cfg`` and
+``sin-table``: byte-identical for the same inputs, and firmware a project compiles), model
+files (actor.json, checkpoints), a trace's ``.json`` sidecar (a format of its own; the
+metrics.json beside it is stamped), the sweep's own files (pirlhfi/sweep.py: its runs'
+result.json, manifest.json and results.json are stamped by the writers above).
 
 ``sim`` includes ``sim/fw_ref`` (the golden controller) and the plant presets; a firmware
 result depends on the plant too (the SIL runs the Python plant), which is why it is ``sim`` and

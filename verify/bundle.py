@@ -32,6 +32,7 @@ import tempfile
 from pathlib import Path
 
 from pirlhfi import __version__
+from pirlhfi.sim import provenance
 from pirlhfi.sim.atomic import write_dir_atomic
 from pirlhfi.sim.ctrl_pars import CtrlPars, build_cfg
 from pirlhfi.sim.errors import ModelFileError, ParameterError
@@ -464,6 +465,9 @@ def _fill(tmp: Path, pars, cp, preset, actor, latency, latency_sha) -> dict:
     }
     if actor is not None:
         meta["actor_model_sha256"] = json.loads(files["generated/manifest.json"])["model_sha256"]
+    # the provenance without the command: the same export and configuration written to two
+    # folders give the same bytes
+    meta = provenance.stamped(meta, "firmware", with_command=False)
     (tmp / "bundle.json").write_text(
         json.dumps(meta, indent=2, sort_keys=True) + "\n", encoding="utf-8"
     )
