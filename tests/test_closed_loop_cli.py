@@ -7,7 +7,7 @@ import json
 import numpy as np
 
 from pirlhfi import cli
-from pirlhfi.sim import metrics, trace
+from pirlhfi.sim import metrics, provenance, trace
 from pirlhfi.sim.params import SimPars
 
 
@@ -31,6 +31,11 @@ def test_simulate_writes_trace_and_metrics(tmp_path):
         applied = 2.0 * (1.0 - z["blend"][k:])
         assert np.allclose(arrays["V_h"][k:], applied, atol=2.0**-10)
     assert SimPars().motor.R_s == meta["pars"]["motor"]["R_s"]
+    # the metrics say which code made them and how to remake them
+    prov = summary["provenance"]
+    assert prov["kind"] == "sim" and prov["command"][:2] == ["pirlhfi", "simulate"]
+    assert prov["command"][-1] == str(out)  # outside the checkout: the path as given
+    assert prov["sources"]["sha256"] == provenance.source_hash(["sim"], provenance.checkout_root())
 
 
 def test_simulate_bad_profile_is_exit_code_2(tmp_path, capsys):

@@ -86,6 +86,10 @@ def test_header_carries_hash_formats_and_no_timestamps(two_exports):
 
 def test_manifest_records_the_proof_and_errors(two_exports):
     man = json.loads((two_exports[0] / "manifest.json").read_text())
+    # which code made it, without the command (two folders, the same bytes)
+    prov = man["provenance"]
+    assert prov["kind"] == "export" and prov["command"] is None
+    assert set(prov["sources"]["folders"]) == {"sim", "train", "verify", "export", "firmware_c"}
     assert [(ly["n_in"], ly["n_out"]) for ly in man["layers"]] == [(5, 16), (16, 16), (16, 1)]
     for p in man["overflow_proof"]:
         assert p["acc_bits"] in (32, 64)
