@@ -106,3 +106,19 @@ def test_write_result_json_adds_the_record_and_refuses_a_non_object(tmp_path) ->
     assert on_disk == out and on_disk["j"] == 3.25 and on_disk["provenance"]["kind"] == "training"
     with pytest.raises(ParameterError, match="JSON object"):
         provenance.write_result_json(tmp_path / "l.json", [1], "training")
+
+
+def test_an_installed_layout_keeps_each_layer_out_of_the_others_hash(tmp_path, monkeypatch):
+    """A wheel nests sim/ inside pirlhfi/: the pirlhfi folder's hash does not cover it."""
+    pkg = tmp_path / "site" / "pirlhfi"
+    (pkg / "sim").mkdir(parents=True)
+    (pkg / "cli.py").write_bytes(b"main = 1\n")
+    (pkg / "sim" / "plant.py").write_bytes(b"x = 1\n")
+    where = {"pirlhfi": pkg, "sim": pkg / "sim"}
+    real = provenance.folder_path
+    monkeypatch.setattr(provenance, "folder_path", lambda f: where.get(f) or real(f))
+    assert [r for r, _ in provenance.source_files("pirlhfi")] == ["pirlhfi/cli.py"]
+    assert [r for r, _ in provenance.source_files("sim")] == ["sim/plant.py"]
+    before = provenance.source_hash(("pirlhfi",))
+    (pkg / "sim" / "plant.py").write_bytes(b"x = 2\n")
+    assert provenance.source_hash(("pirlhfi",)) == before
