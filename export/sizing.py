@@ -23,7 +23,6 @@ cost J, the teacher included) goes into the manifest's ``sizing`` section and ``
 
 from __future__ import annotations
 
-import json
 import tempfile
 from pathlib import Path
 
@@ -313,6 +312,7 @@ def export_sized(
     from pirlhfi.export.export_run import export
     from pirlhfi.sim.atomic import write_text_atomic
     from pirlhfi.sim.ctrl_pars import CtrlPars
+    from pirlhfi.sim.provenance import write_result_json
     from pirlhfi.train.actor_io import load_actor, save_actor
 
     if not (tol >= 0 and np.isfinite(tol)):
@@ -357,6 +357,8 @@ def export_sized(
         "table": rows,
     }
     out = Path(out)
-    write_text_atomic(out / "manifest.json", json.dumps(man, indent=2, sort_keys=True) + "\n")
+    man = write_result_json(
+        out / "manifest.json", man, "export", sort_keys=True, with_command=False
+    )
     write_text_atomic(out / "sizing.md", markdown(man["sizing"]))
     return man

@@ -22,6 +22,15 @@ HELP = {
     "sil": "SIL closed loop (plant + C ctrl) x real time, C latency",
     "c2000": "ESTIMATED actor + ISR cycles on a C2000-class C28x (not measured)",
 }
+# benchmark -> the provenance kind of its JSON (what it depends on: pirlhfi.sim.provenance)
+KINDS = {
+    "sim": "sim",
+    "closed-loop": "sim",
+    "latency": "latency",
+    "train": "training",
+    "env": "training",
+    "sil": "firmware",
+}
 
 
 def _options(name: str, p: argparse.ArgumentParser) -> None:
@@ -225,8 +234,9 @@ def _c2000(args: argparse.Namespace) -> dict:
 def run(args: argparse.Namespace) -> int:
     """Run the chosen benchmark, print its JSON; exit 1 if it reports ``"pass": false``."""
     from pirlhfi.sim.atomic import write_text_atomic
+    from pirlhfi.sim.provenance import stamped
 
-    result = measure(args)
+    result = stamped(measure(args), KINDS[args.bench])
     text = json.dumps(result, indent=2, sort_keys=True)
     print(text)
     if args.out and args.bench != "c2000":  # c2000: a folder, written by _c2000
