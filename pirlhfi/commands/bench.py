@@ -30,6 +30,7 @@ KINDS = {
     "train": "training",
     "env": "training",
     "sil": "firmware",
+    "c2000": "latency",
 }
 
 
@@ -209,6 +210,7 @@ def _c2000(args: argparse.Namespace) -> dict:
 
     from pirlhfi.sim.atomic import write_text_atomic
     from pirlhfi.sim.errors import ParameterError
+    from pirlhfi.sim.provenance import write_result_json
     from pirlhfi.verify import c2000
 
     latency = []
@@ -225,8 +227,7 @@ def _c2000(args: argparse.Namespace) -> dict:
         if out.exists() and not out.is_dir():
             raise ParameterError(f"--out {out}: exists and is not a folder")
         out.mkdir(parents=True, exist_ok=True)
-        text = json.dumps(result, indent=2, sort_keys=True) + "\n"
-        write_text_atomic(out / "c2000_estimate.json", text)
+        write_result_json(out / "c2000_estimate.json", result, KINDS["c2000"], sort_keys=True)
         write_text_atomic(out / "c2000_estimate.md", c2000.markdown(result))
     return result
 
