@@ -35,9 +35,10 @@ def _weights(out: Path) -> dict[str, str]:
 
 
 def _numbers(x):
-    """summary.json without what depends on the wall clock or the executor."""
+    """summary.json without what depends on the wall clock, the executor or the command line."""
     if isinstance(x, dict):
-        return {k: _numbers(v) for k, v in x.items() if "wall" not in k and k != "last_run"}
+        skip = ("last_run", "provenance")
+        return {k: _numbers(v) for k, v in x.items() if "wall" not in k and k not in skip}
     if isinstance(x, list):
         return [_numbers(v) for v in x]
     return x

@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from pirlhfi.sim.atomic import write_atomic, write_text_atomic
+from pirlhfi.sim.provenance import write_result_json
 from pirlhfi.sweep.aggregate import METRICS
 from pirlhfi.sweep.layout import baseline_folder, read_json, run_folder
 from pirlhfi.sweep.spec import SweepSpec
@@ -89,6 +90,9 @@ def _table2(spec: SweepSpec, out: Path, preset: str) -> str:
     folder = out / "tables" / spec.label(preset)
     write_text_atomic(folder / "table2.md", report.table2_markdown(agg, policies, sset, meta))
     write_text_atomic(folder / "table2.csv", report.table2_csv(agg, policies))
+    # the provenance of the two tables beside it
+    meta_json = {"meta": meta, "policies": [p.name for p in policies]}
+    write_result_json(folder / "table2.json", meta_json, "pipeline")
     return str(folder.relative_to(out) / "table2.md")
 
 

@@ -6,12 +6,12 @@ checkpoint). Then the aggregation and the report.
 
 from __future__ import annotations
 
-import json
 import time
 from pathlib import Path
 
-from pirlhfi.sim.atomic import write_text_atomic
+from pirlhfi.sim import provenance
 from pirlhfi.sim.errors import ParameterError, ToolMissingError
+from pirlhfi.sim.provenance import write_result_json
 from pirlhfi.sweep.aggregate import summarize
 from pirlhfi.sweep.layout import baseline_folder, check_folder, read_json, run_folder
 from pirlhfi.sweep.report import write_report
@@ -91,15 +91,16 @@ def run(
 
     out = Path(out)
     check_folder(out, spec)
+    argv = provenance.command()  # the sweep's command line, for the tasks' result files
     tasks = []
     for p in spec.presets:
         folder = baseline_folder(out, spec, p)
         tasks.append(
-            (baseline_task, (spec, p, str(folder)), str(folder), f"{spec.label(p)} baselines")
+            (baseline_task, (spec, p, str(folder), argv), str(folder), f"{spec.label(p)} baselines")
         )
     for p, v, a, s in spec.runs():
         folder = run_folder(out, spec, p, v, a, s)
-        tasks.append((run_task, (spec, p, v, a, s, str(folder)), str(folder),
+        tasks.append((run_task, (spec, p, v, a, s, str(folder), argv), str(folder),
                       f"{spec.label(p)}/{v}/{a}_s{s}"))  # fmt: skip
     todo = [t for t in tasks if (read_json(Path(t[2]) / "run.json") or {}).get("status") != "ok"]
     counts = {"ok": 0, "failed": 0, "reused": len(tasks) - len(todo)}
@@ -131,7 +132,7 @@ def run(
     summary = summarize(spec, out)
     write_report(spec, out, summary)
     summary["last_run"] = {"executor": executor, "wall_s": time.perf_counter() - t0, **counts}
-    write_text_atomic(out / "summary.json", json.dumps(summary, indent=1) + "\n")
+    write_result_json(out / "summary.json", summary, "pipeline", indent=1)
     print(f"[sweep] {counts['ok']} ok, {counts['failed']} failed, {counts['reused']} reused "
           f"({executor}); summary: {out / 'summary.md'}", flush=True)  # fmt: skip
     return summary

@@ -7,7 +7,6 @@ interrupt, so a failed task is counted and reported, never fatal to the sweep.
 
 from __future__ import annotations
 
-import json
 import time
 import traceback
 from pathlib import Path
@@ -16,6 +15,7 @@ from typing import Any
 import numpy as np
 
 from pirlhfi.sim.atomic import write_text_atomic
+from pirlhfi.sim.provenance import set_command, write_result_json
 from pirlhfi.sweep.layout import read_json
 from pirlhfi.sweep.spec import SweepSpec
 
@@ -98,14 +98,16 @@ def _baselines_body(spec: SweepSpec, preset: str, out: Path) -> dict:
             title = f"preset {spec.label(preset)}"
             write_text_atomic(out / "headroom.md", headroom.markdown(hr, title))
             headroom.figure(hr, out / "fig_headroom.png", title)
-            write_text_atomic(out / "headroom.json", json.dumps(hr, indent=1) + "\n")
+            write_result_json(out / "headroom.json", hr, "training", indent=1)
         keep = ("best_constant_V", "best_constant_J", "oracle_J", "headroom", "laws_J")
         body["headroom"] = {k: hr[k] for k in (*keep, "fixed_2V_J")}
     return body
 
 
-def _task(kind: str, spec: SweepSpec, key: tuple, folder: str) -> dict:
-    """One task; never raises (but on an interrupt): its outcome is run.json."""
+def _task(kind: str, spec: SweepSpec, key: tuple, folder: str, argv: list[str]) -> dict:
+    """One task; never raises (but on an interrupt): its outcome is run.json. argv: the sweep's
+    command line, recorded in the task's result files (a Ray worker has its own)."""
+    set_command(argv)
     t0 = time.perf_counter()
     out = Path(folder)
     rec: dict[str, Any] = {"kind": kind, "key": list(key)}
@@ -127,17 +129,19 @@ def write_record(out: Path, rec: dict) -> dict:
     """Write a task's record as out/run.json; when it cannot be written, the record says so
     (failed)."""
     try:
-        write_text_atomic(out / "run.json", json.dumps(rec, indent=1) + "\n")
+        write_result_json(out / "run.json", rec, "pipeline", indent=1)
     except OSError as e:
         rec = {**rec, "status": "failed", "error": f"run.json not written: {e}"}
     return rec
 
 
-def run_task(spec: SweepSpec, preset: str, variant: str, algo: str, seed: int, folder: str):
+def run_task(
+    spec: SweepSpec, preset: str, variant: str, algo: str, seed: int, folder: str, argv: list[str]
+):
     """One run: training (resumed from its checkpoint), export, evaluation; writes run.json."""
-    return _task("run", spec, (preset, variant, algo, seed), folder)
+    return _task("run", spec, (preset, variant, algo, seed), folder, argv)
 
 
-def baseline_task(spec: SweepSpec, preset: str, folder: str) -> dict:
+def baseline_task(spec: SweepSpec, preset: str, folder: str, argv: list[str]) -> dict:
     """One preset's baselines: the fixed, heuristic and VESC-style evaluation, the headroom."""
-    return _task("baselines", spec, (preset,), folder)
+    return _task("baselines", spec, (preset,), folder, argv)
