@@ -32,4 +32,4 @@ def make_policy(spec: str, base: CtrlPars | None = None) -> baselines.Policy:
         algo, training = baselines.run_info(folder)
         ia = actor_io.IntegerActor(q.model, q.opts.out_lsb, actor.contract)
         return baselines.embedded_policy(ia, base, folder, algo, training)
-    return baselines.make_policy(spec, base)
+    return baselines.train_policy(spec, base)

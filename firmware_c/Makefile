@@ -77,7 +77,7 @@ $(BUILD_DIR)/avr/%.o: %.c $(HDRS)
 clean:
 	rm -rf $(BUILD_DIR)
 
-# ---- cortex-m4-image: the processor-in-the-loop image (export/harness/pil.py builds the same) ----
+# ---- cortex-m4-image: the processor-in-the-loop image (verify/pil.py builds the same) ----
 #   make cortex-m4-image  the Cortex-M4 objects + port/startup_pil.c linked with
 #                         port/cortex_m4.ld into $(BUILD_DIR)/m4/pil.elf (no HAL, no libc);
 #                         prints flash (text + data) and RAM (data + bss) per object.

@@ -43,22 +43,22 @@ def _run(policy: baselines.Policy, seconds: float = 0.4) -> dict:
 
 
 def test_specs():
-    p = baselines.make_policy("fixed")
+    p = baselines.train_policy("fixed")
     assert p.ctrl.policy == "fixed" and p.ctrl.vh_fixed == 2.0 and p.paper == "fixed 2 V"
-    q = baselines.make_policy("fixed:1.5")
+    q = baselines.train_policy("fixed:1.5")
     assert q.ctrl.vh_fixed == 1.5 and q.paper == ""
-    assert baselines.make_policy("heuristic").paper == "heuristic adaptive"
-    assert baselines.make_policy("vesc").ctrl.policy == "vesc"
+    assert baselines.train_policy("heuristic").paper == "heuristic adaptive"
+    assert baselines.train_policy("vesc").ctrl.policy == "vesc"
     for bad in ("fixed:9", "fixed:x", "nope", "vesc:2", "actor:"):
         with pytest.raises(ParameterError):
-            baselines.make_policy(bad)
+            baselines.train_policy(bad)
     with pytest.raises(ModelFileError, match="does not exist"):
-        baselines.make_policy("actor:/nonexistent/run")
+        baselines.train_policy("actor:/nonexistent/run")
 
 
 @pytest.mark.parametrize("spec", ["fixed", "heuristic", "vesc"])
 def test_builtin_policies_stay_within_their_bounds(spec):
-    tr = _run(baselines.make_policy(spec))
+    tr = _run(baselines.train_policy(spec))
     v = tr["V_h_policy"][1500:]  # the policy's V_h (the carrier fades in the EMF region)
     assert np.all((v >= CP.vh_min) & (v <= CP.vh_max))
     if spec == "fixed":
@@ -87,7 +87,7 @@ def test_float_actor_policy_is_bounded_and_drives_the_external_input(tmp_path, m
     (tmp_path / "run" / "result.json").write_text(
         json.dumps({"converged_at_episode": 120, "converged_wall_s": 33.0})
     )
-    p = baselines.make_policy(f"actor:{tmp_path / 'run'}")
+    p = baselines.train_policy(f"actor:{tmp_path / 'run'}")
     assert p.ctrl.policy == "external" and p.paper == "PIRL" and p.name == "PIRL [run]"
     assert p.training["converged_at_episode"] == 120 and p.dv_max == pytest.approx(0.5)
     tr = _run(p, seconds=0.2)
@@ -104,7 +104,7 @@ def test_corrupt_actor_is_a_clear_error(tmp_path, make_actor):
     _save_actor(make_actor(n_obs=5), tmp_path / "run")
     (tmp_path / "run" / "actor.safetensors").write_bytes(b"not a safetensors file")
     with pytest.raises(ModelFileError, match="not a readable"):
-        baselines.make_policy(f"actor:{tmp_path / 'run'}")
+        baselines.train_policy(f"actor:{tmp_path / 'run'}")
 
 
 def test_obs_si_uses_the_documented_lsbs():

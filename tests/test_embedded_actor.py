@@ -162,7 +162,7 @@ def test_embedded_policy_runs_from_an_export_or_a_run(exported):
     actor, _, tmp, _ = exported
     from pirlhfi.export import policies
 
-    from_export = baselines.make_policy(f"embedded:{tmp / 'exp'}")
+    from_export = baselines.train_policy(f"embedded:{tmp / 'exp'}")
     from_run = policies.make_policy(f"embedded:{tmp / 'run'}")
     assert from_export.ctrl.policy == from_run.ctrl.policy == "actor"
     assert from_export.act is None and from_export.model is not None
@@ -170,7 +170,7 @@ def test_embedded_policy_runs_from_an_export_or_a_run(exported):
     with pytest.raises(ModelFileError, match="neither"):
         policies.make_policy(f"embedded:{tmp}")
     with pytest.raises(ModelFileError, match="holds no"):
-        baselines.make_policy(f"embedded:{tmp / 'run'}")  # the train layer does not quantize
+        baselines.train_policy(f"embedded:{tmp / 'run'}")  # the train layer does not quantize
 
 
 def test_actor_output_lsb_is_converted_by_an_exact_shift():

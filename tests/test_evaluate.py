@@ -82,7 +82,7 @@ def test_mean_cost_by_hand():
 @pytest.fixture(scope="module")
 def quick_results():
     ss = scenarios.quick(PARS)
-    pols = [baselines.make_policy(p) for p in ("fixed", "vesc")]
+    pols = [baselines.train_policy(p) for p in ("fixed", "vesc")]
     res = evaluate.evaluate(pols, ss, PARS, [0, 1], progress=False)
     return ss, pols, res
 

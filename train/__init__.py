@@ -1,7 +1,7 @@
 """pirlhfi.train: environment, reward, DDPG, baselines, evaluation and report.
 
 What a user imports: ``env`` (HfiAmplitudeVecEnv, EnvConfig), ``reward`` (RewardPars),
-``ddpg`` (train) and ``ddpg_config`` (DDPGConfig), ``baselines`` (Policy, make_policy),
+``ddpg`` (train) and ``ddpg_config`` (DDPGConfig), ``baselines`` (Policy, train_policy),
 ``training_set`` (the training distribution), ``evaluate`` and ``suite`` (run_suite), ``report``, ``actor_io`` (actor files),
 ``calibration`` (record_states); ``bench`` measures speed.
 

@@ -137,9 +137,10 @@ def _embedded_policy(spec: str, base: CtrlPars) -> Policy:
     return embedded_policy(actor_io.load_model(folder), base, folder, algo)
 
 
-def make_policy(spec: str, base: CtrlPars | None = None) -> Policy:
-    """Policy from a spec string: fixed | fixed:V | heuristic | vesc | actor:DIR |
-    embedded:DIR."""
+def train_policy(spec: str, base: CtrlPars | None = None) -> Policy:
+    """Policy from a spec string, every kind the train layer resolves: fixed | fixed:V |
+    heuristic | vesc | actor:DIR | embedded:EXPORT_DIR (a run folder's embedded actor needs the
+    quantizer: pirlhfi.export.policies.make_policy, the one entry point for every spec)."""
     base = base or CtrlPars()
     name, _, arg = spec.partition(":")
     if name == "fixed":

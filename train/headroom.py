@@ -144,7 +144,7 @@ def headroom(pars: SimPars, ctrl: CtrlPars, env, o: HeadroomOptions, progress: b
     """The analysis of the module docstring on the drive pars, the controller tuning ctrl and
     the training distribution and reward of env (an env.EnvConfig): a JSON-able result (every
     number; per-scenario arrays in scenario order, per grid value in grid order)."""
-    from pirlhfi.train.baselines import make_policy
+    from pirlhfi.train.baselines import train_policy
 
     rp = env.reward
     sset = scenarios.quick(pars, ctrl) if o.quick else scenarios.full(pars, ctrl)
@@ -160,7 +160,7 @@ def headroom(pars: SimPars, ctrl: CtrlPars, env, o: HeadroomOptions, progress: b
     fit = fit_schedule(pars, ctrl, rp, train_set, float(grid[g_best]), o.fit_seed,
                        o.fit_maxfev, progress)  # fmt: skip
     laws = {"tuned schedule": Policy("tuned schedule", fit.pop("ctrl"))}
-    laws |= {name: make_policy(name, ctrl) for name in o.policies}
+    laws |= {name: train_policy(name, ctrl) for name in o.policies}
     J_laws = {}
     for name, p in laws.items():
         J_laws[name] = _mean_rows(_runs(p, sset, pars, o.seeds, rp), "mean_cost_J")

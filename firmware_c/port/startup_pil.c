@@ -1,7 +1,7 @@
 /*
  * startup_pil.c - the smallest start-up a processor-in-the-loop image needs (no HAL, no libc).
  *
- * The harness (export/harness/pil.py) loads the ELF's load segments as a flash programmer would,
+ * The harness (verify/pil.py) loads the ELF's load segments as a flash programmer would,
  * calls pil_init() to copy .data and zero .bss, then calls any function with the link register set
  * to pil_halt, where the emulation stops. The vector table holds only the initial stack pointer and
  * the reset entry, which does the same on a board and then waits. memset and memcpy are here

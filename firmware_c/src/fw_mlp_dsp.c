@@ -9,7 +9,7 @@
  * bias holds the rounding term of the requantization (fw_mlp.h), so a row's output is
  * sat(acc >> shift): one ASR by a register and one SSAT/USAT. The row loops are assembly
  * routines (gcc 12 interleaves loads with MACs and spills accumulators, which costs that
- * pipelining; see the cycle model in export/harness/cycles.py), each running all full blocks
+ * pipelining; see the cycle model in verify/cycles.py), each running all full blocks
  * of a layer in one call:
  * - fw_mlp_dsp_blocks4_32_relu / _lin (acc64 == 0, int32 proven by the exporter): four SMLAD
  *   per pair into four int32 accumulators, the pairs fully unrolled in chunks of 32 (x by

@@ -1,5 +1,5 @@
 /*
- * sil_timing.h - host-only helpers of the software-in-the-loop harness (export/harness):
+ * sil_timing.h - host-only helpers of the software-in-the-loop harness (verify/):
  * fw_ctrl_step and the actor's fw_mlp_step timed with clock_gettime(CLOCK_MONOTONIC), and a
  * batch runner recording every tick's state and output (lock-step without a Python call per
  * tick).
