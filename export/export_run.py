@@ -200,6 +200,8 @@ def manifest(
             "bound_covers": "every int16 input inside input.range_lsb (any other input is "
             "clamped into it first): |C - onnxruntime| <= bound_V, |C - float actor in exact "
             "arithmetic| <= bound_exact_V (proven; bound_V adds onnx.bound_V for float32)",
+            "bound_method": "affine arithmetic (zonotopes) per sub-box, branch and bound over at "
+            f"most {q.opts.bound_boxes} sub-boxes of the input range (export/affine.py)",
             "box_samples": box["samples"],
             "calibration": _error_stats(q, x_cal),
         },

@@ -37,7 +37,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from pirlhfi.export import intervals
+from pirlhfi.export import affine, intervals
 from pirlhfi.sim.errors import ModelFileError, ParameterError
 from pirlhfi.sim.fw_ref import mlp
 from pirlhfi.sim.fw_ref.formats import ACTOR_OUT_LSB
@@ -57,6 +57,7 @@ class QuantOptions:
     weight_scale: str = "auto"  # per_layer, per_channel, or auto (the smaller max error)
     box_margin: float = 0.25  # default input box: calibration range ± this fraction of its span
     max_sub_boxes: int = 4096  # interval propagation cuts the box into at most this many parts
+    bound_boxes: int = 8192  # sub-boxes the error bound's branch and bound may evaluate
     min_weight_bits: int = 12  # keep at least this many bits of |w| when making int32 provable
     tanh_in_frac: int = 12  # tanh input Q12 int16: |z| < 8
     tanh_step_log2: int = 5  # table step 2^-5 in z: 257 entries
@@ -92,6 +93,7 @@ class Quantized:
     dv_max: float
     opts: QuantOptions
     float_layers: list[tuple[np.ndarray, np.ndarray]] = field(repr=False)
+    fold_error: np.ndarray = field(repr=False)  # proven |folded − exact| layer-1 pre-activation
     variant_max_error: dict[str, float] = field(default_factory=dict)  # V, on calibration
 
 
@@ -141,6 +143,16 @@ def fold_normalization(
     w = w1 * (in_lsb / obs_scale)[None, :]
     b = b1 - w1 @ (obs_mean / obs_scale)
     return [(w, b), *layers[1:]]
+
+
+def fold_error(layer, obs_mean, obs_scale, w_folded, lo, hi) -> np.ndarray:
+    """Per layer-1 neuron a bound on |folded − exact| pre-activation over the box [lo, hi]
+    (LSBs): the float64 rounding of ``fold_normalization`` (a few ulps of the absolute terms,
+    bounded by intervals.WIDEN of them)."""
+    w1, b1 = layer
+    xmax = np.maximum(np.abs(lo), np.abs(hi)).astype(np.float64)
+    terms = np.abs(b1) + np.abs(w1) @ np.abs(obs_mean / obs_scale) + np.abs(w_folded) @ xmax
+    return intervals.WIDEN * terms
 
 
 def input_range(in_lsb: np.ndarray, in_range) -> tuple[np.ndarray, np.ndarray]:
@@ -432,6 +444,8 @@ def quantize(
         raise ParameterError(f"box_margin must be a finite number >= 0, got {opts.box_margin}")
     if not opts.max_sub_boxes >= 1:
         raise ParameterError(f"max_sub_boxes must be >= 1, got {opts.max_sub_boxes}")
+    if not opts.bound_boxes >= 1:
+        raise ParameterError(f"bound_boxes must be >= 1, got {opts.bound_boxes}")
     layers = float_layers(actor)
     n_obs = layers[0][0].shape[1]
     mean = actor.obs_mean.detach().to(torch.float64).numpy()
@@ -485,6 +499,7 @@ def quantize(
             dv_max=dv_max,
             opts=opts,
             float_layers=folded,
+            fold_error=fold_error(layers[0], mean, scale, folded[0][0], lo, hi),
         )
         err = float(np.max(np.abs(fixed_minus_float(q, x_cal))))
         errors[v] = err
@@ -510,41 +525,53 @@ def fixed_minus_float(q: Quantized, x_int: np.ndarray) -> np.ndarray:
     return fixed_action(q, x_int) - float_action(q, x_int)
 
 
-def error_bound(q: Quantized) -> float:
-    """A worst-case bound (V) on |fixed − float| for every int16 input inside the declared box
-    (the float actor evaluated in exact arithmetic on the same int16 input), by first-order
-    propagation of the rounding errors, per sub-box of export/intervals.py (max over them):
-
-    e_l = |Ŵ_l| e_(l−1) + |Ŵ_l − W_l| max|a_(l−1)| + |b̂_l − b_l| + 2^-(fo+1), e_0 = 0 (the
-    input is exact), with max|a| the proven per-neuron range over the sub-box. Sound because
-    every float activation lies inside its layer's format (the formats are chosen from those
-    ranges), so saturation, like ReLU, is 1-Lipschitz there; a hidden neuron whose proven
-    pre-activation maximum + e is < 0 is 0 in both (its e is 0). Then dv_max (e_z + tanh
-    table error + the tanh input saturation at |z| = 8) + output scaling and rounding + 1 LSB
-    clamp.
-    """
-    m = q.model
+def bound_layers(q: Quantized) -> list[affine.Layer]:
+    """The float and integer layers of q in real units, as export/affine.py takes them (the
+    layer-1 input in LSBs)."""
+    out = []
     n_layers = len(q.float_layers)
-    splits = intervals.splits_for(int(m.sizes[0]), q.opts.max_sub_boxes)
-    box_lo, box_hi = intervals.sub_boxes(m.in_lo, m.in_hi, splits)
-    pre = intervals.propagate(q.float_layers, box_lo, box_hi)
-    amax = np.maximum(np.abs(box_lo), np.abs(box_hi))  # [sub-box, neuron]
-    e = np.zeros_like(amax)
     for li, (w, b) in enumerate(q.float_layers):
-        wq, bq, shift = _layer_arrays(m, li)
+        wq, bq, shift = _layer_arrays(q.model, li)
         bq = bq - np.array([mlp.rounding_bias(n) for n in shift.tolist()], dtype=np.int64)
         fw = np.array(q.weight_frac[li], dtype=np.float64)
         fa, fo = q.act_frac[li], q.act_frac[li + 1]
-        w_real = wq / np.exp2(fw)[:, None]
-        b_real = bq / np.exp2(fw + fa)
-        e = e @ np.abs(w_real).T + amax @ np.abs(w_real - w).T + np.abs(b_real - b)
-        e = e + 2.0 ** -(fo + 1)
-        if li < n_layers - 1:
-            p_hi = pre[li][1]
-            e = np.where(p_hi + e < 0.0, 0.0, e)
-            amax = np.maximum(p_hi, 0.0)
-    tanh_err = tanh_max_error(m.tanh_table, m.tanh_frac_bits, q.opts.tanh_in_frac)
-    tanh_err += 1.0 - math.tanh(INT16_MAX * 2.0**-q.opts.tanh_in_frac)  # z saturation
+        hidden = li < n_layers - 1
+        out.append(
+            affine.Layer(
+                w=w,
+                b=b,
+                wq=wq / np.exp2(fw)[:, None],
+                bq=bq / np.exp2(fw + fa),
+                half_ulp=np.where(shift > 0, 2.0 ** -(fo + 1), 0.0),
+                out_max=INT16_MAX * 2.0**-fo,
+                relu=hidden,
+                slack=q.fold_error if li == 0 else np.zeros_like(b),
+            )
+        )
+    return out
+
+
+def error_bound(q: Quantized) -> float:
+    """A proven bound (V) on |fixed − float| for every int16 input inside the declared box, the
+    float actor evaluated in exact arithmetic on the same int16 input:
+
+    dv_max · (G + T) + out_lsb · (S + C), with G the proven max of |tanh(ẑ) − tanh(z)| over the
+    box (export/affine.py: weight and bias quantization, every requantization rounding and
+    saturation, the normalization folding), T the tanh table's max error over all int16 codes
+    (``tanh_max_error``) plus 1 − tanh(32767 · 2^-tanh_in_frac) for a float z beyond the Q12
+    range, S the output scaling's error in LSBs (out_mul · 2^-out_shift vs dv_max/out_lsb/2^15
+    over |y| ≤ 32767, plus 0.5 for its rounding) and C = dv_max/out_lsb − out_max (the clamp
+    to ±out_max moves a value by at most its distance from the float action, which lies in
+    ±dv_max).
+    """
+    m = q.model
+    fi = q.opts.tanh_in_frac
+    lim = (INT16_MIN * 2.0**-fi, INT16_MAX * 2.0**-fi)
+    target = 1.5 * q.opts.out_lsb / q.dv_max  # 1.5 output LSBs: splitting further buys little
+    gap = affine.tanh_gap_bound(bound_layers(q), m.in_lo, m.in_hi, lim, q.opts.bound_boxes, target)
+    tanh_err = tanh_max_error(m.tanh_table, m.tanh_frac_bits, fi)
+    tanh_err += 1.0 - math.tanh(INT16_MAX * 2.0**-fi)  # z beyond the tanh input format
     k = q.dv_max / q.opts.out_lsb
     scale_err = INT16_MAX * abs(m.out_mul * 2.0**-m.out_shift - k / 32768.0) + 0.5
-    return float(q.dv_max * (np.max(e) + tanh_err) + q.opts.out_lsb * (scale_err + 1.0))
+    clamp = k - m.out_max
+    return float(q.dv_max * (gap + tanh_err) + q.opts.out_lsb * (scale_err + clamp))

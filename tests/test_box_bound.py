@@ -2,21 +2,29 @@
 int16 inputs of the box (a seed neither the calibration nor the export's own check uses),
 integer reference (bit-exact with the C: tests/test_mlp_c.py, and checked here on a subset)
 against onnxruntime on the exported actor.onnx, for the paper's 64-64 actor and a budget-sized
-24-24 actor distilled from it (export/sizing.py)."""
+24-24 actor distilled from it (export/sizing.py).
+
+The proven bound (quantize.error_bound, export/affine.py) on actors that stress each of its
+terms: never below the worst error found by box corners, uniform samples, gradient ascent on
+the smooth part of the error and an integer hill climb from the worst points (sound); within
+5 × the sampled maximum on a trained-like 6-64-64-1 actor and a small one (useful)."""
 
 from __future__ import annotations
 
+import itertools
 import json
 from pathlib import Path
 
 import numpy as np
 import pytest
+import torch
 from c_actor import c_actor_outputs
 
 from pirlhfi.export import export_run, sizing
+from pirlhfi.export import quantize as Q
 from pirlhfi.export.onnx_export import run_onnx
 from pirlhfi.sim.fw_ref import mlp
-from pirlhfi.train.actor_io import load_model
+from pirlhfi.train.actor_io import load_actor, load_model
 from pirlhfi.verify import cbuild
 
 SEED = 27_182  # box samples of this test: not the calibration's, not the export's (seed + 1)
@@ -90,3 +98,126 @@ def test_an_export_whose_samples_exceed_its_bound_exits_1(
     man = json.loads((tmp_path / "exp" / "manifest.json").read_text())
     assert man["fixed_vs_float"]["box_samples"]["pass"] is False
     assert export_run.bound_failure(man) is not None
+
+
+# the committed quick-pipeline float actor (6-64-64-1, trained), exported with its defaults
+TRAINED = Path(__file__).resolve().parents[1] / "docs" / "results" / "pil" / "quick_pirl_s0"
+# weight spread of that actor (std 0.27, 0.10, 0.19 per layer) over torch's default
+# initialization's (0.24, 0.072, 0.072): a random actor that acts with a trained one's gains
+TRAINED_GAIN = (1.15, 1.4, 2.65)
+INT16_BOX = "int16"
+# name: (n_obs, hidden, weight gains, options, declared box); each stresses one term
+CASES = {
+    "16-16": (5, (16, 16), None, {}, None),
+    "coarse tanh table": (5, (8,), None, {"tanh_step_log2": 1, "out_lsb": 2.0**-14}, None),
+    "coarse output LSB": (5, (24, 24), None, {"out_lsb": 2.0**-5}, None),
+    "fine output, int16 box": (5, (32, 32), None, {"out_lsb": 2.0**-16}, INT16_BOX),
+    "per-layer weights": (6, (32, 32), None, {"weight_scale": "per_layer"}, None),
+    "root zonotope only": (6, (64, 64), TRAINED_GAIN, {"bound_boxes": 1}, None),
+    "trained gains 64-64": (6, (64, 64), TRAINED_GAIN, {"bound_boxes": 1024}, None),
+    "realistic 64-64": (6, (64, 64), None, {}, None),
+}
+
+
+@pytest.fixture(scope="module")
+def case(request, make_actor, in_lsb, rollouts):
+    """(Quantized, its proven bound in V) for CASES[request.param] (calibration: rollouts), or
+    for the committed trained actor as `pirlhfi export` quantizes it ("trained")."""
+    if request.param == "trained":
+        actor, _ = load_actor(TRAINED)
+        states = export_run.synthetic_states(actor, export_run.N_SYNTHETIC, 0)
+        q = Q.quantize(actor, export_run.default_in_lsb(actor), states)
+        return q, Q.error_bound(q)
+    n_obs, hidden, gains, opts, box = CASES[request.param]
+    actor = make_actor(n_obs, hidden, seed=n_obs + len(hidden))
+    with torch.no_grad():
+        for gain, lin in zip(gains or (1.0,) * (len(hidden) + 1), actor.net[::2], strict=True):
+            lin.weight.mul_(gain)
+    lsb = in_lsb(n_obs)
+    full = np.stack([np.full(n_obs, -32768.0), np.full(n_obs, 32767.0)]) * lsb
+    in_range = full if box == INT16_BOX else None
+    q = Q.quantize(actor, lsb, rollouts(4000, n_obs, seed=5), in_range, Q.QuantOptions(**opts))
+    return q, Q.error_bound(q)
+
+
+def _uniform(q, n: int, seed: int) -> np.ndarray:
+    lo, hi = q.model.in_lo.astype(np.int64), q.model.in_hi.astype(np.int64)
+    return np.random.default_rng(seed).integers(lo, hi + 1, size=(n, len(lo)))
+
+
+def _error(q, x: np.ndarray) -> np.ndarray:
+    """|C − float| (V) per input (the integer reference is bit-exact with the C)."""
+    return np.abs(Q.fixed_minus_float(q, np.asarray(x, dtype=np.int16))).max(axis=1)
+
+
+def _gradient_ascent(q, x0: np.ndarray, steps: int = 40) -> np.ndarray:
+    """Every iterate of signed-gradient ascent on |tanh(ẑ) − tanh(z)| with ẑ the network of
+    the quantized weights without activation rounding (the smooth part of the error), from
+    the integer inputs x0, step from 1/8 of the box down to 1 LSB, rounded into the box."""
+    lo, hi = q.model.in_lo.astype(np.float64), q.model.in_hi.astype(np.float64)
+    nets = [[(torch.from_numpy(w), torch.from_numpy(b)) for w, b in pairs] for pairs in (
+        q.float_layers,
+        [(lay.wq, lay.bq) for lay in Q.bound_layers(q)],
+    )]  # fmt: skip
+
+    def z(net, x):
+        for k, (w, b) in enumerate(net):
+            x = x @ w.T + b
+            x = torch.relu(x) if k < len(net) - 1 else x
+        return x
+
+    x = torch.tensor(x0, dtype=torch.float64)
+    seen = []
+    for step in np.geomspace((hi - lo).max() / 8, 1.0, steps):
+        x.requires_grad_(True)
+        gap = (torch.tanh(z(nets[1], x)) - torch.tanh(z(nets[0], x))).abs().sum()
+        (grad,) = torch.autograd.grad(gap, x)
+        with torch.no_grad():
+            x = x + torch.from_numpy(np.minimum(step, hi - lo)) * torch.sign(grad)
+            x = torch.round(torch.clamp(x, torch.from_numpy(lo), torch.from_numpy(hi)))
+        seen.append(x.numpy().astype(np.int64))
+    return np.concatenate(seen)
+
+
+def _hill_climb(q, x: np.ndarray, rounds: int = 30, seed: int = 0) -> np.ndarray:
+    """The inputs x after an integer hill climb on the true |C − float|: random moves of
+    64, 16, 4 and 1 LSB per entry, kept where the error grows."""
+    lo, hi = q.model.in_lo.astype(np.int64), q.model.in_hi.astype(np.int64)
+    rng = np.random.default_rng(seed)
+    err = _error(q, x)
+    for r in range(rounds):
+        size = (64, 16, 4, 1)[4 * r // rounds]
+        y = np.clip(x + rng.integers(-size, size + 1, size=x.shape), lo, hi)
+        e = _error(q, y)
+        better = e > err
+        x, err = np.where(better[:, None], y, x), np.where(better, e, err)
+    return x
+
+
+def _worst_error(q) -> float:
+    """The largest |C − float| (V) found: box corners, 50,000 uniform samples, gradient ascent
+    from the 64 worst of them and 64 others, then a hill climb from the 256 worst points."""
+    lo, hi = q.model.in_lo.astype(np.int64), q.model.in_hi.astype(np.int64)
+    corners = np.array(list(itertools.product(*zip(lo, hi, strict=True))), dtype=np.int64)
+    x = np.concatenate([corners, _uniform(q, 50_000, seed=SEED + 2)])
+    err = _error(q, x)
+    starts = np.concatenate([x[np.argsort(-err)[:64]], x[-64:]])
+    x = np.concatenate([x, _gradient_ascent(q, starts)])
+    err = _error(q, x)
+    worst = x[np.argsort(-err)[:256]]
+    return float(max(err.max(), _error(q, _hill_climb(q, worst)).max()))
+
+
+@pytest.mark.parametrize("case", [*CASES, "trained"], indirect=True)
+def test_no_input_found_exceeds_the_proven_bound(case):
+    q, bound = case
+    assert _worst_error(q) <= bound
+
+
+@pytest.mark.parametrize("case", ["trained", "realistic 64-64", "16-16"], indirect=True)
+def test_the_proven_bound_is_within_5x_of_the_sampled_maximum(case):
+    """Against what the export's box check measures (10^5 uniform inputs of the box): the
+    committed trained actor, a random one of its size and a small one."""
+    q, bound = case
+    measured = float(_error(q, _uniform(q, N, seed=SEED + 3)).max())
+    assert bound <= 5.0 * measured

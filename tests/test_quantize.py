@@ -17,6 +17,9 @@ from pirlhfi.sim.fw_ref import mlp
 
 SIZES = [(5, (16, 16)), (6, (32, 32)), (5, (64, 64)), (5, (128, 128))]
 INT32_MAX = (1 << 31) - 1
+# a small branch-and-bound budget for the error bound: it is sound for any budget (its
+# tightness is tests/test_box_bound.py's), and the 128-128 actor stays fast
+OPTS = Q.QuantOptions(bound_boxes=256)
 
 
 BOXES = ("calibration", "int16", "narrow")
@@ -42,7 +45,7 @@ def quantized(make_actor, in_lsb, rollouts):
                 rng = np.stack([m - 3 * s, m + 3 * s])
             elif box == "int16":
                 rng = np.stack([np.full(n_obs, -32768.0), np.full(n_obs, 32767.0)]) * lsb
-            q = Q.quantize(actor, lsb, calib, in_range=rng)
+            q = Q.quantize(actor, lsb, calib, in_range=rng, opts=OPTS)
             cache[key] = (q, Q.quantize_inputs(calib, lsb, q.model.in_lo, q.model.in_hi))
         return cache[key]
 
@@ -156,9 +159,8 @@ def _box_inputs(q, n: int, seed: int) -> np.ndarray:
 
 @pytest.mark.parametrize(("n_obs", "hidden"), SIZES)
 def test_fixed_vs_float_error_is_below_the_stated_bound_on_the_whole_box(quantized, n_obs, hidden):
-    """Bound (quantize.error_bound): first-order propagation of weight, bias and activation
-    rounding through |W| per layer and sub-box, plus the tanh table error and output rounding,
-    for every input of the declared box: checked on the calibration set and on the box's
+    """Bound (quantize.error_bound): affine arithmetic of weight, bias and activation rounding
+    per sub-box (export/affine.py), plus the tanh table error and output rounding, for every input of the declared box: checked on the calibration set and on the box's
     corners plus uniform samples (a seed the calibration does not use). For these sizes it
     must also be useful: < 5 % of the action range 2·dv_max."""
     q, x_cal = quantized(n_obs, hidden)
@@ -191,7 +193,7 @@ def test_the_calibration_maximum_alone_would_saturate(make_actor, in_lsb, rollou
     actor = make_actor(5, (64, 64), seed=3)
     calib = rollouts(4000, 5, seed=5)
     m, s = actor.obs_mean.double().numpy(), actor.obs_scale.double().numpy()
-    q = Q.quantize(actor, in_lsb(5), calib, in_range=np.stack([m - 6 * s, m + 6 * s]))
+    q = Q.quantize(actor, in_lsb(5), calib, np.stack([m - 6 * s, m + 6 * s]), OPTS)
     x = _box_inputs(q, 20_000, seed=913)
     seen = [float(np.max(np.abs(a))) for a in Q.float_forward(q.float_layers, x)]
     assert seen[1] > 2 * q.act_max[1]  # the calibration maximum would have saturated
