@@ -20,7 +20,7 @@ import pytest
 import torch
 from c_actor import c_actor_outputs
 
-from pirlhfi.export import export_run, sizing
+from pirlhfi.export import affine, export_run, sizing
 from pirlhfi.export import quantize as Q
 from pirlhfi.export.onnx_export import run_onnx
 from pirlhfi.sim.fw_ref import mlp
@@ -106,12 +106,14 @@ TRAINED = Path(__file__).resolve().parents[1] / "docs" / "results" / "pil" / "qu
 # initialization's (0.24, 0.072, 0.072): a random actor that acts with a trained one's gains
 TRAINED_GAIN = (1.15, 1.4, 2.65)
 INT16_BOX = "int16"
-# name: (n_obs, hidden, weight gains, options, declared box); each stresses one term
+DYADIC = "dyadic"  # every weight and bias a multiple of 2^-4: layers 2.. quantize exactly
+# name: (n_obs, hidden, weight gains or DYADIC, options, declared box); each stresses one term
 CASES = {
     "16-16": (5, (16, 16), None, {}, None),
     "coarse tanh table": (5, (8,), None, {"tanh_step_log2": 1, "out_lsb": 2.0**-14}, None),
     "coarse output LSB": (5, (24, 24), None, {"out_lsb": 2.0**-5}, None),
     "fine output, int16 box": (5, (32, 32), None, {"out_lsb": 2.0**-16}, INT16_BOX),
+    "rounding only, int16 box": (5, (8, 8), DYADIC, {"out_lsb": 2.0**-16}, INT16_BOX),
     "per-layer weights": (6, (32, 32), None, {"weight_scale": "per_layer"}, None),
     "root zonotope only": (6, (64, 64), TRAINED_GAIN, {"bound_boxes": 1}, None),
     "trained gains 64-64": (6, (64, 64), TRAINED_GAIN, {"bound_boxes": 1024}, None),
@@ -131,8 +133,12 @@ def case(request, make_actor, in_lsb, rollouts):
     n_obs, hidden, gains, opts, box = CASES[request.param]
     actor = make_actor(n_obs, hidden, seed=n_obs + len(hidden))
     with torch.no_grad():
-        for gain, lin in zip(gains or (1.0,) * (len(hidden) + 1), actor.net[::2], strict=True):
-            lin.weight.mul_(gain)
+        for k, lin in enumerate(actor.net[::2]):
+            if gains == DYADIC:
+                for t in (lin.weight, lin.bias):
+                    t.copy_(torch.round(t * 16.0) / 16.0)
+            elif gains is not None:
+                lin.weight.mul_(gains[k])
     lsb = in_lsb(n_obs)
     full = np.stack([np.full(n_obs, -32768.0), np.full(n_obs, 32767.0)]) * lsb
     in_range = full if box == INT16_BOX else None
@@ -221,3 +227,47 @@ def test_the_proven_bound_is_within_5x_of_the_sampled_maximum(case):
     q, bound = case
     measured = float(_error(q, _uniform(q, N, seed=SEED + 3)).max())
     assert bound <= 5.0 * measured
+
+
+def _tiny_twin(seed: int, frac_w: int, frac_a: int):
+    """A random 2-6-6-1 network (weights of order 1) and its twin with weights and biases
+    rounded to Q(frac_w) and every activation requantized to Q(frac_a), as affine.Layer."""
+    rng = np.random.default_rng(seed)
+    layers = []
+    for k, (n_in, n_out) in enumerate([(2, 6), (6, 6), (6, 1)]):
+        w, b = rng.normal(0, 1 / n_in**0.5, (n_out, n_in)), rng.normal(0, 0.3, n_out)
+        if k == 0:
+            w = w / 16.0  # inputs up to ±40 LSB
+        fw = frac_w + (4 if k == 0 else 0)
+        wq, bq = np.round(w * 2.0**fw) / 2.0**fw, np.round(b * 2.0**fw) / 2.0**fw
+        half = np.full(n_out, 2.0 ** -(frac_a + 1))
+        layers.append(affine.Layer(w, b, wq, bq, half, 32767 * 2.0**-frac_a, k < 2, 0 * b))
+    return layers
+
+
+def _tiny_gap(layers, frac_a: int, x: np.ndarray) -> np.ndarray:
+    """|tanh(ẑ) − tanh(z)| of the twin (round half up, sat16, ReLU) and the float network."""
+    a, ah = x, x
+    for lay in layers:
+        p, ph = a @ lay.w.T + lay.b, ah @ lay.wq.T + lay.bq
+        ph = np.clip(np.floor(ph * 2.0**frac_a + 0.5), -32768, 32767) * 2.0**-frac_a
+        a, ah = (np.maximum(p, 0), np.maximum(ph, 0)) if lay.relu else (p, ph)
+    return np.abs(np.tanh(np.clip(ah, -8.0, 32767 / 4096)) - np.tanh(a))[:, 0]
+
+
+@pytest.mark.parametrize(("frac_w", "frac_a"), [(6, 12), (12, 6), (8, 8)])
+@pytest.mark.parametrize("seed", [0, 1])
+def test_the_affine_bound_holds_on_every_point_of_a_small_box(seed, frac_w, frac_a):
+    """export/affine.py against exhaustive evaluation: every integer input of [−40, 40]² of a
+    tiny network whose error is dominated by weight rounding (Q6), by activation rounding
+    (Q6) or by both; the bound holds at every budget and is within 2 × the true maximum at
+    the default one."""
+    layers = _tiny_twin(seed, frac_w, frac_a)
+    x = np.array(list(itertools.product(range(-40, 41), repeat=2)), dtype=np.float64)
+    worst = float(_tiny_gap(layers, frac_a, x).max())
+    lim = (-8.0, 32767 / 4096)
+    bounds = [
+        affine.tanh_gap_bound(layers, [-40, -40], [40, 40], lim, n, 0.0) for n in (1, 64, 8192)
+    ]
+    assert all(b >= worst for b in bounds)
+    assert bounds[-1] <= 2.0 * worst
