@@ -318,20 +318,24 @@ def export_section(export: dict) -> list[str]:
     per-layer formats and a link to the manifest (never the manifest inlined)."""
     lines = [
         "C vs float: the bound is proven for every int16 input inside the declared input range "
-        "(interval propagation; inputs outside are clamped into it by the firmware) and checked "
+        "(affine arithmetic with branch and bound, export/affine.py; inputs outside are clamped "
+        "into it by the firmware) and checked "
         "on its corners plus uniform samples (integer reference = C vs onnxruntime).",
         "",
         "| run | model sha256 | input range | bound (V) | box samples: max vs ONNX (V) "
-        "| calibration: states, max (V) | ONNX vs torch max (V) | manifest |",
-        "|---|---|---|---|---|---|---|---|",
+        "| bound / max | calibration: states, max (V) | ONNX vs torch max (V) | manifest |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for name, r in export["runs"].items():
         m = r["manifest"]
         f = m["fixed_vs_float"]
         box, cal = f["box_samples"], f["calibration"]
+        worst = box["max_abs_error_vs_onnx_V"]
+        ratio = f"{f['bound_V'] / worst:.1f} ×" if worst > 0 else "-"
         lines.append(
             f"| {name} | `{m['model_sha256'][:16]}` | {m['input']['range_source']} "
             f"| {f['bound_V']:.2e} | {box['n_inputs']:,}: {box['max_abs_error_vs_onnx_V']:.2e} "
+            f"| {ratio} "
             f"| {r['calib_states']:,}: {cal['max_abs_error_V']:.2e} "
             f"| {m['onnx']['max_abs_error_V']:.1e} | [manifest](export/{name}/manifest.json) |"
         )

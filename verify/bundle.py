@@ -288,7 +288,7 @@ def _actor_section(actor: ExportedActor | None) -> list[str]:
         *rows,
         "",
         f"C vs the float actor: at most {f['bound_V']:.3g} V for every input (proven over the "
-        f"range by interval propagation; measured max {box['max_abs_error_vs_onnx_V']:.3g} V "
+        f"range by affine arithmetic, export/affine.py; measured max {box['max_abs_error_vs_onnx_V']:.3g} V "
         f"against onnxruntime on {box['n_inputs']:,} box samples). Formats:",
         "",
         *(f"    {line}" for line in man["formats"]),
