@@ -17,6 +17,10 @@ and the slow-task ticks (every n_slow) are reported apart from the others, each 
 cycles per function of its worst tick (CycleModel.by_function). Two controller setups: the
 paper's (start-up, lock recovery and handover off) and the drive's (all three on).
 
+``isr_with_actor``: the whole ISR as deployed, fw_ctrl_step with an export's actor in its slow
+task, over a scenario and fuzzed ticks against the control period (the pipeline's latency stage
+runs it on the actor it deploys).
+
 ``pass`` is true when every measured function is bit-exact and the fastest variant's worst
 case in ``band`` (default central) fits its budget (you ship the fastest exact build).
 """
@@ -35,6 +39,8 @@ from pirlhfi.export.random_actor import PAPER_HIDDEN, generated_sources, random_
 from pirlhfi.sim.ctrl_pars import CtrlPars, paper_setup
 from pirlhfi.sim.errors import ParameterError
 from pirlhfi.sim.fw_ref import mlp
+from pirlhfi.sim.params import SimPars
+from pirlhfi.sim.scenarios import Scenario
 from pirlhfi.verify.c_controller import build_ctrl
 from pirlhfi.verify.cycles import BANDS
 from pirlhfi.verify.lockstep import lockstep_inputs
@@ -42,7 +48,7 @@ from pirlhfi.verify.pil import BUILD_VARIANTS
 from pirlhfi.verify.pil_actor import actor_inputs, export_sources, host_outputs, measure_actor
 from pirlhfi.verify.pil_isr import episode_inputs, measure_tick
 
-__all__ = ["LatencyOptions", "markdown", "measure"]
+__all__ = ["LatencyOptions", "isr_with_actor", "isr_with_actor_markdown", "markdown", "measure"]
 
 # Targets (issue "speed to the floor"): the ISR tick without / with the slow task, cycles; the
 # 64-64 actor, cycles and cycles per MAC; the floor of an int16 MAC with streamed weights on a
@@ -60,6 +66,8 @@ CYCLE_MODEL = (
     "entry, no bus contention, zero flash wait states unless wait_states > 0"
 )
 VARIANTS = ("O2", "O3-unroll", "dsp-O2", "dsp-O3-unroll")
+ISR_TRACED_TICKS = 300  # whole-ISR ticks with the actor costed per scenario (30 slow tasks)
+ISR_WORST_TICKS = 500  # fuzzed-ADC / forced-saturation ticks with the actor
 
 
 @dataclass(frozen=True)
@@ -304,3 +312,65 @@ def markdown(result: dict) -> str:
         ]
     lines += ["", f"pass: {result['pass']}", ""]
     return "\n".join(lines)
+
+
+def isr_with_actor(
+    export: Path,
+    pars: SimPars,
+    base: CtrlPars,
+    scenario: Scenario,
+    duration: float,
+    variant: str,
+    clock_mhz: float,
+    band: str = "central",
+    build_dir: Path = Path("build/pil"),
+    progress: bool = True,
+) -> dict:
+    """The whole ISR as deployed: fw_ctrl_step with the export's actor in its slow task, built
+    as ``variant``, on the emulated Cortex-M4 over ``scenario`` (duration s of the golden closed
+    loop with that actor, pars / base the plant and the controller tuning, the actor's contract
+    applied) and ISR_WORST_TICKS fuzzed ticks, every tick compared with the golden model and the
+    host C (verify/pil_isr_actor.py run_suite). The worst traced tick (ISR_TRACED_TICKS of the
+    scenario plus the fuzzed ones, the slow task with the actor among them) against the control
+    period (T_s at clock_mhz): ``fits``, ``bit_exact``, cycles with / without the slow task."""
+    from pirlhfi.verify.c_controller import load_export
+    from pirlhfi.verify.pil_isr_actor import run_suite
+
+    res, _ = run_suite(
+        {"deployed": load_export(export)}, [scenario], duration, (variant,), build_dir,
+        ISR_TRACED_TICKS, ISR_WORST_TICKS, 0, pars, base, progress,
+    )  # fmt: skip
+    worst = res["actors"]["deployed"]["worst_case"][variant]["max_over_all_traced"]
+    period_cycles = pars.timing.T_s * 1e6 * clock_mhz
+    cycles = worst["cycles"][band]
+    return {
+        "label": "whole ISR with the deployed actor (fw_ctrl_step, actor in the slow task)",
+        "export": str(export),
+        "scenario": scenario.name,
+        "duration_s": duration,
+        "variant": variant,
+        "best_variant": variant,
+        "band": band,
+        "traced_ticks": ISR_TRACED_TICKS,
+        "worst_case_ticks": ISR_WORST_TICKS,
+        "worst_cycles": cycles,
+        "slow_tick_cycles": worst["cycles_slow_tick"][band],
+        "fast_tick_cycles": worst["cycles_fast_tick"][band],
+        "budget_us": pars.timing.T_s * 1e6,
+        "budget_cycles": period_cycles,
+        "share_of_period": cycles / period_cycles,
+        "fits": cycles <= period_cycles,
+        "bit_exact": bool(res["bit_exact"]),
+    }
+
+
+def isr_with_actor_markdown(m: dict, clock_mhz: float) -> str:
+    """One paragraph on ``isr_with_actor``'s result."""
+    return (
+        f"{m['label']}, {m['variant']}, scenario {m['scenario']} ({m['traced_ticks']} ticks "
+        f"costed) + {m['worst_case_ticks']} fuzzed ticks: worst {m['worst_cycles']:,} cycles "
+        f"{m['band']} ({m['worst_cycles'] / clock_mhz:.1f} µs, {m['share_of_period']:.1%} of the "
+        f"{m['budget_us']:g} µs period), {m['fast_tick_cycles']:,} without the slow task; "
+        f"bit-exact with the golden model and the host C on every tick: "
+        f"{'yes' if m['bit_exact'] else 'NO'}; fits: {'yes' if m['fits'] else 'NO'}.\n"
+    )

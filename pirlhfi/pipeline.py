@@ -21,7 +21,8 @@ OUT/evaluate/              Table 2 (Markdown + CSV), per-scenario CSV, figures, 
                            float actor beside it
 OUT/sil/                   the first PIRL run's export in the loop: lock-step
                            against the golden model, closed-loop metrics, host latency (sil.json)
-OUT/latency/               Cortex-M4 cycles of the actor and the ISR tick vs the budget
+OUT/latency/               Cortex-M4 cycles of the actor and the ISR tick vs the budget, the
+                           whole ISR with the deployed actor vs the control period
                            (latency.json, latency.md); skipped, and said so, without
                            arm-none-eabi-gcc
 OUT/firmware/bundle/       the first PIRL run's export as the firmware folder for a DSP
@@ -49,6 +50,7 @@ from pirlhfi.sim.errors import ParameterError
 from pirlhfi.sim.provenance import write_result_json
 
 STAGES: tuple[str, ...] = ("train", "export", "evaluate", "sil", "latency", "firmware", "report")
+ISR_DURATION_S = 0.1  # s of the first quick scenario through the whole ISR with the actor
 
 
 def _log(msg: str) -> None:
@@ -256,8 +258,11 @@ def _mismatch_text(m: dict) -> str:
 
 def stage_latency(cfg: config_mod.RunConfig, out: Path, root: Path, progress: bool) -> dict:
     """Cycles of the exported actor and of the ISR tick on an emulated Cortex-M4 against the
-    budget (export/latency.py): latency.json and latency.md."""
+    budget (export/latency.py), and the whole ISR with the deployed actor (its fastest exact
+    build) over the first quick scenario against the control period: latency.json and
+    latency.md."""
     from pirlhfi.export import latency
+    from pirlhfi.sim import scenarios
 
     if shutil.which("arm-none-eabi-gcc") is None:
         _log("latency: arm-none-eabi-gcc is not installed; the Cortex-M4 budget is skipped")
@@ -268,8 +273,19 @@ def stage_latency(cfg: config_mod.RunConfig, out: Path, root: Path, progress: bo
         export=root / "export" / primary_run(cfg), clock_mhz=p.clock_mhz, **budget
     )
     result = latency.measure(opts, progress)
+    actor = result["measurements"]["actor"]
+    scenario = scenarios.select(cfg.pars, ["quick"], cfg.ctrl).scenarios[0]
+    result["isr_actor"] = latency.isr_with_actor(
+        opts.export, cfg.pars, cfg.ctrl, scenario, ISR_DURATION_S, actor["best_variant"],
+        p.clock_mhz, opts.band, opts.build_dir, progress,
+    )  # fmt: skip
+    md = (
+        latency.markdown(result)
+        + "\n"
+        + latency.isr_with_actor_markdown(result["isr_actor"], p.clock_mhz)
+    )
     write_result_json(out / "latency.json", result, "latency", sort_keys=True)
-    write_text_atomic(out / "latency.md", latency.markdown(result))
+    write_text_atomic(out / "latency.md", md)
     bad = latency_failures(result, budget_asked=p.budget_us is not None)
     return {"pass": not bad, "budget_asked": p.budget_us is not None, "latency": result,
             "failures": bad}  # fmt: skip
@@ -298,10 +314,12 @@ def stage_firmware(cfg: config_mod.RunConfig, out: Path, root: Path, progress: b
 
 
 def latency_failures(result: dict, budget_asked: bool) -> list[str]:
-    """What failed in a latency bench result: any measurement not bit-exact, the ISR tick
-    beyond its period, and (when a budget was asked for) the actor beyond it."""
+    """What failed in a latency bench result: any measurement not bit-exact, the ISR tick or
+    the whole ISR with the deployed actor (``isr_actor``, when measured) beyond the period, and
+    (when a budget was asked for) the actor beyond it."""
     bad = []
-    for key, m in result["measurements"].items():
+    isr = result.get("isr_actor")
+    for key, m in [*result["measurements"].items(), *([("isr_actor", isr)] if isr else [])]:
         if not m["bit_exact"]:
             bad.append(f"{m['label']}: emulated Cortex-M4 output differs from host C / golden")
         if (key != "actor" or budget_asked) and not m["fits"]:

@@ -159,6 +159,29 @@ def test_a_latency_budget_fails_only_when_one_is_asked_for(run_dir: Path) -> Non
     assert f"{actor['worst_cycles']:,} cycles" in why
     result["measurements"]["tick"]["bit_exact"] = False
     assert len(pipeline.latency_failures(result, budget_asked=False)) == 1
+    result["measurements"]["tick"]["bit_exact"] = True
+    result["isr_actor"]["fits"] = False
+    (why,) = pipeline.latency_failures(result, budget_asked=False)
+    assert "whole ISR with the deployed actor" in why
+
+
+def test_the_whole_isr_runs_with_the_deployed_actor_in_its_period(run_dir: Path) -> None:
+    """The latency stage's whole-ISR measurement is the pipeline's own export (the primary
+    run's), bit-exact on every tick, within the control period, and its slow task carries
+    the actor: the worst slow tick exceeds the worst other tick by at least half the actor's
+    own worst cycles."""
+    import json
+
+    lat = json.loads((run_dir / "latency" / "done.json").read_text())
+    if "skipped" in lat:
+        pytest.skip(lat["skipped"])
+    isr, actor = lat["latency"]["isr_actor"], lat["latency"]["measurements"]["actor"]
+    assert Path(isr["export"]) == Path(actor["source"])
+    assert Path(isr["export"]).parent == run_dir / "export"
+    assert isr["bit_exact"] and isr["fits"]
+    assert isr["worst_cycles"] <= isr["budget_cycles"]
+    assert isr["slow_tick_cycles"] - isr["fast_tick_cycles"] >= actor["worst_cycles"] / 2
+    assert "whole ISR with the deployed actor" in (run_dir / "latency" / "latency.md").read_text()
 
 
 def test_an_export_beyond_its_stated_bound_is_a_failed_check(run_dir: Path) -> None:
