@@ -17,6 +17,7 @@ import hashlib
 import shutil
 import struct
 import subprocess
+import tempfile
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -147,15 +148,33 @@ def cross_build(
     names = [f"{i:02d}_{s.stem}.o" for i, s in enumerate(all_sources)]
     objects = tuple(out_dir / n for n in names)
     if not elf.is_file():
-        tmp = out_dir.with_name(out_dir.name + ".tmp")
-        shutil.rmtree(tmp, ignore_errors=True)
-        tmp.mkdir(parents=True)
-        for src, name in zip(all_sources, names, strict=True):
-            _run([gcc, *cflags, "-c", str(src), "-o", str(tmp / name)], f"compiling {src.name}")
-        link = [gcc, *BASE_CFLAGS[1:4], "-nostdlib", "-T", str(ld), f"-Wl,-Map,{tmp / 'pil.map'}"]
-        _run([*link, *(str(tmp / n) for n in names), "-lgcc", "-o", str(tmp / "pil.elf")], "link")
-        shutil.rmtree(out_dir, ignore_errors=True)
-        tmp.rename(out_dir)
+        Path(build_dir).mkdir(parents=True, exist_ok=True)
+        # a private folder, renamed into place whole: concurrent identical builds (pytest -n)
+        # never see each other's half-written objects; the first rename wins
+        tmp = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.", dir=build_dir))
+        try:
+            for src, name in zip(all_sources, names, strict=True):
+                _run([gcc, *cflags, "-c", str(src), "-o", str(tmp / name)], f"compiling {src.name}")
+            link = [
+                gcc,
+                *BASE_CFLAGS[1:4],
+                "-nostdlib",
+                "-T",
+                str(ld),
+                f"-Wl,-Map,{tmp / 'pil.map'}",
+            ]
+            _run(
+                [*link, *(str(tmp / n) for n in names), "-lgcc", "-o", str(tmp / "pil.elf")], "link"
+            )
+            if out_dir.is_dir() and not elf.is_file():  # left by an interrupted older build
+                shutil.rmtree(out_dir, ignore_errors=True)
+            try:
+                tmp.rename(out_dir)
+            except OSError:  # a concurrent identical build renamed its folder first
+                if not elf.is_file():
+                    raise
+        finally:
+            shutil.rmtree(tmp, ignore_errors=True)
     sizes = object_sizes([*objects, elf])
     return Image(elf=elf, objects=objects, sizes=sizes)
 
