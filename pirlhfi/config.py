@@ -5,7 +5,7 @@ Sources (``load(source)``), in this order:
 - a pipeline preset shipped in pirlhfi/presets/ (``quick``, ``paper``, ``saturated``,
   ``ipm48``),
 - a plant preset shipped in sim/presets/ (``table1``, ``lowR``, ``noisy``, ``saturated``,
-  ``ipm48``; a pipeline preset of the same name wins): the defaults of every other section on
+  ``ipm48``, ``hub48``; a pipeline preset of the same name wins): the defaults of every other section on
   that plant,
 - a path to a ``.toml`` file.
 A file has the plant sections of ``pirlhfi.sim.params`` (``[motor]``, ``[inverter]``,

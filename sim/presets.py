@@ -1,4 +1,5 @@
-"""Plant presets shipped with the package (TOML files in sim/presets/: table1, lowR, saturated).
+"""Plant presets shipped with the package (TOML files in sim/presets/: table1, lowR, noisy,
+saturated, ipm48, hub48).
 
 A plant preset holds the plant sections of ``SimPars`` only (``motor``, ``inverter``,
 ``sensors``, ``timing``); ``load`` reads one by name, ``plant`` builds its SimPars, ``merge``
