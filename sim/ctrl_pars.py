@@ -79,7 +79,8 @@ class CtrlPars:
     emf_v_hi: float = 4.0  # V of back-EMF from where the EMF angle alone steers (≈ 320 rpm)
     emf_hyst_v: float = 0.5  # V of back-EMF the way down is shifted lower (hysteresis)
     emf_fade_ms: float = 20.0  # ms the handover weight needs at least from 0 to 1 (and back)
-    emf_gain_hz: float = 80.0  # Hz, rate γ ψ_f² / 2π of the flux-magnitude correction
+    emf_gain_hz: float = 80.0  # Hz, rate γ ψ_f² / 2π of the flux-magnitude correction (capped
+    # in proportion to the speed while motoring: fw_ref/emf.py, the loop-gain cap)
     emf_pll_hz: float = 100.0  # Hz, natural frequency of the EMF observer's PLL (ζ = 0.707)
     injection: str = "sine"  # "sine" (the paper's V_h sin ω_h t at f_h) or "square" (±V_h on
     # alternate ticks, f_s / 2: fw_ref/sqdemod.py)
@@ -350,6 +351,7 @@ def square_transfer(pars: SimPars) -> float:
 SU_GAP_TICKS = 3  # ticks of current control to zero after each start-up pulse pair
 LOCK_R_MARGIN = 0.2  # share of R_s the polarity check allows as R_s error (fw_ref/lockloss.py)
 ZETA_EMF_PLL = 1.0 / math.sqrt(2.0)  # damping of the EMF observer's PLL
+EMF_LOOP_GAIN = 0.5  # largest loop gain of the EMF observer's magnitude correction (fw_ref/emf.py)
 
 
 def _startup_cfg(c: np.ndarray, cp: CtrlPars, pars: SimPars, bapt: float) -> None:
@@ -383,6 +385,10 @@ def _startup_cfg(c: np.ndarray, cp: CtrlPars, pars: SimPars, bapt: float) -> Non
     e["v_dt"] = _q(inv.V_dc * inv.t_dead / T_s * 2**Q_V, "emf v_dt")
     e["k_idead"] = _q(2.0**31 / (inv.i_dead * 2**Q_I), "emf k_idead")  # Q15 per Q10 A, Q16
     e["k_sal"] = _q((m.L_d - m.L_q) / m.psi_f * 2.0**20, "emf k_sal")
+    # the loop-gain cap γ ψ_f² <= ρ |ω_e|, ρ = G_max ψ_f / (|L_q − L_d| I_max): (γ/2) T_s in
+    # Q16 at most ρ / (2 ψ_f²) · |w| 2π / 2^32 · 2^16 = |w| (ρ π / ψ_f²) 2^-16 (ω_e T_s = w 2π / 2^32)
+    rho = EMF_LOOP_GAIN * m.psi_f / (abs(m.L_q - m.L_d) * cp.i_max_pu * m.i_n)
+    e["k_gw"] = _q(rho * math.pi / m.psi_f**2, "emf k_gw")
     w_lo = cp.emf_v_lo / m.psi_f * bapt  # BAPT of the electrical speed with that back-EMF
     w_hi = cp.emf_v_hi / m.psi_f * bapt
     h = c["ho"]

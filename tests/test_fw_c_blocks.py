@@ -269,7 +269,14 @@ INIT_CASES += [
         emf,
         "emf",
         "fw_emf_cfg_t",
-        [{"psi_f": 0}, {"k_ts": 0}, {"k_g": (1 << 24) + 1}, {"x_max": 1}, {"w_max": 0}],
+        [
+            {"psi_f": 0},
+            {"k_ts": 0},
+            {"k_g": (1 << 24) + 1},
+            {"x_max": 1},
+            {"w_max": 0},
+            {"k_gw": -1},
+        ],
     ),
     (
         "lock",
@@ -417,7 +424,7 @@ def test_cordic_startup_emf_lockloss(mod):
         assert a == lockloss.step(g[0], lcfg[0], *args)
         acts.add(a)
         _same(g, c)
-    assert acts == {lockloss.NONE, lockloss.FLIP, lockloss.REACQUIRE, lockloss.RESEED}
+    assert acts == {lockloss.NONE, lockloss.FLIP, lockloss.REACQUIRE, lockloss.RESEED, lockloss.PIN}
 
 
 def test_sqdemod_and_injection_status(mod):

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from pirlhfi.sim.ctrl_pars import CtrlPars, build_cfg
-from pirlhfi.sim.fw_ref import cordic, handover, lockloss, startup
+from pirlhfi.sim.fw_ref import cordic, emf, handover, lockloss, startup
 from pirlhfi.sim.fw_ref.formats import speed_lsb
 from pirlhfi.sim.params import SimPars
 
@@ -173,7 +173,7 @@ def _lock_step(s, c, n, **kw):
         (dict(tl=20 << 10), lockloss.FLIP),  # T_L_hat 20 N·m > 1.5 T_n
         (dict(v_emf=3 << 10, e_q=-(3 << 10)), lockloss.FLIP),  # back-EMF of the wrong sign
         (dict(e_abs=12000), lockloss.REACQUIRE),  # HFI lost track at standstill
-        (dict(weight=5000, emf_diff=1 << 30), lockloss.RESEED),  # EMF disagrees by 90°
+        (dict(weight=5000, emf_diff=1 << 30), lockloss.PIN),  # EMF off the HF axis by 90°
         (dict(tl=20 << 10, weight=handover.ONE), lockloss.RESEED),  # in the EMF region
     ],
 )
@@ -206,3 +206,81 @@ def test_lockloss_polarity_margin_holds_an_r_error_under_braking():
         s, c, 20, v_emf=round(2.5 * 1024), e_q=round(e_q * 1024), i_q=round(i_q * 1024)
     )
     assert set(acts) == {lockloss.NONE}
+
+
+@pytest.mark.parametrize("weight", [1, 5000, handover.ONE // 2, handover.ONE - 1])
+@pytest.mark.parametrize("diff_deg", [90.0, 150.0, 179.0])
+def test_lockloss_never_reseeds_from_the_emf_angle_while_the_carrier_is_on(weight, diff_deg):
+    """An EMF angle that disagrees with θ̂ while the carrier is on (0 < weight < ONE) never
+    replaces it, whatever the disagreement: the action is PIN (the EMF observer restarts from
+    θ̂); in the EMF region (weight ONE) the same disagreement RESEEDs."""
+    c = CFG[0]["lock"]
+    s = np.zeros(1, dtype=lockloss.lockloss_state_t)[0]
+    n = int(c["n_trip"])
+    diff = round(diff_deg / 360.0 * 2**32)
+    for w, action in ((weight, lockloss.PIN), (handover.ONE, lockloss.RESEED)):
+        lockloss.init(s, c)
+        acts = _lock_step(s, c, n, emf_diff=diff, weight=w)
+        assert acts[-1] == action and s["last"] == action and s["events"] == 1
+
+
+def _open_emf_error_deg(k_gw: int | None, rpm: float, i_q: float, seconds: float) -> float:
+    """The final angle error (° e) of the EMF observer alone on the ideal hub48 machine turning
+    at rpm with i_q (A) along its true q axis (i_d = 0), fed the exact voltage of every period
+    (no dead time), started 5° e off; k_gw None: the cfg's cap, else that k_gw."""
+    from pirlhfi.sim import presets
+
+    pars = presets.plant("hub48")
+    m, T_s = pars.motor, pars.timing.T_s
+    c = build_cfg(CtrlPars(), pars, 1)[0]["emf"].copy()
+    c["v_dt"] = 0
+    if k_gw is not None:
+        c["k_gw"] = k_gw
+    s = np.zeros(1, dtype=emf.emf_state_t)[0]
+    assert emf.init(s, c) == 0
+    w_e = rpm * m.n_p * 2 * math.pi / 60
+    k = np.arange(round(seconds / T_s) + 3)
+    th = w_e * T_s * k
+    cur = 1j * i_q * np.exp(1j * th)  # i_d = 0
+    psi = (m.psi_f + 1j * m.L_q * i_q) * np.exp(1j * th)
+    v = np.zeros_like(cur)
+    v[1:] = np.diff(psi) / T_s + m.R_s * 0.5 * (cur[1:] + cur[:-1])  # over period k-1 -> k
+    iq10 = np.round(cur * 1024)
+    v10 = np.round(v * 1024)
+    ang = lambda x: round(x / (2 * math.pi) * 2**32) % 2**32  # noqa: E731
+    emf.pin(s, c, int(iq10[0].real), int(iq10[0].imag), ang(math.radians(5.0)),
+            round(w_e * T_s * 2**32 / (2 * math.pi)))  # fmt: skip
+    emf.command(s, int(v10[1].real), int(v10[1].imag))
+    emf.command(s, int(v10[2].real), int(v10[2].imag))
+    for j in range(1, len(k) - 2):
+        emf.step(s, c, int(iq10[j].real), int(iq10[j].imag))
+        emf.command(s, int(v10[j + 2].real), int(v10[j + 2].imag))
+    err = int(s["theta"]) * 2 * math.pi / 2**32 - th[len(k) - 3]
+    return math.degrees(math.remainder(err, 2 * math.pi))
+
+
+def test_emf_gain_cap_keeps_the_open_observer_stable_under_load():
+    """hub48 at 290 rpm, 45 A (motoring): the magnitude correction's loop gain γ ψ_f |L_q −
+    L_d| i_q / ω_e is 2.3 at the uncapped 80 Hz, so the observer leaves a 5° e error and
+    settles far off; capped (emf.gain) it converges onto the angle. The cap bounds the loop
+    gain by EMF_LOOP_GAIN at the speed loop's current limit for every plant preset while
+    motoring; braking (the stable sign) keeps the full gain."""
+    from pirlhfi.sim import presets
+    from pirlhfi.sim.ctrl_pars import EMF_LOOP_GAIN
+
+    assert abs(_open_emf_error_deg(None, 290.0, 45.0, 0.2)) < 1.0
+    assert abs(_open_emf_error_deg((1 << 31) - 1, 290.0, 45.0, 0.2)) > 10.0
+    for name in presets.names():
+        pars = presets.plant(name)
+        m, T_s = pars.motor, pars.timing.T_s
+        cp = CtrlPars()
+        c = build_cfg(cp, pars, 1)[0]["emf"]
+        i_max = cp.i_max_pu * m.i_n
+        for w in (1 << 16, 1 << 20, 1 << 22, 1 << 24):
+            w_e = w * speed_lsb(T_s)
+            for sign in (1, -1):  # motoring either way
+                gamma_psi2 = emf.gain(c, sign * w, sign) * 2.0**-16 / T_s * 2.0 * m.psi_f**2
+                loop_gain = gamma_psi2 / m.psi_f * abs(m.L_q - m.L_d) * i_max / w_e
+                assert loop_gain <= EMF_LOOP_GAIN * 1.01, (name, w)
+                assert emf.gain(c, sign * w, -sign) == c["k_g"]  # braking: the full gain
+            assert emf.gain(c, w, 1) == min(c["k_g"], (w * int(c["k_gw"]) + (1 << 15)) >> 16)

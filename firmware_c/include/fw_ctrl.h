@@ -17,7 +17,8 @@
  * fw_startup.h) -> FW_CTRL_HFI -> FW_CTRL_BLEND -> FW_CTRL_EMF (the handover weight blend,
  * fw_handover.h) and back; the slow task runs the lock-loss detector (fw_lockloss.h) and
  * re-aligns the estimate (flip, re-acquire, reseed from the EMF observer) without a reset of
- * the controller; lock.events counts the lock losses detected.
+ * the controller, or restarts the EMF observer from the estimate (pin: in the blend its angle
+ * contradicted the HF axis); lock.events counts the lock losses detected.
  *
  * Preconditions of fw_ctrl_step (what keeps every int64 intermediate exact): the cfg passed
  * fw_ctrl_init; adc codes in 0..65535.

@@ -4,7 +4,9 @@
  * Trans. Control Syst. Technol. 19(3), 2011) and its own PLL; Python twin: sim/fw_ref/emf.py
  * (the specification; read its module docstring). Per tick: fw_emf_step with the currents
  * measured at this tick, then fw_emf_command with the voltage commanded at this tick;
- * fw_emf_pin sets the flux to what an angle and the currents imply.
+ * fw_emf_pin sets the flux to what an angle and the currents imply. While motoring the
+ * correction's rate is capped in proportion to the speed (fw_emf_gain): above a loop gain of
+ * one the magnitude correction turns the angle away (sim/fw_ref/emf.py, "The loop-gain cap").
  */
 #ifndef FW_EMF_H
 #define FW_EMF_H
@@ -28,6 +30,7 @@ typedef struct {
     int32_t v_dt;    /* dead-time voltage V_dc t_dead / T_s, Q10 V (0: no correction) */
     int32_t k_idead; /* rshift_round(i (Q10 A) k_idead, 16) = i / i_dead in Q15 */
     int32_t k_sal; /* (L_d - L_q) / psi_f, Q20 per A: lambda - psi_f = (i.eta >> 10) k_sal >> 20 */
+    int32_t k_gw;  /* k_g's speed cap per BAPT of |w|, Q16: k_g <= |w| k_gw >> 16 */
 } fw_emf_cfg_t;
 
 typedef struct {
@@ -50,6 +53,11 @@ fw_status_t fw_emf_init(fw_emf_state_t *s, const fw_emf_cfg_t *c);
 
 /** Advance over the last period with the currents measured now (Q10 A). */
 void fw_emf_step(fw_emf_state_t *s, const fw_emf_cfg_t *c, int64_t i_al, int64_t i_be);
+
+/** The correction gain (gamma/2) T_s (Q16) at the PLL speed w (BAPT) and p = eta x i (any
+ * positive scale; its sign is the torque's): k_g, motoring (p w > 0) at most |w| k_gw >> 16
+ * (the loop-gain cap: sim/fw_ref/emf.py). */
+int64_t fw_emf_gain(const fw_emf_cfg_t *c, int64_t w, int64_t p);
 
 /** Keep this tick's commanded alpha, beta voltage (Q10 V) for the next steps. */
 void fw_emf_command(fw_emf_state_t *s, int64_t v_al, int64_t v_be);

@@ -16,6 +16,7 @@
 #define FW_LOCK_FLIP      1 /* theta_hat += pi */
 #define FW_LOCK_REACQUIRE 2 /* start-up pulses again */
 #define FW_LOCK_RESEED    3 /* theta_hat, w_hat from the EMF observer */
+#define FW_LOCK_PIN       4 /* the EMF observer restarts from theta_hat, w_hat */
 
 typedef struct {
     int32_t enabled;   /* 1: detect and recover; 0: never act */
@@ -36,11 +37,16 @@ typedef struct {
     int32_t n_emf;   /* slow tasks the EMF condition has held */
     int32_t holdoff; /* slow tasks left without detection */
     int32_t events;  /* actions taken since init (lock losses detected) */
-    int32_t last;    /* the last action: FW_LOCK_NONE, _FLIP, _REACQUIRE or _RESEED */
+    int32_t last;    /* the last action: FW_LOCK_NONE, _FLIP, _REACQUIRE, _RESEED or _PIN */
 } fw_lockloss_state_t;
 
 /** Zero the counters; FW_ERR_LOCK if an enabled cfg is out of range, else FW_OK. */
 fw_status_t fw_lockloss_init(fw_lockloss_state_t *s, const fw_lockloss_cfg_t *c);
+
+/** The action of the EMF condition at the handover weight (Q15): FW_LOCK_RESEED in the EMF
+ * region (weight FW_HANDOVER_ONE), FW_LOCK_PIN while the carrier is on (the EMF angle is then
+ * the less trustworthy one: sim/fw_ref/lockloss.py). */
+int32_t fw_lockloss_emf_action(int64_t weight);
 
 /** One slow task: e_abs block mean |e_HFI| (Q15 rad), tl = T_L_hat (Q10 N·m), w_hat (BAPT),
  * emf_diff = theta_EMF - theta_hat (binary angle), weight the handover weight (Q15), e_q =

@@ -196,6 +196,8 @@ static void fw_ctrl_supervise(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t *
         fw_ctrl_realign(s, c, s->obs.theta + 0x80000000u, s->obs.w);
     } else if (act == FW_LOCK_RESEED) {
         fw_ctrl_realign(s, c, s->emf.theta, s->emf.w);
+    } else if (act == FW_LOCK_PIN) {
+        fw_emf_pin(&s->emf, &c->emf, s->i_alpha, s->i_beta, s->obs.theta, s->obs.w);
     } else if (act == FW_LOCK_REACQUIRE) {
         s->mode = FW_CTRL_DETECT;
         fw_startup_start(&s->su, s->obs.theta);

@@ -28,7 +28,7 @@ fw_status_t fw_emf_init(fw_emf_state_t *s, const fw_emf_cfg_t *c)
     if (c->psi_f <= 0 || c->x_max <= c->psi_f || c->pll_kp < 0 || c->pll_ki < 0 || c->w_max <= 0) {
         return FW_ERR_EMF;
     }
-    if (c->delay < 0 || c->delay > 1 || c->v_dt < 0 || c->k_idead < 0) {
+    if (c->delay < 0 || c->delay > 1 || c->v_dt < 0 || c->k_idead < 0 || c->k_gw < 0) {
         return FW_ERR_EMF;
     }
     return FW_OK;
@@ -49,6 +49,16 @@ static int64_t fw_emf_dead_time(const fw_emf_cfg_t *c, int64_t i)
     return -fw_rshift_round((int64_t)c->v_dt * x, 15);
 }
 
+int64_t fw_emf_gain(const fw_emf_cfg_t *c, int64_t w, int64_t p)
+{
+    int64_t cap;
+    if ((p > 0 && w > 0) || (p < 0 && w < 0)) {
+        cap = fw_rshift_round((w < 0 ? -w : w) * c->k_gw, 16);
+        return cap < c->k_g ? cap : c->k_g;
+    }
+    return c->k_g;
+}
+
 void fw_emf_step(fw_emf_state_t *s, const fw_emf_cfg_t *c, int64_t i_al, int64_t i_be)
 {
     int32_t d = c->delay;
@@ -67,7 +77,7 @@ void fw_emf_step(fw_emf_state_t *s, const fw_emf_cfg_t *c, int64_t i_al, int64_t
     int64_t err;
     int64_t dot;
     int64_t lam;
-    int64_t g = c->k_g;
+    int64_t g;
     int64_t lim = c->x_max;
     int64_t e;
     fw_transforms_clarke(fw_emf_dead_time(c, s->i_al), fw_emf_dead_time(c, i_b),
@@ -89,6 +99,7 @@ void fw_emf_step(fw_emf_state_t *s, const fw_emf_cfg_t *c, int64_t i_al, int64_t
     lam = lam > 0 ? lam : 0; /* in [0, 4 psi_f]: keeps the products below in int64 */
     lam = lam < fw_rshift_round(c->psi_f, 8) ? lam : fw_rshift_round(c->psi_f, 8);
     err = lam * lam - (e_al * e_al + e_be * e_be); /* Q40 Wb^2 */
+    g = fw_emf_gain(c, s->w, e_al * i_be - e_be * i_al);
     x_al += fw_rshift_round(fw_rshift_round(e_al * fw_rshift_round(err, 10), 20) * g, 16);
     x_be += fw_rshift_round(fw_rshift_round(e_be * fw_rshift_round(err, 10), 20) * g, 16);
     s->x_al = fw_clamp(x_al, lim);

@@ -33,6 +33,11 @@ static int64_t fw_lockloss_abs(int64_t x)
     return x < 0 ? -x : x;
 }
 
+int32_t fw_lockloss_emf_action(int64_t weight)
+{
+    return weight >= FW_HANDOVER_ONE ? FW_LOCK_RESEED : FW_LOCK_PIN;
+}
+
 int32_t fw_lockloss_step(fw_lockloss_state_t *s, const fw_lockloss_cfg_t *c, int64_t e_abs,
                          int64_t tl, int64_t w_hat, int64_t emf_diff, int64_t weight, int64_t e_q,
                          int64_t v_emf, int64_t i_q)
@@ -53,7 +58,7 @@ int32_t fw_lockloss_step(fw_lockloss_state_t *s, const fw_lockloss_cfg_t *c, int
     s->n_e = (e_abs > c->e_trip && weight < FW_HANDOVER_ONE / 2) ? s->n_e + 1 : 0;
     s->n_emf = (weight > 0 && fw_lockloss_abs(emf_diff) > c->emf_trip) ? s->n_emf + 1 : 0;
     if (s->n_emf >= c->n_trip) {
-        act = FW_LOCK_RESEED;
+        act = fw_lockloss_emf_action(weight);
     } else if (s->n_pol >= c->n_trip || s->n_tl >= c->n_trip) {
         act = (weight < FW_HANDOVER_ONE) ? FW_LOCK_FLIP : FW_LOCK_RESEED;
     } else if (s->n_e >= c->n_trip) {

@@ -46,8 +46,9 @@ theta_emf is 0) and every other state field and the duties are what they would b
 running. The block sums acc_e, acc_vq only feed the detector and stay 0 while it is off. The slow task runs the lock-loss detector (``lockloss``, when enabled):
 FLIP (theta_hat += pi), REACQUIRE (DETECT again) or RESEED (theta_hat, w_hat from the EMF
 observer), each a re-alignment of the estimate that resets the current and speed integrators,
-the filters and the load estimate and keeps everything else (``_realign``); ``lock.events``
-counts them.
+the filters and the load estimate and keeps everything else (``_realign``), or PIN (the EMF
+observer restarts from theta_hat, w_hat: in the blend its angle contradicted the HF axis;
+the estimate is kept); ``lock.events`` counts them.
 """
 
 from __future__ import annotations
@@ -414,6 +415,8 @@ def _supervise(s, c, acc_e, acc_vq, w_avg, iq_avg) -> None:
         _realign(s, c, np.int64(s.obs.theta) + HALF_TURN, np.int64(s.obs.w))
     elif act == lockloss.RESEED:
         _realign(s, c, np.int64(s.emf.theta), np.int64(s.emf.w))
+    elif act == lockloss.PIN:
+        emf.pin(s.emf, c.emf, s.i_alpha, s.i_beta, s.obs.theta, s.obs.w)
     elif act == lockloss.REACQUIRE:
         s.mode = DETECT
         startup.start(s.su, s.obs.theta)

@@ -15,6 +15,22 @@ synchronous motors with guaranteed stability", IEEE Trans. Control Syst. Technol
 and so removes the integrator's drift and offset. The angle θ_emf = atan2(η) (cordic), no π ambiguity: the
 back-EMF carries the magnet's sign.
 
+The loop-gain cap. λ is computed with the current along the *estimated* η, so an angle error
+δ of η changes λ by (L_d − L_q) i_q δ, and the correction answers it. Linearized in the rotor
+frame (ε = η̂ − η, ε' = −j ω_e ε + (γ/2) η̂ (λ² − |η̂|²)) the error's characteristic polynomial
+is s² + γ ψ_f² s + ω_e (ω_e − γ ψ_f (L_q − L_d) i_q): the estimate is unstable when the loop
+gain G = γ ψ_f |L_q − L_d| |i_q| / |ω_e| exceeds one (motoring; braking is the stable sign) --
+a strong saliency, a weak magnet and a low speed under load. On the hub48 preset (ψ_f 12 mWb,
+L_q − L_d 0.26 mH) at 400 rpm and 40 A, G = 1.5 with the default 80 Hz (γ ψ_f² = 503 rad/s):
+the open observer settles 16° e off; at 290 rpm, 45 A, G = 2.3 and its error grows from 1 to
+135° e within 40 ms. So the correction rate is capped in proportion to the speed, γ ψ_f² <=
+ρ |ω_e| with ρ = G_max ψ_f / (|L_q − L_d| I_max) (G_max = ctrl_pars.EMF_LOOP_GAIN, I_max the
+speed loop's current limit): G <= G_max at any current the controller commands. The cap uses
+the PLL speed and holds while motoring, the torque's sign (that of η × i) the speed's:
+``gain`` = min(k_g, |w| k_gw >> 16); braking keeps the full k_g, which also pulls a released
+observer that starts from a wrong angle back fastest (the provoked lock loss on ipm48: the
+estimate turned by π at 50 rpm, the speed thrown into the band running backwards).
+
 Per tick (``step``, with the currents measured at this tick): the voltage applied over the
 last period (commanded ``delay`` + 1 ticks ago, ``command`` keeps two, corrected for the
 inverter's dead time: each phase loses v_dt clip(i_x / i_dead, −1, 1) with the phase current
@@ -59,6 +75,7 @@ emf_cfg_t = np.dtype(
         ("v_dt", np.int32),  # dead-time voltage V_dc t_dead / T_s, Q10 V (0: no correction)
         ("k_idead", np.int32),  # rshift_round(i (Q10 A) k_idead, 16) = i / i_dead in Q15
         ("k_sal", np.int32),  # (L_d − L_q) / ψ_f, Q20 per A: λ − ψ_f = (i·η >> 10) k_sal >> 20
+        ("k_gw", np.int32),  # k_g's speed cap per BAPT of |w|, Q16: k_g <= |w| k_gw >> 16
     ],
     align=True,
 )
@@ -104,7 +121,7 @@ def init(s, c) -> np.int64:
         return np.int64(ERR_EMF)
     if c.psi_f <= 0 or c.x_max <= c.psi_f or c.pll_kp < 0 or c.pll_ki < 0 or c.w_max <= 0:
         return np.int64(ERR_EMF)
-    if c.delay < 0 or c.delay > 1 or c.v_dt < 0 or c.k_idead < 0:
+    if c.delay < 0 or c.delay > 1 or c.v_dt < 0 or c.k_idead < 0 or c.k_gw < 0:
         return np.int64(ERR_EMF)
     return np.int64(OK)
 
@@ -122,6 +139,16 @@ def _dead_time(c, i) -> np.int64:
     """The voltage a leg loses to the dead time at phase current i (Q10 A), Q10 V."""
     x = clamp(rshift_round(np.int64(i) * np.int64(c.k_idead), 16), np.int64(1) << np.int64(15))
     return -rshift_round(np.int64(c.v_dt) * x, 15)
+
+
+@_jit
+def gain(c, w, p) -> np.int64:
+    """The correction gain (γ/2) T_s (Q16) at the PLL speed w (BAPT) and p = η × i (any
+    positive scale; its sign is the torque's): k_g, motoring (p w > 0) at most |w| k_gw >> 16
+    (the loop-gain cap of the module docstring)."""
+    if (p > 0 and w > 0) or (p < 0 and w < 0):
+        return min(np.int64(c.k_g), rshift_round(abs(np.int64(w)) * np.int64(c.k_gw), 16))
+    return np.int64(c.k_g)
 
 
 @_jit
@@ -147,7 +174,7 @@ def step(s, c, i_al, i_be) -> None:
     lam = rshift_round(c.psi_f, 10) + rshift_round(rshift_round(dot, 10) * np.int64(c.k_sal), 20)
     lam = min(max(lam, np.int64(0)), rshift_round(c.psi_f, 8))  # [0, 4 ψ_f]: int64 below
     err = lam * lam - (e_al * e_al + e_be * e_be)  # Q40 Wb²
-    g = np.int64(c.k_g)
+    g = gain(c, s.w, e_al * np.int64(i_be) - e_be * np.int64(i_al))
     x_al += rshift_round(rshift_round(e_al * rshift_round(err, 10), 20) * g, 16)
     x_be += rshift_round(rshift_round(e_be * rshift_round(err, 10), 20) * g, 16)
     lim = np.int64(c.x_max)

@@ -15,7 +15,15 @@ Four conditions, each must hold on n_trip consecutive slow tasks:
   the observer no longer follows the HF signal. Action REACQUIRE (the start-up pulses) below
   w_slow, else RESEED.
 - EMF: |θ_EMF − θ̂| > emf_trip while the EMF angle is blended in (weight > 0). Action RESEED
-  (θ̂, ŵ from the EMF observer).
+  (θ̂, ŵ from the EMF observer) in the EMF region (weight ONE: the carrier is off, nothing
+  contradicts the EMF angle); PIN while the carrier is on (weight < ONE): the EMF observer
+  restarts from θ̂, ŵ (emf.pin) and θ̂ stays. There the EMF angle is the less trustworthy of
+  the two: the HF signal locates the axis (TRACKING checks that), the side of it is checked
+  by POLARITY from θ̂'s own back-EMF e_q (armed in the whole blend when v_pol < emf_v_lo −
+  emf_hyst_v), and the EMF observer is at its weakest there, at the lowest back-EMF it is
+  used at and under load. Measured on hub48 before the EMF observer's gain cap (emf.py): its
+  error grew from 1 to 135° e in 40 ms, the blend pulled θ̂ 30° off, and RESEED put θ̂ at
+  θ + 161°, a θ + π lock the speed loop drove backwards to −716 rpm.
 After an action the detector waits n_holdoff slow tasks (the estimates settle) before it
 counts again; ``events`` counts the actions (the outputs' lock-loss event counter).
 """
@@ -32,6 +40,7 @@ NONE = 0
 FLIP = 1
 REACQUIRE = 2
 RESEED = 3
+PIN = 4  # the EMF observer restarts from θ̂, ŵ (θ̂ kept)
 ONE = 1 << 15  # handover weight of the EMF angle alone (handover.ONE)
 
 lockloss_cfg_t = np.dtype(
@@ -57,7 +66,7 @@ lockloss_state_t = np.dtype(
         ("n_emf", np.int32),  # slow tasks the EMF condition has held
         ("holdoff", np.int32),  # slow tasks left without detection
         ("events", np.int32),  # actions taken since init (lock losses detected)
-        ("last", np.int32),  # the last action: NONE, FLIP, REACQUIRE or RESEED
+        ("last", np.int32),  # the last action: NONE, FLIP, REACQUIRE, RESEED or PIN
     ],
     align=True,
 )
@@ -87,11 +96,18 @@ def init(s, c) -> np.int64:
 
 
 @_jit
+def emf_action(weight) -> np.int64:
+    """The action of the EMF condition at the handover weight (Q15): RESEED in the EMF region
+    (weight ONE), PIN while the carrier is on."""
+    return np.int64(RESEED if weight >= ONE else PIN)
+
+
+@_jit
 def step(s, c, e_abs, tl, w_hat, emf_diff, weight, e_q, v_emf, i_q) -> np.int64:
     """One slow task: e_abs the block mean of |e_HFI| (Q15 rad), tl = T_L_hat (Q10 N·m), w_hat
     (BAPT), emf_diff = θ_EMF − θ̂ (binary angle, int32), weight the handover weight (Q15),
     e_q = v_q − R_s i_q and v_emf = ŵ ψ_f (Q10 V), i_q the block mean (Q10 A); returns the
-    action (NONE, FLIP, REACQUIRE, RESEED)."""
+    action (NONE, FLIP, REACQUIRE, RESEED, PIN)."""
     if c.enabled == 0:
         return np.int64(NONE)
     if s.holdoff > 0:
@@ -106,7 +122,7 @@ def step(s, c, e_abs, tl, w_hat, emf_diff, weight, e_q, v_emf, i_q) -> np.int64:
     s.n_emf = s.n_emf + 1 if weight > 0 and abs(np.int64(emf_diff)) > c.emf_trip else 0
     act = NONE
     if s.n_emf >= c.n_trip:
-        act = RESEED
+        act = emf_action(weight)
     elif s.n_pol >= c.n_trip or s.n_tl >= c.n_trip:
         act = FLIP if weight < ONE else RESEED
     elif s.n_e >= c.n_trip:
