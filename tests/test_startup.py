@@ -83,6 +83,37 @@ def test_handover_takes_the_carrier_off_at_speed_and_back():
     assert tr["lock_events"][-1, 0] == 0
 
 
+HUB_STEP = scenarios.Scenario(
+    "hub48_loadstep_400rpm_83%Tn", "range", "ramp:0:0.15:0:400", "step:0.3:0:5", event_s=0.3
+)  # the issue's case: 400 rpm is inside hub48's handover band, the step drops it below
+
+
+def _hub_step_trace():
+    from pirlhfi.sim import presets
+    from pirlhfi.sim.scenario_run import ScenarioRun
+
+    pars = presets.plant("hub48")
+    return ScenarioRun(pars, loop.golden(pars, CtrlPars(), 1), [HUB_STEP], 1.0).drive()
+
+
+def test_hub_motor_load_step_in_the_handover_band_keeps_the_estimate():
+    """hub48 (L_q / L_d 2.3, no d-axis saturation) at 400 rpm, 0 -> 5 N·m at 0.3 s: the speed
+    falls out of the blend to HFI and comes back into it at 0.95 I_n, where the EMF
+    observer's magnitude correction had a loop gain of 2.3 (fw_ref/emf.py): the estimate stays
+    within 15° e (RMS <= 5° e from 0.2 s), the drive never turns backwards and the detector
+    never acts. Before: RMS 36° e, a RESEED to θ + 161°, −716 rpm."""
+    tr = _hub_step_trace()
+    t, mode = tr["t"], tr["mode"][:, 0]
+    err = _err_deg(tr)[:, 0]
+    rpm = tr["w_m"][:, 0] * 60 / (2 * math.pi)
+    after = t >= 0.3
+    assert np.any(mode[after] == ctrl.HFI) and np.any(mode[after] == ctrl.BLEND)
+    assert math.sqrt(np.mean(err[t >= 0.2] ** 2)) <= 5.0
+    assert np.max(np.abs(err[t >= 0.2])) <= 15.0
+    assert np.min(rpm[t >= 0.15]) > 100.0
+    assert tr["lock_events"][-1, 0] == 0
+
+
 def test_paper_setup_is_the_first_controller():
     """With start-up, lock recovery and handover off the controller starts in HFI at
     theta_hat = 0 and stays there: mode HFI, no blend, the carrier at the policy's V_h."""
@@ -187,6 +218,21 @@ def test_new_scenarios_lockstep(mod, name):
     assert res.mismatch is None, str(res.mismatch)
     modes = set(np.unique(res.trace["mode"]).astype(int))
     assert ctrl.DETECT in modes and ctrl.HFI in modes
+
+
+def test_hub_motor_load_step_lockstep(mod):
+    """The C controller in the loop on the hub48 load step, the golden model checked against
+    it every tick (through the hand-back to HFI and the return to the blend); the C holds the
+    estimate as the golden model does (RMS <= 5° e from 0.2 s, no lock-loss action)."""
+    from pirlhfi.sim import presets
+    from pirlhfi.verify import sil
+
+    res = sil.run_scenario(mod, presets.plant("hub48"), CtrlPars(), HUB_STEP, 1.0, record=True)
+    assert res.mismatch is None, str(res.mismatch)
+    tr = res.trace
+    assert {ctrl.HFI, ctrl.BLEND} <= set(np.unique(tr["mode"]).astype(int))
+    assert math.sqrt(np.mean(_err_deg(tr)[tr["t"] >= 0.2, 0] ** 2)) <= 5.0
+    assert tr["lock_events"][-1, 0] == 0
 
 
 def fuzz_inputs(kind: str, n: int, seed: int, code_max: int = 4095) -> np.ndarray:
