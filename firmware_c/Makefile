@@ -32,7 +32,7 @@ AVR_FLAGS := $(CSTD) $(WARN) -O2 -mmcu=atmega1284 $(INC)
 CTRL_SRCS := src/fw_qmath.c src/fw_pi.c src/fw_bpf.c src/fw_carrier.c src/fw_demod.c \
              src/fw_observer.c src/fw_transforms.c src/fw_svpwm.c src/fw_vh_law.c \
              src/fw_cordic.c src/fw_startup.c src/fw_emf.c src/fw_handover.c \
-             src/fw_lockloss.c src/fw_sqdemod.c src/fw_ctrl.c
+             src/fw_lockloss.c src/fw_sqdemod.c src/fw_fault.c src/fw_ctrl.c
 SRCS := $(CTRL_SRCS) src/fw_mlp.c $(wildcard $(GEN_DIR)/*_weights.c)
 HDRS := $(wildcard include/*.h) $(wildcard $(GEN_DIR)/*_weights.h)
 NAMES := $(notdir $(SRCS:.c=))

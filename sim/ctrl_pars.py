@@ -83,6 +83,22 @@ class CtrlPars:
     emf_pll_hz: float = 100.0  # Hz, natural frequency of the EMF observer's PLL (ζ = 0.707)
     injection: str = "sine"  # "sine" (the paper's V_h sin ω_h t at f_h) or "square" (±V_h on
     # alternate ticks, f_s / 2: fw_ref/sqdemod.py)
+    # -- fault reaction (fw_ref/fault.py): trips to the latched safe state (the zero voltage
+    # vector); speeds per unit of w_base = V_dc / (√3 ψ_f), the electrical speed whose no-load
+    # back-EMF fills the linear voltage limit (2,206 rpm on Table 1), so each motor gets its own
+    fault: bool = True  # supervise; False: never trip (the controller as without it)
+    fault_w_max_pu: float = 1.1  # |ŵ| above this (per unit w_base) is OVERSPEED
+    fault_excess_pu: float = 0.2  # |ŵ| above |ω*| + this (per unit w_base) is OVERSPEED too
+    fault_over_ms: float = 50.0  # ms OVERSPEED must hold
+    fault_lock_n: int = 3  # lock-loss actions, each within fault_lock_gap_ms of the one before,
+    # that trip LOCK_UNRECOVERED
+    fault_lock_gap_ms: float = 500.0  # ms
+    fault_dis_deg: float = 30.0  # °e of HFI/EMF disagreement, scaled by the carrier weight
+    # (fault.py), that counts as DISAGREE while both are meaningful (0 < blend < 1)
+    fault_dis_ms: float = 50.0  # ms DISAGREE must hold
+    fault_rest_pu: float = 0.02  # speed (per unit w_base) below which the rotor counts as at
+    # rest in the safe state: the short-circuit current |i| of that speed is the threshold
+    fault_rest_ms: float = 100.0  # ms at rest before a restart is allowed
 
     def __post_init__(self) -> None:
         if self.vh_command not in vh_law.COMMAND_NAMES:
@@ -169,9 +185,42 @@ class CtrlPars:
             raise ParameterError(
                 f"ctrl.injection: {self.injection!r} unknown; allowed {sorted(ctrl.INJECTION_NAMES)}"
             )
+        self._check_fault()
         if not 1 <= self.demod_lpf_shift <= 15:
             raise ParameterError(
                 f"ctrl.demod_lpf_shift: must be in 1..15, got {self.demod_lpf_shift}"
+            )
+
+    def _check_fault(self) -> None:
+        """The fault reaction's fields: ParameterError naming the first invalid one."""
+        if not isinstance(self.fault, bool):
+            raise ParameterError("ctrl.fault: must be true or false")
+        if not 0.0 < self.fault_excess_pu < self.fault_w_max_pu <= 4.0:
+            raise ParameterError(
+                f"ctrl.fault_excess_pu/fault_w_max_pu: need 0 < fault_excess_pu < fault_w_max_pu"
+                f" <= 4, got {self.fault_excess_pu}, {self.fault_w_max_pu}"
+            )
+        if not (isinstance(self.fault_lock_n, int) and 1 <= self.fault_lock_n <= 100):
+            raise ParameterError(
+                f"ctrl.fault_lock_n: an integer in 1..100, got {self.fault_lock_n!r}"
+            )
+        if not 0.0 < self.fault_dis_deg < 180.0:
+            raise ParameterError(
+                f"ctrl.fault_dis_deg: must be in (0, 180), got {self.fault_dis_deg}"
+            )
+        if not 0.0 < self.fault_rest_pu < self.fault_excess_pu:
+            raise ParameterError(
+                f"ctrl.fault_rest_pu: must be in (0, fault_excess_pu = {self.fault_excess_pu}),"
+                f" got {self.fault_rest_pu}"
+            )
+        for name in ("fault_over_ms", "fault_dis_ms", "fault_rest_ms"):
+            if not 0.0 < getattr(self, name) <= 60_000.0:
+                raise ParameterError(
+                    f"ctrl.{name}: must be in (0, 60000] ms, got {getattr(self, name)}"
+                )
+        if not 0.0 <= self.fault_lock_gap_ms <= 60_000.0:
+            raise ParameterError(
+                f"ctrl.fault_lock_gap_ms: must be in [0, 60000] ms, got {self.fault_lock_gap_ms}"
             )
 
     def with_changes(self, **kw) -> CtrlPars:
@@ -181,13 +230,13 @@ class CtrlPars:
         return replace(self, **kw)
 
 
-PAPER_OFF = ("startup", "lock_recovery", "handover")  # what the paper's controller has not
+PAPER_OFF = ("startup", "lock_recovery", "handover", "fault")  # what the paper's controller has not
 
 
 def paper_setup(cp: CtrlPars) -> CtrlPars:
     """cp with the paper's controller setup (3.4): no start-up pulses (a known start angle),
-    no lock-loss recovery, no back-EMF handover (the HF carrier steers at every speed). The
-    pipeline presets (pirlhfi/presets/) pin the same three fields off."""
+    no lock-loss recovery, no back-EMF handover (the HF carrier steers at every speed), no
+    fault reaction. The pipeline presets (pirlhfi/presets/) pin the same four fields off."""
     return cp.with_changes(**dict.fromkeys(PAPER_OFF, False))
 
 
@@ -323,6 +372,7 @@ def build_cfg(cp: CtrlPars, pars: SimPars, n: int = 1) -> np.ndarray:
     c["k_obs_w"] = _q(speed_lsb(T_s) * 2.0**6 * 2.0**30, "k_obs_w")
     _startup_cfg(c, cp, pars, bapt)
     c["injection"] = ctrl.INJECTION_NAMES[cp.injection]
+    _fault_cfg(c, cp, pars, bapt)
     c["sq"]["k_norm"] = _q(2.0**29 / square_transfer(pars), "sq k_norm", 1, 1 << 62)
     # the sign of the signal: the delay (one tick: the step seen now is this tick's sign's) and
     # the saliency (L_d < L_q: the current is larger along d)
@@ -401,6 +451,34 @@ def _startup_cfg(c: np.ndarray, cp: CtrlPars, pars: SimPars, bapt: float) -> Non
     lk["n_holdoff"] = _q(cp.lock_holdoff_ms * 1e-3 / T_slow, "lock_holdoff_ms")
     lk["v_pol"] = _q(cp.lock_v_pol * 2**Q_V, "lock_v_pol")
     lk["r_marg"] = _q(LOCK_R_MARGIN * m.R_s * 2.0**16, "lock r_marg")
+
+
+def short_circuit_current(pars: SimPars, w_e: float) -> float:
+    """A: |i| of the nominal machine shorted by the zero voltage vector, in steady state at the
+    electrical speed w_e (rad/s): i_d = −ω² L_q ψ_f / D, i_q = −ω R_s ψ_f / D, D = R_s² + ω²
+    L_d L_q (fault.py's safe state; linear magnetics)."""
+    m = pars.motor
+    d = m.R_s**2 + w_e**2 * m.L_d * m.L_q
+    return m.psi_f * abs(w_e) * math.hypot(w_e * m.L_q, m.R_s) / d
+
+
+def _fault_cfg(c: np.ndarray, cp: CtrlPars, pars: SimPars, bapt: float) -> None:
+    """The cfg of the fault supervisor (fw_ref/fault.py), speeds from w_base = V_dc / (√3 ψ_f)."""
+    m, t = pars.motor, pars.timing
+    T_slow = t.n_slow * t.T_s
+    w_base = pars.inverter.V_dc / (math.sqrt(3.0) * m.psi_f)  # rad/s electrical
+    f = c["fault"]
+    f["enabled"] = int(cp.fault)
+    f["w_max"] = _q(cp.fault_w_max_pu * w_base * bapt, "fault_w_max_pu")
+    f["w_excess"] = _q(cp.fault_excess_pu * w_base * bapt, "fault_excess_pu")
+    f["n_over"] = max(1, _q(cp.fault_over_ms * 1e-3 / T_slow, "fault_over_ms"))
+    f["n_lock"] = cp.fault_lock_n
+    f["lock_gap"] = _q(cp.fault_lock_gap_ms * 1e-3 / T_slow, "fault_lock_gap_ms")
+    f["dis_trip"] = _q(math.radians(cp.fault_dis_deg) * 2**15, "fault_dis_deg")
+    f["n_dis"] = max(1, _q(cp.fault_dis_ms * 1e-3 / T_slow, "fault_dis_ms"))
+    i_rest = short_circuit_current(pars, cp.fault_rest_pu * w_base)
+    f["i_rest"] = max(1, _q(i_rest * 2**Q_I, "fault_rest_pu", 1, 1 << 20))
+    f["n_rest"] = max(1, _q(cp.fault_rest_ms * 1e-3 / T_slow, "fault_rest_ms"))
 
 
 def build_cfgs(cp: CtrlPars | Sequence[CtrlPars], pars: SimPars, n: int) -> np.ndarray:

@@ -31,7 +31,7 @@ PLANT_ROWS = ("i_d", "i_q", "w_m", "theta_m", "T_e", "v_alpha", "v_beta")
 # controller quantities recorded per tick, in the order record_ctrl writes them
 RECORDED = ("i_d_meas", "i_q_meas", "v_d", "v_q", "v_alpha_cmd", "v_beta_cmd", "V_h", "w_e_hat")
 RECORDED += ("T_e_hat", "T_L_hat", "i_q_ref", "err_demod", "theta_e_hat", "carrier_phase")
-RECORDED += ("mode", "blend", "lock_events", "theta_emf", "V_h_policy")
+RECORDED += ("mode", "blend", "lock_events", "theta_emf", "V_h_policy", "fault")
 
 _TWO_PI_32 = 2.0 * math.pi / 4294967296.0
 
@@ -60,6 +60,7 @@ def record_ctrl(s, theta_used, phase_used, out, row, k, w_lsb) -> None:
     out[16, row, k] = s.lock.events
     out[17, row, k] = s.emf.theta * _TWO_PI_32
     out[18, row, k] = s.vh.vh * 2.0**-Q_V  # the amplitude law's V_h
+    out[19, row, k] = s.fault.code
 
 
 _kernel = numba.njit(cache=True, nogil=True, error_model="numpy", fastmath={"contract"})

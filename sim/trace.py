@@ -52,11 +52,12 @@ CTRL_KEYS: dict[str, tuple[str, str]] = {
     "i_q_ref": ("A", "q current reference i_q* of the speed loop"),
     "err_demod": ("rad", "demodulated, normalized angle error"),
     "carrier_phase": ("rad", "carrier phase of the tick (its d command carries V_h sin of it)"),
-    "mode": ("1", "controller mode: 0 detect (start-up pulses), 1 HFI, 2 blend, 3 EMF"),
+    "mode": ("1", "controller mode: 0 detect (start-up pulses), 1 HFI, 2 blend, 3 EMF, 4 fault"),
     "blend": ("1", "handover weight of the back-EMF angle (0 HFI alone, 1 EMF alone)"),
     "lock_events": ("1", "lock losses the controller has detected (and acted on) so far"),
     "theta_emf": ("rad", "back-EMF observer's angle (active flux)"),
     "V_h_policy": ("V", "the amplitude policy's V_h (the carrier applied is V_h (1 - blend))"),
+    "fault": ("1", "fault code: 0 none, 1 overspeed, 2 lock unrecovered, 3 disagreement"),
 }
 META_REQUIRED = ("pars", "seed", "controller")
 

@@ -176,7 +176,7 @@ def test_builds_are_warning_free(built, tmp_path, target):
     assert "warning" not in res.stderr.lower(), res.stderr
     sub = "m4" if target == "cortex-m4" else "host"
     isr = ("qmath", "pi", "bpf", "carrier", "demod", "observer", "transforms", "svpwm", "vh_law")
-    isr += ("cordic", "startup", "emf", "handover", "lockloss", "sqdemod")
+    isr += ("cordic", "startup", "emf", "handover", "lockloss", "sqdemod", "fault")
     isr_objs = {f"fw_{m}.o" for m in (*isr, "ctrl")}  # the controller ISR (helper H7)
     assert {p.name for p in (build / sub).glob("*.o")} == {"fw_mlp.o", "actor_weights.o"} | isr_objs
     assert "-Wconversion" in res.stdout and "-Werror" in res.stdout

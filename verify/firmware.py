@@ -24,6 +24,7 @@ __all__ = [
 # controller blocks, one fw_<block>.c each, in dependency order
 CTRL_BLOCKS = ("qmath", "pi", "bpf", "carrier", "demod", "observer", "transforms", "svpwm")
 CTRL_BLOCKS += ("vh_law", "mlp", "cordic", "startup", "emf", "handover", "lockloss", "sqdemod")
+CTRL_BLOCKS += ("fault",)
 CTRL_BLOCKS += ("ctrl",)
 # the actor's dense layer with the Cortex-M4 dual MACs, used by fw_mlp.c with -DFW_MLP_DSP
 # (compiles to nothing without the DSP extension)
@@ -32,7 +33,8 @@ DSP_KERNEL = "mlp_dsp"
 CDEF_HEADERS = ("fw_types.h", "fw_formats.h", "fw_qmath.h", "fw_pi.h", "fw_bpf.h")
 CDEF_HEADERS += ("fw_carrier.h", "fw_demod.h", "fw_observer.h", "fw_transforms.h")
 CDEF_HEADERS += ("fw_svpwm.h", "fw_vh_law.h", "fw_mlp.h", "fw_cordic.h", "fw_startup.h")
-CDEF_HEADERS += ("fw_emf.h", "fw_handover.h", "fw_lockloss.h", "fw_sqdemod.h", "fw_ctrl.h")
+CDEF_HEADERS += ("fw_emf.h", "fw_handover.h", "fw_lockloss.h", "fw_sqdemod.h", "fw_fault.h")
+CDEF_HEADERS += ("fw_ctrl.h",)
 
 
 def firmware_dir() -> Path:

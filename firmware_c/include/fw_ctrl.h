@@ -17,7 +17,9 @@
  * fw_startup.h) -> FW_CTRL_HFI -> FW_CTRL_BLEND -> FW_CTRL_EMF (the handover weight blend,
  * fw_handover.h) and back; the slow task runs the lock-loss detector (fw_lockloss.h) and
  * re-aligns the estimate (flip, re-acquire, reseed from the EMF observer) without a reset of
- * the controller; lock.events counts the lock losses detected.
+ * the controller; lock.events counts the lock losses detected. The fault supervisor
+ * (fw_fault.h) trips to FW_CTRL_FAULT, the latched safe state (the zero voltage vector);
+ * out->fault carries its code; fw_ctrl_restart is the restart.
  *
  * Preconditions of fw_ctrl_step (what keeps every int64 intermediate exact): the cfg passed
  * fw_ctrl_init; adc codes in 0..65535.
@@ -31,6 +33,7 @@
 #include "fw_carrier.h"
 #include "fw_demod.h"
 #include "fw_emf.h"
+#include "fw_fault.h"
 #include "fw_handover.h"
 #include "fw_lockloss.h"
 #include "fw_mlp.h"
@@ -48,6 +51,7 @@
 #define FW_CTRL_HFI           1     /* mode: the HF carrier alone steers the observer */
 #define FW_CTRL_BLEND         2     /* mode: HFI and EMF angle errors mixed */
 #define FW_CTRL_EMF           3     /* mode: the back-EMF observer alone, no carrier */
+#define FW_CTRL_FAULT         4     /* mode: the latched safe state (zero vector, fw_fault.h) */
 #define FW_CTRL_K_RAD_Q15     51472 /* 2 pi 2^13: binary angle * k >> 30 = Q15 rad */
 #define FW_CTRL_SETTLE_TICKS  30    /* ticks without e_HFI after a re-alignment */
 #define FW_CTRL_SINE          0     /* injection: V_h sin(carrier phase) on d (the paper's) */
@@ -87,6 +91,7 @@ typedef struct {
     int32_t n_hold;           /* slow tasks of load feed-forward after the start-up pulses */
     fw_sqdemod_cfg_t sq;      /* square-wave demodulator */
     int32_t injection;        /* FW_CTRL_SINE or FW_CTRL_SQUARE */
+    fw_fault_cfg_t fault;     /* fault supervisor */
 } fw_ctrl_cfg_t;
 
 typedef struct {
@@ -136,6 +141,7 @@ typedef struct {
     int32_t hold;   /* slow tasks of load feed-forward left (start-up load hold) */
     int32_t settle; /* ticks left in which e_HFI is not used (after a re-alignment) */
     fw_sqdemod_state_t sq;
+    fw_fault_state_t fault;
 } fw_ctrl_state_t;
 
 typedef struct {
@@ -147,6 +153,7 @@ typedef struct {
 
 typedef struct {
     uint16_t duty[3]; /* duties of phases a, b, c, Q15 unsigned (32768 = 1.0) */
+    uint16_t fault;   /* fault code: FW_FAULT_NONE (0) or the latched trip (fw_fault.h) */
 } fw_ctrl_out_t;
 
 /** 1 if actor fits the controller: it passes fw_mlp_validate with the scratch mlp_scratch
@@ -156,7 +163,7 @@ int32_t fw_ctrl_actor_ok(const fw_mlp_model_t *actor);
 
 /** Reset every state field and validate cfg and the actor pairing (actor: the model of
  * policy FW_VH_ACTOR, may be NULL otherwise; fw_ctrl_actor_ok); FW_OK or the first invalid
- * part in the order FW_ERR_PI .. FW_ERR_ACTOR (fw_types.h). */
+ * part in the order FW_ERR_PI .. FW_ERR_FAULT (fw_types.h). */
 fw_status_t fw_ctrl_init(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t *restrict c,
                          const fw_mlp_model_t *actor);
 
@@ -181,6 +188,12 @@ void fw_ctrl_slow_step(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t *restric
 void fw_ctrl_step(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t *restrict c,
                   const fw_mlp_model_t *actor, const fw_ctrl_in_t *restrict in,
                   fw_ctrl_out_t *restrict out);
+
+/** The restart after a fault (ctrl.restart): if fw_fault_restart_ok (a fault latched, the rotor
+ * at rest for cfg fault.n_rest slow tasks), fw_ctrl_init again and return 1; else change
+ * nothing and return 0. c and actor as given to the fw_ctrl_init that succeeded. */
+int32_t fw_ctrl_restart(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t *restrict c,
+                        const fw_mlp_model_t *actor);
 /* cffi-end */
 
 #endif /* FW_CTRL_H */

@@ -9,7 +9,7 @@
 /* cffi-begin */
 /** Result of an init or validate call: FW_OK, or the code of the part that is invalid. A block
  * init returns its own code (fw_pi_init FW_ERR_PI, ...); fw_ctrl_init returns the first invalid
- * part of the cfg in the order of the codes 1..8, 15..19; fw_mlp_validate returns
+ * part of the cfg in the order of the codes 1..8, 15..20; fw_mlp_validate returns
  * FW_ERR_MLP_*. */
 typedef enum {
     FW_OK = 0,               /* cfg valid, state reset / model valid */
@@ -32,7 +32,8 @@ typedef enum {
     FW_ERR_EMF = 16,         /* back-EMF observer cfg (fw_emf_init) */
     FW_ERR_HANDOVER = 17,    /* HFI/EMF handover cfg (fw_handover_init) */
     FW_ERR_LOCK = 18,        /* lock-loss detector cfg (fw_lockloss_init) */
-    FW_ERR_SQDEMOD = 19      /* square-wave demodulator cfg, or an injection not 0 or 1 */
+    FW_ERR_SQDEMOD = 19,     /* square-wave demodulator cfg, or an injection not 0 or 1 */
+    FW_ERR_FAULT = 20        /* fault supervisor cfg (fw_fault_init) */
 } fw_status_t;
 /* cffi-end */
 

@@ -57,6 +57,7 @@ fw_status_t fw_ctrl_init(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t *restr
     st = fw_ctrl_first(st, fw_emf_init(&s->emf, &c->emf));
     st = fw_ctrl_first(st, fw_handover_init(&c->ho));
     st = fw_ctrl_first(st, fw_lockloss_init(&s->lock, &c->lock));
+    st = fw_ctrl_first(st, fw_fault_init(&s->fault, &c->fault));
     sq_st = fw_sqdemod_init(&s->sq, &c->sq);
     st = fw_ctrl_first(st, (c->injection == FW_CTRL_SQUARE) ? sq_st : FW_OK);
     if (c->injection != FW_CTRL_SINE && c->injection != FW_CTRL_SQUARE) {
@@ -181,6 +182,20 @@ static void fw_ctrl_load_hold(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t *
     }
 }
 
+/** Enter the safe state (ctrl._trip): mode FAULT, no current commands, no carrier. */
+static void fw_ctrl_trip(fw_ctrl_state_t *s)
+{
+    s->mode = FW_CTRL_FAULT;
+    s->id_ref = 0;
+    s->iq_ref = 0;
+    s->iq_cmd = 0;
+    s->id_pi.integ = 0;
+    s->iq_pi.integ = 0;
+    s->w_pi.integ = 0;
+    s->blend = 0;
+    s->vh_app = 0;
+}
+
 /** The lock-loss detector of the slow task and its action (ctrl._supervise). */
 static void fw_ctrl_supervise(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t *restrict c,
                               int64_t acc_e, int64_t acc_vq, int64_t w_avg, int64_t iq_avg)
@@ -264,7 +279,48 @@ void fw_ctrl_slow_step(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t *restric
     } else {
         s->mode = (s->blend == 0) ? FW_CTRL_HFI
                                   : ((s->blend == FW_HANDOVER_ONE) ? FW_CTRL_EMF : FW_CTRL_BLEND);
+        if (c->fault.enabled != 0) {
+            int32_t e_hfi = (c->injection == FW_CTRL_SQUARE) ? s->sq.e : s->demod.e;
+            if (fw_fault_step(&s->fault, &c->fault, w_avg, w_ref, s->lock.events, e_hfi, s->e_emf,
+                              s->blend) != FW_FAULT_NONE) {
+                fw_ctrl_trip(s);
+            }
+        }
     }
+}
+
+int32_t fw_ctrl_restart(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t *restrict c,
+                        const fw_mlp_model_t *actor)
+{
+    if (fw_fault_restart_ok(&s->fault, &c->fault) == 0) {
+        return 0;
+    }
+    (void)fw_ctrl_init(s, c, actor);
+    return 1;
+}
+
+/** The safe state's output (ctrl._zero_vector): zero voltage, every duty 50 %. */
+static void fw_ctrl_zero_vector(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t *restrict c,
+                                fw_ctrl_out_t *restrict out)
+{
+    s->v_d = 0;
+    s->v_q = 0;
+    s->v_alpha = 0;
+    s->v_beta = 0;
+    fw_svpwm_step(&c->svpwm, 0, 0, out->duty);
+}
+
+/** A FAULT tick (ctrl._fault_tick): the zero vector; on the slow task's tick the rest count. */
+static void fw_ctrl_fault_tick(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t *restrict c,
+                               fw_ctrl_out_t *restrict out)
+{
+    if (s->slow_count == 0) {
+        fw_fault_rest(&s->fault, &c->fault, s->i_alpha, s->i_beta);
+        s->slow_count = c->n_slow - 1;
+    } else {
+        s->slow_count = s->slow_count - 1;
+    }
+    fw_ctrl_zero_vector(s, c, out);
 }
 
 /** A DETECT tick (ctrl._detect_tick): the start-up pulse straight to the modulator, the
@@ -357,6 +413,11 @@ void fw_ctrl_step(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t *restrict c,
     s->i_q_lf = (int32_t)i_q_lf;
     s->i_qh = i_qh;
     s->te_hat = te;
+    out->fault = (uint16_t)s->fault.code; /* 0..3 */
+    if (s->mode == FW_CTRL_FAULT) {
+        fw_ctrl_fault_tick(s, c, out);
+        return;
+    }
     if (use_emf != 0) {
         fw_emf_step(&s->emf, &c->emf, al, be);
     }
@@ -366,6 +427,11 @@ void fw_ctrl_step(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t *restrict c,
         s->slow_count = c->n_slow - 1;
     } else {
         s->slow_count = s->slow_count - 1;
+    }
+    if (s->mode == FW_CTRL_FAULT) { /* tripped in this slow task */
+        out->fault = (uint16_t)s->fault.code;
+        fw_ctrl_zero_vector(s, c, out);
+        return;
     }
     s->acc_id += i_d_lf;
     s->acc_iq += i_q_lf;

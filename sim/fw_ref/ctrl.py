@@ -48,6 +48,14 @@ FLIP (theta_hat += pi), REACQUIRE (DETECT again) or RESEED (theta_hat, w_hat fro
 observer), each a re-alignment of the estimate that resets the current and speed integrators,
 the filters and the load estimate and keeps everything else (``_realign``); ``lock.events``
 counts them.
+
+Fault reaction (``fault``, when enabled): the slow task outside DETECT runs the supervisor
+(fault.py: OVERSPEED, LOCK_UNRECOVERED, DISAGREE); a trip latches mode FAULT, the safe state:
+the zero voltage vector (all duties 50 %) every tick, no current control, no carrier, the
+observers stopped; out.fault carries the code (0 while none). In FAULT the slow task only
+counts the slow tasks at rest (fault.rest, from the measured |i|); ``restart`` re-initializes
+the controller once fault.restart_ok (see fault.py for the choice of the safe state). Disabled,
+the supervisor never runs and out.fault stays 0: every other output as without it.
 """
 
 from __future__ import annotations
@@ -60,6 +68,7 @@ from pirlhfi.sim.fw_ref import (
     carrier,
     demod,
     emf,
+    fault,
     handover,
     lockloss,
     mlp,
@@ -89,7 +98,8 @@ DETECT = 0  # mode: start-up pulses (startup.py)
 HFI = 1  # mode: the HF carrier alone steers the observer (blend 0)
 BLEND = 2  # mode: HFI and EMF angle errors mixed (0 < blend < ONE)
 EMF = 3  # mode: the back-EMF observer alone (blend ONE, no carrier)
-MODE_NAMES = {DETECT: "detect", HFI: "hfi", BLEND: "blend", EMF: "emf"}
+FAULT = 4  # mode: the latched safe state of a fault trip (zero voltage vector, fault.py)
+MODE_NAMES = {DETECT: "detect", HFI: "hfi", BLEND: "blend", EMF: "emf", FAULT: "fault"}
 K_RAD_Q15 = 51472  # 2 pi 2^13: rshift_round(binary angle k_rad, 30) = the angle in Q15 rad
 HALF_TURN = 1 << 31
 SINE = 0  # injection: V_h sin(carrier phase) on the estimated d axis (the paper's)
@@ -132,6 +142,7 @@ ctrl_cfg_t = np.dtype(
         ("n_hold", np.int32),  # slow tasks of load feed-forward after the start-up pulses
         ("sq", sqdemod.sqdemod_cfg_t),  # square-wave demodulator
         ("injection", np.int32),  # SINE (the paper's carrier) or SQUARE (±V_h, f_s / 2)
+        ("fault", fault.fault_cfg_t),  # fault supervisor
     ],
     align=True,
 )
@@ -184,6 +195,7 @@ ctrl_state_t = np.dtype(
         ("hold", np.int32),  # slow tasks of load feed-forward left (start-up load hold)
         ("settle", np.int32),  # ticks left in which e_HFI is not used (after a re-alignment)
         ("sq", sqdemod.sqdemod_state_t),
+        ("fault", fault.fault_state_t),
     ],
     align=True,
 )
@@ -201,6 +213,7 @@ ctrl_in_t = np.dtype(
 ctrl_out_t = np.dtype(
     [
         ("duty", np.uint16, (3,)),  # duties of phases a, b, c, Q15 unsigned (32768 = 1.0)
+        ("fault", np.uint16),  # fault code: fault.NONE (0) or the latched trip (fault.NAMES)
     ],
     align=True,
 )
@@ -234,7 +247,7 @@ def _first(st, nxt) -> np.int64:
 def init(s, c, actor) -> np.int64:
     """Reset every state field and validate cfg and the actor pairing (actor: an MlpModel, or
     mlp.EMPTY when the policy is not ACTOR); returns status.OK or the first invalid part in the
-    order status.ERR_PI .. ERR_ACTOR (status.NAMES)."""
+    order status.ERR_PI .. ERR_FAULT (status.NAMES)."""
     # every block init runs (each resets its state); the first code other than OK is the status
     st = pi.init(s.id_pi, c.id_pi)
     st = _first(st, pi.init(s.iq_pi, c.iq_pi))
@@ -257,6 +270,7 @@ def init(s, c, actor) -> np.int64:
     st = _first(st, emf.init(s.emf, c.emf))
     st = _first(st, handover.init(c.ho))
     st = _first(st, lockloss.init(s.lock, c.lock))
+    st = _first(st, fault.init(s.fault, c.fault))
     sq_st = sqdemod.init(s.sq, c.sq)
     st = _first(st, sq_st if c.injection == SQUARE else np.int64(status.OK))
     if c.injection != SINE and c.injection != SQUARE:
@@ -381,6 +395,62 @@ def slow_step(s, c, actor, w_ref, vh_cmd) -> None:
         s.vh_app = 0  # no carrier during the start-up pulses
     else:
         s.mode = HFI if s.blend == 0 else (EMF if s.blend == handover.ONE else BLEND)
+        if c.fault.enabled != 0:
+            e_hfi = s.sq.e if c.injection == SQUARE else s.demod.e
+            code = fault.step(
+                s.fault, c.fault, w_avg, w_ref, s.lock.events, e_hfi, s.e_emf, s.blend
+            )
+            if code != fault.NONE:
+                _trip(s)
+
+
+@_jit
+def _trip(s) -> None:
+    """Enter the safe state: mode FAULT, no current commands, no carrier (fault.py)."""
+    s.mode = FAULT
+    s.id_ref = 0
+    s.iq_ref = 0
+    s.iq_cmd = 0
+    s.id_pi.integ = 0
+    s.iq_pi.integ = 0
+    s.w_pi.integ = 0
+    s.blend = 0
+    s.vh_app = 0
+
+
+@_jit
+def restart(s, c, actor) -> bool:
+    """The documented restart after a fault: if fault.restart_ok (a fault latched and the rotor
+    at rest for c.fault.n_rest slow tasks), re-initialize the controller (init: every state
+    field, the fault cleared, the start-up pulses first when c.startup_on) and return True;
+    otherwise change nothing and return False. c and actor as given to the init that
+    succeeded (the re-init then succeeds again)."""
+    if not fault.restart_ok(s.fault, c.fault):
+        return False
+    init(s, c, actor)
+    return True
+
+
+@_jit
+def _fault_tick(s, c, out) -> None:
+    """A FAULT tick: the zero voltage vector (every duty 50 %); on the slow task's tick the
+    rest count from this tick's measured current."""
+    if s.slow_count == 0:
+        fault.rest(s.fault, c.fault, s.i_alpha, s.i_beta)
+        s.slow_count = c.n_slow - 1
+    else:
+        s.slow_count = s.slow_count - 1
+    _zero_vector(s, c, out)
+
+
+@_jit
+def _zero_vector(s, c, out) -> None:
+    """The safe state's output: zero voltage commanded, every duty 50 %."""
+    s.v_d = 0
+    s.v_q = 0
+    s.v_alpha = 0
+    s.v_beta = 0
+    svpwm.step(c.svpwm, 0, 0, out.duty)
 
 
 @_jit
@@ -481,6 +551,10 @@ def step(s, c, actor, inp, out) -> None:
     s.i_q_lf = i_q_lf
     s.i_qh = i_qh
     s.te_hat = te
+    out.fault = s.fault.code
+    if s.mode == FAULT:
+        _fault_tick(s, c, out)
+        return
     use_emf = emf_used(c)
     if use_emf:
         emf.step(s.emf, c.emf, al, be)
@@ -490,6 +564,10 @@ def step(s, c, actor, inp, out) -> None:
         s.slow_count = c.n_slow - 1
     else:
         s.slow_count = s.slow_count - 1
+    if s.mode == FAULT:  # tripped in this slow task
+        out.fault = s.fault.code
+        _zero_vector(s, c, out)
+        return
     s.acc_id += i_d_lf
     s.acc_iq += i_q_lf
     s.acc_w += s.obs.w
