@@ -24,8 +24,11 @@ found wrong:
   either way);
 - it always brakes: with v = 0 the machine takes no electrical power, so in steady state the
   shaft power T_e ω_m = −R_s |i|² <= 0 (an active short circuit); the steady current is below
-  the short-circuit current ψ_f / L_d at every speed (50 A on Table 1, I_n = 55.6 A), an
-  overhauling load is held to the speed where the drag balances it;
+  the short-circuit current ψ_f / L_d at every speed (50 A on Table 1, I_n = 55.6 A); a load
+  that pulls the rotor on is held at the speed where the drag balances it, as long as it is
+  below the drag's peak (4.7 N·m at 1,570 rpm on Table 1: the half load 5 N·m is above it):
+  a larger overhauling (hanging) load needs a holding brake, engaged on the fault code, since
+  no torque can be applied the right way without the angle;
 - "coast" (all six switches off) is currents to zero only while the line-to-line back-EMF peak
   √3 ψ_f ω_e stays below V_dc: above ω_e = V_dc / (√3 ψ_f) (2,200 rpm on Table 1, the no-load
   speed of the linear voltage limit) the diodes rectify the back-EMF into the DC link, an
@@ -36,7 +39,7 @@ found wrong:
 Restart (ctrl.restart): only from the safe state and only once the rotor is at rest: the
 short-circuit current grows with the speed (ψ_f ω_e / |R_s + j ω_e L|), so |i| below i_rest on
 n_rest consecutive slow tasks means the rotor turns slower than the speed i_rest stands for
-(ctrl_pars: CtrlPars.fault_rest_rpm); then a full re-initialization (ctrl.init), which starts
+(ctrl_pars: CtrlPars.fault_rest_pu, short_circuit_current); then a full re-initialization (ctrl.init), which starts
 with the start-up pulses (DETECT) and needs the rotor at rest.
 """
 
