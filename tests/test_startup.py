@@ -206,12 +206,13 @@ def fuzz_inputs(kind: str, n: int, seed: int, code_max: int = 4095) -> np.ndarra
 
 TRIPPY = CtrlPars(lock_tl_pu=0.01, lock_err_rad=0.001, lock_ms=1.0, lock_holdoff_ms=2.0,
                   lock_v_pol=0.01, lock_emf_deg=1.0, emf_v_lo=0.1, emf_v_hi=0.2,
-                  emf_hyst_v=0.02, emf_fade_ms=1.0)  # fmt: skip
+                  emf_hyst_v=0.02, emf_fade_ms=1.0, fault=False)  # fmt: skip
+# (fault=False: the supervisor would latch the safe state after the first few actions)
 
 
 # only the tracking condition can trip, and below a high w_slow: the pulses again and again
 REACQ = CtrlPars(lock_err_rad=0.001, lock_ms=1.0, lock_holdoff_ms=2.0, handover=False,
-                 emf_v_lo=20.0, emf_v_hi=21.0)  # fmt: skip
+                 emf_v_lo=20.0, emf_v_hi=21.0, fault=False)  # fmt: skip
 
 
 @pytest.mark.parametrize("kind", ["random", "stuck"])
