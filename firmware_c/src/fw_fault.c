@@ -18,8 +18,9 @@ fw_status_t fw_fault_init(fw_fault_state_t *s, const fw_fault_cfg_t *c)
         return FW_ERR_FAULT;
     }
     bad = c->w_max <= 0 || c->w_excess <= 0 || c->n_over < 1 || c->n_lock < 1;
-    bad = bad || c->lock_gap < 0 || c->lock_gap >= (1 << 30) || c->dis_trip <= 0 || c->n_dis < 1;
-    bad = bad || c->i_rest <= 0 || c->i_rest > (1 << 20) || c->n_rest < 1;
+    bad = bad || c->lock_gap < 0 || c->lock_gap >= (INT32_C(1) << 30);
+    bad = bad || c->dis_trip <= 0 || c->n_dis < 1;
+    bad = bad || c->i_rest <= 0 || c->i_rest > (INT32_C(1) << 20) || c->n_rest < 1;
     if (c->enabled == 1 && bad) {
         return FW_ERR_FAULT;
     }
