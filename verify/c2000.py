@@ -58,7 +58,8 @@ TIMINGS: dict[str, tuple[int, str, str]] = {
 
 # ISR blocks: name -> (group, {op class: count per tick}); groups: "fast" every tick of the
 # paper setup, "slow" the 1 ms task's extra in its tick, "drive" / "drive_slow" the extra of
-# the drive setup (start-up done, back-EMF observer, handover, lock-loss detector)
+# the drive setup (start-up done, back-EMF observer, handover, lock-loss detector, fault
+# supervisor)
 BLOCKS: dict[str, tuple[str, dict[str, int]]] = {
     "ADC scaling (3 phases)": ("fast", {"mul64": 6, "add64": 3, "rshift64": 3, "ldst": 6}),
     "fw_transforms_clarke": ("fast", {"add64": 3, "mul64": 2, "rshift64": 2, "sat32": 2,
@@ -113,6 +114,9 @@ BLOCKS: dict[str, tuple[str, dict[str, int]]] = {
     "fw_handover_weight": ("drive_slow", {"mul64": 2, "rshift64": 2, "cmp64": 8, "call": 3}),
     "fw_lockloss_step + supervise": ("drive_slow", {"mul64": 5, "rshift64": 8, "cmp64": 10,
                                                     "add64": 4, "alu32": 20, "call": 2}),
+    "fw_fault_step (fault supervisor)": ("drive_slow", {"mul64": 1, "rshift64": 1, "add64": 4,
+                                                        "cmp64": 6, "alu32": 16, "ldst": 20,
+                                                        "branch": 6, "call": 1}),
 }  # fmt: skip
 
 
