@@ -89,13 +89,15 @@ class CtrlPars:
     fault: bool = True  # supervise; False: never trip (the controller as without it)
     fault_w_max_pu: float = 1.1  # |ŵ| above this (per unit w_base) is OVERSPEED
     fault_excess_pu: float = 0.2  # |ŵ| above |ω*| + this (per unit w_base) is OVERSPEED too
-    fault_over_ms: float = 50.0  # ms OVERSPEED must hold
+    fault_over_ms: float = 20.0  # ms OVERSPEED must hold (a runaway gains ~70 rpm per ms)
     fault_lock_n: int = 3  # lock-loss actions, each within fault_lock_gap_ms of the one before,
     # that trip LOCK_UNRECOVERED
     fault_lock_gap_ms: float = 500.0  # ms
     fault_dis_deg: float = 30.0  # °e of HFI/EMF disagreement, scaled by the carrier weight
     # (fault.py), that counts as DISAGREE while both are meaningful (0 < blend < 1)
-    fault_dis_ms: float = 50.0  # ms DISAGREE must hold
+    fault_dis_ms: float = 50.0  # ms DISAGREE must hold; with lock_recovery on, the detector's
+    # re-alignment comes first (20 ms would cut short its recovery of a loaded lock loss on the
+    # range set); without it, a shorter count catches the disagreement before the angle is lost
     fault_rest_pu: float = 0.02  # speed (per unit w_base) below which the rotor counts as at
     # rest in the safe state: the short-circuit current |i| of that speed is the threshold
     fault_rest_ms: float = 100.0  # ms at rest before a restart is allowed
