@@ -89,7 +89,10 @@ class CtrlPars:
     fault: bool = True  # supervise; False: never trip (the controller as without it)
     fault_w_max_pu: float = 1.1  # |ŵ| above this (per unit w_base) is OVERSPEED
     fault_excess_pu: float = 0.2  # |ŵ| above |ω*| + this (per unit w_base) is OVERSPEED too
-    fault_over_ms: float = 20.0  # ms OVERSPEED must hold (a runaway gains ~70 rpm per ms)
+    fault_over_ms: float = 50.0  # ms OVERSPEED must hold. Not shorter: a T_n load step at
+    # standstill (tests/test_loop.py), which the drive rides out, holds |ŵ| above |ω*| + excess
+    # for 43 ms on Table 1 (a runaway gains ~70 rpm per ms: test_fault's peaks at 2,013 rpm; at
+    # 20 ms 1,385)
     fault_lock_n: int = 3  # lock-loss actions, each within fault_lock_gap_ms of the one before,
     # that trip LOCK_UNRECOVERED
     fault_lock_gap_ms: float = 500.0  # ms
