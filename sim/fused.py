@@ -6,7 +6,8 @@ the controller steps every motor on the latest ADC codes, its duties go to plant
 which samples the codes of the next tick. Motors are independent, so the block runs tile by
 tile (plant.TILE motors: their plant and controller state stay in the cache over all ticks of
 the block), and the tiles can run on several threads (``parallel``) with the same result.
-tests/test_loop.py checks the two paths agree bit for bit.
+tests/test_loop.py checks the two paths agree bit for bit. No ``fastmath`` (no FMA contraction),
+as in sim/plant.py: the same numbers whatever CPU numba compiles for.
 
 Recording (``record``): before each tick the true state (i_d, i_q, w_m, theta_m, T_e) into
 rec[0:5], after it the applied voltage (v_alpha, v_beta) into rec[5:7], and the controller
@@ -63,7 +64,7 @@ def record_ctrl(s, theta_used, phase_used, out, row, k, w_lsb) -> None:
     out[19, row, k] = s.fault.code
 
 
-_kernel = numba.njit(cache=True, nogil=True, error_model="numpy", fastmath={"contract"})
+_kernel = numba.njit(cache=True, nogil=True, error_model="numpy")
 
 
 @_kernel
@@ -114,9 +115,7 @@ def _run_serial(pk, ck, w_ref, load, cmd, record, rec, rec_ctrl, w_lsb) -> None:
         _run_tile(k0, k1, pk, ck, w_ref, load, cmd, record, rec, rec_ctrl, w_lsb)
 
 
-@numba.njit(
-    cache=True, nogil=True, error_model="numpy", fastmath={"contract"}, parallel=True
-)  # fmt: skip
+@numba.njit(cache=True, nogil=True, error_model="numpy", parallel=True)
 def _run_parallel(pk, ck, w_ref, load, cmd, record, rec, rec_ctrl, w_lsb) -> None:
     n = pk[0].shape[1]
     n_tiles = (n + plant.TILE - 1) // plant.TILE

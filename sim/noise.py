@@ -182,7 +182,7 @@ def normals3(k0, k1, motor, j):
     return r * c, r * s, r2 * c2
 
 
-@numba.njit(cache=True, nogil=True, error_model="numpy", fastmath={"contract"})
+@numba.njit(cache=True, nogil=True, error_model="numpy")
 def draw(k0, k1, motors, samples, out):
     """out[:, i] = normals3(k0, k1, motors[i], samples[i]) for every i (float64 (3, m): rows,
     which vectorize, as in the plant)."""

@@ -19,9 +19,12 @@ Measurement arrays are views into buffers the next ``step``/``reset`` overwrites
 you keep. All quantities SI: A, V, rad/s, rad, N·m, s.
 
 Speed: the motor loops are branch-free, index motors with unsigned integers and keep
-per-phase quantities in (3, n) rows, so the compiler vectorizes them (AVX2); products and
-sums contract to FMA. ``step_range`` (a tile of motors, one period) is also the plant half of
-the fused closed loop (sim/fused.py). Numbers: ``pirlhfi bench sim``.
+per-phase quantities in (3, n) rows, so the compiler vectorizes them (AVX2). Products and sums
+are not contracted to FMA (no ``fastmath``): every operation rounds once as written, so the
+code numba generates for any CPU (FMA or not, AVX2 or AVX-512 or none, ``NUMBA_CPU_NAME``)
+gives the same numbers bit for bit (tests/test_reproducible.py). ``step_range`` (a tile of
+motors, one period) is also the plant half of the fused closed loop (sim/fused.py). Numbers:
+``pirlhfi bench sim``.
 """
 
 from __future__ import annotations
@@ -65,10 +68,10 @@ class Measurement:
 
 
 _jit = numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
-# the kernels that step motors: products and sums contract to FMA instructions (one rounding,
-# chosen by the compiler from the code's structure, so scalar and SIMD lanes agree bit for bit);
-# compiled once each (not inlined) and called by Plant and by sim/fused.py
-_kernel = numba.njit(cache=True, nogil=True, error_model="numpy", fastmath={"contract"})
+# the kernels that step motors, without fastmath (no FMA contraction: the same numbers on any
+# CPU, see the module docstring); compiled once each (not inlined) and called by Plant and by
+# sim/fused.py
+_kernel = numba.njit(cache=True, nogil=True, error_model="numpy")
 
 
 @_jit
