@@ -6,7 +6,30 @@ controller, the closed loop, scenarios) <- {``pirlhfi.train`` (env, reward, DDPG
 bundle)} <- ``pirlhfi.export`` (ONNX, quantizer, C codegen, the latency budget) <- the command
 layer: ``pirlhfi.config`` (the run configuration), ``pirlhfi.pipeline`` (the main job),
 ``pirlhfi.sweep`` (sweeps), ``pirlhfi.commands`` and ``pirlhfi.cli`` (the command line).
+
+Reproducibility (README "Reproducibility"): importing the package, which every ``pirlhfi.*``
+import does first, sets ``DETERMINISTIC_ENV`` in ``os.environ`` before torch and numpy load, so
+the same seed and config give the same actor bit for bit on any x86-64 machine with AVX2 and
+FMA (same packages, same glibc): torch's CPU kernels run their plain C++ build
+(``ATEN_CPU_CAPABILITY=default``, not the AVX2/AVX-512 one: their sums and tanh round
+differently), MKL's GEMM its CPU-independent branch (``MKL_CBWR``), numpy's float64 math its
+AVX2/libm loops, not the AVX-512 ones. The numba kernels (sim/plant.py, sim/noise.py,
+sim/fused.py) are compiled without FMA contraction, so they round the same for every CPU.
+Child processes (the pipeline's training workers) inherit the settings. A process that imported
+numpy before pirlhfi keeps numpy's dispatch; the trainer records torch's kernels, MKL's branch
+and numba's CPU in result.json (``numerics``).
 """
 
+import os
+
 __version__ = "0.1.0"
-__all__ = ["cli", "commands", "config", "pipeline", "sweep", "toml_writer"]
+__all__ = ["DETERMINISTIC_ENV", "cli", "commands", "config", "pipeline", "sweep", "toml_writer"]
+
+# environment settings for CPU-independent results (see the module docstring); they win over
+# the caller's values
+DETERMINISTIC_ENV = {
+    "ATEN_CPU_CAPABILITY": "default",
+    "MKL_CBWR": "COMPATIBLE",
+    "NPY_DISABLE_CPU_FEATURES": "X86_V4 AVX512_ICL AVX512_SPR",
+}
+os.environ.update(DETERMINISTIC_ENV)

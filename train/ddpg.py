@@ -51,6 +51,7 @@ from __future__ import annotations
 import copy
 import csv
 import math
+import os
 import time
 from collections.abc import Callable
 from dataclasses import asdict, fields
@@ -215,6 +216,20 @@ def env_contract(envs, hidden: tuple[int, ...]) -> ActorContract:
     )
 
 
+def numerics() -> dict:
+    """The CPU code paths a run's numbers came from (result.json ``numerics``): torch's CPU
+    kernels, MKL's branch (``MKL_CBWR``) and the CPU numba compiles for; the package versions
+    and the CPU's flags are in the provenance record."""
+    import llvmlite.binding
+    import numba
+
+    return {
+        "torch_cpu_capability": torch.backends.cpu.get_cpu_capability(),
+        "mkl_cbwr": os.environ.get("MKL_CBWR"),
+        "numba_cpu": numba.config.CPU_NAME or f"host ({llvmlite.binding.get_host_cpu_name()})",
+    }
+
+
 def _check_env(envs) -> None:
     missing = [
         a
@@ -274,7 +289,9 @@ def train(
     ``env_meta`` (JSON-able, e.g. the preset and observation mode behind ``make_env``) is stored
     with the run and in result.json. Returns result.json's dict.
     Sets torch to one thread for the process. On the CPU the same seed gives bit-identical
-    weights (tests/test_ddpg.py checks it; no deterministic-algorithms flag is needed).
+    weights (tests/test_ddpg.py checks it; no deterministic-algorithms flag is needed), and on
+    any x86-64 machine with AVX2 and FMA under the settings pirlhfi's import makes
+    (pirlhfi/__init__.py, tests/test_reproducible.py); result.json's ``numerics`` records them.
     """
     out = Path(out)
     ckpt_dir = out / "checkpoint"
@@ -522,5 +539,6 @@ def train(
         "wall_s": wall_s,
         "config": asdict(cfg),
         "env": env_meta or {},
+        "numerics": numerics(),
     }
     return write_result_json(out / "result.json", result, "training")
