@@ -10,9 +10,10 @@ layer: ``pirlhfi.config`` (the run configuration), ``pirlhfi.pipeline`` (the mai
 Reproducibility (README "Reproducibility"): importing the package, which every ``pirlhfi.*``
 import does first, sets ``DETERMINISTIC_ENV`` in ``os.environ`` before torch and numpy load, so
 the same seed and config give the same actor bit for bit on any x86-64 machine with AVX2 and
-FMA (same packages, same glibc): torch's CPU kernels run their plain C++ build
-(``ATEN_CPU_CAPABILITY=default``, not the AVX2/AVX-512 one: their sums and tanh round
-differently), MKL's GEMM its CPU-independent branch (``MKL_CBWR``), numpy's float64 math its
+FMA (same packages, same glibc): torch's CPU kernels run their AVX2 build on every such machine
+(``ATEN_CPU_CAPABILITY=avx2``: an AVX-512 machine would otherwise pick its AVX-512 build, whose
+vectorized sums and tanh round differently; the plain C++ build would also be CPU-independent
+but costs about 1.5-2x per DDPG update on this machine), MKL's GEMM its CPU-independent branch (``MKL_CBWR``), numpy's float64 math its
 AVX2/libm loops, not the AVX-512 ones. The numba kernels (sim/plant.py, sim/noise.py,
 sim/fused.py) are compiled without FMA contraction, so they round the same for every CPU.
 Child processes (the pipeline's training workers) inherit the settings. A process that imported
@@ -28,7 +29,7 @@ __all__ = ["DETERMINISTIC_ENV", "cli", "commands", "config", "pipeline", "sweep"
 # environment settings for CPU-independent results (see the module docstring); they win over
 # the caller's values
 DETERMINISTIC_ENV = {
-    "ATEN_CPU_CAPABILITY": "default",
+    "ATEN_CPU_CAPABILITY": "avx2",
     "MKL_CBWR": "COMPATIBLE",
     "NPY_DISABLE_CPU_FEATURES": "X86_V4 AVX512_ICL AVX512_SPR",
 }

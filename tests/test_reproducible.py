@@ -4,8 +4,8 @@
 One small experiment runs in two subprocesses under different settings, standing in for two
 x86-64 machines: this host as it is (numba compiles for the host CPU, with FMA where it has
 it; torch and MKL choose their kernels by the CPU), and a machine without FMA and AVX2 for
-numba (``NUMBA_CPU_NAME=generic``), torch on its plain kernels (``ATEN_CPU_CAPABILITY``) and
-MKL on its AVX2 branch (``MKL_CBWR``). The experiment: the training environment of 2 motors
+numba (``NUMBA_CPU_NAME=generic``), torch asked for its plain kernels (``ATEN_CPU_CAPABILITY``)
+and MKL for its AVX2 branch (``MKL_CBWR``); pirlhfi's import overrides the last two. The experiment: the training environment of 2 motors
 stepped 40 actions by a fixed action sequence (plant, golden controller, reward), then 30 TD3
 updates of a Learner on seeded batches. Each subprocess prints the sha256 of the env's
 observations, rewards and full state (the plant's float64 state is in it) and of the actor's
