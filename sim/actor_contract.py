@@ -10,6 +10,9 @@ Fields:
 - ``command``: what the output commands (CtrlPars.vh_command): "delta" (ΔV_h per 1 ms slow
   task, the paper's eq. 9) or "target" (V_h's target as an offset from the centre of
   [vh_min, vh_max], approached at most ``vh_slew`` per slow task; sim/fw_ref/vh_law.py);
+- ``vh_floor_v0``, ``vh_floor_vi``: V, the controller's floor V_h >= vh_floor_v0 + vh_floor_vi
+  min(|i_q|/I_n, 1) (CtrlPars, vh_law.py): the actor learned under that clip, so it runs under
+  it (0 and 0: no floor; a version-1 contract, written before the floor existed, has none);
 - ``action_bound``: V, the output is within ±action_bound (the Actor's dv_max: tanh scale);
 - ``vh_min``, ``vh_max``: V, the amplitude range the controller clips to (and whose centre a
   target command is relative to); ``vh_slew``: V per slow task, the target command's rate;
@@ -37,7 +40,8 @@ from pirlhfi.sim.fw_ref.vh_law import COMMAND_NAMES
 __all__ = ["CONTRACT_KEY", "ActorContract", "contract_dict", "read_contract"]
 
 CONTRACT_KEY = "actor_contract"  # the key of the contract in every actor file and manifest
-CONTRACT_VERSION = 1
+CONTRACT_VERSION = 2  # 2: with the V_h floor; version 1 (no floor) is still read
+FLOOR_KEYS = ("vh_floor_v0", "vh_floor_vi")  # the fields version 2 added
 
 
 @dataclass(frozen=True)
@@ -49,6 +53,8 @@ class ActorContract:
     vh_min: float  # V
     vh_max: float  # V
     vh_slew: float  # V per slow task
+    vh_floor_v0: float  # V
+    vh_floor_vi: float  # V at rated |i_q|
     n_obs: int
     obs_lsb: tuple[float, ...]  # SI per LSB
     obs_mean: tuple[float, ...]  # SI
@@ -67,6 +73,11 @@ class ActorContract:
             raise bad(f"need 0 < vh_min < vh_max, got {self.vh_min!r}, {self.vh_max!r}")
         if not (math.isfinite(self.vh_slew) and self.vh_slew > 0):
             raise bad(f"vh_slew must be a finite V > 0, got {self.vh_slew!r}")
+        if not 0 <= self.vh_floor_v0 <= self.vh_floor_v0 + self.vh_floor_vi <= self.vh_max:
+            raise bad(
+                f"need 0 <= vh_floor_v0, 0 <= vh_floor_vi, vh_floor_v0 + vh_floor_vi <= vh_max, "
+                f"got {self.vh_floor_v0!r}, {self.vh_floor_vi!r}"
+            )
         if self.n_obs not in (5, 6):
             raise bad(f"n_obs is {self.n_obs}; the controller offers 5 or 6 entries")
         for name in ("obs_lsb", "obs_mean", "obs_scale"):
@@ -103,6 +114,8 @@ class ActorContract:
             vh_min=float(ctrl.vh_min),
             vh_max=float(ctrl.vh_max),
             vh_slew=float(ctrl.vh_slew),
+            vh_floor_v0=float(ctrl.vh_floor_v0),
+            vh_floor_vi=float(ctrl.vh_floor_vi),
             n_obs=int(n_obs),
             obs_lsb=tuple(float(v) for v in OBS_LSB[:n_obs]),
             obs_mean=tuple(float(v) for v in obs_mean),
@@ -116,9 +129,14 @@ class ActorContract:
 
     def ctrl(self, base: CtrlPars) -> CtrlPars:
         """The controller tuning ``base`` with this actor's command settings (command, V_h
-        range and slew): what every consumer runs the actor under."""
+        range, slew and floor): what every consumer runs the actor under."""
         return base.with_changes(
-            vh_command=self.command, vh_min=self.vh_min, vh_max=self.vh_max, vh_slew=self.vh_slew
+            vh_command=self.command,
+            vh_min=self.vh_min,
+            vh_max=self.vh_max,
+            vh_slew=self.vh_slew,
+            vh_floor_v0=self.vh_floor_v0,
+            vh_floor_vi=self.vh_floor_vi,
         )
 
     def require_same(self, other: ActorContract, what: str, *, ignore_hidden: bool) -> None:
@@ -158,12 +176,17 @@ def read_contract(d, where: str) -> ActorContract:
     if not isinstance(d, dict):
         raise ModelFileError(f"{where}: {CONTRACT_KEY} must be a mapping, got {type(d).__name__}")
     d = dict(d)
-    if d.pop("version", None) != CONTRACT_VERSION:
-        raise ModelFileError(f"{where}: {CONTRACT_KEY} version is not {CONTRACT_VERSION}")
+    version = d.pop("version", None)
+    if version not in (1, CONTRACT_VERSION):
+        raise ModelFileError(f"{where}: {CONTRACT_KEY} version is not 1 or {CONTRACT_VERSION}")
     names = {f.name for f in fields(ActorContract)}
+    if version == 1:
+        names -= set(FLOOR_KEYS)
     missing, unknown = sorted(names - set(d)), sorted(set(d) - names)
     if missing or unknown:
         raise ModelFileError(f"{where}: {CONTRACT_KEY} missing {missing}, unknown {unknown}")
+    if version == 1:  # written before the V_h floor: the actor was trained without one
+        d |= dict.fromkeys(FLOOR_KEYS, 0.0)
     try:
         return ActorContract(
             command=str(d["command"]),
@@ -171,6 +194,8 @@ def read_contract(d, where: str) -> ActorContract:
             vh_min=float(d["vh_min"]),
             vh_max=float(d["vh_max"]),
             vh_slew=float(d["vh_slew"]),
+            vh_floor_v0=float(d["vh_floor_v0"]),
+            vh_floor_vi=float(d["vh_floor_vi"]),
             n_obs=int(d["n_obs"]),
             obs_lsb=tuple(float(v) for v in d["obs_lsb"]),
             obs_mean=tuple(float(v) for v in d["obs_mean"]),

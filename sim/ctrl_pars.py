@@ -33,6 +33,10 @@ class CtrlPars:
     # fw_ref/vh_law.py command_dvh; the learner does better with it, README "Learned
     # amplitude") or "delta" (the paper's ΔV_h per slow task, eq. 9; the paper preset)
     vh_slew: float = 0.25  # V per slow task, the rate limit of a target command
+    vh_floor_v0: float = 0.0  # V, the floor V_h >= vh_floor_v0 + vh_floor_vi min(|i_q|/I_n, 1)
+    vh_floor_vi: float = 0.0  # V added to the floor at rated |i_q|: a margin from the lock-loss
+    # cliff enforced after every policy (fw_ref/vh_law.py: its derivation and the measured
+    # values, table1 1.44 and 0.24 V, ipm48 0.48 and 0 V); 0 and 0: no floor but vh_min
     heur_va: float = 1.5  # V, heuristic: amplitude at zero current and zero speed
     heur_vi: float = 1.5  # V, heuristic: added at rated |i_q| (negative: removed)
     heur_vw: float = 0.5  # V, heuristic: removed at w_rated_rpm (negative: added)
@@ -121,6 +125,15 @@ class CtrlPars:
             raise ParameterError(
                 f"ctrl.vh_min/vh_max: need 0 < vh_min <= vh_max <= 16 V, got "
                 f"{self.vh_min}, {self.vh_max}"
+            )
+        for name in ("vh_floor_v0", "vh_floor_vi"):
+            if not getattr(self, name) >= 0.0:
+                raise ParameterError(f"ctrl.{name}: must be >= 0 V, got {getattr(self, name)}")
+        if not self.vh_floor_v0 + self.vh_floor_vi <= self.vh_max:
+            raise ParameterError(
+                f"ctrl.vh_floor_v0/vh_floor_vi: the floor at rated current, vh_floor_v0 + "
+                f"vh_floor_vi = {self.vh_floor_v0 + self.vh_floor_vi} V, must not exceed vh_max "
+                f"= {self.vh_max} V"
             )
         if not self.vh_min <= self.vh_fixed <= self.vh_max:
             raise ParameterError(
@@ -355,6 +368,8 @@ def build_cfg(cp: CtrlPars, pars: SimPars, n: int = 1) -> np.ndarray:
     c["vh"]["cmd_mode"] = vh_law.COMMAND_NAMES[cp.vh_command]
     c["vh"]["cmd_center"] = _q(0.5 * (cp.vh_min + cp.vh_max) * vq, "vh command centre")
     c["vh"]["cmd_slew"] = _q(cp.vh_slew * vq, "vh_slew")
+    c["vh"]["floor_v0"] = _q(cp.vh_floor_v0 * vq, "vh_floor_v0")
+    c["vh"]["floor_vi"] = _q(cp.vh_floor_vi * vq, "vh_floor_vi")
     # ADC, timing, feed-forward constants
     lsb = 2.0 * sen.adc_range / 2**sen.adc_bits
     c["adc_offset"] = 1 << (sen.adc_bits - 1)

@@ -249,7 +249,7 @@ def test_vh_law_clips_and_policies():
         s = np.zeros(1, dtype=vh_law.vh_state_t)[0]
         assert vh_law.init(s, cfg) == status.OK
         for dvh in (10**6, -(10**6)):
-            v = vh_law.step(s, cfg, dvh)
+            v = vh_law.step(s, cfg, dvh, 0)
             assert cfg["vh_min"] <= v <= cfg["vh_max"]
     cfg = build_cfg(CtrlPars(policy="vesc"), pars)[0]["vh"]
     s = np.zeros(1, dtype=vh_law.vh_state_t)[0]
@@ -271,7 +271,7 @@ def test_target_command_approaches_its_target_at_the_slew_rate():
     cmd = round(-1.25 * 1024)  # target 1.0 V
     seen = [int(s["vh"])]
     for _ in range(8):
-        seen.append(int(vh_law.step(s, cfg, vh_law.target_dvh(s, cfg, 0, 0, cmd))))
+        seen.append(int(vh_law.step(s, cfg, vh_law.target_dvh(s, cfg, 0, 0, cmd), 0)))
     steps = -np.diff(seen)
     assert np.all(steps <= round(0.25 * 1024)) and seen[-1] == round(1.0 * 1024)
     assert seen[4] == seen[-1]  # 2 V -> 1 V in four slow tasks, then it holds

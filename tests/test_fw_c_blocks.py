@@ -184,7 +184,7 @@ def test_vh_law_every_policy(mod, cmd_mode):
             assert mod.lib.fw_vh_law_command_dvh(ps, pc, cmd) == vh_law.command_dvh(
                 g[0], cfg[0], cmd
             )
-            assert mod.lib.fw_vh_law_step(ps, pc, d) == vh_law.step(g[0], cfg[0], d)
+            assert mod.lib.fw_vh_law_step(ps, pc, d, iq) == vh_law.step(g[0], cfg[0], d, iq)
             _same(g, c)
 
 
@@ -253,6 +253,9 @@ INIT_CASES = [
             {"vh_max": int(CFG[0]["vh"]["vh_min"]) - 1},
             {"k_i": -1},
             {"k_w": -1},
+            {"floor_v0": -1},
+            {"floor_vi": -1},
+            {"floor_v0": int(CFG[0]["vh"]["vh_max"]), "floor_vi": 1},
         ],
     ),
 ]

@@ -95,8 +95,8 @@ BLOCKS: dict[str, tuple[str, dict[str, int]]] = {
     "speed PI + load feed-forward": ("slow", {"mul64": 3, "rshift64": 3, "shift64v": 3,
                                               "add64": 4, "cmp64": 6, "sat32": 1, "ldst": 6,
                                               "call": 1}),
-    "fw_vh_law_target_dvh, fw_vh_law_step": ("slow", {"mul64": 4, "rshift64": 4, "cmp64": 6, "add64": 3,
-                                          "call": 2}),
+    "fw_vh_law_target_dvh, fw_vh_law_step": ("slow", {"mul64": 6, "rshift64": 6, "cmp64": 8, "add64": 4,
+                                          "call": 5}),  # the floor: fraction, product, max
     "fw_demod_set_vh (1 / V_h)": ("slow", {"div32": 1, "alu32": 4, "call": 1}),
     "slow task frame (sums reset, mode)": ("slow", {"ldst": 16, "alu32": 8, "branch": 4,
                                                     "call": 1}),

@@ -1,6 +1,7 @@
 /*
- * fw_vh_law.h - carrier amplitude law V_h = clip(V_h + dV_h, vh_min, vh_max), every 1 ms;
- * Python twin: sim/fw_ref/vh_law.py (the policies are described there).
+ * fw_vh_law.h - carrier amplitude law V_h = clip(V_h + dV_h, max(vh_min, V_floor), vh_max),
+ * every 1 ms; Python twin: sim/fw_ref/vh_law.py (the policies and the floor's derivation and
+ * measured constants are described there).
  *   FIXED      dV_h = vh_fixed - V_h
  *   HEURISTIC  target = va + vi min(|i_q|/I_n, 1) - vw min(|w|/w_n, 1); dV_h = target - V_h
  *   VESC       target = va + vi min(|i_q|/I_n, 1) (V_run .. V_max); dV_h = target - V_h
@@ -10,6 +11,8 @@
  * The command of EXTERNAL and ACTOR (fw_vh_law_command_dvh): mode DELTA, dV_h = cmd (the
  * paper's action); mode TARGET, the target V_h = cmd_center + cmd, approached at most cmd_slew
  * per slow task: dV_h = clamp(cmd_center + cmd - V_h, -cmd_slew, cmd_slew).
+ * The floor, for every policy: V_floor = floor_v0 + floor_vi min(|i_q|/I_n, 1), |i_q| the slow
+ * task's block mean (0 and 0: vh_min alone, the law without a floor).
  * Voltages Q10 V, |i_q| Q10 A, |w| BAPT.
  */
 #ifndef FW_VH_LAW_H
@@ -43,17 +46,27 @@ typedef struct {
     int32_t cmd_mode;    /* FW_VH_CMD_DELTA or FW_VH_CMD_TARGET (EXTERNAL and ACTOR commands) */
     int32_t cmd_center;  /* Q10 V: target V_h of a zero command (mode TARGET) */
     int32_t cmd_slew;    /* Q10 V per slow task: largest |dV_h| toward the target, > 0 (TARGET) */
+    int32_t floor_v0;    /* Q10 V: the floor at zero current, >= 0 */
+    int32_t floor_vi;    /* Q10 V: the floor's rise at rated |i_q|, >= 0, v0 + vi <= vh_max */
 } fw_vh_cfg_t;
 
 typedef struct {
     int32_t vh; /* carrier amplitude in use, Q10 V */
 } fw_vh_state_t;
 
-/** V_h = clip(vh_fixed); FW_ERR_VH if the policy or the limits are invalid, else FW_OK. */
+/** V_h = clip(vh_fixed, fw_vh_law_floor_vh(c, 0), vh_max); FW_ERR_VH if the policy or the
+ * limits are invalid, else FW_OK. */
 fw_status_t fw_vh_law_init(fw_vh_state_t *s, const fw_vh_cfg_t *c);
 
 /** dV_h (Q10 V) of an EXTERNAL or ACTOR command cmd (Q10 V) in the cfg's command mode. */
 int64_t fw_vh_law_command_dvh(const fw_vh_state_t *s, const fw_vh_cfg_t *c, int64_t cmd);
+
+/** min(|i_q| / I_n, 1) in Q20 from i_q (Q10 A): (|i_q| k_i) >> 20, k_i = 2^30 / I_n. */
+int64_t fw_vh_law_current_fraction(const fw_vh_cfg_t *c, int64_t i_q);
+
+/** The lowest V_h allowed (Q10 V) at i_q (Q10 A): max(vh_min, floor_v0 + (floor_vi fi) >> 20),
+ * fi = fw_vh_law_current_fraction(c, i_q) (Q20). */
+int64_t fw_vh_law_floor_vh(const fw_vh_cfg_t *c, int64_t i_q);
 
 /** dV_h (Q10 V) of the configured policy from i_q (Q10 A), w (BAPT) or the external command
  * vh_cmd (Q10 V, through fw_vh_law_command_dvh). */
@@ -63,8 +76,9 @@ int64_t fw_vh_law_target_dvh(const fw_vh_state_t *s, const fw_vh_cfg_t *c, int64
 /** The actor's output y (LSBs of 2^-(10 + actor_shift) V) as a command in Q10 V. */
 int64_t fw_vh_law_actor_cmd(const fw_vh_cfg_t *c, int64_t y);
 
-/** V_h = clip(V_h + dvh, vh_min, vh_max); returns the new V_h (Q10 V). */
-int64_t fw_vh_law_step(fw_vh_state_t *s, const fw_vh_cfg_t *c, int64_t dvh);
+/** V_h = clip(V_h + dvh, fw_vh_law_floor_vh(c, i_q), vh_max) (dvh Q10 V, i_q the block-mean
+ * q current, Q10 A); returns the new V_h (Q10 V). */
+int64_t fw_vh_law_step(fw_vh_state_t *s, const fw_vh_cfg_t *c, int64_t dvh, int64_t i_q);
 /* cffi-end */
 
 #endif /* FW_VH_LAW_H */

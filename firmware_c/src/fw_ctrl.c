@@ -262,7 +262,7 @@ void fw_ctrl_slow_step(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t *restric
     } else {
         dvh = fw_vh_law_target_dvh(&s->vh, &c->vh, iq_avg, w_avg, vh_cmd);
     }
-    vh = fw_vh_law_step(&s->vh, &c->vh, dvh);
+    vh = fw_vh_law_step(&s->vh, &c->vh, dvh, iq_avg);
     if (c->injection == FW_CTRL_SQUARE) { /* the other demodulator's gain keeps its init value */
         fw_sqdemod_set_vh(&s->sq, &c->sq, vh);
     } else {

@@ -16,7 +16,7 @@ static int64_t fw_vh_law_clip(int64_t x, int64_t lo, int64_t hi)
 
 fw_status_t fw_vh_law_init(fw_vh_state_t *s, const fw_vh_cfg_t *c)
 {
-    s->vh = (int32_t)fw_vh_law_clip(c->vh_fixed, c->vh_min, c->vh_max);
+    s->vh = (int32_t)fw_vh_law_clip(c->vh_fixed, fw_vh_law_floor_vh(c, 0), c->vh_max);
     if (c->policy < FW_VH_FIXED || c->policy > FW_VH_ACTOR) {
         return FW_ERR_VH;
     }
@@ -27,6 +27,12 @@ fw_status_t fw_vh_law_init(fw_vh_state_t *s, const fw_vh_cfg_t *c)
         return FW_ERR_VH;
     }
     if (c->k_i < 0 || c->k_w < 0) {
+        return FW_ERR_VH;
+    }
+    if (c->floor_v0 < 0 || c->floor_vi < 0) {
+        return FW_ERR_VH;
+    }
+    if ((int64_t)c->floor_v0 + c->floor_vi > c->vh_max) {
         return FW_ERR_VH;
     }
     if (c->cmd_mode != FW_VH_CMD_DELTA && (c->cmd_mode != FW_VH_CMD_TARGET || c->cmd_slew <= 0)) {
@@ -44,11 +50,23 @@ int64_t fw_vh_law_command_dvh(const fw_vh_state_t *s, const fw_vh_cfg_t *c, int6
                           (int64_t)c->cmd_slew);
 }
 
+int64_t fw_vh_law_current_fraction(const fw_vh_cfg_t *c, int64_t i_q)
+{
+    int64_t one = (int64_t)1 << 20;
+    int64_t fi = fw_rshift_round((i_q < 0 ? -i_q : i_q) * c->k_i, 20);
+    return fi < one ? fi : one;
+}
+
+int64_t fw_vh_law_floor_vh(const fw_vh_cfg_t *c, int64_t i_q)
+{
+    int64_t f = c->floor_v0 +
+                fw_rshift_round((int64_t)c->floor_vi * fw_vh_law_current_fraction(c, i_q), 20);
+    return f > c->vh_min ? f : c->vh_min;
+}
+
 int64_t fw_vh_law_target_dvh(const fw_vh_state_t *s, const fw_vh_cfg_t *c, int64_t i_q, int64_t w,
                              int64_t vh_cmd)
 {
-    int64_t one = (int64_t)1 << 20;
-    int64_t fi;
     int64_t target;
     if (c->policy == FW_VH_EXTERNAL) {
         return fw_vh_law_command_dvh(s, c, vh_cmd);
@@ -56,10 +74,9 @@ int64_t fw_vh_law_target_dvh(const fw_vh_state_t *s, const fw_vh_cfg_t *c, int64
     if (c->policy == FW_VH_FIXED) {
         return (int64_t)c->vh_fixed - s->vh;
     }
-    fi = fw_rshift_round((i_q < 0 ? -i_q : i_q) * c->k_i, 20);
-    fi = fi < one ? fi : one;
-    target = c->va + fw_rshift_round((int64_t)c->vi * fi, 20);
+    target = c->va + fw_rshift_round((int64_t)c->vi * fw_vh_law_current_fraction(c, i_q), 20);
     if (c->policy == FW_VH_HEURISTIC) {
+        int64_t one = (int64_t)1 << 20;
         int64_t fw = fw_rshift_round((w < 0 ? -w : w) * c->k_w, 20);
         fw = fw < one ? fw : one;
         target -= fw_rshift_round((int64_t)c->vw * fw, 20);
@@ -72,9 +89,9 @@ int64_t fw_vh_law_actor_cmd(const fw_vh_cfg_t *c, int64_t y)
     return fw_rshift_round(y, c->actor_shift);
 }
 
-int64_t fw_vh_law_step(fw_vh_state_t *s, const fw_vh_cfg_t *c, int64_t dvh)
+int64_t fw_vh_law_step(fw_vh_state_t *s, const fw_vh_cfg_t *c, int64_t dvh, int64_t i_q)
 {
-    int64_t v = fw_vh_law_clip((int64_t)s->vh + dvh, c->vh_min, c->vh_max);
+    int64_t v = fw_vh_law_clip((int64_t)s->vh + dvh, fw_vh_law_floor_vh(c, i_q), c->vh_max);
     s->vh = (int32_t)v;
     return v;
 }

@@ -382,7 +382,7 @@ def slow_step(s, c, actor, w_ref, vh_cmd) -> None:
         dvh = vh_law.command_dvh(s.vh, c.vh, vh_law.actor_cmd(c.vh, s.actor_out[0]))
     else:
         dvh = vh_law.target_dvh(s.vh, c.vh, iq_avg, w_avg, vh_cmd)
-    vh = vh_law.step(s.vh, c.vh, dvh)
+    vh = vh_law.step(s.vh, c.vh, dvh, iq_avg)
     if c.injection == SQUARE:  # the other demodulator's gain keeps its init value
         sqdemod.set_vh(s.sq, c.sq, vh)
     else:

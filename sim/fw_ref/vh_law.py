@@ -1,5 +1,5 @@
-"""Carrier amplitude law V_h = clip(V_h + dV_h, V_h_min, V_h_max), run every 1 ms; C twin
-``fw_vh_law.c``.
+"""Carrier amplitude law V_h = clip(V_h + dV_h, max(V_h_min, V_floor(|i_q|)), V_h_max), run
+every 1 ms; C twin ``fw_vh_law.c``.
 
 dV_h comes from the selected policy (cfg.policy):
 - FIXED: dV_h = V_fixed - V_h (V_h stays at V_fixed).
@@ -19,7 +19,46 @@ The command of EXTERNAL and ACTOR (``command_dvh``), per cfg.cmd_mode: DELTA, dV
 paper's action); TARGET, the target V_h = cmd_center + cmd, approached at most cmd_slew per slow
 task: dV_h = clamp(cmd_center + cmd − V_h, −cmd_slew, cmd_slew). A target action cannot drift
 to a bound by integrating a small bias; its rate limit is the controller's.
-ctrl.step selects the source, ``step(s, c, dvh)`` only clips.
+ctrl.step selects the source, ``step(s, c, dvh, i_q)`` only clips.
+
+The floor (``floor_vh``), a margin from the lock-loss cliff, for every policy:
+V_floor = floor_v0 + floor_vi min(|i_q| / I_n, 1), |i_q| the slow task's block mean (CtrlPars
+vh_floor_v0, vh_floor_vi; both 0, the default, leave vh_min alone: the law as without a floor).
+Why this form: the demodulator's signal is the q current the carrier draws along the wrong
+axis, V_h (L_q - L_d) / (2 w_h L_d L_q) sin(2 theta_err) (ctrl_pars.carrier_transfer: 0.055 A/V
+on table1, 0.263 A/V on ipm48), against two disturbances: the current-sensor noise and ADC
+quantization (sigma_i = 0.02 A, LSB 0.049 A; independent of the operating point) and what the
+load current puts into the carrier band (the current loop's and the speed loop's response to
+the angle noise, the i_q ripple through the notch: in proportion to |i_q|). For a fixed
+signal-to-disturbance ratio the carrier needs V_h >= (a sigma + b |i_q|) / |H|: a constant plus
+a term linear in |i_q|. Speed adds nothing measurable below the handover (the cliff at 500 rpm
+is within one grid step of the one at 20-100 rpm), so there is no speed term.
+Measured (fixed policy, paper setup: no lock recovery or handover; 0.85 s steady points, scored
+from 0.35 s; speeds 0, 20, 50, 100, 250, 500 rpm x loads 0, 25, 50, 75, 100 % T_n capped by the
+voltage limit; noise seeds 0, 1, 2; lock lost: |theta_err| > 45 deg e at any sample): the
+smallest constant V_h at which no seed of any speed loses lock (and none above it does), per
+load, worst speed first:
+
+| load (% T_n)  | 0    | 25   | 50   | 75   | 100  |
+|---------------|------|------|------|------|------|
+| table1 (V)    | 1.2  | 1.1  | 1.1  | 1.3  | 1.4  |
+| ipm48 (V)     | 0.35 | 0.35 | 0.4  | 0.35 | 0.4  |
+
+(grids 0.1 V on table1, 0.05 V on ipm48). The no-load points lose lock by noise spikes (RMS
+error 9-12 deg e at 1.0-1.1 V on table1), the loaded ones by running away (RMS ~100 deg e).
+Upper envelopes: table1 1.2 + 0.2 |i_q|/I_n V; ipm48 0.4 V flat. Times a margin of 1.2, the
+recommended floors: table1 vh_floor_v0 = 1.44 V, vh_floor_vi = 0.24 V; ipm48 0.48 V, 0 V. In
+signal terms (times |H|): the load term is 0.011 A of carrier signal at rated current on
+table1, which on ipm48 (|H| 4.8 times larger, I_n 1.2 times) would be 0.05 V, within one grid
+step: consistent with its flat cliff. The constant term is 0.065 A of signal on table1 and
+0.09-0.11 A on ipm48 (3-5 sigma_i): the same order but not one number, so each drive takes
+its own measured V_0.
+The floor is the last limit before vh_max, after every policy: whatever an actor (float, the
+integer export, or the C one, which differs from the float actor by at most the export's
+fixed_vs_float.bound_V) or an external agent commands, V_h >= V_floor holds on every slow task
+(and V_floor <= vh_max: init refuses floor_v0 + floor_vi > vh_max, as CtrlPars does). The
+actor's C-vs-float bound therefore needs no room in the floor: it moves V_h only above it. An
+actor is trained under the clip, so the floor travels in its contract (sim/actor_contract.py).
 All voltages Q10 V; |i_q| in Q10 A; |w| in BAPT.
 """
 
@@ -58,6 +97,8 @@ vh_cfg_t = np.dtype(
         ("cmd_mode", np.int32),  # CMD_DELTA or CMD_TARGET (EXTERNAL and ACTOR commands)
         ("cmd_center", np.int32),  # Q10 V: target V_h of a zero command (mode TARGET)
         ("cmd_slew", np.int32),  # Q10 V per slow task: largest |dV_h| to the target, > 0
+        ("floor_v0", np.int32),  # Q10 V: the floor at zero current, >= 0
+        ("floor_vi", np.int32),  # Q10 V: the floor's rise at rated |i_q|, >= 0, v0 + vi <= vh_max
     ],
     align=True,
 )
@@ -74,9 +115,9 @@ _jit = numba.njit(cache=True, nogil=True)
 
 @_jit
 def init(s, c) -> np.int64:
-    """V_h = clip(vh_fixed); return status.ERR_VH if the policy or the limits are invalid,
-    else status.OK."""
-    s.vh = min(max(c.vh_fixed, c.vh_min), c.vh_max)
+    """V_h = clip(vh_fixed, floor_vh(c, 0), vh_max); return status.ERR_VH if the policy or the
+    limits are invalid, else status.OK."""
+    s.vh = min(max(np.int64(c.vh_fixed), floor_vh(c, 0)), np.int64(c.vh_max))
     if c.policy < FIXED or c.policy > ACTOR:
         return np.int64(ERR_VH)
     if c.actor_shift < 0 or c.actor_shift > ACTOR_SHIFT_MAX:
@@ -84,6 +125,10 @@ def init(s, c) -> np.int64:
     if c.vh_min <= 0 or c.vh_max < c.vh_min:
         return np.int64(ERR_VH)
     if c.k_i < 0 or c.k_w < 0:
+        return np.int64(ERR_VH)
+    if c.floor_v0 < 0 or c.floor_vi < 0:
+        return np.int64(ERR_VH)
+    if np.int64(c.floor_v0) + np.int64(c.floor_vi) > np.int64(c.vh_max):
         return np.int64(ERR_VH)
     if c.cmd_mode != CMD_DELTA and (c.cmd_mode != CMD_TARGET or c.cmd_slew <= 0):
         return np.int64(ERR_VH)
@@ -100,6 +145,21 @@ def command_dvh(s, c, cmd) -> np.int64:
 
 
 @_jit
+def current_fraction(c, i_q) -> np.int64:
+    """min(|i_q| / I_n, 1) in Q20 from i_q (Q10 A): (|i_q| k_i) >> 20, k_i = 2^30 / I_n."""
+    one = np.int64(1) << np.int64(20)
+    return min(rshift_round(abs(np.int64(i_q)) * np.int64(c.k_i), 20), one)
+
+
+@_jit
+def floor_vh(c, i_q) -> np.int64:
+    """The lowest V_h allowed (Q10 V) at i_q (Q10 A): max(vh_min, floor_v0 + (floor_vi fi) >> 20),
+    fi = current_fraction(c, i_q) (Q20)."""
+    f = np.int64(c.floor_v0) + rshift_round(np.int64(c.floor_vi) * current_fraction(c, i_q), 20)
+    return max(np.int64(c.vh_min), f)
+
+
+@_jit
 def target_dvh(s, c, i_q, w, vh_cmd) -> np.int64:
     """dV_h (Q10 V) of the configured policy from |i_q| (Q10 A) and |w| (BAPT) or the
     external command vh_cmd (Q10 V, through command_dvh)."""
@@ -107,10 +167,9 @@ def target_dvh(s, c, i_q, w, vh_cmd) -> np.int64:
         return command_dvh(s, c, vh_cmd)
     if c.policy == FIXED:
         return np.int64(c.vh_fixed) - np.int64(s.vh)
-    one = np.int64(1) << np.int64(20)
-    fi = min(rshift_round(abs(np.int64(i_q)) * np.int64(c.k_i), 20), one)
-    target = np.int64(c.va) + rshift_round(np.int64(c.vi) * fi, 20)
+    target = np.int64(c.va) + rshift_round(np.int64(c.vi) * current_fraction(c, i_q), 20)
     if c.policy == HEURISTIC:
+        one = np.int64(1) << np.int64(20)
         fw = min(rshift_round(abs(np.int64(w)) * np.int64(c.k_w), 20), one)
         target -= rshift_round(np.int64(c.vw) * fw, 20)
     return target - np.int64(s.vh)
@@ -123,9 +182,10 @@ def actor_cmd(c, y) -> np.int64:
 
 
 @_jit
-def step(s, c, dvh) -> np.int64:
-    """V_h = clip(V_h + dvh, vh_min, vh_max); returns the new V_h (Q10 V)."""
+def step(s, c, dvh, i_q) -> np.int64:
+    """V_h = clip(V_h + dvh, floor_vh(c, i_q), vh_max) (dvh Q10 V, i_q the block-mean q current,
+    Q10 A); returns the new V_h (Q10 V)."""
     v = np.int64(s.vh) + np.int64(dvh)
-    v = min(max(v, np.int64(c.vh_min)), np.int64(c.vh_max))
+    v = min(max(v, floor_vh(c, i_q)), np.int64(c.vh_max))
     s.vh = v
     return v
