@@ -25,11 +25,13 @@ The floor (``floor_vh``), a margin from the lock-loss cliff, for every policy:
 V_floor = floor_v0 + floor_vi min(|i_q| / I_n, 1), |i_q| the slow task's block mean (CtrlPars
 vh_floor_v0, vh_floor_vi; both 0, the default, leave vh_min alone: the law as without a floor).
 Why this form: the demodulator's signal is the q current the carrier draws along the wrong
-axis, V_h (L_q - L_d) / (2 w_h L_d L_q) sin(2 theta_err) (ctrl_pars.carrier_transfer: 0.055 A/V
-on table1, 0.263 A/V on ipm48), against two disturbances: the current-sensor noise and ADC
-quantization (sigma_i = 0.02 A, LSB 0.049 A; independent of the operating point) and what the
-load current puts into the carrier band (the current loop's and the speed loop's response to
-the angle noise, the i_q ripple through the notch: in proportion to |i_q|). For a fixed
+axis, V_h (L_q - L_d) / (2 w_h L_d L_q) sin(2 theta_err) (0.037 A/V on table1); as the
+demodulator sees it (the tick-to-tick difference, the hold and the sensor filter included:
+ctrl_pars.carrier_transfer) |H| = 0.055 A/V on table1, 0.263 A/V on ipm48. Against it two
+disturbances: the current-sensor noise and ADC quantization (sigma_i = 0.02 A, LSB 0.049 A;
+independent of the operating point) and what the load current puts into the carrier band (the
+current loop's and the speed loop's response to the angle noise, the i_q ripple through the
+notch: in proportion to |i_q|). For a fixed
 signal-to-disturbance ratio the carrier needs V_h >= (a sigma + b |i_q|) / |H|: a constant plus
 a term linear in |i_q|. Speed adds nothing measurable below the handover (the cliff at 500 rpm
 is within one grid step of the one at 20-100 rpm), so there is no speed term.
@@ -53,12 +55,16 @@ table1, which on ipm48 (|H| 4.8 times larger, I_n 1.2 times) would be 0.05 V, wi
 step: consistent with its flat cliff. The constant term is 0.065 A of signal on table1 and
 0.09-0.11 A on ipm48 (3-5 sigma_i): the same order but not one number, so each drive takes
 its own measured V_0.
-The floor is the last limit before vh_max, after every policy: whatever an actor (float, the
-integer export, or the C one, which differs from the float actor by at most the export's
-fixed_vs_float.bound_V) or an external agent commands, V_h >= V_floor holds on every slow task
-(and V_floor <= vh_max: init refuses floor_v0 + floor_vi > vh_max, as CtrlPars does). The
-actor's C-vs-float bound therefore needs no room in the floor: it moves V_h only above it. An
-actor is trained under the clip, so the floor travels in its contract (sim/actor_contract.py).
+The floor is the last limit before vh_max, after every policy (a schedule's parameters can reach
+below the cliff as well as an actor can: heur_vi < 0, a fixed V_h under it; one clip for all
+keeps it one rule). It bounds V_h, the HFI amplitude; the handover still fades the applied
+carrier above the back-EMF band (ctrl.py vh_app), where the angle no longer comes from it.
+Whatever an actor (float, the integer export, or the C one, which differs from the float actor
+by at most the export's fixed_vs_float.bound_V) or an external agent commands, V_h >= V_floor
+holds on every slow task (and V_floor <= vh_max: init refuses floor_v0 + floor_vi > vh_max, as
+CtrlPars does). The actor's C-vs-float bound therefore needs no room in the floor: it moves V_h
+only above it. An actor is trained under the clip, so the floor travels in its contract
+(sim/actor_contract.py).
 All voltages Q10 V; |i_q| in Q10 A; |w| in BAPT.
 """
 
