@@ -330,6 +330,40 @@ def latency_failures(result: dict, budget_asked: bool) -> list[str]:
     return bad
 
 
+def deployed_section(done: dict, primary: str) -> list[str]:
+    """The report's sized-actor summary (only when the export was sized to a budget): the
+    deployed student's closed-loop J (as the sizing measured it: the integer actor in the
+    golden controller) against its teacher's and the evaluation's fixed 2 V J, and the sizing
+    table."""
+    sizing = done["export"]["runs"][primary]["manifest"].get("sizing")
+    if sizing is None:
+        return []
+    rows = sizing["table"]
+    chosen = next(r for r in rows if r.get("chosen"))
+    teacher = next(r for r in rows if r["teacher"])
+    fixed = done["evaluate"]["summary"]["fixed 2 V"]["mean_cost_J"][0]
+    name = "-".join(map(str, chosen["hidden"]))
+    j = chosen.get("mean_cost_J")
+    lines = [f"### Deployed actor: {name}, sized for {sizing['budget_us']:g} µs at "
+             f"{sizing['clock_mhz']:g} MHz", ""]  # fmt: skip
+    if j is None:
+        lines += [f"Chosen by cycles alone ({chosen['cycles']['central']:,} cycles): no cost "
+                  "was measured.", ""]  # fmt: skip
+    else:
+        ratio = j / teacher["mean_cost_J"]
+        lines += [
+            f"{name}: {chosen['cycles']['central']:,} cycles {sizing['band']} "
+            f"({chosen['us']:.1f} µs); closed-loop J {j:.4f} against its 64-64 teacher's "
+            f"{teacher['mean_cost_J']:.4f} ({ratio - 1:+.2%}; tolerance {sizing['tol']:.0%}) "
+            f"and the fixed 2 V baseline's {fixed:.4f} "
+            f"({'below' if j <= fixed else 'ABOVE'} it). J: {sizing['evaluation']}; the "
+            "fixed 2 V J from the evaluation above (the same scenarios and noise seeds).",
+            "",
+        ]
+    lines += [f"Candidates: [sizing.md](export/{primary}/sizing.md).", ""]
+    return lines
+
+
 def export_section(export: dict) -> list[str]:
     """The report's export summary: per run the model hash, the stated C-vs-float bound over
     the declared input range and what the box samples and calibration states measured, the
@@ -410,6 +444,7 @@ def _report(cfg: config_mod.RunConfig, out: Path, done: dict[str, dict], load: f
     lines += [f"![{f}](evaluate/{f})" for f in figs] + [""]
     lines += ["## Export", ""]
     lines += export_section(done["export"])
+    lines += deployed_section(done, primary_run(cfg))
     sil = done["sil"]
     lines += ["## Software in the loop (C firmware + Python plant)", ""]
     verdict = "identical on every tick, every output and state field"

@@ -212,3 +212,29 @@ def test_the_budget_flag_is_the_config_key():
     assert tree == {"pipeline": {"budget_us": 18.0}}
     assert config.load("quick", tree).pipeline.budget_us == 18.0
     assert cmd.overrides(parser.parse_args([])) == {}
+
+
+def _sized_done(j_student: float, j_teacher: float, j_fixed: float) -> dict:
+    row = {"hidden": [8, 8], "cycles": {"central": 900}, "us": 6.0, "teacher": False}
+    rows = [
+        {**row, "chosen": True, "mean_cost_J": j_student},
+        {**row, "hidden": [64, 64], "teacher": True, "mean_cost_J": j_teacher},
+    ]
+    sizing = {"table": rows, "budget_us": 18.0, "clock_mhz": 150.0, "band": "central",
+              "tol": 0.01, "evaluation": "quick suite"}  # fmt: skip
+    return {
+        "export": {"runs": {"pirl_s0": {"manifest": {"sizing": sizing}}}},
+        "evaluate": {"summary": {"fixed 2 V": {"mean_cost_J": [j_fixed, 0.0]}}},
+    }
+
+
+def test_the_report_states_the_deployed_actors_cost_against_its_teacher_and_fixed_2v() -> None:
+    """A sized export's report section gives the student's J relative to its teacher's and
+    says whether it is below the fixed 2 V baseline's; an unsized export has no section."""
+    text = "\n".join(pipeline.deployed_section(_sized_done(3.0, 2.97, 3.5), "pirl_s0"))
+    assert "+1.01%" in text and "(below it)" in text
+    text = "\n".join(pipeline.deployed_section(_sized_done(3.6, 3.6, 3.5), "pirl_s0"))
+    assert "+0.00%" in text and "(ABOVE it)" in text
+    unsized = _sized_done(3.0, 3.0, 3.0)
+    del unsized["export"]["runs"]["pirl_s0"]["manifest"]["sizing"]
+    assert pipeline.deployed_section(unsized, "pirl_s0") == []
