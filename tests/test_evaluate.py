@@ -108,6 +108,27 @@ def test_aggregate_has_every_policy_and_scenario(quick_results):
     assert "robust_R_pct" in fixed and "robust_noise_pct" in fixed
 
 
+def test_paired_comparisons_against_fixed_2v_and_the_reference(quick_results):
+    """Each policy against fixed 2 V and against the reference, over the nominal scenarios ×
+    the two seeds: the difference of the policies' mean cost J of Table 2's summary."""
+    from pirlhfi.train.report import comparisons, comparisons_csv, comparisons_markdown
+
+    ss, pols, res = quick_results
+    agg = evaluate.aggregate(res, ss, PARS.motor.T_n)
+    rows = comparisons(res, pols, ss, "vesc")
+    assert [(r["policy"], r["against"]) for r in rows] == [("vesc", "fixed 2 V"),
+                                                           ("fixed 2 V", "vesc")]  # fmt: skip
+    nominal = sum(s.group in ("steady", "dynamic") for s in ss.scenarios)
+    for r in rows:
+        ja, jb = (agg[r[k]]["summary"]["mean_cost_J"][0] for k in ("policy", "against"))
+        assert r["diff"] == pytest.approx(ja - jb) and r["ratio"] == pytest.approx(ja / jb - 1)
+        assert (r["n_scenarios"], r["n_seeds"]) == (nominal, 2)
+        assert r["ci"][0] < r["diff"] < r["ci"][1]
+    lo, hi = (100 * x for x in rows[0]["ci_ratio"])
+    assert f"[{lo:+.2f}, {hi:+.2f}] %" in comparisons_markdown(rows)
+    assert comparisons_csv(rows).splitlines()[0].startswith("policy,against,mean_J,")
+
+
 def test_evaluate_command_writes_the_report(tmp_path, capsys):
     out = tmp_path / "eval"
     code = main(["evaluate", "--quick", "--seeds", "1", "--no-progress",
@@ -124,8 +145,12 @@ def test_evaluate_command_writes_the_report(tmp_path, capsys):
         assert (out / f"{fig}.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert (out / "results.json").is_file()
     assert "wrote" in capsys.readouterr().out
+    paired_md = (out / "paired.md").read_text(encoding="utf-8")
+    assert "| heuristic | fixed 2 V |" in paired_md and "– (one seed)" in paired_md
 
 
 def test_evaluate_rejects_bad_input(tmp_path):
     assert main(["evaluate", "--policy", "bogus", "--out", str(tmp_path)]) == 2
     assert main(["evaluate", "--policy", "fixed", "--seeds", "0", "--out", str(tmp_path)]) == 2
+    bad_ref = ["--policy", "fixed", "--reference", "vesc", "--out", str(tmp_path)]
+    assert main(["evaluate", *bad_ref]) == 2

@@ -24,28 +24,61 @@ PARS, CTRL = SimPars(), CtrlPars()
 @pytest.fixture(scope="module")
 def result():
     o = headroom.HeadroomOptions(
-        grid=(1.0, 2.0, 3.0), seeds=(0,), quick=True, fit_episodes=2, fit_maxfev=6, policies=()
+        grid=(1.0, 2.0, 3.0),
+        seeds=(0, 1),
+        select_seeds=(2,),
+        quick=True,
+        fit_episodes=2,
+        fit_maxfev=6,
+        policies=(),
     )
     return headroom.headroom(PARS, CTRL, EnvConfig(n_steps=100), o, progress=False)
 
 
-def test_oracle_best_constant_and_headroom_are_consistent(result):
-    J = np.array(result["J"])  # (grid, scenario)
+def test_best_constant_and_oracle_are_picked_on_the_selection_seeds_and_scored_on_others(result):
+    J = np.array(result["J"])  # (grid, scenario), scoring seeds
+    J_sel = np.array(result["J_select"])  # selection seeds
+    cells = np.array(result["J_cells"])  # (grid, scenario, scoring seed)
     nom = np.array(result["nominal"])
-    means = J[:, nom].mean(axis=1)
-    assert result["best_constant_J"] == pytest.approx(means.min())
-    assert result["best_constant_V"] == result["grid_V"][int(np.argmin(means))]
-    # the oracle picks each scenario's own best constant, so it cannot lose to any one constant
-    assert result["oracle_J"] <= result["best_constant_J"] + 1e-12
-    for k, v in enumerate(result["oracle_V"]):
-        assert J[result["grid_V"].index(v), k] == J[:, k].min()
+    assert result["seeds"] == [0, 1] and result["select_seeds"] == [2]
+    np.testing.assert_allclose(cells.mean(axis=2), J, rtol=1e-12)
+    g = int(np.argmin(J_sel[:, nom].mean(axis=1)))
+    assert result["best_constant_V"] == result["grid_V"][g]
+    assert result["best_constant_J"] == pytest.approx(J[g, nom].mean())
+    pick = [result["grid_V"].index(v) for v in result["oracle_V"]]
+    assert pick == list(np.argmin(J_sel, axis=0))
+    assert pick != list(np.argmin(J, axis=0))  # the seeds disagree somewhere: a real check
+    oracle = J[pick, np.arange(J.shape[1])]
+    np.testing.assert_allclose(result["oracle_J_per_scenario"], oracle, rtol=1e-12)
+    assert result["oracle_J"] == pytest.approx(oracle[nom].mean())
     hr = (result["best_constant_J"] - result["oracle_J"]) / result["best_constant_J"]
-    assert result["headroom"] == pytest.approx(hr) and 0 <= hr < 1
-    assert result["fixed_2V_J"] == pytest.approx(means[1])
+    assert result["headroom"] == pytest.approx(hr)
+    assert result["fixed_2V_J"] == pytest.approx(J[1, nom].mean())
+    # in-sample, each scenario's minimum on the scoring seeds: never above the honest oracle
+    ss = result["same_seeds"]
+    assert ss["oracle_J"] == pytest.approx(J.min(axis=0)[nom].mean())
+    assert ss["oracle_J"] <= result["oracle_J"] + 1e-12
+    assert ss["best_constant_J"] == pytest.approx(J[:, nom].mean(axis=1).min())
+
+
+def test_rows_carry_paired_intervals_against_the_best_constant(result):
+    vs = result["vs_best_constant"]
+    assert set(vs) == {"per-scenario oracle", "tuned schedule", "fixed 2 V"}
+    for name, j in [("per-scenario oracle", result["oracle_J"]), ("fixed 2 V",
+                    result["fixed_2V_J"]), *result["laws_J"].items()]:  # fmt: skip
+        p = vs[name]
+        assert p["n_seeds"] == 2 and p["n_scenarios"] == sum(result["nominal"])
+        assert p["mean_b"] == pytest.approx(result["best_constant_J"])
+        assert p["ratio"] == pytest.approx(j / result["best_constant_J"] - 1)
+        assert p["ci_ratio"][0] <= p["ratio"] <= p["ci_ratio"][1]
+    md = headroom.markdown(result, "tiny")
+    assert "| 95 % interval | half-width | seeds for ±0.5 % |" in md
+    lo, hi = (100 * x for x in vs["per-scenario oracle"]["ci_ratio"])
+    assert f"[{lo:+.2f}, {hi:+.2f}] %" in md and "selection bias" in md
 
 
 def test_constant_costs_equal_independent_fixed_policy_runs(result):
-    """J of the 3 V column against a run of the fixed policy, and against the heuristic law
+    """J of the 3 V column (seed 0) against a run of the fixed policy, and against the heuristic law
     with V_i = V_w = 0 and V_a = 3 V (the same amplitude by another controller path)."""
     sset = scenarios.quick(PARS, CTRL)
     rp = EnvConfig().reward
@@ -54,7 +87,8 @@ def test_constant_costs_equal_independent_fixed_policy_runs(result):
                                              heur_vw=0.0))  # fmt: skip
     for p in (fixed, flat):
         rows = run_policy(p, sset, PARS, 0, rp, progress=False).rows
-        np.testing.assert_allclose([r["mean_cost_J"] for r in rows], result["J"][2], rtol=1e-12)
+        seed0 = np.array(result["J_cells"])[2, :, 0]
+        np.testing.assert_allclose([r["mean_cost_J"] for r in rows], seed0, rtol=1e-12)
 
 
 def test_schedule_fit_does_not_lose_to_its_start_on_the_fit_set(result):
@@ -71,7 +105,8 @@ def test_schedule_fit_does_not_lose_to_its_start_on_the_fit_set(result):
 @pytest.mark.parametrize(
     ("kw", "match"),
     [({"grid": (1.0,)}, "grid"), ({"grid": (1.0, float("nan"))}, "grid"), ({"seeds": ()}, "seed"),
-     ({"fit_episodes": 0}, "fit_episodes")],
+     ({"fit_episodes": 0}, "fit_episodes"), ({"select_seeds": ()}, "selection seed"),
+     ({"seeds": (0, 1), "select_seeds": (1, 2)}, "disjoint"), ({"fit_seed": 0}, "disjoint")],
 )  # fmt: skip
 def test_bad_options_are_named(kw, match):
     with pytest.raises(ParameterError, match=match):
@@ -86,6 +121,7 @@ def test_command_writes_json_markdown_and_figure(tmp_path, capsys):
     assert main([*args, "--no-progress"]) == 0
     r = json.loads((tmp_path / "hr" / "headroom.json").read_text())
     assert r["grid_V"] == [0.5, 2.25, 4.0]  # vh_min .. vh_max of the preset's controller
+    assert r["seeds"] == [0] and r["select_seeds"] == [1]
     md = (tmp_path / "hr" / "headroom.md").read_text()
     assert f"{100 * r['headroom']:.1f} %" in md and "Headroom" in capsys.readouterr().out
     assert (tmp_path / "hr" / "fig_headroom.png").stat().st_size > 10_000

@@ -17,6 +17,17 @@ configuration's reward) and the same noise seeds for every policy:
 The means run over the nominal scenarios (steady and dynamic: the set Table 2's mean cost J
 averages; the robustness twins are left out). headroom = (J_best constant − J_oracle) /
 J_best constant: the most a law of the operating point can gain over the simplest answer.
+
+**Selection and scoring on disjoint noise seeds.** The best constant and the oracle are a
+minimum over the grid; picked and scored on the same seeds, each minimum also picks the noise
+that happened to favour a constant, and its J is biased low (by the order of the seed-to-seed
+noise, which is of the order of the headroom). So both are *selected* on
+``HeadroomOptions.select_seeds`` and *scored* on ``HeadroomOptions.seeds`` (disjoint; the
+schedule is fitted on the training distribution with ``fit_seed``, also disjoint from the
+scoring seeds). Every row is compared with the best constant by a paired 95 % interval over
+the nominal scenarios × scoring seeds (train/paired.py). The old in-sample numbers (both
+picked on the scoring seeds) stay in the result as ``same_seeds``: their difference from the
+disjoint ones is the selection bias.
 """
 
 from __future__ import annotations
@@ -34,9 +45,10 @@ from pirlhfi.sim.params import SimPars
 from pirlhfi.train import reward as rw
 from pirlhfi.train.baselines import Policy
 from pirlhfi.train.evaluate import run_policy
+from pirlhfi.train.paired import paired
 from pirlhfi.train.training_set import training_set
 
-__all__ = ["HeadroomOptions", "constant_costs", "fit_schedule", "headroom", "markdown"]
+__all__ = ["HeadroomOptions", "constant_costs", "fit_schedule", "headroom", "markdown", "select"]
 
 GRID = tuple(float(v) for v in np.arange(0.5, 4.0 + 1e-9, 0.25))
 NOMINAL = ("steady", "dynamic")
@@ -47,7 +59,8 @@ class HeadroomOptions:
     """What the headroom analysis runs (see the module docstring)."""
 
     grid: tuple[float, ...] = GRID  # constant amplitudes, V
-    seeds: tuple[int, ...] = (0, 1)  # noise seeds of the evaluation
+    seeds: tuple[int, ...] = (0, 1)  # noise seeds every row is scored on
+    select_seeds: tuple[int, ...] = (2, 3)  # the best constant and oracle are picked on these
     quick: bool = False  # the quick scenario subset instead of the full suite
     fit_episodes: int = 64  # training-distribution episodes the schedule is fitted on
     fit_seed: int = 12345  # their seed (profiles and sensor noise)
@@ -57,8 +70,13 @@ class HeadroomOptions:
     def __post_init__(self) -> None:
         if len(self.grid) < 2 or any(not (math.isfinite(v) and v > 0) for v in self.grid):
             raise ParameterError(f"headroom: grid needs >= 2 positive amplitudes, got {self.grid}")
-        if not self.seeds:
-            raise ParameterError("headroom: need at least one seed")
+        if not self.seeds or not self.select_seeds:
+            raise ParameterError("headroom: need at least one seed and one selection seed")
+        if set(self.seeds) & {*self.select_seeds, self.fit_seed}:
+            raise ParameterError(
+                f"headroom: scoring seeds {self.seeds} must be disjoint from the selection seeds "
+                f"{self.select_seeds} and the fit seed {self.fit_seed}"
+            )
         if self.fit_episodes < 1 or self.fit_maxfev < 1:
             raise ParameterError("headroom: fit_episodes and fit_maxfev must be >= 1")
 
@@ -71,27 +89,41 @@ def _runs(policy: Policy, sset, pars, seeds, rp) -> list[list[dict]]:
     return [run_policy(policy, sset, pars, s, rp, progress=False).rows for s in seeds]
 
 
-def _mean_rows(runs: list[list[dict]], key: str) -> np.ndarray:
-    """Per scenario, the mean over the seeds of rows[key]."""
-    return np.mean([[row[key] for row in rows] for rows in runs], axis=0)
+def _cells(runs: list[list[dict]], key: str) -> np.ndarray:
+    """rows[key] per scenario and seed, (S, K)."""
+    return np.array([[row[key] for row in rows] for rows in runs]).T
 
 
 def constant_costs(
     pars: SimPars, ctrl: CtrlPars, rp: rw.RewardPars, sset, grid, seeds, progress: bool = True
 ) -> dict[str, np.ndarray]:
     """Per grid value and scenario (G, S), means over the seeds: mean_cost_J, its terms
-    (cost_theta, cost_torque, cost_loss), rms_pos_err_deg and lock_losses."""
+    (cost_theta, cost_torque, cost_loss), rms_pos_err_deg and lock_losses (summed); and
+    ``J_cells``, mean_cost_J per grid value, scenario and seed (G, S, K)."""
     from tqdm import tqdm
 
     keys = ("mean_cost_J", "cost_theta", "cost_torque", "cost_loss", "rms_pos_err_deg")
-    out = {k: [] for k in (*keys, "lock_losses")}
+    out = {k: [] for k in (*keys, "lock_losses", "J_cells")}
     for v in tqdm(grid, desc="constants", unit="V_h", disable=not progress):
         p = Policy(f"fixed {v:g} V", ctrl.with_changes(policy="fixed", vh_fixed=v))
         runs = _runs(p, sset, pars, seeds, rp)
         for k in keys:
-            out[k].append(_mean_rows(runs, k))
-        out["lock_losses"].append(np.sum([[r["lock_losses"] for r in rows] for rows in runs], 0))
+            out[k].append(_cells(runs, k).mean(axis=1))
+        out["lock_losses"].append(_cells(runs, "lock_losses").sum(axis=1))
+        out["J_cells"].append(_cells(runs, "mean_cost_J"))
     return {k: np.array(v) for k, v in out.items()}
+
+
+def select(J: np.ndarray, nominal: np.ndarray) -> tuple[int, np.ndarray]:
+    """From J (G, S) on the selection seeds: the best constant's grid index (least mean over
+    the nominal scenarios) and each scenario's best grid index (S,)."""
+    return int(np.argmin(J[:, nominal].mean(axis=1))), np.argmin(J, axis=0)
+
+
+def oracle_cells(J_cells: np.ndarray, oracle_g: np.ndarray) -> np.ndarray:
+    """The oracle's J per scenario and seed (S, K): scenario k's cells of constant oracle_g[k]
+    in J_cells (G, S, K)."""
+    return J_cells[oracle_g, np.arange(J_cells.shape[1])]
 
 
 def _schedule(ctrl: CtrlPars, x) -> CtrlPars:
@@ -151,28 +183,38 @@ def headroom(pars: SimPars, ctrl: CtrlPars, env, o: HeadroomOptions, progress: b
     nom = _nominal(sset)
     grid = np.array(o.grid)
     c = constant_costs(pars, ctrl, rp, sset, grid, o.seeds, progress)
-    J = c["mean_cost_J"]  # (G, S)
+    J, cells = c["mean_cost_J"], c["J_cells"]  # (G, S), (G, S, K) on the scoring seeds
+    J_sel = constant_costs(pars, ctrl, rp, sset, grid, o.select_seeds, progress)["mean_cost_J"]
     mean_J = J[:, nom].mean(axis=1)
-    g_best = int(np.argmin(mean_J))
-    oracle_g = np.argmin(J, axis=0)  # per scenario
-    J_oracle = float(np.mean(np.min(J, axis=0)[nom]))
+    g_best, oracle_g = select(J_sel, nom)
+    J_oracle_s = oracle_cells(cells, oracle_g).mean(axis=1)
     train_set = training_set(pars, ctrl, env, o.fit_episodes, o.fit_seed)
     fit = fit_schedule(pars, ctrl, rp, train_set, float(grid[g_best]), o.fit_seed,
                        o.fit_maxfev, progress)  # fmt: skip
     laws = {"tuned schedule": Policy("tuned schedule", fit.pop("ctrl"))}
     laws |= {name: train_policy(name, ctrl) for name in o.policies}
-    J_laws = {}
+    law_cells = {}
     for name, p in laws.items():
-        J_laws[name] = _mean_rows(_runs(p, sset, pars, o.seeds, rp), "mean_cost_J")
+        law_cells[name] = _cells(_runs(p, sset, pars, o.seeds, rp), "mean_cost_J")
     J_best = float(mean_J[g_best])
+    rows = {"per-scenario oracle": oracle_cells(cells, oracle_g), **law_cells}
+    g2 = np.flatnonzero(grid == 2.0)
+    if g2.size:
+        rows["fixed 2 V"] = cells[g2[0]]
+    vs_best = {k: paired(v[nom], cells[g_best][nom]) for k, v in rows.items()}
+    g_in, oracle_in = select(J, nom)  # picked on the scoring seeds themselves: biased low
+    J_oracle_in = float(np.min(J, axis=0)[nom].mean())
     return {
         "scenarios": sset.names,
         "nominal": nom.tolist(),
         "groups": [s.group for s in sset.scenarios],
         "seeds": list(o.seeds),
+        "select_seeds": list(o.select_seeds),
         "grid_V": grid.tolist(),
         "reward": {"hf": rp.hf, "w1": rp.w1, "w2": rp.w2, "w3": rp.w3},
         "J": J.tolist(),
+        "J_cells": cells.tolist(),
+        "J_select": J_sel.tolist(),
         "terms": {k: c[k].tolist() for k in ("cost_theta", "cost_torque", "cost_loss")},
         "rms_pos_err_deg": c["rms_pos_err_deg"].tolist(),
         "lock_losses": c["lock_losses"].tolist(),
@@ -180,55 +222,87 @@ def headroom(pars: SimPars, ctrl: CtrlPars, env, o: HeadroomOptions, progress: b
         "best_constant_V": float(grid[g_best]),
         "best_constant_J": J_best,
         "oracle_V": grid[oracle_g].tolist(),
-        "oracle_J_per_scenario": np.min(J, axis=0).tolist(),
-        "oracle_J": J_oracle,
-        "headroom": (J_best - J_oracle) / J_best,
+        "oracle_J_per_scenario": J_oracle_s.tolist(),
+        "oracle_J": float(J_oracle_s[nom].mean()),
+        "headroom": (J_best - float(J_oracle_s[nom].mean())) / J_best,
+        "same_seeds": {
+            "best_constant_V": float(grid[g_in]),
+            "best_constant_J": float(mean_J[g_in]),
+            "oracle_V": grid[oracle_in].tolist(),
+            "oracle_J": J_oracle_in,
+            "headroom": (float(mean_J[g_in]) - J_oracle_in) / float(mean_J[g_in]),
+        },
+        "vs_best_constant": vs_best,
         "schedule": fit,
-        "laws_J_per_scenario": {k: v.tolist() for k, v in J_laws.items()},
-        "laws_J": {k: float(np.mean(v[nom])) for k, v in J_laws.items()},
-        "fixed_2V_J": float(mean_J[np.argmin(np.abs(grid - 2.0))]) if 2.0 in grid else None,
+        "laws_J_per_scenario": {k: v.mean(axis=1).tolist() for k, v in law_cells.items()},
+        "laws_J_cells": {k: v.tolist() for k, v in law_cells.items()},
+        "laws_J": {k: float(np.mean(v[nom])) for k, v in law_cells.items()},
+        "fixed_2V_J": float(mean_J[g2[0]]) if g2.size else None,
         "fit_episodes": o.fit_episodes,
         "fit_seed": o.fit_seed,
         "quick": o.quick,
     }
 
 
+def _interval(p: dict) -> str:
+    """Table cells of a paired comparison (train/paired.py): the difference in %, its 95 %
+    interval, the half-width, the seeds a ±0.5 % half-width needs."""
+    if p["ci_ratio"] is None:
+        return f"{100 * p['ratio']:+.1f} % | – (one seed) | – | – |"
+    lo, hi = (100 * x for x in p["ci_ratio"])
+    need = "> 100,000" if p["seeds_needed"] is None else str(p["seeds_needed"])
+    return (f"{100 * p['ratio']:+.2f} % | [{lo:+.2f}, {hi:+.2f}] % "
+            f"| {100 * p['half_width_ratio']:.2f} % | {need} |")  # fmt: skip
+
+
 def markdown(r: dict, title: str) -> str:
-    """The result as Markdown: the summary table and J per scenario."""
+    """The result as Markdown: the summary table with the paired intervals against the best
+    constant, the in-sample (same-seed) numbers beside, and J per scenario."""
     jb = r["best_constant_J"]
-
-    def rel(j: float) -> str:
-        return f"{100 * (j / jb - 1):+.1f} %"
-
     s = r["schedule"]
+    vs = r["vs_best_constant"]
+    names = {
+        "per-scenario oracle": "per-scenario oracle (best constant of each scenario)",
+        "tuned schedule": (
+            f"tuned schedule (V_a {s['heur_va']:.2f} V, V_i {s['heur_vi']:+.2f} V, "
+            f"V_w {s['heur_vw']:+.2f} V; {s['evaluations']} fit evaluations)"
+        ),
+        "fixed 2 V": "fixed 2 V (the paper's baseline)",
+    }
+    nom = sum(r["nominal"])
+    subset = "the quick subset" if r["quick"] else "the full suite"
     lines = [
         f"# Headroom: {title}",
         "",
         f"Cost: reward mode `{r['reward']['hf']}` (w1 {r['reward']['w1']:g}, w2 "
-        f"{r['reward']['w2']:g}, w3 {r['reward']['w3']:g}); noise seeds {r['seeds']}; means over "
-        f"the {sum(r['nominal'])} nominal scenarios (steady + dynamic) of "
-        f"{'the quick subset' if r['quick'] else 'the full suite'}.",
+        f"{r['reward']['w2']:g}, w3 {r['reward']['w3']:g}); means over the {nom} nominal "
+        f"scenarios (steady + dynamic) of {subset}. The best constant and the oracle are "
+        f"picked on noise seeds {r['select_seeds']}, every row is scored on seeds {r['seeds']}. "
+        f"Differences from the best constant are paired over the {nom} scenarios × "
+        f"{len(r['seeds'])} seeds, with their 95 % interval (train/paired.py, stratified by "
+        "scenario) and the seeds a half-width of 0.5 % of J would need at the observed variance.",
         "",
-        "| policy | mean J | vs best constant |",
-        "|---|---|---|",
-        f"| per-scenario oracle (best constant of each scenario) | {r['oracle_J']:.4f} | "
-        f"{rel(r['oracle_J'])} |",
-        f"| best constant ({r['best_constant_V']:g} V) | {jb:.4f} | – |",
+        "| policy | mean J | vs best constant | 95 % interval | half-width | seeds for ±0.5 % |",
+        "|---|---|---|---|---|---|",
+        f"| {names['per-scenario oracle']} | {r['oracle_J']:.4f} | "
+        f"{_interval(vs['per-scenario oracle'])}",
+        f"| best constant ({r['best_constant_V']:g} V) | {jb:.4f} | – | – | – | – |",
     ]
     for name, j in r["laws_J"].items():
-        what = name
-        if name == "tuned schedule":
-            what = (
-                f"tuned schedule (V_a {s['heur_va']:.2f} V, V_i {s['heur_vi']:+.2f} V, "
-                f"V_w {s['heur_vw']:+.2f} V; {s['evaluations']} fit evaluations)"
-            )
-        lines.append(f"| {what} | {j:.4f} | {rel(j)} |")
+        lines.append(f"| {names.get(name, name)} | {j:.4f} | {_interval(vs[name])}")
     if r["fixed_2V_J"] is not None:
-        lines.append(f"| fixed 2 V (the paper's baseline) | {r['fixed_2V_J']:.4f} | "
-                     f"{rel(r['fixed_2V_J'])} |")  # fmt: skip
+        row = f"| {names['fixed 2 V']} | {r['fixed_2V_J']:.4f} | {_interval(vs['fixed 2 V'])}"
+        lines.append(row)
+    ss = r["same_seeds"]
+    bias = (ss["oracle_J"] - r["oracle_J"]) / jb
     lines += [
         "",
         f"**Headroom** (best constant − oracle) / best constant: **{100 * r['headroom']:.1f} %**.",
+        "",
+        f"Picked on the scoring seeds themselves (in-sample): best constant "
+        f"{ss['best_constant_V']:g} V, J {ss['best_constant_J']:.4f}; oracle J "
+        f"{ss['oracle_J']:.4f}; headroom {100 * ss['headroom']:.1f} %. The oracle's selection "
+        f"bias, (in-sample − disjoint) / best constant: {100 * bias:+.2f} %.",
         "",
         "| scenario | group | oracle V_h (V) | J oracle | J best constant | J tuned schedule |",
         "|---|---|---|---|---|---|",

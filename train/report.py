@@ -7,6 +7,9 @@ Files written into the output folder (atomically):
   robustness change of the position error (R_s +15 %, noise ×2); the per-scenario RMS errors.
   Ours are means over the evaluation seeds, "± std" when there are several.
 - ``table2.csv``, ``scenarios.csv`` (every policy × scenario × metric, mean and std).
+- ``paired.md``, ``paired.csv``: each policy's mean cost J against fixed 2 V and against the
+  chosen reference, paired over the nominal scenarios × seeds with its 95 % interval and the
+  seeds a half-width of 0.5 % of J would need (train/paired.py).
 - ``fig5_position_100rpm.png`` (true and estimated angle, and the error, at 100 rpm half load),
   ``fig6_torque_Rs15.png`` (torque at 100 rpm half load with R_s +15 %),
   ``fig7_improvement.png`` (change of error, ripple, loss against fixed 2 V, in %),
@@ -27,6 +30,7 @@ from pirlhfi.sim.atomic import write_atomic, write_text_atomic
 from pirlhfi.sim.metrics import RAD2DEG, phase_current_a, position_error, settle_index, spectrum
 from pirlhfi.sim.scenarios import ScenarioSet
 from pirlhfi.train.evaluate import LOADED_PU, PolicyResult
+from pirlhfi.train.paired import paired
 
 # The paper's Table 2 (RMS °e, ripple %, loss W, episodes, convergence s) and text claims.
 PAPER_TABLE2 = {
@@ -200,6 +204,73 @@ def scenarios_csv(agg: dict, policies: list, sset: ScenarioSet) -> str:
     return _csv_text(header, rows)
 
 
+def comparisons(
+    results: list[PolicyResult], policies: list, sset: ScenarioSet, reference: str | None
+) -> list[dict]:
+    """Each policy's mean cost J against fixed 2 V (the policy of that paper row, if run) and
+    against the policy named reference (None: fixed 2 V only, or the first policy without
+    it): train/paired.py's dict over the nominal scenarios × seeds, with "policy" and
+    "against" (policy names)."""
+    nominal = [k for k, s in enumerate(sset.scenarios) if s.group in ("steady", "dynamic")]
+    cells = {}
+    for r in sorted(results, key=lambda r: r.seed):
+        cells.setdefault(r.policy, []).append([r.rows[k]["mean_cost_J"] for k in nominal])
+    base = next((p.name for p in policies if p.paper == "fixed 2 V"), None)
+    refs = list(dict.fromkeys(n for n in (base, reference) if n is not None))
+    refs = refs or [policies[0].name]
+    out = []
+    for ref in refs:
+        for p in policies:
+            if p.name != ref:
+                c = paired(np.transpose(cells[p.name]), np.transpose(cells[ref]))
+                out.append({"policy": p.name, "against": ref, **c})
+    return out
+
+
+def comparisons_markdown(rows: list[dict]) -> str:
+    """paired.md: the comparisons table."""
+    lines = [
+        "# Paired differences of the mean cost J",
+        "",
+        "Each policy against the reference on the same cells (nominal scenarios × noise seeds): "
+        "the mean difference (negative: the policy costs less), its 95 % interval (paired by "
+        "cell, stratified by scenario: train/paired.py), the half-width as a share of the "
+        "reference's J and the seeds per scenario a half-width of 0.5 % would need at the "
+        "observed variance. An interval that contains 0 does not resolve the difference.",
+        "",
+        "| policy | against | J | J reference | difference | 95 % interval | half-width "
+        "| seeds for ±0.5 % |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        if r["ci_ratio"] is None:
+            ci, hw, need = "– (one seed)", "–", "–"
+        else:
+            ci = "[{:+.2f}, {:+.2f}] %".format(*(100 * x for x in r["ci_ratio"]))
+            hw = f"{100 * r['half_width_ratio']:.2f} %"
+            need = "> 100,000" if r["seeds_needed"] is None else str(r["seeds_needed"])
+        lines.append(
+            f"| {r['policy']} | {r['against']} | {r['mean_a']:.4f} | {r['mean_b']:.4f} "
+            f"| {100 * r['ratio']:+.2f} % | {ci} | {hw} | {need} |"
+        )
+    return "\n".join([*lines, ""])
+
+
+def comparisons_csv(rows: list[dict]) -> str:
+    """paired.csv: the comparisons, J in the cost's units, ratio columns as fractions."""
+    header = ["policy", "against", "mean_J", "mean_J_reference", "diff", "ratio", "ci_lo"]
+    header += ["ci_hi", "ci_ratio_lo", "ci_ratio_hi", "half_width_ratio", "df", "n_scenarios"]
+    header += ["n_seeds", "seeds_needed", "cells_needed"]
+    out = []
+    for r in rows:
+        ci, cr = r["ci"] or (None, None), r["ci_ratio"] or (None, None)
+        row = [r["policy"], r["against"], r["mean_a"], r["mean_b"], r["diff"], r["ratio"], *ci]
+        row += [*cr, r["half_width_ratio"], r["df"], r["n_scenarios"], r["n_seeds"]]
+        row += [r["seeds_needed"], r["cells_needed"]]
+        out.append(["" if v is None else v for v in row])
+    return _csv_text(header, out)
+
+
 def _save(fig, path: Path) -> None:
     write_atomic(path, lambda p: fig.savefig(p, format="png", dpi=110))
 
@@ -306,16 +377,21 @@ def write(
     sset: ScenarioSet,
     pars,
     meta: dict,
+    pairs: list[dict],
 ) -> list[str]:
-    """Write every report file into out; returns their names."""
+    """Write every report file into out (pairs: ``comparisons``); returns their names."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     write_text_atomic(out / "table2.md", table2_markdown(agg, policies, sset, meta))
     write_text_atomic(out / "table2.csv", table2_csv(agg, policies))
     write_text_atomic(out / "scenarios.csv", scenarios_csv(agg, policies, sset))
+    write_text_atomic(out / "paired.md", comparisons_markdown(pairs))
+    write_text_atomic(out / "paired.csv", comparisons_csv(pairs))
     return [
         "table2.md",
         "table2.csv",
         "scenarios.csv",
+        "paired.md",
+        "paired.csv",
         *figures(results, agg, policies, sset, pars, out),
     ]

@@ -29,20 +29,24 @@ def run_suite(
     meta: dict | None = None,
     progress: bool = True,
     rp: RewardPars | None = None,
+    reference: str | None = None,
 ) -> dict:
     """Evaluate the policies on the full suite (or the quick subset) with the noise seeds, and
-    write the report (table2.md/.csv, scenarios.csv, figures, results.json) into ``out``;
+    write the report (table2.md/.csv, scenarios.csv, paired.md/.csv, figures, results.json) into ``out``;
     ctrl: the controller tuning the scenario set is capped for (default CtrlPars()); rp: the
-    reward whose weights score mean_cost_J (default RewardPars(), as in training by default).
-    Returns results.json's dict."""
+    reward whose weights score mean_cost_J (default RewardPars(), as in training by default);
+    reference: the policy name every policy is also compared with (report.comparisons:
+    paired.md/.csv, results.json "paired"; fixed 2 V always when it runs). Returns
+    results.json's dict."""
     sset = scenarios.quick(pars, ctrl) if quick else scenarios.full(pars, ctrl)
     results = evaluate(policies, sset, pars, seeds, rp, progress=progress)
     agg = aggregate(results, sset, pars.motor.T_n)
     out = Path(out)
     meta = {**(meta or {}), "seeds": seeds, "quick": bool(quick), "pars": asdict(pars)}
     meta["policies"] = [p.name for p in policies]
-    files = report.write(out, results, agg, policies, sset, pars, meta)
-    raw = {"meta": meta, "summary": {k: v["summary"] for k, v in agg.items()}}
+    pairs = report.comparisons(results, policies, sset, reference)
+    files = report.write(out, results, agg, policies, sset, pars, meta, pairs)
+    raw = {"meta": meta, "summary": {k: v["summary"] for k, v in agg.items()}, "paired": pairs}
     raw["rows"] = [row for r in results for row in r.rows]
     raw["files"] = [*files, "results.json"]
     return write_result_json(out / "results.json", raw, "training", indent=1)

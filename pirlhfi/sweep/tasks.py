@@ -90,6 +90,7 @@ def _baselines_body(spec: SweepSpec, preset: str, out: Path) -> dict:
             grid = np.unique(np.round([*np.linspace(lo, hi, e.headroom_points), *e.fixed], 6))
             opts = headroom.HeadroomOptions(
                 grid=tuple(float(v) for v in grid), seeds=tuple(range(e.seeds)),
+                select_seeds=tuple(range(e.seeds, 2 * e.seeds)),
                 quick=e.quick, fit_episodes=e.headroom_fit_episodes,
                 fit_maxfev=e.headroom_fit_evals,
             )  # fmt: skip
