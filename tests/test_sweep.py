@@ -120,6 +120,11 @@ def test_the_sweep_writes_runs_baselines_and_a_summary(reference: Path) -> None:
     )
     table = (reference / "tables/quick/table2.md").read_text(encoding="utf-8")
     assert "| fixed 2 V |" in table and "| PIRL s1 embedded |" in table
+    pairs = (reference / "tables/quick/paired.md").read_text(encoding="utf-8")
+    hr = json.loads((reference / "baselines/quick/headroom.json").read_text())
+    best = f"best constant {hr['best_constant_V']:g} V"
+    assert "| PIRL s1 embedded | fixed 2 V |" in pairs
+    assert f"| PIRL s1 embedded | {best} |" in pairs  # the headroom's cells, the same seeds
     for name in ("summary.md", "summary.csv", "summary.png", "sweep.toml"):
         assert (reference / name).is_file(), name
 

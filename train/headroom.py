@@ -27,7 +27,8 @@ schedule is fitted on the training distribution with ``fit_seed``, also disjoint
 scoring seeds). Every row is compared with the best constant by a paired 95 % interval over
 the nominal scenarios × scoring seeds (train/paired.py). The old in-sample numbers (both
 picked on the scoring seeds) stay in the result as ``same_seeds``: their difference from the
-disjoint ones is the selection bias.
+disjoint ones is the selection bias. Few selection seeds pick noisily (an honestly scored but
+worse best constant, a larger headroom): pick on as many seeds as are scored.
 """
 
 from __future__ import annotations
@@ -48,7 +49,8 @@ from pirlhfi.train.evaluate import run_policy
 from pirlhfi.train.paired import paired
 from pirlhfi.train.training_set import training_set
 
-__all__ = ["HeadroomOptions", "constant_costs", "fit_schedule", "headroom", "markdown", "select"]
+__all__ = ["HeadroomOptions", "constant_costs", "fit_schedule", "headroom", "markdown"]
+__all__ += ["oracle_cells", "select"]
 
 GRID = tuple(float(v) for v in np.arange(0.5, 4.0 + 1e-9, 0.25))
 NOMINAL = ("steady", "dynamic")

@@ -1,6 +1,7 @@
 """The sweep's report from its summary (aggregate.summarize): summary.md, summary.csv,
 summary.png (mean cost J ± std per group beside the baselines) and each preset's Table 2
-(tables/<preset>/).
+(tables/<preset>/, with paired.md/.csv: every policy against fixed 2 V and the headroom's best
+constant, paired over the nominal scenarios × noise seeds with 95 % intervals).
 """
 
 from __future__ import annotations
@@ -37,8 +38,9 @@ def write_report(spec: SweepSpec, out: Path, summary: dict) -> None:
 
 def _table2(spec: SweepSpec, out: Path, preset: str) -> str:
     """tables/<preset>/table2.md/.csv: the report's Table 2 layout over the preset's baselines
-    and every finished run's evaluated actors (from their results.json rows). Returns the
-    folder, relative to out."""
+    and every finished run's evaluated actors (from their results.json rows); paired.md/.csv:
+    each against fixed 2 V and against the headroom's best constant (its J_cells, when it was
+    scored on the evaluation's seeds). Returns the folder, relative to out."""
     from pirlhfi.sim import scenarios
     from pirlhfi.train import report
     from pirlhfi.train.baselines import ALGO_LABEL, PAPER_ROW, Policy
@@ -90,7 +92,18 @@ def _table2(spec: SweepSpec, out: Path, preset: str) -> str:
     folder = out / "tables" / spec.label(preset)
     write_text_atomic(folder / "table2.md", report.table2_markdown(agg, policies, sset, meta))
     write_text_atomic(folder / "table2.csv", report.table2_csv(agg, policies))
-    # the provenance of the two tables beside it
+    hr = read_json(baseline_folder(out, spec, preset) / "headroom.json")
+    reference, best = None, []
+    if hr and "J_cells" in hr and hr["seeds"] == meta["seeds"] and hr["scenarios"] == sset.names:
+        reference = f"best constant {hr['best_constant_V']:g} V"
+        cells = np.array(hr["J_cells"][hr["grid_V"].index(hr["best_constant_V"])])  # (S, K)
+        for seed, col in zip(hr["seeds"], cells.T, strict=True):
+            best.append(PolicyResult(reference, seed, [{"mean_cost_J": j} for j in col]))
+    ref_policy = [Policy(reference, cfg.ctrl)] if best else []
+    pairs = report.comparisons([*results, *best], [*policies, *ref_policy], sset, reference)
+    write_text_atomic(folder / "paired.md", report.comparisons_markdown(pairs))
+    write_text_atomic(folder / "paired.csv", report.comparisons_csv(pairs))
+    # the provenance of the tables beside it
     meta_json = {"meta": meta, "policies": [p.name for p in policies]}
     write_result_json(folder / "table2.json", meta_json, "pipeline")
     return str(folder.relative_to(out) / "table2.md")
