@@ -54,8 +54,15 @@ class CtrlPars:
     tl_max_pu: float = 3.0  # |T_L_hat| clamp, per unit of T_n
     iq_filt_shift: int = 4  # i_q* smoothing per tick, 2^-shift (tau ~ 1.5 ms at 4): a step in
     # i_q* would put 1.2 kHz content into i_q that the demodulator takes for an angle error
-    tl_ff: bool = False  # add T_L_hat / K_t to i_q*: faster load rejection, but it feeds the
-    # observer noise into the torque (6x the i_q noise at the default noise); off by default
+    tl_ff: bool = True  # add T_L_hat / K_t, low-passed, to i_q* (the speed integrator's gain
+    # then TL_FF_KI_SHARE of its own, no start-up load hold): an overhauling load step gets its
+    # torque from the load observer, not from the slow speed integrator (measured on table1 at
+    # 500 rpm, a 0 -> -0.8 T_n step: the overshoot 593 -> 477 rpm; +0.8 -> -0.8 T_n: held at
+    # 1,440 rpm, a runaway without); the price is the observer noise it feeds into the torque
+    tl_ff_shift: int = 2  # that low-pass per slow task, 2^-shift (0..15; time constant 3.5 ms at
+    # 2, about 2^shift ms above; 0: T_L_hat as it is). 2: the i_q noise at 100 rpm half load
+    # 2.2-2.5 A RMS against 3.3 A unfiltered and 1.4 A without the feed-forward; 3 lets 1.9 A
+    # through but keeps only a 1.18x smaller overshoot (2: 1.24x) (fw_ref/ctrl.py tl_feedforward)
     actor_out_lsb: float = ACTOR_OUT_LSB  # V per LSB of the embedded actor's output (the export's
     # out_lsb): 2^-(Q_V + k), k = 0..20, so the controller converts it by a right shift of k
     # -- start-up, lock loss, back-EMF handover (fw_ref/startup.py, lockloss.py, emf.py,
@@ -162,6 +169,13 @@ class CtrlPars:
                 raise ParameterError(f"ctrl.{name}: must be > 0, got {getattr(self, name)}")
         if not 0 <= self.iq_filt_shift <= 15:
             raise ParameterError(f"ctrl.iq_filt_shift: must be in 0..15, got {self.iq_filt_shift}")
+        if not (isinstance(self.tl_ff, bool) and isinstance(self.tl_ff_shift, int)):
+            raise ParameterError("ctrl.tl_ff/tl_ff_shift: need true or false and an integer")
+        if not 0 <= self.tl_ff_shift <= 15:
+            raise ParameterError(
+                f"ctrl.tl_ff_shift: must be in 0..15 (the load feed-forward's low-pass, 2^-shift"
+                f" per slow task), got {self.tl_ff_shift}"
+            )
         actor_shift(self.actor_out_lsb)
         for name in ("startup", "lock_recovery", "handover"):
             if not isinstance(getattr(self, name), bool):
@@ -249,13 +263,14 @@ class CtrlPars:
         return replace(self, **kw)
 
 
-PAPER_OFF = ("startup", "lock_recovery", "handover", "fault")  # what the paper's controller has not
+PAPER_OFF = ("startup", "lock_recovery", "handover", "fault", "tl_ff")  # not in the paper's
 
 
 def paper_setup(cp: CtrlPars) -> CtrlPars:
     """cp with the paper's controller setup (3.4): no start-up pulses (a known start angle),
     no lock-loss recovery, no back-EMF handover (the HF carrier steers at every speed), no
-    fault reaction. The pipeline presets (pirlhfi/presets/) pin the same four fields off."""
+    fault reaction, no load feed-forward. The pipeline presets (pirlhfi/presets/) pin the same
+    five fields off."""
     return cp.with_changes(**dict.fromkeys(PAPER_OFF, False))
 
 
@@ -322,6 +337,8 @@ def build_cfg(cp: CtrlPars, pars: SimPars, n: int = 1) -> np.ndarray:
     w_s = 2.0 * math.pi * cp.speed_bw_hz
     kp_w = w_s * m.J / (m.n_p * k_torque)  # A per rad/s
     ki_w = kp_w * w_s / 4.0  # A per rad/s per s
+    if cp.tl_ff:  # the load estimate carries the load: the integrator only its model error
+        ki_w *= TL_FF_KI_SHARE
     T_slow = t.n_slow * T_s
     i_max = cp.i_max_pu * i_n
     c["w_pi"]["kp"] = _q(kp_w * 2**Q_I / bapt * 2.0**24, "w_pi.kp")
@@ -388,6 +405,7 @@ def build_cfg(cp: CtrlPars, pars: SimPars, n: int = 1) -> np.ndarray:
     c["k_t"] = _q(k_torque * 2.0**16, "k_t")
     c["k_rel"] = _q(1.5 * m.n_p * (m.L_d - m.L_q) * 2.0**24, "k_rel")
     c["k_tl_iq"] = _q(2.0**16 / k_torque, "k_tl_iq") if cp.tl_ff else 0
+    c["tl_ff_shift"] = cp.tl_ff_shift
     c["iq_filt_shift"] = cp.iq_filt_shift
     c["k_adv"] = _q((inv.delay_periods + 0.5) * 256.0, "k_adv")
     c["k_obs_w"] = _q(speed_lsb(T_s) * 2.0**6 * 2.0**30, "k_obs_w")
@@ -418,6 +436,11 @@ def square_transfer(pars: SimPars) -> float:
     return a_iir / (2.0 - a_iir) * abs(h(m.L_d) - h(m.L_q))
 
 
+TL_FF_KI_SHARE = 0.25  # the speed integrator's gain with the load feed-forward on (CtrlPars.tl_ff),
+# a share of its gain without: the integrator then only takes out the load estimate's model
+# error (K_t, friction, saturation), and during the estimate's lag after a load step it builds
+# 4x less torque that it must give back once the estimate arrives (the overshoot of the other
+# sign: 336 against 297 rpm after a 0 -> 0.5 T_n step at 259 rpm on table1)
 SU_GAP_TICKS = 3  # ticks of current control to zero after each start-up pulse pair
 LOCK_R_MARGIN = 0.2  # share of R_s the polarity check allows as R_s error (fw_ref/lockloss.py)
 ZETA_EMF_PLL = 1.0 / math.sqrt(2.0)  # damping of the EMF observer's PLL
@@ -430,7 +453,8 @@ def _startup_cfg(c: np.ndarray, cp: CtrlPars, pars: SimPars, bapt: float) -> Non
     T_s, T_slow = t.T_s, t.n_slow * t.T_s
     c["startup_on"] = int(cp.startup)
     c["k_tl_hold"] = _q(2.0**16 / (1.5 * m.n_p * m.psi_f), "k_tl_hold")
-    c["n_hold"] = _q(cp.su_hold_ms * 1e-3 / T_slow, "su_hold_ms")
+    # the load feed-forward (tl_ff) holds a load on the shaft after the pulses by itself
+    c["n_hold"] = 0 if cp.tl_ff else _q(cp.su_hold_ms * 1e-3 / T_slow, "su_hold_ms")
     su = c["su"]
     su["v_pulse"] = _q(cp.su_pulse_v * 2**Q_V, "su_pulse_v")
     su["n_on"] = max(1, _q(cp.su_pulse_pu * m.i_n * m.L_d / (cp.su_pulse_v * T_s), "su n_on"))

@@ -85,6 +85,7 @@ BAD_CFG = {  # field path, bad value, the status both inits must return
     "vh.vh_min": (0, 6),
     "n_slow": (0, 7),
     "svpwm.k_duty": (0, 7),
+    "tl_ff_shift": (16, 7),
 }
 
 

@@ -93,9 +93,9 @@ BLOCKS: dict[str, tuple[str, dict[str, int]]] = {
                                                                   "call": 1}),
     "fw_ctrl_form_obs": ("slow", {"mul64": 5, "rshift64": 7, "sat16": 6, "ldst": 12,
                                   "call": 1}),
-    "speed PI + load feed-forward": ("slow", {"mul64": 3, "rshift64": 3, "shift64v": 3,
-                                              "add64": 4, "cmp64": 6, "sat32": 1, "ldst": 6,
-                                              "call": 1}),
+    "speed PI + load feed-forward": ("slow", {"mul64": 3, "rshift64": 5, "shift64v": 3,
+                                              "add64": 6, "cmp64": 6, "sat32": 1, "ldst": 8,
+                                              "call": 2}),  # the feed-forward's low-pass
     "fw_vh_law_target_dvh, fw_vh_law_step": ("slow", {"mul64": 6, "rshift64": 6, "cmp64": 8, "add64": 4,
                                           "call": 5}),  # the floor: fraction, product, max
     "fw_demod_set_vh (1 / V_h)": ("slow", {"div32": 1, "alu32": 4, "call": 1}),

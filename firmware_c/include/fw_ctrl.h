@@ -79,7 +79,8 @@ typedef struct {
     int32_t k_psi;            /* psi_f per BAPT: w k_psi >> 24 = w psi_f in Q10 V */
     int32_t k_t;              /* 1.5 n_p psi_f, Q16 N·m/A (Q10 A -> Q10 N·m) */
     int32_t k_rel;            /* 1.5 n_p (L_d - L_q): (i_d i_q >> 10) k_rel >> 24, Q10 N·m */
-    int32_t k_tl_iq;          /* 1 / (1.5 n_p psi_f), Q16 (Q10 N·m -> Q10 A) */
+    int32_t k_tl_iq;          /* 1 / (1.5 n_p psi_f), Q16 (Q10 N·m -> Q10 A); 0: no load ff */
+    int32_t tl_ff_shift;      /* low-pass of T_L_hat per slow task: 2^-shift (0..15) */
     int32_t k_adv;            /* inverse-Park angle advance in ticks of w_hat, Q8 */
     int32_t k_obs_w;          /* BAPT -> obs Q6 rad/s, Q30 */
     int32_t iq_filt_shift;    /* per-tick low-pass of i_q* -> i_q_cmd: 2^-shift (0..15) */
@@ -103,6 +104,7 @@ typedef struct {
     int64_t acc_iq; /* block sum of i_q (notched), Q10 A */
     int64_t acc_w;  /* block sum of w_hat, BAPT */
     int64_t acc_te; /* block sum of T_e_hat, Q10 N·m */
+    int64_t tl_lp;  /* T_L_hat low-passed for the load feed-forward, Q26 N·m */
     fw_bpf_state_t bpf_d;
     fw_bpf_state_t bpf_q;
     fw_bpf_state_t bpf_h;
@@ -178,6 +180,11 @@ int32_t fw_ctrl_torque_estimate(const fw_ctrl_cfg_t *c, int64_t i_d, int64_t i_q
 
 /** The observation int16[6] from the block sums into out (no state change). */
 void fw_ctrl_form_obs(const fw_ctrl_state_t *s, const fw_ctrl_cfg_t *c, int16_t *out);
+
+/** The speed loop's load feed-forward (ctrl.tl_feedforward), Q10 A added to i_q*: T_L_hat
+ * low-passed per slow task, tl_lp += (T_L_hat 2^16 - tl_lp) 2^-tl_ff_shift (Q26 N·m), times
+ * k_tl_iq (1 / K_t, Q16; 0 when the feed-forward is off). */
+int64_t fw_ctrl_tl_feedforward(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t *restrict c);
 
 /** The 1 ms task: observation, speed PI -> i_q*, amplitude law, demodulator 1/V_h, handover
  * weight, lock-loss detector. */

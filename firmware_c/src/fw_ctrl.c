@@ -47,6 +47,7 @@ fw_status_t fw_ctrl_init(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t *restr
     st = fw_ctrl_first(st, fw_vh_law_init(&s->vh, &c->vh));
     bad = c->n_slow < 1 || c->adc_gain <= 0 || c->k_avg <= 0 || c->v_lim <= 0;
     bad = bad || c->iq_filt_shift < 0 || c->iq_filt_shift > 15;
+    bad = bad || c->tl_ff_shift < 0 || c->tl_ff_shift > 15;
     bad = bad || c->svpwm.v_dc <= 0 || c->svpwm.k_duty <= 0;
     bad = bad || c->startup_on < 0 || c->startup_on > 1 || c->k_tl_hold < 0 || c->n_hold < 0;
     st = fw_ctrl_first(st, bad ? FW_ERR_CTRL : FW_OK);
@@ -69,6 +70,7 @@ fw_status_t fw_ctrl_init(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t *restr
     s->acc_iq = 0;
     s->acc_w = 0;
     s->acc_te = 0;
+    s->tl_lp = 0;
     s->i_alpha = 0;
     s->i_beta = 0;
     s->i_d = 0;
@@ -144,6 +146,7 @@ static void fw_ctrl_realign(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t *re
     s->obs.w = fw_sat32(w);
     s->obs.tl_acc = 0;
     s->obs.tl = 0;
+    s->tl_lp = 0;
     s->id_pi.integ = 0;
     s->iq_pi.integ = 0;
     s->w_pi.integ = 0;
@@ -180,6 +183,13 @@ static void fw_ctrl_load_hold(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t *
         integ = integ > low ? integ : low;
         s->w_pi.integ = integ < top ? integ : top;
     }
+}
+
+int64_t fw_ctrl_tl_feedforward(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t *restrict c)
+{
+    int64_t x = (int64_t)s->obs.tl * 65536; /* Q10 -> Q26 N·m */
+    s->tl_lp = s->tl_lp + fw_rshift_round(x - s->tl_lp, c->tl_ff_shift);
+    return fw_rshift_round(fw_rshift_round(s->tl_lp, 16) * c->k_tl_iq, 16);
 }
 
 /** Enter the safe state (ctrl._trip): mode FAULT, no current commands, no carrier. */
@@ -247,7 +257,7 @@ void fw_ctrl_slow_step(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t *restric
         s->iq_ref = 0;
     } else {
         iq = fw_pi_step(&s->w_pi, &c->w_pi, w_ref - w_avg);
-        iq += fw_rshift_round((int64_t)s->obs.tl * c->k_tl_iq, 16);
+        iq += fw_ctrl_tl_feedforward(s, c);
         if (s->hold > 0) {
             fw_ctrl_load_hold(s, c);
             iq += fw_rshift_round((int64_t)s->obs.tl * c->k_tl_hold, 16);

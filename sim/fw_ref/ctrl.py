@@ -14,7 +14,7 @@ update to the next tick's theta_hat, w_hat, T_L_hat.
 Slow task (first tick of every block of n_slow ticks, i.e. every 1 ms): the observation
 obs[6] = block means of [i_d, i_q, w_hat, T_e_hat] and the current T_L_hat and V_h, from the
 block that just ended (``form_obs``); speed PI on the block-mean w_hat -> i_q* (+ T_L_hat / K_t
-feed-forward), i_d* = 0; amplitude law V_h = clip(V_h + dV_h) with dV_h from the policy (an
+feed-forward, low-passed: tl_feedforward), i_d* = 0; amplitude law V_h = clip(V_h + dV_h) with dV_h from the policy (an
 external action is read from the input of this tick) and the 1/V_h update of the demodulator
 in use (the other one's gain keeps its init value).
 
@@ -130,7 +130,9 @@ ctrl_cfg_t = np.dtype(
         ("k_psi", np.int32),  # psi_f per BAPT: w * k_psi >> 24 = w psi_f in Q10 V
         ("k_t", np.int32),  # 1.5 n_p psi_f, Q16 N·m/A (Q10 A -> Q10 N·m)
         ("k_rel", np.int32),  # 1.5 n_p (L_d - L_q): (i_d i_q >> 10) * k_rel >> 24, Q10 N·m
-        ("k_tl_iq", np.int32),  # 1 / K_t = 1 / (1.5 n_p psi_f), Q16 (Q10 N·m -> Q10 A)
+        ("k_tl_iq", np.int32),  # 1 / K_t = 1 / (1.5 n_p psi_f), Q16 (Q10 N·m -> Q10 A); 0: no
+        # load feed-forward (tl_feedforward)
+        ("tl_ff_shift", np.int32),  # low-pass of T_L_hat per slow task: 2^-shift (0..15)
         ("k_adv", np.int32),  # angle advance in ticks of w_hat for the inverse Park, Q8 (1.5)
         ("k_obs_w", np.int32),  # BAPT -> obs Q6 rad/s, Q30
         ("iq_filt_shift", np.int32),  # per-tick low-pass of i_q* -> i_q_cmd: 2^-shift (0..15)
@@ -157,6 +159,7 @@ ctrl_state_t = np.dtype(
         ("acc_iq", np.int64),  # block sum of i_q (notched), Q10 A
         ("acc_w", np.int64),  # block sum of w_hat, BAPT
         ("acc_te", np.int64),  # block sum of T_e_hat, Q10 N·m
+        ("tl_lp", np.int64),  # T_L_hat low-passed for the load feed-forward, Q26 N·m
         ("bpf_d", bpf.bpf_state_t),
         ("bpf_q", bpf.bpf_state_t),
         ("bpf_h", bpf.bpf_state_t),
@@ -262,6 +265,7 @@ def init(s, c, actor) -> np.int64:
     st = _first(st, vh_law.init(s.vh, c.vh))
     bad = c.n_slow < 1 or c.adc_gain <= 0 or c.k_avg <= 0 or c.v_lim <= 0
     bad = bad or c.iq_filt_shift < 0 or c.iq_filt_shift > 15
+    bad = bad or c.tl_ff_shift < 0 or c.tl_ff_shift > 15
     bad = bad or c.svpwm.v_dc <= 0 or c.svpwm.k_duty <= 0
     bad = bad or c.startup_on < 0 or c.startup_on > 1 or c.k_tl_hold < 0 or c.n_hold < 0
     st = _first(st, status.ERR_CTRL if bad else status.OK)
@@ -282,6 +286,7 @@ def init(s, c, actor) -> np.int64:
     s.acc_iq = 0
     s.acc_w = 0
     s.acc_te = 0
+    s.tl_lp = 0
     s.i_alpha = 0
     s.i_beta = 0
     s.i_d = 0
@@ -370,7 +375,7 @@ def slow_step(s, c, actor, w_ref, vh_cmd) -> None:
         s.iq_ref = 0
     else:
         iq = pi.step(s.w_pi, c.w_pi, np.int64(w_ref) - w_avg)
-        iq += rshift_round(np.int64(s.obs.tl) * np.int64(c.k_tl_iq), 16)
+        iq += tl_feedforward(s, c)
         if s.hold > 0:
             _load_hold(s, c)
             iq += rshift_round(np.int64(s.obs.tl) * np.int64(c.k_tl_hold), 16)
@@ -403,6 +408,19 @@ def slow_step(s, c, actor, w_ref, vh_cmd) -> None:
             )
             if code != fault.NONE:
                 _trip(s)
+
+
+@_jit
+def tl_feedforward(s, c) -> np.int64:
+    """The speed loop's load feed-forward (CtrlPars.tl_ff), Q10 A added to i_q*: T_L_hat
+    low-passed by a first-order IIR per slow task, tl_lp += (T_L_hat 2^16 - tl_lp) 2^-tl_ff_shift
+    (Q26 N·m; time constant about 2^shift slow tasks), times 1 / K_t (k_tl_iq, 0 when off).
+    The low-pass takes out the observer noise T_L_hat carries (it follows the HF angle error
+    at the observer's bandwidth); an overhauling load step still gets its torque long before
+    the speed PI's integrator builds it."""
+    x = np.int64(s.obs.tl) << np.int64(16)
+    s.tl_lp = s.tl_lp + rshift_round(x - s.tl_lp, c.tl_ff_shift)
+    return rshift_round(rshift_round(s.tl_lp, 16) * np.int64(c.k_tl_iq), 16)
 
 
 @_jit
@@ -495,8 +513,8 @@ def _supervise(s, c, acc_e, acc_vq, w_avg, iq_avg) -> None:
 
 @_jit
 def _realign(s, c, theta, w) -> None:
-    """The estimate jumps to (theta (binary angle), w (BAPT)): the observer's load estimate,
-    the current and speed integrators, i_q*, the filters and the demodulator restart from zero
+    """The estimate jumps to (theta (binary angle), w (BAPT)): the observer's load estimate
+    (and its low-pass), the current and speed integrators, i_q*, the filters and the demodulator restart from zero
     (they hold the old frame); V_h, the carrier, the handover weight and the EMF observer stay.
     The measured d, q currents of this tick are turned into the new frame."""
     s.obs.theta = wrap_u32(theta)
@@ -504,6 +522,7 @@ def _realign(s, c, theta, w) -> None:
     s.obs.w = sat32(w)
     s.obs.tl_acc = 0
     s.obs.tl = 0
+    s.tl_lp = 0
     s.id_pi.integ = 0
     s.iq_pi.integ = 0
     s.w_pi.integ = 0
