@@ -113,6 +113,9 @@ class CtrlPars:
     fault_dis_ms: float = 50.0  # ms DISAGREE must hold; with lock_recovery on, the detector's
     # re-alignment comes first (20 ms would cut short its recovery of a loaded lock loss on the
     # range set); without it, a shorter count catches the disagreement before the angle is lost
+    fault_wrong_pu: float = 0.1  # ŵ beyond this (per unit w_base, 221 rpm on Table 1) on the
+    # side of zero opposite ω*, held fault_over_ms, is WRONG_WAY (fault.py: the drive runs
+    # against its reference; the range and start sets hold at most 47 rpm over 50 ms)
     fault_rest_pu: float = 0.02  # speed (per unit w_base) below which the rotor counts as at
     # rest in the safe state: the short-circuit current |i| of that speed is the threshold
     fault_rest_ms: float = 100.0  # ms at rest before a restart is allowed
@@ -240,6 +243,11 @@ class CtrlPars:
         if not 0.0 < self.fault_dis_deg < 180.0:
             raise ParameterError(
                 f"ctrl.fault_dis_deg: must be in (0, 180), got {self.fault_dis_deg}"
+            )
+        if not 0.0 < self.fault_wrong_pu < self.fault_w_max_pu:
+            raise ParameterError(
+                f"ctrl.fault_wrong_pu: must be in (0, fault_w_max_pu = {self.fault_w_max_pu}),"
+                f" got {self.fault_wrong_pu}"
             )
         if not 0.0 < self.fault_rest_pu < self.fault_excess_pu:
             raise ParameterError(
@@ -529,6 +537,7 @@ def _fault_cfg(c: np.ndarray, cp: CtrlPars, pars: SimPars, bapt: float) -> None:
     i_rest = short_circuit_current(pars, cp.fault_rest_pu * w_base)
     f["i_rest"] = max(1, _q(i_rest * 2**Q_I, "fault_rest_pu", 1, 1 << 20))
     f["n_rest"] = max(1, _q(cp.fault_rest_ms * 1e-3 / T_slow, "fault_rest_ms"))
+    f["w_wrong"] = max(1, _q(cp.fault_wrong_pu * w_base * bapt, "fault_wrong_pu"))
 
 
 def build_cfgs(cp: CtrlPars | Sequence[CtrlPars], pars: SimPars, n: int) -> np.ndarray:

@@ -1,8 +1,8 @@
 /*
- * fw_fault.h - fault supervisor: three trips to a latched safe state; Python twin:
+ * fw_fault.h - fault supervisor: four trips to a latched safe state; Python twin:
  * sim/fw_ref/fault.py (the specification; read its module docstring for the trips OVERSPEED,
- * LOCK_UNRECOVERED, DISAGREE, the choice of the safe state and the restart). Run once per slow
- * task by fw_ctrl_slow_step outside DETECT; s->code is the outputs' fault code.
+ * LOCK_UNRECOVERED, DISAGREE, WRONG_WAY, the choice of the safe state and the restart). Run once
+ * per slow task by fw_ctrl_slow_step outside DETECT; s->code is the outputs' fault code.
  */
 #ifndef FW_FAULT_H
 #define FW_FAULT_H
@@ -16,6 +16,7 @@
 #define FW_FAULT_OVERSPEED        1 /* |w_hat| above w_max, or above |w_ref| + w_excess */
 #define FW_FAULT_LOCK_UNRECOVERED 2 /* n_lock lock-loss actions, each within lock_gap */
 #define FW_FAULT_DISAGREE         3 /* HFI and EMF angles apart by more than dis_trip */
+#define FW_FAULT_WRONG_WAY        4 /* w_hat beyond w_wrong against the sign of w_ref */
 
 typedef struct {
     int32_t enabled;  /* 1: supervise; 0: never trip */
@@ -28,16 +29,18 @@ typedef struct {
     int32_t n_dis;    /* consecutive slow tasks of DISAGREE, >= 1 */
     int32_t i_rest;   /* |i| below which the rotor counts as at rest, Q10 A (1..2^20) */
     int32_t n_rest;   /* consecutive slow tasks at rest before a restart, >= 1 */
+    int32_t w_wrong;  /* w_hat beyond this against the sign of w_ref trips, BAPT (> 0) */
 } fw_fault_cfg_t;
 
 typedef struct {
-    int32_t code;   /* FW_FAULT_NONE, or the latched trip */
-    int32_t n_over; /* slow tasks the OVERSPEED condition has held */
-    int32_t n_dis;  /* slow tasks the DISAGREE condition has held */
-    int32_t n_lock; /* lock-loss actions in the current run */
-    int32_t since;  /* slow tasks since the last action (counted up to lock_gap + 1) */
-    int32_t events; /* the lock-loss event counter as last seen */
-    int32_t n_rest; /* slow tasks at rest in the safe state */
+    int32_t code;    /* FW_FAULT_NONE, or the latched trip */
+    int32_t n_over;  /* slow tasks the OVERSPEED condition has held */
+    int32_t n_dis;   /* slow tasks the DISAGREE condition has held */
+    int32_t n_lock;  /* lock-loss actions in the current run */
+    int32_t since;   /* slow tasks since the last action (counted up to lock_gap + 1) */
+    int32_t events;  /* the lock-loss event counter as last seen */
+    int32_t n_rest;  /* slow tasks at rest in the safe state */
+    int32_t n_wrong; /* slow tasks the WRONG_WAY condition has held */
 } fw_fault_state_t;
 
 /** Clear the fault and the counters; FW_ERR_FAULT if an enabled cfg is out of range. */

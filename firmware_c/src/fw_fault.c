@@ -14,6 +14,7 @@ fw_status_t fw_fault_init(fw_fault_state_t *s, const fw_fault_cfg_t *c)
     s->since = 0;
     s->events = 0;
     s->n_rest = 0;
+    s->n_wrong = 0;
     if (c->enabled != 0 && c->enabled != 1) {
         return FW_ERR_FAULT;
     }
@@ -21,6 +22,7 @@ fw_status_t fw_fault_init(fw_fault_state_t *s, const fw_fault_cfg_t *c)
     bad = bad || c->lock_gap < 0 || c->lock_gap >= (INT32_C(1) << 30);
     bad = bad || c->dis_trip <= 0 || c->n_dis < 1;
     bad = bad || c->i_rest <= 0 || c->i_rest > (INT32_C(1) << 20) || c->n_rest < 1;
+    bad = bad || c->w_wrong <= 0;
     if (c->enabled == 1 && bad) {
         return FW_ERR_FAULT;
     }
@@ -33,9 +35,12 @@ int32_t fw_fault_step(fw_fault_state_t *s, const fw_fault_cfg_t *c, int64_t w_ha
     int64_t w = w_hat < 0 ? -w_hat : w_hat;
     int64_t w_ref_abs = w_ref < 0 ? -w_ref : w_ref;
     int32_t over = w > c->w_max || w > w_ref_abs + c->w_excess;
+    int32_t wrong =
+        (w_ref > 0 && w_hat < -(int64_t)c->w_wrong) || (w_ref < 0 && w_hat > (int64_t)c->w_wrong);
     int32_t dis = 0;
     int32_t code = FW_FAULT_NONE;
     s->n_over = over ? s->n_over + 1 : 0;
+    s->n_wrong = wrong ? s->n_wrong + 1 : 0;
     if (events != s->events) {
         s->n_lock = (s->n_lock > 0 && s->since <= c->lock_gap) ? s->n_lock + 1 : 1;
         s->since = 0;
@@ -54,6 +59,8 @@ int32_t fw_fault_step(fw_fault_state_t *s, const fw_fault_cfg_t *c, int64_t w_ha
         code = FW_FAULT_LOCK_UNRECOVERED;
     } else if (s->n_dis >= c->n_dis) {
         code = FW_FAULT_DISAGREE;
+    } else if (s->n_wrong >= c->n_over) {
+        code = FW_FAULT_WRONG_WAY;
     }
     if (code != FW_FAULT_NONE) {
         s->code = code;

@@ -51,10 +51,10 @@ observer restarts from theta_hat, w_hat: in the blend its angle contradicted the
 the estimate is kept); ``lock.events`` counts them.
 
 Fault reaction (``fault``, when enabled): the slow task outside DETECT runs the supervisor
-(fault.py: OVERSPEED, LOCK_UNRECOVERED, DISAGREE); a trip latches mode FAULT, the safe state:
-the zero voltage vector (all duties 50 %) every tick, no current control, no carrier, the
-observers stopped; out.fault carries the code (0 while none). In FAULT the slow task only
-counts the slow tasks at rest (fault.rest, from the measured |i|); ``restart`` re-initializes
+(fault.py: OVERSPEED, LOCK_UNRECOVERED, DISAGREE, WRONG_WAY); a trip latches mode FAULT, the
+safe state: the zero voltage vector (all duties 50 %) every tick, no current control, no
+carrier, the observers stopped; out.fault carries the code (0 while none). In FAULT the slow
+task only counts the slow tasks at rest (fault.rest, from the measured |i|); ``restart`` re-initializes
 the controller once fault.restart_ok (see fault.py for the choice of the safe state). Disabled,
 the supervisor never runs and out.fault stays 0: every other output as without it.
 """

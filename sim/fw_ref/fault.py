@@ -1,4 +1,4 @@
-"""Fault supervisor: three trips to a latched safe state; C twin ``fw_fault.c``. Run once per
+"""Fault supervisor: four trips to a latched safe state; C twin ``fw_fault.c``. Run once per
 slow task (1 ms) by the controller (ctrl.slow_step, outside DETECT: the start-up pulses hold the
 estimate).
 
@@ -14,6 +14,18 @@ Trips, each on ``n_*`` consecutive slow tasks (the first to reach its count wins
   observer is released, the carrier is on). e_HFI is the demodulator's error (Q15 rad, ≈ θ_HFI
   − θ̂ times (1 − b): the carrier fades, its normalization does not), e_EMF = θ_EMF − θ̂ (Q15
   rad, saturated to ±1 rad), so d ≈ (1 − b) |θ_HFI − θ_EMF|.
+- WRONG_WAY: the block mean ŵ beyond w_wrong on the side of zero opposite the reference's
+  (ω* > 0 and ŵ < −w_wrong, or ω* < 0 and ŵ > w_wrong), counted like OVERSPEED (n_over): the
+  drive runs against its reference. OVERSPEED compares magnitudes and misses it: measured on
+  Table 1 with the controller's R_s 20-30 % above the plant's, the back-EMF observer's angle
+  ends ~37° e off under half load, the torque falls to the load's and the rotor turns at
+  −580 to −760 rpm against +700 rpm (|ŵ| below |ω*| + w_excess), with ŵ, the back-EMF and the
+  load estimate all consistent with that rotation, so the lock-loss detector sees nothing
+  wrong: POLARITY compares the estimate with its own back-EMF (same sign here), TORQUE sees
+  T_L_hat 11.5 N·m < 1.5 T_n. The one signal that contradicts is the reference: the speed PI
+  at its current limit toward ω* while ŵ stays on the other side of zero. (A start-up
+  roll-back, a reversal ramp and the provoked lock loss of the range set hold ŵ at most 47 rpm
+  on the wrong side over 50 ms on the four presets.)
 
 Safe state (ctrl.py, mode FAULT): the zero voltage vector, latched (all three duties at 50 %;
 a port may hold the three low-side switches on instead: the same zero vector without
@@ -55,8 +67,9 @@ NONE = 0  # fault code: no fault
 OVERSPEED = 1
 LOCK_UNRECOVERED = 2
 DISAGREE = 3
+WRONG_WAY = 4
 NAMES = {NONE: "none", OVERSPEED: "overspeed", LOCK_UNRECOVERED: "lock unrecovered"}
-NAMES |= {DISAGREE: "estimator disagreement"}
+NAMES |= {DISAGREE: "estimator disagreement", WRONG_WAY: "wrong way"}
 ONE = 1 << 15  # handover weight of the EMF angle alone (handover.ONE)
 
 fault_cfg_t = np.dtype(
@@ -71,6 +84,7 @@ fault_cfg_t = np.dtype(
         ("n_dis", np.int32),  # consecutive slow tasks of DISAGREE, >= 1
         ("i_rest", np.int32),  # |i| below which the rotor counts as at rest (safe state), Q10 A
         ("n_rest", np.int32),  # consecutive slow tasks at rest before a restart, >= 1
+        ("w_wrong", np.int32),  # ŵ beyond this against the reference's sign trips, BAPT (> 0)
     ],
     align=True,
 )
@@ -84,6 +98,7 @@ fault_state_t = np.dtype(
         ("since", np.int32),  # slow tasks since the last action (counted up to lock_gap + 1)
         ("events", np.int32),  # the lock-loss event counter as last seen
         ("n_rest", np.int32),  # slow tasks at rest in the safe state
+        ("n_wrong", np.int32),  # slow tasks the WRONG_WAY condition has held
     ],
     align=True,
 )
@@ -101,11 +116,12 @@ def init(s, c) -> np.int64:
     s.since = 0
     s.events = 0
     s.n_rest = 0
+    s.n_wrong = 0
     if c.enabled != 0 and c.enabled != 1:
         return np.int64(ERR_FAULT)
     bad = c.w_max <= 0 or c.w_excess <= 0 or c.n_over < 1 or c.n_lock < 1
     bad = bad or c.lock_gap < 0 or c.lock_gap >= (1 << 30) or c.dis_trip <= 0 or c.n_dis < 1
-    bad = bad or c.i_rest <= 0 or c.i_rest > (1 << 20) or c.n_rest < 1
+    bad = bad or c.i_rest <= 0 or c.i_rest > (1 << 20) or c.n_rest < 1 or c.w_wrong <= 0
     if c.enabled == 1 and bad:
         return np.int64(ERR_FAULT)
     return np.int64(OK)
@@ -116,10 +132,13 @@ def step(s, c, w_hat, w_ref, events, e_hfi, e_emf, weight) -> np.int64:
     """One slow task: w_hat the block mean of the speed estimate and w_ref the reference (BAPT),
     events the lock-loss detector's action counter, e_hfi the demodulator's error and e_emf =
     θ_EMF − θ̂ (Q15 rad), weight the handover weight (Q15); returns the trip (NONE, OVERSPEED,
-    LOCK_UNRECOVERED, DISAGREE), latched in s.code when not NONE."""
+    LOCK_UNRECOVERED, DISAGREE, WRONG_WAY), latched in s.code when not NONE."""
     w = abs(np.int64(w_hat))
     over = w > c.w_max or w > abs(np.int64(w_ref)) + np.int64(c.w_excess)
     s.n_over = s.n_over + 1 if over else 0
+    wr = np.int64(w_ref)
+    wrong = (wr > 0 and w_hat < -c.w_wrong) or (wr < 0 and w_hat > c.w_wrong)
+    s.n_wrong = s.n_wrong + 1 if wrong else 0
     if events != s.events:
         s.n_lock = s.n_lock + 1 if s.n_lock > 0 and s.since <= c.lock_gap else 1
         s.since = 0
@@ -138,6 +157,8 @@ def step(s, c, w_hat, w_ref, events, e_hfi, e_emf, weight) -> np.int64:
         code = LOCK_UNRECOVERED
     elif s.n_dis >= c.n_dis:
         code = DISAGREE
+    elif s.n_wrong >= c.n_over:
+        code = WRONG_WAY
     if code != NONE:
         s.code = code
         s.n_rest = 0
