@@ -54,15 +54,17 @@ class CtrlPars:
     tl_max_pu: float = 3.0  # |T_L_hat| clamp, per unit of T_n
     iq_filt_shift: int = 4  # i_q* smoothing per tick, 2^-shift (tau ~ 1.5 ms at 4): a step in
     # i_q* would put 1.2 kHz content into i_q that the demodulator takes for an angle error
-    tl_ff: bool = True  # add T_L_hat / K_t, low-passed, to i_q* (the speed integrator's gain
+    tl_ff: bool = False  # add T_L_hat / K_t, low-passed, to i_q* (the speed integrator's gain
     # then TL_FF_KI_SHARE of its own, no start-up load hold): an overhauling load step gets its
-    # torque from the load observer, not from the slow speed integrator (measured on table1 at
-    # 500 rpm, a 0 -> -0.8 T_n step: the overshoot 593 -> 477 rpm; +0.8 -> -0.8 T_n: held at
-    # 1,440 rpm, a runaway without); the price is the observer noise it feeds into the torque
+    # torque from the load observer (measured on table1 at 500 rpm, 0 -> -0.8 T_n: overshoot
+    # 593 -> 477 rpm; +0.8 -> -0.8 T_n: held at 1,440 rpm, a runaway without). Off by default:
+    # it feeds the observer noise into the torque (i_q noise at 100 rpm half load 1.4 -> 2.3 A
+    # RMS) and after the range set's provoked lock loss the speed rises to 123-183 rpm on the
+    # four presets against 53-63 rpm without (the reference is 50 rpm)
     tl_ff_shift: int = 2  # that low-pass per slow task, 2^-shift (0..15; time constant 3.5 ms at
     # 2, about 2^shift ms above; 0: T_L_hat as it is). 2: the i_q noise at 100 rpm half load
-    # 2.2-2.5 A RMS against 3.3 A unfiltered and 1.4 A without the feed-forward; 3 lets 1.9 A
-    # through but keeps only a 1.18x smaller overshoot (2: 1.24x) (fw_ref/ctrl.py tl_feedforward)
+    # 2.2-2.5 A RMS against 3.3 A unfiltered; 3 lets 1.9 A through but keeps only a 1.18x
+    # smaller overshoot (2: 1.24x) (fw_ref/ctrl.py tl_feedforward)
     actor_out_lsb: float = ACTOR_OUT_LSB  # V per LSB of the embedded actor's output (the export's
     # out_lsb): 2^-(Q_V + k), k = 0..20, so the controller converts it by a right shift of k
     # -- start-up, lock loss, back-EMF handover (fw_ref/startup.py, lockloss.py, emf.py,
@@ -113,9 +115,10 @@ class CtrlPars:
     fault_dis_ms: float = 50.0  # ms DISAGREE must hold; with lock_recovery on, the detector's
     # re-alignment comes first (20 ms would cut short its recovery of a loaded lock loss on the
     # range set); without it, a shorter count catches the disagreement before the angle is lost
-    fault_wrong_pu: float = 0.1  # ŵ beyond this (per unit w_base, 221 rpm on Table 1) on the
+    fault_wrong_pu: float = 0.2  # ŵ beyond this (per unit w_base, 441 rpm on Table 1) on the
     # side of zero opposite ω*, held fault_over_ms, is WRONG_WAY (fault.py: the drive runs
-    # against its reference; the range and start sets hold at most 47 rpm over 50 ms)
+    # against its reference). Not lower: a rated load step at 20-100 rpm, which the drive rides
+    # out, holds ŵ up to 313 rpm on the wrong side over 50 ms (the evaluation suite on table1)
     fault_rest_pu: float = 0.02  # speed (per unit w_base) below which the rotor counts as at
     # rest in the safe state: the short-circuit current |i| of that speed is the threshold
     fault_rest_ms: float = 100.0  # ms at rest before a restart is allowed
@@ -271,14 +274,13 @@ class CtrlPars:
         return replace(self, **kw)
 
 
-PAPER_OFF = ("startup", "lock_recovery", "handover", "fault", "tl_ff")  # not in the paper's
+PAPER_OFF = ("startup", "lock_recovery", "handover", "fault")  # what the paper's controller has not
 
 
 def paper_setup(cp: CtrlPars) -> CtrlPars:
     """cp with the paper's controller setup (3.4): no start-up pulses (a known start angle),
     no lock-loss recovery, no back-EMF handover (the HF carrier steers at every speed), no
-    fault reaction, no load feed-forward. The pipeline presets (pirlhfi/presets/) pin the same
-    five fields off."""
+    fault reaction. The pipeline presets (pirlhfi/presets/) pin the same four fields off."""
     return cp.with_changes(**dict.fromkeys(PAPER_OFF, False))
 
 

@@ -125,7 +125,8 @@ def test_c_block_identical(mod):
         assert bytes(ffi.buffer(ps)) == g.tobytes()
         if code != fault.NONE:
             assert fault.init(g, CFG) == lib.fw_fault_init(ps, pc) == status.OK
-    assert seen == {fault.NONE, fault.OVERSPEED, fault.LOCK_UNRECOVERED, fault.DISAGREE}
+    assert seen == {fault.NONE, fault.OVERSPEED, fault.LOCK_UNRECOVERED, fault.DISAGREE,
+                    fault.WRONG_WAY}  # fmt: skip
 
 
 def test_cfg_fields_validated_and_disabled_cfg_accepted():
@@ -165,7 +166,8 @@ RUNAWAY_LOADS = (1.0, 2.0, 3.0)  # N·m; seed 0: motor 2 runs away after the ups
 def test_runaway_ends_in_the_safe_state():
     """The paper's controller (no lock recovery, no handover) with its estimate turned by 180°
     at 50 rpm: on seed 0 the motor with 3 N·m runs away backwards (the speed loop's torque
-    acts the wrong way). With the fault reaction it trips OVERSPEED, the zero vector is applied
+    acts the wrong way). With the fault reaction it trips WRONG_WAY (backwards against the
+    +50 rpm reference: before OVERSPEED's |ŵ| > |ω*| + excess would), the zero vector is applied
     from then on (every duty 50 %), and the short circuit brakes it to the speed where its drag
     holds the 3 N·m load; without it the drive keeps driving it to the voltage limit."""
     cp = paper_setup(CtrlPars())
@@ -175,7 +177,7 @@ def test_runaway_ends_in_the_safe_state():
     assert w_off[-5000:].min() > 2000.0  # a runaway to the voltage limit without the reaction
     code = on["fault"][:, 2]
     k = int(np.argmax(code != 0))
-    assert code[k] == fault.OVERSPEED and np.all(code[k:] == fault.OVERSPEED)
+    assert code[k] == fault.WRONG_WAY and np.all(code[k:] == fault.WRONG_WAY)
     assert np.all(on["mode"][k:, 2] == ctrl.FAULT)
     assert np.all(on["v_alpha_cmd"][k:, 2] == 0.0) and np.all(on["v_beta_cmd"][k:, 2] == 0.0)
     assert w_on[k:].max() < w_on[k] + 100.0  # no further acceleration after the trip

@@ -40,7 +40,7 @@ def test_low_pass_is_a_first_order_iir():
     k_t = 1.5 * PARS.motor.n_p * PARS.motor.psi_f
     tl = 7.5  # N·m
     for shift in (0, 2, 4):
-        cfg = build_cfg(CtrlPars(tl_ff_shift=shift), PARS, 1)[0]
+        cfg = build_cfg(CtrlPars(tl_ff=True, tl_ff_shift=shift), PARS, 1)[0]
         s = np.zeros(1, dtype=ctrl.ctrl_state_t)
         s[0]["obs"]["tl"] = round(tl * 1024)
         for n in range(1, 40):
@@ -48,7 +48,7 @@ def test_low_pass_is_a_first_order_iir():
             want = tl / k_t * (1.0 - (1.0 - 2.0**-shift) ** n)
             tol = (0.5 / k_t + 1.0) / 1024.0  # the low-pass rounded to Q10 N·m, then to Q10 A
             assert abs(got - want) <= tol, (shift, n, got, want)
-    off = build_cfg(CtrlPars(tl_ff=False), PARS, 1)[0]
+    off = build_cfg(CtrlPars(), PARS, 1)[0]  # the default: off
     s = np.zeros(1, dtype=ctrl.ctrl_state_t)
     s[0]["obs"]["tl"] = 5000
     assert all(ctrl.tl_feedforward(s[0], off) == 0 for _ in range(10))
@@ -57,7 +57,7 @@ def test_low_pass_is_a_first_order_iir():
 def test_c_feedforward_equals_golden(mod):
     """fw_ctrl_tl_feedforward returns the same and leaves the same state on random T_L_hat."""
     rng = np.random.default_rng(3)
-    cfg = build_cfg(CtrlPars(tl_ff_shift=3), PARS, 1)
+    cfg = build_cfg(CtrlPars(tl_ff=True, tl_ff_shift=3), PARS, 1)
     pc = mod.ffi.from_buffer("fw_ctrl_cfg_t *", cfg)
     s = np.zeros(1, dtype=ctrl.ctrl_state_t)
     g = s.copy()
@@ -80,7 +80,7 @@ def test_feedforward_cuts_the_overshoot_of_an_overhauling_step():
     reference is at least 1.15x smaller with the feed-forward (measured 1.24x: 593 -> 477 rpm);
     +0.8 -> -0.8 T_n: without it the drive runs away (far above 3x the reference, or a trip),
     with it the speed stays below 2000 rpm (measured 1,440) without a trip."""
-    on, off = CtrlPars(), CtrlPars(tl_ff=False)
+    on, off = CtrlPars(tl_ff=True), CtrlPars()
     peak, fault = _peaks([off, on, off, on], [STEP, STEP, REVERSE, REVERSE])
     assert fault[0] == 0 and fault[1] == 0
     assert peak[1] - 500.0 < (peak[0] - 500.0) / 1.15, peak
@@ -91,7 +91,7 @@ def test_feedforward_cuts_the_overshoot_of_an_overhauling_step():
 def test_closed_loop_c_in_lockstep_with_the_feedforward(mod):
     """The C controller with the feed-forward on drives the overhauling step (0.1 s after
     it) with every tick's state and duties equal to the golden model's."""
-    cfgs = build_cfgs(CtrlPars(), PARS, 1)
+    cfgs = build_cfgs(CtrlPars(tl_ff=True), PARS, 1)
     assert cfgs[0]["k_tl_iq"] > 0 and cfgs[0]["tl_ff_shift"] > 0
     c = Lockstep(CController(mod, cfgs), loop.GoldenController(cfgs))
     sc = Scenario("step", "x", "ramp:0:0.1:0:500", "step:0.15:0:-8")

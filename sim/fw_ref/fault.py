@@ -23,9 +23,11 @@ Trips, each on ``n_*`` consecutive slow tasks (the first to reach its count wins
   load estimate all consistent with that rotation, so the lock-loss detector sees nothing
   wrong: POLARITY compares the estimate with its own back-EMF (same sign here), TORQUE sees
   T_L_hat 11.5 N·m < 1.5 T_n. The one signal that contradicts is the reference: the speed PI
-  at its current limit toward ω* while ŵ stays on the other side of zero. (A start-up
-  roll-back, a reversal ramp and the provoked lock loss of the range set hold ŵ at most 47 rpm
-  on the wrong side over 50 ms on the four presets.)
+  at its current limit toward ω* while ŵ stays on the other side of zero. (With w_wrong =
+  w_excess, the default, both trips ask the same: ŵ more than w_excess outside the interval
+  between 0 and ω*. Legitimate excursions to the wrong side: a rated load step at 20-100 rpm
+  holds ŵ up to 313 rpm there over 50 ms on Table 1, the range set at most 139 rpm (its
+  provoked lock loss, on the four presets).)
 
 Safe state (ctrl.py, mode FAULT): the zero voltage vector, latched (all three duties at 50 %;
 a port may hold the three low-side switches on instead: the same zero vector without
