@@ -115,8 +115,8 @@ BLOCKS: dict[str, tuple[str, dict[str, int]]] = {
     "fw_lockloss_step + supervise": ("drive_slow", {"mul64": 5, "rshift64": 8, "cmp64": 10,
                                                     "add64": 4, "alu32": 20, "call": 2}),
     "fw_fault_step (fault supervisor)": ("drive_slow", {"mul64": 1, "rshift64": 1, "add64": 4,
-                                                        "cmp64": 6, "alu32": 16, "ldst": 20,
-                                                        "branch": 6, "call": 1}),
+                                                        "cmp64": 8, "alu32": 18, "ldst": 22,
+                                                        "branch": 7, "call": 1}),  # WRONG_WAY
 }  # fmt: skip
 
 
