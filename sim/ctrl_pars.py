@@ -57,14 +57,14 @@ class CtrlPars:
     tl_ff: bool = False  # add T_L_hat / K_t, low-passed, to i_q* (the speed integrator's gain
     # then TL_FF_KI_SHARE of its own, no start-up load hold): an overhauling load step gets its
     # torque from the load observer (measured on table1 at 500 rpm, 0 -> -0.8 T_n: overshoot
-    # 593 -> 477 rpm; +0.8 -> -0.8 T_n: held at 1,440 rpm, a runaway without). Off by default:
+    # 593 -> 485 rpm; +0.8 -> -0.8 T_n: held at 1,431 rpm, a runaway without). Off by default:
     # it feeds the observer noise into the torque (i_q noise at 100 rpm half load 1.4 -> 2.3 A
     # RMS) and after the range set's provoked lock loss the speed rises to 123-183 rpm on the
     # four presets against 53-63 rpm without (the reference is 50 rpm)
     tl_ff_shift: int = 2  # that low-pass per slow task, 2^-shift (0..15; time constant 3.5 ms at
     # 2, about 2^shift ms above; 0: T_L_hat as it is). 2: the i_q noise at 100 rpm half load
     # 2.2-2.5 A RMS against 3.3 A unfiltered; 3 lets 1.9 A through but keeps only a 1.18x
-    # smaller overshoot (2: 1.24x) (fw_ref/ctrl.py tl_feedforward)
+    # smaller overshoot (2: 1.22-1.24x) (fw_ref/ctrl.py tl_feedforward)
     actor_out_lsb: float = ACTOR_OUT_LSB  # V per LSB of the embedded actor's output (the export's
     # out_lsb): 2^-(Q_V + k), k = 0..20, so the controller converts it by a right shift of k
     # -- start-up, lock loss, back-EMF handover (fw_ref/startup.py, lockloss.py, emf.py,
