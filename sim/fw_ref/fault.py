@@ -17,9 +17,10 @@ Trips, each on ``n_*`` consecutive slow tasks (the first to reach its count wins
 - WRONG_WAY: the block mean ŵ beyond w_wrong on the side of zero opposite the reference's
   (ω* > 0 and ŵ < −w_wrong, or ω* < 0 and ŵ > w_wrong), counted like OVERSPEED (n_over): the
   drive runs against its reference. OVERSPEED compares magnitudes and misses it: measured on
-  Table 1 with the controller's R_s 20-30 % above the plant's, the back-EMF observer's angle
-  ends ~37° e off under half load, the torque falls to the load's and the rotor turns at
-  −580 to −760 rpm against +700 rpm (|ŵ| below |ω*| + w_excess), with ŵ, the back-EMF and the
+  Table 1 with the controller's R_s 20-30 % above the plant's (700-900 rpm, 3-5 N·m), the
+  back-EMF observer's angle ends 34-46° e off, the torque falls to the load's and the rotor
+  turns at −520 to −780 rpm against the reference (|ŵ| below |ω*| + w_excess; 9 of 18 such
+  runs without any trip, the others LOCK_UNRECOVERED), with ŵ, the back-EMF and the
   load estimate all consistent with that rotation, so the lock-loss detector sees nothing
   wrong: POLARITY compares the estimate with its own back-EMF (same sign here), TORQUE sees
   T_L_hat 11.5 N·m < 1.5 T_n. The one signal that contradicts is the reference: the speed PI
