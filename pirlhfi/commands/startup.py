@@ -8,6 +8,13 @@ bands.csv, fig_start.png (train/startup_report.py) and DIR/results.json. Polarit
 needs the magnet's saturation of the d axis, which the plant presets leave out (Table 1 is a
 linear machine, where no method can tell N from S at standstill): ``--d-saturation`` adds
 MotorPars.d_saturation with that L_ratio to a plant that has none ("off" keeps the plant).
+The default presets are the four plants of Table 1's rating class and hub48, a second salient
+motor (a hub motor, L_q / L_d 2.3) without d-axis saturation of its own. Without saturation
+(``--d-saturation off``) half the starts lock at theta + pi and the lock-loss detector
+settles the polarity once the back-EMF check can act: on hub48 (weak magnet: lock_v_pol's
+1.5 V is 171 rpm) at 318-376 rpm at no load and 383-398 rpm under half load (its first action
+57 ms after t = 0, after the 50 ms hold-off, the rotor having run up to 650 rpm backward),
+not before 100 rpm.
 ``--sil``: every scenario also runs with the C controller in lock-step with the golden model
 (DIR/sil.json); ``--pil``: the controller inputs of every scenario (recorded from the golden
 closed loop) through fw_ctrl_step on the emulated Cortex-M4, compared with the golden model
@@ -18,7 +25,7 @@ from __future__ import annotations
 
 import argparse
 
-DEFAULT_PRESETS = ("table1", "lowR", "saturated", "ipm48")
+DEFAULT_PRESETS = ("table1", "lowR", "saturated", "ipm48", "hub48")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
