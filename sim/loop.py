@@ -188,7 +188,7 @@ class Runner:
 
     ``Runner(pars, controller, seed, plant_overrides, parallel)``: pars is the plant (the
     controller was tuned for its nominal model, or another: see ``golden``); plant_overrides
-    are Plant's per-motor R_s, L_d, L_q, sigma_i; seed seeds the sensor noise. With a
+    are Plant's per-motor R_s, L_d, L_q, sigma_i, V_dc; seed seeds the sensor noise. With a
     GoldenController, ``advance`` runs plant and controller fused in one numba call per block
     (sim/fused.py), on numba's threads when ``parallel`` (same results); any other controller
     goes tick by tick through Controller.tick and Plant.step.

@@ -43,7 +43,8 @@ from pirlhfi.sim.params import SimPars
 I_D, I_Q, W_M, TH_M, COS_E, SIN_E, Y_AL, Y_BE, V_AL, V_BE, T_E, W_MEAS = range(12)
 R_S, L_D, L_Q, SIG_I = range(12, 16)
 V_D0, V_Q0, TH_REL = range(16, 19)  # scratch of one step: held voltage (rotor frame), turn
-NROWS = 19
+V_DC_K = 19  # the motor's DC-link voltage (V): inverter.V_dc or its per-motor override
+NROWS = 20
 # Entries of the scalar parameter vector p.
 V_DC, DT_RATIO, I_DEAD, PSI_F, N_P, J_M, B_M, A_QQ, A_QD, H, A_IIR, SIG_W = range(12)
 LSB, ADC_MID, ADC_TOP, D_IT = range(12, 16)  # D_IT: d-saturation current i_t (0: off)
@@ -162,7 +163,7 @@ def _inverter_range(st, pending, duty, p, delay, k0, k1):
     """Held stationary-frame voltage of the motors k0 <= k < k1 for this period (delay, clamp,
     dead time from the phase currents at the start of the period); also its rotor-frame
     value. duty, pending: (3, n)."""
-    dtr, idd, v_dc = p[DT_RATIO], p[I_DEAD], p[V_DC]
+    dtr, idd = p[DT_RATIO], p[I_DEAD]
     for k in range(k0, k1):
         if delay:
             d_a, d_b, d_c = pending[0, k], pending[1, k], pending[2, k]
@@ -178,7 +179,7 @@ def _inverter_range(st, pending, duty, p, delay, k0, k1):
             inverter.dead_time_duty(d_a, i_a, dtr, idd),
             inverter.dead_time_duty(d_b, i_b, dtr, idd),
             inverter.dead_time_duty(d_c, i_c, dtr, idd),
-            v_dc,
+            st[V_DC_K, k],
         )
         st[V_AL, k] = v_al
         st[V_BE, k] = v_be
@@ -318,9 +319,10 @@ def _per_motor(name: str, value, default: float, n: int, sign: str | None) -> np
 class Plant:
     """N independent motors with inverter and sensors; see the module docstring.
 
-    ``Plant(pars, n, seed, R_s=..., L_d=..., L_q=..., sigma_i=...)``: the optional per-motor
-    values (scalars or (n,) arrays, SI units) override the ones in ``pars`` motor by motor,
-    e.g. R_s +15 % on some motors. Motor k's sensor noise depends on (seed, k) and the sample
+    ``Plant(pars, n, seed, R_s=..., L_d=..., L_q=..., sigma_i=..., V_dc=...)``: the optional
+    per-motor values (scalars or (n,) arrays, SI units) override the ones in ``pars`` motor by
+    motor, e.g. R_s +15 % on some motors, or a sagging DC link (V_dc below inverter.V_dc: the
+    controller, tuned for the nominal one, does not know). Motor k's sensor noise depends on (seed, k) and the sample
     count only, never on n.
     """
 
@@ -334,6 +336,7 @@ class Plant:
         L_d=None,
         L_q=None,
         sigma_i=None,
+        V_dc=None,
     ) -> None:
         if not isinstance(n, int | np.integer) or n < 1:
             raise ParameterError(f"plant: number of motors n must be an integer >= 1, got {n!r}")
@@ -348,10 +351,12 @@ class Plant:
         self._st[L_D] = _per_motor("L_d", L_d, m.L_d, self.n, "positive")
         self._st[L_Q] = _per_motor("L_q", L_q, m.L_q, self.n, "positive")
         self._st[SIG_I] = _per_motor("sigma_i", sigma_i, sen.sigma_i, self.n, "nonneg")
+        self._st[V_DC_K] = _per_motor("V_dc", V_dc, inv.V_dc, self.n, "positive")
         if np.any(self._st[L_D] == self._st[L_Q]):
             raise ParameterError("per-motor L_d/L_q: L_d == L_q on some motor (no saliency)")
         a_qq, a_qd = (0.0, 0.0) if m.saturation is None else (m.saturation.a_qq, m.saturation.a_qd)
         p = np.zeros(NPARS)
+        # p[V_DC] is the nominal link; the inverter uses each motor's row V_DC_K
         p[V_DC], p[DT_RATIO], p[I_DEAD] = inv.V_dc, inv.t_dead / tim.T_s, inv.i_dead
         p[PSI_F], p[N_P], p[J_M], p[B_M] = m.psi_f, m.n_p, m.J, m.B
         p[A_QQ], p[A_QD] = a_qq, a_qd

@@ -1,7 +1,7 @@
 """Scenarios driving the closed loop: the one way a scenario (sim/scenarios.py) is run.
 
 ``ScenarioRun(pars, controller, scenarios, duration, seed)``: motor k of the controller runs
-scenarios[k]: its plant factors (R_s, noise: scenarios.plant_overrides), its start angle
+scenarios[k]: its plant factors (R_s, noise, DC link: scenarios.plant_overrides), its start angle
 (theta0_deg: the plant's electrical angle at reset), its speed reference (rpm) and load (N·m)
 profiles sampled every tick, and its estimate upset (upset_s, upset_deg: the controller's angle
 estimate turned, loop.upset_estimate) applied before the first tick of the 1 ms slow-task step

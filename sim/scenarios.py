@@ -66,6 +66,7 @@ class Scenario:
     load: str  # N·m
     R_s_factor: float = 1.0  # plant R_s / nominal
     noise_factor: float = 1.0  # plant sigma_i / nominal
+    V_dc_factor: float = 1.0  # plant DC-link voltage / nominal (< 1: a sagging link)
     twin: str = ""  # name of the nominal scenario a robust one is compared with
     thd: bool = False  # the THD reporting point (100 rpm, nominal torque)
     event_s: float | None = None  # s: a load or speed step whose speed response is reported
@@ -94,18 +95,20 @@ class ScenarioSet:
 
 
 def plant_pars(pars: SimPars, scenario: Scenario) -> SimPars:
-    """The pars the scenario's plant runs with: its R_s and noise factors applied (the
+    """The pars the scenario's plant runs with: its R_s, noise and DC-link factors applied (the
     controller keeps the nominal model; the metrics use these, e.g. the true R_s)."""
     m = replace(pars.motor, R_s=pars.motor.R_s * scenario.R_s_factor)
     s = replace(pars.sensors, sigma_i=pars.sensors.sigma_i * scenario.noise_factor)
-    return pars.with_changes(motor=m, sensors=s)
+    inv = replace(pars.inverter, V_dc=pars.inverter.V_dc * scenario.V_dc_factor)
+    return pars.with_changes(motor=m, sensors=s, inverter=inv)
 
 
 def plant_overrides(pars: SimPars, scenarios: Sequence[Scenario]) -> dict[str, np.ndarray]:
-    """Plant's per-motor overrides (R_s, sigma_i) when motor k runs scenarios[k]."""
+    """Plant's per-motor overrides (R_s, sigma_i, V_dc) when motor k runs scenarios[k]."""
     return {
         "R_s": np.array([pars.motor.R_s * s.R_s_factor for s in scenarios]),
         "sigma_i": np.array([pars.sensors.sigma_i * s.noise_factor for s in scenarios]),
+        "V_dc": np.array([pars.inverter.V_dc * s.V_dc_factor for s in scenarios]),
     }
 
 
