@@ -8,7 +8,8 @@ the largest rotation backward (the commanded direction is forward), the lock-los
 controller counted. Per range scenario: true lock losses (``lock_loss_entries``: from in lock, |θ_err| <
 LOCK_TOL_DEG, to out of lock, |θ_err| > 45° e, after LOSS_FROM_S; an error that swings
 around 45° during one loss counts once), detected ones (the controller's events), undetected
-ones (no event within DETECT_WINDOW_S of the entry), the largest applied V_h in the EMF mode, the top speed, and the
+ones (no event, nor a fault trip when the trace records ``fault``, within DETECT_WINDOW_S
+of the entry), the largest applied V_h in the EMF mode, the top speed, and the
 RMS error per speed band (SPEED_BANDS_RPM); for the provoked lock loss the time to detection
 and to recovery (back within LOCK_TOL_DEG to the end).
 """
@@ -83,7 +84,10 @@ def range_row(tr: dict, sc: scenarios.Scenario, T_s: float) -> dict:
     entries = lock_loss_entries(err, k0)
     events = np.flatnonzero(np.diff(tr["lock_events"]) > 0) + 1
     win = round(DETECT_WINDOW_S / T_s)
-    undetected = sum(not np.any((events >= e - win) & (events <= e + win)) for e in entries)
+    acts = events
+    if "fault" in tr:  # a fault trip is an action on the loss too
+        acts = np.union1d(events, np.flatnonzero(np.diff(tr["fault"], prepend=0) != 0))
+    undetected = sum(not np.any((acts >= e - win) & (acts <= e + win)) for e in entries)
     emf = tr["mode"] == fw_ctrl.EMF
     row = {
         "true_lock_losses": int(entries.size),

@@ -1,0 +1,207 @@
+"""The fault campaign's runner: the generated cases (train/campaign_gen.py) of each preset as
+vectors of motors with the golden controller, scored per case, chunk by chunk, resumable.
+
+``run_chunk``: CHUNK-sized groups of cases as one closed loop (sim/scenario_run.py: motor k
+runs case k; motor k's controller is tuned for case k's model, campaign_gen.model_pars, the
+plant keeps the preset's values but the case's noise and DC link). The sensor noise of a motor
+depends on (seed, its place in the chunk), so a case is replayed exactly by re-running its chunk
+(``replay``).
+
+Per case (``case_row``), the scores of `pirlhfi startup` (train/startup_eval.range_row, its one
+definition of a true lock loss: |θ_err| from < 20° to > 45° e after 0.05 s; detected: the
+controller's lock-loss events; undetected: a true loss without a detector event or a fault trip
+within 0.2 s) over the trace up to the fault trip, if any (in the safe state the observers are
+stopped: no lock to lose), and over the whole trace:
+- ``top_rpm``: the largest |speed|; ``overshoot_rpm`` / ``overshoot_pct``: top_rpm over the
+  reference's peak; ``runaway``: top_rpm > RUNAWAY_FACTOR × peak + RUNAWAY_RPM;
+- ``fault``: the trip's code (fw_ref/fault.py, 0: none), ``t_fault_s``, ``time_in_fault_s``;
+- ``unrecovered``: true losses after which the error never returns below 20° e (before the
+  trip, if any);
+- ``outcome``: "runaway", else "fault stop" (a trip, the supervisor's clean stop), else
+  "unresolved" (a loss neither recovered nor stopped), else "recovered" (losses, all
+  recovered), else "ok".
+
+``run``: every chunk of every preset; each chunk's rows written atomically to
+DIR/chunks/<preset>_<k>.json, chunks already there skipped; DIR/args.json holds the arguments
+and a DIR made with others is refused (ParameterError).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+from pirlhfi.sim import loop, metrics
+from pirlhfi.sim.atomic import write_text_atomic
+from pirlhfi.sim.ctrl_pars import CtrlPars, build_cfgs
+from pirlhfi.sim.errors import ParameterError
+from pirlhfi.sim.fw_ref import fault
+from pirlhfi.sim.params import SimPars
+from pirlhfi.sim.scenario_run import ScenarioRun
+from pirlhfi.train import startup_eval
+from pirlhfi.train.campaign_gen import DURATION_S, Case, case, model_pars
+
+__all__ = ["CHUNK", "KEYS", "case_row", "cfgs", "chunk_cases", "replay", "run", "run_chunk"]
+
+CHUNK = 64  # cases per closed loop (and per chunk file)
+RUNAWAY_FACTOR = 1.2
+RUNAWAY_RPM = 100.0
+BLOCK = 1000  # ticks per advance
+KEYS = ("theta_e", "theta_e_hat", "w_e", "w_m", "w_ref", "mode", "lock_events", "fault", "V_h")
+KEYS += ("T_L",)
+
+
+def cfgs(pars: SimPars, cp: CtrlPars, cases: list[Case]) -> np.ndarray:
+    """The ctrl_cfg_t records of the cases' controllers: tuning cp, each for its case's
+    model (campaign_gen.model_pars)."""
+    return np.concatenate([build_cfgs(cp, model_pars(pars, c), 1) for c in cases])
+
+
+def chunk_cases(pars: SimPars, cp: CtrlPars, preset: str, n: int, k: int) -> list[Case]:
+    """The cases of chunk k of a campaign of n cases on preset."""
+    return [case(pars, cp, preset, i) for i in range(k * CHUNK, min(n, (k + 1) * CHUNK))]
+
+
+def run_chunk(
+    pars: SimPars, cp: CtrlPars, cases: list[Case], seed: int, keys: tuple[str, ...] = KEYS
+) -> dict:
+    """The cases as one closed loop of golden controllers for DURATION_S: the trace {key:
+    (K, n)} of keys."""
+    ctl = loop.GoldenController(cfgs(pars, cp, cases))
+    run = ScenarioRun(pars, ctl, [c.scenario for c in cases], DURATION_S, seed)
+    parts = []
+    while run.remaining:
+        tr = run.advance(min(BLOCK, run.remaining))
+        parts.append({k: tr[k] for k in keys})
+    return loop.concat(parts)
+
+
+def case_row(tr: dict, c: Case, T_s: float) -> dict:
+    """The scores of one case's trace ({key: (K,)}; see the module docstring)."""
+    code = tr["fault"]
+    trips = np.flatnonzero(code != 0)
+    kf = int(trips[0]) if trips.size else None
+    cut = tr if kf is None else {k: v[: kf + 1] for k, v in tr.items()}
+    row = startup_eval.range_row(cut, c.scenario, T_s)
+    err = metrics.position_error(cut["theta_e"], cut["theta_e_hat"])
+    k0 = metrics.settle_index(T_s, startup_eval.LOSS_FROM_S)
+    tol = math.radians(startup_eval.LOCK_TOL_DEG)
+    back = np.flatnonzero(np.abs(err) < tol)
+    entries = startup_eval.lock_loss_entries(err, k0)
+    unrecovered = 0 if kf is not None else int(sum(not np.any(back > e) for e in entries))
+    top = float(np.max(np.abs(tr["w_m"])) * 60.0 / (2.0 * math.pi))
+    peak = c.peak_rpm
+    runaway = top > RUNAWAY_FACTOR * peak + RUNAWAY_RPM
+    K = len(code)
+    if runaway:
+        outcome = "runaway"
+    elif kf is not None:
+        outcome = "fault stop"
+    elif unrecovered:
+        outcome = "unresolved"
+    else:
+        outcome = "recovered" if row["true_lock_losses"] else "ok"
+    sc = c.scenario
+    return {
+        "preset": c.preset,
+        "index": c.index,
+        "speed": sc.speed,
+        "load": sc.load,
+        "theta0_deg": sc.theta0_deg,
+        "noise_factor": sc.noise_factor,
+        "V_dc_factor": sc.V_dc_factor,
+        **{f"model_{k}": v for k, v in c.model.items()},
+        "peak_rpm": peak,
+        "top_rpm": top,
+        "overshoot_rpm": top - peak,
+        "overshoot_pct": 100.0 * (top - peak) / peak,
+        "runaway": bool(runaway),
+        "true_lock_losses": row["true_lock_losses"],
+        "detected": row["detected"],
+        "undetected": row["undetected"],
+        "unrecovered": unrecovered,
+        "fault": 0 if kf is None else int(code[kf]),
+        "fault_name": fault.NAMES[0 if kf is None else int(code[kf])],
+        "t_fault_s": None if kf is None else kf * T_s,
+        "time_in_fault_s": 0.0 if kf is None else (K - kf) * T_s,
+        "rms_err_deg": row["rms_err_deg"],
+        "outcome": outcome,
+    }
+
+
+def _chunk_file(out: Path, preset: str, k: int) -> Path:
+    return out / "chunks" / f"{preset}_{k:04d}.json"
+
+
+def check_args(out: Path, args: dict) -> None:
+    """Write out/args.json, or refuse (ParameterError) an out made with other arguments."""
+    path = out / "args.json"
+    if path.is_file():
+        old = json.loads(path.read_text(encoding="utf-8"))
+        if old != args:
+            diff = sorted(k for k in set(old) | set(args) if old.get(k) != args.get(k))
+            raise ParameterError(
+                f"campaign: {out} was made with other arguments (differ: {', '.join(diff)})",
+                hint="use another --out, or the same arguments to resume",
+            )
+        return
+    write_text_atomic(path, json.dumps(args, indent=1, sort_keys=True) + "\n")
+
+
+def run(
+    out: Path,
+    drives: dict[str, tuple[SimPars, CtrlPars]],
+    n: int,
+    seed: int,
+    args: dict,
+    progress: bool = True,
+    on_chunk: Callable[[str, int], None] | None = None,
+) -> dict[str, list[dict]]:
+    """Every chunk of n cases of every preset in drives (name -> (plant pars, tuning)); the
+    rows per preset (see the module docstring). on_chunk(preset, k) is called before a chunk
+    is run (not for one skipped)."""
+    if n < 1:
+        raise ParameterError(f"campaign: -n must be >= 1, got {n}")
+    out = Path(out)
+    check_args(out, args)
+    n_chunks = -(-n // CHUNK)
+    todo = [(p, k) for p in drives for k in range(n_chunks)]
+    if progress:
+        from tqdm import tqdm
+
+        todo = tqdm(todo, desc="campaign", unit="chunk")
+    rows: dict[str, list[dict]] = {p: [] for p in drives}
+    for preset, k in todo:
+        path = _chunk_file(out, preset, k)
+        if not path.is_file():
+            if on_chunk is not None:
+                on_chunk(preset, k)
+            pars, cp = drives[preset]
+            cases = chunk_cases(pars, cp, preset, n, k)
+            tr = run_chunk(pars, cp, cases, seed)
+            T_s = pars.timing.T_s
+            got = [
+                case_row({key: v[:, j] for key, v in tr.items()}, c, T_s)
+                for j, c in enumerate(cases)
+            ]
+            write_text_atomic(path, json.dumps(got, indent=0) + "\n")
+        rows[preset] += json.loads(path.read_text(encoding="utf-8"))
+    return rows
+
+
+def replay(pars: SimPars, cp: CtrlPars, preset: str, n: int, index: int, seed: int) -> dict:
+    """The trace ({key: (K,)}, every recorded key) of case ``index`` as the campaign of n cases
+    ran it: its whole chunk re-run (the noise depends on the place in the chunk)."""
+    if not 0 <= index < n:
+        raise ParameterError(f"campaign --replay: index must be in [0, {n}), got {index}")
+    k, j = divmod(index, CHUNK)
+    cases = chunk_cases(pars, cp, preset, n, k)
+    tr = run_chunk(pars, cp, cases, seed, keys=(*KEYS, *_ALL_EXTRA))
+    return {key: v[:, j] for key, v in tr.items()}
+
+
+_ALL_EXTRA = ("i_d", "i_q", "T_e", "w_e_hat", "i_q_ref", "blend")
