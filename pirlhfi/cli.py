@@ -1,6 +1,6 @@
 """The `pirlhfi` command line: one subcommand per module of pirlhfi/commands, imported when the
 parser is built: pipeline, config, bench, train, simulate, export, evaluate, headroom, sweep,
-startup, sil, pil, firmware (``COMMANDS``).
+startup, campaign, sil, pil, firmware, results (``COMMANDS``).
 
 Exit codes: 0 success; 1 a check failed (a budget, a bit-exactness comparison); 2 bad input
 (config, arguments); 3 a missing or corrupt model/checkpoint file; 4 a missing external tool;
@@ -36,6 +36,10 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "startup": (
         "pirlhfi.commands.startup",
         "start from any angle, lock loss, back-EMF handover: scenarios and tables",
+    ),
+    "campaign": (
+        "pirlhfi.commands.campaign",
+        "a seeded random fault campaign per drive preset: runaways, lock losses, faults",
     ),
     "sil": (
         "pirlhfi.commands.sil",

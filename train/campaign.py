@@ -13,7 +13,8 @@ controller's lock-loss events; undetected: a true loss without a detector event 
 within 0.2 s) over the trace up to the fault trip, if any (in the safe state the observers are
 stopped: no lock to lose), and over the whole trace:
 - ``top_rpm``: the largest |speed|; ``overshoot_rpm`` / ``overshoot_pct``: top_rpm over the
-  reference's peak; ``runaway``: top_rpm > RUNAWAY_FACTOR × peak + RUNAWAY_RPM;
+  reference's peak; ``runaway``: top_rpm > RUNAWAY_FACTOR × peak + RUNAWAY_RPM (the bound),
+  ``above_bound_ms`` how long the speed was above it;
 - ``fault``: the trip's code (fw_ref/fault.py, 0: none), ``t_fault_s``, ``time_in_fault_s``;
 - ``unrecovered``: true losses after which the error never returns below 20° e (before the
   trip, if any);
@@ -30,7 +31,6 @@ from __future__ import annotations
 
 import json
 import math
-from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -45,7 +45,8 @@ from pirlhfi.sim.scenario_run import ScenarioRun
 from pirlhfi.train import startup_eval
 from pirlhfi.train.campaign_gen import DURATION_S, Case, case, model_pars
 
-__all__ = ["CHUNK", "KEYS", "case_row", "cfgs", "chunk_cases", "replay", "run", "run_chunk"]
+__all__ = ["CHUNK", "KEYS", "case_row", "cfgs", "check_args", "chunk_cases", "replay", "run"]
+__all__ += ["run_chunk"]
 
 CHUNK = 64  # cases per closed loop (and per chunk file)
 RUNAWAY_FACTOR = 1.2
@@ -67,16 +68,19 @@ def chunk_cases(pars: SimPars, cp: CtrlPars, preset: str, n: int, k: int) -> lis
 
 
 def run_chunk(
-    pars: SimPars, cp: CtrlPars, cases: list[Case], seed: int, keys: tuple[str, ...] = KEYS
+    pars: SimPars, cp: CtrlPars, cases: list[Case], seed: int, motor: int | None = None
 ) -> dict:
     """The cases as one closed loop of golden controllers for DURATION_S: the trace {key:
-    (K, n)} of keys."""
+    (K, n)} of KEYS, or with ``motor`` every recorded key of that motor only ({key: (K,)})."""
     ctl = loop.GoldenController(cfgs(pars, cp, cases))
     run = ScenarioRun(pars, ctl, [c.scenario for c in cases], DURATION_S, seed)
     parts = []
     while run.remaining:
         tr = run.advance(min(BLOCK, run.remaining))
-        parts.append({k: tr[k] for k in keys})
+        if motor is None:
+            parts.append({k: tr[k] for k in KEYS})
+        else:
+            parts.append({k: v if v.ndim == 1 else v[:, motor] for k, v in tr.items()})
     return loop.concat(parts)
 
 
@@ -93,9 +97,11 @@ def case_row(tr: dict, c: Case, T_s: float) -> dict:
     back = np.flatnonzero(np.abs(err) < tol)
     entries = startup_eval.lock_loss_entries(err, k0)
     unrecovered = 0 if kf is not None else int(sum(not np.any(back > e) for e in entries))
-    top = float(np.max(np.abs(tr["w_m"])) * 60.0 / (2.0 * math.pi))
+    rpm = np.abs(tr["w_m"]) * 60.0 / (2.0 * math.pi)
+    top = float(np.max(rpm))
     peak = c.peak_rpm
-    runaway = top > RUNAWAY_FACTOR * peak + RUNAWAY_RPM
+    bound = RUNAWAY_FACTOR * peak + RUNAWAY_RPM
+    runaway = top > bound
     K = len(code)
     if runaway:
         outcome = "runaway"
@@ -120,6 +126,7 @@ def case_row(tr: dict, c: Case, T_s: float) -> dict:
         "overshoot_rpm": top - peak,
         "overshoot_pct": 100.0 * (top - peak) / peak,
         "runaway": bool(runaway),
+        "above_bound_ms": 1e3 * T_s * int(np.count_nonzero(rpm > bound)),
         "true_lock_losses": row["true_lock_losses"],
         "detected": row["detected"],
         "undetected": row["undetected"],
@@ -159,11 +166,9 @@ def run(
     seed: int,
     args: dict,
     progress: bool = True,
-    on_chunk: Callable[[str, int], None] | None = None,
 ) -> dict[str, list[dict]]:
     """Every chunk of n cases of every preset in drives (name -> (plant pars, tuning)); the
-    rows per preset (see the module docstring). on_chunk(preset, k) is called before a chunk
-    is run (not for one skipped)."""
+    rows per preset (see the module docstring); args (a JSON object) identify the run."""
     if n < 1:
         raise ParameterError(f"campaign: -n must be >= 1, got {n}")
     out = Path(out)
@@ -178,8 +183,6 @@ def run(
     for preset, k in todo:
         path = _chunk_file(out, preset, k)
         if not path.is_file():
-            if on_chunk is not None:
-                on_chunk(preset, k)
             pars, cp = drives[preset]
             cases = chunk_cases(pars, cp, preset, n, k)
             tr = run_chunk(pars, cp, cases, seed)
@@ -199,9 +202,4 @@ def replay(pars: SimPars, cp: CtrlPars, preset: str, n: int, index: int, seed: i
     if not 0 <= index < n:
         raise ParameterError(f"campaign --replay: index must be in [0, {n}), got {index}")
     k, j = divmod(index, CHUNK)
-    cases = chunk_cases(pars, cp, preset, n, k)
-    tr = run_chunk(pars, cp, cases, seed, keys=(*KEYS, *_ALL_EXTRA))
-    return {key: v[:, j] for key, v in tr.items()}
-
-
-_ALL_EXTRA = ("i_d", "i_q", "T_e", "w_e_hat", "i_q_ref", "blend")
+    return run_chunk(pars, cp, chunk_cases(pars, cp, preset, n, k), seed, motor=j)

@@ -1,7 +1,8 @@
 """The ISR (fw_ctrl_step) on an emulated Cortex-M4 in lock-step with the golden model.
 
 ``scenario_inputs`` records the controller inputs of a scenario run by the golden controller on
-the plant (sim/scenario_run.py), ``episode_inputs`` those of the latency episode.
+the plant (sim/scenario_run.py), ``motors_inputs`` those of chosen motors of a vector run (one
+cfg each), ``episode_inputs`` those of the latency episode.
 ``measure_tick`` runs every tick of such inputs on the ARM build (verify/pil_ctrl.py), compares
 the duties and every state byte with the golden model after every tick, and costs each traced
 tick with the cycle model: worst case over all ticks, the slow-task ticks and the others.
@@ -26,7 +27,8 @@ from pirlhfi.verify.lockstep import golden_run
 from pirlhfi.verify.pil import OPT_VARIANTS, read_elf
 from pirlhfi.verify.pil_ctrl import ArmCtrl, ctrl_image
 
-__all__ = ["episode_inputs", "field_bytes", "lockstep_arm", "measure_tick", "scenario_inputs"]
+__all__ = ["episode_inputs", "field_bytes", "lockstep_arm", "measure_tick", "motors_inputs"]
+__all__ += ["scenario_inputs"]
 
 
 def episode_inputs(
@@ -62,6 +64,27 @@ def scenario_inputs(
         run.advance(1, record=False)
         ins[k] = golden.ins[0]
     return golden.cfgs[:1].copy(), ins
+
+
+def motors_inputs(
+    pars: SimPars,
+    cfgs: np.ndarray,
+    chosen: list[scenarios.Scenario],
+    duration: float,
+    seed: int,
+    motors: list[int],
+) -> np.ndarray:
+    """The controller inputs of some motors of a vector run: len(chosen) golden controllers
+    (one cfgs record each, e.g. tuned for per-motor model errors), motor k running chosen[k]
+    (sim/scenario_run.py) for duration s; ctrl_in_t (n_ticks, len(motors)) of the motors
+    listed (their noise is the one of their place in this run)."""
+    golden = loop.GoldenController(cfgs)
+    run = ScenarioRun(pars, golden, chosen, duration, seed)
+    ins = np.zeros((run.n_ticks, len(motors)), dtype=ctrl.ctrl_in_t)
+    for k in range(run.n_ticks):
+        run.advance(1, record=False)
+        ins[k] = golden.ins[motors]
+    return ins
 
 
 def field_bytes(dtype: np.dtype) -> np.ndarray:

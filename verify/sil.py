@@ -3,7 +3,8 @@
 ``sil_controller`` makes the C controller (c_controller.CController), wrapped in a
 lockstep.Lockstep with the golden model unless ``lockstep=False``; ``run_scenario`` drives it
 through sim/scenario_run.py (the very loop of the golden runs and the evaluation, the same trace
-keys), ``run`` through an ad-hoc scenario of a speed and a load profile;
+keys), ``run_vector`` many scenarios as one vector of motors with their own cfgs (the fault
+campaign), ``run`` through an ad-hoc scenario of a speed and a load profile;
 ``run_scenarios`` is `pirlhfi sil`: every chosen evaluation scenario, its files (the files of
 `pirlhfi simulate`) and sil.json.
 """
@@ -27,7 +28,7 @@ from pirlhfi.verify.c_controller import CController, ExportedActor
 from pirlhfi.verify.lockstep import Lockstep, Mismatch
 
 __all__ = ["SilResult", "first_mismatch", "latency_stats", "run", "run_scenario", "run_scenarios"]
-__all__ += ["sil_controller", "speed"]
+__all__ += ["run_vector", "sil_controller", "speed"]
 
 
 def latency_stats(ns: np.ndarray) -> dict:
@@ -123,6 +124,24 @@ def run_scenario(
         K * pars.timing.T_s / wall,
         K,
     )
+
+
+def run_vector(
+    mod: ModuleType,
+    pars: SimPars,
+    cfgs: np.ndarray,
+    chosen: list[scenarios.Scenario],
+    duration: float,
+    seed: int = 0,
+) -> tuple[Mismatch | None, int]:
+    """len(chosen) motors as one closed loop with C controllers in lock-step with the golden
+    model, motor k running chosen[k] with the cfg record cfgs[k] (e.g. tuned for its own model
+    errors) for duration s (sim/scenario_run.py, untraced): (first mismatch over all motors or
+    None, ticks run)."""
+    controller = Lockstep(CController(mod, cfgs), loop.GoldenController(cfgs))
+    run = ScenarioRun(pars, controller, chosen, duration, seed)
+    run.drive(record=False)
+    return first_mismatch(controller), run.n_ticks
 
 
 def run(
