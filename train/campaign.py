@@ -12,15 +12,19 @@ definition of a true lock loss: |θ_err| from < 20° to > 45° e after 0.05 s; d
 controller's lock-loss events; undetected: a true loss without a detector event or a fault trip
 within 0.2 s) over the trace up to the fault trip, if any (in the safe state the observers are
 stopped: no lock to lose), and over the whole trace:
-- ``top_rpm``: the largest |speed|; ``overshoot_rpm`` / ``overshoot_pct``: top_rpm over the
-  reference's peak; ``runaway``: top_rpm > RUNAWAY_FACTOR × peak + RUNAWAY_RPM (the bound),
-  ``above_bound_ms`` how long the speed was above it;
+- ``top_rpm``: the largest |speed| while the controller is in control (up to the trip, if
+  any); ``overshoot_rpm`` / ``overshoot_pct``: top_rpm over the reference's peak;
+  ``runaway``: top_rpm > RUNAWAY_FACTOR × peak + RUNAWAY_RPM (the bound), ``above_bound_ms``
+  how long the speed was above it; ``top_rpm_in_fault``: the largest |speed| in the safe
+  state (None: no trip), where the zero vector brakes with the short-circuit drag only and a
+  larger overhauling load spins the rotor up (fault.py: that needs a holding brake);
 - ``fault``: the trip's code (fw_ref/fault.py, 0: none), ``t_fault_s``, ``time_in_fault_s``;
 - ``unrecovered``: true losses after which the error never returns below 20° e (before the
   trip, if any);
-- ``outcome``: "runaway", else "fault stop" (a trip, the supervisor's clean stop), else
-  "unresolved" (a loss neither recovered nor stopped), else "recovered" (losses, all
-  recovered), else "ok".
+- ``outcome``: "runaway", else "fault stop" (a trip, the supervisor's clean stop, the speed
+  in the safe state within the bound) or "fault stop, load drives" (above it: the load, not
+  the drive, turns the rotor), else "unresolved" (a loss neither recovered nor stopped), else
+  "recovered" (losses, all recovered), else "ok".
 
 ``run``: every chunk of every preset; each chunk's rows written atomically to
 DIR/chunks/<preset>_<k>.json, chunks already there skipped; DIR/args.json holds the arguments
@@ -98,15 +102,17 @@ def case_row(tr: dict, c: Case, T_s: float) -> dict:
     entries = startup_eval.lock_loss_entries(err, k0)
     unrecovered = 0 if kf is not None else int(sum(not np.any(back > e) for e in entries))
     rpm = np.abs(tr["w_m"]) * 60.0 / (2.0 * math.pi)
-    top = float(np.max(rpm))
+    K = len(code)
+    kc = K if kf is None else kf  # the ticks the controller was in control
+    top = float(np.max(rpm[:kc]))
+    top_fault = None if kf is None else float(np.max(rpm[kf:]))
     peak = c.peak_rpm
     bound = RUNAWAY_FACTOR * peak + RUNAWAY_RPM
     runaway = top > bound
-    K = len(code)
     if runaway:
         outcome = "runaway"
     elif kf is not None:
-        outcome = "fault stop"
+        outcome = "fault stop" if top_fault <= bound else "fault stop, load drives"
     elif unrecovered:
         outcome = "unresolved"
     else:
@@ -126,7 +132,8 @@ def case_row(tr: dict, c: Case, T_s: float) -> dict:
         "overshoot_rpm": top - peak,
         "overshoot_pct": 100.0 * (top - peak) / peak,
         "runaway": bool(runaway),
-        "above_bound_ms": 1e3 * T_s * int(np.count_nonzero(rpm > bound)),
+        "above_bound_ms": 1e3 * T_s * int(np.count_nonzero(rpm[:kc] > bound)),
+        "top_rpm_in_fault": top_fault,
         "true_lock_losses": row["true_lock_losses"],
         "detected": row["detected"],
         "undetected": row["undetected"],

@@ -5,7 +5,8 @@ worst.md (the WORST worst cases, each with the command that replays it), and a r
 figure (``replay_figure``).
 
 Worst first (``severity``): a runaway, then undetected lock losses, then unrecovered ones,
-then a fault stop, then the top speed over the bound, then the RMS error.
+then a load that drives the rotor above the bound in the safe state, then a fault stop, then
+the top speed over the bound, then the RMS error.
 """
 
 from __future__ import annotations
@@ -24,7 +25,7 @@ from pirlhfi.train.campaign import RUNAWAY_FACTOR, RUNAWAY_RPM
 __all__ = ["WORST", "replay_figure", "severity", "summary", "worst", "write"]
 
 WORST = 20
-OUTCOMES = ("ok", "recovered", "fault stop", "unresolved", "runaway")
+OUTCOMES = ("ok", "recovered", "fault stop", "fault stop, load drives", "unresolved", "runaway")
 
 
 def _bound(r: dict) -> float:
@@ -33,9 +34,10 @@ def _bound(r: dict) -> float:
 
 def severity(r: dict) -> tuple:
     """Sort key of a case row, larger is worse (see the module docstring)."""
+    in_fault = r["top_rpm_in_fault"] is not None and r["top_rpm_in_fault"] > _bound(r)
     return (
-        int(r["runaway"]), r["undetected"], r["unrecovered"], int(r["fault"] != 0),
-        r["top_rpm"] / _bound(r), r["rms_err_deg"],
+        int(r["runaway"]), r["undetected"], r["unrecovered"], int(in_fault),
+        int(r["fault"] != 0), r["top_rpm"] / _bound(r), r["rms_err_deg"],
     )  # fmt: skip
 
 
@@ -64,6 +66,7 @@ def summary(rows_by_preset: dict[str, list[dict]]) -> list[dict]:
         s["median_overshoot_pct"] = float(np.median(over))
         s["max_above_bound_ms"] = max(r["above_bound_ms"] for r in rows)
         s["max_time_in_fault_s"] = max(r["time_in_fault_s"] for r in rows)
+        s["max_top_rpm_in_fault"] = max((r["top_rpm_in_fault"] or 0.0) for r in rows)
         s["median_rms_err_deg"] = float(np.median(rms))
         s["max_rms_err_deg"] = float(rms.max())
         w = worst(rows, 1)[0]
@@ -106,9 +109,9 @@ def _worst_md(rows: list[dict], out_name: str, sil: dict | None) -> str:
         "Worst first: runaway, undetected, unrecovered lock losses, fault stop, top speed over "
         f"the bound {RUNAWAY_FACTOR} × peak + {RUNAWAY_RPM:g} rpm, RMS error. Losses: true / "
         "detector events / undetected / unrecovered.", "",
-        "| # | case | outcome | fault | peak rpm | top rpm | above bound ms | losses | RMS ° e "
-        "| SIL | replay |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        "| # | case | outcome | fault | peak rpm | top rpm | above bound ms | top rpm in fault "
+        "| losses | RMS ° e | SIL | replay |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]  # fmt: skip
     for i, r in enumerate(worst(rows), 1):
         name = f"{r['preset']}:{r['index']}"
@@ -116,7 +119,8 @@ def _worst_md(rows: list[dict], out_name: str, sil: dict | None) -> str:
         s = "" if sil is None or name not in sil else sil[name]
         lines.append(
             f"| {i} | {name} | {r['outcome']} | {r['fault_name']} | {r['peak_rpm']:.0f} | "
-            f"{r['top_rpm']:.0f} | {r['above_bound_ms']:.1f} | {loss} | {r['rms_err_deg']:.1f} "
+            f"{r['top_rpm']:.0f} | {r['above_bound_ms']:.1f} | {_f(r['top_rpm_in_fault'])} | "
+            f"{loss} | {r['rms_err_deg']:.1f} "
             f"| {s} | `{replay_command(r, out_name)}` |"
         )
     return "\n".join(lines) + "\n"
@@ -145,13 +149,15 @@ def _figure(rows_by_preset: dict[str, list[dict]], path: Path) -> None:
         ax[1].plot(x, rms, ".", color=line.get_color())
         loss = np.array([r["true_lock_losses"] > 0 for r in rows])
         trip = np.array([r["fault"] != 0 for r in rows])
+        in_fault = np.array([(r["top_rpm_in_fault"] or 0.0) / _bound(r) for r in rows])
         ax[1].plot(x[loss], rms[loss], "x", color="k", ms=5)
-        ax[0].plot(x[trip], ratio[trip], "v", mfc="none", color="r", ms=6)
+        ax[0].plot(x[trip], in_fault[trip], "v", mfc="none", color="r", ms=6)
         x0 += len(rows)
     ax[0].axhline(1.0, color="r", lw=0.8)
-    ax[0].set(ylabel=f"top speed / ({RUNAWAY_FACTOR} peak + {RUNAWAY_RPM:g} rpm)", yscale="log")
+    ax[0].set(ylabel=f"top speed / ({RUNAWAY_FACTOR} peak + {RUNAWAY_RPM:g} rpm)", yscale="log",
+              title="dots: in control (up to a trip); triangles: after a fault trip")  # fmt: skip
     ax[1].set(xlabel="case (presets in order)", ylabel="RMS angle error (° e)", yscale="log")
-    ax[0].plot([], [], "v", mfc="none", color="r", label="fault stop")
+    ax[0].plot([], [], "v", mfc="none", color="r", label="in the safe state after a trip")
     ax[1].plot([], [], "x", color="k", label="true lock loss")
     ax[0].legend(fontsize=7, ncol=3)
     ax[1].legend(fontsize=7)
@@ -208,12 +214,16 @@ def write(
         f"{meta['n']} cases per preset, noise seed {meta['seed']}, fault supervisor "
         f"{'on' if meta['fault'] else 'off'}; {meta['what']}.", "",
     ]  # fmt: skip
-    tot = {k: sum(x[k] for x in s) for k in ("runaway", "undetected", "unresolved")}
+    keys = ("runaway", "undetected", "unresolved", "fault stop, load drives")
+    tot = {k: sum(x[k] for x in s) for k in keys}
     checks = [
         "", "Targets (issue 23): "
-        f"runaways (speed above {RUNAWAY_FACTOR} × peak + {RUNAWAY_RPM:g} rpm) {tot['runaway']} "
-        f"(target 0); undetected lock losses {tot['undetected']} (target 0); lock losses "
-        f"neither recovered nor stopped by a fault {tot['unresolved']} (target 0).",
+        f"runaways (speed above {RUNAWAY_FACTOR} × peak + {RUNAWAY_RPM:g} rpm while the "
+        f"controller is in control) {tot['runaway']} (target 0); undetected lock losses "
+        f"{tot['undetected']} (target 0); lock losses neither recovered nor stopped by a fault "
+        f"{tot['unresolved']} (target 0). Fault stops after which the load drove the rotor "
+        f"above that bound in the safe state (a holding brake's case, fault.py): "
+        f"{tot['fault stop, load drives']}.",
     ]  # fmt: skip
     text = "\n".join(head) + "\n" + _table(s) + "\n" + "\n".join(checks) + "\n"
     write_text_atomic(out / "summary.md", text)
