@@ -54,6 +54,11 @@ def summary(rows_by_preset: dict[str, list[dict]]) -> list[dict]:
         over = np.array([r["overshoot_pct"] for r in rows])
         s = {"preset": preset, "cases": len(rows)}
         s |= {o: sum(r["outcome"] == o for r in rows) for o in OUTCOMES}
+        quiet = [r for r in rows if r["runaway"] and r["true_lock_losses"] == 0]
+        s["runaway without lock loss"] = len(quiet)
+        s["max_above_bound_ms without lock loss"] = max(
+            (r["above_bound_ms"] for r in quiet), default=0.0
+        )
         s["true_lock_losses"] = sum(r["true_lock_losses"] for r in rows)
         s["cases_with_loss"] = sum(r["true_lock_losses"] > 0 for r in rows)
         s["detected_events"] = sum(r["detected"] for r in rows)
@@ -82,9 +87,10 @@ def _f(v) -> str:
 
 
 def _table(rows: list[dict]) -> str:
-    keys = list(dict.fromkeys(k for r in rows for k in r))
-    lines = ["| " + " | ".join(keys) + " |", "|" + "---|" * len(keys)]
-    lines += ["| " + " | ".join(_f(r.get(k, 0)) for k in keys) + " |" for r in rows]
+    """The summary rows as a Markdown table, one column per preset, one line per key."""
+    keys = list(dict.fromkeys(k for r in rows for k in r if k != "preset"))
+    lines = ["| | " + " | ".join(r["preset"] for r in rows) + " |", "|---|" + "---|" * len(rows)]
+    lines += ["| " + k + " | " + " | ".join(_f(r.get(k, 0)) for r in rows) + " |" for k in keys]
     return "\n".join(lines)
 
 
