@@ -27,8 +27,9 @@ stopped: no lock to lose), and over the whole trace:
   "recovered" (losses, all recovered), else "ok".
 
 ``run``: every chunk of every preset; each chunk's rows written atomically to
-DIR/chunks/<preset>_<k>.json, chunks already there skipped; DIR/args.json holds the arguments
-and a DIR made with others is refused (ParameterError).
+DIR/chunks/<preset>_<k>.json (stamped: a chunk made at another commit says so), chunks already
+there skipped; DIR/args.json holds the arguments and a DIR made with others is refused
+(ParameterError).
 """
 
 from __future__ import annotations
@@ -40,11 +41,11 @@ from pathlib import Path
 import numpy as np
 
 from pirlhfi.sim import loop, metrics
-from pirlhfi.sim.atomic import write_text_atomic
 from pirlhfi.sim.ctrl_pars import CtrlPars, build_cfgs
 from pirlhfi.sim.errors import ParameterError
 from pirlhfi.sim.fw_ref import fault
 from pirlhfi.sim.params import SimPars
+from pirlhfi.sim.provenance import write_result_json
 from pirlhfi.sim.scenario_run import ScenarioRun
 from pirlhfi.train import startup_eval
 from pirlhfi.train.campaign_gen import DURATION_S, Case, case, model_pars
@@ -155,7 +156,7 @@ def check_args(out: Path, args: dict) -> None:
     """Write out/args.json, or refuse (ParameterError) an out made with other arguments."""
     path = out / "args.json"
     if path.is_file():
-        old = json.loads(path.read_text(encoding="utf-8"))
+        old = json.loads(path.read_text(encoding="utf-8"))["args"]
         if old != args:
             diff = sorted(k for k in set(old) | set(args) if old.get(k) != args.get(k))
             raise ParameterError(
@@ -163,7 +164,7 @@ def check_args(out: Path, args: dict) -> None:
                 hint="use another --out, or the same arguments to resume",
             )
         return
-    write_text_atomic(path, json.dumps(args, indent=1, sort_keys=True) + "\n")
+    write_result_json(path, {"args": args}, "training", indent=1)
 
 
 def run(
@@ -198,8 +199,8 @@ def run(
                 case_row({key: v[:, j] for key, v in tr.items()}, c, T_s)
                 for j, c in enumerate(cases)
             ]
-            write_text_atomic(path, json.dumps(got, indent=0) + "\n")
-        rows[preset] += json.loads(path.read_text(encoding="utf-8"))
+            write_result_json(path, {"rows": got}, "training", indent=0)
+        rows[preset] += json.loads(path.read_text(encoding="utf-8"))["rows"]
     return rows
 
 

@@ -82,7 +82,7 @@ def _replay(args: argparse.Namespace) -> int:
     path = out / "args.json"
     if not path.is_file():
         raise ParameterError(f"campaign --replay: {path} not found (run the campaign first)")
-    a = json.loads(path.read_text(encoding="utf-8"))
+    a = json.loads(path.read_text(encoding="utf-8"))["args"]
     preset, _, idx = args.replay.rpartition(":")
     if preset not in a["presets"] or not idx.isdigit():
         raise ParameterError(
