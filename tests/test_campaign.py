@@ -70,6 +70,17 @@ def test_generator_ranges():
     assert 40 <= reversals <= 180  # many reverse, not all
 
 
+def test_ablation_keeps_the_case_but_the_removed_errors():
+    full = campaign_gen.case(PARS, CP, "table1", 3)
+    bare = campaign_gen.case(PARS, CP, "table1", 3, ("model", "noise", "sag"))
+    a, b = full.scenario, bare.scenario
+    assert (a.speed, a.load, a.theta0_deg) == (b.speed, b.load, b.theta0_deg)
+    assert set(bare.model.values()) == {1.0} and set(full.model.values()) != {1.0}
+    assert b.noise_factor == 1.0 and b.V_dc_factor == 1.0
+    with pytest.raises(ParameterError, match="unknown error source"):
+        campaign_gen.case(PARS, CP, "table1", 3, ("load",))
+
+
 @pytest.fixture
 def short(monkeypatch):
     """Cases of 0.3 s, chunks of 1."""

@@ -67,9 +67,12 @@ def cfgs(pars: SimPars, cp: CtrlPars, cases: list[Case]) -> np.ndarray:
     return np.concatenate([build_cfgs(cp, model_pars(pars, c), 1) for c in cases])
 
 
-def chunk_cases(pars: SimPars, cp: CtrlPars, preset: str, n: int, k: int) -> list[Case]:
-    """The cases of chunk k of a campaign of n cases on preset."""
-    return [case(pars, cp, preset, i) for i in range(k * CHUNK, min(n, (k + 1) * CHUNK))]
+def chunk_cases(
+    pars: SimPars, cp: CtrlPars, preset: str, n: int, k: int, without: tuple[str, ...] = ()
+) -> list[Case]:
+    """The cases of chunk k of a campaign of n cases on preset (without: campaign_gen.case)."""
+    idx = range(k * CHUNK, min(n, (k + 1) * CHUNK))
+    return [case(pars, cp, preset, i, without) for i in idx]
 
 
 def run_chunk(
@@ -174,9 +177,11 @@ def run(
     seed: int,
     args: dict,
     progress: bool = True,
+    without: tuple[str, ...] = (),
 ) -> dict[str, list[dict]]:
-    """Every chunk of n cases of every preset in drives (name -> (plant pars, tuning)); the
-    rows per preset (see the module docstring); args (a JSON object) identify the run."""
+    """Every chunk of n cases of every preset in drives (name -> (plant pars, tuning)), drawn
+    without the error sources ``without`` (campaign_gen.case); the rows per preset (see the
+    module docstring); args (a JSON object) identify the run."""
     if n < 1:
         raise ParameterError(f"campaign: -n must be >= 1, got {n}")
     out = Path(out)
@@ -192,7 +197,7 @@ def run(
         path = _chunk_file(out, preset, k)
         if not path.is_file():
             pars, cp = drives[preset]
-            cases = chunk_cases(pars, cp, preset, n, k)
+            cases = chunk_cases(pars, cp, preset, n, k, without)
             tr = run_chunk(pars, cp, cases, seed)
             T_s = pars.timing.T_s
             got = [
@@ -204,10 +209,18 @@ def run(
     return rows
 
 
-def replay(pars: SimPars, cp: CtrlPars, preset: str, n: int, index: int, seed: int) -> dict:
+def replay(
+    pars: SimPars,
+    cp: CtrlPars,
+    preset: str,
+    n: int,
+    index: int,
+    seed: int,
+    without: tuple[str, ...] = (),
+) -> dict:
     """The trace ({key: (K,)}, every recorded key) of case ``index`` as the campaign of n cases
     ran it: its whole chunk re-run (the noise depends on the place in the chunk)."""
     if not 0 <= index < n:
         raise ParameterError(f"campaign --replay: index must be in [0, {n}), got {index}")
     k, j = divmod(index, CHUNK)
-    return run_chunk(pars, cp, chunk_cases(pars, cp, preset, n, k), seed, motor=j)
+    return run_chunk(pars, cp, chunk_cases(pars, cp, preset, n, k, without), seed, motor=j)

@@ -16,6 +16,8 @@ numpy's PCG64 seeded with (SEED_TAG, crc32 of the preset name, index) alone, for
 - sensor noise σ_i times a factor uniform in NOISE;
 - the DC link at a factor uniform in V_DC (a sag the controller does not know: it is tuned for
   the nominal V_dc).
+An ablation draws the same case without some of the error sources (ABLATIONS: the model
+errors, the extra noise, the sag), to tell which one a failure needs.
 """
 
 from __future__ import annotations
@@ -28,10 +30,11 @@ import numpy as np
 
 from pirlhfi.sim import profiles
 from pirlhfi.sim.ctrl_pars import CtrlPars
+from pirlhfi.sim.errors import ParameterError
 from pirlhfi.sim.params import SimPars
 from pirlhfi.sim.scenarios import Scenario, voltage_limit_rpm
 
-__all__ = ["DURATION_S", "Case", "case", "model_pars"]
+__all__ = ["ABLATIONS", "DURATION_S", "Case", "case", "model_pars"]
 
 SEED_TAG = 0x23C4  # issue 23, the campaign: separates these streams from any other use
 DURATION_S = 2.0
@@ -46,6 +49,7 @@ LOAD_PU = 0.8  # |load| up to this share of T_n
 MODEL_ERR = {"R_s": 0.3, "L_d": 0.2, "L_q": 0.2, "psi_f": 0.1}  # relative, uniform ±
 NOISE = (1.0, 3.0)  # sensor noise factor
 V_DC = (0.85, 1.0)  # DC-link factor
+ABLATIONS = ("model", "noise", "sag")  # error sources a case can be drawn without
 
 
 @dataclass(frozen=True)
@@ -103,9 +107,16 @@ def _load(rng: np.random.Generator, T_n: float) -> tuple[str, float]:
     return "pwl:" + ":".join(f"{a:.4f}:{b:.3f}" for a, b in pts), float(np.max(np.abs(levels)))
 
 
-def case(pars: SimPars, cp: CtrlPars, preset: str, index: int) -> Case:
+def case(
+    pars: SimPars, cp: CtrlPars, preset: str, index: int, without: tuple[str, ...] = ()
+) -> Case:
     """Scenario ``index`` (>= 0) of ``preset`` for the plant pars and the controller tuning cp
-    (the handover band); see the module docstring."""
+    (the handover band); see the module docstring. ``without`` (names of ABLATIONS): those
+    error sources set to nominal in the same case (the same draws: the speed profile keeps the
+    sagged link's limit)."""
+    bad = sorted(set(without) - set(ABLATIONS))
+    if bad:
+        raise ParameterError(f"campaign: unknown error source(s) {bad}; known: {ABLATIONS}")
     key = [SEED_TAG, zlib.crc32(preset.encode("utf-8")), int(index)]
     rng = np.random.Generator(np.random.PCG64(key))
     model = {k: float(1.0 + rng.uniform(-e, e)) for k, e in MODEL_ERR.items()}
@@ -116,9 +127,12 @@ def case(pars: SimPars, cp: CtrlPars, preset: str, index: int) -> Case:
     sag = pars.with_changes(inverter=replace(pars.inverter, V_dc=pars.inverter.V_dc * v_dc))
     top = min(voltage_limit_rpm(sag, load_max), voltage_limit_rpm(sag, -load_max))
     speed = _speed(rng, pars, cp, top)
+    if "model" in without:
+        model = dict.fromkeys(MODEL_ERR, 1.0)
     sc = Scenario(
-        f"{preset}_{index}", "campaign", speed, load, noise_factor=noise, V_dc_factor=v_dc,
-        theta0_deg=theta0,
+        f"{preset}_{index}", "campaign", speed, load,
+        noise_factor=1.0 if "noise" in without else noise,
+        V_dc_factor=1.0 if "sag" in without else v_dc, theta0_deg=theta0,
     )  # fmt: skip
     t = np.arange(0.0, DURATION_S, 1e-3)
     peak = float(np.max(np.abs(profiles.parse(speed).at(t))))

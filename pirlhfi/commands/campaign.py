@@ -3,7 +3,8 @@
 N random cases per preset (train/campaign_gen.py: speed knots inside and outside the handover
 band with reversals, 1-3 load steps of either sign up to 0.8 T_n, a random start angle, the
 controller's model errors R_s ±30 %, L_d and L_q ±20 %, ψ_f ±10 %, noise ×1-3, a DC-link sag
-to 85 %) run as vectors of motors with the golden controller of each drive preset (a plant
+to 85 %; ``--without model,noise,sag`` draws the same cases without some of these, an
+ablation) run as vectors of motors with the golden controller of each drive preset (a plant
 preset: that plant with the default drive controller, start-up, lock recovery, handover on;
 the d-axis saturation of --d-saturation added as `pirlhfi startup` does) and its fault
 supervisor on (``--no-fault``: off); scored per case (train/campaign.py) and reported in DIR:
@@ -35,6 +36,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("-n", type=int, default=100, help="cases per preset (default 100)")
     parser.add_argument("--seed", type=int, default=0, help="noise seed")
     parser.add_argument("--no-fault", action="store_true", help="fault supervisor off")
+    parser.add_argument("--without", default="", metavar="SOURCES",
+                        help="the same cases without some error sources: a comma list of "
+                        "model, noise, sag (an ablation)")  # fmt: skip
     parser.add_argument("--d-saturation", default="0.75",
                         help="L_ratio of the d-axis saturation added to a plant without one, "
                         "or 'off' (default 0.75, as pirlhfi startup)")  # fmt: skip
@@ -91,10 +95,10 @@ def _replay(args: argparse.Namespace) -> int:
         )
     pars, cp = drives([preset], a["fault"], a["d_saturation"])[preset]
     index = int(idx)
-    tr = campaign.replay(pars, cp, preset, a["n"], index, a["seed"])
-    c = campaign.chunk_cases(pars, cp, preset, a["n"], index // campaign.CHUNK)[
-        index % campaign.CHUNK
-    ]
+    without = tuple(a["without"])
+    tr = campaign.replay(pars, cp, preset, a["n"], index, a["seed"], without)
+    k, j = divmod(index, campaign.CHUNK)
+    c = campaign.chunk_cases(pars, cp, preset, a["n"], k, without)[j]
     row = campaign.case_row(tr, c, pars.timing.T_s)
     folder = out / "replay" / f"{preset}_{index}"
     meta = {"pars": pars, "seed": a["seed"], "duration_s": DURATION_S, "case": row}
@@ -116,7 +120,7 @@ def _by_chunk(rows: list[dict]) -> dict[tuple[str, int], list[int]]:
     return out
 
 
-def sil_check(mod, dr: dict, worst: list[dict], n: int, seed: int) -> dict:
+def sil_check(mod, dr: dict, worst: list[dict], n: int, seed: int, without: tuple) -> dict:
     """The chunks of the worst rows in C lock-step: {"chunks": [...], "verdict": {"P:I":
     text} for every case of those chunks}."""
     from pirlhfi.train import campaign
@@ -126,7 +130,7 @@ def sil_check(mod, dr: dict, worst: list[dict], n: int, seed: int) -> dict:
     chunks, verdict = [], {}
     for (preset, k), idx in _by_chunk(worst).items():
         pars, cp = dr[preset]
-        cases = campaign.chunk_cases(pars, cp, preset, n, k)
+        cases = campaign.chunk_cases(pars, cp, preset, n, k, without)
         cfgs = campaign.cfgs(pars, cp, cases)
         mm, ticks = sil.run_vector(mod, pars, cfgs, [c.scenario for c in cases], DURATION_S, seed)
         text = f"identical on all {ticks} ticks" if mm is None else f"mismatch at {mm}"
@@ -137,7 +141,7 @@ def sil_check(mod, dr: dict, worst: list[dict], n: int, seed: int) -> dict:
     return {"chunks": chunks, "verdict": verdict}
 
 
-def pil_check(dr: dict, worst: list[dict], n: int, seed: int, build_dir) -> dict:
+def pil_check(dr: dict, worst: list[dict], n: int, seed: int, without: tuple, build_dir) -> dict:
     """The worst rows' recorded inputs on the emulated Cortex-M4: {"P:I": lockstep_arm
     result}."""
     from pathlib import Path
@@ -149,7 +153,7 @@ def pil_check(dr: dict, worst: list[dict], n: int, seed: int, build_dir) -> dict
     out = {}
     for (preset, k), idx in _by_chunk(worst).items():
         pars, cp = dr[preset]
-        cases = campaign.chunk_cases(pars, cp, preset, n, k)
+        cases = campaign.chunk_cases(pars, cp, preset, n, k, without)
         cfgs = campaign.cfgs(pars, cp, cases)
         motors = [i % campaign.CHUNK for i in idx]
         ins = motors_inputs(pars, cfgs, [c.scenario for c in cases], DURATION_S, seed, motors)
@@ -168,6 +172,7 @@ def run(args: argparse.Namespace) -> int:
     from pirlhfi.sim.errors import ParameterError
     from pirlhfi.sim.provenance import write_result_json
     from pirlhfi.train import campaign, campaign_report
+    from pirlhfi.train.campaign_gen import ABLATIONS
 
     if args.replay is not None:
         return _replay(args)
@@ -178,16 +183,23 @@ def run(args: argparse.Namespace) -> int:
     out = Path(args.out)
     fault = not args.no_fault
     dr = drives(names, fault, args.d_saturation)
+    without = tuple(w for w in args.without.split(",") if w)
+    if not set(without) <= set(ABLATIONS):
+        raise ParameterError(f"campaign --without: a comma list of {', '.join(ABLATIONS)}, "
+                             f"got {args.without!r}")  # fmt: skip
     key = {"presets": names, "n": args.n, "seed": args.seed, "fault": fault}
+    key["without"] = list(without)
     key |= {"d_saturation": args.d_saturation, "chunk": campaign.CHUNK}
     t0 = time.perf_counter()
-    rows = campaign.run(out, dr, args.n, args.seed, key, progress=not args.no_progress)
+    rows = campaign.run(out, dr, args.n, args.seed, key, not args.no_progress, without)
     wall = time.perf_counter() - t0
     ds = args.d_saturation
     meta = {**key, "wall_s_this_run": wall}
     meta["what"] = "plant presets as named" + (
         "" if ds == "off" else f", with d-axis saturation L_ratio {ds} where they have none"
     )
+    if without:
+        meta["what"] += "; the cases drawn without " + ", ".join(without) + " errors"
     meta["drives"] = {p: {"plant": asdict(pa), "ctrl": asdict(cp)} for p, (pa, cp) in dr.items()}
     every = [r for rs in rows.values() for r in rs]
     bad = 0
@@ -197,7 +209,7 @@ def run(args: argparse.Namespace) -> int:
         from pirlhfi.verify.c_controller import build_ctrl
 
         res = sil_check(build_ctrl(args.build_dir), dr, campaign_report.worst(every, args.sil),
-                        args.n, args.seed)  # fmt: skip
+                        args.n, args.seed, without)  # fmt: skip
         sil = res["verdict"]
         n_bad = sum(c["mismatch"] is not None for c in res["chunks"])
         bad += n_bad
@@ -207,7 +219,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"SIL lock-step: {len(res['chunks']) - n_bad}/{len(res['chunks'])} chunks "
               f"({motors} cases, the {args.sil} worst among them) identical every tick")  # fmt: skip
     if args.pil:
-        pil = pil_check(dr, campaign_report.worst(every, args.pil), args.n, args.seed,
+        pil = pil_check(dr, campaign_report.worst(every, args.pil), args.n, args.seed, without,
                         args.build_dir)  # fmt: skip
         n_bad = sum(r["mismatches"] > 0 for r in pil.values())
         ticks = sum(r["ticks"] for r in pil.values())
