@@ -81,6 +81,8 @@ def summary(rows_by_preset: dict[str, list[dict]]) -> list[dict]:
 
 
 def _f(v) -> str:
+    if v is None:
+        return "-"
     if isinstance(v, float):
         return f"{v:.3g}" if abs(v) < 100 else f"{v:.0f}"
     return str(v)
@@ -112,9 +114,10 @@ def replay_command(r: dict, out: str) -> str:
 def _worst_md(rows: list[dict], out_name: str, sil: dict | None) -> str:
     lines = [
         f"# The {WORST} worst cases", "",
-        "Worst first: runaway, undetected, unrecovered lock losses, fault stop, top speed over "
-        f"the bound {RUNAWAY_FACTOR} × peak + {RUNAWAY_RPM:g} rpm, RMS error. Losses: true / "
-        "detector events / undetected / unrecovered.", "",
+        "Worst first: runaway, undetected, unrecovered lock losses, the load driving the rotor "
+        "above the bound in the safe state, fault stop, top speed over the bound "
+        f"{RUNAWAY_FACTOR} × peak + {RUNAWAY_RPM:g} rpm, RMS error. Losses: true / detector "
+        "events / undetected / unrecovered. SIL: the case's chunk in C lock-step (`--sil`).", "",
         "| # | case | outcome | fault | peak rpm | top rpm | above bound ms | top rpm in fault "
         "| losses | RMS ° e | SIL | replay |",
         "|---|---|---|---|---|---|---|---|---|---|---|---|",
