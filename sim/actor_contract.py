@@ -8,8 +8,13 @@ the controller settings from it (``ctrl``); no reader falls back to a default.
 
 Fields:
 - ``command``: what the output commands (CtrlPars.vh_command): "delta" (ΔV_h per 1 ms slow
-  task, the paper's eq. 9) or "target" (V_h's target as an offset from the centre of
-  [vh_min, vh_max], approached at most ``vh_slew`` per slow task; sim/fw_ref/vh_law.py);
+  task, the paper's eq. 9), "target" (V_h's target as an offset from the centre of
+  [vh_min, vh_max], approached at most ``vh_slew`` per slow task; sim/fw_ref/vh_law.py) or
+  "schedule" (a correction to the schedule's target, approached the same way);
+- ``heur_va``, ``heur_vi``, ``heur_vw`` (V), ``w_rated_rpm`` (rpm, mechanical): the schedule
+  V_a + V_i min(|i_q|/I_n, 1) − V_w min(|w|/w_n, 1) a "schedule" actor corrects (CtrlPars;
+  the tuned one from train/headroom.py fit_schedule); None for the other commands (version 3;
+  versions 1-2, written before the schedule mode, have none and no "schedule" command);
 - ``vh_floor_v0``, ``vh_floor_vi``: V, the controller's floor V_h >= vh_floor_v0 + vh_floor_vi
   min(|i_q|/I_n, 1) (CtrlPars, vh_law.py): the actor learned under that clip, so it runs under
   it (0 and 0: no floor; a version-1 contract, written before the floor existed, has none);
@@ -40,8 +45,9 @@ from pirlhfi.sim.fw_ref.vh_law import COMMAND_NAMES
 __all__ = ["CONTRACT_KEY", "ActorContract", "contract_dict", "read_contract"]
 
 CONTRACT_KEY = "actor_contract"  # the key of the contract in every actor file and manifest
-CONTRACT_VERSION = 2  # 2: with the V_h floor; version 1 (no floor) is still read
+CONTRACT_VERSION = 3  # 3: with the schedule; 2 (the V_h floor) and 1 (no floor) are still read
 FLOOR_KEYS = ("vh_floor_v0", "vh_floor_vi")  # the fields version 2 added
+SCHEDULE_KEYS = ("heur_va", "heur_vi", "heur_vw", "w_rated_rpm")  # the fields version 3 added
 
 
 @dataclass(frozen=True)
@@ -55,6 +61,10 @@ class ActorContract:
     vh_slew: float  # V per slow task
     vh_floor_v0: float  # V
     vh_floor_vi: float  # V at rated |i_q|
+    heur_va: float | None  # V, the schedule at zero current and speed ("schedule" only)
+    heur_vi: float | None  # V, added at rated |i_q|
+    heur_vw: float | None  # V, removed at rated speed
+    w_rated_rpm: float | None  # rpm (mechanical), the schedule's rated speed
     n_obs: int
     obs_lsb: tuple[float, ...]  # SI per LSB
     obs_mean: tuple[float, ...]  # SI
@@ -78,6 +88,14 @@ class ActorContract:
                 f"need 0 <= vh_floor_v0, 0 <= vh_floor_vi, vh_floor_v0 + vh_floor_vi <= vh_max, "
                 f"got {self.vh_floor_v0!r}, {self.vh_floor_vi!r}"
             )
+        sched = [getattr(self, k) for k in SCHEDULE_KEYS]
+        if self.command == "schedule":
+            if not all(v is not None and math.isfinite(v) for v in sched):
+                raise bad(f"a schedule actor needs finite {', '.join(SCHEDULE_KEYS)}, got {sched}")
+            if not self.w_rated_rpm > 0:
+                raise bad(f"w_rated_rpm must be > 0, got {self.w_rated_rpm!r}")
+        elif any(v is not None for v in sched):
+            raise bad(f"{', '.join(SCHEDULE_KEYS)} belong to command 'schedule' only, got {sched}")
         if self.n_obs not in (5, 6):
             raise bad(f"n_obs is {self.n_obs}; the controller offers 5 or 6 entries")
         for name in ("obs_lsb", "obs_mean", "obs_scale"):
@@ -108,6 +126,9 @@ class ActorContract:
         hidden: tuple[int, ...],
     ) -> ActorContract:
         """The contract of an actor trained against the controller tuning ``ctrl``."""
+        sched = {k: float(getattr(ctrl, k)) for k in SCHEDULE_KEYS}
+        if ctrl.vh_command != "schedule":
+            sched = dict.fromkeys(SCHEDULE_KEYS)
         return cls(
             command=ctrl.vh_command,
             action_bound=float(action_bound),
@@ -116,6 +137,7 @@ class ActorContract:
             vh_slew=float(ctrl.vh_slew),
             vh_floor_v0=float(ctrl.vh_floor_v0),
             vh_floor_vi=float(ctrl.vh_floor_vi),
+            **sched,
             n_obs=int(n_obs),
             obs_lsb=tuple(float(v) for v in OBS_LSB[:n_obs]),
             obs_mean=tuple(float(v) for v in obs_mean),
@@ -129,7 +151,9 @@ class ActorContract:
 
     def ctrl(self, base: CtrlPars) -> CtrlPars:
         """The controller tuning ``base`` with this actor's command settings (command, V_h
-        range, slew and floor): what every consumer runs the actor under."""
+        range, slew, floor and, for a schedule actor, the schedule): what every consumer runs
+        the actor under."""
+        sched = {k: getattr(self, k) for k in SCHEDULE_KEYS} if self.command == "schedule" else {}
         return base.with_changes(
             vh_command=self.command,
             vh_min=self.vh_min,
@@ -137,6 +161,7 @@ class ActorContract:
             vh_slew=self.vh_slew,
             vh_floor_v0=self.vh_floor_v0,
             vh_floor_vi=self.vh_floor_vi,
+            **sched,
         )
 
     def require_same(self, other: ActorContract, what: str, *, ignore_hidden: bool) -> None:
@@ -177,16 +202,29 @@ def read_contract(d, where: str) -> ActorContract:
         raise ModelFileError(f"{where}: {CONTRACT_KEY} must be a mapping, got {type(d).__name__}")
     d = dict(d)
     version = d.pop("version", None)
-    if version not in (1, CONTRACT_VERSION):
-        raise ModelFileError(f"{where}: {CONTRACT_KEY} version is not 1 or {CONTRACT_VERSION}")
+    if version not in (1, 2, CONTRACT_VERSION):
+        raise ModelFileError(f"{where}: {CONTRACT_KEY} version is not 1, 2 or {CONTRACT_VERSION}")
     names = {f.name for f in fields(ActorContract)}
+    if version < 3:
+        names -= set(SCHEDULE_KEYS)
     if version == 1:
         names -= set(FLOOR_KEYS)
     missing, unknown = sorted(names - set(d)), sorted(set(d) - names)
     if missing or unknown:
         raise ModelFileError(f"{where}: {CONTRACT_KEY} missing {missing}, unknown {unknown}")
+    if version < 3 and d["command"] == "schedule":
+        raise ModelFileError(
+            f"{where}: {CONTRACT_KEY} version {version} has command 'schedule', which only "
+            f"version 3 (with the schedule's parameters) can have"
+        )
+    if version < 3:  # written before the schedule mode: no schedule
+        d |= dict.fromkeys(SCHEDULE_KEYS)
     if version == 1:  # written before the V_h floor: the actor was trained without one
         d |= dict.fromkeys(FLOOR_KEYS, 0.0)
+
+    def opt(v):
+        return None if v is None else float(v)
+
     try:
         return ActorContract(
             command=str(d["command"]),
@@ -196,6 +234,7 @@ def read_contract(d, where: str) -> ActorContract:
             vh_slew=float(d["vh_slew"]),
             vh_floor_v0=float(d["vh_floor_v0"]),
             vh_floor_vi=float(d["vh_floor_vi"]),
+            **{k: opt(d[k]) for k in SCHEDULE_KEYS},
             n_obs=int(d["n_obs"]),
             obs_lsb=tuple(float(v) for v in d["obs_lsb"]),
             obs_mean=tuple(float(v) for v in d["obs_mean"]),

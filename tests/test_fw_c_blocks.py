@@ -162,7 +162,7 @@ def test_svpwm_int32_path_edges(mod):
         assert list(duty) == want.tolist(), (v_al, v_be, int(c[0]["v_dc"]))
 
 
-@pytest.mark.parametrize("cmd_mode", (vh_law.CMD_DELTA, vh_law.CMD_TARGET))
+@pytest.mark.parametrize("cmd_mode", (vh_law.CMD_DELTA, vh_law.CMD_TARGET, vh_law.CMD_SCHEDULE))
 def test_vh_law_every_policy(mod, cmd_mode):
     rng = np.random.default_rng(4)
     for policy in range(5):
@@ -181,8 +181,11 @@ def test_vh_law_every_policy(mod, cmd_mode):
             y = int(rng.integers(-(1 << 14), 1 << 14))
             assert mod.lib.fw_vh_law_actor_cmd(pc, y) == vh_law.actor_cmd(cfg[0], y)
             cmd = int(rng.integers(-3000, 3000))
-            assert mod.lib.fw_vh_law_command_dvh(ps, pc, cmd) == vh_law.command_dvh(
-                g[0], cfg[0], cmd
+            assert mod.lib.fw_vh_law_command_dvh(ps, pc, cmd, iq, w) == vh_law.command_dvh(
+                g[0], cfg[0], cmd, iq, w
+            )
+            assert mod.lib.fw_vh_law_schedule_target(pc, iq, w) == vh_law.schedule_target(
+                cfg[0], iq, w
             )
             assert mod.lib.fw_vh_law_step(ps, pc, d, iq) == vh_law.step(g[0], cfg[0], d, iq)
             _same(g, c)

@@ -14,7 +14,7 @@ from contracts import contract
 
 from pirlhfi.export import quantize
 from pirlhfi.sim import scenarios
-from pirlhfi.sim.actor_contract import ActorContract, contract_dict, read_contract
+from pirlhfi.sim.actor_contract import SCHEDULE_KEYS, ActorContract, contract_dict, read_contract
 from pirlhfi.sim.ctrl_pars import CtrlPars, build_cfg, paper_setup
 from pirlhfi.sim.errors import ModelFileError, ParameterError
 from pirlhfi.sim.fw_ref import ctrl, mlp, status, vh_law
@@ -207,7 +207,7 @@ def test_floor_travels_in_the_actor_contract():
     assert (run.vh_floor_v0, run.vh_floor_vi) == (1.44, 0.24)
     old = contract_dict(contract())
     old["version"] = 1
-    for k in ("vh_floor_v0", "vh_floor_vi"):
+    for k in ("vh_floor_v0", "vh_floor_vi", *SCHEDULE_KEYS):
         old.pop(k)
     assert read_contract(old, "v1") == contract()
     with pytest.raises(ModelFileError, match="unknown"):

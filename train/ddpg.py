@@ -30,6 +30,11 @@ Options beside the paper's DDPG (DDPGConfig): TD3, CAPS smoothness terms in the 
 the first ``skip_steps`` transitions of each episode kept out of the replay, reward scale,
 periodic validation keeping the best actor.
 
+A "schedule" actor (the contract's command: a correction to the tuned schedule) starts at
+exactly zero output (its last layer zero: the first policy IS the schedule), and with
+validation on, the initial actor is scored too (at episode 0, before any update), so the kept
+actor's validation J is never above the schedule's.
+
 Convergence (Algorithm 1, "average episode reward changes < 0.5 % over 100 episodes"): after
 each finished episode, once ≥ 2·W exist (W = convergence_window = 100),
 ``|mean(R[-W:]) − mean(R[-2W:-W])| < convergence_tol · |mean(R[-2W:-W])|`` with tol 0.005.
@@ -69,7 +74,7 @@ from pirlhfi.sim.provenance import write_result_json
 from pirlhfi.train import checkpoint
 from pirlhfi.train.actor_io import save_actor
 from pirlhfi.train.ddpg_config import DDPGConfig
-from pirlhfi.train.networks import Actor, Critic
+from pirlhfi.train.networks import Actor, Critic, zero_output
 from pirlhfi.train.replay import ReplayBuffer
 
 LOG_COLUMNS = (
@@ -100,6 +105,8 @@ class Learner:
         if contract.hidden != tuple(cfg.hidden):
             raise ParameterError(f"contract hidden {contract.hidden} != ddpg.hidden {cfg.hidden}")
         self.actor = Actor(contract)
+        if contract.command == "schedule":  # start as the schedule: no correction
+            zero_output(self.actor)
         self.critic = Critic(self.actor, cfg.hidden)
         self.critics = [self.critic] + ([Critic(self.actor, cfg.hidden)] if cfg.td3 else [])
         self.actor_target = copy.deepcopy(self.actor)
@@ -280,7 +287,8 @@ def train(
     validate (needed when cfg.eval_every > 0): the validation score of a deterministic actor,
     lower is better (e.g. the mean cost J on a fixed set of training-distribution episodes);
     it must not draw from torch's global generator. Every eval_every episodes the actor is
-    scored (eval_log.csv); the best scored actor is the run's actor.safetensors (the last one
+    scored (eval_log.csv; a "schedule" actor also at episode 0, the schedule itself); the best
+    scored actor is the run's actor.safetensors (the last one
     actor_last.safetensors), and with stop_on_plateau the run ends after that many
     validations without a better score.
 
@@ -410,7 +418,21 @@ def train(
             tag=f"{episodes:07d}",
         )
 
+    def validate_now(wall_s: float) -> tuple[float, dict | None]:
+        """Score the actor now (a row of eval_log.csv); the best score and actor so far."""
+        with torch.no_grad():
+            score = float(validate(learner.actor))
+        evals.append([float(episodes), score])
+        best, kept = best_score, best_actor
+        if score < best:
+            best, kept = score, {k: v.clone() for k, v in learner.actor.state_dict().items()}
+        with open(out / "eval_log.csv", "a", encoding="utf-8") as f:
+            f.write(f"{episodes},{env_steps},{wall_s:.3f},{score:.6g},{best:.6g}\n")
+        return best, kept
+
     t0 = time.perf_counter()
+    if cfg.eval_every and episodes == 0 and not evals and learner.actor.command == "schedule":
+        best_score, best_actor = validate_now(0.0)
     bar = tqdm(total=cfg.episodes, initial=episodes, disable=not progress, unit="ep", desc=cfg.algo)
     with open(log_path, "a", newline="", encoding="utf-8") as log_file:
         log = csv.writer(log_file)
@@ -495,16 +517,9 @@ def train(
             loss_sum.zero_()
             loss_count.zero_()
             if cfg.eval_every and episodes // cfg.eval_every > before // cfg.eval_every:
-                with torch.no_grad():
-                    score = float(validate(learner.actor))
-                evals.append([float(episodes), score])
-                if score < best_score:
-                    best_score, since_best = score, 0
-                    best_actor = {k: v.clone() for k, v in learner.actor.state_dict().items()}
-                else:
-                    since_best += 1
-                with open(out / "eval_log.csv", "a", encoding="utf-8") as f:
-                    f.write(f"{episodes},{env_steps},{wall_s:.3f},{score:.6g},{best_score:.6g}\n")
+                before_best = best_score
+                best_score, best_actor = validate_now(wall_s)
+                since_best = 0 if best_score < before_best else since_best + 1
                 plateau = bool(cfg.stop_on_plateau) and since_best >= cfg.stop_on_plateau
             bar.update(episodes - before)
             bar.set_postfix(reward=f"{rewards[-1]:.3g}", V_h=f"{mean_vh:.2f}")

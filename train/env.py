@@ -12,7 +12,10 @@ lock.
     of 300); the controller applies V_h = clip(V_h + ΔV_h, 0.5 V, 4 V) (eq. 9);
   - "target" (the default): the target V_h as an offset from the centre of [vh_min, vh_max], within ± half
     its width (the action bound ``dv_max`` is then 1.75 V at the defaults); the controller moves
-    V_h toward it by at most CtrlPars.vh_slew (0.25 V) per step (sim/fw_ref/vh_law.py).
+    V_h toward it by at most CtrlPars.vh_slew (0.25 V) per step (sim/fw_ref/vh_law.py);
+  - "schedule": a correction to the target of the schedule V_a + V_i min(|i_q|/I_n, 1) − V_w
+    min(|w|/w_n, 1) (CtrlPars heur_va/vi/vw, e.g. pirlhfi headroom's fit), within the same
+    bound as "target" and approached the same way: action 0 is the schedule.
 - **Observation** eq. (6) [i_d, i_q, ω_e, T_e, T_L] (A, A, rad/s electrical, N·m, N·m) and, with
   ``obs="paper+vh"`` (the default), V_h (V): exactly the controller's int16 obs vector
   (block means of its measured currents, estimated speed and torque; its load-torque observer;
@@ -177,8 +180,9 @@ class HfiAmplitudeVecEnv(VectorEnv):
         self.num_envs = int(num_envs)
         self.n_obs = OBS_MODES[cfg.obs]
         # the action: ΔV_h within ±dv_max (the controller's command "delta", the paper's), or
-        # the target V_h as an offset from the V_h range's centre within ± half its width
-        # ("target"; the controller slews toward it at ctrl.vh_slew per step)
+        # the target V_h as an offset from the V_h range's centre ("target") or from the
+        # schedule's target ("schedule") within ± half the range's width (the controller slews
+        # toward it at ctrl.vh_slew per step)
         self.command = cp.vh_command
         half = 0.5 * (cp.vh_max - cp.vh_min)
         self.dv_max = float(cfg.dv_max) if self.command == "delta" else float(half)

@@ -1,8 +1,10 @@
 """Actor and critic of the DDPG agent (paper 3.4.1: two hidden layers of 64, ReLU).
 
 The actor maps an observation in SI units to an amplitude command in volts: a step ΔV_h
-(``command`` "delta", the paper's action) or the target V_h as an offset from the V_h range's
-centre ("target"; the controller approaches it at its slew rate: sim/fw_ref/vh_law.py). Normalization
+(``command`` "delta", the paper's action), the target V_h as an offset from the V_h range's
+centre ("target"; the controller approaches it at its slew rate: sim/fw_ref/vh_law.py) or a
+correction to the tuned schedule's target ("schedule"; ``zero_output`` makes an actor whose
+first policy is the schedule itself). Normalization
 (``(obs - obs_mean) / obs_scale``) and the output scale ``dv_max * tanh(·)`` live inside the
 module as buffers, so the exported ONNX graph and the generated C see the same numbers; all of
 it comes from the actor's contract (sim/actor_contract.py), which the actor carries.
@@ -28,7 +30,7 @@ def _mlp(n_in: int, hidden: tuple[int, ...], n_out: int) -> nn.Sequential:
 class Actor(nn.Module):
     """obs (…, n_obs) in SI units -> the amplitude command (…, 1) in volts, bounded by
     ±contract.action_bound; the contract (sim/actor_contract.py) says what the command means
-    (``command``: "delta" or "target") and how the observation is normalized."""
+    (``command``: "delta", "target" or "schedule") and how the observation is normalized."""
 
     def __init__(self, contract: ActorContract) -> None:
         super().__init__()
@@ -48,6 +50,15 @@ class Actor(nn.Module):
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         """The command in volts."""
         return self.dv_max * torch.tanh(self.net(self.normalize(obs)))
+
+
+def zero_output(actor: Actor) -> None:
+    """Set the actor's last layer (weights and bias) to zero: its output is exactly 0 V for
+    every observation (a schedule actor's start: no correction, the schedule itself)."""
+    last = actor.net[-1]
+    with torch.no_grad():
+        last.weight.zero_()
+        last.bias.zero_()
 
 
 class Critic(nn.Module):

@@ -7,8 +7,8 @@
  *
  * Embedded actor (policy FW_VH_ACTOR): the slow task runs fw_mlp_step(actor, obs_vec,
  * mlp_scratch, actor_out) on the observation it just formed (the model's first n_in = 5 or 6
- * entries) and takes its command fw_vh_law_actor_cmd(actor_out[0]) (fw_vh_law.h: a dV_h or a
- * target, per cfg.vh.cmd_mode). actor is the generated
+ * entries) and takes its command fw_vh_law_actor_cmd(actor_out[0]) (fw_vh_law.h: a dV_h, a
+ * target or a correction to the schedule's target, per cfg.vh.cmd_mode). actor is the generated
  * <prefix>_model (export), or NULL for the other policies; pass the same pointer to init
  * (which checks the pairing and runs fw_mlp_validate on the model, FW_ERR_ACTOR) and to every
  * step.
@@ -149,7 +149,8 @@ typedef struct {
     int32_t adc[3]; /* phase-current ADC codes a, b, c */
     int32_t w_ref;  /* electrical speed reference, BAPT */
     int32_t vh_cmd; /* external amplitude command (policy FW_VH_EXTERNAL), Q10 V: dV_h per slow
-                       task, or the target minus cfg.vh.cmd_center (fw_vh_law.h) */
+                       task, or the target minus cfg.vh.cmd_center or minus the schedule's
+                       target (fw_vh_law.h) */
 } fw_ctrl_in_t;
 
 typedef struct {

@@ -3,14 +3,17 @@
  * every 1 ms; Python twin: sim/fw_ref/vh_law.py (the policies and the floor's derivation and
  * measured constants are described there).
  *   FIXED      dV_h = vh_fixed - V_h
- *   HEURISTIC  target = va + vi min(|i_q|/I_n, 1) - vw min(|w|/w_n, 1); dV_h = target - V_h
+ *   HEURISTIC  target = fw_vh_law_schedule_target = va + vi min(|i_q|/I_n, 1)
+ *              - vw min(|w|/w_n, 1); dV_h = target - V_h
  *   VESC       target = va + vi min(|i_q|/I_n, 1) (V_run .. V_max); dV_h = target - V_h
  *   EXTERNAL   the command vh_cmd of the controller input (the RL agent)
  *   ACTOR      the command rshift_round(y, actor_shift), y the embedded actor's output in LSBs
  *              of 2^-(10 + actor_shift) V (fw_ctrl's slow task runs the actor)
  * The command of EXTERNAL and ACTOR (fw_vh_law_command_dvh): mode DELTA, dV_h = cmd (the
  * paper's action); mode TARGET, the target V_h = cmd_center + cmd, approached at most cmd_slew
- * per slow task: dV_h = clamp(cmd_center + cmd - V_h, -cmd_slew, cmd_slew).
+ * per slow task: dV_h = clamp(cmd_center + cmd - V_h, -cmd_slew, cmd_slew); mode SCHEDULE, a
+ * correction to the schedule: the target V_h = fw_vh_law_schedule_target(i_q, w) + cmd,
+ * approached like TARGET (a zero command is the heuristic's schedule, slew permitting).
  * The floor, for every policy: V_floor = floor_v0 + floor_vi min(|i_q|/I_n, 1), |i_q| the slow
  * task's block mean (0 and 0: vh_min alone, the law without a floor).
  * Voltages Q10 V, |i_q| Q10 A, |w| BAPT.
@@ -31,21 +34,23 @@
 #define FW_VH_ACTOR_SHIFT_MAX 20 /* finest actor output LSB: 2^-(10 + 20) V */
 #define FW_VH_CMD_DELTA       0  /* the command is dV_h */
 #define FW_VH_CMD_TARGET      1  /* the command is the target V_h minus cmd_center */
+#define FW_VH_CMD_SCHEDULE    2  /* the command is the target V_h minus the schedule's */
 
 typedef struct {
     int32_t policy;      /* FW_VH_FIXED, _HEURISTIC, _VESC, _EXTERNAL or _ACTOR */
     int32_t vh_min;      /* Q10 V, > 0 */
     int32_t vh_max;      /* Q10 V, >= vh_min */
     int32_t vh_fixed;    /* Q10 V: FIXED amplitude and the initial V_h of every policy */
-    int32_t va;          /* Q10 V: heuristic / VESC base amplitude (V_a, V_run) */
-    int32_t vi;          /* Q10 V: heuristic / VESC amplitude added at rated |i_q| */
-    int32_t vw;          /* Q10 V: heuristic amplitude removed at rated speed */
+    int32_t va;          /* Q10 V: schedule (heuristic) / VESC base amplitude (V_a, V_run) */
+    int32_t vi;          /* Q10 V: schedule / VESC amplitude added at rated |i_q| */
+    int32_t vw;          /* Q10 V: schedule amplitude removed at rated speed */
     int32_t k_i;         /* 1 / I_n, Q30 per Q10 A: |i_q| -> fraction of rated current, Q20 */
     int32_t k_w;         /* 1 / w_n, Q20 per BAPT: speed -> fraction of rated speed, Q20 */
     int32_t actor_shift; /* ACTOR output LSB 2^-(10 + actor_shift) V, 0..20 */
-    int32_t cmd_mode;    /* FW_VH_CMD_DELTA or FW_VH_CMD_TARGET (EXTERNAL and ACTOR commands) */
+    int32_t cmd_mode;    /* FW_VH_CMD_DELTA, _TARGET or _SCHEDULE (EXTERNAL, ACTOR commands) */
     int32_t cmd_center;  /* Q10 V: target V_h of a zero command (mode TARGET) */
-    int32_t cmd_slew;    /* Q10 V per slow task: largest |dV_h| toward the target, > 0 (TARGET) */
+    int32_t cmd_slew;    /* Q10 V per slow task: largest |dV_h| toward the target, > 0 (TARGET,
+                            SCHEDULE) */
     int32_t floor_v0;    /* Q10 V: the floor at zero current, >= 0 */
     int32_t floor_vi;    /* Q10 V: the floor's rise at rated |i_q|, >= 0, v0 + vi <= vh_max */
 } fw_vh_cfg_t;
@@ -58,8 +63,10 @@ typedef struct {
  * limits are invalid, else FW_OK. */
 fw_status_t fw_vh_law_init(fw_vh_state_t *s, const fw_vh_cfg_t *c);
 
-/** dV_h (Q10 V) of an EXTERNAL or ACTOR command cmd (Q10 V) in the cfg's command mode. */
-int64_t fw_vh_law_command_dvh(const fw_vh_state_t *s, const fw_vh_cfg_t *c, int64_t cmd);
+/** dV_h (Q10 V) of an EXTERNAL or ACTOR command cmd (Q10 V) in the cfg's command mode; i_q
+ * (Q10 A) and w (BAPT), the slow task's block means, feed the schedule (mode SCHEDULE). */
+int64_t fw_vh_law_command_dvh(const fw_vh_state_t *s, const fw_vh_cfg_t *c, int64_t cmd,
+                              int64_t i_q, int64_t w);
 
 /** min(|i_q| / I_n, 1) in Q20 from i_q (Q10 A): (|i_q| k_i) >> 20, k_i = 2^30 / I_n. */
 int64_t fw_vh_law_current_fraction(const fw_vh_cfg_t *c, int64_t i_q);
@@ -67,6 +74,11 @@ int64_t fw_vh_law_current_fraction(const fw_vh_cfg_t *c, int64_t i_q);
 /** The lowest V_h allowed (Q10 V) at i_q (Q10 A): max(vh_min, floor_v0 + (floor_vi fi) >> 20),
  * fi = fw_vh_law_current_fraction(c, i_q) (Q20). */
 int64_t fw_vh_law_floor_vh(const fw_vh_cfg_t *c, int64_t i_q);
+
+/** The schedule's target V_h (Q10 V) at i_q (Q10 A) and w (BAPT): va + (vi fi) >> 20
+ * - (vw fw) >> 20, fi = fw_vh_law_current_fraction(c, i_q), fw = min(|w| k_w >> 20, 2^20)
+ * (both Q20). */
+int64_t fw_vh_law_schedule_target(const fw_vh_cfg_t *c, int64_t i_q, int64_t w);
 
 /** dV_h (Q10 V) of the configured policy from i_q (Q10 A), w (BAPT) or the external command
  * vh_cmd (Q10 V, through fw_vh_law_command_dvh). */

@@ -258,7 +258,8 @@ void fw_ctrl_slow_step(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t *restric
     s->id_ref = 0;
     if (c->vh.policy == FW_VH_ACTOR) {
         fw_mlp_step(actor, s->obs_vec, s->mlp_scratch, s->actor_out);
-        dvh = fw_vh_law_command_dvh(&s->vh, &c->vh, fw_vh_law_actor_cmd(&c->vh, s->actor_out[0]));
+        dvh = fw_vh_law_command_dvh(&s->vh, &c->vh, fw_vh_law_actor_cmd(&c->vh, s->actor_out[0]),
+                                    iq_avg, w_avg);
     } else {
         dvh = fw_vh_law_target_dvh(&s->vh, &c->vh, iq_avg, w_avg, vh_cmd);
     }

@@ -35,19 +35,28 @@ fw_status_t fw_vh_law_init(fw_vh_state_t *s, const fw_vh_cfg_t *c)
     if ((int64_t)c->floor_v0 + c->floor_vi > c->vh_max) {
         return FW_ERR_VH;
     }
-    if (c->cmd_mode != FW_VH_CMD_DELTA && (c->cmd_mode != FW_VH_CMD_TARGET || c->cmd_slew <= 0)) {
+    if (c->cmd_mode < FW_VH_CMD_DELTA || c->cmd_mode > FW_VH_CMD_SCHEDULE) {
+        return FW_ERR_VH;
+    }
+    if (c->cmd_mode != FW_VH_CMD_DELTA && c->cmd_slew <= 0) {
         return FW_ERR_VH;
     }
     return FW_OK;
 }
 
-int64_t fw_vh_law_command_dvh(const fw_vh_state_t *s, const fw_vh_cfg_t *c, int64_t cmd)
+int64_t fw_vh_law_command_dvh(const fw_vh_state_t *s, const fw_vh_cfg_t *c, int64_t cmd,
+                              int64_t i_q, int64_t w)
 {
+    int64_t target;
     if (c->cmd_mode == FW_VH_CMD_DELTA) {
         return cmd;
     }
-    return fw_vh_law_clip((int64_t)c->cmd_center + cmd - s->vh, -(int64_t)c->cmd_slew,
-                          (int64_t)c->cmd_slew);
+    if (c->cmd_mode == FW_VH_CMD_SCHEDULE) {
+        target = fw_vh_law_schedule_target(c, i_q, w) + cmd;
+    } else {
+        target = (int64_t)c->cmd_center + cmd;
+    }
+    return fw_vh_law_clip(target - s->vh, -(int64_t)c->cmd_slew, (int64_t)c->cmd_slew);
 }
 
 int64_t fw_vh_law_current_fraction(const fw_vh_cfg_t *c, int64_t i_q)
@@ -64,24 +73,29 @@ int64_t fw_vh_law_floor_vh(const fw_vh_cfg_t *c, int64_t i_q)
     return f > c->vh_min ? f : c->vh_min;
 }
 
+int64_t fw_vh_law_schedule_target(const fw_vh_cfg_t *c, int64_t i_q, int64_t w)
+{
+    int64_t one = (int64_t)1 << 20;
+    int64_t fw = fw_rshift_round((w < 0 ? -w : w) * c->k_w, 20);
+    int64_t target =
+        c->va + fw_rshift_round((int64_t)c->vi * fw_vh_law_current_fraction(c, i_q), 20);
+    fw = fw < one ? fw : one;
+    return target - fw_rshift_round((int64_t)c->vw * fw, 20);
+}
+
 int64_t fw_vh_law_target_dvh(const fw_vh_state_t *s, const fw_vh_cfg_t *c, int64_t i_q, int64_t w,
                              int64_t vh_cmd)
 {
-    int64_t target;
     if (c->policy == FW_VH_EXTERNAL) {
-        return fw_vh_law_command_dvh(s, c, vh_cmd);
+        return fw_vh_law_command_dvh(s, c, vh_cmd, i_q, w);
     }
     if (c->policy == FW_VH_FIXED) {
         return (int64_t)c->vh_fixed - s->vh;
     }
-    target = c->va + fw_rshift_round((int64_t)c->vi * fw_vh_law_current_fraction(c, i_q), 20);
     if (c->policy == FW_VH_HEURISTIC) {
-        int64_t one = (int64_t)1 << 20;
-        int64_t fw = fw_rshift_round((w < 0 ? -w : w) * c->k_w, 20);
-        fw = fw < one ? fw : one;
-        target -= fw_rshift_round((int64_t)c->vw * fw, 20);
+        return fw_vh_law_schedule_target(c, i_q, w) - s->vh;
     }
-    return target - s->vh;
+    return c->va + fw_rshift_round((int64_t)c->vi * fw_vh_law_current_fraction(c, i_q), 20) - s->vh;
 }
 
 int64_t fw_vh_law_actor_cmd(const fw_vh_cfg_t *c, int64_t y)

@@ -20,8 +20,9 @@ in use (the other one's gain keeps its init value).
 
 Embedded actor (policy ACTOR): the slow task runs ``mlp.step(actor, obs_vec, mlp_scratch,
 actor_out)`` on the observation it just formed (the model's n_in = 5 or 6 first entries; the
-obs="paper" or "paper+vh" actor) and takes its command vh_law.actor_cmd(actor_out[0]) (a dV_h or
-a target, per cfg.vh.cmd_mode: vh_law.command_dvh). The model is
+obs="paper" or "paper+vh" actor) and takes its command vh_law.actor_cmd(actor_out[0]) (a dV_h, a
+target or a correction to the schedule's target, per cfg.vh.cmd_mode: vh_law.command_dvh, fed
+the block means of i_q and w_hat). The model is
 an argument of init/step (C ``const fw_mlp_model_t *actor``, NULL when the policy is not ACTOR:
 here mlp.EMPTY); its activation buffers live in the state (``mlp_scratch``, MLP_MAX_WIDTH).
 init checks the pairing: policy ACTOR needs a model that passes mlp.validate with the state's
@@ -206,7 +207,8 @@ ctrl_in_t = np.dtype(
         ("adc", np.int32, (3,)),  # phase-current ADC codes a, b, c
         ("w_ref", np.int32),  # electrical speed reference, BAPT
         ("vh_cmd", np.int32),  # external amplitude command (policy EXTERNAL), Q10 V: dV_h per
-        # slow task, or the target minus cfg.vh.cmd_center (vh_law.command_dvh)
+        # slow task, or the target minus cfg.vh.cmd_center or minus the schedule's target
+        # (vh_law.command_dvh)
     ],
     align=True,
 )
@@ -379,7 +381,8 @@ def slow_step(s, c, actor, w_ref, vh_cmd) -> None:
     s.id_ref = 0
     if c.vh.policy == vh_law.ACTOR:
         mlp.step(actor, s.obs_vec, s.mlp_scratch, s.actor_out)
-        dvh = vh_law.command_dvh(s.vh, c.vh, vh_law.actor_cmd(c.vh, s.actor_out[0]))
+        cmd = vh_law.actor_cmd(c.vh, s.actor_out[0])
+        dvh = vh_law.command_dvh(s.vh, c.vh, cmd, iq_avg, w_avg)
     else:
         dvh = vh_law.target_dvh(s.vh, c.vh, iq_avg, w_avg, vh_cmd)
     vh = vh_law.step(s.vh, c.vh, dvh, iq_avg)

@@ -3,7 +3,8 @@ every 1 ms; C twin ``fw_vh_law.c``.
 
 dV_h comes from the selected policy (cfg.policy):
 - FIXED: dV_h = V_fixed - V_h (V_h stays at V_fixed).
-- HEURISTIC: a target V_a + V_i |i_q|/I_n - V_w |w|/w_n, and dV_h = target - V_h. More
+- HEURISTIC: the schedule's target (``schedule_target``) V_a + V_i min(|i_q|/I_n, 1) - V_w
+  min(|w|/w_n, 1), and dV_h = target - V_h. More
   amplitude under load (the q-axis saturates and the current loop's disturbance on the HF
   signal grows with current, so the same angle SNR needs a larger signal, and the added
   copper loss is small against the load loss), less at speed (the carrier eats voltage
@@ -18,7 +19,10 @@ dV_h comes from the selected policy (cfg.policy):
 The command of EXTERNAL and ACTOR (``command_dvh``), per cfg.cmd_mode: DELTA, dV_h = cmd (the
 paper's action); TARGET, the target V_h = cmd_center + cmd, approached at most cmd_slew per slow
 task: dV_h = clamp(cmd_center + cmd − V_h, −cmd_slew, cmd_slew). A target action cannot drift
-to a bound by integrating a small bias; its rate limit is the controller's.
+to a bound by integrating a small bias; its rate limit is the controller's. SCHEDULE, the
+command is a correction to the heuristic's schedule: the target V_h = schedule_target(|i_q|,
+|w|) + cmd, approached like TARGET; a zero command is the schedule (slew permitting), so an
+actor that starts at zero starts as the tuned schedule (train/headroom.py fit_schedule).
 ctrl.step selects the source, ``step(s, c, dvh, i_q)`` only clips.
 
 The floor (``floor_vh``), a margin from the lock-loss cliff, for every policy:
@@ -86,7 +90,8 @@ POLICY_NAMES["actor"] = ACTOR
 ACTOR_SHIFT_MAX = 20  # finest actor output LSB: 2^-(Q_V + 20) V
 CMD_DELTA = 0  # the command is dV_h
 CMD_TARGET = 1  # the command is the target V_h minus cmd_center
-COMMAND_NAMES = {"delta": CMD_DELTA, "target": CMD_TARGET}
+CMD_SCHEDULE = 2  # the command is the target V_h minus the schedule's (schedule_target)
+COMMAND_NAMES = {"delta": CMD_DELTA, "target": CMD_TARGET, "schedule": CMD_SCHEDULE}
 
 vh_cfg_t = np.dtype(
     [
@@ -94,13 +99,13 @@ vh_cfg_t = np.dtype(
         ("vh_min", np.int32),  # Q10 V, > 0
         ("vh_max", np.int32),  # Q10 V, >= vh_min
         ("vh_fixed", np.int32),  # Q10 V: FIXED amplitude and the initial V_h of every policy
-        ("va", np.int32),  # Q10 V: heuristic / VESC base amplitude (V_a, V_run)
-        ("vi", np.int32),  # Q10 V: heuristic / VESC amplitude added at rated |i_q|
-        ("vw", np.int32),  # Q10 V: heuristic amplitude removed at rated speed
+        ("va", np.int32),  # Q10 V: schedule (heuristic) / VESC base amplitude (V_a, V_run)
+        ("vi", np.int32),  # Q10 V: schedule / VESC amplitude added at rated |i_q|
+        ("vw", np.int32),  # Q10 V: schedule amplitude removed at rated speed
         ("k_i", np.int32),  # 1 / I_n, Q30 per Q10 A: |i_q| -> fraction of rated current, Q20
         ("k_w", np.int32),  # 1 / w_n, Q20 per BAPT: speed -> fraction of rated speed, Q20
         ("actor_shift", np.int32),  # ACTOR output LSB 2^-(Q_V + actor_shift) V, 0..20
-        ("cmd_mode", np.int32),  # CMD_DELTA or CMD_TARGET (EXTERNAL and ACTOR commands)
+        ("cmd_mode", np.int32),  # CMD_DELTA, _TARGET or _SCHEDULE (EXTERNAL, ACTOR commands)
         ("cmd_center", np.int32),  # Q10 V: target V_h of a zero command (mode TARGET)
         ("cmd_slew", np.int32),  # Q10 V per slow task: largest |dV_h| to the target, > 0
         ("floor_v0", np.int32),  # Q10 V: the floor at zero current, >= 0
@@ -136,18 +141,25 @@ def init(s, c) -> np.int64:
         return np.int64(ERR_VH)
     if np.int64(c.floor_v0) + np.int64(c.floor_vi) > np.int64(c.vh_max):
         return np.int64(ERR_VH)
-    if c.cmd_mode != CMD_DELTA and (c.cmd_mode != CMD_TARGET or c.cmd_slew <= 0):
+    if c.cmd_mode < CMD_DELTA or c.cmd_mode > CMD_SCHEDULE:
+        return np.int64(ERR_VH)
+    if c.cmd_mode != CMD_DELTA and c.cmd_slew <= 0:
         return np.int64(ERR_VH)
     return np.int64(OK)
 
 
 @_jit
-def command_dvh(s, c, cmd) -> np.int64:
-    """dV_h (Q10 V) of an EXTERNAL or ACTOR command cmd (Q10 V) in the cfg's command mode."""
+def command_dvh(s, c, cmd, i_q, w) -> np.int64:
+    """dV_h (Q10 V) of an EXTERNAL or ACTOR command cmd (Q10 V) in the cfg's command mode;
+    i_q (Q10 A) and w (BAPT), the slow task's block means, feed the schedule (mode SCHEDULE)."""
     if c.cmd_mode == CMD_DELTA:
         return np.int64(cmd)
     slew = np.int64(c.cmd_slew)
-    return min(max(np.int64(c.cmd_center) + np.int64(cmd) - np.int64(s.vh), -slew), slew)
+    if c.cmd_mode == CMD_SCHEDULE:
+        target = schedule_target(c, i_q, w) + np.int64(cmd)
+    else:
+        target = np.int64(c.cmd_center) + np.int64(cmd)
+    return min(max(target - np.int64(s.vh), -slew), slew)
 
 
 @_jit
@@ -166,18 +178,26 @@ def floor_vh(c, i_q) -> np.int64:
 
 
 @_jit
+def schedule_target(c, i_q, w) -> np.int64:
+    """The schedule's target V_h (Q10 V) at i_q (Q10 A) and w (BAPT): va + (vi fi) >> 20 −
+    (vw fw) >> 20, fi = current_fraction(c, i_q), fw = min(|w| k_w >> 20, 2^20) (both Q20)."""
+    one = np.int64(1) << np.int64(20)
+    fw = min(rshift_round(abs(np.int64(w)) * np.int64(c.k_w), 20), one)
+    target = np.int64(c.va) + rshift_round(np.int64(c.vi) * current_fraction(c, i_q), 20)
+    return target - rshift_round(np.int64(c.vw) * fw, 20)
+
+
+@_jit
 def target_dvh(s, c, i_q, w, vh_cmd) -> np.int64:
     """dV_h (Q10 V) of the configured policy from |i_q| (Q10 A) and |w| (BAPT) or the
     external command vh_cmd (Q10 V, through command_dvh)."""
     if c.policy == EXTERNAL:
-        return command_dvh(s, c, vh_cmd)
+        return command_dvh(s, c, vh_cmd, i_q, w)
     if c.policy == FIXED:
         return np.int64(c.vh_fixed) - np.int64(s.vh)
-    target = np.int64(c.va) + rshift_round(np.int64(c.vi) * current_fraction(c, i_q), 20)
     if c.policy == HEURISTIC:
-        one = np.int64(1) << np.int64(20)
-        fw = min(rshift_round(abs(np.int64(w)) * np.int64(c.k_w), 20), one)
-        target -= rshift_round(np.int64(c.vw) * fw, 20)
+        return schedule_target(c, i_q, w) - np.int64(s.vh)
+    target = np.int64(c.va) + rshift_round(np.int64(c.vi) * current_fraction(c, i_q), 20)
     return target - np.int64(s.vh)
 
 
