@@ -14,8 +14,10 @@ lock.
     its width (the action bound ``dv_max`` is then 1.75 V at the defaults); the controller moves
     V_h toward it by at most CtrlPars.vh_slew (0.25 V) per step (sim/fw_ref/vh_law.py);
   - "schedule": a correction to the target of the schedule V_a + V_i min(|i_q|/I_n, 1) − V_w
-    min(|w|/w_n, 1) (CtrlPars heur_va/vi/vw, e.g. pirlhfi headroom's fit), within the same
-    bound as "target" and approached the same way: action 0 is the schedule.
+    min(|w|/w_n, 1) (CtrlPars heur_va/vi/vw, e.g. pirlhfi headroom's fit) within ±dv_max
+    (0.25 V: a correction stays near the tuned schedule; the quick preset's oracle amplitudes
+    are within 0.25 V of its fit at the nominal points), approached like a target: action 0
+    is the schedule.
 - **Observation** eq. (6) [i_d, i_q, ω_e, T_e, T_L] (A, A, rad/s electrical, N·m, N·m) and, with
   ``obs="paper+vh"`` (the default), V_h (V): exactly the controller's int16 obs vector
   (block means of its measured currents, estimated speed and torque; its load-torque observer;
@@ -104,7 +106,7 @@ class EnvConfig:
     """Episode, action and randomization settings (SI units; see the module docstring)."""
 
     obs: str = "paper+vh"  # "paper" (eq. 6) or "paper+vh"
-    dv_max: float = 0.25  # V per 1 ms step
+    dv_max: float = 0.25  # V, the action bound of "delta" (per 1 ms step) and "schedule"
     n_steps: int = 800  # steps per episode (0.8 s; the paper's 0.3 s in the paper preset)
     max_rpm: float = 500.0  # top of the speed-reference draws, mechanical rpm
     vh0_min: float | None = None  # V, initial V_h drawn uniform in [vh0_min, vh0_max];
@@ -179,13 +181,13 @@ class HfiAmplitudeVecEnv(VectorEnv):
         self._lock_penalty = rw.lock_penalty(cfg.reward, gamma)
         self.num_envs = int(num_envs)
         self.n_obs = OBS_MODES[cfg.obs]
-        # the action: ΔV_h within ±dv_max (the controller's command "delta", the paper's), or
-        # the target V_h as an offset from the V_h range's centre ("target") or from the
-        # schedule's target ("schedule") within ± half the range's width (the controller slews
-        # toward it at ctrl.vh_slew per step)
+        # the action: ΔV_h within ±dv_max (the controller's command "delta", the paper's), the
+        # target V_h as an offset from the V_h range's centre within ± half its width
+        # ("target"), or a correction to the schedule's target within ±dv_max ("schedule"; the
+        # controller slews toward a target at ctrl.vh_slew per step)
         self.command = cp.vh_command
         half = 0.5 * (cp.vh_max - cp.vh_min)
-        self.dv_max = float(cfg.dv_max) if self.command == "delta" else float(half)
+        self.dv_max = float(half) if self.command == "target" else float(cfg.dv_max)
         self.obs_mean = OBS_MEAN[: self.n_obs].copy()
         self.obs_scale = OBS_SCALE[: self.n_obs].copy()
         if self.n_obs > 5:  # V_h: the centre of the controller's range, its half width / 1.75
