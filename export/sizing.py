@@ -1,5 +1,9 @@
-"""Budget-driven actor sizing: distil a trained actor into smaller ones, export the smallest that
-fits the budget and costs what its teacher costs.
+"""Budget-driven actor sizing: export the trained actor as it is when it fits the budget, else
+distil it into smaller ones and export the smallest that fits and costs what its teacher costs.
+
+The trained actor is measured first (its quantized C in the emulator, as below): when it fits
+``budget_us * clock_mhz`` it is exported as trained, no student is distilled, and the table has
+its row alone (with its closed-loop J when a plant is given), marked ``"as_trained"``.
 
 Each candidate (two hidden layers of the same width, ``CANDIDATES``) is a student Actor with its
 teacher's contract (sim/actor_contract.py: command, action bound, observation layout and
@@ -148,9 +152,10 @@ def size(
     rollout=None,
     dagger_rounds: int = 0,
 ) -> tuple[dict, list[dict]]:
-    """Distil (``distil``, with DAgger when rollout is given) and measure every candidate and the
-    teacher; returns (students by hidden tuple, table rows ``{"hidden", "cycles", "us", "fits",
-    "rms_error_V", "teacher"}``, smallest first, the teacher last). NoFitError when no
+    """Measure the teacher; when it fits the budget, returns ({}, [its row]): nothing to
+    distil. Else distil (``distil``, with DAgger when rollout is given) and measure every
+    candidate; returns (students by hidden tuple, table rows ``{"hidden", "cycles", "us",
+    "fits", "rms_error_V", "teacher"}``, smallest first, the teacher last). NoFitError when no
     candidate fits the budget."""
     from tqdm import tqdm
 
@@ -162,23 +167,23 @@ def size(
         raise ParameterError(f"candidate widths must be >= 1, got {list(candidates)}")
     lsb = default_in_lsb(teacher) if in_lsb is None else in_lsb
     budget = budget_us * clock_mhz
+
+    def row(hidden, rms, is_teacher, cyc) -> dict:
+        return {"hidden": list(hidden), "rms_error_V": rms, "teacher": is_teacher, "cycles": cyc,
+                "us": cyc[BAND] / clock_mhz, "fits": cyc[BAND] <= budget}  # fmt: skip
+
+    own = row(
+        teacher.hidden, 0.0, True, actor_cycles(teacher, lsb, states, build_dir, n_timed, opts)
+    )
+    if own["fits"]:
+        return {}, [own]
     rows, students = [], {}
     for h in tqdm(sorted(set(candidates)), desc="sizing", unit="actor", disable=not progress):
         student, rms = distil(teacher, (h, h), states, steps, seed, rollout, dagger_rounds)
-        cyc = actor_cycles(student, lsb, states, build_dir, n_timed, opts)
         students[(h, h)] = student
-        rows.append({"hidden": [h, h], "rms_error_V": rms, "teacher": False, "cycles": cyc})
-    rows.append(
-        {
-            "hidden": list(teacher.hidden),
-            "rms_error_V": 0.0,
-            "teacher": True,
-            "cycles": actor_cycles(teacher, lsb, states, build_dir, n_timed, opts),
-        }
-    )
-    for r in rows:
-        r["us"] = r["cycles"][BAND] / clock_mhz
-        r["fits"] = r["cycles"][BAND] <= budget
+        cyc = actor_cycles(student, lsb, states, build_dir, n_timed, opts)
+        rows.append(row((h, h), rms, False, cyc))
+    rows.append(own)
     if not any(r["fits"] for r in rows[:-1]):
         small = rows[0]
         raise NoFitError(
@@ -225,12 +230,17 @@ def add_costs(rows, teacher, students, states, pars, ctrl, in_lsb=None, opts=Non
 
 
 def choose(rows: list[dict], tol: float = TOL) -> dict:
-    """The row to export: with costs, the smallest fitting candidate whose mean_cost_J is at
-    most (1 + tol) × the teacher's (NoFitError naming the best one when none is); without
-    costs, the largest fitting candidate. Marks it ``"chosen": True`` and returns it."""
+    """The row to export: the teacher's when it fits (``"as_trained": True``); else, with
+    costs, the smallest fitting candidate whose mean_cost_J is at most (1 + tol) × the
+    teacher's (NoFitError naming the best one when none is); without costs, the largest
+    fitting candidate. Marks it ``"chosen": True`` and returns it."""
     fitting = [r for r in rows if r["fits"] and not r["teacher"]]
     teacher = rows[-1]
-    if "mean_cost_J" not in teacher:
+    if teacher["fits"]:
+        best = teacher
+        best["as_trained"] = True
+        best["chosen_by"] = "fit: the trained actor fits the budget, exported as trained"
+    elif "mean_cost_J" not in teacher:
         best = max(fitting, key=lambda r: r["hidden"][0])
         best["chosen_by"] = "cycles (no plant to evaluate on)"
     else:
@@ -256,9 +266,11 @@ def markdown_table(rows: list[dict]) -> str:
         "| hidden | cycles central (low-high) | µs | distil RMS error V | mean cost J | fits |",
         "|---|---|---|---|---|---|",
     ]
+    alone = len(rows) == 1  # the trained actor fits: no students
     for r in rows:
         c = r["cycles"]
-        name = "-".join(map(str, r["hidden"])) + (" (teacher)" if r["teacher"] else "")
+        role = " (trained)" if alone else " (teacher)"
+        name = "-".join(map(str, r["hidden"])) + (role if r["teacher"] else "")
         name += " **chosen**" if r.get("chosen") else ""
         cost = f"{r['mean_cost_J']:.4f}" if "mean_cost_J" in r else "-"
         lines.append(
@@ -271,6 +283,18 @@ def markdown_table(rows: list[dict]) -> str:
 def markdown(sizing: dict) -> str:
     """The sizing report as Markdown: what was compared, then the table."""
     chosen = next(r for r in sizing["table"] if r.get("chosen"))
+    if chosen.get("as_trained"):
+        name = "-".join(map(str, chosen["hidden"]))
+        return "\n".join([
+            f"Actor sizing for {sizing['budget_us']:g} µs at {sizing['clock_mhz']:g} MHz "
+            f"({sizing['budget_cycles']:,.0f} cycles), build {sizing['variant']}, "
+            f"{sizing['band']} band, worst case over {sizing['timed_inputs']} inputs. The "
+            f"trained actor {sizing['teacher']} ({name}) fits the budget: it is exported as "
+            f"trained, no students were distilled. Mean cost J: "
+            f"{sizing['evaluation'] or 'not evaluated'}.",
+            "",
+            markdown_table(sizing["table"]),
+        ])  # fmt: skip
     lines = [
         f"Actor sizing for {sizing['budget_us']:g} µs at {sizing['clock_mhz']:g} MHz "
         f"({sizing['budget_cycles']:,.0f} cycles), build {sizing['variant']}, "
@@ -306,9 +330,10 @@ def export_sized(
     **export_kw,
 ) -> dict:
     """Size (``size``), choose (``add_costs`` on plant ``pars``, named ``preset``, with the
-    controller tuning ``ctrl`` (default CtrlPars()), then ``choose``), export the chosen student
-    to ``out`` (export_run.export, calibrated on states), add the ``sizing`` section to
-    manifest.json and write sizing.md; returns the manifest."""
+    controller tuning ``ctrl`` (default CtrlPars()), then ``choose``), export the chosen student,
+    or the trained actor itself when it fits, to ``out`` (export_run.export, calibrated on
+    states), add the ``sizing`` section to manifest.json and write sizing.md; returns the
+    manifest."""
     from pirlhfi.export.export_run import export
     from pirlhfi.sim.atomic import write_text_atomic
     from pirlhfi.sim.ctrl_pars import CtrlPars
@@ -326,12 +351,14 @@ def export_sized(
         add_costs(rows, teacher, students, states, pars, ctrl or CtrlPars(),
                   export_kw.get("in_lsb"), export_kw.get("opts"))  # fmt: skip
     row = choose(rows, tol)
-    chosen = students[tuple(row["hidden"])]
+    chosen = teacher if row["teacher"] else students[tuple(row["hidden"])]
     teacher.contract.require_same(chosen.contract, "the chosen student", ignore_hidden=True)
     with tempfile.TemporaryDirectory(prefix="pirlhfi-sizing-") as tmp:
         tmp = Path(tmp)
-        run = tmp / ("distilled_" + "x".join(map(str, chosen.hidden)))  # manifest source.file
-        save_actor(chosen, run)
+        run = Path(source)
+        if not row["teacher"]:
+            run = tmp / ("distilled_" + "x".join(map(str, chosen.hidden)))  # manifest source.file
+            save_actor(chosen, run)
         calib = tmp / "states.npy"
         np.save(calib, np.asarray(states, dtype=np.float64), allow_pickle=False)
         man = export(run, out, calib=calib, seed=seed, progress=progress, **export_kw)

@@ -160,9 +160,9 @@ def export_trained(
     """A trained run's actor -> ONNX + C in out_dir, calibrated on states it meets in the
     training env (cfg.pipeline.calib_episodes of its own episodes, seed 1000 + seed, saved to
     calib, which must lie outside out_dir: the export replaces that folder whole). With
-    cfg.pipeline.budget_us, the exported actor is the largest student distilled on those
-    states that fits the budget at cfg.pipeline.clock_mhz (export/sizing.py export_sized; its
-    contract is the teacher's). Returns the manifest and the number of calibration states."""  # fmt: skip
+    cfg.pipeline.budget_us, the exported actor is the trained one when it fits the budget at
+    cfg.pipeline.clock_mhz, else a student distilled on those states that fits
+    (export/sizing.py export_sized; its contract is the teacher's). Returns the manifest and the number of calibration states."""  # fmt: skip
     from pirlhfi.export import export_run, sizing
     from pirlhfi.train.actor_io import load_actor
     from pirlhfi.train.calibration import record_states, rollout
@@ -333,8 +333,8 @@ def latency_failures(result: dict, budget_asked: bool) -> list[str]:
 def deployed_section(done: dict, primary: str) -> list[str]:
     """The report's sized-actor summary (only when the export was sized to a budget): the
     deployed student's closed-loop J (as the sizing measured it: the integer actor in the
-    golden controller) against its teacher's and the evaluation's fixed 2 V J, and the sizing
-    table."""
+    golden controller) against its teacher's and the evaluation's fixed 2 V J, or, when the
+    trained actor fit the budget, that it was deployed as trained; and the sizing table."""
     sizing = done["export"]["runs"][primary]["manifest"].get("sizing")
     if sizing is None:
         return []
@@ -346,21 +346,36 @@ def deployed_section(done: dict, primary: str) -> list[str]:
     j = chosen.get("mean_cost_J")
     lines = [f"### Deployed actor: {name}, sized for {sizing['budget_us']:g} µs at "
              f"{sizing['clock_mhz']:g} MHz", ""]  # fmt: skip
-    if j is None:
+    if chosen.get("as_trained"):
+        cost = (
+            ""
+            if j is None
+            else f"; closed-loop J {j:.4f} against the fixed 2 V baseline's "
+            f"{fixed:.4f} ({'below' if j <= fixed else 'ABOVE'} it; J: {sizing['evaluation']})"
+        )
+        lines += [
+            f"The trained {name} actor fits the budget: deployed as trained, no students "
+            f"distilled. {chosen['cycles']['central']:,} cycles {sizing['band']} "
+            f"({chosen['us']:.1f} µs){cost}.",
+            "",
+        ]
+    elif j is None:
         lines += [f"Chosen by cycles alone ({chosen['cycles']['central']:,} cycles): no cost "
                   "was measured.", ""]  # fmt: skip
     else:
         ratio = j / teacher["mean_cost_J"]
         lines += [
             f"{name}: {chosen['cycles']['central']:,} cycles {sizing['band']} "
-            f"({chosen['us']:.1f} µs); closed-loop J {j:.4f} against its 64-64 teacher's "
+            f"({chosen['us']:.1f} µs); closed-loop J {j:.4f} against its "
+            f"{'-'.join(map(str, teacher['hidden']))} teacher's "
             f"{teacher['mean_cost_J']:.4f} ({ratio - 1:+.2%}; tolerance {sizing['tol']:.0%}) "
             f"and the fixed 2 V baseline's {fixed:.4f} "
             f"({'below' if j <= fixed else 'ABOVE'} it). J: {sizing['evaluation']}; the "
             "fixed 2 V J from the evaluation above (the same scenarios and noise seeds).",
             "",
         ]
-    lines += [f"Candidates: [sizing.md](export/{primary}/sizing.md).", ""]
+    what = "Sizing" if chosen.get("as_trained") else "Candidates"
+    lines += [f"{what}: [sizing.md](export/{primary}/sizing.md).", ""]
     return lines
 
 

@@ -238,3 +238,15 @@ def test_the_report_states_the_deployed_actors_cost_against_its_teacher_and_fixe
     unsized = _sized_done(3.0, 3.0, 3.0)
     del unsized["export"]["runs"]["pirl_s0"]["manifest"]["sizing"]
     assert pipeline.deployed_section(unsized, "pirl_s0") == []
+
+
+def test_the_report_says_a_trained_actor_that_fits_was_deployed_as_trained() -> None:
+    """A sized export whose trained actor fit the budget (one row, as trained): the report
+    names it as deployed as trained, compares it with fixed 2 V and claims no teacher."""
+    done = _sized_done(3.0, 3.0, 3.5)
+    sizing = done["export"]["runs"]["pirl_s0"]["manifest"]["sizing"]
+    row = {"hidden": [8, 8], "cycles": {"central": 900}, "us": 6.0, "teacher": True}
+    sizing["table"] = [row | {"chosen": True, "as_trained": True, "mean_cost_J": 3.6}]
+    text = "\n".join(pipeline.deployed_section(done, "pirl_s0"))
+    assert "trained 8-8 actor fits the budget: deployed as trained" in text
+    assert "(ABOVE it" in text and "teacher" not in text

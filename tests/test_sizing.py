@@ -150,3 +150,43 @@ def test_dagger_fits_the_teacher_where_the_rollout_goes(teacher, states):
     assert err(dagger) < 0.5 * err(plain)
     with pytest.raises(ParameterError, match="need a rollout"):
         sizing.distil(teacher, (8, 8), states, 10, 0, None, dagger_rounds=1)
+
+
+def test_a_trained_actor_that_fits_is_exported_as_trained(states, build_dir, tmp_path, monkeypatch):
+    """An 8-8 actor under a budget it fits: no student is distilled (distil is never called),
+    the table holds its row alone, chosen as trained, and the export is byte for byte the plain
+    export of the same actor on the same calibration states; sizing.md says so."""
+    from pirlhfi.export.export_run import export
+
+    torch.manual_seed(5)
+    small = Actor(contract(N_OBS, 0.5, (8, 8))).eval()
+    save_actor(small, tmp_path / "small")
+
+    def no_distil(*a, **k):
+        raise AssertionError("an actor that fits must not be distilled")
+
+    monkeypatch.setattr(sizing, "distil", no_distil)
+    man = sizing.export_sized(
+        tmp_path / "small", tmp_path / "out", states, 1e6, 1.0, candidates=CANDIDATES,
+        steps=300, build_dir=build_dir, n_timed=64, in_lsb=IN_LSB,
+    )  # fmt: skip
+    (row,) = man["sizing"]["table"]
+    assert row["teacher"] and row["as_trained"] and row["chosen"] and row["fits"]
+    assert row["cycles"]["central"] <= 1e6 and man["sizing"]["chosen_hidden"] == [8, 8]
+    np.save(tmp_path / "states.npy", states, allow_pickle=False)
+    plain = export(tmp_path / "small", tmp_path / "plain", calib=tmp_path / "states.npy",
+                   in_lsb=IN_LSB)  # fmt: skip
+    assert man["model_sha256"] == plain["model_sha256"]
+    for f in ("actor_weights.c", "actor_weights.h"):
+        assert (tmp_path / "out" / f).read_bytes() == (tmp_path / "plain" / f).read_bytes()
+    md = (tmp_path / "out" / "sizing.md").read_text(encoding="utf-8")
+    assert "exported as trained, no students were distilled" in md
+    assert "8-8 (trained) **chosen**" in md and "(teacher)" not in md
+
+
+def test_a_teacher_that_misses_the_budget_is_never_chosen():
+    """The teacher row is chosen only when it fits; a fitting student is chosen otherwise."""
+    rows = [_row(8, 900, 3.0), _row(64, 7000, 3.0, teacher=True)]
+    assert sizing.choose(rows)["hidden"] == [8, 8] and not rows[1].get("chosen")
+    rows = [_row(8, 900, 3.0, teacher=True)]
+    assert sizing.choose(rows)["as_trained"]

@@ -59,8 +59,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--budget-us",
         type=float,
         default=None,
-        help="latency budget (µs): distil the actor into smaller ones and export the largest "
-        "that fits (export/sizing.py; states from --calib, else recorded with the quick preset); "
+        help="latency budget (µs): export the actor as it is when it fits, else distil it into "
+        "smaller ones and export the smallest that fits and costs what it costs "
+        "(export/sizing.py; states from --calib, else recorded with the quick preset); "
         "exit 1 when none fits",
     )
     parser.add_argument("--clock-mhz", type=float, default=150.0, help="core clock for --budget-us")
