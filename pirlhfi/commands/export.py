@@ -60,7 +60,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         type=float,
         default=None,
         help="latency budget (µs): export the actor as it is when it fits, else distil it into "
-        "smaller ones and export the smallest that fits and costs what it costs "
+        "smaller ones and export the smallest that fits with a J within --tol of its "
         "(export/sizing.py; states from --calib, else recorded with the quick preset); "
         "exit 1 when none fits",
     )

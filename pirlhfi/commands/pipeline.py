@@ -24,7 +24,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--budget-us", type=float,
                         help="override pipeline.budget_us: export the trained actor when it fits "
                         "this many µs at pipeline.clock_mhz, else the smallest distilled one that "
-                        "fits and costs what it costs (export/sizing.py)")  # fmt: skip
+                        "fits with a J within 1 %% of its (export/sizing.py)")  # fmt: skip
     parser.add_argument("--force", action="store_true", help="redo every stage")
     parser.add_argument("--no-progress", action="store_true", help="no progress bars")
 
