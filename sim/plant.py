@@ -46,9 +46,9 @@ V_D0, V_Q0, TH_REL = range(16, 19)  # scratch of one step: held voltage (rotor f
 V_DC_K = 19  # the motor's DC-link voltage (V): inverter.V_dc or its per-motor override
 NROWS = 20
 # Entries of the scalar parameter vector p.
-V_DC, DT_RATIO, I_DEAD, PSI_F, N_P, J_M, B_M, A_QQ, A_QD, H, A_IIR, SIG_W = range(12)
-LSB, ADC_MID, ADC_TOP, D_IT = range(12, 16)  # D_IT: d-saturation current i_t (0: off)
-NPARS = 16
+DT_RATIO, I_DEAD, PSI_F, N_P, J_M, B_M, A_QQ, A_QD, H, A_IIR, SIG_W = range(11)
+LSB, ADC_MID, ADC_TOP, D_IT = range(11, 15)  # D_IT: d-saturation current i_t (0: off)
+NPARS = 15  # the DC-link voltage is per motor: state row V_DC_K
 
 TWO_PI = 2.0 * math.pi
 SQRT3_2 = 0.5 * math.sqrt(3.0)
@@ -322,8 +322,8 @@ class Plant:
     ``Plant(pars, n, seed, R_s=..., L_d=..., L_q=..., sigma_i=..., V_dc=...)``: the optional
     per-motor values (scalars or (n,) arrays, SI units) override the ones in ``pars`` motor by
     motor, e.g. R_s +15 % on some motors, or a sagging DC link (V_dc below inverter.V_dc: the
-    controller, tuned for the nominal one, does not know). Motor k's sensor noise depends on (seed, k) and the sample
-    count only, never on n.
+    controller, tuned for the nominal one, does not know). Motor k's sensor noise depends on
+    (seed, k) and the sample count only, never on n.
     """
 
     def __init__(
@@ -356,8 +356,7 @@ class Plant:
             raise ParameterError("per-motor L_d/L_q: L_d == L_q on some motor (no saliency)")
         a_qq, a_qd = (0.0, 0.0) if m.saturation is None else (m.saturation.a_qq, m.saturation.a_qd)
         p = np.zeros(NPARS)
-        # p[V_DC] is the nominal link; the inverter uses each motor's row V_DC_K
-        p[V_DC], p[DT_RATIO], p[I_DEAD] = inv.V_dc, inv.t_dead / tim.T_s, inv.i_dead
+        p[DT_RATIO], p[I_DEAD] = inv.t_dead / tim.T_s, inv.i_dead
         p[PSI_F], p[N_P], p[J_M], p[B_M] = m.psi_f, m.n_p, m.J, m.B
         p[A_QQ], p[A_QD] = a_qq, a_qd
         p[H] = tim.T_s / tim.n_substeps

@@ -14,9 +14,9 @@ update to the next tick's theta_hat, w_hat, T_L_hat.
 Slow task (first tick of every block of n_slow ticks, i.e. every 1 ms): the observation
 obs[6] = block means of [i_d, i_q, w_hat, T_e_hat] and the current T_L_hat and V_h, from the
 block that just ended (``form_obs``); speed PI on the block-mean w_hat -> i_q* (+ T_L_hat / K_t
-feed-forward, low-passed: tl_feedforward), i_d* = 0; amplitude law V_h = clip(V_h + dV_h) with dV_h from the policy (an
-external action is read from the input of this tick) and the 1/V_h update of the demodulator
-in use (the other one's gain keeps its init value).
+feed-forward, low-passed: tl_feedforward), i_d* = 0; amplitude law V_h = clip(V_h + dV_h) with
+dV_h from the policy (an external action is read from the input of this tick) and the 1/V_h
+update of the demodulator in use (the other one's gain keeps its init value).
 
 Embedded actor (policy ACTOR): the slow task runs ``mlp.step(actor, obs_vec, mlp_scratch,
 actor_out)`` on the observation it just formed (the model's n_in = 5 or 6 first entries; the
@@ -55,9 +55,9 @@ Fault reaction (``fault``, when enabled): the slow task outside DETECT runs the 
 (fault.py: OVERSPEED, LOCK_UNRECOVERED, DISAGREE, WRONG_WAY); a trip latches mode FAULT, the
 safe state: the zero voltage vector (all duties 50 %) every tick, no current control, no
 carrier, the observers stopped; out.fault carries the code (0 while none). In FAULT the slow
-task only counts the slow tasks at rest (fault.rest, from the measured |i|); ``restart`` re-initializes
-the controller once fault.restart_ok (see fault.py for the choice of the safe state). Disabled,
-the supervisor never runs and out.fault stays 0: every other output as without it.
+task only counts the slow tasks at rest (fault.rest, from the measured |i|); ``restart``
+re-initializes the controller once fault.restart_ok (see fault.py for the choice of the safe
+state). Disabled, the supervisor never runs and out.fault stays 0: every other output as without it.
 """
 
 from __future__ import annotations
@@ -517,9 +517,10 @@ def _supervise(s, c, acc_e, acc_vq, w_avg, iq_avg) -> None:
 @_jit
 def _realign(s, c, theta, w) -> None:
     """The estimate jumps to (theta (binary angle), w (BAPT)): the observer's load estimate
-    (and its low-pass), the current and speed integrators, i_q*, the filters and the demodulator restart from zero
-    (they hold the old frame); V_h, the carrier, the handover weight and the EMF observer stay.
-    The measured d, q currents of this tick are turned into the new frame."""
+    (and its low-pass), the current and speed integrators, i_q*, the filters and the
+    demodulator restart from zero (they hold the old frame); V_h, the carrier, the handover
+    weight and the EMF observer stay. The measured d, q currents of this tick are turned into
+    the new frame."""
     s.obs.theta = wrap_u32(theta)
     s.obs.w_acc = np.int64(w) << np.int64(16)
     s.obs.w = sat32(w)
