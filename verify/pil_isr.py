@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from pirlhfi.sim import loop, scenarios
-from pirlhfi.sim.ctrl_pars import CtrlPars
+from pirlhfi.sim.ctrl_pars import CtrlPars, build_cfgs
 from pirlhfi.sim.errors import ModelFileError, ParameterError
 from pirlhfi.sim.fw_ref import ctrl, mlp, status
 from pirlhfi.sim.params import SimPars
@@ -57,13 +57,8 @@ def scenario_inputs(
     ``model``, if any) on the plant for duration s, through sim/scenario_run.py (profiles,
     plant factors, start angle, estimate upset): (cfg record, ctrl_in_t of every tick). A
     replay (lockstep_arm) applies the upset before the same tick (scenario_run.upset_tick)."""
-    golden = loop.golden(pars, ctrl_pars, 1, model)
-    run = ScenarioRun(pars, golden, [sc], duration, seed)
-    ins = np.zeros(run.n_ticks, dtype=ctrl.ctrl_in_t)
-    for k in range(run.n_ticks):
-        run.advance(1, record=False)
-        ins[k] = golden.ins[0]
-    return golden.cfgs[:1].copy(), ins
+    cfgs = build_cfgs(ctrl_pars, pars, 1)
+    return cfgs, motors_inputs(pars, cfgs, [sc], duration, seed, [0], model)[:, 0]
 
 
 def motors_inputs(
@@ -73,12 +68,13 @@ def motors_inputs(
     duration: float,
     seed: int,
     motors: list[int],
+    model: mlp.MlpModel | None = None,
 ) -> np.ndarray:
     """The controller inputs of some motors of a vector run: len(chosen) golden controllers
-    (one cfgs record each, e.g. tuned for per-motor model errors), motor k running chosen[k]
-    (sim/scenario_run.py) for duration s; ctrl_in_t (n_ticks, len(motors)) of the motors
-    listed (their noise is the one of their place in this run)."""
-    golden = loop.GoldenController(cfgs)
+    (one cfgs record each, e.g. tuned for per-motor model errors; the actor ``model``, if any),
+    motor k running chosen[k] (sim/scenario_run.py) for duration s; ctrl_in_t (n_ticks,
+    len(motors)) of the motors listed (their noise is the one of their place in this run)."""
+    golden = loop.GoldenController(cfgs, model)
     run = ScenarioRun(pars, golden, chosen, duration, seed)
     ins = np.zeros((run.n_ticks, len(motors)), dtype=ctrl.ctrl_in_t)
     for k in range(run.n_ticks):
