@@ -170,7 +170,6 @@ class CtrlPars:
                 raise ParameterError(
                     f"ctrl.{name}: must be in [-16, 16] V, got {getattr(self, name)}"
                 )
-        self._check_schedule()
         positive = ("w_rated_rpm", "cur_bw_hz", "speed_bw_hz", "obs_bw_hz", "bpf_q", "bpf_h_q")
         positive += ("i_max_pu", "w_max_rpm", "tl_max_pu")
         for name in positive:
@@ -232,25 +231,6 @@ class CtrlPars:
             raise ParameterError(
                 f"ctrl.demod_lpf_shift: must be in 1..15, got {self.demod_lpf_shift}"
             )
-
-    def _check_schedule(self) -> None:
-        """vh_command "schedule": the schedule's target at the corners of its domain (no and
-        rated |i_q|, no and rated speed: heur_va, + heur_vi, − heur_vw, both) must lie within
-        [vh_min, vh_max], else the clip, not the schedule, would set V_h there and a zero
-        correction would not be the schedule; ParameterError naming the corner."""
-        if self.vh_command != "schedule":
-            return
-        va, vi, vw = self.heur_va, self.heur_vi, self.heur_vw
-        corners = {"0, 0": va, "I_n, 0": va + vi, "0, w_n": va - vw, "I_n, w_n": va + vi - vw}
-        for where, v in corners.items():
-            if not self.vh_min <= v <= self.vh_max:
-                raise ParameterError(
-                    f'ctrl.heur_va/heur_vi/heur_vw: vh_command "schedule" corrects the schedule '
-                    f"V_a + V_i min(|i_q|/I_n, 1) - V_w min(|w|/w_n, 1), but at (|i_q|, |w|) = "
-                    f"({where}) it is {v:.4g} V, outside [vh_min, vh_max] = [{self.vh_min}, "
-                    f"{self.vh_max}] V (heur_va {va}, heur_vi {vi}, heur_vw {vw}: set the "
-                    f"schedule's parameters, e.g. from pirlhfi headroom's fit)"
-                )
 
     def _check_fault(self) -> None:
         """The fault reaction's fields: ParameterError naming the first invalid one."""

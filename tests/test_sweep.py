@@ -4,8 +4,10 @@ a failing run counted, the summary's numbers."""
 
 from __future__ import annotations
 
+import csv
 import hashlib
 import importlib.util
+import io
 import json
 import os
 import signal
@@ -125,6 +127,14 @@ def test_the_sweep_writes_runs_baselines_and_a_summary(reference: Path) -> None:
     best = f"best constant {hr['best_constant_V']:g} V"
     assert "| PIRL s1 embedded | fixed 2 V |" in pairs
     assert f"| PIRL s1 embedded | {best} |" in pairs  # the headroom's cells, the same seeds
+    assert "| PIRL s1 embedded | heuristic |" in pairs  # the tuned schedule
+    # the mean over training seeds: its J is the mean of the seeds' J (an identity)
+    rows = list(csv.DictReader(io.StringIO((reference / "tables/quick/paired.csv").read_text())))
+    j = {(r["policy"], r["against"]): float(r["mean_J"]) for r in rows}
+    pooled = j["PIRL embedded, mean of 2 seeds", "heuristic"]
+    seeds = [j[f"PIRL s{k} embedded", "heuristic"] for k in (0, 1)]
+    assert pooled == pytest.approx(sum(seeds) / 2, rel=1e-12)
+    assert ("PIRL embedded, mean of 2 seeds", best) in j
     for name in ("summary.md", "summary.csv", "summary.png", "sweep.toml"):
         assert (reference / name).is_file(), name
 

@@ -28,7 +28,7 @@ from pirlhfi.sim.actor_contract import (
     read_contract,
 )
 from pirlhfi.sim.ctrl_pars import CtrlPars, build_cfg, paper_setup
-from pirlhfi.sim.errors import ModelFileError, ParameterError
+from pirlhfi.sim.errors import ModelFileError
 from pirlhfi.sim.fw_ref import status, vh_law
 from pirlhfi.sim.fw_ref.formats import OBS_LSB, Q_V, speed_lsb
 from pirlhfi.sim.params import SimPars
@@ -44,6 +44,8 @@ from pirlhfi.verify import lockstep, sil
 PARS = SimPars()  # table1
 TUNED = {"heur_va": 1.8532, "heur_vi": -0.1559, "heur_vw": -0.0607}  # headroom quick fit
 SCHED = CtrlPars(vh_command="schedule", **TUNED)
+# corners 3.9, 4.5, 0.3, 0.9 V: above vh_max 4 V at (I_n, 0), below vh_min 0.5 V at (0, w_n)
+OUTSIDE = SCHED.with_changes(heur_va=3.9, heur_vi=0.6, heur_vw=3.6)
 VQ = 2**Q_V
 
 
@@ -71,19 +73,41 @@ def _contract(cp: CtrlPars = SCHED, hidden=(64, 64)) -> ActorContract:
 
 
 def test_schedule_target_is_the_si_schedule():
-    """schedule_target (Q10 V) equals V_a + V_i min(|i_q|/I_n, 1) − V_w min(|w|/w_n, 1)
-    computed in SI from CtrlPars, within the Q10 rounding (2 LSB), over ±2 I_n and ±2 w_n."""
-    cfg = _vh_cfg(SCHED)
+    """schedule_target (Q10 V) equals clip(V_a + V_i min(|i_q|/I_n, 1) − V_w min(|w|/w_n, 1),
+    vh_min, vh_max) computed in SI from CtrlPars, within the Q10 rounding (2 LSB), over ±2 I_n
+    and ±2 w_n, for the tuned schedule and for one that leaves the range above and below."""
     m = PARS.motor
-    w_n = SCHED.w_rated_rpm * 2 * math.pi / 60 * m.n_p  # rad/s electrical
-    rng = np.random.default_rng(1)
-    for _ in range(2000):
-        i_q = rng.uniform(-2, 2) * m.i_n
-        w = rng.uniform(-2, 2) * w_n
-        want = TUNED["heur_va"] + TUNED["heur_vi"] * min(abs(i_q) / m.i_n, 1.0)
-        want -= TUNED["heur_vw"] * min(abs(w) / w_n, 1.0)
-        got = vh_law.schedule_target(cfg, round(i_q * VQ), round(w / speed_lsb(PARS.timing.T_s)))
-        assert abs(got / VQ - want) <= 2 / VQ, (i_q, w)
+    for cp in (SCHED, OUTSIDE):
+        cfg = _vh_cfg(cp)
+        w_n = cp.w_rated_rpm * 2 * math.pi / 60 * m.n_p  # rad/s electrical
+        rng = np.random.default_rng(1)
+        for _ in range(2000):
+            i_q = rng.uniform(-2, 2) * m.i_n
+            w = rng.uniform(-2, 2) * w_n
+            want = cp.heur_va + cp.heur_vi * min(abs(i_q) / m.i_n, 1.0)
+            want = min(max(want - cp.heur_vw * min(abs(w) / w_n, 1.0), cp.vh_min), cp.vh_max)
+            got = vh_law.schedule_target(
+                cfg, round(i_q * VQ), round(w / speed_lsb(PARS.timing.T_s))
+            )
+            assert abs(got / VQ - want) <= 2 / VQ, (cp.heur_va, i_q, w)
+
+
+def test_c_schedule_target_equals_the_golden_one_inside_and_at_the_clip(mod):
+    """fw_vh_law_schedule_target equals the golden schedule_target on 5,000 random (i_q, w)
+    over ±3 I_n and ±3 w_n for a schedule that leaves [vh_min, vh_max] on both sides, and both
+    clips are reached."""
+    rec = _vh_cfg(OUTSIDE)
+    arr = np.array([rec], dtype=rec.dtype)
+    pc = mod.ffi.from_buffer("fw_vh_cfg_t *", arr)
+    rng = np.random.default_rng(5)
+    i_n, w_n = PARS.motor.i_n * VQ, 2**40 / int(rec["k_w"])  # k_w = 2^40 / w_n (BAPT)
+    got = set()
+    for _ in range(5000):
+        i_q, w = int(rng.uniform(-3, 3) * i_n), int(rng.uniform(-3, 3) * w_n)
+        g = int(vh_law.schedule_target(arr[0], i_q, w))
+        assert mod.lib.fw_vh_law_schedule_target(pc, i_q, w) == g, (i_q, w)
+        got.add(g)
+    assert {int(rec["vh_min"]), int(rec["vh_max"])} <= got
 
 
 def test_schedule_command_approaches_schedule_plus_correction_at_the_slew():
@@ -205,27 +229,16 @@ def test_zero_initialized_schedule_actor_is_the_heuristic_policy_tick_for_tick()
 # ---- configuration and environment ------------------------------------------------------------
 
 
-def test_schedule_outside_the_vh_range_is_refused_naming_it(tmp_path):
-    """Mode schedule with a schedule that leaves [vh_min, vh_max] at a corner of its domain is
-    a ParameterError naming the parameters and the corner; the same values are fine for the
-    heuristic policy under another command; a TOML [ctrl] section gets the same error."""
-    for bad, corner in (({"heur_va": 0.3}, r"\(0, 0\)"), ({"heur_va": 3.5, "heur_vi": 1.0},
-                                                         r"\(I_n, 0\)")):  # fmt: skip
-        with pytest.raises(ParameterError, match=rf"heur_va/heur_vi/heur_vw.*{corner}"):
-            CtrlPars(vh_command="schedule", **bad)
-        CtrlPars(policy="heuristic", vh_command="target", **bad)
-    toml = tmp_path / "bad.toml"
-    toml.write_text(
-        '[pipeline]\nplant = "table1"\n[ctrl]\nvh_command = "schedule"\nheur_va = 5.0\n'
-    )
-    with pytest.raises(ParameterError, match="heur_va"):
-        config.load(toml)
-    good = tmp_path / "good.toml"
+def test_schedule_leaving_the_vh_range_loads_from_toml(tmp_path):
+    """A fitted schedule may leave [vh_min, vh_max] at a corner of its domain (the clip in
+    schedule_target then sets V_h there): a TOML [ctrl] section with one loads in mode
+    schedule."""
+    good = tmp_path / "outside.toml"
     good.write_text(
         '[pipeline]\nplant = "table1"\n[ctrl]\nvh_command = "schedule"\n'
-        + "".join(f"{k} = {v}\n" for k, v in TUNED.items())
+        + "".join(f"{k} = {getattr(OUTSIDE, k)}\n" for k in TUNED)
     )
-    assert config.load(good).ctrl.vh_command == "schedule"
+    assert config.load(good).ctrl.heur_va == OUTSIDE.heur_va
 
 
 def test_env_action_is_the_correction_within_dv_max():

@@ -4,7 +4,7 @@
  * measured constants are described there).
  *   FIXED      dV_h = vh_fixed - V_h
  *   HEURISTIC  target = fw_vh_law_schedule_target = va + vi min(|i_q|/I_n, 1)
- *              - vw min(|w|/w_n, 1); dV_h = target - V_h
+ *              - vw min(|w|/w_n, 1) clipped to [vh_min, vh_max]; dV_h = target - V_h
  *   VESC       target = va + vi min(|i_q|/I_n, 1) (V_run .. V_max); dV_h = target - V_h
  *   EXTERNAL   the command vh_cmd of the controller input (the RL agent)
  *   ACTOR      the command rshift_round(y, actor_shift), y the embedded actor's output in LSBs
@@ -76,8 +76,8 @@ int64_t fw_vh_law_current_fraction(const fw_vh_cfg_t *c, int64_t i_q);
 int64_t fw_vh_law_floor_vh(const fw_vh_cfg_t *c, int64_t i_q);
 
 /** The schedule's target V_h (Q10 V) at i_q (Q10 A) and w (BAPT): va + (vi fi) >> 20
- * - (vw fw) >> 20, fi = fw_vh_law_current_fraction(c, i_q), fw = min(|w| k_w >> 20, 2^20)
- * (both Q20). */
+ * - (vw fw) >> 20 clipped to [vh_min, vh_max], fi = fw_vh_law_current_fraction(c, i_q),
+ * fw = min(|w| k_w >> 20, 2^20) (both Q20). */
 int64_t fw_vh_law_schedule_target(const fw_vh_cfg_t *c, int64_t i_q, int64_t w);
 
 /** dV_h (Q10 V) of the configured policy from i_q (Q10 A), w (BAPT) or the external command

@@ -80,7 +80,9 @@ int64_t fw_vh_law_schedule_target(const fw_vh_cfg_t *c, int64_t i_q, int64_t w)
     int64_t target =
         c->va + fw_rshift_round((int64_t)c->vi * fw_vh_law_current_fraction(c, i_q), 20);
     fw = fw < one ? fw : one;
-    return target - fw_rshift_round((int64_t)c->vw * fw, 20);
+    target -= fw_rshift_round((int64_t)c->vw * fw, 20);
+    target = target > c->vh_min ? target : c->vh_min;
+    return target < c->vh_max ? target : c->vh_max;
 }
 
 int64_t fw_vh_law_target_dvh(const fw_vh_state_t *s, const fw_vh_cfg_t *c, int64_t i_q, int64_t w,

@@ -1,13 +1,15 @@
 """The sweep's report from its summary (aggregate.summarize): summary.md, summary.csv,
 summary.png (mean cost J ± std per group beside the baselines) and each preset's Table 2
-(tables/<preset>/, with paired.md/.csv: every policy against fixed 2 V and the headroom's best
-constant, paired over the nominal scenarios × noise seeds with 95 % intervals).
+(tables/<preset>/, with paired.md/.csv: every policy, and the mean over the training seeds of
+each kind, against fixed 2 V, the headroom's best constant and the tuned schedule (policy
+heuristic), paired over the nominal scenarios × noise seeds with 95 % intervals).
 """
 
 from __future__ import annotations
 
 import csv
 import io
+import re
 from pathlib import Path
 
 import numpy as np
@@ -39,8 +41,9 @@ def write_report(spec: SweepSpec, out: Path, summary: dict) -> None:
 def _table2(spec: SweepSpec, out: Path, preset: str) -> str:
     """tables/<preset>/table2.md/.csv: the report's Table 2 layout over the preset's baselines
     and every finished run's evaluated actors (from their results.json rows); paired.md/.csv:
-    each against fixed 2 V and against the headroom's best constant (its J_cells, when it was
-    scored on the evaluation's seeds). Returns the folder, relative to out."""
+    each, and the mean over training seeds of each kind (_pooled), against fixed 2 V, the
+    headroom's best constant (its J_cells, when it was scored on the evaluation's seeds) and
+    the heuristic baseline (the tuned schedule). Returns the folder, relative to out."""
     from pirlhfi.sim import scenarios
     from pirlhfi.train import report
     from pirlhfi.train.baselines import ALGO_LABEL, PAPER_ROW, Policy
@@ -100,13 +103,51 @@ def _table2(spec: SweepSpec, out: Path, preset: str) -> str:
         for seed, col in zip(hr["seeds"], cells.T, strict=True):
             best.append(PolicyResult(reference, seed, [{"mean_cost_J": j} for j in col]))
     ref_policy = [Policy(reference, cfg.ctrl)] if best else []
-    pairs = report.comparisons([*results, *best], [*policies, *ref_policy], sset, reference)
+    pooled, pooled_policies = _pooled(results, policies, cfg.ctrl)
+    every = [*results, *best, *pooled]
+    every_policy = [*policies, *ref_policy, *pooled_policies]
+    pairs = report.comparisons(every, every_policy, sset, reference)
+    if any(p.name == "heuristic" for p in policies):  # the tuned schedule, when it ran
+        pairs += [r for r in report.comparisons(every, every_policy, sset, "heuristic")
+                  if r["against"] == "heuristic"]  # fmt: skip
     write_text_atomic(folder / "paired.md", report.comparisons_markdown(pairs))
     write_text_atomic(folder / "paired.csv", report.comparisons_csv(pairs))
     # the provenance of the tables beside it
     meta_json = {"meta": meta, "policies": [p.name for p in policies]}
     write_result_json(folder / "table2.json", meta_json, "pipeline")
     return str(folder.relative_to(out) / "table2.md")
+
+
+def _pooled(results: list, policies: list, ctrl) -> tuple[list, list]:
+    """Per policy kind with more than one training seed (e.g. "PIRL s0 embedded" ..
+    "PIRL s4 embedded"): a row "PIRL embedded, mean of N seeds" whose J per cell (scenario ×
+    noise seed) is the mean over the training seeds, so the paired comparison of the mean over
+    seeds is one more row of paired.md."""
+    from pirlhfi.train.baselines import Policy
+    from pirlhfi.train.evaluate import PolicyResult
+
+    kinds: dict[str, set[str]] = {}
+    for p in policies:
+        m = re.fullmatch(r"(.+) s\d+( .+)?", p.name)
+        if m:
+            kinds.setdefault(m[1] + (m[2] or ""), set()).add(p.name)
+    out, out_policies = [], []
+    for kind, names in kinds.items():
+        if len(names) < 2:
+            continue
+        label = f"{kind}, mean of {len(names)} seeds"
+        by_seed: dict[int, list] = {}
+        for r in results:
+            if r.policy in names:
+                by_seed.setdefault(r.seed, []).append(r.rows)
+        for seed, runs in sorted(by_seed.items()):
+            if len(runs) != len(names):
+                continue  # a noise seed some run lacks: not pooled
+            rows = [{"mean_cost_J": float(np.mean([rr[k]["mean_cost_J"] for rr in runs]))}
+                    for k in range(len(runs[0]))]  # fmt: skip
+            out.append(PolicyResult(label, seed, rows))
+        out_policies.append(Policy(label, ctrl))
+    return out, out_policies
 
 
 def _f(ms, digits: int = 3) -> str:

@@ -180,11 +180,15 @@ def floor_vh(c, i_q) -> np.int64:
 @_jit
 def schedule_target(c, i_q, w) -> np.int64:
     """The schedule's target V_h (Q10 V) at i_q (Q10 A) and w (BAPT): va + (vi fi) >> 20 −
-    (vw fw) >> 20, fi = current_fraction(c, i_q), fw = min(|w| k_w >> 20, 2^20) (both Q20)."""
+    (vw fw) >> 20 clipped to [vh_min, vh_max], fi = current_fraction(c, i_q),
+    fw = min(|w| k_w >> 20, 2^20) (both Q20). The clip makes a fitted schedule that leaves the
+    range at a corner of its domain the schedule V_h actually follows, so a correction (mode
+    SCHEDULE) acts from there, never inside a dead zone of the final clip."""
     one = np.int64(1) << np.int64(20)
     fw = min(rshift_round(abs(np.int64(w)) * np.int64(c.k_w), 20), one)
     target = np.int64(c.va) + rshift_round(np.int64(c.vi) * current_fraction(c, i_q), 20)
-    return target - rshift_round(np.int64(c.vw) * fw, 20)
+    target -= rshift_round(np.int64(c.vw) * fw, 20)
+    return min(max(target, np.int64(c.vh_min)), np.int64(c.vh_max))
 
 
 @_jit
