@@ -63,6 +63,25 @@ def test_supervisor_counts_the_wrong_side_only():
             assert fault.WRONG_WAY not in codes and s[0]["n_wrong"] == 0, (w_hat, w_ref)
 
 
+def test_the_count_holds_on_the_wrong_side_and_restarts_on_the_reference_side():
+    """fault.step with ŵ wandering about −w_wrong (ω* > 0): beyond, within, beyond, ... on the
+    wrong side of zero trips WRONG_WAY once n_over slow tasks beyond have accumulated (a count
+    that restarted at w_wrong never would: no run beyond is n_over long); the same wandering
+    with a visit to the reference's side of zero between the runs never trips."""
+    c = build_cfg(CtrlPars(), PARS, 1)[0]["fault"]
+    w, n = int(c["w_wrong"]), int(c["n_over"])
+    run = n // 3  # each excursion beyond w_wrong shorter than n_over
+    for back, trips in ((-w // 2, True), (w // 2, False)):
+        s = np.zeros(1, dtype=fault.fault_state_t)
+        fault.init(s[0], c)
+        seq = ([-w - 10] * run + [back] * run) * 6
+        codes = [int(fault.step(s[0], c, x, w, 0, 0, 0, 0)) for x in seq]
+        assert (fault.WRONG_WAY in codes) == trips, (back, codes)
+        if trips:  # the n_over-th slow task beyond: the fourth excursion's last
+            first = codes.index(fault.WRONG_WAY)
+            assert sum(1 for x in seq[: first + 1] if x < -w) == n
+
+
 def test_c_supervisor_equals_golden(mod):
     """fw_fault_step returns the same code and leaves the same state on random inputs around
     the thresholds (every trip's condition taken often)."""

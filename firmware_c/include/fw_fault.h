@@ -40,7 +40,7 @@ typedef struct {
     int32_t since;   /* slow tasks since the last action (counted up to lock_gap + 1) */
     int32_t events;  /* the lock-loss event counter as last seen */
     int32_t n_rest;  /* slow tasks at rest in the safe state */
-    int32_t n_wrong; /* slow tasks the WRONG_WAY condition has held */
+    int32_t n_wrong; /* slow tasks beyond w_wrong since w_hat left the side of w_ref */
 } fw_fault_state_t;
 
 /** Clear the fault and the counters; FW_ERR_FAULT if an enabled cfg is out of range. */

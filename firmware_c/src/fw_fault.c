@@ -40,7 +40,8 @@ int32_t fw_fault_step(fw_fault_state_t *s, const fw_fault_cfg_t *c, int64_t w_ha
     int32_t dis = 0;
     int32_t code = FW_FAULT_NONE;
     s->n_over = over ? s->n_over + 1 : 0;
-    s->n_wrong = wrong ? s->n_wrong + 1 : 0;
+    int32_t right_side = w_ref == 0 || (w_ref > 0 && w_hat >= 0) || (w_ref < 0 && w_hat <= 0);
+    s->n_wrong = wrong ? s->n_wrong + 1 : (right_side ? 0 : s->n_wrong);
     if (events != s->events) {
         s->n_lock = (s->n_lock > 0 && s->since <= c->lock_gap) ? s->n_lock + 1 : 1;
         s->since = 0;

@@ -15,8 +15,11 @@ Trips, each on ``n_*`` consecutive slow tasks (the first to reach its count wins
   − θ̂ times (1 − b): the carrier fades, its normalization does not), e_EMF = θ_EMF − θ̂ (Q15
   rad, saturated to ±1 rad), so d ≈ (1 − b) |θ_HFI − θ_EMF|.
 - WRONG_WAY: the block mean ŵ beyond w_wrong on the side of zero opposite the reference's
-  (ω* > 0 and ŵ < −w_wrong, or ω* < 0 and ŵ > w_wrong), counted like OVERSPEED (n_over): the
-  drive runs against its reference. OVERSPEED compares magnitudes and misses it: measured on
+  (ω* > 0 and ŵ < −w_wrong, or ω* < 0 and ŵ > w_wrong) on n_over slow tasks, counted while
+  ŵ stays on that side of zero: beyond w_wrong +1, between 0 and w_wrong the count holds, on
+  the reference's side of zero (or ω* = 0) it restarts. (A count that restarted at w_wrong
+  missed a drive wandering about −w_wrong: the campaign's saturated:0, whose ŵ crossed −441 rpm
+  back and forth while it ran backwards.) The drive runs against its reference. OVERSPEED compares magnitudes and misses it: measured on
   Table 1 with the controller's R_s 20-30 % above the plant's (700-900 rpm, 3-5 N·m), the
   back-EMF observer's angle ends 34-46° e off, the torque falls to the load's and the rotor
   turns at −520 to −780 rpm against the reference (|ŵ| below |ω*| + w_excess; 9 of 18 such
@@ -101,7 +104,7 @@ fault_state_t = np.dtype(
         ("since", np.int32),  # slow tasks since the last action (counted up to lock_gap + 1)
         ("events", np.int32),  # the lock-loss event counter as last seen
         ("n_rest", np.int32),  # slow tasks at rest in the safe state
-        ("n_wrong", np.int32),  # slow tasks the WRONG_WAY condition has held
+        ("n_wrong", np.int32),  # slow tasks beyond w_wrong since ŵ left the reference's side
     ],
     align=True,
 )
@@ -141,7 +144,8 @@ def step(s, c, w_hat, w_ref, events, e_hfi, e_emf, weight) -> np.int64:
     s.n_over = s.n_over + 1 if over else 0
     wr = np.int64(w_ref)
     wrong = (wr > 0 and w_hat < -c.w_wrong) or (wr < 0 and w_hat > c.w_wrong)
-    s.n_wrong = s.n_wrong + 1 if wrong else 0
+    right_side = wr == 0 or (wr > 0 and w_hat >= 0) or (wr < 0 and w_hat <= 0)
+    s.n_wrong = s.n_wrong + 1 if wrong else (0 if right_side else s.n_wrong)
     if events != s.events:
         s.n_lock = s.n_lock + 1 if s.n_lock > 0 and s.since <= c.lock_gap else 1
         s.since = 0
