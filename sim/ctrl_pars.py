@@ -513,6 +513,18 @@ def _startup_cfg(c: np.ndarray, cp: CtrlPars, pars: SimPars, bapt: float) -> Non
     lk["n_holdoff"] = _q(cp.lock_holdoff_ms * 1e-3 / T_slow, "lock_holdoff_ms")
     lk["v_pol"] = _q(cp.lock_v_pol * 2**Q_V, "lock_v_pol")
     lk["r_marg"] = _q(LOCK_R_MARGIN * m.R_s * 2.0**16, "lock r_marg")
+    lk["roll_age"] = min(1000, int(rollback_age_s(pars, cp) / T_slow))
+
+
+def rollback_age_s(pars: SimPars, cp: CtrlPars) -> float:
+    """s: the longest a trusted state stays usable by the detector's ROLLBACK (lockloss.py):
+    its angle carried forward at its speed is off the rotor's by at most ½ n_p α t², α the
+    largest acceleration, (i_max_pu T_n + T_n) / J (the torque limit and a rated load, the same
+    way); within 90° e the HF signal pulls θ̂ back to θ (beyond it to θ + π, which POLARITY
+    and TORQUE flip). Table 1: 8.4 ms."""
+    m = pars.motor
+    alpha = (cp.i_max_pu + 1.0) * m.T_n / m.J
+    return math.sqrt(2.0 * (math.pi / 2.0) / (m.n_p * alpha))
 
 
 def short_circuit_current(pars: SimPars, w_e: float) -> float:

@@ -425,12 +425,16 @@ def test_cordic_startup_emf_lockloss(mod):
             weight = int(rng.choice([0, 5000, 20000, handover.ONE]))
             e_q = int(rng.integers(-3 * trips[4], 3 * trips[4]))
             i_q = int(rng.integers(-60000, 60000))
-        args = (abs(e_abs), tl, w, diff, weight, e_q, v_emf, i_q)
+            trusted = int(rng.integers(0, 2))
+        args = (abs(e_abs), tl, w, diff, weight, e_q, v_emf, i_q, trusted)
         a = mod.lib.fw_lockloss_step(ps, plc, *args)
         assert a == lockloss.step(g[0], lcfg[0], *args)
         acts.add(a)
         _same(g, c)
-    assert acts == {lockloss.NONE, lockloss.FLIP, lockloss.REACQUIRE, lockloss.RESEED, lockloss.PIN}
+    assert acts == {
+        lockloss.NONE, lockloss.FLIP, lockloss.REACQUIRE, lockloss.RESEED, lockloss.PIN,
+        lockloss.ROLLBACK,
+    }  # fmt: skip
 
 
 def test_sqdemod_and_injection_status(mod):

@@ -162,7 +162,8 @@ def test_handover_band_from_motor_parameters():
 
 
 def _lock_step(s, c, n, **kw):
-    args = dict(e_abs=0, tl=0, w_hat=0, emf_diff=0, weight=0, e_q=0, v_emf=0, i_q=0) | kw
+    args = dict(e_abs=0, tl=0, w_hat=0, emf_diff=0, weight=0, e_q=0, v_emf=0, i_q=0, trusted=0)
+    args |= kw
     acts = [lockloss.step(s, c, *args.values()) for _ in range(n)]
     return acts
 
@@ -173,6 +174,7 @@ def _lock_step(s, c, n, **kw):
         (dict(tl=20 << 10), lockloss.FLIP),  # T_L_hat 20 N·m > 1.5 T_n
         (dict(v_emf=3 << 10, e_q=-(3 << 10)), lockloss.FLIP),  # back-EMF of the wrong sign
         (dict(e_abs=12000), lockloss.REACQUIRE),  # HFI lost track at standstill
+        (dict(e_abs=12000, trusted=1), lockloss.ROLLBACK),  # the same, a trusted state held
         (dict(weight=5000, emf_diff=1 << 30), lockloss.PIN),  # EMF off the HF axis by 90°
         (dict(tl=20 << 10, weight=handover.ONE), lockloss.RESEED),  # in the EMF region
     ],

@@ -16,11 +16,11 @@
  * Modes (mode, a small state machine in the state): FW_CTRL_DETECT (the start-up pulses,
  * fw_startup.h) -> FW_CTRL_HFI -> FW_CTRL_BLEND -> FW_CTRL_EMF (the handover weight blend,
  * fw_handover.h) and back; the slow task runs the lock-loss detector (fw_lockloss.h) and
- * re-aligns the estimate (flip, re-acquire, reseed from the EMF observer) without a reset of
- * the controller, or restarts the EMF observer from the estimate (pin: in the blend its angle
- * contradicted the HF axis); lock.events counts the lock losses detected. The fault supervisor
- * (fw_fault.h) trips to FW_CTRL_FAULT, the latched safe state (the zero voltage vector);
- * out->fault carries its code; fw_ctrl_restart is the restart.
+ * re-aligns the estimate (flip, re-acquire, reseed from the EMF observer, roll back to the
+ * last trusted state) without a reset of the controller, or restarts the EMF observer from the
+ * estimate (pin: in the blend its angle contradicted the HF axis); lock.events counts the lock
+ * losses detected. The fault supervisor (fw_fault.h) trips to FW_CTRL_FAULT, the latched safe
+ * state (the zero voltage vector); out->fault carries its code; fw_ctrl_restart is the restart.
  *
  * Preconditions of fw_ctrl_step (what keeps every int64 intermediate exact): the cfg passed
  * fw_ctrl_init; adc codes in 0..65535.
@@ -96,6 +96,16 @@ typedef struct {
     fw_fault_cfg_t fault;     /* fault supervisor */
 } fw_ctrl_cfg_t;
 
+/* A state the lock-loss detector's FW_LOCK_ROLLBACK restarts from (ctrl.snap_t). */
+typedef struct {
+    int64_t integ;  /* speed PI integrator, Q10 A Q(w_pi.ki_shift) */
+    uint32_t theta; /* observer angle, binary angle */
+    int32_t w;      /* observer speed, BAPT */
+    int32_t tl;     /* observer load estimate T_L_hat, Q10 N·m */
+    int32_t blend;  /* handover weight, Q15 */
+    int32_t age;    /* slow tasks since it was taken; in snap_ok 0: none held */
+} fw_ctrl_snap_t;
+
 typedef struct {
     fw_pi_state_t id_pi;
     fw_pi_state_t iq_pi;
@@ -135,14 +145,16 @@ typedef struct {
     fw_startup_state_t su;
     fw_emf_state_t emf;
     fw_lockloss_state_t lock;
-    int64_t acc_e;  /* block sum of |e_HFI|, Q15 rad (lock-loss detector on; else 0) */
-    int64_t acc_vq; /* block sum of the commanded v_q, Q10 V (the same) */
-    int32_t mode;   /* FW_CTRL_DETECT, _HFI, _BLEND or _EMF */
-    int32_t blend;  /* handover weight of the EMF angle, Q15 (0..FW_HANDOVER_ONE) */
-    int32_t vh_app; /* carrier amplitude applied, V_h (1 - blend), Q10 V */
-    int32_t e_emf;  /* theta_EMF - theta_hat, Q15 rad (saturated to +-1 rad) */
-    int32_t hold;   /* slow tasks of load feed-forward left (start-up load hold) */
-    int32_t settle; /* ticks left in which e_HFI is not used (after a re-alignment) */
+    int64_t acc_e;           /* block sum of |e_HFI|, Q15 rad (lock-loss detector on; else 0) */
+    int64_t acc_vq;          /* block sum of the commanded v_q, Q10 V (the same) */
+    int32_t mode;            /* FW_CTRL_DETECT, _HFI, _BLEND or _EMF */
+    int32_t blend;           /* handover weight of the EMF angle, Q15 (0..FW_HANDOVER_ONE) */
+    int32_t vh_app;          /* carrier amplitude applied, V_h (1 - blend), Q10 V */
+    int32_t e_emf;           /* theta_EMF - theta_hat, Q15 rad (saturated to +-1 rad) */
+    int32_t hold;            /* slow tasks of load feed-forward left (start-up load hold) */
+    int32_t settle;          /* ticks left in which e_HFI is not used (after a re-alignment) */
+    fw_ctrl_snap_t snap_new; /* the state at the start of the block the detector checks next */
+    fw_ctrl_snap_t snap_ok;  /* the state at the start of the last block that passed every check */
     fw_sqdemod_state_t sq;
     fw_fault_state_t fault;
 } fw_ctrl_state_t;

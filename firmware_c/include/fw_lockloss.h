@@ -17,6 +17,7 @@
 #define FW_LOCK_REACQUIRE 2 /* start-up pulses again */
 #define FW_LOCK_RESEED    3 /* theta_hat, w_hat from the EMF observer */
 #define FW_LOCK_PIN       4 /* the EMF observer restarts from theta_hat, w_hat */
+#define FW_LOCK_ROLLBACK  5 /* the estimate and the speed loop restart from the trusted state */
 
 typedef struct {
     int32_t enabled;   /* 1: detect and recover; 0: never act */
@@ -28,6 +29,7 @@ typedef struct {
     int32_t n_holdoff; /* slow tasks without detection after an action, >= 0 */
     int32_t v_pol;     /* |w_hat psi_f| above which POLARITY is checked, Q10 V */
     int32_t r_marg;    /* R_s share of the POLARITY margin, Q16 ohm */
+    int32_t roll_age;  /* slow tasks a trusted state stays usable by ROLLBACK (0..1000; 0: never) */
 } fw_lockloss_cfg_t;
 
 typedef struct {
@@ -37,7 +39,7 @@ typedef struct {
     int32_t n_emf;   /* slow tasks the EMF condition has held */
     int32_t holdoff; /* slow tasks left without detection */
     int32_t events;  /* actions taken since init (lock losses detected) */
-    int32_t last;    /* the last action: FW_LOCK_NONE, _FLIP, _REACQUIRE, _RESEED or _PIN */
+    int32_t last; /* the last action: FW_LOCK_NONE, _FLIP, _REACQUIRE, _RESEED, _PIN, _ROLLBACK */
 } fw_lockloss_state_t;
 
 /** Zero the counters; FW_ERR_LOCK if an enabled cfg is out of range, else FW_OK. */
@@ -50,10 +52,11 @@ int32_t fw_lockloss_emf_action(int64_t weight);
 
 /** One slow task: e_abs block mean |e_HFI| (Q15 rad), tl = T_L_hat (Q10 N·m), w_hat (BAPT),
  * emf_diff = theta_EMF - theta_hat (binary angle), weight the handover weight (Q15), e_q =
- * v_q - R_s i_q and v_emf = w_hat psi_f (Q10 V), i_q the block mean (Q10 A); the action. */
+ * v_q - R_s i_q and v_emf = w_hat psi_f (Q10 V), i_q the block mean (Q10 A), trusted 1 when
+ * the controller holds a trusted state to roll back to (else 0); the action. */
 int32_t fw_lockloss_step(fw_lockloss_state_t *s, const fw_lockloss_cfg_t *c, int64_t e_abs,
                          int64_t tl, int64_t w_hat, int64_t emf_diff, int64_t weight, int64_t e_q,
-                         int64_t v_emf, int64_t i_q);
+                         int64_t v_emf, int64_t i_q, int64_t trusted);
 /* cffi-end */
 
 #endif /* FW_LOCKLOSS_H */

@@ -12,6 +12,17 @@
 #endif
 
 /** st if it is an error already, else next: the first invalid part wins. */
+/** Zero a snapshot (age 0: none held; ctrl._snap_clear). */
+static void fw_ctrl_snap_clear(fw_ctrl_snap_t *p)
+{
+    p->integ = 0;
+    p->theta = 0;
+    p->w = 0;
+    p->tl = 0;
+    p->blend = 0;
+    p->age = 0;
+}
+
 static fw_status_t fw_ctrl_first(fw_status_t st, fw_status_t next)
 {
     return (st != FW_OK) ? st : next;
@@ -103,6 +114,8 @@ fw_status_t fw_ctrl_init(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t *restr
     s->e_emf = 0;
     s->hold = 0;
     s->settle = 0;
+    fw_ctrl_snap_clear(&s->snap_new);
+    fw_ctrl_snap_clear(&s->snap_ok);
     return st;
 }
 
@@ -167,6 +180,50 @@ static void fw_ctrl_realign(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t *re
     s->sq.i1 = i_q;
     s->sq.i2 = i_q;
     s->settle = FW_CTRL_SETTLE_TICKS;
+    fw_ctrl_snap_clear(&s->snap_new);
+    fw_ctrl_snap_clear(&s->snap_ok);
+}
+
+/** The slow task's snapshots after the detector ran (ctrl._snapshot): a clean block promotes
+ * snap_new (the state at its start) to snap_ok; snap_ok ages (up to roll_age + 1); snap_new
+ * takes the state now. */
+static void fw_ctrl_snapshot(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t *restrict c,
+                             int32_t clean)
+{
+    if (clean) {
+        s->snap_ok = s->snap_new;
+        s->snap_ok.age = 0;
+    }
+    if ((s->snap_ok.age > 0 && s->snap_ok.age <= c->lock.roll_age) || clean) {
+        s->snap_ok.age = s->snap_ok.age + 1;
+    }
+    s->snap_new.integ = s->w_pi.integ;
+    s->snap_new.theta = s->obs.theta;
+    s->snap_new.w = s->obs.w;
+    s->snap_new.tl = s->obs.tl;
+    s->snap_new.blend = s->blend;
+}
+
+/** ROLLBACK (ctrl._rollback): the estimate restarts from snap_ok, its angle carried forward
+ * at its speed over its age, the speed integrator, load estimate and handover weight from it,
+ * i_q* its integrator's, the EMF observer pinned to the new estimate. */
+static void fw_ctrl_rollback(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t *restrict c)
+{
+    int64_t integ = s->snap_ok.integ;
+    int64_t w = s->snap_ok.w;
+    int64_t tl = s->snap_ok.tl;
+    uint32_t adv = (uint32_t)(w * c->n_slow) * (uint32_t)s->snap_ok.age; /* modulo 2^32 */
+    int32_t iq;
+    s->blend = s->snap_ok.blend;
+    fw_ctrl_realign(s, c, s->snap_ok.theta + adv, w);
+    s->obs.tl_acc = tl * 65536;
+    s->obs.tl = fw_sat32(tl);
+    s->tl_lp = tl * 65536;
+    s->w_pi.integ = integ;
+    iq = fw_sat32(integ >> c->w_pi.ki_shift);
+    s->iq_ref = iq;
+    s->iq_cmd = iq;
+    fw_emf_pin(&s->emf, &c->emf, s->i_alpha, s->i_beta, s->obs.theta, s->obs.w);
 }
 
 /** One slow task of the start-up load hold (ctrl._load_hold): T_L_hat / K_t added to i_q*
@@ -215,9 +272,16 @@ static void fw_ctrl_supervise(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t *
     int64_t diff = fw_angle_diff(s->emf.theta, s->obs.theta);
     int64_t e_q = vq_avg - fw_rshift_round(iq_avg * c->emf.k_r, 16);
     int64_t v_emf = fw_rshift_round(w_avg * c->k_psi, 24);
+    int32_t checked = s->lock.holdoff == 0;
+    int64_t trusted = (s->snap_ok.age > 0 && s->snap_ok.age <= c->lock.roll_age) ? 1 : 0;
     int32_t act = fw_lockloss_step(&s->lock, &c->lock, e_abs, s->obs.tl, w_avg, diff, s->blend, e_q,
-                                   v_emf, iq_avg);
-    if (act == FW_LOCK_FLIP) {
+                                   v_emf, iq_avg, trusted);
+    fw_ctrl_snapshot(s, c,
+                     checked && act == FW_LOCK_NONE && s->lock.n_pol + s->lock.n_tl == 0 &&
+                         s->lock.n_e + s->lock.n_emf == 0);
+    if (act == FW_LOCK_ROLLBACK) {
+        fw_ctrl_rollback(s, c);
+    } else if (act == FW_LOCK_FLIP) {
         fw_ctrl_realign(s, c, s->obs.theta + 0x80000000u, s->obs.w);
     } else if (act == FW_LOCK_RESEED) {
         fw_ctrl_realign(s, c, s->emf.theta, s->emf.w);

@@ -25,6 +25,9 @@ fw_status_t fw_lockloss_init(fw_lockloss_state_t *s, const fw_lockloss_cfg_t *c)
     if (c->enabled == 1 && (c->v_pol <= 0 || c->r_marg < 0)) {
         return FW_ERR_LOCK;
     }
+    if (c->enabled == 1 && (c->roll_age < 0 || c->roll_age > 1000)) {
+        return FW_ERR_LOCK;
+    }
     return FW_OK;
 }
 
@@ -40,7 +43,7 @@ int32_t fw_lockloss_emf_action(int64_t weight)
 
 int32_t fw_lockloss_step(fw_lockloss_state_t *s, const fw_lockloss_cfg_t *c, int64_t e_abs,
                          int64_t tl, int64_t w_hat, int64_t emf_diff, int64_t weight, int64_t e_q,
-                         int64_t v_emf, int64_t i_q)
+                         int64_t v_emf, int64_t i_q, int64_t trusted)
 {
     int64_t v = fw_lockloss_abs(v_emf);
     int64_t marg = (v >> 1) + fw_rshift_round(fw_lockloss_abs(i_q) * c->r_marg, 16);
@@ -61,6 +64,8 @@ int32_t fw_lockloss_step(fw_lockloss_state_t *s, const fw_lockloss_cfg_t *c, int
         act = fw_lockloss_emf_action(weight);
     } else if (s->n_pol >= c->n_trip || s->n_tl >= c->n_trip) {
         act = (weight < FW_HANDOVER_ONE) ? FW_LOCK_FLIP : FW_LOCK_RESEED;
+    } else if (s->n_e >= c->n_trip && trusted != 0) {
+        act = FW_LOCK_ROLLBACK;
     } else if (s->n_e >= c->n_trip) {
         act = (fw_lockloss_abs(w_hat) < c->w_slow) ? FW_LOCK_REACQUIRE : FW_LOCK_RESEED;
     }

@@ -109,6 +109,18 @@ SQUARE = 1  # injection: ±V_h on alternate ticks (sqdemod.py)
 INJECTION_NAMES = {"sine": SINE, "square": SQUARE}
 SETTLE_TICKS = 30  # ticks after a re-alignment without e_HFI (3 ms: the band-pass rings ~1 ms)
 
+snap_t = np.dtype(
+    [
+        ("integ", np.int64),  # speed PI integrator, Q10 A Q(w_pi.ki_shift)
+        ("theta", np.uint32),  # observer angle, binary angle
+        ("w", np.int32),  # observer speed, BAPT
+        ("tl", np.int32),  # observer load estimate T_L_hat, Q10 N·m
+        ("blend", np.int32),  # handover weight, Q15
+        ("age", np.int32),  # slow tasks since it was taken; in snap_ok 0: none held
+    ],
+    align=True,
+)  # a state the lock-loss detector's ROLLBACK restarts from (_snapshot, _rollback)
+
 ctrl_cfg_t = np.dtype(
     [
         ("id_pi", pi.pi_cfg_t),  # d current PI: Q10 A in, Q10 V out
@@ -199,6 +211,8 @@ ctrl_state_t = np.dtype(
         ("e_emf", np.int32),  # theta_EMF − theta_hat, Q15 rad (saturated to ±1 rad)
         ("hold", np.int32),  # slow tasks of load feed-forward left (start-up load hold)
         ("settle", np.int32),  # ticks left in which e_HFI is not used (after a re-alignment)
+        ("snap_new", snap_t),  # the state at the start of the block the detector checks next
+        ("snap_ok", snap_t),  # the state at the start of the last block that passed every check
         ("sq", sqdemod.sqdemod_state_t),
         ("fault", fault.fault_state_t),
     ],
@@ -319,7 +333,20 @@ def init(s, c, actor) -> np.int64:
     s.e_emf = 0
     s.hold = 0
     s.settle = 0
+    _snap_clear(s.snap_new)
+    _snap_clear(s.snap_ok)
     return st
+
+
+@_jit
+def _snap_clear(p) -> None:
+    """Zero a snapshot (age 0: none held)."""
+    p.integ = 0
+    p.theta = 0
+    p.w = 0
+    p.tl = 0
+    p.blend = 0
+    p.age = 0
 
 
 @_jit
@@ -501,8 +528,16 @@ def _supervise(s, c, acc_e, acc_vq, w_avg, iq_avg) -> None:
     diff = angle_diff(s.emf.theta, s.obs.theta)
     e_q = vq_avg - rshift_round(iq_avg * np.int64(c.emf.k_r), 16)
     v_emf = rshift_round(w_avg * np.int64(c.k_psi), 24)
-    act = lockloss.step(s.lock, c.lock, e_abs, s.obs.tl, w_avg, diff, s.blend, e_q, v_emf, iq_avg)
-    if act == lockloss.FLIP:
+    checked = s.lock.holdoff == 0
+    trusted = np.int64(1 if 0 < s.snap_ok.age <= c.lock.roll_age else 0)
+    act = lockloss.step(
+        s.lock, c.lock, e_abs, s.obs.tl, w_avg, diff, s.blend, e_q, v_emf, iq_avg, trusted
+    )
+    _snapshot(s, c, checked and act == lockloss.NONE and s.lock.n_pol + s.lock.n_tl == 0
+              and s.lock.n_e + s.lock.n_emf == 0)  # fmt: skip
+    if act == lockloss.ROLLBACK:
+        _rollback(s, c)
+    elif act == lockloss.FLIP:
         _realign(s, c, np.int64(s.obs.theta) + HALF_TURN, np.int64(s.obs.w))
     elif act == lockloss.RESEED:
         _realign(s, c, np.int64(s.emf.theta), np.int64(s.emf.w))
@@ -512,6 +547,50 @@ def _supervise(s, c, acc_e, acc_vq, w_avg, iq_avg) -> None:
         s.mode = DETECT
         startup.start(s.su, s.obs.theta)
         s.iq_ref = 0
+
+
+@_jit
+def _snapshot(s, c, clean) -> None:
+    """The slow task's snapshots after the detector ran: when the block that just ended passed
+    every check (clean: checked, no action, no condition counting), snap_ok takes snap_new, the
+    state at that block's start; snap_ok ages by one slow task (up to roll_age + 1: then too
+    old for ROLLBACK); snap_new takes the state now."""
+    if clean:
+        s.snap_ok.integ = s.snap_new.integ
+        s.snap_ok.theta = s.snap_new.theta
+        s.snap_ok.w = s.snap_new.w
+        s.snap_ok.tl = s.snap_new.tl
+        s.snap_ok.blend = s.snap_new.blend
+        s.snap_ok.age = 0
+    if 0 < s.snap_ok.age <= c.lock.roll_age or clean:
+        s.snap_ok.age = s.snap_ok.age + 1
+    s.snap_new.integ = s.w_pi.integ
+    s.snap_new.theta = s.obs.theta
+    s.snap_new.w = s.obs.w
+    s.snap_new.tl = s.obs.tl
+    s.snap_new.blend = s.blend
+
+
+@_jit
+def _rollback(s, c) -> None:
+    """ROLLBACK: the estimate restarts from snap_ok, its angle carried forward at its speed
+    over the age (snap_ok.w n_slow age), the speed integrator, the load estimate and the
+    handover weight from it too (the torque the loop held then: bumpless), i_q* its
+    integrator's, the EMF observer pinned to the new estimate. The snapshots are used up."""
+    integ = s.snap_ok.integ
+    w = np.int64(s.snap_ok.w)
+    tl = np.int64(s.snap_ok.tl)
+    adv = wrap_u32(wrap_u32(w * np.int64(c.n_slow)) * np.int64(s.snap_ok.age))
+    s.blend = s.snap_ok.blend
+    _realign(s, c, np.int64(s.snap_ok.theta) + adv, w)
+    s.obs.tl_acc = tl << np.int64(16)
+    s.obs.tl = sat32(tl)
+    s.tl_lp = tl << np.int64(16)
+    s.w_pi.integ = integ
+    iq = integ >> np.int64(c.w_pi.ki_shift)
+    s.iq_ref = sat32(iq)
+    s.iq_cmd = sat32(iq)
+    emf.pin(s.emf, c.emf, s.i_alpha, s.i_beta, s.obs.theta, s.obs.w)
 
 
 @_jit
@@ -547,6 +626,8 @@ def _realign(s, c, theta, w) -> None:
     s.sq.i1 = i_q
     s.sq.i2 = i_q
     s.settle = SETTLE_TICKS
+    _snap_clear(s.snap_new)
+    _snap_clear(s.snap_ok)
 
 
 @_jit

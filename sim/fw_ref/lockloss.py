@@ -12,8 +12,18 @@ Four conditions, each must hold on n_trip consecutive slow tasks:
   observer explains the wrong acceleration by a load of about 2 T_e_hat + T_L, beyond any
   real load (the slower backstop of POLARITY). Action as POLARITY.
 - TRACKING: the block mean of |e_HFI| > e_trip while the carrier dominates (weight < ONE / 2):
-  the observer no longer follows the HF signal. Action REACQUIRE (the start-up pulses) below
-  w_slow, else RESEED.
+  the observer no longer follows the HF signal. Action ROLLBACK when the controller holds a
+  trusted state (``trusted``: the estimate at the start of the last block that passed every
+  check, ctrl.py ``snap_ok``), else REACQUIRE (the start-up pulses) below w_slow, else RESEED.
+  ROLLBACK: the observer restarts from that state, its angle carried forward at its speed, and
+  the speed loop from its integrator and load estimate of then. Measured on the range set's
+  provoked lock loss (table1): the estimate's jump saturates e_HFI for 4.5 ms, the observer's
+  speed runs up to 1,240 rpm (the rotor at 50 rpm), the blend starts and the EMF observer is
+  released with that speed, so RESEED put θ̂ 93° e off with ŵ at +360 rpm and the integrators
+  at zero: the speed loop braked, the load ran the rotor back to −552 rpm. Within n_trip slow
+  tasks the rotor's speed changes by at most (T_max + |T_L|) / J t, which on Table 1 (17 N·m,
+  0.002 kg m², 6 ms) moves the carried-forward angle by at most 24° e off the rotor's, inside
+  the HF signal's ±45° e pull-in.
 - EMF: |θ_EMF − θ̂| > emf_trip while the EMF angle is blended in (weight > 0). Action RESEED
   (θ̂, ŵ from the EMF observer) in the EMF region (weight ONE: the carrier is off, nothing
   contradicts the EMF angle); PIN while the carrier is on (weight < ONE): the EMF observer
@@ -41,6 +51,7 @@ FLIP = 1
 REACQUIRE = 2
 RESEED = 3
 PIN = 4  # the EMF observer restarts from θ̂, ŵ (θ̂ kept)
+ROLLBACK = 5  # the estimate and the speed loop restart from the last trusted state
 ONE = 1 << 15  # handover weight of the EMF angle alone (handover.ONE)
 
 lockloss_cfg_t = np.dtype(
@@ -54,6 +65,8 @@ lockloss_cfg_t = np.dtype(
         ("n_holdoff", np.int32),  # slow tasks without detection after an action, >= 0
         ("v_pol", np.int32),  # |ŵ ψ_f| above which POLARITY is checked, Q10 V
         ("r_marg", np.int32),  # R_s share of the POLARITY margin, Q16 Ω
+        ("roll_age", np.int32),  # slow tasks a trusted state stays usable by ROLLBACK (0..1000;
+        # 0: never), ctrl_pars: the carried-forward angle within 90° e of the rotor's
     ],
     align=True,
 )
@@ -66,7 +79,7 @@ lockloss_state_t = np.dtype(
         ("n_emf", np.int32),  # slow tasks the EMF condition has held
         ("holdoff", np.int32),  # slow tasks left without detection
         ("events", np.int32),  # actions taken since init (lock losses detected)
-        ("last", np.int32),  # the last action: NONE, FLIP, REACQUIRE, RESEED or PIN
+        ("last", np.int32),  # the last action: NONE, FLIP, REACQUIRE, RESEED, PIN or ROLLBACK
     ],
     align=True,
 )
@@ -92,6 +105,8 @@ def init(s, c) -> np.int64:
         return np.int64(ERR_LOCK)
     if c.enabled == 1 and (c.v_pol <= 0 or c.r_marg < 0):
         return np.int64(ERR_LOCK)
+    if c.enabled == 1 and (c.roll_age < 0 or c.roll_age > 1000):
+        return np.int64(ERR_LOCK)
     return np.int64(OK)
 
 
@@ -103,11 +118,12 @@ def emf_action(weight) -> np.int64:
 
 
 @_jit
-def step(s, c, e_abs, tl, w_hat, emf_diff, weight, e_q, v_emf, i_q) -> np.int64:
+def step(s, c, e_abs, tl, w_hat, emf_diff, weight, e_q, v_emf, i_q, trusted) -> np.int64:
     """One slow task: e_abs the block mean of |e_HFI| (Q15 rad), tl = T_L_hat (Q10 N·m), w_hat
     (BAPT), emf_diff = θ_EMF − θ̂ (binary angle, int32), weight the handover weight (Q15),
-    e_q = v_q − R_s i_q and v_emf = ŵ ψ_f (Q10 V), i_q the block mean (Q10 A); returns the
-    action (NONE, FLIP, REACQUIRE, RESEED, PIN)."""
+    e_q = v_q − R_s i_q and v_emf = ŵ ψ_f (Q10 V), i_q the block mean (Q10 A), trusted 1 when
+    the controller holds a trusted state to roll back to (at most roll_age old; else 0); returns the action (NONE,
+    FLIP, REACQUIRE, RESEED, PIN, ROLLBACK)."""
     if c.enabled == 0:
         return np.int64(NONE)
     if s.holdoff > 0:
@@ -125,6 +141,8 @@ def step(s, c, e_abs, tl, w_hat, emf_diff, weight, e_q, v_emf, i_q) -> np.int64:
         act = emf_action(weight)
     elif s.n_pol >= c.n_trip or s.n_tl >= c.n_trip:
         act = FLIP if weight < ONE else RESEED
+    elif s.n_e >= c.n_trip and trusted != 0:
+        act = ROLLBACK
     elif s.n_e >= c.n_trip:
         act = REACQUIRE if abs(np.int64(w_hat)) < c.w_slow else RESEED
     if act != NONE:
