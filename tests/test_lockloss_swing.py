@@ -56,7 +56,7 @@ def test_rollback_angle_is_within_the_physics_bound(runs):
     (T_max + T_L) / J (the current limit's torque and the half load, both against the
     motion), t the snapshot's age at the action (the n_trip slow tasks of the count and the
     block before them)."""
-    tr, states = runs
+    tr, _ = runs
     m = DSAT.motor
     k = int(np.flatnonzero(np.diff(tr["lock_events"][:, 0]) > 0)[0]) + 2  # first tick after
     err = metrics.position_error(tr["theta_e"][:, 0], tr["theta_e_hat"][:, 0])[k]

@@ -113,7 +113,8 @@ BLOCKS: dict[str, tuple[str, dict[str, int]]] = {
                                             "alu32": 4}),
     "fw_handover_weight": ("drive_slow", {"mul64": 2, "rshift64": 2, "cmp64": 8, "call": 3}),
     "fw_lockloss_step + supervise": ("drive_slow", {"mul64": 5, "rshift64": 8, "cmp64": 10,
-                                                    "add64": 4, "alu32": 20, "call": 2}),
+                                                    "add64": 4, "alu32": 28, "ldst": 22,
+                                                    "call": 3}),  # + the ROLLBACK snapshots
     "fw_fault_step (fault supervisor)": ("drive_slow", {"mul64": 1, "rshift64": 1, "add64": 4,
                                                         "cmp64": 8, "alu32": 18, "ldst": 22,
                                                         "branch": 7, "call": 1}),  # WRONG_WAY
