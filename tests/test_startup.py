@@ -264,13 +264,16 @@ REACQ = CtrlPars(lock_err_rad=0.001, lock_ms=1.0, lock_holdoff_ms=2.0, handover=
 @pytest.mark.parametrize("kind", ["random", "stuck"])
 def test_fuzzed_inputs_through_the_state_machine_identical(mod, kind):
     """Fuzzed ADC codes with detectors that trip on almost anything (every action, again and
-    again, the pulses restarted, the blend moving): C and golden identical every tick."""
+    again, ROLLBACK and, without it, the pulses restarted, the blend moving): C and golden
+    identical every tick."""
     from pirlhfi.sim.ctrl_pars import build_cfg
     from pirlhfi.verify import lockstep
 
     acts, modes = set(), set()
-    for cp in (TRIPPY, REACQ):
+    for cp, roll in ((TRIPPY, True), (REACQ, True), (REACQ, False)):
         cfg = build_cfg(cp, LINEAR, 1)
+        if not roll:
+            cfg["lock"]["roll_age"] = 0  # no ROLLBACK: the tracking condition re-acquires
         ins = fuzz_inputs(kind, 4000, seed=21)
         res = lockstep.lockstep_inputs(mod, cfg, ins)
         assert res.status_c == 0 and res.mismatch is None, str(res.mismatch)
@@ -278,7 +281,7 @@ def test_fuzzed_inputs_through_the_state_machine_identical(mod, kind):
         assert hist["lock"]["events"][-1] > 10
         acts |= set(np.unique(hist["lock"]["last"]).tolist())
         modes |= set(np.unique(hist["mode"]).tolist())
-    assert acts >= {1, 2, 3} and modes == {0, 1, 2, 3}
+    assert acts >= {1, 2, 3, 5} and modes == {0, 1, 2, 3}
 
 
 @pytest.mark.parametrize("kind", ["random", "closed-loop"])
@@ -286,7 +289,8 @@ def test_paper_setup_skips_the_emf_observer_and_keeps_every_output(mod, kind):
     """With handover and lock recovery off the EMF observer does not run (ctrl.emf_used). The
     same cfg with the detector enabled but unable to trip takes the drive path (the observer
     runs and is pinned every tick, the detector every slow task) and must give the same
-    duties and the same state outside the observer, e_emf and the detector's counters; the C
+    duties and the same state outside the observer, e_emf, the detector's counters and its
+    snapshots; the C
     equals the golden model on both paths; the detector's block sums stay 0 while it is off."""
     from pirlhfi.sim.ctrl_pars import build_cfg
     from pirlhfi.verify import lockstep
@@ -311,7 +315,7 @@ def test_paper_setup_skips_the_emf_observer_and_keeps_every_output(mod, kind):
         res = lockstep.lockstep_inputs(mod, cfg, ins)
         assert res.status_c == 0 and res.mismatch is None, str(res.mismatch)
     assert np.array_equal(hist["skip_duty"], hist["run_duty"])
-    held = ("emf", "e_emf", "lock", "acc_e", "acc_vq")
+    held = ("emf", "e_emf", "lock", "acc_e", "acc_vq", "snap_new", "snap_ok")
     for f in [f for f in ctrl.ctrl_state_t.names if f not in held]:
         assert np.array_equal(hist["skip"][f], hist["run"][f]), f
     assert np.all(hist["skip"]["emf"]["theta"] == 0) and np.all(hist["skip"]["e_emf"] == 0)

@@ -47,9 +47,13 @@ theta_emf is 0) and every other state field and the duties are what they would b
 running. The block sums acc_e, acc_vq only feed the detector and stay 0 while it is off. The slow task runs the lock-loss detector (``lockloss``, when enabled):
 FLIP (theta_hat += pi), REACQUIRE (DETECT again) or RESEED (theta_hat, w_hat from the EMF
 observer), each a re-alignment of the estimate that resets the current and speed integrators,
-the filters and the load estimate and keeps everything else (``_realign``), or PIN (the EMF
-observer restarts from theta_hat, w_hat: in the blend its angle contradicted the HF axis;
-the estimate is kept); ``lock.events`` counts them.
+the filters and the load estimate and keeps everything else (``_realign``), ROLLBACK (HFI lost
+track and a trusted state is held: the re-alignment to snap_ok, the observer's angle, speed,
+load estimate, the speed integrator and the handover weight at the start of the last block
+that passed every check, the angle carried forward at that speed; ``_snapshot`` keeps it,
+``_rollback``), or PIN (the EMF observer restarts from theta_hat, w_hat: in the blend its angle
+contradicted the HF axis; the estimate is kept); ``lock.events`` counts them. Each
+re-alignment drops the snapshots (they hold the old frame).
 
 Fault reaction (``fault``, when enabled): the slow task outside DETECT runs the supervisor
 (fault.py: OVERSPEED, LOCK_UNRECOVERED, DISAGREE, WRONG_WAY); a trip latches mode FAULT, the

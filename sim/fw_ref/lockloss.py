@@ -20,10 +20,11 @@ Four conditions, each must hold on n_trip consecutive slow tasks:
   provoked lock loss (table1): the estimate's jump saturates e_HFI for 4.5 ms, the observer's
   speed runs up to 1,240 rpm (the rotor at 50 rpm), the blend starts and the EMF observer is
   released with that speed, so RESEED put θ̂ 93° e off with ŵ at +360 rpm and the integrators
-  at zero: the speed loop braked, the load ran the rotor back to −552 rpm. Within n_trip slow
-  tasks the rotor's speed changes by at most (T_max + |T_L|) / J t, which on Table 1 (17 N·m,
-  0.002 kg m², 6 ms) moves the carried-forward angle by at most 24° e off the rotor's, inside
-  the HF signal's ±45° e pull-in.
+  at zero: the speed loop braked, the load ran the rotor back to −566 rpm. The angle carried
+  forward over t is off the rotor's by at most ½ n_p α t², α = (T_max + |T_L|) / J: on Table 1
+  with the torque limit and a rated load against the motion (22 N·m, 0.002 kg m²) 45° e at the
+  6 ms the action comes after (measured: 1° e), 90° e, the HF signal's capture range, at 8.4
+  ms, which sets roll_age (ctrl_pars.rollback_age_s); an older state is not used.
 - EMF: |θ_EMF − θ̂| > emf_trip while the EMF angle is blended in (weight > 0). Action RESEED
   (θ̂, ŵ from the EMF observer) in the EMF region (weight ONE: the carrier is off, nothing
   contradicts the EMF angle); PIN while the carrier is on (weight < ONE): the EMF observer
@@ -122,8 +123,8 @@ def step(s, c, e_abs, tl, w_hat, emf_diff, weight, e_q, v_emf, i_q, trusted) -> 
     """One slow task: e_abs the block mean of |e_HFI| (Q15 rad), tl = T_L_hat (Q10 N·m), w_hat
     (BAPT), emf_diff = θ_EMF − θ̂ (binary angle, int32), weight the handover weight (Q15),
     e_q = v_q − R_s i_q and v_emf = ŵ ψ_f (Q10 V), i_q the block mean (Q10 A), trusted 1 when
-    the controller holds a trusted state to roll back to (at most roll_age old; else 0); returns the action (NONE,
-    FLIP, REACQUIRE, RESEED, PIN, ROLLBACK)."""
+    the controller holds a trusted state to roll back to (at most roll_age old; else 0);
+    returns the action (NONE, FLIP, REACQUIRE, RESEED, PIN, ROLLBACK)."""
     if c.enabled == 0:
         return np.int64(NONE)
     if s.holdoff > 0:
