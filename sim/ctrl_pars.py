@@ -67,6 +67,8 @@ class CtrlPars:
     # 2, about 2^shift ms above; 0: T_L_hat as it is). 2: the i_q noise at 100 rpm half load
     # 2.2-2.5 A RMS against 3.3 A unfiltered; 3 lets 1.9 A through but keeps only a 1.18x
     # smaller overshoot (2: 1.22-1.24x) (fw_ref/ctrl.py tl_feedforward)
+    speed_gain_emf: float = 1.0  # the speed PI's gain (kp and ki) in the back-EMF mode, a factor
+    # of its gain in HFI, blended with the handover weight (1..16; fw_ref/ctrl.py speed_error)
     actor_out_lsb: float = ACTOR_OUT_LSB  # V per LSB of the embedded actor's output (the export's
     # out_lsb): 2^-(Q_V + k), k = 0..20, so the controller converts it by a right shift of k
     # -- start-up, lock loss, back-EMF handover (fw_ref/startup.py, lockloss.py, emf.py,
@@ -183,6 +185,11 @@ class CtrlPars:
             raise ParameterError(
                 f"ctrl.tl_ff_shift: must be in 0..15 (the load feed-forward's low-pass, 2^-shift"
                 f" per slow task), got {self.tl_ff_shift}"
+            )
+        if not 1.0 <= self.speed_gain_emf <= 16.0:
+            raise ParameterError(
+                f"ctrl.speed_gain_emf: must be in [1, 16] (the speed PI's gain in the back-EMF"
+                f" mode per unit of its HFI gain), got {self.speed_gain_emf}"
             )
         actor_shift(self.actor_out_lsb)
         for name in ("startup", "lock_recovery", "handover"):
@@ -418,6 +425,7 @@ def build_cfg(cp: CtrlPars, pars: SimPars, n: int = 1) -> np.ndarray:
     c["k_rel"] = _q(1.5 * m.n_p * (m.L_d - m.L_q) * 2.0**24, "k_rel")
     c["k_tl_iq"] = _q(2.0**16 / k_torque, "k_tl_iq") if cp.tl_ff else 0
     c["tl_ff_shift"] = cp.tl_ff_shift
+    c["k_w_emf"] = _q(256.0 * cp.speed_gain_emf, "speed_gain_emf")
     c["iq_filt_shift"] = cp.iq_filt_shift
     c["k_adv"] = _q((inv.delay_periods + 0.5) * 256.0, "k_adv")
     c["k_obs_w"] = _q(speed_lsb(T_s) * 2.0**6 * 2.0**30, "k_obs_w")

@@ -86,6 +86,7 @@ BAD_CFG = {  # field path, bad value, the status both inits must return
     "n_slow": (0, 7),
     "svpwm.k_duty": (0, 7),
     "tl_ff_shift": (16, 7),
+    "k_w_emf": (255, 7),
 }
 
 

@@ -55,6 +55,7 @@
 #define FW_CTRL_FAULT         4     /* mode: the latched safe state (zero vector, fw_fault.h) */
 #define FW_CTRL_K_RAD_Q15     51472 /* 2 pi 2^13: binary angle * k >> 30 = Q15 rad */
 #define FW_CTRL_SETTLE_TICKS  30    /* ticks without e_HFI after a re-alignment */
+#define FW_CTRL_K_W_EMF_MAX   4096  /* largest k_w_emf (16x, Q8) */
 #define FW_CTRL_SINE          0     /* injection: V_h sin(carrier phase) on d (the paper's) */
 #define FW_CTRL_SQUARE        1     /* injection: +-V_h on alternate ticks (fw_sqdemod.h) */
 
@@ -94,6 +95,7 @@ typedef struct {
     fw_sqdemod_cfg_t sq;      /* square-wave demodulator */
     int32_t injection;        /* FW_CTRL_SINE or FW_CTRL_SQUARE */
     fw_fault_cfg_t fault;     /* fault supervisor */
+    int32_t k_w_emf;          /* speed-error gain at blend ONE (EMF), Q8 (256: 1) */
 } fw_ctrl_cfg_t;
 
 typedef struct {
@@ -181,6 +183,10 @@ int32_t fw_ctrl_torque_estimate(const fw_ctrl_cfg_t *c, int64_t i_d, int64_t i_q
 
 /** The observation int16[6] from the block sums into out (no state change). */
 void fw_ctrl_form_obs(const fw_ctrl_state_t *s, const fw_ctrl_cfg_t *c, int16_t *out);
+
+/** The speed PI's input (ctrl.speed_error): err (w* - w_avg, BAPT) times a gain from 1 at
+ * blend 0 to k_w_emf / 256 at blend ONE, linear in the handover weight (BAPT). */
+int64_t fw_ctrl_speed_error(const fw_ctrl_state_t *s, const fw_ctrl_cfg_t *c, int64_t err);
 
 /** The speed loop's load feed-forward (ctrl.tl_feedforward), Q10 A added to i_q*: T_L_hat
  * low-passed per slow task, tl_lp += (T_L_hat 2^16 - tl_lp) 2^-tl_ff_shift (Q26 N·m), times

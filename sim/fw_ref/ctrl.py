@@ -107,6 +107,7 @@ HALF_TURN = 1 << 31
 SINE = 0  # injection: V_h sin(carrier phase) on the estimated d axis (the paper's)
 SQUARE = 1  # injection: ±V_h on alternate ticks (sqdemod.py)
 INJECTION_NAMES = {"sine": SINE, "square": SQUARE}
+K_W_EMF_MAX = 4096  # largest k_w_emf (16x, Q8): err * gain stays far inside int64
 SETTLE_TICKS = 30  # ticks after a re-alignment without e_HFI (3 ms: the band-pass rings ~1 ms)
 
 ctrl_cfg_t = np.dtype(
@@ -147,6 +148,7 @@ ctrl_cfg_t = np.dtype(
         ("sq", sqdemod.sqdemod_cfg_t),  # square-wave demodulator
         ("injection", np.int32),  # SINE (the paper's carrier) or SQUARE (±V_h, f_s / 2)
         ("fault", fault.fault_cfg_t),  # fault supervisor
+        ("k_w_emf", np.int32),  # speed-error gain at blend ONE (EMF), Q8 (256: 1; speed_error)
     ],
     align=True,
 )
@@ -268,6 +270,7 @@ def init(s, c, actor) -> np.int64:
     bad = c.n_slow < 1 or c.adc_gain <= 0 or c.k_avg <= 0 or c.v_lim <= 0
     bad = bad or c.iq_filt_shift < 0 or c.iq_filt_shift > 15
     bad = bad or c.tl_ff_shift < 0 or c.tl_ff_shift > 15
+    bad = bad or c.k_w_emf < 256 or c.k_w_emf > K_W_EMF_MAX
     bad = bad or c.svpwm.v_dc <= 0 or c.svpwm.k_duty <= 0
     bad = bad or c.startup_on < 0 or c.startup_on > 1 or c.k_tl_hold < 0 or c.n_hold < 0
     st = _first(st, status.ERR_CTRL if bad else status.OK)
@@ -376,7 +379,7 @@ def slow_step(s, c, actor, w_ref, vh_cmd) -> None:
     if s.mode == DETECT:
         s.iq_ref = 0
     else:
-        iq = pi.step(s.w_pi, c.w_pi, np.int64(w_ref) - w_avg)
+        iq = pi.step(s.w_pi, c.w_pi, speed_error(s, c, np.int64(w_ref) - w_avg))
         iq += tl_feedforward(s, c)
         if s.hold > 0:
             _load_hold(s, c)
@@ -411,6 +414,18 @@ def slow_step(s, c, actor, w_ref, vh_cmd) -> None:
             )
             if code != fault.NONE:
                 _trip(s)
+
+
+@_jit
+def speed_error(s, c, err) -> np.int64:
+    """The speed PI's input: err (w* - w_avg, BAPT) times a gain that goes from 1 at blend 0
+    to k_w_emf / 256 at blend ONE, linear in the handover weight (the last slow task's), so
+    the PI's kp and ki both scale by it (BAPT). Above the handover band w_hat comes from the
+    back-EMF observer, whose noise is far below the carrier's, and i_q* may change fast
+    without the demodulator reading it as angle error: a higher speed-loop gain there
+    answers a load step sooner; in HFI the gain stays 1."""
+    g = np.int64(256) + rshift_round((np.int64(c.k_w_emf) - 256) * np.int64(s.blend), 15)
+    return rshift_round(np.int64(err) * g, 8)
 
 
 @_jit

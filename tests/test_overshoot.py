@@ -1,0 +1,157 @@
+"""Speed overshoot after a load step (issue 23): the physical floor of train/overshoot_floor.py
+against an independent continuous-time computation and against the closed loop, and the speed
+PI's gain in the back-EMF mode (CtrlPars.speed_gain_emf, ctrl.speed_error): its law, C equal
+to the golden model, and in closed loop on Table 1 (with d-axis saturation, 500 rpm, in the
+back-EMF region) a smaller overshoot after an overhauling step and a held load reversal."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from scipy import integrate, optimize
+
+from pirlhfi.sim import loop
+from pirlhfi.sim.ctrl_pars import CtrlPars, build_cfg, build_cfgs
+from pirlhfi.sim.errors import ParameterError
+from pirlhfi.sim.fw_ref import ctrl, handover
+from pirlhfi.sim.params import DSaturationPars, SimPars
+from pirlhfi.sim.scenario_run import ScenarioRun
+from pirlhfi.sim.scenarios import Scenario
+from pirlhfi.train import overshoot_floor
+from pirlhfi.verify.c_controller import CController, build_ctrl
+from pirlhfi.verify.lockstep import Lockstep
+
+PARS = SimPars(motor=replace(SimPars().motor, d_saturation=DSaturationPars()))
+RPM = 60.0 / (2.0 * math.pi)
+SPEED = "ramp:0:0.4:0:500"
+STEP = Scenario("500rpm_0to-0.8Tn", "x", SPEED, "step:1.0:0:-8")  # overhauling from 1.0 s
+REVERSE = Scenario("500rpm_+0.8to-0.8Tn", "x", SPEED, "ramp:0.05:0.15:0:8,step:1.0:8:-8")
+
+
+@pytest.fixture(scope="module")
+def mod(cbuild_dir):
+    return build_ctrl(cbuild_dir)
+
+
+def _continuous_rise(pars: SimPars, cp: CtrlPars, t_from: float, t_to: float) -> float:
+    """The floor's rise in continuous time (rpm): the torque command jumps from t_from to
+    -T_max at t = 0 and reaches the motor through a lag of tau_f = T_s / -ln(1 - 2^-shift), a
+    pure delay of one tick and a lag of 1 / (2 pi cur_bw); the speed rises until the torque
+    meets t_to (closed form of two cascaded lags, integrated by quad)."""
+    m, T_s = pars.motor, pars.timing.T_s
+    t_max = cp.i_max_pu * m.T_n
+    tf = -T_s / math.log(1.0 - 2.0**-cp.iq_filt_shift)
+    tc = 1.0 / (2.0 * math.pi * cp.cur_bw_hz)
+    d = T_s * pars.inverter.delay_periods
+
+    def torque(t: float) -> float:
+        if t <= d:
+            return t_from
+        u = t - d
+        frac = 1.0 - (tf * math.exp(-u / tf) - tc * math.exp(-u / tc)) / (tf - tc)
+        return t_from + (-t_max - t_from) * frac
+
+    t_star = optimize.brentq(lambda t: torque(t) - t_to, d, d + 0.1)
+    rise, _ = integrate.quad(lambda t: (torque(t) - t_to) / m.J, 0.0, t_star)
+    return rise * RPM
+
+
+def test_floor_matches_the_continuous_chain():
+    """rise_rpm (per tick) is within 10 % of the same chain in continuous time for an
+    overhauling step from 0 and from +0.8 T_n to -0.8 T_n; it grows with the step, with the
+    slow task's delay, is 0 for a braking step and inf beyond the torque of i_max."""
+    cp = CtrlPars()
+    T_n = PARS.motor.T_n
+    for t_from in (0.0, 0.8 * T_n):
+        got = overshoot_floor.rise_rpm(PARS, cp, t_from, -0.8 * T_n)
+        want = _continuous_rise(PARS, cp, t_from, -0.8 * T_n)
+        assert abs(got - want) <= 0.1 * want, (t_from, got, want)
+    small = overshoot_floor.rise_rpm(PARS, cp, 0.0, -0.4 * T_n)
+    big = overshoot_floor.rise_rpm(PARS, cp, 0.0, -0.8 * T_n)
+    late = overshoot_floor.rise_rpm(PARS, cp, 0.0, -0.8 * T_n, delay_ticks=9)
+    assert 0.0 < small < big < late
+    assert overshoot_floor.rise_rpm(PARS, cp, 0.0, 0.5 * T_n) == 0.0
+    assert overshoot_floor.rise_rpm(PARS, cp, 0.0, -1.3 * T_n) == math.inf
+
+
+def test_case_floor_reads_the_steps_and_the_direction():
+    """A step that drives a reversed rotor (load +8 N·m at -300 rpm) counts, one that brakes it
+    does not; the bound is 1.2 x peak + 100 rpm."""
+    cp = CtrlPars()
+    row = {"speed": "pwl:0:-300:2:-300", "load": "pwl:0:0:0.5:0:0.5:8", "peak_rpm": 300.0}
+    got = overshoot_floor.case_floor(PARS, cp, row)
+    rise = overshoot_floor.rise_rpm(PARS, cp, 0.0, -8.0)
+    assert got["floor_rpm"] == pytest.approx(300.0 + rise)
+    assert got["bound_rpm"] == pytest.approx(460.0) and not got["unavoidable"]
+    braking = dict(row, load="pwl:0:0:0.5:0:0.5:-8")
+    assert overshoot_floor.case_floor(PARS, cp, braking)["floor_rpm"] == pytest.approx(300.0)
+
+
+def test_speed_error_gain_law():
+    """Gain 1 (the error exactly) at blend 0, speed_gain_emf at blend ONE within an LSB,
+    monotonic in between; a gain outside [1, 16] is refused naming the field."""
+    cfg = build_cfg(CtrlPars(speed_gain_emf=3.0), PARS, 1)[0]
+    s = np.zeros(1, dtype=ctrl.ctrl_state_t)[0]
+    for err in (-123456, -1, 0, 7, 98765):
+        s["blend"] = 0
+        assert ctrl.speed_error(s, cfg, err) == err
+        s["blend"] = handover.ONE
+        assert abs(ctrl.speed_error(s, cfg, err) - 3 * err) <= 1
+    outs = []
+    for b in range(0, handover.ONE + 1, 1024):
+        s["blend"] = b
+        outs.append(int(ctrl.speed_error(s, cfg, 100000)))
+    assert outs == sorted(outs) and outs[0] == 100000
+    for bad in (0.5, 17.0):
+        with pytest.raises(ParameterError, match="speed_gain_emf"):
+            CtrlPars(speed_gain_emf=bad)
+
+
+def test_c_speed_error_equals_golden(mod):
+    """fw_ctrl_speed_error returns the same on random errors and handover weights."""
+    rng = np.random.default_rng(5)
+    cfg = build_cfg(CtrlPars(speed_gain_emf=2.5), PARS, 1)
+    pc = mod.ffi.from_buffer("fw_ctrl_cfg_t *", cfg)
+    s = np.zeros(1, dtype=ctrl.ctrl_state_t)
+    ps = mod.ffi.from_buffer("fw_ctrl_state_t *", s)
+    for _ in range(2000):
+        s[0]["blend"] = int(rng.integers(0, handover.ONE + 1))
+        err = int(rng.integers(-(1 << 32), 1 << 32))
+        assert mod.lib.fw_ctrl_speed_error(ps, pc, err) == ctrl.speed_error(s[0], cfg[0], err)
+
+
+def _peaks(cps: list[CtrlPars], scs: list[Scenario]) -> tuple[np.ndarray, np.ndarray]:
+    run = ScenarioRun(PARS, loop.golden(PARS, cps, len(scs)), scs, 1.4, 0)
+    tr = run.drive()
+    return tr["w_m"].max(axis=0) * RPM, tr["fault"].max(axis=0)
+
+
+def test_emf_gain_cuts_the_overshoot_of_an_overhauling_step():
+    """500 rpm (back-EMF mode), 0 -> -0.8 T_n at 1 s: the overshoot is above the physical
+    floor with either gain, and with speed_gain_emf 2 below 500 rpm and 1.25x smaller than
+    with gain 1 (measured 429 against 593 rpm); +0.8 -> -0.8 T_n: gain 1 runs away (above
+    1,500 rpm or a trip), gain 2 holds it below 2,000 rpm (measured 1,372) without a trip."""
+    one, two = CtrlPars(), CtrlPars(speed_gain_emf=2.0)
+    peak, fault = _peaks([one, two, one, two], [STEP, STEP, REVERSE, REVERSE])
+    floor = overshoot_floor.rise_rpm(PARS, one, 0.0, -8.0)
+    over = peak[:2] - 500.0
+    assert np.all(over > floor) and fault[0] == 0 and fault[1] == 0, (over, floor)
+    assert over[1] < 500.0 and over[1] < over[0] / 1.25, over
+    assert peak[2] > 1500.0 or fault[2] != 0, (peak, fault)
+    assert peak[3] < 2000.0 and fault[3] == 0, (peak, fault)
+
+
+def test_closed_loop_c_in_lockstep_with_the_emf_gain(mod):
+    """The C controller with speed_gain_emf 2 through an overhauling step in the back-EMF
+    mode: every tick's state and duties equal the golden model's, and the handover weight
+    reached ONE (the gain was in use)."""
+    cfgs = build_cfgs(CtrlPars(speed_gain_emf=2.0), PARS, 1)
+    ref = loop.GoldenController(cfgs)
+    c = Lockstep(CController(mod, cfgs), ref)
+    sc = Scenario("step", "x", "ramp:0:0.1:0:500", "step:0.15:0:-8")
+    ScenarioRun(PARS, c, [sc], 0.25, 0).drive(record=False)
+    assert c.mismatch is None, str(c.mismatch)
+    assert ref.states[0]["blend"] == handover.ONE
