@@ -69,6 +69,8 @@ class CtrlPars:
     # smaller overshoot (2: 1.22-1.24x) (fw_ref/ctrl.py tl_feedforward)
     speed_gain_emf: float = 1.0  # the speed PI's gain (kp and ki) in the back-EMF mode, a factor
     # of its gain in HFI, blended with the handover weight (1..16; fw_ref/ctrl.py speed_error)
+    speed_gain_db_rpm: float = 0.0  # rpm (mechanical) of speed error that speed_gain_emf spares:
+    # only the error beyond it gets the extra gain (0: all of it)
     actor_out_lsb: float = ACTOR_OUT_LSB  # V per LSB of the embedded actor's output (the export's
     # out_lsb): 2^-(Q_V + k), k = 0..20, so the controller converts it by a right shift of k
     # -- start-up, lock loss, back-EMF handover (fw_ref/startup.py, lockloss.py, emf.py,
@@ -190,6 +192,11 @@ class CtrlPars:
             raise ParameterError(
                 f"ctrl.speed_gain_emf: must be in [1, 16] (the speed PI's gain in the back-EMF"
                 f" mode per unit of its HFI gain), got {self.speed_gain_emf}"
+            )
+        if not 0.0 <= self.speed_gain_db_rpm <= 1000.0:
+            raise ParameterError(
+                f"ctrl.speed_gain_db_rpm: must be in [0, 1000] rpm (the speed error without the"
+                f" back-EMF mode's extra gain), got {self.speed_gain_db_rpm}"
             )
         actor_shift(self.actor_out_lsb)
         for name in ("startup", "lock_recovery", "handover"):
@@ -426,6 +433,7 @@ def build_cfg(cp: CtrlPars, pars: SimPars, n: int = 1) -> np.ndarray:
     c["k_tl_iq"] = _q(2.0**16 / k_torque, "k_tl_iq") if cp.tl_ff else 0
     c["tl_ff_shift"] = cp.tl_ff_shift
     c["k_w_emf"] = _q(256.0 * cp.speed_gain_emf, "speed_gain_emf")
+    c["k_w_db"] = _q(cp.speed_gain_db_rpm * 2 * math.pi / 60 * m.n_p * bapt, "speed_gain_db_rpm")
     c["iq_filt_shift"] = cp.iq_filt_shift
     c["k_adv"] = _q((inv.delay_periods + 0.5) * 256.0, "k_adv")
     c["k_obs_w"] = _q(speed_lsb(T_s) * 2.0**6 * 2.0**30, "k_obs_w")

@@ -87,6 +87,7 @@ BAD_CFG = {  # field path, bad value, the status both inits must return
     "svpwm.k_duty": (0, 7),
     "tl_ff_shift": (16, 7),
     "k_w_emf": (255, 7),
+    "k_w_db": (-1, 7),
 }
 
 

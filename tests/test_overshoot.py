@@ -17,6 +17,7 @@ from pirlhfi.sim import loop
 from pirlhfi.sim.ctrl_pars import CtrlPars, build_cfg, build_cfgs
 from pirlhfi.sim.errors import ParameterError
 from pirlhfi.sim.fw_ref import ctrl, handover
+from pirlhfi.sim.fw_ref.formats import speed_lsb
 from pirlhfi.sim.params import DSaturationPars, SimPars
 from pirlhfi.sim.scenario_run import ScenarioRun
 from pirlhfi.sim.scenarios import Scenario
@@ -92,7 +93,9 @@ def test_case_floor_reads_the_steps_and_the_direction():
 
 def test_speed_error_gain_law():
     """Gain 1 (the error exactly) at blend 0, speed_gain_emf at blend ONE within an LSB,
-    monotonic in between; a gain outside [1, 16] is refused naming the field."""
+    monotonic in between; with a dead band, at blend ONE an error inside it passes as it is
+    and one beyond it gets the gain on its excess only; a gain outside [1, 16] or a dead band
+    outside [0, 1000] rpm is refused naming the field."""
     cfg = build_cfg(CtrlPars(speed_gain_emf=3.0), PARS, 1)[0]
     s = np.zeros(1, dtype=ctrl.ctrl_state_t)[0]
     for err in (-123456, -1, 0, 7, 98765):
@@ -105,20 +108,35 @@ def test_speed_error_gain_law():
         s["blend"] = b
         outs.append(int(ctrl.speed_error(s, cfg, 100000)))
     assert outs == sorted(outs) and outs[0] == 100000
-    for bad in (0.5, 17.0):
-        with pytest.raises(ParameterError, match="speed_gain_emf"):
-            CtrlPars(speed_gain_emf=bad)
+    db_cfg = build_cfg(CtrlPars(speed_gain_emf=3.0, speed_gain_db_rpm=50.0), PARS, 1)[0]
+    db = int(db_cfg["k_w_db"])
+    bapt_per_rpm = 2.0 * math.pi / 60.0 * PARS.motor.n_p / speed_lsb(PARS.timing.T_s)
+    assert db == pytest.approx(50.0 * bapt_per_rpm, abs=1.0)
+    s["blend"] = handover.ONE
+    for err in (-db, -db // 2, 0, db):
+        assert ctrl.speed_error(s, db_cfg, err) == err
+    for err in (db + 1000, -db - 54321):
+        want = np.sign(err) * (db + 3 * (abs(err) - db))
+        assert abs(ctrl.speed_error(s, db_cfg, err) - want) <= 1
+    for name, bad in (("speed_gain_emf", 0.5), ("speed_gain_emf", 17.0)):
+        with pytest.raises(ParameterError, match=name):
+            CtrlPars(**{name: bad})
+    with pytest.raises(ParameterError, match="speed_gain_db_rpm"):
+        CtrlPars(speed_gain_db_rpm=-1.0)
 
 
 def test_c_speed_error_equals_golden(mod):
-    """fw_ctrl_speed_error returns the same on random errors and handover weights."""
+    """fw_ctrl_speed_error returns the same on random errors, handover weights, gains and
+    dead bands."""
     rng = np.random.default_rng(5)
-    cfg = build_cfg(CtrlPars(speed_gain_emf=2.5), PARS, 1)
+    cfg = build_cfg(CtrlPars(speed_gain_emf=2.5, speed_gain_db_rpm=40.0), PARS, 1)
     pc = mod.ffi.from_buffer("fw_ctrl_cfg_t *", cfg)
     s = np.zeros(1, dtype=ctrl.ctrl_state_t)
     ps = mod.ffi.from_buffer("fw_ctrl_state_t *", s)
     for _ in range(2000):
         s[0]["blend"] = int(rng.integers(0, handover.ONE + 1))
+        cfg[0]["k_w_emf"] = int(rng.integers(256, ctrl.K_W_EMF_MAX + 1))
+        cfg[0]["k_w_db"] = int(rng.integers(0, 1 << 24))
         err = int(rng.integers(-(1 << 32), 1 << 32))
         assert mod.lib.fw_ctrl_speed_error(ps, pc, err) == ctrl.speed_error(s[0], cfg[0], err)
 

@@ -96,6 +96,7 @@ typedef struct {
     int32_t injection;        /* FW_CTRL_SINE or FW_CTRL_SQUARE */
     fw_fault_cfg_t fault;     /* fault supervisor */
     int32_t k_w_emf;          /* speed-error gain at blend ONE (EMF), Q8 (256: 1) */
+    int32_t k_w_db;           /* |speed error| below which that gain stays 1, BAPT (>= 0) */
 } fw_ctrl_cfg_t;
 
 typedef struct {
@@ -184,8 +185,9 @@ int32_t fw_ctrl_torque_estimate(const fw_ctrl_cfg_t *c, int64_t i_d, int64_t i_q
 /** The observation int16[6] from the block sums into out (no state change). */
 void fw_ctrl_form_obs(const fw_ctrl_state_t *s, const fw_ctrl_cfg_t *c, int16_t *out);
 
-/** The speed PI's input (ctrl.speed_error): err (w* - w_avg, BAPT) times a gain from 1 at
- * blend 0 to k_w_emf / 256 at blend ONE, linear in the handover weight (BAPT). */
+/** The speed PI's input (ctrl.speed_error, BAPT): err (w* - w_avg, BAPT) plus its part
+ * beyond +-k_w_db times a gain from 0 at blend 0 to k_w_emf / 256 - 1 at blend ONE, linear in
+ * the handover weight. */
 int64_t fw_ctrl_speed_error(const fw_ctrl_state_t *s, const fw_ctrl_cfg_t *c, int64_t err);
 
 /** The speed loop's load feed-forward (ctrl.tl_feedforward), Q10 A added to i_q*: T_L_hat

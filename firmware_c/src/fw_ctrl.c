@@ -48,7 +48,7 @@ fw_status_t fw_ctrl_init(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t *restr
     bad = c->n_slow < 1 || c->adc_gain <= 0 || c->k_avg <= 0 || c->v_lim <= 0;
     bad = bad || c->iq_filt_shift < 0 || c->iq_filt_shift > 15;
     bad = bad || c->tl_ff_shift < 0 || c->tl_ff_shift > 15;
-    bad = bad || c->k_w_emf < 256 || c->k_w_emf > FW_CTRL_K_W_EMF_MAX;
+    bad = bad || c->k_w_emf < 256 || c->k_w_emf > FW_CTRL_K_W_EMF_MAX || c->k_w_db < 0;
     bad = bad || c->svpwm.v_dc <= 0 || c->svpwm.k_duty <= 0;
     bad = bad || c->startup_on < 0 || c->startup_on > 1 || c->k_tl_hold < 0 || c->n_hold < 0;
     st = fw_ctrl_first(st, bad ? FW_ERR_CTRL : FW_OK);
@@ -188,8 +188,10 @@ static void fw_ctrl_load_hold(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t *
 
 int64_t fw_ctrl_speed_error(const fw_ctrl_state_t *s, const fw_ctrl_cfg_t *c, int64_t err)
 {
-    int64_t g = 256 + fw_rshift_round(((int64_t)c->k_w_emf - 256) * s->blend, 15);
-    return fw_rshift_round(err * g, 8);
+    int64_t db = c->k_w_db;
+    int64_t inside = err > db ? db : (err < -db ? -db : err);
+    int64_t g = fw_rshift_round(((int64_t)c->k_w_emf - 256) * s->blend, 15);
+    return err + fw_rshift_round((err - inside) * g, 8);
 }
 
 int64_t fw_ctrl_tl_feedforward(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t *restrict c)

@@ -149,6 +149,7 @@ ctrl_cfg_t = np.dtype(
         ("injection", np.int32),  # SINE (the paper's carrier) or SQUARE (±V_h, f_s / 2)
         ("fault", fault.fault_cfg_t),  # fault supervisor
         ("k_w_emf", np.int32),  # speed-error gain at blend ONE (EMF), Q8 (256: 1; speed_error)
+        ("k_w_db", np.int32),  # |speed error| below which that gain stays 1, BAPT (>= 0)
     ],
     align=True,
 )
@@ -270,7 +271,7 @@ def init(s, c, actor) -> np.int64:
     bad = c.n_slow < 1 or c.adc_gain <= 0 or c.k_avg <= 0 or c.v_lim <= 0
     bad = bad or c.iq_filt_shift < 0 or c.iq_filt_shift > 15
     bad = bad or c.tl_ff_shift < 0 or c.tl_ff_shift > 15
-    bad = bad or c.k_w_emf < 256 or c.k_w_emf > K_W_EMF_MAX
+    bad = bad or c.k_w_emf < 256 or c.k_w_emf > K_W_EMF_MAX or c.k_w_db < 0
     bad = bad or c.svpwm.v_dc <= 0 or c.svpwm.k_duty <= 0
     bad = bad or c.startup_on < 0 or c.startup_on > 1 or c.k_tl_hold < 0 or c.n_hold < 0
     st = _first(st, status.ERR_CTRL if bad else status.OK)
@@ -418,14 +419,18 @@ def slow_step(s, c, actor, w_ref, vh_cmd) -> None:
 
 @_jit
 def speed_error(s, c, err) -> np.int64:
-    """The speed PI's input: err (w* - w_avg, BAPT) times a gain that goes from 1 at blend 0
-    to k_w_emf / 256 at blend ONE, linear in the handover weight (the last slow task's), so
-    the PI's kp and ki both scale by it (BAPT). Above the handover band w_hat comes from the
-    back-EMF observer, whose noise is far below the carrier's, and i_q* may change fast
-    without the demodulator reading it as angle error: a higher speed-loop gain there
-    answers a load step sooner; in HFI the gain stays 1."""
-    g = np.int64(256) + rshift_round((np.int64(c.k_w_emf) - 256) * np.int64(s.blend), 15)
-    return rshift_round(np.int64(err) * g, 8)
+    """The speed PI's input (BAPT): err (w* - w_avg, BAPT) plus its part beyond ±k_w_db times
+    a gain that goes from 0 at blend 0 to k_w_emf / 256 - 1 at blend ONE, linear in the
+    handover weight (the last slow task's). With k_w_db 0 the PI's kp and ki both scale by
+    1 .. k_w_emf / 256. Above the handover band w_hat comes from the back-EMF observer, whose
+    noise is far below the carrier's, and i_q* may change fast without the demodulator
+    reading it as angle error: a higher speed-loop gain there answers a load step sooner;
+    the dead band k_w_db keeps the gain of small errors (regulation, noise) at 1."""
+    e = np.int64(err)
+    db = np.int64(c.k_w_db)
+    excess = e - min(max(e, -db), db)
+    g = rshift_round((np.int64(c.k_w_emf) - 256) * np.int64(s.blend), 15)
+    return e + rshift_round(excess * g, 8)
 
 
 @_jit
