@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 from pirlhfi import cli
+from pirlhfi.commands import campaign as campaign_cmd
 from pirlhfi.sim import profiles
 from pirlhfi.sim.ctrl_pars import CtrlPars, paper_setup
 from pirlhfi.sim.errors import ParameterError
@@ -156,3 +157,27 @@ def test_cli_sil_identical_and_replay(tmp_path, short):
     row = next(r for r in res["cases"] if r["index"] == 1)
     assert meta["case"] == row  # the replay scores as the campaign did
     assert cli.main([*argv[:4], "3", *argv[5:]]) == 2  # -n 3 in the same folder: refused
+
+
+def test_cli_ctrl_tuning_reaches_every_case_and_its_replay(tmp_path, short):
+    """--ctrl speed_gain_emf=2 --ctrl tl_ff=true: campaign.json records that tuning for the
+    drive, the replay runs with it (the same row), a folder made without it refuses it;
+    an unknown field or a value of the wrong type is refused naming it."""
+    out = tmp_path / "c"
+    argv = ["campaign", "--preset", "table1", "-n", "1", "--out", str(out), "--no-progress"]
+    tuned = [*argv, "--ctrl", "speed_gain_emf=2", "--ctrl", "tl_ff=true"]
+    assert cli.main(tuned) == 0
+    res = json.loads((out / "campaign.json").read_text(encoding="utf-8"))
+    ctrl = res["meta"]["drives"]["table1"]["ctrl"]
+    assert ctrl["speed_gain_emf"] == 2.0 and ctrl["tl_ff"] is True
+    assert cli.main([*tuned, "--replay", "table1:0"]) == 0
+    meta = json.loads((out / "replay" / "table1_0" / "trace.json").read_text(encoding="utf-8"))
+    assert meta["case"] == res["cases"][0] and meta["controller"]["speed_gain_emf"] == 2.0
+    assert cli.main(argv) == 2  # the same folder without the tuning: other arguments
+    for bad, name in (
+        ("no_such=1", "no_such"),
+        ("tl_ff=2", "tl_ff"),
+        ("speed_gain_emf=x", "speed_gain_emf"),
+    ):
+        with pytest.raises(ParameterError, match=name):
+            campaign_cmd.ctrl_overrides([bad])

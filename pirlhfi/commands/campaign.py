@@ -7,7 +7,8 @@ to 85 %; ``--without model,noise,sag`` draws the same cases without some of thes
 ablation) run as vectors of motors with the golden controller of each drive preset (a plant
 preset: that plant with the default drive controller, start-up, lock recovery, handover on;
 the d-axis saturation of --d-saturation added as `pirlhfi startup` does) and its fault
-supervisor on (``--no-fault``: off); scored per case (train/campaign.py) and reported in DIR:
+supervisor on (``--no-fault``: off; ``--ctrl NAME=VALUE``: a CtrlPars field set on every
+preset's controller, the same cases with another tuning, e.g. speed_gain_emf=2); scored per case (train/campaign.py) and reported in DIR:
 campaign.json (every case's row, stamped), summary.md / summary.csv, fig_campaign.png and
 worst.md (the 20 worst, each with the command that replays it: ``--replay PRESET:INDEX``
 re-runs that case as the campaign in DIR ran it and writes DIR/replay/PRESET_INDEX/: the trace
@@ -39,6 +40,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--without", default="", metavar="SOURCES",
                         help="the same cases without some error sources: a comma list of "
                         "model, noise, sag (an ablation)")  # fmt: skip
+    parser.add_argument("--ctrl", action="append", default=[], metavar="NAME=VALUE",
+                        help="a controller tuning field (CtrlPars) for every preset, e.g. "
+                        "speed_gain_emf=2 (repeatable): the same cases with another tuning")  # fmt: skip
     parser.add_argument("--d-saturation", default="0.75",
                         help="L_ratio of the d-axis saturation added to a plant without one, "
                         "or 'off' (default 0.75, as pirlhfi startup)")  # fmt: skip
@@ -53,8 +57,37 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-progress", action="store_true", help="no progress bars")
 
 
-def drives(names: list[str], fault: bool, d_saturation: str) -> dict:
-    """{preset: (plant pars, controller tuning)} as the module docstring says."""
+def ctrl_overrides(items: list[str]) -> dict:
+    """--ctrl NAME=VALUE items as {name: value}, each value parsed as the type of the field's
+    default (true/false, an integer, a number or a string); an unknown name or a value of
+    another type is a ParameterError."""
+    from pirlhfi.sim.ctrl_pars import CtrlPars
+    from pirlhfi.sim.errors import ParameterError
+
+    base = CtrlPars()
+    out: dict = {}
+    for item in items:
+        name, eq, text = item.partition("=")
+        if not eq or not hasattr(base, name):
+            raise ParameterError(f"campaign --ctrl: NAME=VALUE with NAME a CtrlPars field, got "
+                                 f"{item!r}")  # fmt: skip
+        kind = type(getattr(base, name))
+        try:
+            if kind is bool:
+                if text not in ("true", "false"):
+                    raise ValueError(text)
+                out[name] = text == "true"
+            else:
+                out[name] = kind(text)
+        except ValueError:
+            raise ParameterError(f"campaign --ctrl {name}: needs a {kind.__name__}, got "
+                                 f"{text!r}") from None  # fmt: skip
+    return out
+
+
+def drives(names: list[str], fault: bool, d_saturation: str, ctrl: dict | None = None) -> dict:
+    """{preset: (plant pars, controller tuning)} as the module docstring says; ctrl: tuning
+    fields set on every preset's controller (ctrl_overrides)."""
     from dataclasses import replace
 
     from pirlhfi import config
@@ -67,7 +100,7 @@ def drives(names: list[str], fault: bool, d_saturation: str) -> dict:
             if name in plants()
             else config.load(name)
         )
-        out[name] = (plant(cfg.pars, d_saturation), replace(cfg.ctrl, fault=fault))
+        out[name] = (plant(cfg.pars, d_saturation), replace(cfg.ctrl, fault=fault, **(ctrl or {})))
     return out
 
 
@@ -93,7 +126,7 @@ def _replay(args: argparse.Namespace) -> int:
             f"campaign --replay: PRESET:INDEX with PRESET one of {a['presets']}, got "
             f"{args.replay!r}"
         )
-    pars, cp = drives([preset], a["fault"], a["d_saturation"])[preset]
+    pars, cp = drives([preset], a["fault"], a["d_saturation"], a.get("ctrl"))[preset]
     index = int(idx)
     without = tuple(a["without"])
     tr = campaign.replay(pars, cp, preset, a["n"], index, a["seed"], without)
@@ -182,7 +215,8 @@ def run(args: argparse.Namespace) -> int:
     names = args.preset or list(DEFAULT_PRESETS)
     out = Path(args.out)
     fault = not args.no_fault
-    dr = drives(names, fault, args.d_saturation)
+    ctrl = ctrl_overrides(args.ctrl)
+    dr = drives(names, fault, args.d_saturation, ctrl)
     without = tuple(w for w in args.without.split(",") if w)
     if not set(without) <= set(ABLATIONS):
         raise ParameterError(f"campaign --without: a comma list of {', '.join(ABLATIONS)}, "
@@ -190,6 +224,8 @@ def run(args: argparse.Namespace) -> int:
     key = {"presets": names, "n": args.n, "seed": args.seed, "fault": fault}
     key["without"] = list(without)
     key |= {"d_saturation": args.d_saturation, "chunk": campaign.CHUNK}
+    if ctrl:  # (absent without --ctrl: the arguments of a campaign made before the option)
+        key["ctrl"] = ctrl
     t0 = time.perf_counter()
     rows = campaign.run(out, dr, args.n, args.seed, key, not args.no_progress, without)
     wall = time.perf_counter() - t0
@@ -200,6 +236,8 @@ def run(args: argparse.Namespace) -> int:
     )
     if without:
         meta["what"] += "; the cases drawn without " + ", ".join(without) + " errors"
+    if ctrl:
+        meta["what"] += "; controller tuning " + ", ".join(f"{k} = {v}" for k, v in ctrl.items())
     meta["drives"] = {p: {"plant": asdict(pa), "ctrl": asdict(cp)} for p, (pa, cp) in dr.items()}
     every = [r for rs in rows.values() for r in rs]
     bad = 0
