@@ -8,9 +8,9 @@ ablation) run as vectors of motors with the golden controller of each drive pres
 preset: that plant with the default drive controller, start-up, lock recovery, handover on;
 the d-axis saturation of --d-saturation added as `pirlhfi startup` does) and its fault
 supervisor on (``--no-fault``: off; ``--ctrl NAME=VALUE``: a CtrlPars field set on every
-preset's controller, the same cases with another tuning, e.g. speed_gain_emf=2); scored per case (train/campaign.py) and reported in DIR:
-campaign.json (every case's row, stamped), summary.md / summary.csv, fig_campaign.png and
-worst.md (the 20 worst, each with the command that replays it: ``--replay PRESET:INDEX``
+preset's controller, the same cases with another tuning, e.g. speed_gain_emf=2); scored per
+case (train/campaign.py) and reported in DIR: campaign.json (every case's row, stamped),
+summary.md / summary.csv, fig_campaign.png and worst.md (the 20 worst, each with the command that replays it: ``--replay PRESET:INDEX``
 re-runs that case as the campaign in DIR ran it and writes DIR/replay/PRESET_INDEX/: the trace
 files of `pirlhfi simulate` and fig.png). Resumable: DIR/chunks/ holds each finished chunk of
 64 cases, a rerun skips them; a DIR made with other arguments is refused.
