@@ -113,7 +113,7 @@ def _cases(upset: bool) -> list[campaign_gen.Case]:
             "planted", i,
             Scenario(f"p{i}", "campaign", "50", f"ramp:0.05:0.15:0:{tl}",
                      upset_s=0.5 if upset else None),
-            ones, 50.0,
+            ones, 50.0, 0.0,  # no load step: the floor is 0
         )
         for i, tl in enumerate((1.0, 2.0, 3.0))
     ]  # fmt: skip
@@ -170,6 +170,10 @@ def test_cli_ctrl_tuning_reaches_every_case_and_its_replay(tmp_path, short):
     res = json.loads((out / "campaign.json").read_text(encoding="utf-8"))
     ctrl = res["meta"]["drives"]["table1"]["ctrl"]
     assert ctrl["speed_gain_emf"] == 2.0 and ctrl["tl_ff"] is True
+    row = res["cases"][0]
+    assert row["unavoidable"] == (row["floor_rpm"] > 1.2 * row["peak_rpm"] + 100.0)
+    key = "runaway unavoidable (floor above the bound)"
+    assert res["summary"][0][key] == int(row["runaway"] and row["unavoidable"])
     assert cli.main([*tuned, "--replay", "table1:0"]) == 0
     meta = json.loads((out / "replay" / "table1_0" / "trace.json").read_text(encoding="utf-8"))
     assert meta["case"] == res["cases"][0] and meta["controller"]["speed_gain_emf"] == 2.0

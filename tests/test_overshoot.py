@@ -21,7 +21,7 @@ from pirlhfi.sim.fw_ref.formats import speed_lsb
 from pirlhfi.sim.params import DSaturationPars, SimPars
 from pirlhfi.sim.scenario_run import ScenarioRun
 from pirlhfi.sim.scenarios import Scenario
-from pirlhfi.train import overshoot_floor
+from pirlhfi.train import campaign_gen, overshoot_floor
 from pirlhfi.verify.c_controller import CController, build_ctrl
 from pirlhfi.verify.lockstep import Lockstep
 
@@ -78,17 +78,21 @@ def test_floor_matches_the_continuous_chain():
     assert overshoot_floor.rise_rpm(PARS, cp, 0.0, -1.3 * T_n) == math.inf
 
 
-def test_case_floor_reads_the_steps_and_the_direction():
+def test_floor_top_reads_the_steps_and_the_direction():
     """A step that drives a reversed rotor (load +8 N·m at -300 rpm) counts, one that brakes it
-    does not; the bound is 1.2 x peak + 100 rpm."""
+    does not (the top is then the reference's |ω*| at the step); no step: 0. A campaign case
+    carries its floor, and its row calls a runaway unavoidable only above the bound."""
     cp = CtrlPars()
-    row = {"speed": "pwl:0:-300:2:-300", "load": "pwl:0:0:0.5:0:0.5:8", "peak_rpm": 300.0}
-    got = overshoot_floor.case_floor(PARS, cp, row)
-    rise = overshoot_floor.rise_rpm(PARS, cp, 0.0, -8.0)
-    assert got["floor_rpm"] == pytest.approx(300.0 + rise)
-    assert got["bound_rpm"] == pytest.approx(460.0) and not got["unavoidable"]
-    braking = dict(row, load="pwl:0:0:0.5:0:0.5:-8")
-    assert overshoot_floor.case_floor(PARS, cp, braking)["floor_rpm"] == pytest.approx(300.0)
+    speed = "pwl:0:-300:2:-300"
+    got = overshoot_floor.floor_top_rpm(PARS, cp, speed, "pwl:0:0:0.5:0:0.5:8")
+    assert got == pytest.approx(300.0 + overshoot_floor.rise_rpm(PARS, cp, 0.0, -8.0))
+    braking = overshoot_floor.floor_top_rpm(PARS, cp, speed, "pwl:0:0:0.5:0:0.5:-8")
+    assert braking == pytest.approx(300.0)
+    assert overshoot_floor.floor_top_rpm(PARS, cp, speed, "ramp:0.1:0.2:0:5") == 0.0
+    c = campaign_gen.case(PARS, cp, "table1", 4)
+    sc = c.scenario
+    assert c.floor_rpm == overshoot_floor.floor_top_rpm(PARS, cp, sc.speed, sc.load)
+    assert c.floor_rpm > 0.0
 
 
 def test_speed_error_gain_law():

@@ -15,7 +15,9 @@ stopped: no lock to lose), and over the whole trace:
 - ``top_rpm``: the largest |speed| while the controller is in control (up to the trip, if
   any); ``overshoot_rpm`` / ``overshoot_pct``: top_rpm over the reference's peak;
   ``runaway``: top_rpm > RUNAWAY_FACTOR × peak + RUNAWAY_RPM (the bound), ``above_bound_ms``
-  how long the speed was above it; ``top_rpm_in_fault``: the largest |speed| in the safe
+  how long the speed was above it; ``floor_rpm``: the physical floor of top_rpm after the
+  load steps (train/overshoot_floor.py: the fastest answer any speed controller of this loop
+  could give), ``unavoidable``: floor_rpm above the bound (a runaway no controller avoids); ``top_rpm_in_fault``: the largest |speed| in the safe
   state (None: no trip), where the zero vector brakes with the short-circuit drag only and a
   larger overhauling load spins the rotor up (fault.py: that needs a holding brake);
 - ``fault``: the trip's code (fw_ref/fault.py, 0: none), ``t_fault_s``, ``time_in_fault_s``;
@@ -137,6 +139,8 @@ def case_row(tr: dict, c: Case, T_s: float) -> dict:
         "overshoot_pct": 100.0 * (top - peak) / peak,
         "runaway": bool(runaway),
         "above_bound_ms": 1e3 * T_s * int(np.count_nonzero(rpm[:kc] > bound)),
+        "floor_rpm": c.floor_rpm,
+        "unavoidable": bool(c.floor_rpm > bound),
         "top_rpm_in_fault": top_fault,
         "true_lock_losses": row["true_lock_losses"],
         "detected": row["detected"],

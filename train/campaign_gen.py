@@ -33,6 +33,7 @@ from pirlhfi.sim.ctrl_pars import CtrlPars
 from pirlhfi.sim.errors import ParameterError
 from pirlhfi.sim.params import SimPars
 from pirlhfi.sim.scenarios import Scenario, voltage_limit_rpm
+from pirlhfi.train import overshoot_floor
 
 __all__ = ["ABLATIONS", "DURATION_S", "Case", "case", "model_pars"]
 
@@ -55,13 +56,15 @@ ABLATIONS = ("model", "noise", "sag")  # error sources a case can be drawn witho
 @dataclass(frozen=True)
 class Case:
     """One campaign scenario: the plant's scenario, the controller's model factors (model /
-    preset value of R_s, L_d, L_q, psi_f) and the speed reference's peak (rpm)."""
+    preset value of R_s, L_d, L_q, psi_f), the speed reference's peak (rpm) and the physical
+    floor of the top speed after its load steps (rpm, train/overshoot_floor.py)."""
 
     preset: str
     index: int
     scenario: Scenario
     model: dict[str, float]
     peak_rpm: float
+    floor_rpm: float
 
 
 def _rpm(pars: SimPars, v_emf: float) -> float:
@@ -136,7 +139,8 @@ def case(
     )  # fmt: skip
     t = np.arange(0.0, DURATION_S, 1e-3)
     peak = float(np.max(np.abs(profiles.parse(speed).at(t))))
-    return Case(preset, int(index), sc, model, peak)
+    floor = overshoot_floor.floor_top_rpm(pars, cp, speed, load)
+    return Case(preset, int(index), sc, model, peak, floor)
 
 
 def model_pars(pars: SimPars, c: Case) -> SimPars:

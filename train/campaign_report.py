@@ -56,6 +56,9 @@ def summary(rows_by_preset: dict[str, list[dict]]) -> list[dict]:
         s |= {o: sum(r["outcome"] == o for r in rows) for o in OUTCOMES}
         quiet = [r for r in rows if r["runaway"] and r["true_lock_losses"] == 0]
         s["runaway without lock loss"] = len(quiet)
+        s["runaway unavoidable (floor above the bound)"] = sum(
+            r["runaway"] and r["unavoidable"] for r in rows
+        )
         s["max_above_bound_ms without lock loss"] = max(
             (r["above_bound_ms"] for r in quiet), default=0.0
         )

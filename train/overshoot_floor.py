@@ -12,10 +12,10 @@ until T_e reaches the new load: the speed's rise above its value at the step, in
 (mechanical). Nothing the speed estimate needs to see the step (the observer's lag, noise) is
 in it, so a real controller can only do worse; friction (a few % of T_n) is left out.
 
-``case_floor``: per campaign case (train/campaign.py row), the largest |ω*(t_k)| + the floor of
-step k (its rise, rpm) over the case's load steps that push along the reference's direction,
-and whether even that exceeds the runaway bound 1.2 × peak + 100 rpm (then a runaway is
-unavoidable under that definition; else it is the controller's).
+``floor_top_rpm``: per campaign case (train/campaign_gen.py), the largest |ω*(t_k)| + the floor
+of step k (its rise, rpm) over the case's load steps that push along the reference's
+direction; train/campaign.py calls a runaway unavoidable when even that exceeds its bound
+1.2 × peak + 100 rpm (else it is the controller's).
 """
 
 from __future__ import annotations
@@ -25,9 +25,8 @@ import math
 from pirlhfi.sim import profiles
 from pirlhfi.sim.ctrl_pars import CtrlPars
 from pirlhfi.sim.params import SimPars
-from pirlhfi.train.campaign import RUNAWAY_FACTOR, RUNAWAY_RPM
 
-__all__ = ["case_floor", "load_steps", "rise_rpm"]
+__all__ = ["floor_top_rpm", "load_steps", "rise_rpm"]
 
 RPM = 60.0 / (2.0 * math.pi)
 MAX_S = 0.2  # s simulated at most (a step the current limit cannot hold never ends)
@@ -76,15 +75,17 @@ def load_steps(load: str) -> list[tuple[float, float, float]]:
     ]
 
 
-def case_floor(pars: SimPars, cp: CtrlPars, row: dict, delay_ticks: int = 0) -> dict:
-    """The floor of one campaign case row (speed, load, peak_rpm): {"floor_rpm": the largest
-    |ω*| + rise over its steps (rpm), "bound_rpm", "unavoidable": floor_rpm > bound}."""
-    speed = profiles.parse(row["speed"])
+def floor_top_rpm(
+    pars: SimPars, cp: CtrlPars, speed: str, load: str, delay_ticks: int = 0
+) -> float:
+    """The floor of a case's top speed (rpm): the largest |ω*(t_k)| + the floor's rise after
+    load step k, over the steps of the pwl load profile (N·m) that push the rotor along the
+    speed reference's direction (speed: a profile spec, rpm); 0 without load steps."""
+    ref = profiles.parse(speed)
     top = 0.0
-    for t, before, after in load_steps(row["load"]):
-        w_ref = float(speed.at(t))
+    for t, before, after in load_steps(load):
+        w_ref = float(ref.at(t))
         sign = 1.0 if w_ref >= 0.0 else -1.0  # the rotor's direction: the reference's
         rise = rise_rpm(pars, cp, sign * before, sign * after, delay_ticks)
         top = max(top, abs(w_ref) + rise)
-    bound = RUNAWAY_FACTOR * row["peak_rpm"] + RUNAWAY_RPM
-    return {"floor_rpm": top, "bound_rpm": bound, "unavoidable": top > bound}
+    return top
