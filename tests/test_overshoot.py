@@ -96,32 +96,38 @@ def test_floor_top_reads_the_steps_and_the_direction():
 
 
 def test_speed_error_gain_law():
-    """Gain 1 (the error exactly) at blend 0, speed_gain_emf at blend ONE within an LSB,
-    monotonic in between; with a dead band, at blend ONE an error inside it passes as it is
-    and one beyond it gets the gain on its excess only; a gain outside [1, 16] or a dead band
-    outside [0, 1000] rpm is refused naming the field."""
+    """On an overspeed (the error of the sign opposite to w_ref): gain 1 (the error exactly)
+    at blend 0, speed_gain_emf at blend ONE within an LSB, monotonic in between; an underspeed
+    or w_ref 0 keeps gain 1 at any blend; with a dead band, at blend ONE an overspeed inside it
+    passes as it is and one beyond it gets the gain on its excess only; a gain outside [1, 16]
+    or a dead band outside [0, 1000] rpm is refused naming the field."""
     cfg = build_cfg(CtrlPars(speed_gain_emf=3.0), PARS, 1)[0]
     s = np.zeros(1, dtype=ctrl.ctrl_state_t)[0]
+    w_ref = 50000  # BAPT, forward
     for err in (-123456, -1, 0, 7, 98765):
         s["blend"] = 0
-        assert ctrl.speed_error(s, cfg, err) == err
+        assert ctrl.speed_error(s, cfg, err, w_ref) == err
+        assert ctrl.speed_error(s, cfg, -err, -w_ref) == -err
         s["blend"] = handover.ONE
-        assert abs(ctrl.speed_error(s, cfg, err) - 3 * err) <= 1
+        over = err if err < 0 else -err  # the rotor faster than w_ref
+        assert abs(ctrl.speed_error(s, cfg, over, w_ref) - 3 * over) <= 1
+        assert abs(ctrl.speed_error(s, cfg, -over, -w_ref) + 3 * over) <= 1
+        assert ctrl.speed_error(s, cfg, -over, w_ref) == -over  # underspeed
+        assert ctrl.speed_error(s, cfg, err, 0) == err  # no direction
     outs = []
     for b in range(0, handover.ONE + 1, 1024):
         s["blend"] = b
-        outs.append(int(ctrl.speed_error(s, cfg, 100000)))
-    assert outs == sorted(outs) and outs[0] == 100000
+        outs.append(int(ctrl.speed_error(s, cfg, -100000, w_ref)))
+    assert outs == sorted(outs, reverse=True) and outs[0] == -100000
     db_cfg = build_cfg(CtrlPars(speed_gain_emf=3.0, speed_gain_db_rpm=50.0), PARS, 1)[0]
     db = int(db_cfg["k_w_db"])
     bapt_per_rpm = 2.0 * math.pi / 60.0 * PARS.motor.n_p / speed_lsb(PARS.timing.T_s)
     assert db == pytest.approx(50.0 * bapt_per_rpm, abs=1.0)
     s["blend"] = handover.ONE
-    for err in (-db, -db // 2, 0, db):
-        assert ctrl.speed_error(s, db_cfg, err) == err
-    for err in (db + 1000, -db - 54321):
-        want = np.sign(err) * (db + 3 * (abs(err) - db))
-        assert abs(ctrl.speed_error(s, db_cfg, err) - want) <= 1
+    for err in (-db, -db // 2, 0):
+        assert ctrl.speed_error(s, db_cfg, err, w_ref) == err
+    err = -db - 54321
+    assert abs(ctrl.speed_error(s, db_cfg, err, w_ref) - (-db + 3 * (err + db))) <= 1
     for name, bad in (("speed_gain_emf", 0.5), ("speed_gain_emf", 17.0)):
         with pytest.raises(ParameterError, match=name):
             CtrlPars(**{name: bad})
@@ -130,19 +136,21 @@ def test_speed_error_gain_law():
 
 
 def test_c_speed_error_equals_golden(mod):
-    """fw_ctrl_speed_error returns the same on random errors, handover weights, gains and
-    dead bands."""
+    """fw_ctrl_speed_error returns the same on random errors, references (either sign, 0),
+    handover weights, gains and dead bands."""
     rng = np.random.default_rng(5)
     cfg = build_cfg(CtrlPars(speed_gain_emf=2.5, speed_gain_db_rpm=40.0), PARS, 1)
     pc = mod.ffi.from_buffer("fw_ctrl_cfg_t *", cfg)
     s = np.zeros(1, dtype=ctrl.ctrl_state_t)
     ps = mod.ffi.from_buffer("fw_ctrl_state_t *", s)
-    for _ in range(2000):
+    for k in range(3000):
         s[0]["blend"] = int(rng.integers(0, handover.ONE + 1))
         cfg[0]["k_w_emf"] = int(rng.integers(256, ctrl.K_W_EMF_MAX + 1))
         cfg[0]["k_w_db"] = int(rng.integers(0, 1 << 24))
         err = int(rng.integers(-(1 << 32), 1 << 32))
-        assert mod.lib.fw_ctrl_speed_error(ps, pc, err) == ctrl.speed_error(s[0], cfg[0], err)
+        w_ref = 0 if k % 10 == 0 else int(rng.integers(-(1 << 31), 1 << 31))
+        got = mod.lib.fw_ctrl_speed_error(ps, pc, err, w_ref)
+        assert got == ctrl.speed_error(s[0], cfg[0], err, w_ref)
 
 
 def _peaks(cps: list[CtrlPars], scs: list[Scenario]) -> tuple[np.ndarray, np.ndarray]:
@@ -154,8 +162,8 @@ def _peaks(cps: list[CtrlPars], scs: list[Scenario]) -> tuple[np.ndarray, np.nda
 def test_emf_gain_cuts_the_overshoot_of_an_overhauling_step():
     """500 rpm (back-EMF mode), 0 -> -0.8 T_n at 1 s: the overshoot is above the physical
     floor with either gain, and with speed_gain_emf 2 below 500 rpm and 1.25x smaller than
-    with gain 1 (measured 429 against 593 rpm); +0.8 -> -0.8 T_n: gain 1 runs away (above
-    1,500 rpm or a trip), gain 2 holds it below 2,000 rpm (measured 1,372) without a trip."""
+    with gain 1 (measured 437 against 593 rpm); +0.8 -> -0.8 T_n: gain 1 runs away (above
+    1,500 rpm or a trip), gain 2 holds it below 2,000 rpm (measured 1,354) without a trip."""
     one, two = CtrlPars(), CtrlPars(speed_gain_emf=2.0)
     peak, fault = _peaks([one, two, one, two], [STEP, STEP, REVERSE, REVERSE])
     floor = overshoot_floor.rise_rpm(PARS, one, 0.0, -8.0)

@@ -185,10 +185,11 @@ int32_t fw_ctrl_torque_estimate(const fw_ctrl_cfg_t *c, int64_t i_d, int64_t i_q
 /** The observation int16[6] from the block sums into out (no state change). */
 void fw_ctrl_form_obs(const fw_ctrl_state_t *s, const fw_ctrl_cfg_t *c, int16_t *out);
 
-/** The speed PI's input (ctrl.speed_error, BAPT): err (w* - w_avg, BAPT) plus its part
- * beyond +-k_w_db times a gain from 0 at blend 0 to k_w_emf / 256 - 1 at blend ONE, linear in
- * the handover weight. */
-int64_t fw_ctrl_speed_error(const fw_ctrl_state_t *s, const fw_ctrl_cfg_t *c, int64_t err);
+/** The speed PI's input (ctrl.speed_error, BAPT): err (w* - w_avg, BAPT); when it brakes an
+ * overspeed (err of the sign opposite to w_ref, BAPT), plus its part beyond +-k_w_db times a
+ * gain from 0 at blend 0 to k_w_emf / 256 - 1 at blend ONE, linear in the handover weight. */
+int64_t fw_ctrl_speed_error(const fw_ctrl_state_t *s, const fw_ctrl_cfg_t *c, int64_t err,
+                            int64_t w_ref);
 
 /** The speed loop's load feed-forward (ctrl.tl_feedforward), Q10 A added to i_q*: T_L_hat
  * low-passed per slow task, tl_lp += (T_L_hat 2^16 - tl_lp) 2^-tl_ff_shift (Q26 N·m), times

@@ -186,11 +186,15 @@ static void fw_ctrl_load_hold(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t *
     }
 }
 
-int64_t fw_ctrl_speed_error(const fw_ctrl_state_t *s, const fw_ctrl_cfg_t *c, int64_t err)
+int64_t fw_ctrl_speed_error(const fw_ctrl_state_t *s, const fw_ctrl_cfg_t *c, int64_t err,
+                            int64_t w_ref)
 {
     int64_t db = c->k_w_db;
     int64_t inside = err > db ? db : (err < -db ? -db : err);
     int64_t g = fw_rshift_round(((int64_t)c->k_w_emf - 256) * s->blend, 15);
+    if (!((err < 0 && w_ref > 0) || (err > 0 && w_ref < 0))) {
+        return err;
+    }
     return err + fw_rshift_round((err - inside) * g, 8);
 }
 
@@ -265,7 +269,7 @@ void fw_ctrl_slow_step(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t *restric
     if (s->mode == FW_CTRL_DETECT) {
         s->iq_ref = 0;
     } else {
-        iq = fw_pi_step(&s->w_pi, &c->w_pi, fw_ctrl_speed_error(s, c, w_ref - w_avg));
+        iq = fw_pi_step(&s->w_pi, &c->w_pi, fw_ctrl_speed_error(s, c, w_ref - w_avg, w_ref));
         iq += fw_ctrl_tl_feedforward(s, c);
         if (s->hold > 0) {
             fw_ctrl_load_hold(s, c);

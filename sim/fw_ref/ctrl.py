@@ -380,7 +380,7 @@ def slow_step(s, c, actor, w_ref, vh_cmd) -> None:
     if s.mode == DETECT:
         s.iq_ref = 0
     else:
-        iq = pi.step(s.w_pi, c.w_pi, speed_error(s, c, np.int64(w_ref) - w_avg))
+        iq = pi.step(s.w_pi, c.w_pi, speed_error(s, c, np.int64(w_ref) - w_avg, w_ref))
         iq += tl_feedforward(s, c)
         if s.hold > 0:
             _load_hold(s, c)
@@ -418,15 +418,18 @@ def slow_step(s, c, actor, w_ref, vh_cmd) -> None:
 
 
 @_jit
-def speed_error(s, c, err) -> np.int64:
-    """The speed PI's input (BAPT): err (w* - w_avg, BAPT) plus its part beyond ±k_w_db times
-    a gain that goes from 0 at blend 0 to k_w_emf / 256 - 1 at blend ONE, linear in the
-    handover weight (the last slow task's). With k_w_db 0 the PI's kp and ki both scale by
-    1 .. k_w_emf / 256. Above the handover band w_hat comes from the back-EMF observer, whose
+def speed_error(s, c, err, w_ref) -> np.int64:
+    """The speed PI's input (BAPT): err (w* - w_avg, BAPT); when it brakes an overspeed (err
+    of the sign opposite to w_ref, BAPT), plus its part beyond ±k_w_db times a gain that goes
+    from 0 at blend 0 to k_w_emf / 256 - 1 at blend ONE, linear in the handover weight (the
+    last slow task's). Above the handover band w_hat comes from the back-EMF observer, whose
     noise is far below the carrier's, and i_q* may change fast without the demodulator
-    reading it as angle error: a higher speed-loop gain there answers a load step sooner;
-    the dead band k_w_db keeps the gain of small errors (regulation, noise) at 1."""
+    reading it as angle error: a higher gain there stops an overhauling load step sooner.
+    Only on an overspeed (a runaway's side; an underspeed or w_ref 0 keeps gain 1): with the
+    controller's model errors a higher gain both ways costs lock losses (CtrlPars)."""
     e = np.int64(err)
+    if not ((e < 0 and w_ref > 0) or (e > 0 and w_ref < 0)):
+        return e
     db = np.int64(c.k_w_db)
     excess = e - min(max(e, -db), db)
     g = rshift_round((np.int64(c.k_w_emf) - 256) * np.int64(s.blend), 15)
