@@ -111,6 +111,7 @@ HALF_TURN = 1 << 31
 SINE = 0  # injection: V_h sin(carrier phase) on the estimated d axis (the paper's)
 SQUARE = 1  # injection: ±V_h on alternate ticks (sqdemod.py)
 INJECTION_NAMES = {"sine": SINE, "square": SQUARE}
+K_W_EMF_MAX = 4096  # largest k_w_emf (16x, Q8): err * gain stays far inside int64
 SETTLE_TICKS = 30  # ticks after a re-alignment without e_HFI (3 ms: the band-pass rings ~1 ms)
 
 snap_t = np.dtype(
@@ -163,6 +164,8 @@ ctrl_cfg_t = np.dtype(
         ("sq", sqdemod.sqdemod_cfg_t),  # square-wave demodulator
         ("injection", np.int32),  # SINE (the paper's carrier) or SQUARE (±V_h, f_s / 2)
         ("fault", fault.fault_cfg_t),  # fault supervisor
+        ("k_w_emf", np.int32),  # speed-error gain at blend ONE (EMF), Q8 (256: 1; speed_error)
+        ("k_w_db", np.int32),  # |speed error| below which that gain stays 1, BAPT (>= 0)
     ],
     align=True,
 )
@@ -286,6 +289,7 @@ def init(s, c, actor) -> np.int64:
     bad = c.n_slow < 1 or c.adc_gain <= 0 or c.k_avg <= 0 or c.v_lim <= 0
     bad = bad or c.iq_filt_shift < 0 or c.iq_filt_shift > 15
     bad = bad or c.tl_ff_shift < 0 or c.tl_ff_shift > 15
+    bad = bad or c.k_w_emf < 256 or c.k_w_emf > K_W_EMF_MAX or c.k_w_db < 0
     bad = bad or c.svpwm.v_dc <= 0 or c.svpwm.k_duty <= 0
     bad = bad or c.startup_on < 0 or c.startup_on > 1 or c.k_tl_hold < 0 or c.n_hold < 0
     st = _first(st, status.ERR_CTRL if bad else status.OK)
@@ -407,7 +411,7 @@ def slow_step(s, c, actor, w_ref, vh_cmd) -> None:
     if s.mode == DETECT:
         s.iq_ref = 0
     else:
-        iq = pi.step(s.w_pi, c.w_pi, np.int64(w_ref) - w_avg)
+        iq = pi.step(s.w_pi, c.w_pi, speed_error(s, c, np.int64(w_ref) - w_avg, w_ref))
         iq += tl_feedforward(s, c)
         if s.hold > 0:
             _load_hold(s, c)
@@ -442,6 +446,25 @@ def slow_step(s, c, actor, w_ref, vh_cmd) -> None:
             )
             if code != fault.NONE:
                 _trip(s)
+
+
+@_jit
+def speed_error(s, c, err, w_ref) -> np.int64:
+    """The speed PI's input (BAPT): err (w* - w_avg, BAPT); when it brakes an overspeed (err
+    of the sign opposite to w_ref, BAPT), plus its part beyond ±k_w_db times a gain that goes
+    from 0 at blend 0 to k_w_emf / 256 - 1 at blend ONE, linear in the handover weight (the
+    last slow task's). Above the handover band w_hat comes from the back-EMF observer, whose
+    noise is far below the carrier's, and i_q* may change fast without the demodulator
+    reading it as angle error: a higher gain there stops an overhauling load step sooner.
+    Only on an overspeed (a runaway's side; an underspeed or w_ref 0 keeps gain 1): with the
+    controller's model errors a higher gain both ways costs lock losses (CtrlPars)."""
+    e = np.int64(err)
+    if not ((e < 0 and w_ref > 0) or (e > 0 and w_ref < 0)):
+        return e
+    db = np.int64(c.k_w_db)
+    excess = e - min(max(e, -db), db)
+    g = rshift_round((np.int64(c.k_w_emf) - 256) * np.int64(s.blend), 15)
+    return e + rshift_round(excess * g, 8)
 
 
 @_jit
