@@ -173,6 +173,13 @@ def _figure(rows_by_preset: dict[str, list[dict]], path: Path) -> None:
     ax[1].plot([], [], "x", color="k", label="true lock loss")
     ax[0].legend(fontsize=7, ncol=3)
     ax[1].legend(fontsize=7)
+    _finish(fig, ax, path)
+
+
+def _finish(fig, ax, path: Path) -> None:
+    """Grid every axis, lay the figure out, write it to path (PNG) and close it."""
+    import matplotlib.pyplot as plt
+
     for a in ax:
         a.grid(alpha=0.3)
     fig.tight_layout()
@@ -206,11 +213,7 @@ def replay_figure(tr: dict, row: dict, n_p: int, path: Path) -> None:
     ax[3].plot(t, tr["lock_events"], label="lock events")
     ax[3].set(xlabel="t (s)")
     ax[3].legend(fontsize=7)
-    for a in ax:
-        a.grid(alpha=0.3)
-    fig.tight_layout()
-    _save(fig, path)
-    plt.close(fig)
+    _finish(fig, ax, path)
 
 
 def write(

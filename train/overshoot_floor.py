@@ -50,7 +50,7 @@ def rise_rpm(
     delay = pars.inverter.delay_periods
     cmd = filt = i_q = t_from / k_t
     queue = [filt] * delay  # the modulator's delay: the current loop acts on a late command
-    w = top = 0.0
+    w = 0.0  # the rise: it grows while the motor's torque is below the load's
     for k in range(int(MAX_S / T_s)):
         if k == delay_ticks:
             cmd = -t_max / k_t
@@ -58,9 +58,8 @@ def rise_rpm(
         queue.append(filt)
         i_q += (queue.pop(0) - i_q) * a_cur
         w += (k_t * i_q - t_to) / m.J * T_s
-        top = max(top, w)
         if k_t * i_q <= t_to:
-            return top * RPM
+            return w * RPM
     return math.inf
 
 

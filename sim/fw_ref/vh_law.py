@@ -4,7 +4,7 @@ every 1 ms; C twin ``fw_vh_law.c``.
 dV_h comes from the selected policy (cfg.policy):
 - FIXED: dV_h = V_fixed - V_h (V_h stays at V_fixed).
 - HEURISTIC: the schedule's target (``schedule_target``) V_a + V_i min(|i_q|/I_n, 1) - V_w
-  min(|w|/w_n, 1), and dV_h = target - V_h. More
+  min(|w|/w_n, 1) clipped to [V_h_min, V_h_max], and dV_h = target - V_h. More
   amplitude under load (the q-axis saturates and the current loop's disturbance on the HF
   signal grows with current, so the same angle SNR needs a larger signal, and the added
   copper loss is small against the load loss), less at speed (the carrier eats voltage
@@ -22,7 +22,10 @@ task: dV_h = clamp(cmd_center + cmd − V_h, −cmd_slew, cmd_slew). A target ac
 to a bound by integrating a small bias; its rate limit is the controller's. SCHEDULE, the
 command is a correction to the heuristic's schedule: the target V_h = schedule_target(|i_q|,
 |w|) + cmd, approached like TARGET; a zero command is the schedule (slew permitting), so an
-actor that starts at zero starts as the tuned schedule (train/headroom.py fit_schedule).
+actor that starts at zero starts as the tuned schedule (train/headroom.py fit_schedule). The
+slew does bind where the schedule moves fast: on ipm48 (V_i −0.62 V) its load steps make the
+zero command cost 0.65 % more than HEURISTIC's jump on the full suite
+(docs/results/deployed-18us/README.md).
 ctrl.step selects the source, ``step(s, c, dvh, i_q)`` only clips.
 
 The floor (``floor_vh``), a margin from the lock-loss cliff, for every policy:
