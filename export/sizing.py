@@ -35,7 +35,10 @@ import numpy as np
 from pirlhfi.sim.errors import ParameterError, PirlhfiError
 
 CANDIDATES = (8, 16, 24, 32, 48)  # hidden width per layer, 2 layers
-COST_SEEDS = (0, 1)  # noise seeds of the closed-loop cost of each candidate
+# noise seeds of the closed-loop cost of each candidate: with 2, the 1 % test rejected an 8-8
+# student 1.45 % above its teacher that the full suite put within 1 % (deployed-18us at 7fdec2e,
+# table1 seed 3; every deployed student was within -1.6..+0.9 % there): 4 halve the variance
+COST_SEEDS = (0, 1, 2, 3)
 TOL = 0.01  # a student may cost at most 1 % more than its teacher
 DAGGER_ROUNDS = 3  # rollouts of each student in the training env (the pipeline's)
 VARIANT = "dsp-O3-unroll"  # the fastest exact build of the latency bench

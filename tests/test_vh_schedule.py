@@ -110,25 +110,28 @@ def test_c_schedule_target_equals_the_golden_one_inside_and_at_the_clip(mod):
     assert {int(rec["vh_min"]), int(rec["vh_max"])} <= got
 
 
-def test_schedule_command_approaches_schedule_plus_correction_at_the_slew():
-    """Mode schedule: V_h moves toward schedule_target + cmd by at most vh_slew per slow task,
-    reaches it and holds; a zero command with a slew that never binds is the heuristic's dV_h."""
+def test_schedule_command_slews_the_correction_and_follows_the_schedule_at_once():
+    """Mode schedule: V_h − schedule_target (the correction in use) moves toward cmd by at most
+    vh_slew per slow task, reaches it and holds, while the operating point jumps every slow task
+    (the schedule part follows it at once); a zero command is the heuristic's dV_h from any V_h
+    and operating point, at the default slew."""
     cfg = _vh_cfg(SCHED.with_changes(policy="external"))
+    assert cfg["cmd_slew"] < round(0.5 * VQ)  # the slew binds on the 0.8 V step below
     s = _state(cfg)
-    i_q, w, cmd = round(30.0 * VQ), 20_000, round(0.8 * VQ)
-    goal = vh_law.schedule_target(cfg, i_q, w) + cmd
-    seen = [int(s["vh"])]
+    rng = np.random.default_rng(3)
+    cmd, corr = round(0.8 * VQ), []
     for _ in range(12):
-        seen.append(int(vh_law.step(s, cfg, vh_law.target_dvh(s, cfg, i_q, w, cmd), i_q)))
-    assert np.all(np.abs(np.diff(seen)) <= cfg["cmd_slew"])
-    assert seen[-1] == seen[-5] == goal and seen[1] != goal  # slewed there, then it holds
-    wide = _vh_cfg(SCHED.with_changes(policy="external", vh_slew=16.0))
+        i_q, w = round(rng.uniform(0, 40) * VQ), int(rng.integers(0, 40_000))
+        vh_law.step(s, cfg, vh_law.target_dvh(s, cfg, i_q, w, cmd), 0)
+        corr.append(int(s["vh"]) - int(vh_law.schedule_target(cfg, i_q, w)))
+    assert np.all(np.abs(np.diff([0, *corr])) <= cfg["cmd_slew"])
+    assert corr[-1] == corr[-5] == cmd and corr[0] != cmd  # slewed there, then it holds
     heur = _vh_cfg(SCHED.with_changes(policy="heuristic"))
-    rng = np.random.default_rng(2)
+    s = _state(cfg)
     for _ in range(500):
         s["vh"] = int(rng.integers(cfg["vh_min"], cfg["vh_max"] + 1))
         i_q, w = (int(v) for v in rng.integers(-(1 << 17), 1 << 17, 2))
-        assert vh_law.target_dvh(s, wide, i_q, w, 0) == vh_law.target_dvh(s, heur, i_q, w, 0)
+        assert vh_law.target_dvh(s, cfg, i_q, w, 0) == vh_law.target_dvh(s, heur, i_q, w, 0)
 
 
 def test_init_refuses_an_unknown_mode_and_a_schedule_without_slew(mod):

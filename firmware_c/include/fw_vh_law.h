@@ -12,8 +12,9 @@
  * The command of EXTERNAL and ACTOR (fw_vh_law_command_dvh): mode DELTA, dV_h = cmd (the
  * paper's action); mode TARGET, the target V_h = cmd_center + cmd, approached at most cmd_slew
  * per slow task: dV_h = clamp(cmd_center + cmd - V_h, -cmd_slew, cmd_slew); mode SCHEDULE, a
- * correction to the schedule: the target V_h = fw_vh_law_schedule_target(i_q, w) + cmd,
- * approached like TARGET (a zero command is the heuristic's schedule, slew permitting).
+ * correction to the schedule: the target V_h = fw_vh_law_schedule_target(i_q, w) + corr, the
+ * correction corr approaching cmd at most cmd_slew per slow task while the schedule part
+ * follows the operating point at once (a zero command is the heuristic on every slow task).
  * The floor, for every policy: V_floor = floor_v0 + floor_vi min(|i_q|/I_n, 1), |i_q| the slow
  * task's block mean (0 and 0: vh_min alone, the law without a floor).
  * Voltages Q10 V, |i_q| Q10 A, |w| BAPT.
@@ -56,17 +57,20 @@ typedef struct {
 } fw_vh_cfg_t;
 
 typedef struct {
-    int32_t vh; /* carrier amplitude in use, Q10 V */
+    int32_t vh;   /* carrier amplitude in use, Q10 V */
+    int32_t corr; /* mode SCHEDULE: the slewed correction to the schedule, Q10 V */
 } fw_vh_state_t;
 
-/** V_h = clip(vh_fixed, fw_vh_law_floor_vh(c, 0), vh_max); FW_ERR_VH if the policy or the
- * limits are invalid, else FW_OK. */
+/** V_h = clip(vh_fixed, fw_vh_law_floor_vh(c, 0), vh_max), corr = 0; FW_ERR_VH if the policy
+ * or the limits are invalid, else FW_OK. */
 fw_status_t fw_vh_law_init(fw_vh_state_t *s, const fw_vh_cfg_t *c);
 
 /** dV_h (Q10 V) of an EXTERNAL or ACTOR command cmd (Q10 V) in the cfg's command mode; i_q
- * (Q10 A) and w (BAPT), the slow task's block means, feed the schedule (mode SCHEDULE). */
-int64_t fw_vh_law_command_dvh(const fw_vh_state_t *s, const fw_vh_cfg_t *c, int64_t cmd,
-                              int64_t i_q, int64_t w);
+ * (Q10 A) and w (BAPT), the slow task's block means, feed the schedule (mode SCHEDULE).
+ * Mode SCHEDULE moves s->corr toward cmd by at most cmd_slew (corr stays between 0 and the
+ * commands it has had, so within int32) and returns schedule_target + corr - V_h. */
+int64_t fw_vh_law_command_dvh(fw_vh_state_t *s, const fw_vh_cfg_t *c, int64_t cmd, int64_t i_q,
+                              int64_t w);
 
 /** min(|i_q| / I_n, 1) in Q20 from i_q (Q10 A): (|i_q| k_i) >> 20, k_i = 2^30 / I_n. */
 int64_t fw_vh_law_current_fraction(const fw_vh_cfg_t *c, int64_t i_q);
@@ -82,7 +86,7 @@ int64_t fw_vh_law_schedule_target(const fw_vh_cfg_t *c, int64_t i_q, int64_t w);
 
 /** dV_h (Q10 V) of the configured policy from i_q (Q10 A), w (BAPT) or the external command
  * vh_cmd (Q10 V, through fw_vh_law_command_dvh). */
-int64_t fw_vh_law_target_dvh(const fw_vh_state_t *s, const fw_vh_cfg_t *c, int64_t i_q, int64_t w,
+int64_t fw_vh_law_target_dvh(fw_vh_state_t *s, const fw_vh_cfg_t *c, int64_t i_q, int64_t w,
                              int64_t vh_cmd);
 
 /** The actor's output y (LSBs of 2^-(10 + actor_shift) V) as a command in Q10 V. */

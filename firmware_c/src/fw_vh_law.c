@@ -17,6 +17,7 @@ static int64_t fw_vh_law_clip(int64_t x, int64_t lo, int64_t hi)
 fw_status_t fw_vh_law_init(fw_vh_state_t *s, const fw_vh_cfg_t *c)
 {
     s->vh = (int32_t)fw_vh_law_clip(c->vh_fixed, fw_vh_law_floor_vh(c, 0), c->vh_max);
+    s->corr = 0;
     if (c->policy < FW_VH_FIXED || c->policy > FW_VH_ACTOR) {
         return FW_ERR_VH;
     }
@@ -44,19 +45,18 @@ fw_status_t fw_vh_law_init(fw_vh_state_t *s, const fw_vh_cfg_t *c)
     return FW_OK;
 }
 
-int64_t fw_vh_law_command_dvh(const fw_vh_state_t *s, const fw_vh_cfg_t *c, int64_t cmd,
-                              int64_t i_q, int64_t w)
+int64_t fw_vh_law_command_dvh(fw_vh_state_t *s, const fw_vh_cfg_t *c, int64_t cmd, int64_t i_q,
+                              int64_t w)
 {
-    int64_t target;
+    int64_t slew = c->cmd_slew;
     if (c->cmd_mode == FW_VH_CMD_DELTA) {
         return cmd;
     }
     if (c->cmd_mode == FW_VH_CMD_SCHEDULE) {
-        target = fw_vh_law_schedule_target(c, i_q, w) + cmd;
-    } else {
-        target = (int64_t)c->cmd_center + cmd;
+        s->corr = (int32_t)(s->corr + fw_vh_law_clip(cmd - s->corr, -slew, slew));
+        return fw_vh_law_schedule_target(c, i_q, w) + s->corr - s->vh;
     }
-    return fw_vh_law_clip(target - s->vh, -(int64_t)c->cmd_slew, (int64_t)c->cmd_slew);
+    return fw_vh_law_clip((int64_t)c->cmd_center + cmd - s->vh, -slew, slew);
 }
 
 int64_t fw_vh_law_current_fraction(const fw_vh_cfg_t *c, int64_t i_q)
@@ -85,7 +85,7 @@ int64_t fw_vh_law_schedule_target(const fw_vh_cfg_t *c, int64_t i_q, int64_t w)
     return target < c->vh_max ? target : c->vh_max;
 }
 
-int64_t fw_vh_law_target_dvh(const fw_vh_state_t *s, const fw_vh_cfg_t *c, int64_t i_q, int64_t w,
+int64_t fw_vh_law_target_dvh(fw_vh_state_t *s, const fw_vh_cfg_t *c, int64_t i_q, int64_t w,
                              int64_t vh_cmd)
 {
     if (c->policy == FW_VH_EXTERNAL) {

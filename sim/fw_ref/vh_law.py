@@ -21,11 +21,12 @@ paper's action); TARGET, the target V_h = cmd_center + cmd, approached at most c
 task: dV_h = clamp(cmd_center + cmd − V_h, −cmd_slew, cmd_slew). A target action cannot drift
 to a bound by integrating a small bias; its rate limit is the controller's. SCHEDULE, the
 command is a correction to the heuristic's schedule: the target V_h = schedule_target(|i_q|,
-|w|) + cmd, approached like TARGET; a zero command is the schedule (slew permitting), so an
-actor that starts at zero starts as the tuned schedule (train/headroom.py fit_schedule). The
-slew does bind where the schedule moves fast: on ipm48 (V_i −0.62 V) its load steps make the
-zero command cost 0.65 % more than HEURISTIC's jump on the full suite
-(docs/results/deployed-18us/README.md).
+|w|) + corr, where the correction corr (state) approaches cmd at most cmd_slew per slow task and
+the schedule part follows the operating point at once, as HEURISTIC does. A zero command is
+then the heuristic on every slow task, so an actor that starts at zero starts as the tuned
+schedule (train/headroom.py fit_schedule). (Slewing the whole target instead made the zero
+command lag the schedule on load steps: on ipm48, V_i −0.62 V, it cost 0.65 % more than
+HEURISTIC on the full suite, docs/results/deployed-18us at 7fdec2e.)
 ctrl.step selects the source, ``step(s, c, dvh, i_q)`` only clips.
 
 The floor (``floor_vh``), a margin from the lock-loss cliff, for every policy:
@@ -120,6 +121,7 @@ vh_cfg_t = np.dtype(
 vh_state_t = np.dtype(
     [
         ("vh", np.int32),  # carrier amplitude in use, Q10 V
+        ("corr", np.int32),  # mode SCHEDULE: the slewed correction to the schedule, Q10 V
     ],
     align=True,
 )
@@ -129,9 +131,10 @@ _jit = numba.njit(cache=True, nogil=True)
 
 @_jit
 def init(s, c) -> np.int64:
-    """V_h = clip(vh_fixed, floor_vh(c, 0), vh_max); return status.ERR_VH if the policy or the
+    """V_h = clip(vh_fixed, floor_vh(c, 0), vh_max), corr = 0; return status.ERR_VH if the policy or the
     limits are invalid, else status.OK."""
     s.vh = min(max(np.int64(c.vh_fixed), floor_vh(c, 0)), np.int64(c.vh_max))
+    s.corr = 0
     if c.policy < FIXED or c.policy > ACTOR:
         return np.int64(ERR_VH)
     if c.actor_shift < 0 or c.actor_shift > ACTOR_SHIFT_MAX:
@@ -154,14 +157,16 @@ def init(s, c) -> np.int64:
 @_jit
 def command_dvh(s, c, cmd, i_q, w) -> np.int64:
     """dV_h (Q10 V) of an EXTERNAL or ACTOR command cmd (Q10 V) in the cfg's command mode;
-    i_q (Q10 A) and w (BAPT), the slow task's block means, feed the schedule (mode SCHEDULE)."""
+    i_q (Q10 A) and w (BAPT), the slow task's block means, feed the schedule (mode SCHEDULE).
+    Mode SCHEDULE moves s.corr toward cmd by at most cmd_slew (corr stays between 0 and the
+    commands it has had, so within int32) and returns schedule_target + corr − V_h."""
     if c.cmd_mode == CMD_DELTA:
         return np.int64(cmd)
     slew = np.int64(c.cmd_slew)
     if c.cmd_mode == CMD_SCHEDULE:
-        target = schedule_target(c, i_q, w) + np.int64(cmd)
-    else:
-        target = np.int64(c.cmd_center) + np.int64(cmd)
+        s.corr = np.int64(s.corr) + min(max(np.int64(cmd) - np.int64(s.corr), -slew), slew)
+        return schedule_target(c, i_q, w) + np.int64(s.corr) - np.int64(s.vh)
+    target = np.int64(c.cmd_center) + np.int64(cmd)
     return min(max(target - np.int64(s.vh), -slew), slew)
 
 
