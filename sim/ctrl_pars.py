@@ -67,16 +67,15 @@ class CtrlPars:
     # 2, about 2^shift ms above; 0: T_L_hat as it is). 2: the i_q noise at 100 rpm half load
     # 2.2-2.5 A RMS against 3.3 A unfiltered; 3 lets 1.9 A through but keeps only a 1.18x
     # smaller overshoot (2: 1.22-1.24x) (fw_ref/ctrl.py tl_feedforward)
-    speed_gain_emf: float = 1.0  # the speed PI's gain (kp and ki) on an overspeed in the
+    speed_gain_emf: float = 4.0  # the speed PI's gain (kp and ki) on an overspeed in the
     # back-EMF mode, a factor of its gain in HFI, blended with the handover weight (1..16;
-    # fw_ref/ctrl.py speed_error). Off (1) by default: 2 cuts the campaign's load-step
-    # runaways (300 cases per preset without model, noise, sag errors: table1 116 -> 91, lowR
-    # 73 -> 51, saturated 116 -> 93, ipm48 76 -> 58, hub48 10 -> 2; no new lock loss on table1
-    # and saturated) but with all error sources it adds lock losses (cases with one: table1
-    # 196 -> 201, lowR 85 -> 91, saturated 210 -> 219; hub48 24 -> 23) and saturated's
-    # runaways rise (151 -> 157); on ipm48 a clean win (13 -> 13 cases with a loss, runaways
-    # 74 -> 55). The same gain on both signs of the error (not only on an overspeed) cost
-    # twice the lock losses (207, 98, 225, hub48 31)
+    # fw_ref/ctrl.py speed_error), on the speed feedback that turns to the EMF PLL's speed with
+    # the same weight (ctrl.speed_feedback). Measured with that feedback on the campaign's first
+    # 128 cases per preset (seed 0; table1, lowR, saturated, ipm48, hub48), runaways, gain 1 ->
+    # 4: without model, noise, sag errors 51 -> 26, 23 -> 12, 42 -> 23, 35 -> 14, 3 -> 0; with
+    # all errors 67 -> 64, 27 -> 15, 68 -> 59, 33 -> 16, 4 -> 0; cases with a true lock loss
+    # (all errors) 86 -> 86, 50 -> 40, 94 -> 98, 7 -> 7, 11 -> 15. Gain 8 adds lock losses
+    # (table1 95, ipm48 29 cases with all errors) for 3 fewer runaways on table1
     speed_gain_db_rpm: float = 0.0  # rpm (mechanical) of overspeed that speed_gain_emf spares:
     # only the error beyond it gets the extra gain (0: all of it)
     actor_out_lsb: float = ACTOR_OUT_LSB  # V per LSB of the embedded actor's output (the export's

@@ -135,6 +135,26 @@ def test_speed_error_gain_law():
         CtrlPars(speed_gain_db_rpm=-1.0)
 
 
+def test_speed_feedback_is_w_hat_at_blend_zero_and_the_emf_speed_at_one(mod):
+    """speed_feedback: w_avg exactly at blend 0 (the paper's setup never reads the EMF speed),
+    emf.w exactly at blend ONE, between them (monotonic in the weight) otherwise; C equal to
+    the golden model on random speeds and weights."""
+    s = np.zeros(1, dtype=ctrl.ctrl_state_t)
+    ps = mod.ffi.from_buffer("fw_ctrl_state_t *", s)
+    rng = np.random.default_rng(8)
+    for _ in range(2000):
+        w_avg, w_emf = (int(v) for v in rng.integers(-(1 << 30), 1 << 30, 2))
+        s[0]["emf"]["w"] = w_emf
+        s[0]["blend"] = 0
+        assert ctrl.speed_feedback(s[0], w_avg) == w_avg
+        s[0]["blend"] = handover.ONE
+        assert ctrl.speed_feedback(s[0], w_avg) == w_emf
+        s[0]["blend"] = int(rng.integers(0, handover.ONE + 1))
+        got = int(ctrl.speed_feedback(s[0], w_avg))
+        assert min(w_avg, w_emf) <= got <= max(w_avg, w_emf)
+        assert mod.lib.fw_ctrl_speed_feedback(ps, w_avg) == got
+
+
 def test_c_speed_error_equals_golden(mod):
     """fw_ctrl_speed_error returns the same on random errors, references (either sign, 0),
     handover weights, gains and dead bands."""
@@ -161,17 +181,19 @@ def _peaks(cps: list[CtrlPars], scs: list[Scenario]) -> tuple[np.ndarray, np.nda
 
 def test_emf_gain_cuts_the_overshoot_of_an_overhauling_step():
     """500 rpm (back-EMF mode), 0 -> -0.8 T_n at 1 s: the overshoot is above the physical
-    floor with either gain, and with speed_gain_emf 2 below 500 rpm and 1.25x smaller than
-    with gain 1 (measured 437 against 593 rpm); +0.8 -> -0.8 T_n: gain 1 runs away (above
-    1,500 rpm or a trip), gain 2 holds it below 2,000 rpm (measured 1,354) without a trip."""
-    one, two = CtrlPars(), CtrlPars(speed_gain_emf=2.0)
-    peak, fault = _peaks([one, two, one, two], [STEP, STEP, REVERSE, REVERSE])
-    floor = overshoot_floor.rise_rpm(PARS, one, 0.0, -8.0)
-    over = peak[:2] - 500.0
-    assert np.all(over > floor) and fault[0] == 0 and fault[1] == 0, (over, floor)
-    assert over[1] < 500.0 and over[1] < over[0] / 1.25, over
-    assert peak[2] > 1500.0 or fault[2] != 0, (peak, fault)
-    assert peak[3] < 2000.0 and fault[3] == 0, (peak, fault)
+    floor with every gain, and falls with it: speed_gain_emf 2 below 500 rpm and 1.25x smaller
+    than gain 1, the default (4) smaller again (measured 508, 325, 239 rpm); +0.8 -> -0.8 T_n:
+    gain 1 runs away (above 1,500 rpm or a trip), gain 2 and the default hold it below 2,000
+    rpm without a trip (measured 1,145 and 978 rpm)."""
+    cps = [CtrlPars(speed_gain_emf=1.0), CtrlPars(speed_gain_emf=2.0), CtrlPars()]
+    assert cps[2].speed_gain_emf > 2.0
+    peak, fault = _peaks(cps * 2, [STEP] * 3 + [REVERSE] * 3)
+    floor = overshoot_floor.rise_rpm(PARS, cps[0], 0.0, -8.0)
+    over = peak[:3] - 500.0
+    assert np.all(over > floor) and np.all(fault[:3] == 0), (over, floor)
+    assert over[1] < 500.0 and over[1] < over[0] / 1.25 and over[2] < over[1], over
+    assert peak[3] > 1500.0 or fault[3] != 0, (peak, fault)
+    assert np.all(peak[4:] < 2000.0) and np.all(fault[4:] == 0), (peak, fault)
 
 
 def test_closed_loop_c_in_lockstep_with_the_emf_gain(mod):

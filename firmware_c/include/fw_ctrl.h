@@ -197,9 +197,15 @@ int32_t fw_ctrl_torque_estimate(const fw_ctrl_cfg_t *c, int64_t i_d, int64_t i_q
 /** The observation int16[6] from the block sums into out (no state change). */
 void fw_ctrl_form_obs(const fw_ctrl_state_t *s, const fw_ctrl_cfg_t *c, int16_t *out);
 
-/** The speed PI's input (ctrl.speed_error, BAPT): err (w* - w_avg, BAPT); when it brakes an
- * overspeed (err of the sign opposite to w_ref, BAPT), plus its part beyond +-k_w_db times a
- * gain from 0 at blend 0 to k_w_emf / 256 - 1 at blend ONE, linear in the handover weight. */
+/** The speed the speed PI holds to w* (ctrl.speed_feedback, BAPT): w_avg (the block mean of
+ * w_hat, BAPT) blended toward the back-EMF PLL's speed emf.w by the handover weight,
+ * w_avg + (emf.w - w_avg) blend >> 15 (w_avg exactly at blend 0). */
+int64_t fw_ctrl_speed_feedback(const fw_ctrl_state_t *s, int64_t w_avg);
+
+/** The speed PI's input (ctrl.speed_error, BAPT): err (w* - the speed feedback, BAPT); when
+ * it brakes an overspeed (err of the sign opposite to w_ref, BAPT), plus its part beyond
+ * +-k_w_db times a gain from 0 at blend 0 to k_w_emf / 256 - 1 at blend ONE, linear in the
+ * handover weight. */
 int64_t fw_ctrl_speed_error(const fw_ctrl_state_t *s, const fw_ctrl_cfg_t *c, int64_t err,
                             int64_t w_ref);
 

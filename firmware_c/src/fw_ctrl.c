@@ -243,6 +243,11 @@ static void fw_ctrl_load_hold(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t *
     }
 }
 
+int64_t fw_ctrl_speed_feedback(const fw_ctrl_state_t *s, int64_t w_avg)
+{
+    return w_avg + fw_rshift_round(((int64_t)s->emf.w - w_avg) * s->blend, 15);
+}
+
 int64_t fw_ctrl_speed_error(const fw_ctrl_state_t *s, const fw_ctrl_cfg_t *c, int64_t err,
                             int64_t w_ref)
 {
@@ -333,7 +338,8 @@ void fw_ctrl_slow_step(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t *restric
     if (s->mode == FW_CTRL_DETECT) {
         s->iq_ref = 0;
     } else {
-        iq = fw_pi_step(&s->w_pi, &c->w_pi, fw_ctrl_speed_error(s, c, w_ref - w_avg, w_ref));
+        iq = fw_pi_step(&s->w_pi, &c->w_pi,
+                        fw_ctrl_speed_error(s, c, w_ref - fw_ctrl_speed_feedback(s, w_avg), w_ref));
         iq += fw_ctrl_tl_feedforward(s, c);
         if (s->hold > 0) {
             fw_ctrl_load_hold(s, c);

@@ -411,7 +411,8 @@ def slow_step(s, c, actor, w_ref, vh_cmd) -> None:
     if s.mode == DETECT:
         s.iq_ref = 0
     else:
-        iq = pi.step(s.w_pi, c.w_pi, speed_error(s, c, np.int64(w_ref) - w_avg, w_ref))
+        w_fb = speed_feedback(s, w_avg)
+        iq = pi.step(s.w_pi, c.w_pi, speed_error(s, c, np.int64(w_ref) - w_fb, w_ref))
         iq += tl_feedforward(s, c)
         if s.hold > 0:
             _load_hold(s, c)
@@ -449,8 +450,25 @@ def slow_step(s, c, actor, w_ref, vh_cmd) -> None:
 
 
 @_jit
+def speed_feedback(s, w_avg) -> np.int64:
+    """The speed the speed PI holds to w* (BAPT): w_avg (the block mean of the observer's
+    w_hat, BAPT) blended toward the back-EMF observer's PLL speed s.emf.w by the handover
+    weight (the last slow task's), w_avg + (emf.w − w_avg) blend >> 15. The observer's w_hat
+    follows a load step through its 30 Hz triple pole (obs_bw_hz: the carrier's noise bounds
+    it); the EMF PLL (emf_pll_hz, 100 Hz) sees the step within a few ms, so above the handover
+    band the speed loop answers an overhauling step sooner (Table 1, 0.8 T_n to 0.8 T_n the
+    other way at 290 rpm: w_hat 76 rad/s e behind the rotor 5 ms after the step; with
+    speed_gain_emf 4 this feedback cuts the campaign's runaways without model, noise and sag
+    errors on its first 128 table1 cases from 43 to 26, ipm48 22 to 14). At blend 0
+    (HFI, or the handover off: the paper's setup) it is w_avg exactly."""
+    return np.int64(w_avg) + rshift_round(
+        (np.int64(s.emf.w) - np.int64(w_avg)) * np.int64(s.blend), 15
+    )
+
+
+@_jit
 def speed_error(s, c, err, w_ref) -> np.int64:
-    """The speed PI's input (BAPT): err (w* - w_avg, BAPT); when it brakes an overspeed (err
+    """The speed PI's input (BAPT): err (w* - speed_feedback, BAPT); when it brakes an overspeed (err
     of the sign opposite to w_ref, BAPT), plus its part beyond ±k_w_db times a gain that goes
     from 0 at blend 0 to k_w_emf / 256 - 1 at blend ONE, linear in the handover weight (the
     last slow task's). Above the handover band w_hat comes from the back-EMF observer, whose
