@@ -104,6 +104,9 @@ class CtrlPars:
     emf_v_lo: float = 2.5  # V of back-EMF ψ_f ω_e where the blend starts (≈ 200 rpm on Table 1)
     emf_v_hi: float = 4.0  # V of back-EMF from where the EMF angle alone steers (≈ 320 rpm)
     emf_hyst_v: float = 0.5  # V of back-EMF the way down is shifted lower (hysteresis)
+    emf_r_err: float = 0.3  # the relative error of the model's R_s the handover allows for:
+    # the band rises with |i_q| by the speed at which that error turns the back-EMF observer's
+    # angle by EMF_ANGLE_TOL_DEG (fw_ref/handover.py; 0: the band of the speed alone)
     emf_fade_ms: float = 20.0  # ms the handover weight needs at least from 0 to 1 (and back)
     emf_gain_hz: float = 80.0  # Hz, rate γ ψ_f² / 2π of the flux-magnitude correction (capped
     # in proportion to the speed while motoring: fw_ref/emf.py, the loop-gain cap)
@@ -229,6 +232,11 @@ class CtrlPars:
                 raise ParameterError(f"ctrl.{name}: must be > 0, got {getattr(self, name)}")
         if not self.emf_pll_hz > 0.0:
             raise ParameterError(f"ctrl.emf_pll_hz: must be > 0, got {self.emf_pll_hz}")
+        if not 0.0 <= self.emf_r_err <= 1.0:
+            raise ParameterError(
+                f"ctrl.emf_r_err: must be in [0, 1] (the relative R_s error the handover allows"
+                f" for), got {self.emf_r_err}"
+            )
         if not self.su_hold_ms >= 0.0:
             raise ParameterError(f"ctrl.su_hold_ms: must be >= 0, got {self.su_hold_ms}")
         if not self.lock_holdoff_ms >= 0.0:
@@ -479,6 +487,7 @@ TL_FF_KI_SHARE = 0.25  # the speed integrator's gain with the load feed-forward 
 SU_GAP_TICKS = 3  # ticks of current control to zero after each start-up pulse pair
 LOCK_R_MARGIN = 0.2  # share of R_s the polarity check allows as R_s error (fw_ref/lockloss.py)
 ZETA_EMF_PLL = 1.0 / math.sqrt(2.0)  # damping of the EMF observer's PLL
+EMF_ANGLE_TOL_DEG = 20.0  # the back-EMF angle error from R_s's model error the handover allows
 EMF_LOOP_GAIN = 0.5  # largest loop gain of the EMF observer's magnitude correction (fw_ref/emf.py)
 
 
@@ -525,6 +534,8 @@ def _startup_cfg(c: np.ndarray, cp: CtrlPars, pars: SimPars, bapt: float) -> Non
     h["w_lo"] = _q(w_lo, "emf_v_lo")
     h["k_ramp"] = _q(handover.ONE / (w_hi - w_lo) * 2.0**16, "emf_v_hi")
     h["w_hyst"] = _q(cp.emf_hyst_v / m.psi_f * bapt, "emf_hyst_v")
+    k_iw = cp.emf_r_err * m.R_s / (math.radians(EMF_ANGLE_TOL_DEG) * m.psi_f)  # rad/s per A
+    h["k_iw"] = _q(k_iw * bapt / 2**Q_I * 2**16, "emf_r_err")
     h["slew"] = max(1, _q(handover.ONE * T_slow / (cp.emf_fade_ms * 1e-3), "emf_fade_ms"))
     lk = c["lock"]
     lk["enabled"] = int(cp.lock_recovery)

@@ -225,7 +225,7 @@ def test_disagreement_trips_before_the_lock_is_lost():
     shorted rotor only to where the drag holds it, at a current below I_n."""
     pars = SimPars()
     wrong = replace(pars, inverter=replace(pars.inverter, t_dead=6.0 * pars.inverter.t_dead))
-    cp = CtrlPars(lock_recovery=False, fault_dis_ms=20.0)
+    cp = CtrlPars(lock_recovery=False, fault_dis_ms=20.0, emf_r_err=0.0)  # the EMF band at 3 N·m
     cfgs = build_cfgs([cp, cp.with_changes(fault=False)], wrong, 2)
     r = loop.Runner(pars, loop.GoldenController(cfgs), 0)
     r.reset()

@@ -364,19 +364,29 @@ def test_ctrl_init_reports_the_first_invalid_part_in_c_and_python(mod):
 
 
 def test_handover_init_and_weight(mod):
-    """The handover weight on random speeds and old weights (ramp, play, slew), and its
+    """The handover weight on random speeds, currents and old weights (ramp, play, slew, the
+    band's rise with the current), and its
     init status on valid and invalid cfgs."""
     rng = np.random.default_rng(6)
     cfg, pc = _cfg(mod, CFG[0]["ho"], "fw_handover_cfg_t")
     assert mod.lib.fw_handover_init(pc) == handover.init(cfg[0]) == status.OK
-    for bad in ({"w_lo": 0}, {"k_ramp": 0}, {"w_hyst": -1}, {"slew": 0}, {"enabled": 2}):
+    for bad in (
+        {"w_lo": 0},
+        {"k_ramp": 0},
+        {"w_hyst": -1},
+        {"slew": 0},
+        {"enabled": 2},
+        {"k_iw": -1},
+    ):
         b, pb = _cfg(mod, _variant(CFG[0]["ho"], bad), "fw_handover_cfg_t")
         assert mod.lib.fw_handover_init(pb) == handover.init(b[0]) == status.ERR_HANDOVER
     lo = int(cfg[0]["w_lo"])
     for _ in range(N):
         w_old = int(rng.integers(0, handover.ONE + 1))
         w = int(rng.integers(-4 * lo, 4 * lo))
-        assert mod.lib.fw_handover_weight(pc, w_old, w) == handover.weight(cfg[0], w_old, w)
+        i_q = int(rng.integers(-(1 << 17), 1 << 17))
+        got = mod.lib.fw_handover_weight(pc, w_old, w, i_q)
+        assert got == handover.weight(cfg[0], w_old, w, i_q)
 
 
 def test_cordic_startup_emf_lockloss(mod):

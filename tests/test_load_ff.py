@@ -77,11 +77,12 @@ def _peaks(cps: list[CtrlPars], scs: list[Scenario], seed: int = 0) -> tuple[lis
 
 def test_feedforward_cuts_the_overshoot_of_an_overhauling_step():
     """With the back-EMF mode's speed gain at 1 (CtrlPars.speed_gain_emf; the feed-forward's
-    own effect): 500 rpm, 0 -> -0.8 T_n at 1 s (the load now drives the rotor): the overshoot
+    own effect) and the handover band of the speed alone (emf_r_err 0): 500 rpm, 0 -> -0.8 T_n at 1 s (the load now drives the rotor): the overshoot
     above the reference is at least 1.15x smaller with the feed-forward; +0.8 -> -0.8 T_n:
     without it the drive runs away (far above 3x the reference, or a trip), with it the speed
     stays below 2000 rpm without a trip."""
-    on, off = CtrlPars(tl_ff=True, speed_gain_emf=1.0), CtrlPars(speed_gain_emf=1.0)
+    off = CtrlPars(speed_gain_emf=1.0, emf_r_err=0.0)  # the EMF mode under this load
+    on = off.with_changes(tl_ff=True)
     peak, fault = _peaks([off, on, off, on], [STEP, STEP, REVERSE, REVERSE])
     assert fault[0] == 0 and fault[1] == 0
     assert peak[1] - 500.0 < (peak[0] - 500.0) / 1.15, peak

@@ -180,12 +180,14 @@ def _peaks(cps: list[CtrlPars], scs: list[Scenario]) -> tuple[np.ndarray, np.nda
 
 
 def test_emf_gain_cuts_the_overshoot_of_an_overhauling_step():
-    """500 rpm (back-EMF mode), 0 -> -0.8 T_n at 1 s: the overshoot is above the physical
+    """With the handover band of the speed alone (emf_r_err 0; the default keeps this load in
+    HFI): 500 rpm (back-EMF mode), 0 -> -0.8 T_n at 1 s: the overshoot is above the physical
     floor with every gain, and falls with it: speed_gain_emf 2 below 500 rpm and 1.25x smaller
     than gain 1, the default (4) smaller again (measured 508, 325, 239 rpm); +0.8 -> -0.8 T_n:
     gain 1 runs away (above 1,500 rpm or a trip), gain 2 and the default hold it below 2,000
     rpm without a trip (measured 1,145 and 978 rpm)."""
-    cps = [CtrlPars(speed_gain_emf=1.0), CtrlPars(speed_gain_emf=2.0), CtrlPars()]
+    emf = CtrlPars(emf_r_err=0.0)  # the band of the speed alone: the load step in the EMF mode
+    cps = [emf.with_changes(speed_gain_emf=g) for g in (1.0, 2.0, CtrlPars().speed_gain_emf)]
     assert cps[2].speed_gain_emf > 2.0
     peak, fault = _peaks(cps * 2, [STEP] * 3 + [REVERSE] * 3)
     floor = overshoot_floor.rise_rpm(PARS, cps[0], 0.0, -8.0)
@@ -197,10 +199,10 @@ def test_emf_gain_cuts_the_overshoot_of_an_overhauling_step():
 
 
 def test_closed_loop_c_in_lockstep_with_the_emf_gain(mod):
-    """The C controller with speed_gain_emf 2 through an overhauling step in the back-EMF
-    mode: every tick's state and duties equal the golden model's, and the handover weight
+    """The C controller with speed_gain_emf 2 (and emf_r_err 0) through an overhauling step in
+    the back-EMF mode: every tick's state and duties equal the golden model's, and the handover weight
     reached ONE (the gain was in use)."""
-    cfgs = build_cfgs(CtrlPars(speed_gain_emf=2.0), PARS, 1)
+    cfgs = build_cfgs(CtrlPars(speed_gain_emf=2.0, emf_r_err=0.0), PARS, 1)
     ref = loop.GoldenController(cfgs)
     c = Lockstep(CController(mod, cfgs), ref)
     sc = Scenario("step", "x", "ramp:0:0.1:0:500", "step:0.15:0:-8")

@@ -10,7 +10,9 @@ import math
 import numpy as np
 import pytest
 
+from pirlhfi.sim import ctrl_pars
 from pirlhfi.sim.ctrl_pars import CtrlPars, build_cfg
+from pirlhfi.sim.errors import ParameterError
 from pirlhfi.sim.fw_ref import cordic, emf, handover, lockloss, startup
 from pirlhfi.sim.fw_ref.formats import speed_lsb
 from pirlhfi.sim.params import SimPars
@@ -130,21 +132,45 @@ def test_handover_weight_ramp_and_hysteresis():
     """Rising: the ramp (0 below w_lo, one above w_hi, either sign of speed); falling: the
     ramp shifted down by w_hyst; a dither smaller than w_hyst does not move it; off: 0."""
     c = _ho()[0]
-    up = [handover.weight(c, 0, w) for w in (0, 999, 2000, -2000, 3000, 5000)]
+    up = [handover.weight(c, 0, w, 0) for w in (0, 999, 2000, -2000, 3000, 5000)]
     assert up == [0, 0, handover.ONE // 2, handover.ONE // 2, handover.ONE, handover.ONE]
     w = handover.ONE // 2  # reached at 2000 on the way up
-    assert handover.weight(c, w, 2300) == handover.ramp(c, 2300)  # up again: follows r
-    assert handover.weight(c, w, 1800) == w  # down within the play: stays
-    assert handover.weight(c, w, 1700) == w
-    assert handover.weight(c, w, 1500) == handover.ramp(c, 1500 + 400)  # down: r shifted
-    assert handover.weight(_ho(enabled=0)[0], 12345, 9000) == 0
+    assert handover.weight(c, w, 2300, 0) == handover.ramp(c, 2300)  # up again: follows r
+    assert handover.weight(c, w, 1800, 0) == w  # down within the play: stays
+    assert handover.weight(c, w, 1700, 0) == w
+    assert handover.weight(c, w, 1500, 0) == handover.ramp(c, 1500 + 400)  # down: r shifted
+    assert handover.weight(_ho(enabled=0)[0], 12345, 9000, 0) == 0
+
+
+def test_handover_band_rises_with_the_current_by_its_derived_shift():
+    """The weight at (w_hat, i_q) is the weight at |w_hat| − k_iw |i_q| without current (either
+    sign of each), 0 where the current's shift exceeds the speed; k_iw is ρ R_s / (ε ψ_f)
+    (ρ = emf_r_err, ε = EMF_ANGLE_TOL_DEG) in BAPT per Q10 A, from the SI formula; a negative
+    k_iw is refused by init and emf_r_err outside [0, 1] by CtrlPars."""
+    c = _ho()[0]
+    c["k_iw"] = 3 << 15  # 1.5 BAPT per LSB of current
+    for w_old in (0, 9000, handover.ONE):
+        for w_hat, i_q in ((2600, 400), (-2600, 400), (2600, -400), (5000, 1000), (900, 800)):
+            want = handover.weight(c, w_old, max(abs(w_hat) - 3 * abs(i_q) // 2, 0), 0)
+            assert handover.weight(c, w_old, w_hat, i_q) == want
+    assert handover.weight(c, 0, 900, 800) == 0
+    pars, cp = SimPars(), CtrlPars()
+    m = pars.motor
+    k_si = cp.emf_r_err * m.R_s / (math.radians(ctrl_pars.EMF_ANGLE_TOL_DEG) * m.psi_f)
+    want = k_si / speed_lsb(pars.timing.T_s) / 2**10 * 2**16
+    assert CFG[0]["ho"]["k_iw"] == pytest.approx(want, abs=0.5) and want > 1000
+    c["k_iw"] = -1
+    assert handover.init(c) != 0
+    for bad in (-0.1, 1.5):
+        with pytest.raises(ParameterError, match="emf_r_err"):
+            CtrlPars(emf_r_err=bad)
 
 
 def test_handover_weight_slew():
     c = _ho(slew=1000)[0]
     w, seen = 0, []
     for _ in range(40):
-        w_new = handover.weight(c, w, 10_000)
+        w_new = handover.weight(c, w, 10_000, 0)
         seen.append(w_new - w)
         w = w_new
     assert max(seen) == 1000 and w == handover.ONE

@@ -113,10 +113,12 @@ def test_c_supervisor_equals_golden(mod):
 
 
 def test_wrong_way_in_the_emf_region_trips_and_does_not_run_away():
-    """R_s model +25 %, 700 rpm, 4 N·m: without WRONG_WAY (w_wrong out of reach) the drive
+    """R_s model +25 %, 700 rpm, 4 N·m, the handover band of the speed alone (emf_r_err 0; the
+    default keeps this load in HFI): without WRONG_WAY (w_wrong out of reach) the drive
     turns backwards below -400 rpm to the end with no trip; with it, WRONG_WAY trips within
     0.2 s of ŵ first passing -w_wrong, and the safe state holds |ω| below 1,500 rpm."""
-    cfgs = _cfgs([CtrlPars(), CtrlPars()])
+    emf = CtrlPars(emf_r_err=0.0)  # the band of the speed alone: the EMF observer under load
+    cfgs = _cfgs([emf, emf])
     cfgs[0]["fault"]["w_wrong"] = np.iinfo(np.int32).max  # the supervisor as before the fix
     run = ScenarioRun(PARS, loop.GoldenController(cfgs), [CASE, CASE], DURATION, 0)
     tr = run.drive()
@@ -136,7 +138,7 @@ def test_wrong_way_in_the_emf_region_trips_and_does_not_run_away():
 
 def test_wrong_way_trip_in_lockstep(mod):
     """The same case in C, every tick equal to the golden model through the trip."""
-    cfgs = _cfgs([CtrlPars()])
+    cfgs = _cfgs([CtrlPars(emf_r_err=0.0)])
     c = Lockstep(CController(mod, cfgs), loop.GoldenController(cfgs))
     run = ScenarioRun(PARS, c, [CASE], 0.6, 0)
     tr = run.drive()

@@ -1,7 +1,8 @@
 /*
- * fw_handover.h - HFI / back-EMF handover weight from the speed estimate with hysteresis;
- * Python twin: sim/fw_ref/handover.py. r(w) ramps from 0 at |w_hat| = w_lo to FW_HANDOVER_ONE
- * at w_hi; weight = clamp(weight, r(|w_hat|), r(|w_hat| + w_hyst)) (a play of w_hyst), moved
+ * fw_handover.h - HFI / back-EMF handover weight from the speed estimate and the current with
+ * hysteresis; Python twin: sim/fw_ref/handover.py (the band's rise with the load derived
+ * there). r(w) ramps from 0 at w = w_lo to FW_HANDOVER_ONE at w_hi, w = |w_hat| - k_iw |i_q|
+ * (floored at 0); weight = clamp(weight, r(w), r(w + w_hyst)) (a play of w_hyst), moved
  * by at most slew per call. The
  * controller blends e = e_HFI + weight e_EMF / 2^15 and scales the carrier by (1 - weight).
  */
@@ -21,6 +22,7 @@ typedef struct {
     int32_t k_ramp;  /* 2^15 / (w_hi - w_lo), Q16 per BAPT */
     int32_t w_hyst;  /* play of the weight, BAPT (>= 0) */
     int32_t slew;    /* largest change of the weight per call (slow task), Q15 (> 0) */
+    int32_t k_iw;    /* the band's rise per |i_q|: BAPT per Q10 A, Q16 (>= 0) */
 } fw_handover_cfg_t;
 
 /** FW_ERR_HANDOVER if an enabled cfg is out of range, else FW_OK. */
@@ -29,8 +31,9 @@ fw_status_t fw_handover_init(const fw_handover_cfg_t *c);
 /** r(w_abs) in [0, FW_HANDOVER_ONE] for a speed magnitude w_abs (BAPT). */
 int64_t fw_handover_ramp(const fw_handover_cfg_t *c, int64_t w_abs);
 
-/** The new weight (Q15) from the old one and the speed estimate w_hat (BAPT). */
-int64_t fw_handover_weight(const fw_handover_cfg_t *c, int64_t w_old, int64_t w_hat);
+/** The new weight (Q15) from the old one, the speed estimate w_hat (BAPT) and the q current
+ * i_q (Q10 A, the slow task's block mean). */
+int64_t fw_handover_weight(const fw_handover_cfg_t *c, int64_t w_old, int64_t w_hat, int64_t i_q);
 /* cffi-end */
 
 #endif /* FW_HANDOVER_H */

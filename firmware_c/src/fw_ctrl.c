@@ -363,7 +363,7 @@ void fw_ctrl_slow_step(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t *restric
         fw_demod_set_vh(&s->demod, &c->demod, vh);
     }
     if (s->mode != FW_CTRL_DETECT) {
-        s->blend = (int32_t)fw_handover_weight(&c->ho, s->blend, w_avg);
+        s->blend = (int32_t)fw_handover_weight(&c->ho, s->blend, w_avg, iq_avg);
         if (c->lock.enabled != 0) { /* disabled, the detector never acts */
             fw_ctrl_supervise(s, c, acc_e, acc_vq, w_avg, iq_avg);
         }

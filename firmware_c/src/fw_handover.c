@@ -8,6 +8,9 @@ fw_status_t fw_handover_init(const fw_handover_cfg_t *c)
     if (c->enabled != 0 && (c->w_lo <= 0 || c->k_ramp <= 0 || c->w_hyst < 0 || c->slew <= 0)) {
         return FW_ERR_HANDOVER;
     }
+    if (c->k_iw < 0) {
+        return FW_ERR_HANDOVER;
+    }
     if (c->enabled != 0 && c->enabled != 1) {
         return FW_ERR_HANDOVER;
     }
@@ -21,15 +24,17 @@ int64_t fw_handover_ramp(const fw_handover_cfg_t *c, int64_t w_abs)
     return r < FW_HANDOVER_ONE ? r : FW_HANDOVER_ONE;
 }
 
-int64_t fw_handover_weight(const fw_handover_cfg_t *c, int64_t w_old, int64_t w_hat)
+int64_t fw_handover_weight(const fw_handover_cfg_t *c, int64_t w_old, int64_t w_hat, int64_t i_q)
 {
-    int64_t w_abs = w_hat < 0 ? -w_hat : w_hat;
+    int64_t w_abs =
+        (w_hat < 0 ? -w_hat : w_hat) - fw_rshift_round((i_q < 0 ? -i_q : i_q) * c->k_iw, 16);
     int64_t lo;
     int64_t hi;
     int64_t w;
     if (c->enabled == 0) {
         return 0;
     }
+    w_abs = w_abs > 0 ? w_abs : 0;
     lo = fw_handover_ramp(c, w_abs);
     hi = fw_handover_ramp(c, w_abs + c->w_hyst);
     w = w_old > lo ? w_old : lo;

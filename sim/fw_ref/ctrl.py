@@ -432,7 +432,7 @@ def slow_step(s, c, actor, w_ref, vh_cmd) -> None:
     else:
         demod.set_vh(s.demod, c.demod, vh)
     if s.mode != DETECT:
-        s.blend = handover.weight(c.ho, s.blend, w_avg)
+        s.blend = handover.weight(c.ho, s.blend, w_avg, iq_avg)
         if c.lock.enabled != 0:  # (disabled, lockloss.step acts never and changes nothing)
             _supervise(s, c, acc_e, acc_vq, w_avg, iq_avg)
     s.vh_app = rshift_round(np.int64(s.vh.vh) * (handover.ONE - np.int64(s.blend)), 15)

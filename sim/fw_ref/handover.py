@@ -1,7 +1,18 @@
-"""HFI / back-EMF handover: the blend weight of the EMF angle, from the speed estimate with
-hysteresis; C twin ``fw_handover.c``.
+"""HFI / back-EMF handover: the blend weight of the EMF angle, from the speed estimate and the
+current with hysteresis; C twin ``fw_handover.c``.
 
-r(w) ramps from 0 at |ŵ| = w_lo to 32768 (Q15 one) at w_hi; the weight follows r with a play
+r(w) ramps from 0 at w = w_lo to 32768 (Q15 one) at w_hi, w = |ŵ| − k_iw |i_q| (floored at 0):
+the band rises with the load by the speed at which the back-EMF observer can be trusted. That
+observer integrates v − R̂_s i; a model error ΔR_s puts the voltage ΔR_s i into it, which turns
+its flux estimate by about ΔR_s |i| / (ω_e ψ_f) rad. Handing over only where that stays below
+ε for the error ρ = ΔR_s / R̂_s the drive allows for (CtrlPars.emf_r_err; copper's resistance
+rises 39 % per 100 K) needs ω_e ψ_f ≥ ρ R̂_s |i| / ε, so k_iw = ρ R̂_s / (ε ψ_f)
+(ctrl_pars.EMF_ANGLE_TOL_DEG = ε). Measured on the campaign's first 128 cases per preset (seed
+0, all error sources: R_s ±30 %, noise, sag), cases with a true lock loss, k_iw 0 -> ρ 0.3:
+table1 86 -> 42, lowR 40 -> 42, saturated 98 -> 57, ipm48 7 -> 6, hub48 15 -> 10; runaways
+64 -> 60, 15 -> 16, 59 -> 49, 16 -> 20, 0 -> 0 (without model errors, noise and sag the loaded
+cases stay longer in HFI, where the speed loop is slower: table1's runaways 26 -> 51).
+The weight follows r with a play
 of w_hyst (a backlash): ``weight = clamp(weight, r(|ŵ|), r(|ŵ| + w_hyst))``, so it rises with
 r on the way up and falls with r shifted down by w_hyst on the way down, and a speed that
 dithers by less than w_hyst does not move it; it moves by at most ``slew`` per call (the
@@ -29,6 +40,7 @@ handover_cfg_t = np.dtype(
         ("k_ramp", np.int32),  # 2^15 / (w_hi − w_lo), Q16 per BAPT
         ("w_hyst", np.int32),  # play of the weight, BAPT (>= 0)
         ("slew", np.int32),  # largest change of the weight per call (slow task), Q15 (> 0)
+        ("k_iw", np.int32),  # the band's rise per |i_q|: BAPT per Q10 A, Q16 (>= 0)
     ],
     align=True,
 )
@@ -40,6 +52,8 @@ _jit = numba.njit(cache=True, nogil=True)
 def init(c) -> np.int64:
     """status.ERR_HANDOVER if an enabled cfg is out of range, else status.OK."""
     if c.enabled != 0 and (c.w_lo <= 0 or c.k_ramp <= 0 or c.w_hyst < 0 or c.slew <= 0):
+        return np.int64(ERR_HANDOVER)
+    if c.k_iw < 0:
         return np.int64(ERR_HANDOVER)
     if c.enabled != 0 and c.enabled != 1:
         return np.int64(ERR_HANDOVER)
@@ -54,11 +68,13 @@ def ramp(c, w_abs) -> np.int64:
 
 
 @_jit
-def weight(c, w_old, w_hat) -> np.int64:
-    """The new weight (Q15, 0..ONE) from the old one and the speed estimate w_hat (BAPT)."""
+def weight(c, w_old, w_hat, i_q) -> np.int64:
+    """The new weight (Q15, 0..ONE) from the old one, the speed estimate w_hat (BAPT) and the
+    q current i_q (Q10 A, the slow task's block mean)."""
     if c.enabled == 0:
         return np.int64(0)
-    w_abs = abs(np.int64(w_hat))
+    w_abs = abs(np.int64(w_hat)) - rshift_round(abs(np.int64(i_q)) * np.int64(c.k_iw), 16)
+    w_abs = max(w_abs, np.int64(0))
     lo = ramp(c, w_abs)
     hi = ramp(c, w_abs + np.int64(c.w_hyst))
     w = min(max(np.int64(w_old), lo), hi)
