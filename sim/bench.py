@@ -259,6 +259,7 @@ def _ctrl_case(pars: SimPars, cp: CtrlPars, n: int) -> tuple[Callable[[], None],
     states0 = c.states.copy()
     for i in range(ticks):
         ins["adc"][i] = r.plant.measurement.adc
+        ins["adc_vdc"][i] = r.plant.measurement.adc_vdc
         r.advance(1, 100.0, 5.0, record=False)
     outs = np.zeros(n, dtype=ctrl.ctrl_out_t)
 

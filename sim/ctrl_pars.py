@@ -14,6 +14,7 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
+from pirlhfi.sim import sensors
 from pirlhfi.sim.errors import ParameterError
 from pirlhfi.sim.fw_ref import bpf, carrier, ctrl, handover, vh_law
 from pirlhfi.sim.fw_ref.formats import ACTOR_OUT_LSB, Q_I, Q_V, speed_lsb
@@ -136,6 +137,14 @@ class CtrlPars:
     fault_rest_pu: float = 0.02  # speed (per unit w_base) below which the rotor counts as at
     # rest in the safe state: the short-circuit current |i| of that speed is the threshold
     fault_rest_ms: float = 100.0  # ms at rest before a restart is allowed
+    # -- DC-link measurement (fw_ref/ctrl.py vdc_sample, vdc_update): the duties, the voltage
+    # limit and the EMF observer's dead-time voltage follow the measured V_dc (low-passed over
+    # 2^VDC_SHIFT ticks, 0.8 ms), as VESC, MESC and InstaSPIN do; below VDC_MIN_PU of nominal
+    # the supervisor trips VDC_LOW (fault on), the reading is clamped to [VDC_MIN_PU,
+    # VDC_MAX_PU]. False: the nominal V_dc (the controller as without it; the paper's setup).
+    # On table1's campaign (128 cases, links at 85-100 %, the controller's model exact) the
+    # link sag alone made 43 cases with a true lock loss against 2 without it
+    vdc_sensor: bool = True
 
     def __post_init__(self) -> None:
         if self.vh_command not in vh_law.COMMAND_NAMES:
@@ -249,6 +258,8 @@ class CtrlPars:
                 f"ctrl.injection: {self.injection!r} unknown; allowed {sorted(ctrl.INJECTION_NAMES)}"
             )
         self._check_fault()
+        if not isinstance(self.vdc_sensor, bool):
+            raise ParameterError("ctrl.vdc_sensor: must be true or false")
         if not 1 <= self.demod_lpf_shift <= 15:
             raise ParameterError(
                 f"ctrl.demod_lpf_shift: must be in 1..15, got {self.demod_lpf_shift}"
@@ -298,13 +309,19 @@ class CtrlPars:
         return replace(self, **kw)
 
 
-PAPER_OFF = ("startup", "lock_recovery", "handover", "fault")  # what the paper's controller has not
+PAPER_OFF = ("startup", "lock_recovery", "handover", "fault", "vdc_sensor")  # what the paper's
+# controller has not
+VDC_SHIFT = 3  # the DC-link low-pass per tick, 2^-3: time constant 8 T_s (0.8 ms at 10 kHz)
+VDC_MIN_PU = 0.5  # measured V_dc below this per unit of nominal: VDC_LOW (a broken sensor)
+VDC_MAX_PU = 1.5  # upper clamp of the measured V_dc, per unit of nominal
 
 
 def paper_setup(cp: CtrlPars) -> CtrlPars:
     """cp with the paper's controller setup (3.4): no start-up pulses (a known start angle),
     no lock-loss recovery, no back-EMF handover (the HF carrier steers at every speed), no
-    fault reaction. The pipeline presets (pirlhfi/presets/) pin the same four fields off."""
+    fault reaction, no DC-link measurement (the nominal V_dc: the paper's plant has it, and
+    the paper's numbers stay bit for bit with the link sensor's noise). The pipeline presets
+    (pirlhfi/presets/) pin the same five fields off."""
     return cp.with_changes(**dict.fromkeys(PAPER_OFF, False))
 
 
@@ -448,6 +465,7 @@ def build_cfg(cp: CtrlPars, pars: SimPars, n: int = 1) -> np.ndarray:
     _startup_cfg(c, cp, pars, bapt)
     c["injection"] = ctrl.INJECTION_NAMES[cp.injection]
     _fault_cfg(c, cp, pars, bapt)
+    _vdc_cfg(c, cp, pars)
     c["sq"]["k_norm"] = _q(2.0**29 / square_transfer(pars), "sq k_norm", 1, 1 << 62)
     # the sign of the signal: the delay (one tick: the step seen now is this tick's sign's) and
     # the saliency (L_d < L_q: the current is larger along d)
@@ -578,6 +596,18 @@ def _fault_cfg(c: np.ndarray, cp: CtrlPars, pars: SimPars, bapt: float) -> None:
     f["i_rest"] = max(1, _q(i_rest * 2**Q_I, "fault_rest_pu", 1, 1 << 20))
     f["n_rest"] = max(1, _q(cp.fault_rest_ms * 1e-3 / T_slow, "fault_rest_ms"))
     f["w_wrong"] = max(1, _q(cp.fault_wrong_pu * w_base * bapt, "fault_wrong_pu"))
+
+
+def _vdc_cfg(c: np.ndarray, cp: CtrlPars, pars: SimPars) -> None:
+    """The cfg of the DC-link measurement (fw_ref/ctrl.py vdc_*): the ADC of sim/sensors.py
+    (vdc_lsb V per code: the nominal link is code 2^(bits-1), exact), the low-pass, the trip
+    and clamp levels."""
+    v_nom = pars.inverter.V_dc
+    c["vdc_on"] = int(cp.vdc_sensor)
+    c["vdc_gain"] = _q(sensors.vdc_lsb(pars) * 2**Q_V * 2.0**16, "vdc_gain", 1)
+    c["vdc_shift"] = VDC_SHIFT
+    c["vdc_min"] = _q(VDC_MIN_PU * v_nom * 2**Q_V, "vdc_min")
+    c["vdc_max"] = _q(VDC_MAX_PU * v_nom * 2**Q_V, "vdc_max")
 
 
 def build_cfgs(cp: CtrlPars | Sequence[CtrlPars], pars: SimPars, n: int) -> np.ndarray:

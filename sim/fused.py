@@ -71,7 +71,7 @@ _kernel = numba.njit(cache=True, nogil=True, error_model="numpy")
 def _run_tile(k0, k1, pk, ck, w_ref, load, cmd, record, rec, rec_ctrl, w_lsb) -> None:
     """Motors k0 <= k < k1 (uint64) over the block: pk the plant's arrays and settings, ck the
     controller's (see run_block)."""
-    st, pending, duty, codes, z, adc, p, key0, key1, j0, n_sub, delay, sat = pk
+    st, pending, duty, codes, z, adc, vdc, p, key0, key1, j0, n_sub, delay, sat = pk
     states, cfgs, actor, ins, outs, duty_out = ck
     inv = 1.0 / DUTY_ONE
     for i in range(w_ref.shape[0]):
@@ -79,6 +79,7 @@ def _run_tile(k0, k1, pk, ck, w_ref, load, cmd, record, rec, rec_ctrl, w_lsb) ->
             s, inp = states[k], ins[k]
             for a in range(3):
                 inp.adc[a] = codes[a, k]
+            inp.adc_vdc = codes[3, k]
             inp.w_ref = w_ref[i, k]
             inp.vh_cmd = cmd[i, k]
             theta, phase = s.obs.theta, s.carrier.phase
@@ -101,7 +102,7 @@ def _run_tile(k0, k1, pk, ck, w_ref, load, cmd, record, rec, rec_ctrl, w_lsb) ->
             for k in range(k0, k1):
                 rec[5, i, k] = st[plant.V_AL, k]
                 rec[6, i, k] = st[plant.V_BE, k]
-    plant.adc_range(codes, adc, k0, k1)
+    plant.adc_range(codes, adc, vdc, k0, k1)
     for k in range(k0, k1):
         for a in range(3):
             duty_out[k, a] = duty[a, k]

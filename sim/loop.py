@@ -67,9 +67,13 @@ class Controller(Protocol):
         status.OK or a code of status.NAMES; unmasked entries OK)."""
         ...
 
-    def tick(self, adc: np.ndarray, w_ref: np.ndarray, cmd: np.ndarray, duty: np.ndarray) -> None:
-        """One control tick of every motor: ADC codes int32 (n, 3), speed reference int32 (n,)
-        BAPT, external amplitude command int32 (n,) Q10 V -> duty float64 (n, 3) in [0, 1]."""
+    def tick(
+        self, adc: np.ndarray, adc_vdc: np.ndarray, w_ref: np.ndarray, cmd: np.ndarray,
+        duty: np.ndarray,
+    ) -> None:  # fmt: skip
+        """One control tick of every motor: ADC codes int32 (n, 3), DC-link codes int32 (n,),
+        speed reference int32 (n,) BAPT, external amplitude command int32 (n,) Q10 V -> duty
+        float64 (n, 3) in [0, 1]."""
         ...
 
     def load_states(self, raw: np.ndarray) -> None:
@@ -78,11 +82,12 @@ class Controller(Protocol):
 
 
 @_jit
-def _tick(states, cfgs, actor, ins, outs, adc, w_ref, cmd, duty) -> None:
+def _tick(states, cfgs, actor, ins, outs, adc, adc_vdc, w_ref, cmd, duty) -> None:
     """The loop's arrays into the ctrl_in_t records, ctrl.step_all, duties to [0, 1]."""
     for k in range(states.shape[0]):
         for j in range(3):
             ins[k].adc[j] = adc[k, j]
+        ins[k].adc_vdc = adc_vdc[k]
         ins[k].w_ref = w_ref[k]
         ins[k].vh_cmd = cmd[k]
     ctrl.step_all(states, cfgs, actor, ins, outs)
@@ -111,9 +116,10 @@ class GoldenController:
         ctrl.init_masked(self.states, self.cfgs, self.actor, mask, self._status)
         return self._status.copy()
 
-    def tick(self, adc, w_ref, cmd, duty) -> None:
+    def tick(self, adc, adc_vdc, w_ref, cmd, duty) -> None:
         """ctrl.step of every motor (see Controller.tick)."""
-        _tick(self.states, self.cfgs, self.actor, self.ins, self.outs, adc, w_ref, cmd, duty)
+        c = (self.states, self.cfgs, self.actor, self.ins, self.outs)
+        _tick(*c, adc, adc_vdc, w_ref, cmd, duty)
 
     def load_states(self, raw: np.ndarray) -> None:
         """Overwrite the states with raw bytes."""
@@ -365,7 +371,7 @@ class Runner:
                 rec["w_e"][i] = p.w_m * n_p
                 rec["theta_e"][i], rec["T_e"][i] = p.theta_e, p.T_e
                 _before_tick(c.states, used)
-            c.tick(self._meas.adc, w_ref[i], cmd[i], self._duty)
+            c.tick(self._meas.adc, self._meas.adc_vdc, w_ref[i], cmd[i], self._duty)
             self._meas = p.step(self._duty, load[i])
             if record:
                 _record_ctrl(c.states, used, i, ctrl_rec, self._w_lsb)

@@ -182,6 +182,20 @@ def normals3(k0, k1, motor, j):
     return r * c, r * s, r2 * c2
 
 
+@_jit
+def normals4(k0, k1, motor, j):
+    """normals3's three normals and a fourth, r' sin from words 2, 3 (Box-Muller's second
+    output of that pair: independent of the other three)."""
+    j = np.uint64(j)
+    mo = np.uint64(motor)
+    w0, w1, w2, w3 = philox4x32(j & _MASK32, j >> _S32, mo & _MASK32, mo >> _S32, k0, k1)
+    r = math.sqrt(neg2_log_open(w0))
+    s, c = sincos_turn(w1)
+    r2 = math.sqrt(neg2_log_open(w2))
+    s2, c2 = sincos_turn(w3)
+    return r * c, r * s, r2 * c2, r2 * s2
+
+
 @numba.njit(cache=True, nogil=True, error_model="numpy")
 def draw(k0, k1, motors, samples, out):
     """out[:, i] = normals3(k0, k1, motors[i], samples[i]) for every i (float64 (3, m): rows,

@@ -118,6 +118,9 @@ class SensorPars:
     # 0.5 T_n, the paper's Table 2 figure (2.93 °e mean over 4 seeds of 1.2 s, from 0.2 s)
     sigma_w: float = 0.5  # rad/s, std of the noise on measured ω_m (logged; HFI does not use it)
     f_iir: float = 5000.0  # Hz, corner of the first-order IIR on measured currents
+    sigma_vdc: float = 0.05  # V, std of the white noise on the measured DC-link voltage (its
+    # divider and ADC, adc_bits over 0..2 inverter.V_dc: 2 LSB of 23 mV at 12 bits, 0.1 % of
+    # 48 V; the controller's ~1 ms low-pass leaves 0.02 V)
 
 
 @dataclass(frozen=True)
@@ -236,6 +239,7 @@ def validate(p: SimPars) -> None:
     _check(s.adc_range > 0, "sensors.adc_range", f"must be > 0, got {s.adc_range}")
     _check(s.sigma_i >= 0, "sensors.sigma_i", f"must be >= 0, got {s.sigma_i}")
     _check(s.sigma_w >= 0, "sensors.sigma_w", f"must be >= 0, got {s.sigma_w}")
+    _check(s.sigma_vdc >= 0, "sensors.sigma_vdc", f"must be >= 0, got {s.sigma_vdc}")
     _check(
         0 < s.f_iir,
         "sensors.f_iir",

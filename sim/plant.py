@@ -11,8 +11,8 @@ Per ``step`` (one T_s, one numba call over all motors, TILE motors at a time):
    |δ| <= 0.1 rad, < 1e-11 at 0.5 rad). The cache is turned by the period's angle each step
    and recomputed with cos/sin every EXACT_EVERY samples.
    Validated against scipy solve_ivp in tests/test_plant.py.
-3. The sensors sample the new state (see sim/sensors.py); the noise of motor k at the plant's
-   j-th sample is noise.normals3(seed, k, j) (sim/noise.py), so it depends on (seed, k, j)
+3. The sensors sample the new state (see sim/sensors.py: the phase currents and the DC link);
+   the noise of motor k at the plant's j-th sample is noise.normals4(seed, k, j) (sim/noise.py), so it depends on (seed, k, j)
    only. Reset draws a sample, each step the next one (``samples`` counts them).
 
 Measurement arrays are views into buffers the next ``step``/``reset`` overwrites: copy what
@@ -48,7 +48,8 @@ NROWS = 20
 # Entries of the scalar parameter vector p.
 DT_RATIO, I_DEAD, PSI_F, N_P, J_M, B_M, A_QQ, A_QD, H, A_IIR, SIG_W = range(11)
 LSB, ADC_MID, ADC_TOP, D_IT = range(11, 15)  # D_IT: d-saturation current i_t (0: off)
-NPARS = 15  # the DC-link voltage is per motor: state row V_DC_K
+VDC_LSB, SIG_VDC = range(15, 17)  # the DC-link ADC's LSB (V) and noise std (V)
+NPARS = 17  # the DC-link voltage is per motor: state row V_DC_K
 
 TWO_PI = 2.0 * math.pi
 SQRT3_2 = 0.5 * math.sqrt(3.0)
@@ -62,10 +63,12 @@ class Measurement:
 
     adc: (n, 3) int32 phase-current codes (a, b, c), mid-scale 2^(bits−1) = 0 A.
     w_m_meas: (n,) float64 measured mechanical speed in rad/s.
+    adc_vdc: (n,) int32 DC-link voltage codes (sensors.vdc_lsb V each).
     """
 
     adc: np.ndarray
     w_m_meas: np.ndarray
+    adc_vdc: np.ndarray
 
 
 _jit = numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
@@ -113,19 +116,20 @@ def _torque(st, p, k, saturated):
 
 @_kernel
 def _noise_range(key0, key1, j, z, k0, k1):
-    """z[:, k] = the three standard normals (alpha, beta, speed) of motor k at sample j
+    """z[:, k] = the four standard normals (alpha, beta, speed, DC link) of motor k at sample j
     (sim/noise.py), for k0 <= k < k1."""
     for k in range(k0, k1):
-        z0, z1, z2 = noise.normals3(key0, key1, k, j)
+        z0, z1, z2, z3 = noise.normals4(key0, key1, k, j)
         z[0, k] = z0
         z[1, k] = z1
         z[2, k] = z2
+        z[3, k] = z3
 
 
 @_jit
 def _sense(st, p, k, z, codes):
     """Sample motor k: true αβ current + noise z[:, k] -> IIR -> phase currents -> ADC codes
-    codes[:, k]."""
+    codes[0:3, k]; its V_dc + noise -> the DC-link code codes[3, k]."""
     c, s = st[COS_E, k], st[SIN_E, k]
     i_al = st[I_D, k] * c - st[I_Q, k] * s
     i_be = st[I_D, k] * s + st[I_Q, k] * c
@@ -140,12 +144,14 @@ def _sense(st, p, k, z, codes):
     codes[1, k] = np.int32(sensors.adc_code(-0.5 * y_al + SQRT3_2 * y_be, lsb, mid, top))
     codes[2, k] = np.int32(sensors.adc_code(-0.5 * y_al - SQRT3_2 * y_be, lsb, mid, top))
     st[W_MEAS, k] = st[W_M, k] + p[SIG_W] * z[2, k]
+    v_dc = st[V_DC_K, k] + p[SIG_VDC] * z[3, k]
+    codes[3, k] = np.int32(sensors.adc_code(v_dc, p[VDC_LSB], 0.0, top))
 
 
 @_kernel
-def _sample_all(st, p, key0, key1, j, z, codes, adc, saturated, mask):
+def _sample_all(st, p, key0, key1, j, z, codes, adc, vdc, saturated, mask):
     """Angle cache, torque and a sensor sample (sample j) of every motor where mask is set
-    (reset); adc (n, 3) receives all codes."""
+    (reset); adc (n, 3) and vdc (n,) receive all codes."""
     n = np.uint64(st.shape[1])
     _noise_range(key0, key1, j, z, np.uint64(0), n)
     for k in range(n):
@@ -155,7 +161,7 @@ def _sample_all(st, p, key0, key1, j, z, codes, adc, saturated, mask):
             st[SIN_E, k] = math.sin(th_e)
             st[T_E, k] = _torque(st, p, k, saturated)
             _sense(st, p, k, z, codes)
-    adc_range(codes, adc, np.uint64(0), n)
+    adc_range(codes, adc, vdc, np.uint64(0), n)
 
 
 @_jit
@@ -250,13 +256,14 @@ def _angle_range(st, p, exact, k0, k1):
 
 
 @_jit
-def adc_range(codes, adc, k0, k1):
-    """adc[k, :] = codes[:, k] for k0 <= k < k1 (the kernels keep (3, n) rows, which vectorize;
-    the measurement is (n, 3))."""
+def adc_range(codes, adc, vdc, k0, k1):
+    """adc[k, :] = codes[0:3, k] and vdc[k] = codes[3, k] for k0 <= k < k1 (the kernels keep
+    (4, n) rows, which vectorize; the measurement is (n, 3) and (n,))."""
     for k in range(k0, k1):
         adc[k, 0] = codes[0, k]
         adc[k, 1] = codes[1, k]
         adc[k, 2] = codes[2, k]
+        vdc[k] = codes[3, k]
 
 
 @_kernel
@@ -265,8 +272,8 @@ def step_range(
 ):
     """Advance the motors k0 <= k < k1 (uint64: unsigned indices let the loops vectorize) by
     one T_s under the loads T_L[r, k] with the duties duty[:, k] ((3, n)), and sample them:
-    sample j of the noise streams (z: (3, n) scratch of the normals), ADC codes into codes
-    (3, n). The kernel of Plant.step, and of the fused closed loop (sim/fused.py) tile by
+    sample j of the noise streams (z: (4, n) scratch of the normals), ADC codes into codes
+    (4, n: the phase currents, the DC link). The kernel of Plant.step, and of the fused closed loop (sim/fused.py) tile by
     tile."""
     _inverter_range(st, pending, duty, p, delay, k0, k1)
     _rk4_range(st, p, T_L, r, n_sub, saturated, k0, k1)
@@ -278,7 +285,9 @@ def step_range(
 
 
 @_kernel
-def _step_all(st, pending, duty_in, duty, T_L, p, key0, key1, j, z, codes, adc, n_sub, delay, sat):
+def _step_all(
+    st, pending, duty_in, duty, T_L, p, key0, key1, j, z, codes, adc, vdc, n_sub, delay, sat
+):
     """Advance every motor by one T_s and sample it, TILE motors at a time (their state stays
     in the L1 cache over the RK4 substeps); returns the number of motors with a non-finite
     duty or load (then nothing is changed). duty_in (n, 3) is copied into duty (3, n); T_L is
@@ -295,7 +304,7 @@ def _step_all(st, pending, duty_in, duty, T_L, p, key0, key1, j, z, codes, adc, 
     for k0 in range(0, n, TILE):
         a, b = np.uint64(k0), np.uint64(min(n, k0 + TILE))
         step_range(st, pending, duty, T_L, 0, p, key0, key1, j, z, codes, n_sub, delay, sat, a, b)
-        adc_range(codes, adc, a, b)
+        adc_range(codes, adc, vdc, a, b)
     return 0
 
 
@@ -364,18 +373,20 @@ class Plant:
         p[LSB], p[ADC_MID] = sensors.adc_lsb(pars), float(1 << (sen.adc_bits - 1))
         p[ADC_TOP] = float((1 << sen.adc_bits) - 1)
         p[D_IT] = machine.d_sat_current(pars)
+        p[VDC_LSB], p[SIG_VDC] = sensors.vdc_lsb(pars), sen.sigma_vdc
         self._p = p
         self._n_sub = tim.n_substeps
         self._delay = inv.delay_periods
         self._saturated = m.saturation is not None or m.d_saturation is not None
         self._pending = np.full((3, self.n), 0.5)  # duties in flight (3, n)
         self._duty = np.zeros((3, self.n))  # the duties of this step (3, n)
-        self._codes = np.zeros((3, self.n), dtype=np.int32)  # ADC codes (3, n)
+        self._codes = np.zeros((4, self.n), dtype=np.int32)  # ADC codes (4, n), DC link last
         self._adc = np.zeros((self.n, 3), dtype=np.int32)
+        self._vdc = np.zeros(self.n, dtype=np.int32)
         self._T_L = np.zeros(self.n)
-        self._z = np.zeros((3, self.n))  # the normals of the latest sample (scratch)
+        self._z = np.zeros((4, self.n))  # the normals of the latest sample (scratch)
         self._j = 0  # samples drawn from the noise streams since the seed was set
-        self._meas = Measurement(adc=self._adc, w_m_meas=self._st[W_MEAS])
+        self._meas = Measurement(adc=self._adc, w_m_meas=self._st[W_MEAS], adc_vdc=self._vdc)
         self._k = 0
         self.reset()
 
@@ -470,10 +481,11 @@ class Plant:
 
     def kernel_args(self) -> tuple:
         """The plant's arrays and settings in the order of sim/fused.py's kernel: st, pending,
-        duty, codes, z, adc, p, key (2 words), sample count, n_sub, delay, saturated."""
+        duty, codes, z, adc, vdc, p, key (2 words), sample count, n_sub, delay, saturated."""
         k0, k1 = self.noise_key
         return (
-            self._st, self._pending, self._duty, self._codes, self._z, self._adc, self._p,
+            self._st, self._pending, self._duty, self._codes, self._z, self._adc, self._vdc,
+            self._p,
             k0, k1, np.uint64(self._j), self._n_sub, self._delay, self._saturated,
         )  # fmt: skip
 
@@ -501,6 +513,7 @@ class Plant:
             "pending": self._pending.copy(),
             "codes": self._codes.copy(),
             "adc": self._adc.copy(),
+            "vdc": self._vdc.copy(),
             "k": self._k,
             "seed": self.seed,
             "samples": self._j,
@@ -511,6 +524,7 @@ class Plant:
         try:
             mine = {"st": self._st, "pending": self._pending, "codes": self._codes}
             mine["adc"] = self._adc
+            mine["vdc"] = self._vdc
             arrays = {k: np.asarray(state[k]) for k in mine}
             for key in mine:
                 if arrays[key].shape != mine[key].shape:
@@ -582,6 +596,7 @@ class Plant:
             self._z,
             self._codes,
             self._adc,
+            self._vdc,
             self._saturated,
             sel,
         )
@@ -608,7 +623,7 @@ class Plant:
         k0, k1 = self.noise_key
         bad = _step_all(
             self._st, self._pending, duty, self._duty, load.reshape(1, self.n), self._p, k0, k1,
-            np.uint64(self._j), self._z, self._codes, self._adc, self._n_sub, self._delay,
+            np.uint64(self._j), self._z, self._codes, self._adc, self._vdc, self._n_sub, self._delay,
             self._saturated,
         )  # fmt: skip
         if bad:

@@ -409,8 +409,9 @@ def test_cordic_startup_emf_lockloss(mod):
             th, w = int(rng.integers(0, 1 << 32)), int(rng.integers(-(1 << 24), 1 << 24))
             mod.lib.fw_emf_pin(ps, pec, i_al, i_be, th, w)
             emf.pin(g[0], ecfg[0], i_al, i_be, th, w)
-        mod.lib.fw_emf_step(ps, pec, i_al, i_be)
-        emf.step(g[0], ecfg[0], i_al, i_be)
+        v_dt = int(rng.integers(0, 2 * int(ecfg[0]["v_dt"]) + 1))  # a link of 0..2 x nominal
+        mod.lib.fw_emf_step(ps, pec, i_al, i_be, v_dt)
+        emf.step(g[0], ecfg[0], i_al, i_be, v_dt)
         mod.lib.fw_emf_command(ps, v_al >> 1, v_be >> 1)
         emf.command(g[0], v_al >> 1, v_be >> 1)
         _same(g, c)

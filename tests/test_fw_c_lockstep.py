@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from pirlhfi.sim.ctrl_pars import CtrlPars, build_cfg
-from pirlhfi.sim.fw_ref import ctrl
+from pirlhfi.sim.fw_ref import ctrl, fault
 from pirlhfi.sim.params import SimPars
 from pirlhfi.verify import lockstep
 from pirlhfi.verify.c_controller import build_ctrl
@@ -33,7 +33,10 @@ def _cfg(policy: str) -> np.ndarray:
 def fuzz_inputs(kind: str, n: int, seed: int, code_max: int = 4095) -> np.ndarray:
     """ADC inputs of one kind: 'random' (every code uniform in 0..code_max), 'stuck' (each
     phase in turn stuck at 0, code_max or mid-scale, the others random), 'slew' (every phase
-    jumping 0 <-> code_max each tick, phases staggered); w_ref and vh_cmd random."""
+    jumping 0 <-> code_max each tick, phases staggered); w_ref and vh_cmd random; the DC-link
+    code uniform in 0.3..0.8 code_max (0.6..1.6 x nominal at 12 bits: the clamp above, never
+    the VDC_LOW trip, test_vdc_low_trip_identical) or, for 'slew', jumping between the two
+    ends each tick."""
     rng = np.random.default_rng(seed)
     ins = np.zeros(n, dtype=ctrl.ctrl_in_t)
     adc = rng.integers(0, code_max + 1, (n, 3))
@@ -47,6 +50,10 @@ def fuzz_inputs(kind: str, n: int, seed: int, code_max: int = 4095) -> np.ndarra
     ins["adc"] = adc
     ins["w_ref"] = rng.integers(-(1 << 20), 1 << 20, n)
     ins["vh_cmd"] = rng.integers(-2000, 2000, n)
+    lo, hi = code_max * 3 // 10, code_max * 8 // 10
+    ins["adc_vdc"] = rng.integers(lo, hi + 1, n)
+    if kind == "slew":
+        ins["adc_vdc"] = np.where(np.arange(n) % 2 == 0, lo, hi)
     return ins
 
 
@@ -88,6 +95,11 @@ BAD_CFG = {  # field path, bad value, the status both inits must return
     "tl_ff_shift": (16, 7),
     "k_w_emf": (255, 7),
     "k_w_db": (-1, 7),
+    "vdc_on": (2, 7),
+    "vdc_gain": (0, 7),
+    "vdc_shift": (0, 7),
+    "vdc_min": (12287, 7),  # below svpwm.v_dc / 4 (48 V: 49152 / 4 in Q10)
+    "vdc_max": (98305, 7),  # above 2 svpwm.v_dc
 }
 
 
@@ -103,6 +115,24 @@ def test_invalid_cfg_same_status(mod, path):
     res = lockstep.lockstep_inputs(mod, cfg, fuzz_inputs("random", 10, 0))
     assert (res.status_golden, res.status_c) == (status, status)
     assert res.mismatch is None
+
+
+def test_vdc_low_trip_identical(mod):
+    """A DC-link code that falls to zero (a broken sensor) halfway: both controllers trip
+    VDC_LOW (the supervisor on) at the same tick and hold the zero vector, bit for bit."""
+    ins = fuzz_inputs("random", 2000, 5)
+    ins["adc"] = 2048 + (ins["adc"] - 2048) // 16  # moderate currents: no other trip first
+    ins["w_ref"] = 0
+    ins["adc_vdc"][:1000] = 2048  # nominal (48 V at 12 bits over 0..96 V)
+    ins["adc_vdc"][1000:] = 0
+    res = lockstep.lockstep_inputs(mod, _cfg("fixed"), ins)
+    assert res.mismatch is None, str(res.mismatch)
+    st, _, _, outs = lockstep.golden_run(_cfg("fixed"), ins)
+    code = outs["fault"]
+    assert np.all(code[:1000] == fault.NONE) and code[-1] == fault.VDC_LOW
+    first = int(np.argmax(code == fault.VDC_LOW))
+    assert 1000 < first <= 1000 + 2 * 10  # within two slow tasks of the 1 ms low-pass
+    assert np.all(outs["duty"][first:] == 16384)  # the zero vector: every duty 50 %
 
 
 def test_perturbed_constant_is_caught(cbuild_dir):

@@ -98,8 +98,8 @@ class PerTick:
     def init(self, mask):
         return self.golden.init(mask)
 
-    def tick(self, adc, w_ref, cmd, duty):
-        self.golden.tick(adc, w_ref, cmd, duty)
+    def tick(self, adc, adc_vdc, w_ref, cmd, duty):
+        self.golden.tick(adc, adc_vdc, w_ref, cmd, duty)
 
     def load_states(self, raw):
         self.golden.load_states(raw)

@@ -151,7 +151,7 @@ def _ctrl_data(runs: Sequence[CtrlRun]) -> str:
         starts.append(_bytes_init(raw))
     ins = [
         f"{{{{{', '.join(_int_lit(int(v)) for v in rec['adc'])}}}, {_int_lit(int(rec['w_ref']))}, "
-        f"{_int_lit(int(rec['vh_cmd']))}}}"
+        f"{_int_lit(int(rec['vh_cmd']))}, {_int_lit(int(rec['adc_vdc']))}}}"
         for r in runs
         for rec in r.ins
     ]
@@ -176,7 +176,7 @@ def _ctrl_data(runs: Sequence[CtrlRun]) -> str:
         + ",\n".join(starts)
         + "};",
         f"static const fw_ctrl_in_t avr_in[{max(len(ins), 1)}] PROGMEM = {{\n"
-        + (",\n".join(ins) or "{{0, 0, 0}, 0, 0}")
+        + (",\n".join(ins) or "{{0, 0, 0}, 0, 0, 0}")
         + "};",
     ]
     return "\n".join(lines) + "\n"

@@ -359,6 +359,7 @@ def readme(
         "names the part */ }",
         "/* every PWM period, in the ADC-complete interrupt: */",
         "in.adc[0] = ia_code; in.adc[1] = ib_code; in.adc[2] = ic_code;  /* raw codes */",
+        "in.adc_vdc = vdc_code;  /* the DC-link ADC code (the cfg's vdc_gain divider) */",
         "in.w_ref = w_ref_bapt;  in.vh_cmd = 0;",
         f"fw_ctrl_step(&st, &{CFG_NAME}, {actor_arg}, &in, &out);",
         "/* out.duty[0..2]: Q15 duties (32768 = 100 %) for the next period */",

@@ -261,7 +261,7 @@ class CController:
             status[k] = int(init(ps, pc, self._ap))
         return status
 
-    def tick(self, adc, w_ref, cmd, duty) -> None:
+    def tick(self, adc, adc_vdc, w_ref, cmd, duty) -> None:
         """fw_ctrl_step of every motor (see sim/loop.py Controller.tick), each timed. adc and
         duty must be C-contiguous int32 / float64 (n, 3) arrays (the loop reuses its buffers:
         their cffi pointers are made once)."""
@@ -270,9 +270,9 @@ class CController:
         padc, pduty = self._bufs[2], self._bufs[3]
         slow = self._slow_count.tolist()
         tick, ap, ns = self.mod.lib.fw_sil_tick, self._ap, self._ns
-        wl, dl = w_ref.tolist(), cmd.tolist()
+        wl, dl, vl = w_ref.tolist(), cmd.tolist(), adc_vdc.tolist()
         for k, (ps, pc, pin, pout) in enumerate(self._ptrs):
-            ns.append(tick(ps, pc, ap, pin, pout, padc + 3 * k, wl[k], dl[k], pduty + 3 * k))
+            ns.append(tick(ps, pc, ap, pin, pout, padc + 3 * k, vl[k], wl[k], dl[k], pduty + 3 * k))
         self._slow_before.append(slow)
         if self.model is not None and 0 in slow:
             self._time_actor([k for k, c in enumerate(slow) if c == 0])

@@ -219,9 +219,9 @@ class Lockstep:
                     self._note(Mismatch(-1, *d))
         return st
 
-    def tick(self, adc, w_ref, cmd, duty) -> None:
+    def tick(self, adc, adc_vdc, w_ref, cmd, duty) -> None:
         """The primary's tick; its inputs, state and output kept for the comparison."""
-        self.primary.tick(adc, w_ref, cmd, duty)
+        self.primary.tick(adc, adc_vdc, w_ref, cmd, duty)
         for hist_bytes, now_bytes in self._views:
             hist_bytes[self._row] = now_bytes
         self._row += 1

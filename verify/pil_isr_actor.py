@@ -65,8 +65,9 @@ def worst_case_inputs(
     cfg: np.ndarray, n_ticks: int, seed: int, v_lim_factor: float = 1.2
 ) -> tuple[np.ndarray, np.ndarray]:
     """(cfg with v_lim raised to v_lim_factor · v_dc/√3, n_ticks inputs): ADC codes uniform in
-    0..65535 per phase, w_ref switching between ±cfg.obs.w_max every 37 ticks, vh_cmd uniform
-    over ±2 V (Q10)."""
+    0..65535 per phase, the DC-link code uniform over the codes of cfg vdc_min..vdc_max (the
+    measurement's whole range, no VDC_LOW trip), w_ref switching between ±cfg.obs.w_max every
+    37 ticks, vh_cmd uniform over ±2 V (Q10)."""
     if n_ticks < 1 or not v_lim_factor > 0:
         raise ParameterError("worst_case_inputs: need n_ticks >= 1 and v_lim_factor > 0")
     rng = np.random.default_rng(seed)
@@ -77,6 +78,9 @@ def worst_case_inputs(
     w_max = int(cfg["obs"]["w_max"][0])
     ins["w_ref"] = np.where((np.arange(n_ticks) // 37) % 2 == 0, w_max, -w_max)
     ins["vh_cmd"] = rng.integers(-2048, 2049, n_ticks)
+    gain = int(cfg["vdc_gain"][0]) or 1  # Q10 V per code, Q16
+    lo, hi = (-(-int(cfg[k][0]) * 2**16 // gain) for k in ("vdc_min", "vdc_max"))
+    ins["adc_vdc"] = rng.integers(lo, max(hi, lo + 1), n_ticks)
     return cfg, ins
 
 

@@ -22,8 +22,14 @@
  * losses detected. The fault supervisor (fw_fault.h) trips to FW_CTRL_FAULT, the latched safe
  * state (the zero voltage vector); out->fault carries its code; fw_ctrl_restart is the restart.
  *
+ * DC-link measurement (cfg vdc_on 1): in->adc_vdc is low-passed every tick
+ * (fw_ctrl_vdc_sample); the slow task turns it into k_vdc = V_nom / V_meas and r_vdc = V_meas /
+ * V_nom (fw_ctrl_vdc_update, two divisions per slow task; FW_FAULT_VDC_LOW below vdc_min when
+ * the supervisor is on); per tick the command into the modulator is scaled by k_vdc, v_lim and
+ * the EMF observer's dead-time voltage by r_vdc. vdc_on 0: both factors stay 2^16 (exact).
+ *
  * Preconditions of fw_ctrl_step (what keeps every int64 intermediate exact): the cfg passed
- * fw_ctrl_init; adc codes in 0..65535.
+ * fw_ctrl_init; adc and adc_vdc codes in 0..65535.
  */
 #ifndef FW_CTRL_H
 #define FW_CTRL_H
@@ -58,6 +64,7 @@
 #define FW_CTRL_K_W_EMF_MAX   4096  /* largest k_w_emf (16x, Q8) */
 #define FW_CTRL_SINE          0     /* injection: V_h sin(carrier phase) on d (the paper's) */
 #define FW_CTRL_SQUARE        1     /* injection: +-V_h on alternate ticks (fw_sqdemod.h) */
+#define FW_CTRL_VDC_ONE       65536 /* k_vdc, r_vdc of the nominal link (Q16) */
 
 typedef struct {
     fw_pi_cfg_t id_pi;        /* d current PI: Q10 A in, Q10 V out */
@@ -97,6 +104,11 @@ typedef struct {
     fw_fault_cfg_t fault;     /* fault supervisor */
     int32_t k_w_emf;          /* speed-error gain at blend ONE (EMF), Q8 (256: 1) */
     int32_t k_w_db;           /* |speed error| below which that gain stays 1, BAPT (>= 0) */
+    int32_t vdc_on;           /* 1: duties, v_lim and v_dt follow the measured V_dc; 0: nominal */
+    int32_t vdc_gain;         /* Q10 V per V_dc ADC code, Q16 (code * gain: Q26 V; > 0 if on) */
+    int32_t vdc_shift;        /* per-tick low-pass of V_dc: 2^-shift (1..15; 3: 0.8 ms) */
+    int32_t vdc_min;          /* V_meas below trips VDC_LOW (supervisor on), Q10 V; clamp */
+    int32_t vdc_max;          /* upper clamp of V_meas, Q10 V (svpwm.v_dc..2 svpwm.v_dc) */
 } fw_ctrl_cfg_t;
 
 /* A state the lock-loss detector's FW_LOCK_ROLLBACK restarts from (ctrl.snap_t). */
@@ -160,14 +172,18 @@ typedef struct {
     fw_ctrl_snap_t snap_ok;  /* the state at the start of the last block that passed every check */
     fw_sqdemod_state_t sq;
     fw_fault_state_t fault;
+    int64_t vdc_lp; /* V_dc low-passed, Q26 V (vdc_on; else V_nom 2^16) */
+    int32_t k_vdc;  /* V_nom / V_meas, Q16 (the command's scale before the modulator) */
+    int32_t r_vdc;  /* V_meas / V_nom, Q16 (the scale of v_lim and of the EMF v_dt) */
 } fw_ctrl_state_t;
 
 typedef struct {
-    int32_t adc[3]; /* phase-current ADC codes a, b, c */
-    int32_t w_ref;  /* electrical speed reference, BAPT */
-    int32_t vh_cmd; /* external amplitude command (policy FW_VH_EXTERNAL), Q10 V: dV_h per slow
-                       task, or the target minus cfg.vh.cmd_center or minus the schedule's
-                       target (fw_vh_law.h) */
+    int32_t adc[3];  /* phase-current ADC codes a, b, c */
+    int32_t w_ref;   /* electrical speed reference, BAPT */
+    int32_t vh_cmd;  /* external amplitude command (policy FW_VH_EXTERNAL), Q10 V: dV_h per slow
+                        task, or the target minus cfg.vh.cmd_center or minus the schedule's
+                        target (fw_vh_law.h) */
+    int32_t adc_vdc; /* DC-link voltage ADC code (0..65535; read when cfg vdc_on) */
 } fw_ctrl_in_t;
 
 typedef struct {
@@ -207,6 +223,15 @@ int64_t fw_ctrl_speed_error(const fw_ctrl_state_t *s, const fw_ctrl_cfg_t *c, in
  * low-passed per slow task, tl_lp += (T_L_hat 2^16 - tl_lp) 2^-tl_ff_shift (Q26 N·m), times
  * k_tl_iq (1 / K_t, Q16; 0 when the feed-forward is off). */
 int64_t fw_ctrl_tl_feedforward(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t *restrict c);
+
+/** One tick of the DC-link low-pass (ctrl.vdc_sample): vdc_lp += (code vdc_gain - vdc_lp)
+ * 2^-vdc_shift (Q26 V; code the ADC code, 0..65535). */
+void fw_ctrl_vdc_sample(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t *restrict c, int32_t code);
+
+/** The slow task's DC-link step (ctrl.vdc_update): V_meas below vdc_min trips
+ * FW_FAULT_VDC_LOW when the supervisor is on; clamped to [vdc_min, vdc_max] it gives k_vdc =
+ * V_nom 2^16 / V_meas and r_vdc = V_meas 2^16 / V_nom (truncating divisions, Q16). */
+void fw_ctrl_vdc_update(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t *restrict c);
 
 /** The 1 ms task: observation, speed PI -> i_q*, amplitude law, demodulator 1/V_h, handover
  * weight, lock-loss detector. */

@@ -51,8 +51,11 @@ typedef struct {
 /** Zero the state; FW_ERR_EMF if a gain or limit is out of range, else FW_OK. */
 fw_status_t fw_emf_init(fw_emf_state_t *s, const fw_emf_cfg_t *c);
 
-/** Advance over the last period with the currents measured now (Q10 A). */
-void fw_emf_step(fw_emf_state_t *s, const fw_emf_cfg_t *c, int64_t i_al, int64_t i_be);
+/** Advance over the last period with the currents measured now (Q10 A); v_dt the dead-time
+ * voltage of the link now (Q10 V, 0..2^24: c->v_dt at the nominal link, fw_ctrl_step scales
+ * it by the measured V_dc). */
+void fw_emf_step(fw_emf_state_t *s, const fw_emf_cfg_t *c, int64_t i_al, int64_t i_be,
+                 int64_t v_dt);
 
 /** The correction gain (gamma/2) T_s (Q16) at the PLL speed w (BAPT) and p = eta x i (any
  * positive scale; its sign is the torque's): k_g, motoring (p w > 0) at most |w| k_gw >> 16

@@ -3,6 +3,7 @@
  * sim/fw_ref/fault.py (the specification; read its module docstring for the trips OVERSPEED,
  * LOCK_UNRECOVERED, DISAGREE, WRONG_WAY, the choice of the safe state and the restart). Run once
  * per slow task by fw_ctrl_slow_step outside DETECT; s->code is the outputs' fault code.
+ * FW_FAULT_VDC_LOW is latched by the controller itself (fw_ctrl_vdc_update, fw_fault_latch).
  */
 #ifndef FW_FAULT_H
 #define FW_FAULT_H
@@ -17,6 +18,7 @@
 #define FW_FAULT_LOCK_UNRECOVERED 2 /* n_lock lock-loss actions, each within lock_gap */
 #define FW_FAULT_DISAGREE         3 /* HFI and EMF angles apart by more than dis_trip */
 #define FW_FAULT_WRONG_WAY        4 /* w_hat beyond w_wrong against the sign of w_ref */
+#define FW_FAULT_VDC_LOW          5 /* the measured DC-link voltage below cfg vdc_min */
 
 typedef struct {
     int32_t enabled;  /* 1: supervise; 0: never trip */
@@ -52,6 +54,9 @@ fw_status_t fw_fault_init(fw_fault_state_t *s, const fw_fault_cfg_t *c);
  * s->code when not FW_FAULT_NONE. */
 int32_t fw_fault_step(fw_fault_state_t *s, const fw_fault_cfg_t *c, int64_t w_hat, int64_t w_ref,
                       int32_t events, int64_t e_hfi, int64_t e_emf, int64_t weight);
+
+/** Latch the trip code (not FW_FAULT_NONE) and restart the count at rest. */
+void fw_fault_latch(fw_fault_state_t *s, int32_t code);
 
 /** One slow task in the safe state: counts it at rest when |(i_al, i_be)| (Q10 A) < i_rest. */
 void fw_fault_rest(fw_fault_state_t *s, const fw_fault_cfg_t *c, int32_t i_al, int32_t i_be);

@@ -30,6 +30,8 @@ extern const fw_ctrl_cfg_t ctrl_cfg;
 /* ---- PLACEHOLDER: board functions the user implements -------------------------------- */
 /** Read the three injected ADC results (phase currents a, b, c; raw codes). */
 void hal_adc_read_phase_currents(uint16_t code[3]);
+/** The DC-link voltage ADC code of this PWM period (the divider of cfg vdc_gain). */
+uint16_t hal_adc_read_vdc(void);
 /** Clear the ADC end-of-injected-conversion flag. */
 void hal_adc_clear_irq_flag(void);
 /** Write the three duties (Q15, 32768 = 100 %) as compare values, e.g.
@@ -80,6 +82,7 @@ void ADC_IRQHandler(void)
     app_drive.in.adc[0] = code[0];
     app_drive.in.adc[1] = code[1];
     app_drive.in.adc[2] = code[2];
+    app_drive.in.adc_vdc = hal_adc_read_vdc();
     app_drive.in.w_ref = app_speed_reference_bapt();
     fw_ctrl_step(&app_drive.state, &ctrl_cfg, APP_ACTOR, &app_drive.in, &app_drive.out);
     hal_pwm_write_duties(app_drive.out.duty);

@@ -28,6 +28,20 @@ static fw_status_t fw_ctrl_first(fw_status_t st, fw_status_t next)
     return (st != FW_OK) ? st : next;
 }
 
+/** 1 if the DC-link measurement's cfg is valid (ctrl.vdc_cfg_ok): vdc_on 0, or 1 with
+ * vdc_gain > 0, vdc_shift 1..15, v_dc / 4 <= vdc_min <= v_dc <= vdc_max <= 2 v_dc. */
+static int32_t fw_ctrl_vdc_cfg_ok(const fw_ctrl_cfg_t *c)
+{
+    int64_t v_nom = c->svpwm.v_dc;
+    int32_t ok;
+    if (c->vdc_on == 0) {
+        return 1;
+    }
+    ok = c->vdc_on == 1 && c->vdc_gain > 0 && c->vdc_shift >= 1 && c->vdc_shift <= 15;
+    ok = ok && 4 * (int64_t)c->vdc_min >= v_nom && c->vdc_min <= v_nom;
+    return ok && c->vdc_max >= v_nom && (int64_t)c->vdc_max <= 2 * v_nom;
+}
+
 int32_t fw_ctrl_actor_ok(const fw_mlp_model_t *actor)
 {
     if (fw_mlp_validate(actor, (uint32_t)(2 * FW_CTRL_MLP_MAX_WIDTH)) != FW_OK) {
@@ -62,6 +76,7 @@ fw_status_t fw_ctrl_init(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t *restr
     bad = bad || c->k_w_emf < 256 || c->k_w_emf > FW_CTRL_K_W_EMF_MAX || c->k_w_db < 0;
     bad = bad || c->svpwm.v_dc <= 0 || c->svpwm.k_duty <= 0;
     bad = bad || c->startup_on < 0 || c->startup_on > 1 || c->k_tl_hold < 0 || c->n_hold < 0;
+    bad = bad || fw_ctrl_vdc_cfg_ok(c) == 0;
     st = fw_ctrl_first(st, bad ? FW_ERR_CTRL : FW_OK);
     if (c->vh.policy == FW_VH_ACTOR && fw_ctrl_actor_ok(actor) == 0) {
         st = fw_ctrl_first(st, FW_ERR_ACTOR);
@@ -117,6 +132,9 @@ fw_status_t fw_ctrl_init(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t *restr
     s->settle = 0;
     fw_ctrl_snap_clear(&s->snap_new);
     fw_ctrl_snap_clear(&s->snap_ok);
+    s->vdc_lp = (int64_t)c->svpwm.v_dc * 65536;
+    s->k_vdc = FW_CTRL_VDC_ONE;
+    s->r_vdc = FW_CTRL_VDC_ONE;
     return st;
 }
 
@@ -276,6 +294,26 @@ static void fw_ctrl_trip(fw_ctrl_state_t *s)
     s->vh_app = 0;
 }
 
+void fw_ctrl_vdc_sample(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t *restrict c, int32_t code)
+{
+    int64_t x = (int64_t)code * c->vdc_gain;                                           /* Q26 V */
+    s->vdc_lp = s->vdc_lp + fw_rshift_round_31(x - s->vdc_lp, (uint32_t)c->vdc_shift); /* 1..15 */
+}
+
+void fw_ctrl_vdc_update(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t *restrict c)
+{
+    int64_t v = fw_rshift_round(s->vdc_lp, 16); /* Q10 V */
+    int64_t v_nom = c->svpwm.v_dc;
+    if (v < c->vdc_min && c->fault.enabled != 0 && s->mode != FW_CTRL_FAULT) {
+        fw_fault_latch(&s->fault, FW_FAULT_VDC_LOW);
+        fw_ctrl_trip(s);
+    }
+    v = v > c->vdc_min ? v : c->vdc_min;
+    v = v < c->vdc_max ? v : c->vdc_max;
+    s->k_vdc = (int32_t)((v_nom * 65536) / v); /* <= 4 2^16 (fw_ctrl_vdc_cfg_ok) */
+    s->r_vdc = (int32_t)((v * 65536) / v_nom); /* <= 2 2^16 */
+}
+
 /** The lock-loss detector of the slow task and its action (ctrl._supervise). */
 static void fw_ctrl_supervise(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t *restrict c,
                               int64_t acc_e, int64_t acc_vq, int64_t w_avg, int64_t iq_avg)
@@ -377,6 +415,9 @@ void fw_ctrl_slow_step(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t *restric
             }
         }
     }
+    if (c->vdc_on != 0) {
+        fw_ctrl_vdc_update(s, c);
+    }
 }
 
 int32_t fw_ctrl_restart(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t *restrict c,
@@ -413,6 +454,16 @@ static void fw_ctrl_fault_tick(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t 
     fw_ctrl_zero_vector(s, c, out);
 }
 
+/** The duties that apply the commanded (v_al, v_be) (Q10 V) on the measured link
+ * (ctrl._modulate): the command scaled by k_vdc into the modulator, which assumes V_nom. */
+static void fw_ctrl_modulate(const fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t *restrict c,
+                             int32_t v_al, int32_t v_be, fw_ctrl_out_t *restrict out)
+{
+    int32_t a = fw_sat32(fw_rshift_round((int64_t)v_al * s->k_vdc, 16));
+    int32_t b = fw_sat32(fw_rshift_round((int64_t)v_be * s->k_vdc, 16));
+    fw_svpwm_step(&c->svpwm, a, b, out->duty);
+}
+
 /** A DETECT tick (ctrl._detect_tick): the start-up pulse straight to the modulator, the
  * observer held; when the sequence completes, the estimate takes its angle, mode HFI. */
 static void fw_ctrl_detect_tick(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t *restrict c,
@@ -427,7 +478,7 @@ static void fw_ctrl_detect_tick(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t
     s->v_q = v_q;
     s->v_alpha = s->su.v[0];
     s->v_beta = s->su.v[1];
-    fw_svpwm_step(&c->svpwm, s->su.v[0], s->su.v[1], out->duty);
+    fw_ctrl_modulate(s, c, s->su.v[0], s->su.v[1], out);
     if (use_emf != 0) {
         fw_emf_command(&s->emf, s->su.v[0], s->su.v[1]);
     }
@@ -503,13 +554,16 @@ void fw_ctrl_step(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t *restrict c,
     s->i_q_lf = (int32_t)i_q_lf;
     s->i_qh = i_qh;
     s->te_hat = te;
-    out->fault = (uint16_t)s->fault.code; /* 0..3 */
+    if (c->vdc_on != 0) {
+        fw_ctrl_vdc_sample(s, c, in->adc_vdc);
+    }
+    out->fault = (uint16_t)s->fault.code; /* 0..5 */
     if (s->mode == FW_CTRL_FAULT) {
         fw_ctrl_fault_tick(s, c, out);
         return;
     }
     if (use_emf != 0) {
-        fw_emf_step(&s->emf, &c->emf, al, be);
+        fw_emf_step(&s->emf, &c->emf, al, be, fw_rshift_round((int64_t)c->emf.v_dt * s->r_vdc, 16));
     }
 
     if (s->slow_count == 0) {
@@ -566,7 +620,7 @@ void fw_ctrl_step(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t *restrict c,
     /* voltage limit: a circle of radius v_lim - V_h for (v_d*, v_q*) so the carrier always
      * fits; each PI limited to what its axis may use after its decoupling term; a vector
      * outside the circle is scaled back, keeping its angle */
-    vmax = (int64_t)c->v_lim - s->vh_app;
+    vmax = fw_rshift_round((int64_t)c->v_lim * s->r_vdc, 16) - s->vh_app; /* the real link's */
     vmax = vmax > 1 ? vmax : 1;
     pd = fw_pi_step_lim(&s->id_pi, &c->id_pi, (int64_t)s->id_ref - i_d_lf, -vmax - ff_d,
                         vmax - ff_d);
@@ -597,7 +651,7 @@ void fw_ctrl_step(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t *restrict c,
     fw_transforms_inv_park(v_d, v_q, theta + (uint32_t)adv, &v_al, &v_be);
     s->v_alpha = v_al;
     s->v_beta = v_be;
-    fw_svpwm_step(&c->svpwm, v_al, v_be, out->duty);
+    fw_ctrl_modulate(s, c, v_al, v_be, out);
     if (use_emf != 0) {
         fw_emf_command(&s->emf, v_al, v_be);
         if (s->blend == 0) {

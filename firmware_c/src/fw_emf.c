@@ -42,11 +42,11 @@ static void fw_emf_angle(fw_emf_state_t *s, const fw_emf_cfg_t *c, int64_t i_al,
     s->theta = fw_cordic_atan2(s->eta_be, s->eta_al);
 }
 
-/** The voltage a leg loses to the dead time at phase current i (Q10 A), Q10 V. */
-static int64_t fw_emf_dead_time(const fw_emf_cfg_t *c, int64_t i)
+/** The voltage a leg loses to the dead time v_dt (Q10 V) at phase current i (Q10 A), Q10 V. */
+static int64_t fw_emf_dead_time(const fw_emf_cfg_t *c, int64_t v_dt, int64_t i)
 {
     int64_t x = fw_clamp(fw_rshift_round(i * c->k_idead, 16), (int64_t)1 << 15);
-    return -fw_rshift_round((int64_t)c->v_dt * x, 15);
+    return -fw_rshift_round(v_dt * x, 15);
 }
 
 int64_t fw_emf_gain(const fw_emf_cfg_t *c, int64_t w, int64_t p)
@@ -59,7 +59,7 @@ int64_t fw_emf_gain(const fw_emf_cfg_t *c, int64_t w, int64_t p)
     return c->k_g;
 }
 
-void fw_emf_step(fw_emf_state_t *s, const fw_emf_cfg_t *c, int64_t i_al, int64_t i_be)
+void fw_emf_step(fw_emf_state_t *s, const fw_emf_cfg_t *c, int64_t i_al, int64_t i_be, int64_t v_dt)
 {
     int32_t d = c->delay;
     int64_t i_b = fw_rshift_round((int64_t)s->i_be * FW_K_SQRT3_2, 15) - ((int64_t)s->i_al >> 1);
@@ -80,8 +80,8 @@ void fw_emf_step(fw_emf_state_t *s, const fw_emf_cfg_t *c, int64_t i_al, int64_t
     int64_t g;
     int64_t lim = c->x_max;
     int64_t e;
-    fw_transforms_clarke(fw_emf_dead_time(c, s->i_al), fw_emf_dead_time(c, i_b),
-                         fw_emf_dead_time(c, i_c), &dt_al, &dt_be);
+    fw_transforms_clarke(fw_emf_dead_time(c, v_dt, s->i_al), fw_emf_dead_time(c, v_dt, i_b),
+                         fw_emf_dead_time(c, v_dt, i_c), &dt_al, &dt_be);
     v_al = (int64_t)s->v_al[d] + dt_al;
     v_be = (int64_t)s->v_be[d] + dt_be;
     r_al = fw_rshift_round((i_al + s->i_al) * c->k_r, 17);

@@ -64,10 +64,15 @@ int32_t fw_fault_step(fw_fault_state_t *s, const fw_fault_cfg_t *c, int64_t w_ha
         code = FW_FAULT_WRONG_WAY;
     }
     if (code != FW_FAULT_NONE) {
-        s->code = code;
-        s->n_rest = 0;
+        fw_fault_latch(s, code);
     }
     return code;
+}
+
+void fw_fault_latch(fw_fault_state_t *s, int32_t code)
+{
+    s->code = code;
+    s->n_rest = 0;
 }
 
 void fw_fault_rest(fw_fault_state_t *s, const fw_fault_cfg_t *c, int32_t i_al, int32_t i_be)

@@ -22,14 +22,15 @@ int64_t fw_sil_ctrl_step_timed(fw_ctrl_state_t *s, const fw_ctrl_cfg_t *c,
 }
 
 int64_t fw_sil_tick(fw_ctrl_state_t *s, const fw_ctrl_cfg_t *c, const fw_mlp_model_t *actor,
-                    fw_ctrl_in_t *in, fw_ctrl_out_t *out, const int32_t *adc, int32_t w_ref,
-                    int32_t vh_cmd, double *duty_f)
+                    fw_ctrl_in_t *in, fw_ctrl_out_t *out, const int32_t *adc, int32_t adc_vdc,
+                    int32_t w_ref, int32_t vh_cmd, double *duty_f)
 {
     int64_t ns;
     int j;
     for (j = 0; j < 3; j++) {
         in->adc[j] = adc[j];
     }
+    in->adc_vdc = adc_vdc;
     in->w_ref = w_ref;
     in->vh_cmd = vh_cmd;
     ns = fw_sil_ctrl_step_timed(s, c, actor, in, out);

@@ -20,12 +20,12 @@ int64_t fw_sil_ctrl_step_timed(fw_ctrl_state_t *s, const fw_ctrl_cfg_t *c,
                                const fw_mlp_model_t *actor, const fw_ctrl_in_t *in,
                                fw_ctrl_out_t *out);
 
-/** One SIL tick of one motor: in->adc = adc[0..2], in->w_ref, in->vh_cmd set, then
+/** One SIL tick of one motor: in->adc = adc[0..2], in->adc_vdc, in->w_ref, in->vh_cmd set, then
  * fw_ctrl_step timed as above (its duration in ns is returned), then duty_f[0..2] =
  * out->duty / 32768 (the plant's duty in [0, 1]). */
 int64_t fw_sil_tick(fw_ctrl_state_t *s, const fw_ctrl_cfg_t *c, const fw_mlp_model_t *actor,
-                    fw_ctrl_in_t *in, fw_ctrl_out_t *out, const int32_t *adc, int32_t w_ref,
-                    int32_t vh_cmd, double *duty_f);
+                    fw_ctrl_in_t *in, fw_ctrl_out_t *out, const int32_t *adc, int32_t adc_vdc,
+                    int32_t w_ref, int32_t vh_cmd, double *duty_f);
 
 /** fw_mlp_step(actor, obs, scratch, out); returns its duration in ns. */
 int64_t fw_sil_actor_timed(const fw_mlp_model_t *actor, const int16_t *obs, int16_t *scratch,

@@ -55,6 +55,20 @@ that passed every check, the angle carried forward at that speed; ``_snapshot`` 
 contradicted the HF axis; the estimate is kept); ``lock.events`` counts them. Each
 re-alignment drops the snapshots (they hold the old frame).
 
+DC-link measurement (cfg vdc_on 1, CtrlPars.vdc_sensor): the input adc_vdc (the link's ADC
+code) times vdc_gain is low-passed every tick (``vdc_sample``: vdc_lp, a first-order IIR of gain
+2^-vdc_shift, time constant about 2^vdc_shift ticks: 0.8 ms at shift 3); the slow task turns it
+into V_meas and the factors k_vdc = V_nom / V_meas and r_vdc = V_meas / V_nom (Q16, V_nom the
+modulator's cfg svpwm.v_dc; two integer divisions per slow task: ``vdc_update``). Per tick the
+commanded alpha, beta voltage is scaled by k_vdc just before the modulator (its duties assume
+V_nom: the scaled command applies the commanded volts on the real link), the current loop's
+voltage limit v_lim by r_vdc (the real limit; the carrier's room is taken from it) and the EMF
+observer's dead-time voltage by r_vdc; the EMF observer keeps being fed the commanded voltage,
+which now is what the link applies. V_meas below vdc_min (a broken sensor, a collapsed link)
+trips VDC_LOW when the supervisor is on (in any mode; fault.latch); V_meas is clamped to
+[vdc_min, vdc_max] either way. vdc_on 0: k_vdc = r_vdc = 2^16 for ever, every output
+bit-identical to a controller without the measurement (x 2^16 >> 16 is exact).
+
 Fault reaction (``fault``, when enabled): the slow task outside DETECT runs the supervisor
 (fault.py: OVERSPEED, LOCK_UNRECOVERED, DISAGREE, WRONG_WAY); a trip latches mode FAULT, the
 safe state: the zero voltage vector (all duties 50 %) every tick, no current control, no
@@ -113,6 +127,7 @@ SQUARE = 1  # injection: ±V_h on alternate ticks (sqdemod.py)
 INJECTION_NAMES = {"sine": SINE, "square": SQUARE}
 K_W_EMF_MAX = 4096  # largest k_w_emf (16x, Q8): err * gain stays far inside int64
 SETTLE_TICKS = 30  # ticks after a re-alignment without e_HFI (3 ms: the band-pass rings ~1 ms)
+VDC_ONE = 1 << 16  # k_vdc, r_vdc of the nominal link (Q16)
 
 snap_t = np.dtype(
     [
@@ -166,6 +181,12 @@ ctrl_cfg_t = np.dtype(
         ("fault", fault.fault_cfg_t),  # fault supervisor
         ("k_w_emf", np.int32),  # speed-error gain at blend ONE (EMF), Q8 (256: 1; speed_error)
         ("k_w_db", np.int32),  # |speed error| below which that gain stays 1, BAPT (>= 0)
+        ("vdc_on", np.int32),  # 1: the duties, v_lim and v_dt follow the measured V_dc; 0: nominal
+        ("vdc_gain", np.int32),  # Q10 V per V_dc ADC code, Q16 (code * gain: Q26 V; > 0 if on)
+        ("vdc_shift", np.int32),  # per-tick low-pass of V_dc: 2^-shift (1..15; 3: 0.8 ms)
+        ("vdc_min", np.int32),  # V_meas below this trips VDC_LOW (supervisor on), Q10 V; V_meas
+        # is clamped to [vdc_min, vdc_max]; svpwm.v_dc / 4 <= vdc_min <= svpwm.v_dc
+        ("vdc_max", np.int32),  # upper clamp of V_meas, Q10 V (svpwm.v_dc..2 svpwm.v_dc)
     ],
     align=True,
 )
@@ -222,6 +243,9 @@ ctrl_state_t = np.dtype(
         ("snap_ok", snap_t),  # the state at the start of the last block that passed every check
         ("sq", sqdemod.sqdemod_state_t),
         ("fault", fault.fault_state_t),
+        ("vdc_lp", np.int64),  # V_dc low-passed, Q26 V (vdc_on; else V_nom 2^16)
+        ("k_vdc", np.int32),  # V_nom / V_meas, Q16 (the command's scale before the modulator)
+        ("r_vdc", np.int32),  # V_meas / V_nom, Q16 (the scale of v_lim and of the EMF v_dt)
     ],
     align=True,
 )
@@ -233,6 +257,7 @@ ctrl_in_t = np.dtype(
         ("vh_cmd", np.int32),  # external amplitude command (policy EXTERNAL), Q10 V: dV_h per
         # slow task, or the target minus cfg.vh.cmd_center or minus the schedule's target
         # (vh_law.command_dvh)
+        ("adc_vdc", np.int32),  # DC-link voltage ADC code (0..65535; read when cfg vdc_on)
     ],
     align=True,
 )
@@ -292,6 +317,7 @@ def init(s, c, actor) -> np.int64:
     bad = bad or c.k_w_emf < 256 or c.k_w_emf > K_W_EMF_MAX or c.k_w_db < 0
     bad = bad or c.svpwm.v_dc <= 0 or c.svpwm.k_duty <= 0
     bad = bad or c.startup_on < 0 or c.startup_on > 1 or c.k_tl_hold < 0 or c.n_hold < 0
+    bad = bad or not vdc_cfg_ok(c)
     st = _first(st, status.ERR_CTRL if bad else status.OK)
     if c.vh.policy == vh_law.ACTOR and not actor_ok(actor):
         st = _first(st, status.ERR_ACTOR)
@@ -343,7 +369,47 @@ def init(s, c, actor) -> np.int64:
     s.settle = 0
     _snap_clear(s.snap_new)
     _snap_clear(s.snap_ok)
+    s.vdc_lp = np.int64(c.svpwm.v_dc) << np.int64(16)
+    s.k_vdc = VDC_ONE
+    s.r_vdc = VDC_ONE
     return st
+
+
+@_jit
+def vdc_cfg_ok(c) -> bool:
+    """The DC-link measurement's cfg (vdc_on 0 or 1; when 1: vdc_gain > 0, vdc_shift 1..15,
+    svpwm.v_dc / 4 <= vdc_min <= svpwm.v_dc <= vdc_max <= 2 svpwm.v_dc: k_vdc <= 4, r_vdc <= 2
+    in Q16)."""
+    if c.vdc_on == 0:
+        return True
+    v_nom = np.int64(c.svpwm.v_dc)
+    ok = c.vdc_on == 1 and c.vdc_gain > 0 and 1 <= c.vdc_shift <= 15
+    ok = ok and 4 * np.int64(c.vdc_min) >= v_nom and c.vdc_min <= v_nom
+    return ok and c.vdc_max >= v_nom and np.int64(c.vdc_max) <= 2 * v_nom
+
+
+@_jit
+def vdc_sample(s, c, code) -> None:
+    """One tick of the DC-link low-pass: vdc_lp += (code vdc_gain - vdc_lp) 2^-vdc_shift (Q26
+    V; code the ADC code, 0..65535)."""
+    x = np.int64(code) * np.int64(c.vdc_gain)
+    s.vdc_lp = s.vdc_lp + rshift_round(x - s.vdc_lp, c.vdc_shift)
+
+
+@_jit
+def vdc_update(s, c) -> None:
+    """The slow task's DC-link step (vdc_on): V_meas = vdc_lp in Q10 V; below vdc_min it trips
+    VDC_LOW when the supervisor is on (and no fault is latched yet); clamped to [vdc_min,
+    vdc_max], it gives k_vdc = V_nom 2^16 / V_meas and r_vdc = V_meas 2^16 / V_nom (truncating
+    divisions, Q16)."""
+    v = rshift_round(s.vdc_lp, 16)
+    if v < c.vdc_min and c.fault.enabled != 0 and s.mode != FAULT:
+        fault.latch(s.fault, fault.VDC_LOW)
+        _trip(s)
+    v = min(max(v, np.int64(c.vdc_min)), np.int64(c.vdc_max))
+    v_nom = np.int64(c.svpwm.v_dc)
+    s.k_vdc = (v_nom << np.int64(16)) // v
+    s.r_vdc = (v << np.int64(16)) // v_nom
 
 
 @_jit
@@ -446,6 +512,8 @@ def slow_step(s, c, actor, w_ref, vh_cmd) -> None:
             )
             if code != fault.NONE:
                 _trip(s)
+    if c.vdc_on != 0:
+        vdc_update(s, c)
 
 
 @_jit
@@ -685,13 +753,15 @@ def step(s, c, actor, inp, out) -> None:
     s.i_q_lf = i_q_lf
     s.i_qh = i_qh
     s.te_hat = te
+    if c.vdc_on != 0:
+        vdc_sample(s, c, inp.adc_vdc)
     out.fault = s.fault.code
     if s.mode == FAULT:
         _fault_tick(s, c, out)
         return
     use_emf = emf_used(c)
     if use_emf:
-        emf.step(s.emf, c.emf, al, be)
+        emf.step(s.emf, c.emf, al, be, rshift_round(np.int64(c.emf.v_dt) * s.r_vdc, 16))
 
     if s.slow_count == 0:
         slow_step(s, c, actor, inp.w_ref, inp.vh_cmd)
@@ -738,7 +808,8 @@ def step(s, c, actor, inp, out) -> None:
     # voltage limit: a circle of radius v_lim - V_h for (v_d*, v_q*), so the carrier always
     # fits; each PI is limited to what its axis may use after its decoupling term (anti-windup)
     # and a vector outside the circle is scaled back, keeping its angle
-    vmax = max(np.int64(c.v_lim) - np.int64(s.vh_app), np.int64(1))
+    v_lim = rshift_round(np.int64(c.v_lim) * np.int64(s.r_vdc), 16)  # the real link's limit
+    vmax = max(v_lim - np.int64(s.vh_app), np.int64(1))
     pd = pi.step_lim(s.id_pi, c.id_pi, np.int64(s.id_ref) - i_d_lf, -vmax - ff_d, vmax - ff_d)
     pq = pi.step_lim(s.iq_pi, c.iq_pi, np.int64(s.iq_cmd) - i_q_lf, -vmax - ff_q, vmax - ff_q)
     v_d = clamp(pd + ff_d, vmax)
@@ -763,13 +834,23 @@ def step(s, c, actor, inp, out) -> None:
     v_al, v_be = transforms.inv_park(v_d, v_q, theta + adv)
     s.v_alpha = v_al
     s.v_beta = v_be
-    svpwm.step(c.svpwm, v_al, v_be, out.duty)
+    _modulate(s, c, v_al, v_be, out)
     if use_emf:
         emf.command(s.emf, v_al, v_be)
         if s.blend == 0:
             emf.pin(s.emf, c.emf, al, be, theta, w)
 
     observer.step(s.obs, c.obs, e, te)
+
+
+@_jit
+def _modulate(s, c, v_al, v_be, out) -> None:
+    """The duties that apply the commanded (v_al, v_be) (Q10 V) on the measured link: the
+    command scaled by k_vdc (V_nom / V_meas) into the modulator, whose duties assume V_nom."""
+    k = np.int64(s.k_vdc)
+    a = sat32(rshift_round(np.int64(v_al) * k, 16))
+    b = sat32(rshift_round(np.int64(v_be) * k, 16))
+    svpwm.step(c.svpwm, a, b, out.duty)
 
 
 @_jit
@@ -785,7 +866,7 @@ def _detect_tick(s, c, al, be, theta, out) -> None:
     s.v_q = v_q
     s.v_alpha = v_al
     s.v_beta = v_be
-    svpwm.step(c.svpwm, v_al, v_be, out.duty)
+    _modulate(s, c, v_al, v_be, out)
     use_emf = emf_used(c)
     if use_emf:
         emf.command(s.emf, v_al, v_be)

@@ -135,10 +135,10 @@ def _angle(s, c, i_al, i_be) -> None:
 
 
 @_jit
-def _dead_time(c, i) -> np.int64:
-    """The voltage a leg loses to the dead time at phase current i (Q10 A), Q10 V."""
+def _dead_time(c, v_dt, i) -> np.int64:
+    """The voltage a leg loses to the dead time v_dt (Q10 V) at phase current i (Q10 A), Q10 V."""
     x = clamp(rshift_round(np.int64(i) * np.int64(c.k_idead), 16), np.int64(1) << np.int64(15))
-    return -rshift_round(np.int64(c.v_dt) * x, 15)
+    return -rshift_round(np.int64(v_dt) * x, 15)
 
 
 @_jit
@@ -152,12 +152,15 @@ def gain(c, w, p) -> np.int64:
 
 
 @_jit
-def step(s, c, i_al, i_be) -> None:
-    """Advance over the last period with the currents measured now (Q10 A)."""
+def step(s, c, i_al, i_be, v_dt) -> None:
+    """Advance over the last period with the currents measured now (Q10 A); v_dt the dead-time
+    voltage of the link now (Q10 V, 0..2^24: c.v_dt at the nominal link, ctrl.step scales it
+    by the measured V_dc)."""
     d = c.delay
     i_b = rshift_round(np.int64(s.i_be) * transforms.K_SQRT3_2, 15) - (np.int64(s.i_al) >> 1)
     i_c = -rshift_round(np.int64(s.i_be) * transforms.K_SQRT3_2, 15) - (np.int64(s.i_al) >> 1)
-    dt_al, dt_be = transforms.clarke(_dead_time(c, s.i_al), _dead_time(c, i_b), _dead_time(c, i_c))
+    dt_a = _dead_time(c, v_dt, s.i_al)
+    dt_al, dt_be = transforms.clarke(dt_a, _dead_time(c, v_dt, i_b), _dead_time(c, v_dt, i_c))
     v_al = np.int64(s.v_al[d]) + dt_al
     v_be = np.int64(s.v_be[d]) + dt_be
     r_al = rshift_round((np.int64(i_al) + s.i_al) * np.int64(c.k_r), 17)

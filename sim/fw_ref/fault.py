@@ -1,6 +1,8 @@
 """Fault supervisor: four trips to a latched safe state; C twin ``fw_fault.c``. Run once per
 slow task (1 ms) by the controller (ctrl.slow_step, outside DETECT: the start-up pulses hold the
-estimate).
+estimate). A fifth code, VDC_LOW, is latched by the controller itself (ctrl.vdc_update, in
+every mode, ``latch``): the measured DC-link voltage below cfg vdc_min (a broken sensor or a
+collapsed link: the modulator cannot apply the commanded voltage).
 
 Trips, each on ``n_*`` consecutive slow tasks (the first to reach its count wins, in this order):
 - OVERSPEED: the block mean |ŵ| above w_max (an absolute limit), or above |ω*| + w_excess
@@ -74,8 +76,9 @@ OVERSPEED = 1
 LOCK_UNRECOVERED = 2
 DISAGREE = 3
 WRONG_WAY = 4
+VDC_LOW = 5  # the measured DC-link voltage below the controller's vdc_min (ctrl.vdc_update)
 NAMES = {NONE: "none", OVERSPEED: "overspeed", LOCK_UNRECOVERED: "lock unrecovered"}
-NAMES |= {DISAGREE: "estimator disagreement", WRONG_WAY: "wrong way"}
+NAMES |= {DISAGREE: "estimator disagreement", WRONG_WAY: "wrong way", VDC_LOW: "dc link low"}
 ONE = 1 << 15  # handover weight of the EMF angle alone (handover.ONE)
 
 fault_cfg_t = np.dtype(
@@ -167,9 +170,15 @@ def step(s, c, w_hat, w_ref, events, e_hfi, e_emf, weight) -> np.int64:
     elif s.n_wrong >= c.n_over:
         code = WRONG_WAY
     if code != NONE:
-        s.code = code
-        s.n_rest = 0
+        latch(s, code)
     return np.int64(code)
+
+
+@_jit
+def latch(s, code) -> None:
+    """Latch the trip code (not NONE) and restart the count at rest."""
+    s.code = code
+    s.n_rest = 0
 
 
 @_jit
