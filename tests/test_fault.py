@@ -274,6 +274,7 @@ def test_lockstep_through_a_trip(mod):
     rng = np.random.default_rng(5)
     ins = np.zeros(4000, dtype=ctrl.ctrl_in_t)
     ins["adc"] = rng.integers(0, 4096, (4000, 3))
+    ins["adc_vdc"] = 1 << (SimPars().sensors.adc_bits - 1)  # the nominal link (48 V)
     res = lockstep.lockstep_inputs(mod, cfg, ins)
     assert res.mismatch is None, str(res.mismatch)
     _, _, states, outs = lockstep.golden_run(cfg, ins)

@@ -127,7 +127,7 @@ def test_vdc_low_trip_identical(mod):
     ins["adc_vdc"][1000:] = 0
     res = lockstep.lockstep_inputs(mod, _cfg("fixed"), ins)
     assert res.mismatch is None, str(res.mismatch)
-    st, _, _, outs = lockstep.golden_run(_cfg("fixed"), ins)
+    _, _, _, outs = lockstep.golden_run(_cfg("fixed"), ins)
     code = outs["fault"]
     assert np.all(code[:1000] == fault.NONE) and code[-1] == fault.VDC_LOW
     first = int(np.argmax(code == fault.VDC_LOW))

@@ -200,6 +200,7 @@ def _random_inputs(n: int, seed: int) -> np.ndarray:
     ins["adc"] = rng.integers(0, 4096, (n, 3))
     ins["adc"][n // 2 :] = np.where((np.arange(n - n // 2) % 2 == 0)[:, None], 0, 4095)
     ins["w_ref"] = rng.integers(-(1 << 20), 1 << 20, n)
+    ins["adc_vdc"] = rng.integers(1229, 3277, n)  # the DC link at 0.6..1.6 x nominal (12 bits)
     return ins
 
 

@@ -247,6 +247,7 @@ def fuzz_inputs(kind: str, n: int, seed: int, code_max: int = 4095) -> np.ndarra
     ins["adc"] = adc
     ins["w_ref"] = rng.integers(-(1 << 20), 1 << 20, n)
     ins["vh_cmd"] = rng.integers(-2000, 2000, n)
+    ins["adc_vdc"] = rng.integers(1229, 3277, n)  # the DC link at 0.6..1.6 x nominal (12 bits)
     return ins
 
 

@@ -54,6 +54,7 @@ def _fuzz(kind: str, n: int, seed: int) -> np.ndarray:
     far = rng.random(n) < 0.1
     cmd[far] = rng.choice([-(1 << 30), 1 << 30], int(far.sum()))
     ins["vh_cmd"] = cmd
+    ins["adc_vdc"] = rng.integers(1229, 3277, n)  # the DC link at 0.6..1.6 x nominal (12 bits)
     return ins
 
 

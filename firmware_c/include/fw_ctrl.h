@@ -172,9 +172,10 @@ typedef struct {
     fw_ctrl_snap_t snap_ok;  /* the state at the start of the last block that passed every check */
     fw_sqdemod_state_t sq;
     fw_fault_state_t fault;
-    int64_t vdc_lp; /* V_dc low-passed, Q26 V (vdc_on; else V_nom 2^16) */
-    int32_t k_vdc;  /* V_nom / V_meas, Q16 (the command's scale before the modulator) */
-    int32_t r_vdc;  /* V_meas / V_nom, Q16 (the scale of v_lim and of the EMF v_dt) */
+    int64_t vdc_lp;     /* V_dc low-passed, Q26 V (vdc_on; else V_nom 2^16) */
+    int32_t k_vdc;      /* V_nom / V_meas, Q16 (the command's scale before the modulator) */
+    int32_t r_vdc;      /* V_meas / V_nom, Q16 (the scale of v_lim and of the EMF v_dt) */
+    int32_t vdc_seeded; /* 0 after init: the next sample seeds vdc_lp; then 1 */
 } fw_ctrl_state_t;
 
 typedef struct {
@@ -225,7 +226,7 @@ int64_t fw_ctrl_speed_error(const fw_ctrl_state_t *s, const fw_ctrl_cfg_t *c, in
 int64_t fw_ctrl_tl_feedforward(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t *restrict c);
 
 /** One tick of the DC-link low-pass (ctrl.vdc_sample): vdc_lp += (code vdc_gain - vdc_lp)
- * 2^-vdc_shift (Q26 V; code the ADC code, 0..65535). */
+ * 2^-vdc_shift (Q26 V; code the ADC code, 0..65535); the first sample after init sets it. */
 void fw_ctrl_vdc_sample(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t *restrict c, int32_t code);
 
 /** The slow task's DC-link step (ctrl.vdc_update): V_meas below vdc_min trips

@@ -135,6 +135,7 @@ fw_status_t fw_ctrl_init(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t *restr
     s->vdc_lp = (int64_t)c->svpwm.v_dc * 65536;
     s->k_vdc = FW_CTRL_VDC_ONE;
     s->r_vdc = FW_CTRL_VDC_ONE;
+    s->vdc_seeded = 0;
     return st;
 }
 
@@ -296,8 +297,13 @@ static void fw_ctrl_trip(fw_ctrl_state_t *s)
 
 void fw_ctrl_vdc_sample(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t *restrict c, int32_t code)
 {
-    int64_t x = (int64_t)code * c->vdc_gain;                                           /* Q26 V */
-    s->vdc_lp = s->vdc_lp + fw_rshift_round_31(x - s->vdc_lp, (uint32_t)c->vdc_shift); /* 1..15 */
+    int64_t x = (int64_t)code * c->vdc_gain; /* Q26 V */
+    if (s->vdc_seeded == 0) {
+        s->vdc_lp = x;
+        s->vdc_seeded = 1;
+    } else {
+        s->vdc_lp = s->vdc_lp + fw_rshift_round_31(x - s->vdc_lp, (uint32_t)c->vdc_shift);
+    }
 }
 
 void fw_ctrl_vdc_update(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t *restrict c)

@@ -57,7 +57,8 @@ re-alignment drops the snapshots (they hold the old frame).
 
 DC-link measurement (cfg vdc_on 1, CtrlPars.vdc_sensor): the input adc_vdc (the link's ADC
 code) times vdc_gain is low-passed every tick (``vdc_sample``: vdc_lp, a first-order IIR of gain
-2^-vdc_shift, time constant about 2^vdc_shift ticks: 0.8 ms at shift 3); the slow task turns it
+2^-vdc_shift, time constant about 2^vdc_shift ticks: 0.8 ms at shift 3; the first sample
+after init sets it); the slow task turns it
 into V_meas and the factors k_vdc = V_nom / V_meas and r_vdc = V_meas / V_nom (Q16, V_nom the
 modulator's cfg svpwm.v_dc; two integer divisions per slow task: ``vdc_update``). Per tick the
 commanded alpha, beta voltage is scaled by k_vdc just before the modulator (its duties assume
@@ -70,7 +71,8 @@ trips VDC_LOW when the supervisor is on (in any mode; fault.latch); V_meas is cl
 bit-identical to a controller without the measurement (x 2^16 >> 16 is exact).
 
 Fault reaction (``fault``, when enabled): the slow task outside DETECT runs the supervisor
-(fault.py: OVERSPEED, LOCK_UNRECOVERED, DISAGREE, WRONG_WAY); a trip latches mode FAULT, the
+(fault.py: OVERSPEED, LOCK_UNRECOVERED, DISAGREE, WRONG_WAY; VDC_LOW: vdc_update, in any
+mode); a trip latches mode FAULT, the
 safe state: the zero voltage vector (all duties 50 %) every tick, no current control, no
 carrier, the observers stopped; out.fault carries the code (0 while none). In FAULT the slow
 task only counts the slow tasks at rest (fault.rest, from the measured |i|); ``restart``
@@ -246,6 +248,7 @@ ctrl_state_t = np.dtype(
         ("vdc_lp", np.int64),  # V_dc low-passed, Q26 V (vdc_on; else V_nom 2^16)
         ("k_vdc", np.int32),  # V_nom / V_meas, Q16 (the command's scale before the modulator)
         ("r_vdc", np.int32),  # V_meas / V_nom, Q16 (the scale of v_lim and of the EMF v_dt)
+        ("vdc_seeded", np.int32),  # 0 after init: the next sample seeds vdc_lp; then 1
     ],
     align=True,
 )
@@ -372,6 +375,7 @@ def init(s, c, actor) -> np.int64:
     s.vdc_lp = np.int64(c.svpwm.v_dc) << np.int64(16)
     s.k_vdc = VDC_ONE
     s.r_vdc = VDC_ONE
+    s.vdc_seeded = 0
     return st
 
 
@@ -391,9 +395,15 @@ def vdc_cfg_ok(c) -> bool:
 @_jit
 def vdc_sample(s, c, code) -> None:
     """One tick of the DC-link low-pass: vdc_lp += (code vdc_gain - vdc_lp) 2^-vdc_shift (Q26
-    V; code the ADC code, 0..65535)."""
+    V; code the ADC code, 0..65535); the first sample after init sets vdc_lp (so the slow task
+    of the first tick, and the start-up pulses, have the link's factors: pulses of unequal
+    amplitude while the filter settled would bias the detected angle)."""
     x = np.int64(code) * np.int64(c.vdc_gain)
-    s.vdc_lp = s.vdc_lp + rshift_round(x - s.vdc_lp, c.vdc_shift)
+    if s.vdc_seeded == 0:
+        s.vdc_lp = x
+        s.vdc_seeded = 1
+    else:
+        s.vdc_lp = s.vdc_lp + rshift_round(x - s.vdc_lp, c.vdc_shift)
 
 
 @_jit
