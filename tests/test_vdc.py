@@ -24,32 +24,34 @@ TABLE1 = config.load("table1")
 SAG = 0.85  # the campaign's lowest link (V_dc_factor 0.85..1)
 
 
-def _sag_run(on: bool, sag: float = SAG):
-    """table1 (controller model exact, nominal noise) at 500 rpm, above the handover band
-    (EMF mode from ~320 rpm), half load from 50 ms, on a link at sag x nominal: the trace."""
+def _sag_run(on: bool, rpm: float, sag: float = SAG):
+    """table1 (controller model exact, nominal noise) ramped to rpm in 0.2 s, half load from
+    50 ms, on a link at sag x nominal: the trace."""
     pars, cp = TABLE1.pars, TABLE1.ctrl.with_changes(vdc_sensor=on)
     load = f"step:0.05:0:{0.5 * pars.motor.T_n}"
     v_dc = sag * pars.inverter.V_dc
-    tr, _ = loop.run(pars, cp, "ramp:0:0.2:0:500", load, 0.6, plant_overrides={"V_dc": v_dc},
-                     theta_e0=0.3)  # fmt: skip
+    tr, _ = loop.run(pars, cp, f"ramp:0:0.2:0:{rpm}", load, 0.6,
+                     plant_overrides={"V_dc": v_dc}, theta_e0=0.3)  # fmt: skip
     return tr
 
 
-def _emf_rms_deg(tr) -> float:
-    """RMS angle error (°e) over the EMF-mode ticks from 0.3 s (the ramp and the load step
-    done)."""
+def _emf_rms_deg(tr, mode: int) -> float:
+    """RMS angle error (°e) over the ticks in mode (BLEND or EMF) from 0.3 s (the ramp and
+    the load step done)."""
     err = np.angle(np.exp(1j * (tr["theta_e_hat"][:, 0] - tr["theta_e"][:, 0])))
-    sel = (tr["mode"][:, 0] == ctrl.EMF) & (tr["t"] >= 0.3)
-    assert sel.sum() > 2000  # the drive is in EMF mode there
+    sel = (tr["mode"][:, 0] == mode) & (tr["t"] >= 0.3)
+    assert sel.sum() > 2000  # the drive is in that mode there
     return math.degrees(math.sqrt(np.mean(err[sel] ** 2)))
 
 
-def test_sagged_link_keeps_the_emf_angle_with_the_sensor_only():
+@pytest.mark.parametrize(("rpm", "mode"), [(260.0, ctrl.BLEND), (500.0, ctrl.EMF)])
+def test_sagged_link_keeps_the_emf_angle_with_the_sensor_only(rpm, mode):
     """On an 85 % link the back-EMF observer, fed the commanded voltage, integrates 15 % too
-    much without the measurement (measured: 35 °e RMS); with it the command is applied as
-    commanded and the error stays at the nominal link's (measured 2.1 °e; nominal 1.9)."""
-    on, off = _emf_rms_deg(_sag_run(True)), _emf_rms_deg(_sag_run(False))
-    nominal = _emf_rms_deg(_sag_run(True, 1.0))
+    much without the measurement (measured: 28 °e RMS in the handover band at 260 rpm, 35 °e
+    above it at 500 rpm); with it the command is applied as commanded and the error stays at
+    the nominal link's (measured 2.3 and 2.1 °e; nominal 2.1 and 1.9)."""
+    on, off = _emf_rms_deg(_sag_run(True, rpm), mode), _emf_rms_deg(_sag_run(False, rpm), mode)
+    nominal = _emf_rms_deg(_sag_run(True, rpm, 1.0), mode)
     assert on < 5.0 and on < 1.5 * nominal
     assert off > 15.0
 
@@ -130,15 +132,18 @@ def _golden(cp: CtrlPars, code: int, ticks: int):
 
 
 def test_factors_follow_the_reading_and_the_clamp():
-    """k_vdc = V_nom / V_meas and r_vdc = V_meas / V_nom (Q16) from the filtered reading, V_meas
-    clamped to [0.5, 1.5] x nominal; a zero reading trips VDC_LOW with the supervisor on and
-    only clamps with it off."""
+    """k_vdc = V_nom / V_meas and r_vdc = V_meas / V_nom (Q16) from the filtered reading (from
+    the first tick: its sample seeds the low-pass, so the start-up pulses all get the link's
+    factor), V_meas clamped to [0.5, 1.5] x nominal; a zero reading trips VDC_LOW with the
+    supervisor on and only clamps with it off."""
     cp = TABLE1.ctrl.with_changes(startup=False)
     nominal = 2 ** (TABLE1.pars.sensors.adc_bits - 1)
     for frac in (0.85, 1.2):
         s, _ = _golden(cp, round(frac * nominal), 200)
         assert s["k_vdc"] / 2**16 == pytest.approx(1 / frac, rel=2e-3)
         assert s["r_vdc"] / 2**16 == pytest.approx(frac, rel=2e-3)
+    s, _ = _golden(TABLE1.ctrl, round(SAG * nominal), 1)  # start-up pulses from the first tick
+    assert s["mode"] == ctrl.DETECT and s["k_vdc"] / 2**16 == pytest.approx(1 / SAG, rel=2e-3)
     s, _ = _golden(cp, 2 * nominal, 200)  # 2 x nominal: clamped to 1.5
     assert s["r_vdc"] / 2**16 == pytest.approx(1.5, rel=1e-4)
     s, out = _golden(cp.with_changes(fault=False), 0, 200)
