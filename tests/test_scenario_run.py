@@ -67,8 +67,8 @@ def test_pil_start_feeds_the_inputs_sil_start_runs(monkeypatch):
     seen: list[np.ndarray] = []
     tick = CController.tick
 
-    def recording_tick(self, adc, w_ref, cmd, duty):
-        tick(self, adc, w_ref, cmd, duty)
+    def recording_tick(self, adc, adc_vdc, w_ref, cmd, duty):
+        tick(self, adc, adc_vdc, w_ref, cmd, duty)
         seen.append(self.ins[0].copy())
 
     monkeypatch.setattr(CController, "tick", recording_tick)
