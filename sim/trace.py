@@ -57,7 +57,11 @@ CTRL_KEYS: dict[str, tuple[str, str]] = {
     "lock_events": ("1", "lock losses the controller has detected (and acted on) so far"),
     "theta_emf": ("rad", "back-EMF observer's angle (active flux)"),
     "V_h_policy": ("V", "the amplitude policy's V_h (the carrier applied is V_h (1 - blend))"),
-    "fault": ("1", "fault code: 0 none, 1 overspeed, 2 lock unrecovered, 3 disagreement"),
+    "fault": (
+        "1",
+        "fault code: 0 none, 1 overspeed, 2 lock unrecovered, 3 disagreement, "
+        "4 wrong way, 5 dc link low (fw_ref/fault.py NAMES)",
+    ),
 }
 META_REQUIRED = ("pars", "seed", "controller")
 
