@@ -108,6 +108,9 @@ class CtrlPars:
     emf_r_err: float = 0.3  # the relative error of the model's R_s the handover allows for:
     # the band rises with |i_q| by the speed at which that error turns the back-EMF observer's
     # angle by EMF_ANGLE_TOL_DEG (fw_ref/handover.py; 0: the band of the speed alone)
+    emf_v_max: float = 12.0  # V of back-EMF ψ_f ω_e up to which the band may rise: above it the
+    # EMF angle steers at any current (the carrier needs the voltage there); at or below
+    # emf_v_hi the band does not rise
     emf_fade_ms: float = 20.0  # ms the handover weight needs at least from 0 to 1 (and back)
     emf_gain_hz: float = 80.0  # Hz, rate γ ψ_f² / 2π of the flux-magnitude correction (capped
     # in proportion to the speed while motoring: fw_ref/emf.py, the loop-gain cap)
@@ -241,6 +244,8 @@ class CtrlPars:
                 raise ParameterError(f"ctrl.{name}: must be > 0, got {getattr(self, name)}")
         if not self.emf_pll_hz > 0.0:
             raise ParameterError(f"ctrl.emf_pll_hz: must be > 0, got {self.emf_pll_hz}")
+        if not self.emf_v_max > 0.0:
+            raise ParameterError(f"ctrl.emf_v_max: must be > 0 V, got {self.emf_v_max}")
         if not 0.0 <= self.emf_r_err <= 1.0:
             raise ParameterError(
                 f"ctrl.emf_r_err: must be in [0, 1] (the relative R_s error the handover allows"
@@ -554,6 +559,7 @@ def _startup_cfg(c: np.ndarray, cp: CtrlPars, pars: SimPars, bapt: float) -> Non
     h["w_hyst"] = _q(cp.emf_hyst_v / m.psi_f * bapt, "emf_hyst_v")
     k_iw = cp.emf_r_err * m.R_s / (math.radians(EMF_ANGLE_TOL_DEG) * m.psi_f)  # rad/s per A
     h["k_iw"] = _q(k_iw * bapt / 2**Q_I * 2**16, "emf_r_err")
+    h["w_rise_max"] = _q(max(cp.emf_v_max - cp.emf_v_hi, 0.0) / m.psi_f * bapt, "emf_v_max")
     h["slew"] = max(1, _q(handover.ONE * T_slow / (cp.emf_fade_ms * 1e-3), "emf_fade_ms"))
     lk = c["lock"]
     lk["enabled"] = int(cp.lock_recovery)

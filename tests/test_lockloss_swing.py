@@ -31,8 +31,10 @@ def _rpm(tr, k: int) -> np.ndarray:
 
 @pytest.fixture(scope="module")
 def runs():
-    """Motor 0: the default controller; motor 1: the same with roll_age 0 (no ROLLBACK)."""
-    gc = loop.golden(DSAT, CtrlPars(), 2)
+    """Motor 0: the default controller; motor 1: the same with roll_age 0 (no ROLLBACK). Both
+    with the handover band of the speed alone (emf_r_err 0, as when ROLLBACK was built): the
+    band rising with the load keeps the EMF observer out of the event on its own."""
+    gc = loop.golden(DSAT, CtrlPars(emf_r_err=0.0), 2)
     gc.cfgs[1]["lock"]["roll_age"] = 0
     run = ScenarioRun(DSAT, gc, [SC, SC], DURATION)
     return run.drive(), gc.states

@@ -143,27 +143,37 @@ def test_handover_weight_ramp_and_hysteresis():
 
 
 def test_handover_band_rises_with_the_current_by_its_derived_shift():
-    """The weight at (w_hat, i_q) is the weight at |w_hat| − k_iw |i_q| without current (either
-    sign of each), 0 where the current's shift exceeds the speed; k_iw is ρ R_s / (ε ψ_f)
-    (ρ = emf_r_err, ε = EMF_ANGLE_TOL_DEG) in BAPT per Q10 A, from the SI formula; a negative
-    k_iw is refused by init and emf_r_err outside [0, 1] by CtrlPars."""
+    """The weight at (w_hat, i_q) is the weight at |w_hat| − min(k_iw |i_q|, w_rise_max)
+    without current (either sign of each), 0 where the current's rise exceeds the speed; k_iw
+    is ρ R_s / (ε ψ_f) (ρ = emf_r_err, ε = EMF_ANGLE_TOL_DEG) in BAPT per Q10 A and the band's
+    top at most emf_v_max of back-EMF, both from the SI formulas (no rise with emf_v_max at
+    emf_v_hi); a negative k_iw or w_rise_max is refused by init, emf_r_err outside [0, 1] and
+    emf_v_max <= 0 by CtrlPars."""
     c = _ho()[0]
-    c["k_iw"] = 3 << 15  # 1.5 BAPT per LSB of current
+    c["k_iw"], c["w_rise_max"] = 3 << 15, 1200  # 1.5 BAPT per LSB of current, capped
     for w_old in (0, 9000, handover.ONE):
-        for w_hat, i_q in ((2600, 400), (-2600, 400), (2600, -400), (5000, 1000), (900, 800)):
-            want = handover.weight(c, w_old, max(abs(w_hat) - 3 * abs(i_q) // 2, 0), 0)
+        for w_hat, i_q in ((2600, 400), (-2600, 400), (2600, -400), (5000, 1000), (900, 500)):
+            rise = min(3 * abs(i_q) // 2, 1200)
+            want = handover.weight(c, w_old, max(abs(w_hat) - rise, 0), 0)
             assert handover.weight(c, w_old, w_hat, i_q) == want
     assert handover.weight(c, 0, 900, 800) == 0
+    assert handover.weight(c, 0, 4200, 100_000) == handover.ONE  # capped: 4200 − 1200 = w_hi
     pars, cp = SimPars(), CtrlPars()
-    m = pars.motor
+    m, lsb = pars.motor, speed_lsb(pars.timing.T_s)
     k_si = cp.emf_r_err * m.R_s / (math.radians(ctrl_pars.EMF_ANGLE_TOL_DEG) * m.psi_f)
-    want = k_si / speed_lsb(pars.timing.T_s) / 2**10 * 2**16
-    assert CFG[0]["ho"]["k_iw"] == pytest.approx(want, abs=0.5) and want > 1000
-    c["k_iw"] = -1
-    assert handover.init(c) != 0
-    for bad in (-0.1, 1.5):
-        with pytest.raises(ParameterError, match="emf_r_err"):
-            CtrlPars(emf_r_err=bad)
+    want = k_si / lsb / 2**10 * 2**16
+    h = CFG[0]["ho"]
+    assert h["k_iw"] == pytest.approx(want, abs=0.5) and want > 1000
+    top = (h["w_lo"] + handover.ONE / (h["k_ramp"] / 2**16) + h["w_rise_max"]) * lsb * m.psi_f
+    assert top == pytest.approx(cp.emf_v_max, rel=1e-3)
+    assert build_cfg(cp.with_changes(emf_v_max=cp.emf_v_hi), pars, 1)[0]["ho"]["w_rise_max"] == 0
+    for field in ("k_iw", "w_rise_max"):
+        bad = c.copy()
+        bad[field] = -1
+        assert handover.init(bad) != 0
+    for name, bad in (("emf_r_err", -0.1), ("emf_r_err", 1.5), ("emf_v_max", 0.0)):
+        with pytest.raises(ParameterError, match=name):
+            CtrlPars(**{name: bad})
 
 
 def test_handover_weight_slew():

@@ -26,8 +26,9 @@ SAG = 0.85  # the campaign's lowest link (V_dc_factor 0.85..1)
 
 def _sag_run(on: bool, rpm: float, sag: float = SAG):
     """table1 (controller model exact, nominal noise) ramped to rpm in 0.2 s, half load from
-    50 ms, on a link at sag x nominal: the trace."""
-    pars, cp = TABLE1.pars, TABLE1.ctrl.with_changes(vdc_sensor=on)
+    50 ms, on a link at sag x nominal, the handover band of the speed alone (emf_r_err 0: the
+    default keeps half load in HFI at these speeds): the trace."""
+    pars, cp = TABLE1.pars, TABLE1.ctrl.with_changes(vdc_sensor=on, emf_r_err=0.0)
     load = f"step:0.05:0:{0.5 * pars.motor.T_n}"
     v_dc = sag * pars.inverter.V_dc
     tr, _ = loop.run(pars, cp, f"ramp:0:0.2:0:{rpm}", load, 0.6,

@@ -1,10 +1,10 @@
 /*
  * fw_handover.h - HFI / back-EMF handover weight from the speed estimate and the current with
  * hysteresis; Python twin: sim/fw_ref/handover.py (the band's rise with the load derived
- * there). r(w) ramps from 0 at w = w_lo to FW_HANDOVER_ONE at w_hi, w = |w_hat| - k_iw |i_q|
- * (floored at 0); weight = clamp(weight, r(w), r(w + w_hyst)) (a play of w_hyst), moved
- * by at most slew per call. The
- * controller blends e = e_HFI + weight e_EMF / 2^15 and scales the carrier by (1 - weight).
+ * there). r(w) ramps from 0 at w = w_lo to FW_HANDOVER_ONE at w_hi,
+ * w = |w_hat| - min(k_iw |i_q|, w_rise_max) (floored at 0); weight = clamp(weight, r(w), r(w +
+ * w_hyst)) (a play of w_hyst), moved by at most slew per call. The controller blends e = e_HFI +
+ * weight e_EMF / 2^15 and scales the carrier by (1 - weight).
  */
 #ifndef FW_HANDOVER_H
 #define FW_HANDOVER_H
@@ -17,12 +17,13 @@
 #define FW_HANDOVER_ONE 32768 /* weight of the EMF angle alone, Q15 */
 
 typedef struct {
-    int32_t enabled; /* 1: blend above w_lo; 0: HFI alone (weight 0) */
-    int32_t w_lo;    /* |w_hat| where the ramp starts, BAPT */
-    int32_t k_ramp;  /* 2^15 / (w_hi - w_lo), Q16 per BAPT */
-    int32_t w_hyst;  /* play of the weight, BAPT (>= 0) */
-    int32_t slew;    /* largest change of the weight per call (slow task), Q15 (> 0) */
-    int32_t k_iw;    /* the band's rise per |i_q|: BAPT per Q10 A, Q16 (>= 0) */
+    int32_t enabled;    /* 1: blend above w_lo; 0: HFI alone (weight 0) */
+    int32_t w_lo;       /* |w_hat| where the ramp starts, BAPT */
+    int32_t k_ramp;     /* 2^15 / (w_hi - w_lo), Q16 per BAPT */
+    int32_t w_hyst;     /* play of the weight, BAPT (>= 0) */
+    int32_t slew;       /* largest change of the weight per call (slow task), Q15 (> 0) */
+    int32_t k_iw;       /* the band's rise per |i_q|: BAPT per Q10 A, Q16 (>= 0) */
+    int32_t w_rise_max; /* the largest rise, BAPT (>= 0) */
 } fw_handover_cfg_t;
 
 /** FW_ERR_HANDOVER if an enabled cfg is out of range, else FW_OK. */

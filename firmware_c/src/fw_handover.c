@@ -8,7 +8,7 @@ fw_status_t fw_handover_init(const fw_handover_cfg_t *c)
     if (c->enabled != 0 && (c->w_lo <= 0 || c->k_ramp <= 0 || c->w_hyst < 0 || c->slew <= 0)) {
         return FW_ERR_HANDOVER;
     }
-    if (c->k_iw < 0) {
+    if (c->k_iw < 0 || c->w_rise_max < 0) {
         return FW_ERR_HANDOVER;
     }
     if (c->enabled != 0 && c->enabled != 1) {
@@ -26,8 +26,8 @@ int64_t fw_handover_ramp(const fw_handover_cfg_t *c, int64_t w_abs)
 
 int64_t fw_handover_weight(const fw_handover_cfg_t *c, int64_t w_old, int64_t w_hat, int64_t i_q)
 {
-    int64_t w_abs =
-        (w_hat < 0 ? -w_hat : w_hat) - fw_rshift_round((i_q < 0 ? -i_q : i_q) * c->k_iw, 16);
+    int64_t rise = fw_rshift_round((i_q < 0 ? -i_q : i_q) * c->k_iw, 16);
+    int64_t w_abs = (w_hat < 0 ? -w_hat : w_hat) - (rise < c->w_rise_max ? rise : c->w_rise_max);
     int64_t lo;
     int64_t hi;
     int64_t w;
