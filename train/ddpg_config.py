@@ -56,8 +56,12 @@ class DDPGConfig:
     # with it the run keeps the best validated actor (actor.safetensors; the last one in
     # actor_last.safetensors)
     stop_on_plateau: int = 0  # stop after this many validations without a better score (0: no)
-    eval_episodes: int = 16  # validation set: training-distribution episodes (fixed profiles)
-    eval_seed: int = 7777  # their seed (profiles and sensor noise), apart from the training's
+    eval_set: str = "training"  # the validation set (train/validation.py):
+    # "training": eval_episodes training-distribution episodes (fixed profiles); "suite": the
+    # evaluation suite's nominal scenarios (the full suite's steady and dynamic ones, the J
+    # the evaluation reports), at the noise seed eval_seed, apart from the evaluation's
+    eval_episodes: int = 16  # validation set "training": its number of episodes
+    eval_seed: int = 7777  # its seed (profiles and sensor noise), apart from the training's
 
     def __post_init__(self) -> None:
         if self.algo not in rw.ALGOS:
@@ -95,6 +99,8 @@ class DDPGConfig:
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0):
                 raise ParameterError(f"{name} must be finite and >= 0, got {v!r}")
+        if self.eval_set not in ("training", "suite"):
+            raise ParameterError(f"eval_set must be 'training' or 'suite', got {self.eval_set!r}")
         if not (isinstance(self.eval_episodes, int) and self.eval_episodes >= 1):
             raise ParameterError(f"eval_episodes must be an integer >= 1, got {self.eval_episodes}")
         for name in ("eval_every", "stop_on_plateau", "eval_seed"):

@@ -1,31 +1,57 @@
-"""The trainer's validation score: the mean cost J of a deterministic actor on a fixed set of
-training-distribution episodes (train/training_set.py, its own seed), the evaluation's
-closed loop (evaluate.run_policy) with the actor driving the controller's external input."""
+"""The trainer's validation score: the mean cost J of a deterministic actor on a fixed scenario
+set, the evaluation's closed loop (evaluate.run_policy) with the actor driving the controller's
+external input. Two sets: "training", episodes of the training distribution
+(train/training_set.py, its own seed); "suite", the evaluation suite's nominal scenarios (the
+full suite's steady and dynamic ones, whose mean J is the one the evaluation reports) at a noise
+seed of their own, so the actor kept is the one best on the scenarios it is scored on, selected
+on other sensor noise than the evaluation's."""
 
 from __future__ import annotations
 
 import numpy as np
 
+from pirlhfi.sim import scenarios
 from pirlhfi.sim.ctrl_pars import CtrlPars
+from pirlhfi.sim.errors import ParameterError
 from pirlhfi.sim.params import SimPars
+from pirlhfi.sim.scenarios import ScenarioSet
 from pirlhfi.train.baselines import actor_policy
 from pirlhfi.train.evaluate import run_policy
 from pirlhfi.train.training_set import training_set
 
-__all__ = ["Validator"]
+__all__ = ["Validator", "suite_set"]
+
+NOMINAL_GROUPS = ("steady", "dynamic")  # the groups the evaluation's mean J is taken over
+
+
+def suite_set(pars: SimPars, ctrl: CtrlPars) -> ScenarioSet:
+    """The full evaluation suite's nominal scenarios (scenarios.full, loads capped for ctrl),
+    with its duration and settling time."""
+    full = scenarios.full(pars, ctrl)
+    nominal = tuple(s for s in full.scenarios if s.group in NOMINAL_GROUPS)
+    return ScenarioSet(nominal, full.duration, full.settle_s)
 
 
 class Validator:
-    """``Validator(pars, ctrl, env, n, seed)(actor) -> mean J``: n episodes drawn (seed) as
-    the training environment of env (an env.EnvConfig, its reward) draws them; the same
-    episodes and sensor noise at every call (lower is better)."""
+    """``Validator(pars, ctrl, env, n, seed, kind)(actor) -> mean J``: kind "training", n
+    episodes drawn (seed) as the training environment of env (an env.EnvConfig, its reward)
+    draws them; kind "suite", the suite's nominal scenarios (suite_set; n unused) at noise
+    seed ``seed``, scored with env's reward. The same episodes and sensor noise at every call
+    (lower is better)."""
 
-    def __init__(self, pars: SimPars, ctrl: CtrlPars, env, n: int, seed: int) -> None:
+    def __init__(
+        self, pars: SimPars, ctrl: CtrlPars, env, n: int, seed: int, kind: str = "training"
+    ) -> None:
         self.pars, self.ctrl, self.rp, self.seed = pars, ctrl, env.reward, seed
-        self.sset = training_set(pars, ctrl, env, n, seed)
+        if kind == "training":
+            self.sset = training_set(pars, ctrl, env, n, seed)
+        elif kind == "suite":
+            self.sset = suite_set(pars, ctrl)
+        else:
+            raise ParameterError(f"Validator: kind must be 'training' or 'suite', got {kind!r}")
 
     def __call__(self, actor) -> float:
-        """The actor's mean J over the validation episodes."""
+        """The actor's mean J over the validation scenarios."""
         p = actor_policy(actor, self.ctrl, "validation")
         rows = run_policy(p, self.sset, self.pars, self.seed, self.rp, progress=False).rows
         return float(np.mean([r["mean_cost_J"] for r in rows]))
