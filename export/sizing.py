@@ -18,7 +18,8 @@ the timed inputs, central band, is its latency.
 
 Choice: with a plant to evaluate on (``pars``), every candidate that fits ``budget_us *
 clock_mhz`` and the teacher run as deployed (the integer actor inside the golden controller,
-quantized on the same states) on the quick scenario suite (``COST_SEEDS`` noise seeds); the
+quantized on the same states) on the full suite's nominal scenarios (the evaluation's mean J;
+``COST_SEEDS`` noise seeds); the
 smallest fitting candidate whose mean cost J is at most (1 + ``tol``) × the teacher's is
 exported (``NoFitError`` with the table when none is). Without a plant, the largest that fits
 (by cycles alone, marked so). The table (hidden sizes, cycles, µs, distillation RMS error, mean
@@ -35,11 +36,11 @@ import numpy as np
 from pirlhfi.sim.errors import ParameterError, PirlhfiError
 
 CANDIDATES = (8, 16, 24, 32, 48)  # hidden width per layer, 2 layers
-# noise seeds of the closed-loop cost of each candidate. The 1 % test is noise-limited on this
-# subset (3 scenarios): the quick run's students cost +0.34 % (8-8), +0.10 %, +0.69 % against
-# their teacher on seeds 0-1, but +3.5 %, +1.9 %, +2.3 % on seeds 0-3 (3.2412, 3.1916, 3.2055
-# against 3.1325, main 2411e9f), so 4 seeds reject every student of the budget; on the full
-# suite the deployed students cost -1.6 to +0.9 % of their teachers (docs/results/deployed-18us)
+# noise seeds of the closed-loop cost of each candidate, on the full suite's 25 nominal
+# scenarios (train/validation.py suite_set; the evaluation's mean J). On the quick suite's 3
+# the 1 % test was noise-limited: the quick run's students cost +0.34 % (8-8), +0.10 %, +0.69 %
+# against their teacher on seeds 0-1, but +3.5 %, +1.9 %, +2.3 % on seeds 0-3 (main 2411e9f);
+# the full suite averages over 8 x as many scenarios
 COST_SEEDS = (0, 1)
 TOL = 0.01  # a student may cost at most 1 % more than its teacher
 DAGGER_ROUNDS = 3  # rollouts of each student in the training env (the pipeline's)
@@ -203,13 +204,14 @@ def size(
 def add_costs(rows, teacher, students, states, pars, ctrl, in_lsb=None, opts=None) -> None:
     """Mean cost J (``mean_cost_J``) into the teacher's row and every fitting candidate's: each
     run as deployed, its integer actor (quantized on ``states`` as the export quantizes it)
-    inside the golden controller tuned by ``ctrl`` with the actor's contract, on the quick
-    scenario suite of plant ``pars``, noise seeds COST_SEEDS; ``cost_seeds_J``: per seed."""
+    inside the golden controller tuned by ``ctrl`` with the actor's contract, on the full
+    suite's nominal scenarios (validation.suite_set) of plant ``pars``, noise seeds COST_SEEDS;
+    ``cost_seeds_J``: per seed."""
     from pirlhfi.export.export_run import default_in_lsb
     from pirlhfi.export.quantize import QuantOptions, quantize
-    from pirlhfi.sim import scenarios
     from pirlhfi.train import actor_io, baselines
     from pirlhfi.train.evaluate import evaluate
+    from pirlhfi.train.validation import suite_set
 
     policies, measured = [], []
     for r in rows:
@@ -222,12 +224,10 @@ def add_costs(rows, teacher, students, states, pars, ctrl, in_lsb=None, opts=Non
         name = "-".join(map(str, r["hidden"])) + (" teacher" if r["teacher"] else "")
         policies.append(baselines.embedded_policy(ia, ctrl, Path(name)))
         measured.append(r)
-    sset = scenarios.quick(pars, ctrl)
-    results = evaluate(policies, sset, pars, list(COST_SEEDS), progress=False)
-    nominal = {s.name for s in sset.scenarios if s.group in ("steady", "dynamic")}
+    results = evaluate(policies, suite_set(pars, ctrl), pars, list(COST_SEEDS), progress=False)
     for k, r in enumerate(measured):
         per_seed = [
-            float(np.mean([row["mean_cost_J"] for row in res.rows if row["scenario"] in nominal]))
+            float(np.mean([row["mean_cost_J"] for row in res.rows]))
             for res in results[k * len(COST_SEEDS) : (k + 1) * len(COST_SEEDS)]
         ]
         r["cost_seeds_J"] = per_seed
@@ -384,7 +384,7 @@ def export_sized(
         "chosen_hidden": list(chosen.hidden),
         "evaluation": None
         if pars is None
-        else f"the integer actors in the closed loop, quick suite (nominal scenarios), plant "
+        else f"the integer actors in the closed loop, full suite (nominal scenarios), plant "
         f"{preset}, noise seeds {list(COST_SEEDS)}",
         "table": rows,
     }

@@ -169,23 +169,10 @@ def sincos_turn(m):
 
 
 @_jit
-def normals3(k0, k1, motor, j):
-    """Three independent standard normals: sample j (uint64) of motor index ``motor`` under the
-    key (k0, k1) (see the module docstring)."""
-    j = np.uint64(j)
-    mo = np.uint64(motor)
-    w0, w1, w2, w3 = philox4x32(j & _MASK32, j >> _S32, mo & _MASK32, mo >> _S32, k0, k1)
-    r = math.sqrt(neg2_log_open(w0))
-    s, c = sincos_turn(w1)
-    r2 = math.sqrt(neg2_log_open(w2))
-    _s2, c2 = sincos_turn(w3)
-    return r * c, r * s, r2 * c2
-
-
-@_jit
 def normals4(k0, k1, motor, j):
-    """normals3's three normals and a fourth, r' sin from words 2, 3 (Box-Muller's second
-    output of that pair: independent of the other three)."""
+    """Four independent standard normals: sample j (uint64) of motor index ``motor`` under the
+    key (k0, k1) (see the module docstring): Box-Muller's two outputs of words 0, 1 and of
+    words 2, 3."""
     j = np.uint64(j)
     mo = np.uint64(motor)
     w0, w1, w2, w3 = philox4x32(j & _MASK32, j >> _S32, mo & _MASK32, mo >> _S32, k0, k1)
@@ -194,6 +181,13 @@ def normals4(k0, k1, motor, j):
     r2 = math.sqrt(neg2_log_open(w2))
     s2, c2 = sincos_turn(w3)
     return r * c, r * s, r2 * c2, r2 * s2
+
+
+@_jit
+def normals3(k0, k1, motor, j):
+    """normals4's first three (the fourth unused): three independent standard normals."""
+    z0, z1, z2, _z3 = normals4(k0, k1, motor, j)
+    return z0, z1, z2
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")

@@ -23,7 +23,14 @@ from toy_env import A_MAX, A_MIN, make_toy_env, toy_validate
 
 from pirlhfi.sim.errors import ParameterError
 from pirlhfi.train import checkpoint
-from pirlhfi.train.ddpg import LOG_COLUMNS, DDPGConfig, Learner, converged, train
+from pirlhfi.train.ddpg import (
+    LOG_COLUMNS,
+    DDPGConfig,
+    Learner,
+    converged,
+    schedule_beaten_wall_s,
+    train,
+)
 
 MEAN = np.array([1.0, -2.0, 0.0, 0.0, 0.0])  # normalization of the hand-made learners
 SCALE = np.array([2.0, 1.0, 0.5, 1.0, 1.0])
@@ -446,3 +453,19 @@ def test_bench_train_measures_both_trainers_on_the_toy_env() -> None:
     else:
         assert result["sb3_update_ms"] > 0 and result["update_speedup"] > 0
         assert result["sb3_to_reward"]["episode"] == 2
+
+
+def test_schedule_beaten_wall_s_is_the_first_validation_below_episode_0(tmp_path) -> None:
+    """The wall time of the first eval_log.csv row scoring below the episode-0 row; None
+    without an episode-0 row, without a row below it, or without the file."""
+    log = tmp_path / "eval_log.csv"
+    head = "episode,env_steps,wall_s,score,best_score\n"
+    log.write_text(
+        head + "0,0,0.0,3.0,3.0\n16,1,40.0,3.1,3.0\n32,2,80.5,2.9,2.9\n48,3,99,2.8,2.8\n"
+    )
+    assert schedule_beaten_wall_s(log) == 80.5
+    log.write_text(head + "0,0,0.0,3.0,3.0\n16,1,40.0,3.0,3.0\n")  # equal is not below
+    assert schedule_beaten_wall_s(log) is None
+    log.write_text(head + "16,1,40.0,2.0,2.0\n")
+    assert schedule_beaten_wall_s(log) is None
+    assert schedule_beaten_wall_s(tmp_path / "none.csv") is None

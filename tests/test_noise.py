@@ -58,6 +58,24 @@ def test_log_and_sincos_match_numpy():
     assert np.max(np.abs(c - np.cos(th))) < 5e-14
 
 
+def test_normals_are_box_muller_of_the_cipher_words():
+    """normals4 (the plant's four per sample) and normals3 (its first three) against Box-Muller
+    computed in numpy from the Philox words of counter (j, motor): r = sqrt(-2 ln u), u = (2 w0
+    + 1) 2^-33, angle 2 pi w1 2^-32 (cos, sin), the same for words 2, 3; within 1e-13."""
+    k0, k1 = (np.uint64(x) for x in noise.key(5))
+    for motor, j in ((0, 0), (3, 1), (7, 77), (2**33 + 5, 2**40 + 9)):
+        c = np.array([[j & 0xFFFFFFFF, j >> 32, motor & 0xFFFFFFFF, motor >> 32]], np.uint64)
+        w = np.zeros((1, 4), np.uint64)
+        noise.words(c, np.array([k0, k1], np.uint64), w)
+        u = (2.0 * w[0].astype(np.float64) + 1.0) * 2.0**-33
+        th = 2.0 * np.pi * w[0].astype(np.float64) * 2.0**-32
+        r0, r2 = np.sqrt(-2.0 * np.log(u[0])), np.sqrt(-2.0 * np.log(u[2]))
+        want = [r0 * np.cos(th[1]), r0 * np.sin(th[1]), r2 * np.cos(th[3]), r2 * np.sin(th[3])]
+        got4 = noise.normals4(k0, k1, motor, j)
+        np.testing.assert_allclose(got4, want, rtol=0, atol=1e-13)
+        np.testing.assert_allclose(noise.normals3(k0, k1, motor, j), want[:3], rtol=0, atol=1e-13)
+
+
 # 2^20 samples of 3 normals: 64 motors x 16384 consecutive samples, seed 12345
 N_MOTORS, N_SAMPLES, SEED = 64, 16384, 12345
 

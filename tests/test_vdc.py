@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from pirlhfi import config
-from pirlhfi.sim import loop, noise, sensors
+from pirlhfi.sim import loop, sensors
 from pirlhfi.sim.ctrl_pars import PAPER_OFF, VDC_MIN_PU, CtrlPars, build_cfg, paper_setup
 from pirlhfi.sim.errors import ParameterError
 from pirlhfi.sim.fw_ref import ctrl, fault, status
@@ -80,17 +80,13 @@ def test_exact_nominal_reading_is_bit_identical_to_the_sensor_off():
 
 def test_sensor_off_ignores_the_link_reading():
     """vdc_sensor False: the trace does not depend on what the DC-link ADC reads (noise of
-    0 or 2 V, a sagged link's code); the noise of the phase currents is unchanged by the
-    fourth normal the plant now draws (normals4's first three are normals3's)."""
+    0 or 2 V, a sagged link's code)."""
     cp = TABLE1.ctrl.with_changes(vdc_sensor=False)
     p = TABLE1.pars
     loud = replace(p, sensors=replace(p.sensors, sigma_vdc=2.0))
     a, b = _trace(_exact_pars(), cp), _trace(loud, cp)
     for key in a:
         np.testing.assert_array_equal(a[key], b[key], err_msg=key)
-    k0, k1 = (np.uint64(x) for x in noise.key(5))
-    for j in (0, 1, 77):
-        assert noise.normals4(k0, k1, 3, j)[:3] == noise.normals3(k0, k1, 3, j)
 
 
 def test_paper_setup_has_no_link_measurement():
@@ -133,20 +129,23 @@ def _golden(cp: CtrlPars, code: int, ticks: int):
 
 
 def test_factors_follow_the_reading_and_the_clamp():
-    """k_vdc = V_nom / V_meas and r_vdc = V_meas / V_nom (Q16) from the filtered reading (from
+    """k_vdc = V_nom / V_meas (Q16) and the link's voltage limit and dead-time voltage, V_meas /
+    V_nom times the cfg's (Q10 V), from the filtered reading (from
     the first tick: its sample seeds the low-pass, so the start-up pulses all get the link's
     factor), V_meas clamped to [0.5, 1.5] x nominal; a zero reading trips VDC_LOW with the
     supervisor on and only clamps with it off."""
     cp = TABLE1.ctrl.with_changes(startup=False)
+    cfg = build_cfg(cp, TABLE1.pars)[0]
     nominal = 2 ** (TABLE1.pars.sensors.adc_bits - 1)
     for frac in (0.85, 1.2):
         s, _ = _golden(cp, round(frac * nominal), 200)
         assert s["k_vdc"] / 2**16 == pytest.approx(1 / frac, rel=2e-3)
-        assert s["r_vdc"] / 2**16 == pytest.approx(frac, rel=2e-3)
+        assert s["v_lim_link"] / cfg["v_lim"] == pytest.approx(frac, rel=2e-3)
+        assert s["v_dt_link"] / cfg["emf"]["v_dt"] == pytest.approx(frac, rel=2e-2)
     s, _ = _golden(TABLE1.ctrl, round(SAG * nominal), 1)  # start-up pulses from the first tick
     assert s["mode"] == ctrl.DETECT and s["k_vdc"] / 2**16 == pytest.approx(1 / SAG, rel=2e-3)
     s, _ = _golden(cp, 2 * nominal, 200)  # 2 x nominal: clamped to 1.5
-    assert s["r_vdc"] / 2**16 == pytest.approx(1.5, rel=1e-4)
+    assert s["v_lim_link"] / cfg["v_lim"] == pytest.approx(1.5, rel=1e-4)
     s, out = _golden(cp.with_changes(fault=False), 0, 200)
     assert s["k_vdc"] / 2**16 == pytest.approx(1 / VDC_MIN_PU, rel=1e-4) and out["fault"] == 0
     s, out = _golden(cp, 0, 200)

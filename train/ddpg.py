@@ -33,7 +33,9 @@ periodic validation keeping the best actor.
 A "schedule" actor (the contract's command: a correction to the tuned schedule) starts at
 exactly zero output (its last layer zero: the first policy IS the schedule), and with
 validation on, the initial actor is scored too (at episode 0, before any update), so the kept
-actor's validation J is never above the schedule's.
+actor's validation J is never above the schedule's; result.json's ``schedule_beaten_wall_s``
+is the training wall time (s) of the first validation below that episode-0 score (None: never,
+or no episode-0 validation).
 
 Convergence (Algorithm 1, "average episode reward changes < 0.5 % over 100 episodes"): after
 each finished episode, once ≥ 2·W exist (W = convergence_window = 100),
@@ -270,6 +272,20 @@ def _trim_log(path: Path, episodes: int) -> None:
             f"{path} has {max(len(lines) - 1, 0)} rows, checkpoint needs {episodes}"
         )
     write_text_atomic(path, "".join(lines[: 1 + episodes]))
+
+
+def schedule_beaten_wall_s(eval_log: Path) -> float | None:
+    """The wall time (s, eval_log.csv's wall_s) of the first validation scoring below the
+    episode-0 one (a "schedule" actor's start: the schedule itself); None when the log has no
+    episode-0 row or no later row below it."""
+    if not eval_log.is_file():
+        return None
+    with eval_log.open(encoding="utf-8") as f:
+        rows = list(csv.reader(f))[1:]
+    if not rows or float(rows[0][0]) != 0:
+        return None
+    start = float(rows[0][3])
+    return next((float(r[2]) for r in rows[1:] if float(r[3]) < start), None)
 
 
 def train(
@@ -548,6 +564,7 @@ def train(
         "final_reward_mean": float(np.mean(window)) if window else None,
         "stopped_on_plateau": bool(plateau),
         "validations": evals,
+        "schedule_beaten_wall_s": schedule_beaten_wall_s(out / "eval_log.csv"),
         "best_validation": None
         if best_actor is None
         else {"score": best_score, "episode": evals[int(np.argmin([e[1] for e in evals]))][0]},

@@ -23,10 +23,11 @@
  * state (the zero voltage vector); out->fault carries its code; fw_ctrl_restart is the restart.
  *
  * DC-link measurement (cfg vdc_on 1): in->adc_vdc is low-passed every tick
- * (fw_ctrl_vdc_sample); the slow task turns it into k_vdc = V_nom / V_meas and r_vdc = V_meas /
- * V_nom (fw_ctrl_vdc_update, two divisions per slow task; FW_FAULT_VDC_LOW below vdc_min when
- * the supervisor is on); per tick the command into the modulator is scaled by k_vdc, v_lim and
- * the EMF observer's dead-time voltage by r_vdc. vdc_on 0: both factors stay 2^16 (exact).
+ * (fw_ctrl_vdc_sample); the slow task turns it into k_vdc = V_nom / V_meas and, by r_vdc =
+ * V_meas / V_nom, the link's v_lim_link and v_dt_link (fw_ctrl_vdc_update, two divisions per
+ * slow task; FW_FAULT_VDC_LOW below vdc_min when the supervisor is on); per tick the command
+ * into the modulator is scaled by k_vdc, the current loop limited by v_lim_link and the EMF
+ * observer given v_dt_link. vdc_on 0: k_vdc = 2^16, v_lim_link = v_lim, v_dt_link = emf.v_dt.
  *
  * Preconditions of fw_ctrl_step (what keeps every int64 intermediate exact): the cfg passed
  * fw_ctrl_init; adc and adc_vdc codes in 0..65535.
@@ -174,7 +175,8 @@ typedef struct {
     fw_fault_state_t fault;
     int64_t vdc_lp;     /* V_dc low-passed, Q26 V (vdc_on; else V_nom 2^16) */
     int32_t k_vdc;      /* V_nom / V_meas, Q16 (the command's scale before the modulator) */
-    int32_t r_vdc;      /* V_meas / V_nom, Q16 (the scale of v_lim and of the EMF v_dt) */
+    int32_t v_lim_link; /* the current loop's voltage limit on the link, Q10 V */
+    int32_t v_dt_link;  /* the EMF observer's dead-time voltage on the link, Q10 V */
     int32_t vdc_seeded; /* 0 after init: the next sample seeds vdc_lp; then 1 */
 } fw_ctrl_state_t;
 
@@ -237,7 +239,8 @@ void fw_ctrl_vdc_sample(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t *restri
 
 /** The slow task's DC-link step (ctrl.vdc_update): V_meas below vdc_min trips
  * FW_FAULT_VDC_LOW when the supervisor is on; clamped to [vdc_min, vdc_max] it gives k_vdc =
- * V_nom 2^16 / V_meas and r_vdc = V_meas 2^16 / V_nom (truncating divisions, Q16). */
+ * V_nom 2^16 / V_meas and r_vdc = V_meas 2^16 / V_nom (truncating divisions, Q16), and by
+ * r_vdc v_lim_link and v_dt_link (Q10 V, rounded). */
 void fw_ctrl_vdc_update(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t *restrict c);
 
 /** The 1 ms task: observation, speed PI -> i_q*, amplitude law, demodulator 1/V_h, handover

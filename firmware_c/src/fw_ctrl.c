@@ -134,7 +134,8 @@ fw_status_t fw_ctrl_init(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t *restr
     fw_ctrl_snap_clear(&s->snap_ok);
     s->vdc_lp = (int64_t)c->svpwm.v_dc * 65536;
     s->k_vdc = FW_CTRL_VDC_ONE;
-    s->r_vdc = FW_CTRL_VDC_ONE;
+    s->v_lim_link = c->v_lim;
+    s->v_dt_link = c->emf.v_dt;
     s->vdc_seeded = 0;
     return st;
 }
@@ -315,6 +316,7 @@ void fw_ctrl_vdc_update(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t *restri
 {
     int64_t v = fw_rshift_round(s->vdc_lp, 16); /* Q10 V */
     int64_t v_nom = c->svpwm.v_dc;
+    int64_t r_vdc;
     if (v < c->vdc_min && c->fault.enabled != 0 && s->mode != FW_CTRL_FAULT) {
         fw_fault_latch(&s->fault, FW_FAULT_VDC_LOW);
         fw_ctrl_trip(s);
@@ -322,7 +324,9 @@ void fw_ctrl_vdc_update(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t *restri
     v = v > c->vdc_min ? v : c->vdc_min;
     v = v < c->vdc_max ? v : c->vdc_max;
     s->k_vdc = (int32_t)((v_nom * 65536) / v); /* <= 4 2^16 (fw_ctrl_vdc_cfg_ok) */
-    s->r_vdc = (int32_t)((v * 65536) / v_nom); /* <= 2 2^16 */
+    r_vdc = (v * 65536) / v_nom; /* Q16, <= 2 2^16 */
+    s->v_lim_link = (int32_t)fw_rshift_round(c->v_lim * r_vdc, 16);
+    s->v_dt_link = (int32_t)fw_rshift_round(c->emf.v_dt * r_vdc, 16);
 }
 
 /** The lock-loss detector of the slow task and its action (ctrl._supervise). */
@@ -575,7 +579,7 @@ void fw_ctrl_step(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t *restrict c,
         return;
     }
     if (use_emf != 0) {
-        fw_emf_step(&s->emf, &c->emf, al, be, fw_rshift_round((int64_t)c->emf.v_dt * s->r_vdc, 16));
+        fw_emf_step(&s->emf, &c->emf, al, be, s->v_dt_link);
     }
 
     if (s->slow_count == 0) {
@@ -632,7 +636,7 @@ void fw_ctrl_step(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t *restrict c,
     /* voltage limit: a circle of radius v_lim - V_h for (v_d*, v_q*) so the carrier always
      * fits; each PI limited to what its axis may use after its decoupling term; a vector
      * outside the circle is scaled back, keeping its angle */
-    vmax = fw_rshift_round((int64_t)c->v_lim * s->r_vdc, 16) - s->vh_app; /* the real link's */
+    vmax = (int64_t)s->v_lim_link - s->vh_app; /* the real link's */
     vmax = vmax > 1 ? vmax : 1;
     pd = fw_pi_step_lim(&s->id_pi, &c->id_pi, (int64_t)s->id_ref - i_d_lf, -vmax - ff_d,
                         vmax - ff_d);

@@ -90,8 +90,11 @@ def summarize(spec: SweepSpec, out: str | Path) -> dict:
                     }
                     for m in METRICS:
                         g[m] = _ms([x[m] for x in per.values()])
-                    for m in ("episodes", "wall_s"):
-                        g[f"train_{m}"] = _ms([recs[s]["train"][m] for s in per])
+                    for m in ("episodes", "wall_s", "schedule_beaten_wall_s"):
+                        g[f"train_{m}"] = _ms([recs[s]["train"].get(m) for s in per])
+                    g["schedule_beaten"] = sum(
+                        recs[s]["train"].get("schedule_beaten_wall_s") is not None for s in per
+                    )
                     js = [x["mean_cost_J"] for x in per.values()]
                     g["J_over_best_constant"] = _ms([j / jb for j in js]) if jb else (None, None)
                     captured = (

@@ -167,13 +167,16 @@ def _markdown(s: dict) -> str:
               "actor): mean ± std over the training seeds of each run's evaluation (means over "
               "its noise seeds, the nominal scenarios; torque ripple: the loaded steady ones). "
               "J / best constant: the learner's yardstick (≤ 1.01: within 1 % of the best "
-              "constant V_h); headroom captured: (J_best const − J) / (J_best const − J_oracle).",
+              "constant V_h); headroom captured: (J_best const − J) / (J_best const − J_oracle). "
+              "Below the schedule after: the training wall time of the first validation scoring "
+              "below the episode-0 one (a schedule-correcting actor's start: the schedule), over "
+              "the seeds that reached it (k/n).",
               ""]  # fmt: skip
     lines += [
         "| preset | variant | algo | policy | seeds ok | mean cost J | J / best const | headroom "
         "captured | RMS pos. err (°e) | torque ripple (%) | added loss (W) | lock losses | "
-        "episodes | train wall (s) |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "episodes | train wall (s) | below the schedule after (s) |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for g in s["groups"]:
         ok = f"{len(g['seeds_ok'])}/{len(g['seeds_ok']) + g['n_failed']}"
@@ -182,7 +185,8 @@ def _markdown(s: dict) -> str:
             f"| {_f(g['mean_cost_J'])} | {_f(g['J_over_best_constant'])} "
             f"| {_f(g['headroom_captured'], 2)} | {_f(g['rms_pos_err_deg'], 2)} "
             f"| {_f(g['torque_ripple_pct'], 1)} | {_f(g['added_loss_w'])} "
-            f"| {_f(g['lock_losses'], 1)} | {_f(g['train_episodes'], 0)} | {_f(g['train_wall_s'], 0)} |"
+            f"| {_f(g['lock_losses'], 1)} | {_f(g['train_episodes'], 0)} | {_f(g['train_wall_s'], 0)} "
+            f"| {_f(g['train_schedule_beaten_wall_s'], 0)} ({g['schedule_beaten']}/{ok}) |"
         )
     lines += ["", "## Baselines (mean cost J, same suite and noise seeds)", ""]
     lines += ["| preset | " + " | ".join(BASELINE_COLUMNS) + " |"]
@@ -214,6 +218,7 @@ def _csv(groups: list[dict], baselines: dict) -> str:
         "headroom_captured",
         "train_episodes",
         "train_wall_s",
+        "train_schedule_beaten_wall_s",
     )
     header = ["preset", "variant", "algo", "policy", "seeds_ok", "n_failed"]
     header += [x for m in stats for x in (m, f"{m}_std")]

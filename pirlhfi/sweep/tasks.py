@@ -25,6 +25,7 @@ __all__ = ["baseline_task", "run_task", "write_record"]
 def _train_summary(r: dict) -> dict:
     keep = ("episodes", "env_steps", "updates", "converged_at_episode", "converged_wall_s")
     keep += ("final_reward_mean", "stopped_on_plateau", "best_validation", "wall_s")
+    keep += ("schedule_beaten_wall_s",)
     return {k: r.get(k) for k in keep}
 
 

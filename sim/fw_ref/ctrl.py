@@ -59,16 +59,17 @@ DC-link measurement (cfg vdc_on 1, CtrlPars.vdc_sensor): the input adc_vdc (the 
 code) times vdc_gain is low-passed every tick (``vdc_sample``: vdc_lp, a first-order IIR of gain
 2^-vdc_shift, time constant about 2^vdc_shift ticks: 0.8 ms at shift 3; the first sample
 after init sets it); the slow task turns it
-into V_meas and the factors k_vdc = V_nom / V_meas and r_vdc = V_meas / V_nom (Q16, V_nom the
-modulator's cfg svpwm.v_dc; two integer divisions per slow task: ``vdc_update``). Per tick the
-commanded alpha, beta voltage is scaled by k_vdc just before the modulator (its duties assume
-V_nom: the scaled command applies the commanded volts on the real link), the current loop's
-voltage limit v_lim by r_vdc (the real limit; the carrier's room is taken from it) and the EMF
-observer's dead-time voltage by r_vdc; the EMF observer keeps being fed the commanded voltage,
+into V_meas, the factor k_vdc = V_nom / V_meas (Q16, V_nom the modulator's cfg svpwm.v_dc)
+and, by r_vdc = V_meas / V_nom, the link's voltage limit v_lim_link and the EMF observer's
+dead-time voltage v_dt_link (two integer divisions and two products per slow task:
+``vdc_update``). Per tick the commanded alpha, beta voltage is scaled by k_vdc just before the
+modulator (its duties assume V_nom: the scaled command applies the commanded volts on the real
+link), the current loop is limited by v_lim_link (the real limit; the carrier's room is taken
+from it) and the EMF observer takes v_dt_link; the EMF observer keeps being fed the commanded voltage,
 which now is what the link applies. V_meas below vdc_min (a broken sensor, a collapsed link)
 trips VDC_LOW when the supervisor is on (in any mode; fault.latch); V_meas is clamped to
-[vdc_min, vdc_max] either way. vdc_on 0: k_vdc = r_vdc = 2^16 for ever, every output
-bit-identical to a controller without the measurement (x 2^16 >> 16 is exact).
+[vdc_min, vdc_max] either way. vdc_on 0: k_vdc = 2^16, v_lim_link = v_lim and v_dt_link =
+emf.v_dt for ever, every output bit-identical to a controller without the measurement.
 
 Fault reaction (``fault``, when enabled): the slow task outside DETECT runs the supervisor
 (fault.py: OVERSPEED, LOCK_UNRECOVERED, DISAGREE, WRONG_WAY; VDC_LOW: vdc_update, in any
@@ -247,7 +248,8 @@ ctrl_state_t = np.dtype(
         ("fault", fault.fault_state_t),
         ("vdc_lp", np.int64),  # V_dc low-passed, Q26 V (vdc_on; else V_nom 2^16)
         ("k_vdc", np.int32),  # V_nom / V_meas, Q16 (the command's scale before the modulator)
-        ("r_vdc", np.int32),  # V_meas / V_nom, Q16 (the scale of v_lim and of the EMF v_dt)
+        ("v_lim_link", np.int32),  # the current loop's voltage limit on the link, Q10 V
+        ("v_dt_link", np.int32),  # the EMF observer's dead-time voltage on the link, Q10 V
         ("vdc_seeded", np.int32),  # 0 after init: the next sample seeds vdc_lp; then 1
     ],
     align=True,
@@ -374,7 +376,8 @@ def init(s, c, actor) -> np.int64:
     _snap_clear(s.snap_ok)
     s.vdc_lp = np.int64(c.svpwm.v_dc) << np.int64(16)
     s.k_vdc = VDC_ONE
-    s.r_vdc = VDC_ONE
+    s.v_lim_link = c.v_lim
+    s.v_dt_link = c.emf.v_dt
     s.vdc_seeded = 0
     return st
 
@@ -411,7 +414,7 @@ def vdc_update(s, c) -> None:
     """The slow task's DC-link step (vdc_on): V_meas = vdc_lp in Q10 V; below vdc_min it trips
     VDC_LOW when the supervisor is on (and no fault is latched yet); clamped to [vdc_min,
     vdc_max], it gives k_vdc = V_nom 2^16 / V_meas and r_vdc = V_meas 2^16 / V_nom (truncating
-    divisions, Q16)."""
+    divisions, Q16), and by r_vdc the link's v_lim_link and v_dt_link (Q10 V, rounded)."""
     v = rshift_round(s.vdc_lp, 16)
     if v < c.vdc_min and c.fault.enabled != 0 and s.mode != FAULT:
         fault.latch(s.fault, fault.VDC_LOW)
@@ -419,7 +422,9 @@ def vdc_update(s, c) -> None:
     v = min(max(v, np.int64(c.vdc_min)), np.int64(c.vdc_max))
     v_nom = np.int64(c.svpwm.v_dc)
     s.k_vdc = (v_nom << np.int64(16)) // v
-    s.r_vdc = (v << np.int64(16)) // v_nom
+    r_vdc = (v << np.int64(16)) // v_nom
+    s.v_lim_link = rshift_round(np.int64(c.v_lim) * r_vdc, 16)
+    s.v_dt_link = rshift_round(np.int64(c.emf.v_dt) * r_vdc, 16)
 
 
 @_jit
@@ -789,7 +794,7 @@ def step(s, c, actor, inp, out) -> None:
         return
     use_emf = emf_used(c)
     if use_emf:
-        emf.step(s.emf, c.emf, al, be, rshift_round(np.int64(c.emf.v_dt) * s.r_vdc, 16))
+        emf.step(s.emf, c.emf, al, be, np.int64(s.v_dt_link))
 
     if s.slow_count == 0:
         slow_step(s, c, actor, inp.w_ref, inp.vh_cmd)
@@ -836,8 +841,7 @@ def step(s, c, actor, inp, out) -> None:
     # voltage limit: a circle of radius v_lim - V_h for (v_d*, v_q*), so the carrier always
     # fits; each PI is limited to what its axis may use after its decoupling term (anti-windup)
     # and a vector outside the circle is scaled back, keeping its angle
-    v_lim = rshift_round(np.int64(c.v_lim) * np.int64(s.r_vdc), 16)  # the real link's limit
-    vmax = max(v_lim - np.int64(s.vh_app), np.int64(1))
+    vmax = max(np.int64(s.v_lim_link) - np.int64(s.vh_app), np.int64(1))  # the real link's
     pd = pi.step_lim(s.id_pi, c.id_pi, np.int64(s.id_ref) - i_d_lf, -vmax - ff_d, vmax - ff_d)
     pq = pi.step_lim(s.iq_pi, c.iq_pi, np.int64(s.iq_cmd) - i_q_lf, -vmax - ff_q, vmax - ff_q)
     v_d = clamp(pd + ff_d, vmax)
