@@ -332,46 +332,58 @@ def latency_failures(result: dict, budget_asked: bool) -> list[str]:
 
 def deployed_section(done: dict, primary: str) -> list[str]:
     """The report's sized-actor summary (only when the export was sized to a budget): the
-    deployed student's closed-loop J (as the sizing measured it: the integer actor in the
-    golden controller) against its teacher's and the evaluation's fixed 2 V J, or, when the
-    trained actor fit the budget, that it was deployed as trained; and the sizing table."""
+    deployed student's closed-loop J as the sizing measured it (the integer actor in the golden
+    controller, on the sizing's scenarios) against its teacher's, or, when the trained actor
+    fit the budget, that it was deployed as trained; then, on the evaluation above (its
+    scenarios and noise seeds for every policy), the deployed actor's J against its float
+    teacher's and the fixed 2 V baseline's; and the sizing table."""
     sizing = done["export"]["runs"][primary]["manifest"].get("sizing")
     if sizing is None:
         return []
     rows = sizing["table"]
     chosen = next(r for r in rows if r.get("chosen"))
     teacher = next(r for r in rows if r["teacher"])
-    fixed = done["evaluate"]["summary"]["fixed 2 V"]["mean_cost_J"][0]
+    summary = done["evaluate"]["summary"]
+    fixed = summary["fixed 2 V"]["mean_cost_J"][0]
+    mine = {k: v["mean_cost_J"][0] for k, v in summary.items() if k.endswith(f"[{primary}]")}
+    j_dep = next((v for k, v in mine.items() if k.startswith("embedded")), None)
+    j_float = next((v for k, v in mine.items() if not k.startswith("embedded")), None)
     name = "-".join(map(str, chosen["hidden"]))
     j = chosen.get("mean_cost_J")
     lines = [f"### Deployed actor: {name}, sized for {sizing['budget_us']:g} µs at "
              f"{sizing['clock_mhz']:g} MHz", ""]  # fmt: skip
-    if chosen.get("as_trained"):
-        cost = (
+    if j_dep is None:
+        in_eval = ""
+    else:
+        vs_float = (
             ""
-            if j is None
-            else f"; closed-loop J {j:.4f} against the fixed 2 V baseline's "
-            f"{fixed:.4f} ({'below' if j <= fixed else 'ABOVE'} it; J: {sizing['evaluation']})"
+            if j_float is None or chosen.get("as_trained")
+            else f" against its float teacher's {j_float:.4f} ({j_dep / j_float - 1:+.2%}) and"
         )
+        in_eval = (
+            f" On the evaluation above (the same scenarios and noise seeds for every policy) "
+            f"the deployed actor's J is {j_dep:.4f}{vs_float} against the fixed 2 V baseline's "
+            f"{fixed:.4f} ({'below' if j_dep <= fixed else 'ABOVE'} it)."
+        )
+    if chosen.get("as_trained"):
+        cost = "" if j is None else f"; closed-loop J {j:.4f} (J: {sizing['evaluation']})"
         lines += [
             f"The trained {name} actor fits the budget: deployed as trained, no students "
             f"distilled. {chosen['cycles']['central']:,} cycles {sizing['band']} "
-            f"({chosen['us']:.1f} µs){cost}.",
+            f"({chosen['us']:.1f} µs){cost}.{in_eval}",
             "",
         ]
     elif j is None:
         lines += [f"Chosen by cycles alone ({chosen['cycles']['central']:,} cycles): no cost "
-                  "was measured.", ""]  # fmt: skip
+                  f"was measured.{in_eval}", ""]  # fmt: skip
     else:
         ratio = j / teacher["mean_cost_J"]
         lines += [
             f"{name}: {chosen['cycles']['central']:,} cycles {sizing['band']} "
             f"({chosen['us']:.1f} µs); closed-loop J {j:.4f} against its "
             f"{'-'.join(map(str, teacher['hidden']))} teacher's "
-            f"{teacher['mean_cost_J']:.4f} ({ratio - 1:+.2%}; tolerance {sizing['tol']:.0%}) "
-            f"and the fixed 2 V baseline's {fixed:.4f} "
-            f"({'below' if j <= fixed else 'ABOVE'} it). J: {sizing['evaluation']}; the "
-            "fixed 2 V J from the evaluation above (the same scenarios and noise seeds).",
+            f"{teacher['mean_cost_J']:.4f} ({ratio - 1:+.2%}; tolerance {sizing['tol']:.0%}); "
+            f"J: {sizing['evaluation']}.{in_eval}",
             "",
         ]
     what = "Sizing" if chosen.get("as_trained") else "Candidates"

@@ -214,7 +214,11 @@ def test_the_budget_flag_is_the_config_key():
     assert cmd.overrides(parser.parse_args([])) == {}
 
 
-def _sized_done(j_student: float, j_teacher: float, j_fixed: float) -> dict:
+def _sized_done(
+    j_student: float, j_teacher: float, j_fixed: float, j_eval: tuple[float, float] = (3.1, 3.0)
+) -> dict:
+    """A pipeline's finished stages with a sized export: the sizing's J of the chosen student
+    and its teacher; on the evaluation, fixed 2 V's J and (deployed, float teacher) J."""
     row = {"hidden": [8, 8], "cycles": {"central": 900}, "us": 6.0, "teacher": False}
     rows = [
         {**row, "chosen": True, "mean_cost_J": j_student},
@@ -224,16 +228,27 @@ def _sized_done(j_student: float, j_teacher: float, j_fixed: float) -> dict:
               "tol": 0.01, "evaluation": "quick suite"}  # fmt: skip
     return {
         "export": {"runs": {"pirl_s0": {"manifest": {"sizing": sizing}}}},
-        "evaluate": {"summary": {"fixed 2 V": {"mean_cost_J": [j_fixed, 0.0]}}},
+        "evaluate": {
+            "summary": {
+                "fixed 2 V": {"mean_cost_J": [j_fixed, 0.0]},
+                "embedded actor [pirl_s0]": {"mean_cost_J": [j_eval[0], 0.0]},
+                "PIRL [pirl_s0]": {"mean_cost_J": [j_eval[1], 0.0]},
+                "PIRL [pirl_s1]": {"mean_cost_J": [9.0, 0.0]},
+            }
+        },
     }
 
 
 def test_the_report_states_the_deployed_actors_cost_against_its_teacher_and_fixed_2v() -> None:
-    """A sized export's report section gives the student's J relative to its teacher's and
-    says whether it is below the fixed 2 V baseline's; an unsized export has no section."""
+    """A sized export's report section gives the student's J relative to its teacher's on the
+    sizing's scenarios, and on the evaluation's the deployed actor's J relative to its own
+    float teacher's (not another run's) and whether it is below the fixed 2 V baseline's; an
+    unsized export has no section."""
     text = "\n".join(pipeline.deployed_section(_sized_done(3.0, 2.97, 3.5), "pirl_s0"))
-    assert "+1.01%" in text and "(below it)" in text
-    text = "\n".join(pipeline.deployed_section(_sized_done(3.6, 3.6, 3.5), "pirl_s0"))
+    assert "+1.01%" in text and "J is 3.1000 against its float teacher's 3.0000 (+3.33%)" in text
+    assert "(below it)" in text
+    done = _sized_done(3.6, 3.6, 3.5, (3.52, 3.52))
+    text = "\n".join(pipeline.deployed_section(done, "pirl_s0"))
     assert "+0.00%" in text and "(ABOVE it)" in text
     unsized = _sized_done(3.0, 3.0, 3.0)
     del unsized["export"]["runs"]["pirl_s0"]["manifest"]["sizing"]
@@ -243,7 +258,7 @@ def test_the_report_states_the_deployed_actors_cost_against_its_teacher_and_fixe
 def test_the_report_says_a_trained_actor_that_fits_was_deployed_as_trained() -> None:
     """A sized export whose trained actor fit the budget (one row, as trained): the report
     names it as deployed as trained, compares it with fixed 2 V and claims no teacher."""
-    done = _sized_done(3.0, 3.0, 3.5)
+    done = _sized_done(3.0, 3.0, 3.5, (3.6, 3.6))
     sizing = done["export"]["runs"]["pirl_s0"]["manifest"]["sizing"]
     row = {"hidden": [8, 8], "cycles": {"central": 900}, "us": 6.0, "teacher": True}
     sizing["table"] = [row | {"chosen": True, "as_trained": True, "mean_cost_J": 3.6}]
