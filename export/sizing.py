@@ -40,8 +40,10 @@ CANDIDATES = (8, 16, 24, 32, 48)  # hidden width per layer, 2 layers
 # scenarios (train/validation.py suite_set; the evaluation's mean J). On the quick suite's 3
 # the 1 % test was noise-limited: the quick run's students cost +0.34 % (8-8), +0.10 %, +0.69 %
 # against their teacher on seeds 0-1, but +3.5 %, +1.9 %, +2.3 % on seeds 0-3 (main 2411e9f);
-# the full suite averages over 8 x as many scenarios
-COST_SEEDS = (0, 1)
+# the full suite averages over 8 x as many scenarios. Seeds 1000-1001, apart from every
+# evaluation's 0..N-1 on the same scenarios: with 0-1 the deployed row was scored on the cells
+# its pass/fail test had seen (docs/results/deployed-18us, made so)
+COST_SEEDS = (1000, 1001)
 TOL = 0.01  # a student may cost at most 1 % more than its teacher
 DAGGER_ROUNDS = 3  # rollouts of each student in the training env (the pipeline's)
 VARIANT = "dsp-O3-unroll"  # the fastest exact build of the latency bench

@@ -190,3 +190,15 @@ def test_a_teacher_that_misses_the_budget_is_never_chosen():
     assert sizing.choose(rows)["hidden"] == [8, 8] and not rows[1].get("chosen")
     rows = [_row(8, 900, 3.0, teacher=True)]
     assert sizing.choose(rows)["as_trained"]
+
+
+def test_the_sizing_never_scores_on_an_evaluations_noise_seeds():
+    """The students are chosen on noise seeds no evaluation of a pipeline preset (seeds
+    0..eval_seeds-1) nor the headroom's oracle selection (2-3) uses, so a deployed row is never
+    scored on the cells its choice saw."""
+    from pirlhfi import config
+
+    used = {2, 3}
+    for preset in config.pipeline_presets():
+        used |= set(range(config.load(preset).pipeline.eval_seeds))
+    assert not used & set(sizing.COST_SEEDS), sorted(used & set(sizing.COST_SEEDS))
