@@ -116,7 +116,9 @@ class RunConfig:
 
         t = self.train
         env = dataclasses.replace(self.env, reward=self.reward(algo))
-        return Validator(self.pars, self.ctrl, env, t.eval_episodes, t.eval_seed, t.eval_set)
+        return Validator(
+            self.pars, self.ctrl, env, t.eval_episodes, t.eval_seed, t.eval_set, t.eval_noise_seeds
+        )
 
     def env_meta(self, algo: str) -> dict[str, Any]:
         """What a training run records about its environment (result.json, checkpoint): the

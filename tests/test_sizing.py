@@ -202,3 +202,22 @@ def test_the_sizing_never_scores_on_an_evaluations_noise_seeds():
     for preset in config.pipeline_presets():
         used |= set(range(config.load(preset).pipeline.eval_seeds))
     assert not used & set(sizing.COST_SEEDS), sorted(used & set(sizing.COST_SEEDS))
+
+
+def test_a_sweep_runs_export_summary_is_its_sizing_and_its_bound(sized):
+    """pirlhfi/sweep/tasks.py's export summary of a sized export: the chosen student's cycles
+    and J, its teacher's J, the proven bound covering the measured error. (The whole ISR it
+    adds with isr=True is export/latency.py isr_with_actor, tested with the pipeline: this
+    fixture's input formats are not the firmware's.)"""
+    from pirlhfi.sweep.tasks import _export_summary
+
+    out, man = sized
+    e = _export_summary(out, None, isr=False)
+    sz = man["sizing"]
+    chosen = next(r for r in sz["table"] if r.get("chosen"))
+    assert e["hidden"] == sz["chosen_hidden"] == chosen["hidden"]
+    assert e["cycles"] == chosen["cycles"][sz["band"]] and e["us"] == chosen["us"]
+    assert e["teacher_J"] == sz["table"][-1].get("mean_cost_J")
+    f = man["fixed_vs_float"]
+    assert e["measured_max_V"] == f["box_samples"]["max_abs_error_V"] <= e["bound_exact_V"]
+    assert e["bound_over_measured"] == pytest.approx(e["bound_exact_V"] / e["measured_max_V"])

@@ -137,6 +137,16 @@ def test_the_sweep_writes_runs_baselines_and_a_summary(reference: Path) -> None:
     assert ("PIRL embedded, mean of 2 seeds", best) in j
     for name in ("summary.md", "summary.csv", "summary.png", "sweep.toml"):
         assert (reference / name).is_file(), name
+    # every embedded row's export, with its proven bound (not sized here: no cycles)
+    assert [(e["algo"], e["seed"]) for e in s["exports"]] == [
+        (a, k) for a in ("pirl", "rl") for k in (0, 1)
+    ]
+    for e in s["exports"]:
+        run = reference / "runs" / "quick" / "base" / f"{e['algo']}_s{e['seed']}"
+        man = json.loads((run / "export" / "manifest.json").read_text(encoding="utf-8"))
+        assert e["bound_exact_V"] == man["fixed_vs_float"]["bound_exact_V"] >= e["measured_max_V"]
+        assert e["hidden"] == list(man["source"]["hidden"]) and "cycles" not in e
+    assert "## Deployed exports" in (reference / "summary.md").read_text(encoding="utf-8")
 
 
 def test_a_rerun_reuses_every_run_and_another_spec_is_refused(reference: Path, capsys) -> None:

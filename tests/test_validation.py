@@ -1,6 +1,7 @@
 """The trainer's validation set (train/validation.py): "suite" scores exactly the J the
 evaluation reports (the mean over the full suite's nominal scenarios), on its own noise seed;
-the [train] setting reaches the trainer's validator; a bad set name is refused."""
+with several noise seeds it is the mean of the one-seed scores; the [train] settings reach the
+trainer's validator; a bad set name or seed count is refused."""
 
 from __future__ import annotations
 
@@ -42,6 +43,8 @@ def test_suite_validation_is_the_evaluations_mean_j(make_actor) -> None:
     assert score == pytest.approx(reported, rel=1e-12)
     other = Validator(pars, ctrl, env, 1, 7778, "suite")(actor)
     assert other != score  # the noise seed is the validator's own
+    both = Validator(pars, ctrl, env, 1, 7777, "suite", noise_seeds=2)(actor)
+    assert both == pytest.approx((score + other) / 2, rel=1e-12)
 
 
 def test_eval_set_reaches_the_validator_and_bad_names_are_refused(tmp_path) -> None:
@@ -49,5 +52,10 @@ def test_eval_set_reaches_the_validator_and_bad_names_are_refused(tmp_path) -> N
     assert list(cfg.validator("pirl").sset.names) == list(suite_set(cfg.pars, cfg.ctrl).names)
     cfg = config_mod.load("quick", {"train": {"eval_set": "training", "eval_episodes": 3}})
     assert len(cfg.validator("pirl").sset.names) == 3
+    assert cfg.validator("pirl").seeds == (7777,)
+    cfg = config_mod.load("quick", {"train": {"eval_seed": 50, "eval_noise_seeds": 3}})
+    assert cfg.validator("pirl").seeds == (50, 51, 52)
     with pytest.raises(ParameterError, match="eval_set"):
         dataclasses.replace(DDPGConfig(), eval_set="test")
+    with pytest.raises(ParameterError, match="eval_noise_seeds"):
+        dataclasses.replace(DDPGConfig(), eval_noise_seeds=0)

@@ -62,6 +62,8 @@ class DDPGConfig:
     # the evaluation reports), at the noise seed eval_seed, apart from the evaluation's
     eval_episodes: int = 16  # validation set "training": its number of episodes
     eval_seed: int = 7777  # its seed (profiles and sensor noise), apart from the training's
+    eval_noise_seeds: int = 1  # the validation's sensor-noise seeds eval_seed, eval_seed + 1,
+    # ...: its J is the mean over them (one draw's noise flatters the best of many validations)
 
     def __post_init__(self) -> None:
         if self.algo not in rw.ALGOS:
@@ -103,6 +105,10 @@ class DDPGConfig:
             raise ParameterError(f"eval_set must be 'training' or 'suite', got {self.eval_set!r}")
         if not (isinstance(self.eval_episodes, int) and self.eval_episodes >= 1):
             raise ParameterError(f"eval_episodes must be an integer >= 1, got {self.eval_episodes}")
+        if not (isinstance(self.eval_noise_seeds, int) and self.eval_noise_seeds >= 1):
+            raise ParameterError(
+                f"eval_noise_seeds must be an integer >= 1, got {self.eval_noise_seeds!r}"
+            )
         for name in ("eval_every", "stop_on_plateau", "eval_seed"):
             v = getattr(self, name)
             if not (isinstance(v, int) and v >= 0):

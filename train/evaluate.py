@@ -35,6 +35,9 @@ from pirlhfi.train.baselines import Policy
 THD_SPEED_SPREAD = 0.5
 # Table 2's torque ripple averages the scenarios loaded with at least this share of T_n.
 LOADED_PU = 0.25
+# The nominal scenario groups: Table 2's mean cost J, the headroom and the validation average
+# these (the robust groups are twins of nominal scenarios with a model or noise error).
+NOMINAL_GROUPS = ("steady", "dynamic")
 # Trace keys kept for the figures (scenarios marked for them, see `figure_scenarios`).
 FIGURE_KEYS = ("t", "theta_e", "theta_e_hat", "T_e", "i_d", "i_q", "V_h", "w_e")
 
@@ -177,7 +180,7 @@ def aggregate(results: list[PolicyResult], sset: ScenarioSet, T_n: float) -> dic
     by_policy: dict[str, list[PolicyResult]] = {}
     for r in results:
         by_policy.setdefault(r.policy, []).append(r)
-    nominal = [s.name for s in sset.scenarios if s.group in ("steady", "dynamic")]
+    nominal = [s.name for s in sset.scenarios if s.group in NOMINAL_GROUPS]
     thd_name = next((s.name for s in sset.scenarios if s.thd), None)
     out = {}
     for pol, runs in by_policy.items():

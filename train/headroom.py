@@ -45,7 +45,7 @@ from pirlhfi.sim.errors import ParameterError
 from pirlhfi.sim.params import SimPars
 from pirlhfi.train import reward as rw
 from pirlhfi.train.baselines import Policy
-from pirlhfi.train.evaluate import run_policy
+from pirlhfi.train.evaluate import NOMINAL_GROUPS, run_policy
 from pirlhfi.train.paired import paired
 from pirlhfi.train.training_set import training_set
 
@@ -53,7 +53,6 @@ __all__ = ["HeadroomOptions", "constant_costs", "fit_schedule", "headroom", "mar
 __all__ += ["oracle_cells", "select"]
 
 GRID = tuple(float(v) for v in np.arange(0.5, 4.0 + 1e-9, 0.25))
-NOMINAL = ("steady", "dynamic")
 
 
 @dataclass(frozen=True)
@@ -84,7 +83,7 @@ class HeadroomOptions:
 
 
 def _nominal(sset: scenarios.ScenarioSet) -> np.ndarray:
-    return np.array([s.group in NOMINAL for s in sset.scenarios])
+    return np.array([s.group in NOMINAL_GROUPS for s in sset.scenarios])
 
 
 def _runs(policy: Policy, sset, pars, seeds, rp) -> list[list[dict]]:

@@ -29,7 +29,7 @@ import numpy as np
 from pirlhfi.sim.atomic import write_atomic, write_text_atomic
 from pirlhfi.sim.metrics import RAD2DEG, phase_current_a, position_error, settle_index, spectrum
 from pirlhfi.sim.scenarios import ScenarioSet
-from pirlhfi.train.evaluate import LOADED_PU, PolicyResult
+from pirlhfi.train.evaluate import LOADED_PU, NOMINAL_GROUPS, PolicyResult
 from pirlhfi.train.paired import paired
 
 # The paper's Table 2 (RMS °e, ripple %, loss W, episodes, convergence s) and text claims.
@@ -211,7 +211,7 @@ def comparisons(
     against the policy named reference (None: fixed 2 V only, or the first policy without
     it): train/paired.py's dict over the nominal scenarios × seeds, with "policy" and
     "against" (policy names)."""
-    nominal = [k for k, s in enumerate(sset.scenarios) if s.group in ("steady", "dynamic")]
+    nominal = [k for k, s in enumerate(sset.scenarios) if s.group in NOMINAL_GROUPS]
     cells = {}
     for r in sorted(results, key=lambda r: r.seed):
         cells.setdefault(r.policy, []).append([r.rows[k]["mean_cost_J"] for k in nominal])

@@ -1,6 +1,7 @@
 """The sweep's statistics: every task's run.json read back into one summary: per preset ×
 variant × algorithm × policy the mean ± std over the training seeds of each metric and of the
-cost relative to the preset's baselines, the baselines themselves, the failed or missing tasks.
+cost relative to the preset's baselines, the baselines themselves, each run's deployed export
+(tasks.py's export summary), the failed or missing tasks.
 """
 
 from __future__ import annotations
@@ -56,7 +57,7 @@ def summarize(spec: SweepSpec, out: str | Path) -> dict:
     """Read every run.json of the sweep: summary.json's dict without the tables (the report
     adds them) and last_run (runner.run adds it)."""
     out = Path(out)
-    groups, baselines, failed = [], {}, []
+    groups, baselines, failed, exports = [], {}, [], []
     for p in spec.presets:
         rec = read_json(baseline_folder(out, spec, p) / "run.json")
         baselines[spec.label(p)] = _baselines_row(rec)
@@ -75,6 +76,10 @@ def summarize(spec: SweepSpec, out: str | Path) -> dict:
                     else:
                         err = (rec or {}).get("error", "not run")
                         failed.append({"task": f"{spec.label(p)}/{v.name}/{a}_s{s}", "error": err})
+                for sd, r in recs.items():
+                    if "export" in r:
+                        run = {"preset": spec.label(p), "variant": v.name, "algo": a, "seed": sd}
+                        exports.append(run | r["export"])
                 kinds = sorted(
                     {k for r in recs.values() for k in r["eval"]}, key=["actor", "embedded"].index
                 )
@@ -105,4 +110,10 @@ def summarize(spec: SweepSpec, out: str | Path) -> dict:
                     g["headroom_captured"] = _ms(captured)
                     g["per_seed"] = {str(s): x for s, x in per.items()}
                     groups.append(g)
-    return {"spec": spec.toml(), "groups": groups, "baselines": baselines, "failed": failed}
+    return {
+        "spec": spec.toml(),
+        "groups": groups,
+        "baselines": baselines,
+        "exports": exports,
+        "failed": failed,
+    }

@@ -186,7 +186,7 @@ def _markdown(s: dict) -> str:
             f"| {_f(g['headroom_captured'], 2)} | {_f(g['rms_pos_err_deg'], 2)} "
             f"| {_f(g['torque_ripple_pct'], 1)} | {_f(g['added_loss_w'])} "
             f"| {_f(g['lock_losses'], 1)} | {_f(g['train_episodes'], 0)} | {_f(g['train_wall_s'], 0)} "
-            f"| {_f(g['train_schedule_beaten_wall_s'], 0)} ({g['schedule_beaten']}/{ok}) |"
+            f"| {_f(g['train_schedule_beaten_wall_s'], 0)} ({g['schedule_beaten']}/{len(g['seeds_ok'])}) |"
         )
     lines += ["", "## Baselines (mean cost J, same suite and noise seeds)", ""]
     lines += ["| preset | " + " | ".join(BASELINE_COLUMNS) + " |"]
@@ -200,6 +200,7 @@ def _markdown(s: dict) -> str:
                 cell += f" ({b['best constant V']:g} V)"
             cells.append(cell)
         lines.append(f"| {preset} | " + " | ".join(cells) + " |")
+    lines += _exports_table(s["exports"])
     lines += ["", "## Table 2 per preset", ""]
     lines += [f"- {p}: {t}" for p, t in s["tables"].items()]
     if s["failed"]:
@@ -207,6 +208,47 @@ def _markdown(s: dict) -> str:
         lines += [f"- {f['task']}: {f['error']}" for f in s["failed"]]
     lines += ["", "![summary](summary.png)", ""]
     return "\n".join(lines)
+
+
+def _exports_table(exports: list[dict]) -> list[str]:
+    """The deployed export of every run: size, cycles, the sizing's J against its teacher's,
+    the proven C-vs-float bound against the largest measured error, the whole ISR."""
+    if not exports:
+        return []
+
+    def num(v, fmt: str) -> str:
+        return "–" if v is None else format(v, fmt)
+
+    lines = ["", "## Deployed exports (the embedded rows' integer actors)", ""]
+    lines += [
+        "Per run: the exported actor's hidden sizes; its cycles on the emulated Cortex-M4 "
+        "(sizing band) and µs at the sizing's clock; the sizing's closed-loop J of the chosen "
+        "student and of its 64-64 teacher (the sizing's cells, export/sizing.py); the proven "
+        "|C − float| bound over the declared input box and the largest error measured on its "
+        "box samples (manifest.json fixed_vs_float); the worst tick of the whole ISR with the "
+        "actor (export/latency.py isr_with_actor) against the control period, and whether it "
+        "was bit-exact with the golden model on every tick.",
+        "",
+        "| preset | run | hidden | cycles | µs | sizing J | teacher J | bound (mV) | measured "
+        "max (mV) | bound / max | whole ISR (cycles, % of period) | bit-exact |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for e in exports:
+        isr = e.get("isr") or {}
+        if "worst_cycles" in isr:
+            isr_cell = f"{isr['worst_cycles']:,} ({isr['share_of_period']:.0%})"
+            exact = "yes" if isr["bit_exact"] else "NO"
+        else:
+            isr_cell, exact = isr.get("skipped", "–"), "–"
+        ratio = e["bound_over_measured"]
+        lines.append(
+            f"| {e['preset']} | {e['variant']}/{e['algo']}_s{e['seed']} "
+            f"| {'-'.join(str(h) for h in e['hidden'])} | {num(e.get('cycles'), ',')} "
+            f"| {num(e.get('us'), '.1f')} | {num(e.get('sizing_J'), '.4f')} "
+            f"| {num(e.get('teacher_J'), '.4f')} | {e['bound_exact_V'] * 1e3:.2f} "
+            f"| {e['measured_max_V'] * 1e3:.2f} | {num(ratio, '.1f')} | {isr_cell} | {exact} |"
+        )
+    return lines
 
 
 def _csv(groups: list[dict], baselines: dict) -> str:

@@ -13,6 +13,7 @@ run's evaluation and each preset's baselines run, read from a TOML file and vali
     seeds = 2          # noise seeds of the evaluation suite
     quick = false      # the quick subset instead of the full suite
     embedded = true    # also export the actor and evaluate the integer one in the controller
+    isr = false        # and run the whole ISR with it on the emulated Cortex-M4 (a sized export)
     headroom = true    # per preset: best constant, per-scenario oracle, tuned schedule, VESC
     fixed = [2.0]      # constant V_h baselines per preset
     headroom_points = 15, headroom_fit_episodes = 64, headroom_fit_evals = 150
@@ -55,6 +56,8 @@ class EvalSpec:
     seeds: int = 2  # noise seeds 0..seeds-1
     quick: bool = False  # the quick scenario subset
     embedded: bool = True  # export the actor and evaluate the integer one too
+    isr: bool = False  # the whole ISR with a sized export's actor on the emulated Cortex-M4
+    # (export/latency.py isr_with_actor: cycles against the period, lock-step with the golden)
     headroom: bool = True  # train.headroom per preset
     fixed: tuple[float, ...] = (2.0,)  # constant V_h baselines, V
     headroom_points: int = 15  # constants from vh_min to vh_max of each preset (0.25 V steps

@@ -29,6 +29,52 @@ def _train_summary(r: dict) -> dict:
     return {k: r.get(k) for k in keep}
 
 
+def _export_summary(export: Path, cfg, isr: bool) -> dict:
+    """What a run deploys, from its export's manifest: the hidden sizes; the sizing's cycles,
+    µs and closed-loop J against its teacher's (a sized export); the proven C-vs-float bound
+    (V) against the largest error measured on the box samples; with ``isr`` (a sized export,
+    arm-none-eabi-gcc installed), the whole ISR with the actor on the emulated Cortex-M4 at
+    the sizing's build and clock (export/latency.py isr_with_actor, written to isr.json)."""
+    import shutil
+
+    from pirlhfi.export import latency
+    from pirlhfi.pipeline import ISR_DURATION_S
+    from pirlhfi.sim import scenarios
+
+    man = read_json(export / "manifest.json")
+    f = man["fixed_vs_float"]
+    measured = f["box_samples"]["max_abs_error_V"]
+    out: dict[str, Any] = {
+        "hidden": [ly["n_out"] for ly in man["layers"][:-1]],
+        "bound_exact_V": f["bound_exact_V"],
+        "measured_max_V": measured,
+        "bound_over_measured": f["bound_exact_V"] / measured if measured > 0 else None,
+    }
+    sz = man.get("sizing")
+    if sz:
+        chosen = next(r for r in sz["table"] if r.get("chosen"))
+        teacher = next(r for r in sz["table"] if r.get("teacher"))
+        out |= {"cycles": chosen["cycles"][sz["band"]], "us": chosen["us"]}
+        out |= {"budget_us": sz["budget_us"], "clock_mhz": sz["clock_mhz"]}
+        out |= {"sizing_J": chosen.get("mean_cost_J"), "teacher_J": teacher.get("mean_cost_J")}
+    if not isr:
+        return out
+    if not sz:
+        return out | {"isr": {"skipped": "the export is not sized (no build or clock to run)"}}
+    if shutil.which("arm-none-eabi-gcc") is None:
+        return out | {"isr": {"skipped": "arm-none-eabi-gcc not installed"}}
+    m = read_json(export / "isr.json")
+    if m is None:
+        sc = scenarios.select(cfg.pars, ["quick"], cfg.ctrl).scenarios[0]
+        m = latency.isr_with_actor(
+            export, cfg.pars, cfg.ctrl, sc, ISR_DURATION_S, sz["variant"], sz["clock_mhz"],
+            sz["band"], export.parent / "build_isr", progress=False,
+        )  # fmt: skip
+        write_result_json(export / "isr.json", m, "latency", indent=1)
+    keep = ("worst_cycles", "budget_cycles", "share_of_period", "fits", "bit_exact", "scenario")
+    return out | {"isr": {k: m[k] for k in keep}}
+
+
 def _run_body(spec: SweepSpec, preset: str, variant: str, algo: str, seed: int, out: Path):
     from pirlhfi.export.policies import make_policy
     from pirlhfi.pipeline import export_trained
@@ -58,11 +104,14 @@ def _run_body(spec: SweepSpec, preset: str, variant: str, algo: str, seed: int, 
             ctrl=cfg.ctrl, meta=meta, progress=False, rp=cfg.env.reward,
         )  # fmt: skip
     names = raw["meta"]["policies"]
-    return {
+    body = {
         "train": _train_summary(train),
         "eval": {kind: raw["summary"][name] for kind, name in zip(specs, names, strict=True)},
         "policies": dict(zip(specs, names, strict=True)),
     }
+    if spec.evaluate.embedded:
+        body["export"] = _export_summary(out / "export", cfg, spec.evaluate.isr)
+    return body
 
 
 def _baselines_body(spec: SweepSpec, preset: str, out: Path) -> dict:
