@@ -204,7 +204,7 @@ def test_the_sizing_never_scores_on_an_evaluations_noise_seeds():
     assert not used & set(sizing.COST_SEEDS), sorted(used & set(sizing.COST_SEEDS))
 
 
-def test_a_sweep_runs_export_summary_is_its_sizing_and_its_bound(sized):
+def test_a_sweep_runs_export_summary_is_its_sizing_and_its_bound(sized, tmp_path):
     """pirlhfi/sweep/tasks.py's export summary of a sized export: the chosen student's cycles
     and J, its teacher's J, the proven bound covering the measured error. (The whole ISR it
     adds with isr=True is export/latency.py isr_with_actor, tested with the pipeline: this
@@ -217,7 +217,16 @@ def test_a_sweep_runs_export_summary_is_its_sizing_and_its_bound(sized):
     chosen = next(r for r in sz["table"] if r.get("chosen"))
     assert e["hidden"] == sz["chosen_hidden"] == chosen["hidden"]
     assert e["cycles"] == chosen["cycles"][sz["band"]] and e["us"] == chosen["us"]
-    assert e["teacher_J"] == sz["table"][-1].get("mean_cost_J")
     f = man["fixed_vs_float"]
     assert e["measured_max_V"] == f["box_samples"]["max_abs_error_V"] <= e["bound_exact_V"]
     assert e["bound_over_measured"] == pytest.approx(e["bound_exact_V"] / e["measured_max_V"])
+    # with costs in the table (this fixture's sizing ran without them): the chosen row's J and
+    # the teacher row's J, whatever their places in the table
+    costed = json.loads(json.dumps(man))
+    for k, r in enumerate(costed["sizing"]["table"]):
+        r["mean_cost_J"] = 3.0 + k
+    (tmp_path / "manifest.json").write_text(json.dumps(costed), encoding="utf-8")
+    e = _export_summary(tmp_path, None, isr=False)
+    rows = costed["sizing"]["table"]
+    assert e["sizing_J"] == next(r for r in rows if r.get("chosen"))["mean_cost_J"]
+    assert e["teacher_J"] == next(r for r in rows if r["teacher"])["mean_cost_J"] != e["sizing_J"]
