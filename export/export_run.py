@@ -104,6 +104,15 @@ def box_check(q, onnx_path: Path, x_box: np.ndarray, exact: float, stated: float
     return stats
 
 
+def bound_over_measured(man: dict) -> float | None:
+    """How far the proven C-vs-float bound (exact arithmetic, V) is above the largest error
+    measured on the box samples against the same float actor (V): their ratio, the one
+    tightness figure of an export (issue 22 item 8 asks <= 5); None when nothing was measured."""
+    f = man["fixed_vs_float"]
+    measured = f["box_samples"]["max_abs_error_V"]
+    return f["bound_exact_V"] / measured if measured > 0 else None
+
+
 def bound_failure(man: dict) -> str | None:
     """Why an export's box check failed (a sampled input beyond the stated bound), or None."""
     f = man["fixed_vs_float"]

@@ -1,6 +1,8 @@
 """Amplitude policies by spec, every kind: the train layer's (train/baselines.py) and the
 embedded actor of a run folder, quantized here as ``pirlhfi export RUN`` would (the export's
-defaults: formats.OBS_LSB inputs, Q10 V output, synthetic calibration states, seed 0)."""
+defaults: formats.OBS_LSB inputs, Q10 V output, synthetic calibration states, seed 0). A run
+folder that holds its own export (``RUN/export``, as a sweep writes it, perhaps a sized student)
+is refused: its deployed actor is the export, not the float actor quantized anew."""
 
 from __future__ import annotations
 
@@ -25,6 +27,13 @@ def make_policy(spec: str, base: CtrlPars | None = None) -> baselines.Policy:
             raise ModelFileError(
                 f"{spec}: {folder} holds neither {actor_io.MODEL_FILE} (an export) nor "
                 "actor.safetensors (a run)"
+            )
+        if (folder / "export" / actor_io.MODEL_FILE).is_file():
+            raise ModelFileError(
+                f"{spec}: {folder} holds its export {folder / 'export'}, the actor it deploys"
+                " (perhaps a sized student); quantizing the float actor anew would evaluate"
+                " another actor",
+                hint=f"pass embedded:{folder / 'export'}",
             )
         actor, _ = actor_io.load_actor(folder)
         states = export_run.synthetic_states(actor, export_run.N_SYNTHETIC, 0)

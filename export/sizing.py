@@ -267,6 +267,13 @@ def choose(rows: list[dict], tol: float = TOL) -> dict:
     return best
 
 
+def chosen_and_teacher(rows: list[dict]) -> tuple[dict, dict]:
+    """The chosen row and the teacher's row of a sizing table (``choose`` marked the first; the
+    teacher's row is the trained actor's, the chosen one when it fit)."""
+    chosen = next(r for r in rows if r.get("chosen"))
+    return chosen, next(r for r in rows if r["teacher"])
+
+
 def markdown_table(rows: list[dict]) -> str:
     """The candidates' rows as a Markdown table."""
     lines = [
@@ -289,7 +296,7 @@ def markdown_table(rows: list[dict]) -> str:
 
 def markdown(sizing: dict) -> str:
     """The sizing report as Markdown: what was compared, then the table."""
-    chosen = next(r for r in sizing["table"] if r.get("chosen"))
+    chosen, _ = chosen_and_teacher(sizing["table"])
     if chosen.get("as_trained"):
         name = "-".join(map(str, chosen["hidden"]))
         return "\n".join([

@@ -256,13 +256,35 @@ def _mismatch_text(m: dict) -> str:
     return f"tick {m['tick']}, {m['field']} golden {m['golden']} != C {m['c']}"
 
 
+def isr_with_deployed(
+    cfg: config_mod.RunConfig,
+    export: Path,
+    variant: str,
+    clock_mhz: float,
+    band: str,
+    build_dir: Path,
+    progress: bool,
+) -> dict:
+    """The whole ISR with the exported actor of ``export`` on the emulated Cortex-M4 (build
+    ``variant``, ``clock_mhz`` MHz, cycle ``band``) over the first ISR_DURATION_S s of the first
+    quick scenario against the control period (export/latency.py isr_with_actor): what the
+    pipeline and the sweep run on the actor they deploy."""
+    from pirlhfi.export import latency
+    from pirlhfi.sim import scenarios
+
+    scenario = scenarios.select(cfg.pars, ["quick"], cfg.ctrl).scenarios[0]
+    return latency.isr_with_actor(
+        export, cfg.pars, cfg.ctrl, scenario, ISR_DURATION_S, variant, clock_mhz, band,
+        build_dir, progress,
+    )  # fmt: skip
+
+
 def stage_latency(cfg: config_mod.RunConfig, out: Path, root: Path, progress: bool) -> dict:
     """Cycles of the exported actor and of the ISR tick on an emulated Cortex-M4 against the
     budget (export/latency.py), and the whole ISR with the deployed actor (its fastest exact
     build) over the first quick scenario against the control period: latency.json and
     latency.md."""
     from pirlhfi.export import latency
-    from pirlhfi.sim import scenarios
 
     if shutil.which("arm-none-eabi-gcc") is None:
         _log("latency: arm-none-eabi-gcc is not installed; the Cortex-M4 budget is skipped")
@@ -274,11 +296,9 @@ def stage_latency(cfg: config_mod.RunConfig, out: Path, root: Path, progress: bo
     )
     result = latency.measure(opts, progress)
     actor = result["measurements"]["actor"]
-    scenario = scenarios.select(cfg.pars, ["quick"], cfg.ctrl).scenarios[0]
-    result["isr_actor"] = latency.isr_with_actor(
-        opts.export, cfg.pars, cfg.ctrl, scenario, ISR_DURATION_S, actor["best_variant"],
-        p.clock_mhz, opts.band, opts.build_dir, progress,
-    )  # fmt: skip
+    result["isr_actor"] = isr_with_deployed(
+        cfg, opts.export, actor["best_variant"], p.clock_mhz, opts.band, opts.build_dir, progress
+    )
     md = (
         latency.markdown(result)
         + "\n"
@@ -340,9 +360,10 @@ def deployed_section(done: dict, primary: str) -> list[str]:
     sizing = done["export"]["runs"][primary]["manifest"].get("sizing")
     if sizing is None:
         return []
+    from pirlhfi.export.sizing import chosen_and_teacher
+
     rows = sizing["table"]
-    chosen = next(r for r in rows if r.get("chosen"))
-    teacher = next(r for r in rows if r["teacher"])
+    chosen, teacher = chosen_and_teacher(rows)
     summary = done["evaluate"]["summary"]
     fixed = summary["fixed 2 V"]["mean_cost_J"][0]
     mine = {k: v["mean_cost_J"][0] for k, v in summary.items() if k.endswith(f"[{primary}]")}
@@ -392,29 +413,33 @@ def deployed_section(done: dict, primary: str) -> list[str]:
 
 
 def export_section(export: dict) -> list[str]:
-    """The report's export summary: per run the model hash, the stated C-vs-float bound over
-    the declared input range and what the box samples and calibration states measured, the
+    """The report's export summary: per run the model hash, the proven C-vs-float bound over
+    the declared input range against what the box samples measured (export_run
+    bound_over_measured), the stated bound against onnxruntime, the calibration states, the
     per-layer formats and a link to the manifest (never the manifest inlined)."""
+    from pirlhfi.export.export_run import bound_over_measured
+
     lines = [
         "C vs float: the bound is proven for every int16 input inside the declared input range "
         "(affine arithmetic with branch and bound, export/affine.py; inputs outside are clamped "
         "into it by the firmware) and checked "
         "on its corners plus uniform samples (integer reference = C vs onnxruntime).",
         "",
-        "| run | model sha256 | input range | bound (V) | box samples: max vs ONNX (V) "
-        "| bound / max | calibration: states, max (V) | ONNX vs torch max (V) | manifest |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "| run | model sha256 | input range | bound vs float (V) | box samples: max vs float "
+        "(V) | bound / max | box samples: max vs ONNX (V) (stated bound) "
+        "| calibration: states, max (V) | ONNX vs torch max (V) | manifest |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for name, r in export["runs"].items():
         m = r["manifest"]
         f = m["fixed_vs_float"]
         box, cal = f["box_samples"], f["calibration"]
-        worst = box["max_abs_error_vs_onnx_V"]
-        ratio = f"{f['bound_V'] / worst:.1f} ×" if worst > 0 else "-"
+        ratio = bound_over_measured(m)
         lines.append(
             f"| {name} | `{m['model_sha256'][:16]}` | {m['input']['range_source']} "
-            f"| {f['bound_V']:.2e} | {box['n_inputs']:,}: {box['max_abs_error_vs_onnx_V']:.2e} "
-            f"| {ratio} "
+            f"| {f['bound_exact_V']:.2e} | {box['n_inputs']:,}: {box['max_abs_error_V']:.2e} "
+            f"| {'-' if ratio is None else f'{ratio:.1f} ×'} "
+            f"| {box['max_abs_error_vs_onnx_V']:.2e} ({f['bound_V']:.2e}) "
             f"| {r['calib_states']:,}: {cal['max_abs_error_V']:.2e} "
             f"| {m['onnx']['max_abs_error_V']:.1e} | [manifest](export/{name}/manifest.json) |"
         )

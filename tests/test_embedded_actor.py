@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import math
+import shutil
 from fractions import Fraction
 
 import numpy as np
@@ -171,6 +172,24 @@ def test_embedded_policy_runs_from_an_export_or_a_run(exported):
         policies.make_policy(f"embedded:{tmp}")
     with pytest.raises(ModelFileError, match="holds no"):
         baselines.train_policy(f"embedded:{tmp / 'run'}")  # the train layer does not quantize
+
+
+def test_a_run_holding_its_export_is_refused_and_exports_are_named_by_their_run(exported, tmp_path):
+    """embedded:RUN must not quantize the float actor anew when RUN/export holds the actor the
+    run deploys (a sweep's layout); two RUN/export folders get two names."""
+    _, _, tmp, _ = exported
+    from pirlhfi.export import policies
+
+    names = []
+    for run in ("pirl_s0", "pirl_s1"):
+        shutil.copytree(tmp / "run", tmp_path / run)
+        shutil.copytree(tmp / "exp", tmp_path / run / "export")
+        with pytest.raises(ModelFileError, match="holds its export"):
+            policies.make_policy(f"embedded:{tmp_path / run}")
+        names.append(policies.make_policy(f"embedded:{tmp_path / run / 'export'}").name)
+    assert names[0] != names[1] and all(
+        f"{r}/export" in n for r, n in zip(("pirl_s0", "pirl_s1"), names, strict=True)
+    )
 
 
 def test_actor_output_lsb_is_converted_by_an_exact_shift():

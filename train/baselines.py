@@ -112,10 +112,11 @@ def embedded_policy(
     training: dict | None = None,
 ) -> Policy:
     """The integer actor inside the golden controller (policy "actor", its contract's command
-    settings), named after its folder."""
+    settings), named after its folder (a folder named ``export`` after its run: RUN/export)."""
     model = ia.model
     ctrl = ia.contract.ctrl(base).with_changes(policy="actor", actor_out_lsb=ia.out_lsb)
-    name = f"embedded {ALGO_LABEL.get(algo, 'actor')} [{folder.name}]"
+    label = f"{folder.parent.name}/{folder.name}" if folder.name == "export" else folder.name
+    name = f"embedded {ALGO_LABEL.get(algo, 'actor')} [{label}]"
     return Policy(name, ctrl, paper=PAPER_ROW.get(algo, ""), training=training or {}, model=model)
 
 

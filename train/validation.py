@@ -5,9 +5,10 @@ the training distribution (train/training_set.py, its own seed); "suite", the ev
 suite's nominal scenarios (the full suite's steady and dynamic ones, whose mean J is the one
 the evaluation reports) at noise seeds of their own, so the actor kept is the one best on the
 scenarios it is scored on, selected on other sensor noise than the evaluation's. The best of
-many validations on one noise draw is optimistic by about that draw's noise (a run kept an
-actor 1.2 % below the schedule on seed 7777 that was 1.1-1.5 % above it on 7778-7780), so the
-score averages ``noise_seeds`` draws."""
+many validations on one noise draw is optimistic by about that draw's noise (saturated seed
+2 validated 1.2 % below the schedule on seed 7777 and cost +2.02 % [+0.18, +3.86] % on the
+evaluation's seeds 0-1: docs/results/deployed-18us/suite-7777/README.md), so the score
+averages ``noise_seeds`` draws."""
 
 from __future__ import annotations
 

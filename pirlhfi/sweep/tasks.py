@@ -34,26 +34,24 @@ def _export_summary(export: Path, cfg, isr: bool) -> dict:
     µs and closed-loop J against its teacher's (a sized export); the proven C-vs-float bound
     (V) against the largest error measured on the box samples; with ``isr`` (a sized export,
     arm-none-eabi-gcc installed), the whole ISR with the actor on the emulated Cortex-M4 at
-    the sizing's build and clock (export/latency.py isr_with_actor, written to isr.json)."""
+    the sizing's build and clock (pipeline.isr_with_deployed, written to isr.json)."""
     import shutil
 
-    from pirlhfi.export import latency
-    from pirlhfi.pipeline import ISR_DURATION_S
-    from pirlhfi.sim import scenarios
+    from pirlhfi.export.export_run import bound_over_measured
+    from pirlhfi.export.sizing import chosen_and_teacher
+    from pirlhfi.pipeline import isr_with_deployed
 
     man = read_json(export / "manifest.json")
     f = man["fixed_vs_float"]
-    measured = f["box_samples"]["max_abs_error_V"]
     out: dict[str, Any] = {
         "hidden": [ly["n_out"] for ly in man["layers"][:-1]],
         "bound_exact_V": f["bound_exact_V"],
-        "measured_max_V": measured,
-        "bound_over_measured": f["bound_exact_V"] / measured if measured > 0 else None,
+        "measured_max_V": f["box_samples"]["max_abs_error_V"],
+        "bound_over_measured": bound_over_measured(man),
     }
     sz = man.get("sizing")
     if sz:
-        chosen = next(r for r in sz["table"] if r.get("chosen"))
-        teacher = next(r for r in sz["table"] if r.get("teacher"))
+        chosen, teacher = chosen_and_teacher(sz["table"])
         out |= {"cycles": chosen["cycles"][sz["band"]], "us": chosen["us"]}
         out |= {"budget_us": sz["budget_us"], "clock_mhz": sz["clock_mhz"]}
         out |= {"sizing_J": chosen.get("mean_cost_J"), "teacher_J": teacher.get("mean_cost_J")}
@@ -65,10 +63,9 @@ def _export_summary(export: Path, cfg, isr: bool) -> dict:
         return out | {"isr": {"skipped": "arm-none-eabi-gcc not installed"}}
     m = read_json(export / "isr.json")
     if m is None:
-        sc = scenarios.select(cfg.pars, ["quick"], cfg.ctrl).scenarios[0]
-        m = latency.isr_with_actor(
-            export, cfg.pars, cfg.ctrl, sc, ISR_DURATION_S, sz["variant"], sz["clock_mhz"],
-            sz["band"], export.parent / "build_isr", progress=False,
+        m = isr_with_deployed(
+            cfg, export, sz["variant"], sz["clock_mhz"], sz["band"], export.parent / "build_isr",
+            progress=False,
         )  # fmt: skip
         write_result_json(export / "isr.json", m, "latency", indent=1)
     keep = ("worst_cycles", "budget_cycles", "share_of_period", "fits", "bit_exact", "scenario")
