@@ -40,7 +40,6 @@ from pirlhfi.sim.ctrl_pars import CtrlPars, paper_setup
 from pirlhfi.sim.errors import ParameterError
 from pirlhfi.sim.fw_ref import mlp
 from pirlhfi.sim.params import SimPars
-from pirlhfi.sim.scenarios import Scenario
 from pirlhfi.verify.c_controller import build_ctrl
 from pirlhfi.verify.cycles import BANDS
 from pirlhfi.verify.lockstep import lockstep_inputs
@@ -68,6 +67,7 @@ CYCLE_MODEL = (
 VARIANTS = ("O2", "O3-unroll", "dsp-O2", "dsp-O3-unroll")
 ISR_TRACED_TICKS = 300  # whole-ISR ticks with the actor costed per scenario (30 slow tasks)
 ISR_WORST_TICKS = 500  # fuzzed-ADC / forced-saturation ticks with the actor
+ISR_DURATION_S = 0.1  # s of the first quick scenario through the whole ISR with the actor
 
 
 @dataclass(frozen=True)
@@ -318,8 +318,6 @@ def isr_with_actor(
     export: Path,
     pars: SimPars,
     base: CtrlPars,
-    scenario: Scenario,
-    duration: float,
     variant: str,
     clock_mhz: float,
     band: str = "central",
@@ -327,17 +325,21 @@ def isr_with_actor(
     progress: bool = True,
 ) -> dict:
     """The whole ISR as deployed: fw_ctrl_step with the export's actor in its slow task, built
-    as ``variant``, on the emulated Cortex-M4 over ``scenario`` (duration s of the golden closed
-    loop with that actor, pars / base the plant and the controller tuning, the actor's contract
-    applied) and ISR_WORST_TICKS fuzzed ticks, every tick compared with the golden model and the
-    host C (verify/pil_isr_actor.py run_suite). The worst traced tick (ISR_TRACED_TICKS of the
-    scenario plus the fuzzed ones, the slow task with the actor among them) against the control
-    period (T_s at clock_mhz): ``fits``, ``bit_exact``, cycles with / without the slow task."""
+    as ``variant``, on the emulated Cortex-M4 over the first ISR_DURATION_S s of the first quick
+    scenario (the golden closed loop with that actor, pars / base the plant and the controller
+    tuning, the actor's contract applied) and ISR_WORST_TICKS fuzzed ticks, every tick compared
+    with the golden model and the host C (verify/pil_isr_actor.py run_suite). The worst traced
+    tick (ISR_TRACED_TICKS of the scenario plus the fuzzed ones, the slow task with the actor
+    among them) against the control period (T_s at clock_mhz): ``fits``, ``bit_exact``, cycles
+    with / without the slow task. What the pipeline and the sweep run on the actor they
+    deploy."""
+    from pirlhfi.sim import scenarios
     from pirlhfi.verify.c_controller import load_export
     from pirlhfi.verify.pil_isr_actor import run_suite
 
+    scenario = scenarios.select(pars, ["quick"], base).scenarios[0]
     res, _ = run_suite(
-        {"deployed": load_export(export)}, [scenario], duration, (variant,), build_dir,
+        {"deployed": load_export(export)}, [scenario], ISR_DURATION_S, (variant,), build_dir,
         ISR_TRACED_TICKS, ISR_WORST_TICKS, 0, pars, base, progress,
     )  # fmt: skip
     worst = res["actors"]["deployed"]["worst_case"][variant]["max_over_all_traced"]
@@ -347,7 +349,7 @@ def isr_with_actor(
         "label": "whole ISR with the deployed actor (fw_ctrl_step, actor in the slow task)",
         "export": str(export),
         "scenario": scenario.name,
-        "duration_s": duration,
+        "duration_s": ISR_DURATION_S,
         "variant": variant,
         "best_variant": variant,
         "band": band,

@@ -5,6 +5,12 @@ it is the maintained path since torch 2.9 (the TorchScript one is deprecated and
 opset 17), it exports a dynamic batch dimension from ``dynamic_shapes`` and, with
 ``optimize=True``, folds each nn.Linear into one Gemm. The graph for the paper's actor is
 ``Sub, Div`` (normalization), ``Gemm, Relu, Gemm, Relu, Gemm``, ``Tanh, Mul`` (dv_max), opset 18.
+
+The exporter annotates the graph, its nodes and values with ``metadata_props`` for debugging:
+among them each node's Python stack trace, which holds the absolute paths of the checkout and
+of the interpreter's torch. ``strip_metadata`` removes them all, so the same actor exported by
+the same torch gives the same bytes in any checkout on any machine (no model semantics lives
+there: onnxruntime and onnx.checker ignore it).
 """
 
 from __future__ import annotations
@@ -52,7 +58,17 @@ def to_onnx_bytes(actor) -> bytes:
             )
     finally:
         quiet.setLevel(level)
-    return prog.model_proto.SerializeToString()
+    model = prog.model_proto
+    strip_metadata(model)
+    return model.SerializeToString()
+
+
+def strip_metadata(model) -> None:
+    """Remove every ``metadata_props`` entry of ``model`` (an onnx ModelProto) in place: the
+    model's, the graph's, and those of each node, input, output, value_info and initializer."""
+    g = model.graph
+    for item in (model, g, *g.node, *g.input, *g.output, *g.value_info, *g.initializer):
+        del item.metadata_props[:]
 
 
 def write_onnx(actor, path: str | Path) -> None:

@@ -50,7 +50,6 @@ from pirlhfi.sim.errors import ParameterError
 from pirlhfi.sim.provenance import write_result_json
 
 STAGES: tuple[str, ...] = ("train", "export", "evaluate", "sil", "latency", "firmware", "report")
-ISR_DURATION_S = 0.1  # s of the first quick scenario through the whole ISR with the actor
 
 
 def _log(msg: str) -> None:
@@ -256,29 +255,6 @@ def _mismatch_text(m: dict) -> str:
     return f"tick {m['tick']}, {m['field']} golden {m['golden']} != C {m['c']}"
 
 
-def isr_with_deployed(
-    cfg: config_mod.RunConfig,
-    export: Path,
-    variant: str,
-    clock_mhz: float,
-    band: str,
-    build_dir: Path,
-    progress: bool,
-) -> dict:
-    """The whole ISR with the exported actor of ``export`` on the emulated Cortex-M4 (build
-    ``variant``, ``clock_mhz`` MHz, cycle ``band``) over the first ISR_DURATION_S s of the first
-    quick scenario against the control period (export/latency.py isr_with_actor): what the
-    pipeline and the sweep run on the actor they deploy."""
-    from pirlhfi.export import latency
-    from pirlhfi.sim import scenarios
-
-    scenario = scenarios.select(cfg.pars, ["quick"], cfg.ctrl).scenarios[0]
-    return latency.isr_with_actor(
-        export, cfg.pars, cfg.ctrl, scenario, ISR_DURATION_S, variant, clock_mhz, band,
-        build_dir, progress,
-    )  # fmt: skip
-
-
 def stage_latency(cfg: config_mod.RunConfig, out: Path, root: Path, progress: bool) -> dict:
     """Cycles of the exported actor and of the ISR tick on an emulated Cortex-M4 against the
     budget (export/latency.py), and the whole ISR with the deployed actor (its fastest exact
@@ -296,9 +272,10 @@ def stage_latency(cfg: config_mod.RunConfig, out: Path, root: Path, progress: bo
     )
     result = latency.measure(opts, progress)
     actor = result["measurements"]["actor"]
-    result["isr_actor"] = isr_with_deployed(
-        cfg, opts.export, actor["best_variant"], p.clock_mhz, opts.band, opts.build_dir, progress
-    )
+    result["isr_actor"] = latency.isr_with_actor(
+        opts.export, cfg.pars, cfg.ctrl, actor["best_variant"], p.clock_mhz, opts.band,
+        opts.build_dir, progress,
+    )  # fmt: skip
     md = (
         latency.markdown(result)
         + "\n"

@@ -30,6 +30,7 @@ the start-up, lock-loss and handover features (CtrlPars.startup, lock_recovery, 
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
@@ -92,6 +93,18 @@ class ScenarioSet:
     def names(self) -> list[str]:
         """Scenario names in order."""
         return [s.name for s in self.scenarios]
+
+
+def windows(scenario: Scenario, settle_s: float, duration: float) -> list[tuple[float, float]]:
+    """The scored span [settle_s, duration] (s) cut at every breakpoint of the scenario's speed
+    and load profiles inside it: the windows in which the references hold or move linearly
+    (a steady scenario is one window; a step or a ramp's end starts a new one)."""
+    from pirlhfi.sim import profiles
+
+    cuts = {t for spec in (scenario.speed, scenario.load) for t in profiles.parse(spec).times}
+    inner = sorted(t for t in cuts if settle_s < t < duration)
+    edges = [settle_s, *inner, duration]
+    return list(itertools.pairwise(edges))
 
 
 def plant_pars(pars: SimPars, scenario: Scenario) -> SimPars:

@@ -43,6 +43,19 @@ def test_full_scenario_list_covers_the_protocol():
     assert top[thd.name] == 100 and load[thd.name] == pytest.approx(PARS.motor.T_n)
 
 
+def test_windows_cut_the_scored_span_at_the_profiles_breakpoints():
+    """A steady scenario is one window; a breakpoint inside the span (a speed step, a ramp's
+    end, a load ramp's start and end) starts a new one; breakpoints outside are ignored."""
+    ss = scenarios.full(PARS)
+    by = {s.name: scenarios.windows(s, ss.settle_s, ss.duration) for s in ss.scenarios}
+    span = (ss.settle_s, ss.duration)
+    assert all(by[s.name] == [span] for s in ss.scenarios if s.group == "steady")
+    assert by["step_100-400rpm"] == [(0.35, 0.5), (0.5, 0.85)]
+    assert by["loadramp_50rpm"] == [(0.35, 0.4), (0.4, 0.7), (0.7, 0.85)]
+    sc = scenarios.Scenario("x", "dynamic", "ramp:0:0.2:0:100", "step:0.85:0:1")
+    assert scenarios.windows(sc, 0.35, 0.85) == [span]
+
+
 def test_mean_cost_by_hand():
     """A constant 0.01 rad error, a carrier on T_e (0.05 N·m) and i_d (0.4 A): mode "all" by
     the first design's formulas, mode "carrier" by the carrier's own costs (sim/hf.py)."""
@@ -76,6 +89,14 @@ def test_mean_cost_by_hand():
     hand = rp.w1 * 1e-4 + rp.w2 * np.ptp(pattern) ** 2 + rp.w3 * (cu + iron)
     assert got["mean_cost_J"] == pytest.approx(hand, rel=1e-4)
     assert got["carrier_cu_w"] == pytest.approx(cu, rel=1e-5)
+    # windows: the error doubles from 0.04 s on; only the angle term of J changes there
+    trace["theta_e_hat"][400:] = 1.0 - 0.02
+    got = evaluate.mean_cost(trace, PARS, rp, 0.02, windows=[(0.02, 0.04), (0.04, 0.06)])
+    assert got["window_steps"] == [20, 20]
+    w0, w1 = got["window_J"]
+    assert w0 == pytest.approx(hand, rel=1e-4)
+    assert w1 - w0 == pytest.approx(rp.w1 * (0.02**2 - 0.01**2), rel=1e-6)
+    assert (w0 + w1) / 2 == pytest.approx(got["mean_cost_J"], rel=1e-12)
     assert got["carrier_fe_w"] == pytest.approx(iron, rel=1e-4)
 
 

@@ -61,11 +61,46 @@ def test_best_constant_and_oracle_are_picked_on_the_selection_seeds_and_scored_o
     assert ss["best_constant_J"] == pytest.approx(J[:, nom].mean(axis=1).min())
 
 
+def test_per_window_oracle_is_the_per_scenario_one_where_a_scenario_is_one_window(result):
+    """The quick subset's scenarios are steady (one window each): the per-window oracle picks
+    what the per-scenario one picks and scores the same."""
+    assert all(len(n) == 1 for n in result["window_steps"])
+    assert [v[0] for v in result["window_oracle_V"]] == result["oracle_V"]
+    np.testing.assert_allclose(
+        result["window_oracle_J_per_scenario"], result["oracle_J_per_scenario"], rtol=1e-12
+    )
+    assert "per-window oracle" in result["vs_best_constant"]
+
+
+def test_window_oracle_against_brute_force():
+    """Each window's constant is the selection seeds' best among every combination of
+    per-window constants (enumerated); the score is that combination's step-weighted mean on
+    the scoring seeds."""
+    import itertools
+
+    rng = np.random.default_rng(3)
+    steps = [np.array([50, 300, 150]), np.array([500])]
+    sel = [rng.uniform(1, 5, (4, 2, len(n))) for n in steps]  # (G, K_sel, W)
+    score = [rng.uniform(1, 5, (4, 3, len(n))) for n in steps]  # (G, K, W)
+    cells, picks = headroom.window_oracle(sel, score, steps)
+    assert cells.shape == (2, 3)
+    for k, n in enumerate(steps):
+        W = len(n)
+
+        def mean_J(combo, J, n=n, W=W):
+            return sum(n[w] * J[combo[w], :, w] for w in range(W)) / n.sum()
+
+        best = min(itertools.product(range(4), repeat=W), key=lambda c: mean_J(c, sel[k]).mean())
+        assert picks[k] == list(best)
+        np.testing.assert_allclose(cells[k], mean_J(best, score[k]), rtol=1e-12)
+
+
 def test_rows_carry_paired_intervals_against_the_best_constant(result):
     vs = result["vs_best_constant"]
-    assert set(vs) == {"per-scenario oracle", "tuned schedule", "fixed 2 V"}
+    assert set(vs) == {"per-scenario oracle", "per-window oracle", "tuned schedule", "fixed 2 V"}
     for name, j in [("per-scenario oracle", result["oracle_J"]), ("fixed 2 V",
-                    result["fixed_2V_J"]), *result["laws_J"].items()]:  # fmt: skip
+                    result["fixed_2V_J"]), ("per-window oracle", result["window_oracle_J"]),
+                    *result["laws_J"].items()]:  # fmt: skip
         p = vs[name]
         assert p["n_seeds"] == 2 and p["n_scenarios"] == sum(result["nominal"])
         assert p["mean_b"] == pytest.approx(result["best_constant_J"])

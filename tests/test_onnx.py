@@ -42,6 +42,25 @@ def test_graph_has_normalization_gemms_tanh_and_scaling(exported):
     }
 
 
+def test_exported_bytes_hold_no_path_of_this_machine(exported):
+    """The same actor must give the same actor.onnx in any checkout: the dynamo exporter's
+    stack traces (absolute paths of the source and of torch) are stripped."""
+    from pathlib import Path
+
+    import torch
+
+    from pirlhfi.train import networks
+
+    data = exported[1].read_bytes()
+    checkout = Path(networks.__file__).resolve().parent.parent
+    for where in (checkout, Path(torch.__file__).resolve().parent):
+        assert str(where).encode() not in data, f"{where} is in actor.onnx"
+    model = onnx.load_from_string(data)
+    g = model.graph
+    items = (model, g, *g.node, *g.input, *g.output, *g.value_info, *g.initializer)
+    assert not [p.key for item in items for p in item.metadata_props]
+
+
 def test_onnxruntime_matches_torch_on_rollouts_and_random_inputs(exported, rollouts):
     actor, path = exported
     rng = np.random.default_rng(2)

@@ -175,6 +175,32 @@ def test_metrics_of_a_synthetic_trace():
     assert out[1][0] == pytest.approx(math.sqrt(12.5)) and math.isnan(out[2][0])
 
 
+def test_range_row_scores_up_to_the_fault_trip():
+    """After a trip the observers are stopped: an error that grows in the safe state is no lock
+    loss, the speeds after the trip are the load's (top_rpm_in_fault), and the row names the
+    trip; before the trip a loss still counts."""
+    from pirlhfi.sim.fw_ref import fault
+
+    T_s, K, kf = 1e-4, 4000, 2500
+    sc = scenarios.speed_range(DSAT).scenarios[0]
+    w_m = np.full(K, 2 * math.pi * 500 / 60)
+    w_m[kf:] = 2 * math.pi * 3000 / 60  # the load spins the rotor in the safe state
+    tr = {"theta_e": np.zeros(K), "theta_e_hat": np.zeros(K), "w_e": w_m * 4, "w_m": w_m}
+    tr |= {"mode": np.zeros(K), "lock_events": np.zeros(K), "V_h": np.zeros(K)}
+    tr |= {"fault": np.zeros(K), "blend": np.zeros(K)}
+    tr["theta_e_hat"][kf + 100 :] = math.radians(170.0)
+    tr["fault"][kf:] = fault.OVERSPEED
+    row = startup_eval.range_row(tr, sc, T_s)
+    assert row["true_lock_losses"] == 0 and row["undetected"] == 0
+    assert row["top_rpm"] == pytest.approx(500.0) and row["top_rpm_in_fault"] == pytest.approx(3000)
+    assert row["fault_name"] == fault.NAMES[fault.OVERSPEED]
+    assert row["t_fault_s"] == pytest.approx(kf * T_s)
+    tr["theta_e_hat"][1000:1100] = math.radians(90.0)  # a loss while in control
+    assert startup_eval.range_row(tr, sc, T_s)["true_lock_losses"] == 1
+    del tr["fault"]  # no fault in the trace: the whole trace is the controller's
+    assert startup_eval.range_row(tr, sc, T_s)["true_lock_losses"] == 2
+
+
 def test_report_files(tmp_path):
     """The report of two plants: the files, a table row per start angle and load, the
     range and band tables."""
@@ -185,13 +211,15 @@ def test_report_files(tmp_path):
     rng = {"scenario": "lockloss", "group": "range", "theta0_deg": 0.0, "load": "5"}
     rng |= {"true_lock_losses": 1, "detected": 1, "undetected": 0, "vh_emf_max_v": 0.0}
     rng |= {"emf_share": 0.1, "top_rpm": 500.0, "rms_err_deg": 3.0, "detect_ms": 5.0}
-    rng |= {"recovery_ms": 11.0, "peak_err_deg": 170.0}
+    rng |= {"recovery_ms": 11.0, "peak_err_deg": 170.0, "fault_name": "overspeed"}
+    rng |= {"t_fault_s": 0.25, "top_rpm_in_fault": 900.0}
     bands = [{"rpm_lo": 0.0, "rpm_hi": 50.0, "rms_err_deg": 2.5, "samples": 10}]
     res = {"start": rows, "range": [rng], "bands": bands}
     files = startup_report.write(tmp_path, {"a": res, "b": res}, {"seed": 0, "what": "x"})
     assert all((tmp_path / f).is_file() for f in files)
     text = (tmp_path / "startup.md").read_text(encoding="utf-8")
     assert text.count("| 15 |") == 2 and "## a" in text and "| lockloss | 1 | 1 | 0 |" in text
+    assert "| overspeed at 0.250 | 900 |" in text
     assert (tmp_path / "start.csv").read_text().count("\n") == 1 + 2 * len(rows)
 
 

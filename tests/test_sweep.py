@@ -116,6 +116,9 @@ def test_the_sweep_writes_runs_baselines_and_a_summary(reference: Path) -> None:
         json.loads((reference / "baselines/quick/headroom.json").read_text())["fixed_2V_J"]
     )
     assert base["per-scenario oracle"] <= base["best constant"] <= base["fixed 2 V"]
+    hr = json.loads((reference / "baselines/quick/headroom.json").read_text())
+    assert base["per-window oracle"] == pytest.approx(hr["window_oracle_J"])
+    assert "| per-window oracle |" in (reference / "summary.md").read_text(encoding="utf-8")
     g = s["groups"][0]
     assert g["J_over_best_constant"][0] == pytest.approx(
         sum(x["mean_cost_J"] for x in g["per_seed"].values()) / 2 / base["best constant"]

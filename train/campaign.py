@@ -45,7 +45,6 @@ import numpy as np
 from pirlhfi.sim import loop, metrics
 from pirlhfi.sim.ctrl_pars import CtrlPars, build_cfgs
 from pirlhfi.sim.errors import ParameterError
-from pirlhfi.sim.fw_ref import fault
 from pirlhfi.sim.params import SimPars
 from pirlhfi.sim.provenance import write_result_json
 from pirlhfi.sim.scenario_run import ScenarioRun
@@ -97,10 +96,8 @@ def run_chunk(
 def case_row(tr: dict, c: Case, T_s: float) -> dict:
     """The scores of one case's trace ({key: (K,)}; see the module docstring)."""
     code = tr["fault"]
-    trips = np.flatnonzero(code != 0)
-    kf = int(trips[0]) if trips.size else None
-    cut = tr if kf is None else {k: v[: kf + 1] for k, v in tr.items()}
-    row = startup_eval.range_row(cut, c.scenario, T_s)
+    cut, kf = startup_eval.until_trip(tr)
+    row = startup_eval.range_row(tr, c.scenario, T_s)
     err = metrics.position_error(cut["theta_e"], cut["theta_e_hat"])
     k0 = metrics.settle_index(T_s, startup_eval.LOSS_FROM_S)
     tol = math.radians(startup_eval.LOCK_TOL_DEG)
@@ -110,8 +107,8 @@ def case_row(tr: dict, c: Case, T_s: float) -> dict:
     rpm = np.abs(tr["w_m"]) * 60.0 / (2.0 * math.pi)
     K = len(code)
     kc = K if kf is None else kf  # the ticks the controller was in control
-    top = float(np.max(rpm[:kc]))
-    top_fault = None if kf is None else float(np.max(rpm[kf:]))
+    top = row["top_rpm"]
+    top_fault = row["top_rpm_in_fault"]
     peak = c.peak_rpm
     bound = RUNAWAY_FACTOR * peak + RUNAWAY_RPM
     runaway = top > bound
@@ -147,8 +144,8 @@ def case_row(tr: dict, c: Case, T_s: float) -> dict:
         "undetected": row["undetected"],
         "unrecovered": unrecovered,
         "fault": 0 if kf is None else int(code[kf]),
-        "fault_name": fault.NAMES[0 if kf is None else int(code[kf])],
-        "t_fault_s": None if kf is None else kf * T_s,
+        "fault_name": row["fault_name"],
+        "t_fault_s": row["t_fault_s"],
         "time_in_fault_s": 0.0 if kf is None else (K - kf) * T_s,
         "rms_err_deg": row["rms_err_deg"],
         "outcome": outcome,

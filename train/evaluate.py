@@ -61,11 +61,20 @@ def figure_scenarios(sset: ScenarioSet) -> list[str]:
     return keep
 
 
-def mean_cost(trace: dict, pars: SimPars, rp: rw.RewardPars, settle_s: float) -> dict:
+def mean_cost(
+    trace: dict,
+    pars: SimPars,
+    rp: rw.RewardPars,
+    settle_s: float,
+    windows: list[tuple[float, float]] | None = None,
+) -> dict:
     """The training cost over the window's 1 ms steps (reward.step_costs, one motor's 1-D
     trace): ``mean_cost_J`` (J = w1 θ_err² + w2 ΔT_hf² + w3 P_loss per step, averaged) and the
     means of its terms (``cost_theta``, ``cost_torque``, ``cost_loss``; the carrier's copper and
-    iron loss ``carrier_cu_w``, ``carrier_fe_w`` in mode "carrier"). pars: the plant's."""
+    iron loss ``carrier_cu_w``, ``carrier_fe_w`` in mode "carrier"). pars: the plant's. With
+    ``windows`` ([(t0, t1)] s, sim/scenarios.py windows): ``window_J``, the mean J of the steps
+    that start in each, and ``window_steps``, their number (so the step-weighted mean of
+    window_J is mean_cost_J)."""
     t = pars.timing
     n_hist = rw.history(rp, t.T_s, t.f_h, t.n_slow)
     n0 = max(settle_index(t.T_s, settle_s), n_hist)
@@ -81,6 +90,14 @@ def mean_cost(trace: dict, pars: SimPars, rp: rw.RewardPars, settle_s: float) ->
     out = {k: float(np.mean(terms[k])) for k in ("cost_theta", "cost_torque", "cost_loss")}
     out["mean_cost_J"] = float(np.mean(terms["J"]))
     out["cost_dT_nm"] = float(np.mean(c["dT_hf"]))  # the reward mode's ΔT_hf, mean per step
+    if windows is not None:
+        J = np.asarray(terms["J"]).reshape(steps)
+        start = n0 + t.n_slow * np.arange(steps)  # tick each step starts on
+        which = np.searchsorted([round(t1 / t.T_s) for _, t1 in windows[:-1]], start, "right")
+        n = np.bincount(which, minlength=len(windows))
+        sums = np.bincount(which, weights=J, minlength=len(windows))
+        out["window_steps"] = n.tolist()
+        out["window_J"] = [float(a / b) if b else None for a, b in zip(sums, n, strict=True)]
     for key, name in (("P_cu", "carrier_cu_w"), ("P_fe", "carrier_fe_w")):
         if key in c:
             out[name] = float(np.mean(c[key]))
@@ -128,7 +145,8 @@ def run_policy(
         pp = scenarios.plant_pars(pars, s)
         row = {"policy": policy.name, "seed": seed, "scenario": s.name, "group": s.group}
         row |= summarize(one, pp, sset.settle_s, thd_max_speed_spread=THD_SPEED_SPREAD)
-        row |= mean_cost(one, pp, rp, sset.settle_s)
+        win = scenarios.windows(s, sset.settle_s, sset.duration)
+        row |= mean_cost(one, pp, rp, sset.settle_s, win)
         row["lost"] = bool(row["lock_losses"] > 0)
         if s.event_s is not None:
             T_s = pars.timing.T_s

@@ -7,6 +7,13 @@ configuration's reward) and the same noise seeds for every policy:
   constant is the golden controller's policy fixed; J per scenario is the mean over the seeds.
 - **The per-scenario oracle**: the best constant of each scenario (an amplitude law that knew the
   operating point and the cost exactly, restricted to constants per scenario).
+- **The per-window oracle**: the best constant of each window of each scenario (the scored span
+  cut at the breakpoints of its speed and load profiles, sim/scenarios.py windows: a steady
+  scenario is one window, a step or a ramp's end starts a new one), the scenario's J the
+  step-weighted mean of its windows' J, each from that constant's own run. It is what a law of
+  the operating point could gain on the dynamic scenarios too; it leaves out the transient of
+  a change of V_h at a window's edge (a few ms of the HFI demodulation against windows of
+  50-500 ms), so it is an estimate, not a run.
 - **The best single constant**: the grid value with the least mean J over the scenarios.
 - **A tuned schedule**: the controller's heuristic law V_h = V_a + V_i min(|i_q|/I_n, 1)
   − V_w min(|ω̂|/ω_n, 1) (clipped to [vh_min, vh_max]; V_i, V_w of either sign), its three
@@ -16,12 +23,13 @@ configuration's reward) and the same noise seeds for every policy:
 
 The means run over the nominal scenarios (steady and dynamic: the set Table 2's mean cost J
 averages; the robustness twins are left out). headroom = (J_best constant − J_oracle) /
-J_best constant: the most a law of the operating point can gain over the simplest answer.
+J_best constant: the most a law of the operating point can gain over the simplest answer
+(``window_headroom``: the same with the per-window oracle).
 
 **Selection and scoring on disjoint noise seeds.** The best constant and the oracle are a
 minimum over the grid; picked and scored on the same seeds, each minimum also picks the noise
 that happened to favour a constant, and its J is biased low (by the order of the seed-to-seed
-noise, which is of the order of the headroom). So both are *selected* on
+noise, which is of the order of the headroom). So all three are *selected* on
 ``HeadroomOptions.select_seeds`` and *scored* on ``HeadroomOptions.seeds`` (disjoint; the
 schedule is fitted on the training distribution with ``fit_seed``, also disjoint from the
 scoring seeds). Every row is compared with the best constant by a paired 95 % interval over
@@ -50,7 +58,7 @@ from pirlhfi.train.paired import paired
 from pirlhfi.train.training_set import training_set
 
 __all__ = ["HeadroomOptions", "constant_costs", "fit_schedule", "headroom", "markdown"]
-__all__ += ["oracle_cells", "select"]
+__all__ += ["oracle_cells", "select", "window_oracle"]
 
 GRID = tuple(float(v) for v in np.arange(0.5, 4.0 + 1e-9, 0.25))
 
@@ -95,16 +103,28 @@ def _cells(runs: list[list[dict]], key: str) -> np.ndarray:
     return np.array([[row[key] for row in rows] for rows in runs]).T
 
 
+def _window_cells(runs: list[list[dict]]) -> list[np.ndarray]:
+    """Per scenario, window_J per seed and window (K, W_s); a window without steps as 0."""
+    n_s = len(runs[0])
+    return [
+        np.array([[0.0 if j is None else j for j in rows[k]["window_J"]] for rows in runs])
+        for k in range(n_s)
+    ]
+
+
 def constant_costs(
     pars: SimPars, ctrl: CtrlPars, rp: rw.RewardPars, sset, grid, seeds, progress: bool = True
 ) -> dict[str, np.ndarray]:
     """Per grid value and scenario (G, S), means over the seeds: mean_cost_J, its terms
     (cost_theta, cost_torque, cost_loss), rms_pos_err_deg and lock_losses (summed); and
-    ``J_cells``, mean_cost_J per grid value, scenario and seed (G, S, K)."""
+    ``J_cells``, mean_cost_J per grid value, scenario and seed (G, S, K); ``window_cells``, per
+    scenario the window_J per grid value, seed and window (G, K, W_s), and ``window_steps``,
+    per scenario the steps of each window (W_s,)."""
     from tqdm import tqdm
 
     keys = ("mean_cost_J", "cost_theta", "cost_torque", "cost_loss", "rms_pos_err_deg")
     out = {k: [] for k in (*keys, "lock_losses", "J_cells")}
+    windows = []
     for v in tqdm(grid, desc="constants", unit="V_h", disable=not progress):
         p = Policy(f"fixed {v:g} V", ctrl.with_changes(policy="fixed", vh_fixed=v))
         runs = _runs(p, sset, pars, seeds, rp)
@@ -112,7 +132,12 @@ def constant_costs(
             out[k].append(_cells(runs, k).mean(axis=1))
         out["lock_losses"].append(_cells(runs, "lock_losses").sum(axis=1))
         out["J_cells"].append(_cells(runs, "mean_cost_J"))
-    return {k: np.array(v) for k, v in out.items()}
+        windows.append(_window_cells(runs))
+        steps = [np.array(row["window_steps"]) for row in runs[0]]
+    res = {k: np.array(v) for k, v in out.items()}
+    res["window_cells"] = [np.array([w[k] for w in windows]) for k in range(len(steps))]
+    res["window_steps"] = steps
+    return res
 
 
 def select(J: np.ndarray, nominal: np.ndarray) -> tuple[int, np.ndarray]:
@@ -125,6 +150,22 @@ def oracle_cells(J_cells: np.ndarray, oracle_g: np.ndarray) -> np.ndarray:
     """The oracle's J per scenario and seed (S, K): scenario k's cells of constant oracle_g[k]
     in J_cells (G, S, K)."""
     return J_cells[oracle_g, np.arange(J_cells.shape[1])]
+
+
+def window_oracle(
+    sel: list[np.ndarray], score: list[np.ndarray], steps: list[np.ndarray]
+) -> tuple[np.ndarray, list[list[int]]]:
+    """The per-window oracle from constant_costs' window_cells on the selection seeds (``sel``)
+    and on the scoring seeds (``score``), per scenario (G, K, W_s), and window_steps: each
+    window's best grid index on the selection seeds, and per scenario and scoring seed the
+    step-weighted mean over the windows of that constant's window J, (S, K)."""
+    cells, picks = [], []
+    for js, jc, n in zip(sel, score, steps, strict=True):
+        g = np.argmin(js.mean(axis=1), axis=0)  # (W,)
+        per_window = jc[g, :, np.arange(len(g))]  # (W, K)
+        cells.append((n[:, None] * per_window).sum(axis=0) / n.sum())
+        picks.append(g.tolist())
+    return np.array(cells), picks
 
 
 def _schedule(ctrl: CtrlPars, x) -> CtrlPars:
@@ -185,10 +226,13 @@ def headroom(pars: SimPars, ctrl: CtrlPars, env, o: HeadroomOptions, progress: b
     grid = np.array(o.grid)
     c = constant_costs(pars, ctrl, rp, sset, grid, o.seeds, progress)
     J, cells = c["mean_cost_J"], c["J_cells"]  # (G, S), (G, S, K) on the scoring seeds
-    J_sel = constant_costs(pars, ctrl, rp, sset, grid, o.select_seeds, progress)["mean_cost_J"]
+    c_sel = constant_costs(pars, ctrl, rp, sset, grid, o.select_seeds, progress)
+    J_sel = c_sel["mean_cost_J"]
     mean_J = J[:, nom].mean(axis=1)
     g_best, oracle_g = select(J_sel, nom)
     J_oracle_s = oracle_cells(cells, oracle_g).mean(axis=1)
+    w_cells, w_picks = window_oracle(c_sel["window_cells"], c["window_cells"], c["window_steps"])
+    J_window_s = w_cells.mean(axis=1)
     train_set = training_set(pars, ctrl, env, o.fit_episodes, o.fit_seed)
     fit = fit_schedule(pars, ctrl, rp, train_set, float(grid[g_best]), o.fit_seed,
                        o.fit_maxfev, progress)  # fmt: skip
@@ -198,7 +242,8 @@ def headroom(pars: SimPars, ctrl: CtrlPars, env, o: HeadroomOptions, progress: b
     for name, p in laws.items():
         law_cells[name] = _cells(_runs(p, sset, pars, o.seeds, rp), "mean_cost_J")
     J_best = float(mean_J[g_best])
-    rows = {"per-scenario oracle": oracle_cells(cells, oracle_g), **law_cells}
+    rows = {"per-scenario oracle": oracle_cells(cells, oracle_g), "per-window oracle": w_cells}
+    rows |= law_cells
     g2 = np.flatnonzero(grid == 2.0)
     if g2.size:
         rows["fixed 2 V"] = cells[g2[0]]
@@ -226,6 +271,11 @@ def headroom(pars: SimPars, ctrl: CtrlPars, env, o: HeadroomOptions, progress: b
         "oracle_J_per_scenario": J_oracle_s.tolist(),
         "oracle_J": float(J_oracle_s[nom].mean()),
         "headroom": (J_best - float(J_oracle_s[nom].mean())) / J_best,
+        "window_steps": [n.tolist() for n in c["window_steps"]],
+        "window_oracle_V": [grid[g].tolist() for g in w_picks],
+        "window_oracle_J_per_scenario": J_window_s.tolist(),
+        "window_oracle_J": float(J_window_s[nom].mean()),
+        "window_headroom": (J_best - float(J_window_s[nom].mean())) / J_best,
         "same_seeds": {
             "best_constant_V": float(grid[g_in]),
             "best_constant_J": float(mean_J[g_in]),
@@ -264,6 +314,7 @@ def markdown(r: dict, title: str) -> str:
     vs = r["vs_best_constant"]
     names = {
         "per-scenario oracle": "per-scenario oracle (best constant of each scenario)",
+        "per-window oracle": "per-window oracle (best constant of each window of each scenario)",
         "tuned schedule": (
             f"tuned schedule (V_a {s['heur_va']:.2f} V, V_i {s['heur_vi']:+.2f} V, "
             f"V_w {s['heur_vw']:+.2f} V; {s['evaluations']} fit evaluations)"
@@ -287,6 +338,8 @@ def markdown(r: dict, title: str) -> str:
         "|---|---|---|---|---|---|",
         f"| {names['per-scenario oracle']} | {r['oracle_J']:.4f} | "
         f"{_interval(vs['per-scenario oracle'])}",
+        f"| {names['per-window oracle']} | {r['window_oracle_J']:.4f} | "
+        f"{_interval(vs['per-window oracle'])}",
         f"| best constant ({r['best_constant_V']:g} V) | {jb:.4f} | – | – | – | – |",
     ]
     for name, j in r["laws_J"].items():
@@ -298,22 +351,27 @@ def markdown(r: dict, title: str) -> str:
     bias = (ss["oracle_J"] - r["oracle_J"]) / jb
     lines += [
         "",
-        f"**Headroom** (best constant − oracle) / best constant: **{100 * r['headroom']:.1f} %**.",
+        f"**Headroom** (best constant − oracle) / best constant: **{100 * r['headroom']:.1f} %** "
+        f"per scenario, **{100 * r['window_headroom']:.1f} %** per window (the windows: the "
+        "scored span cut at the breakpoints of the scenario's speed and load profiles).",
         "",
         f"Picked on the scoring seeds themselves (in-sample): best constant "
         f"{ss['best_constant_V']:g} V, J {ss['best_constant_J']:.4f}; oracle J "
         f"{ss['oracle_J']:.4f}; headroom {100 * ss['headroom']:.1f} %. The oracle's selection "
         f"bias, (in-sample − disjoint) / best constant: {100 * bias:+.2f} %.",
         "",
-        "| scenario | group | oracle V_h (V) | J oracle | J best constant | J tuned schedule |",
-        "|---|---|---|---|---|---|",
+        "| scenario | group | oracle V_h (V) | J oracle | per-window oracle V_h (V) | "
+        "J per-window oracle | J best constant | J tuned schedule |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     g = r["grid_V"].index(r["best_constant_V"])
     sched = r["laws_J_per_scenario"]["tuned schedule"]
     for k, name in enumerate(r["scenarios"]):
         lines.append(
             f"| {name} | {r['groups'][k]} | {r['oracle_V'][k]:g} | "
-            f"{r['oracle_J_per_scenario'][k]:.3f} | {r['J'][g][k]:.3f} | {sched[k]:.3f} |"
+            f"{r['oracle_J_per_scenario'][k]:.3f} | "
+            f"{', '.join(f'{v:g}' for v in r['window_oracle_V'][k])} | "
+            f"{r['window_oracle_J_per_scenario'][k]:.3f} | {r['J'][g][k]:.3f} | {sched[k]:.3f} |"
         )
     return "\n".join([*lines, ""])
 

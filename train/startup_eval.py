@@ -12,6 +12,12 @@ ones (no event, nor a fault trip when the trace records ``fault``, within DETECT
 of the entry), the largest applied V_h in the EMF mode, the top speed, and the
 RMS error per speed band (SPEED_BANDS_RPM); for the provoked lock loss the time to detection
 and to recovery (back within LOCK_TOL_DEG to the end).
+
+A fault trip (sim/fw_ref/fault.py) ends the controller's part of a trace: in the safe state the
+observers are stopped, so there is no lock to lose. The range scores (and the speed bands) run
+over the trace up to the first trip (``until_trip``); a range row names the trip (``fault_name``,
+``t_fault_s``) and the top speed after it (``top_rpm_in_fault``: the load, not the drive, turns
+the rotor then; ``top_rpm`` is the top speed before it). train/campaign.py scores its cases the same way.
 """
 
 from __future__ import annotations
@@ -24,18 +30,19 @@ import numpy as np
 from pirlhfi.sim import metrics, scenarios
 from pirlhfi.sim.ctrl_pars import CtrlPars
 from pirlhfi.sim.fw_ref import ctrl as fw_ctrl
+from pirlhfi.sim.fw_ref import fault
 from pirlhfi.sim.params import SimPars
 from pirlhfi.train.baselines import Policy
 from pirlhfi.train.evaluate import run_policy
 
 __all__ = ["LOCK_TOL_DEG", "SPEED_BANDS_RPM", "evaluate", "lock_loss_entries", "range_row"]
-__all__ += ["start_row"]
+__all__ += ["start_row", "until_trip"]
 
 LOCK_TOL_DEG = 20.0  # ° e: locked once the error stays within this
 LOSS_FROM_S = 0.05  # s: true lock losses count from here (the start is scored apart)
 DETECT_WINDOW_S = 0.2  # s: a true lock loss is detected when an event follows within this
 SPEED_BANDS_RPM = (0.0, 50.0, 150.0, 250.0, 400.0, 700.0, 1200.0, 2100.0)
-KEYS = ("theta_e", "theta_e_hat", "w_e", "mode", "lock_events", "V_h", "w_m", "blend")
+KEYS = ("theta_e", "theta_e_hat", "w_e", "mode", "lock_events", "V_h", "w_m", "blend", "fault")
 
 
 def _err(tr: dict) -> np.ndarray:
@@ -77,8 +84,25 @@ def lock_loss_entries(err: np.ndarray, k0: int) -> np.ndarray:
     return np.array(out, dtype=np.int64)
 
 
+def until_trip(tr: dict) -> tuple[dict, int | None]:
+    """The trace {key: (K,)} up to and including the first tick with a fault code, and that
+    tick (None, the whole trace: no trip, or no ``fault`` in the trace)."""
+    trips = np.flatnonzero(tr["fault"] != 0) if "fault" in tr else np.array([], dtype=np.int64)
+    if not trips.size:
+        return tr, None
+    kf = int(trips[0])
+    return {k: v[: kf + 1] for k, v in tr.items()}, kf
+
+
+def _rpm(w_m: np.ndarray) -> np.ndarray:
+    return np.abs(w_m) * 60.0 / (2.0 * math.pi)
+
+
 def range_row(tr: dict, sc: scenarios.Scenario, T_s: float) -> dict:
-    """The range metrics of one trace (see the module docstring)."""
+    """The range metrics of one trace (see the module docstring), scored up to the first
+    fault trip."""
+    full = tr
+    tr, kf = until_trip(full)
     err = _err(tr)
     k0 = metrics.settle_index(T_s, LOSS_FROM_S)
     entries = lock_loss_entries(err, k0)
@@ -95,8 +119,11 @@ def range_row(tr: dict, sc: scenarios.Scenario, T_s: float) -> dict:
         "undetected": int(undetected),
         "vh_emf_max_v": float(tr["V_h"][emf].max()) if emf.any() else None,
         "emf_share": float(np.mean(emf)),
-        "top_rpm": float(np.max(np.abs(tr["w_m"])) * 60.0 / (2.0 * math.pi)),
+        "top_rpm": float(np.max(_rpm(full["w_m"][: max(kf or len(full["w_m"]), 1)]))),
         "rms_err_deg": float(np.degrees(np.sqrt(np.mean(err[k0:] ** 2)))),
+        "fault_name": fault.NAMES[0 if kf is None else int(full["fault"][kf])],
+        "t_fault_s": None if kf is None else kf * T_s,
+        "top_rpm_in_fault": None if kf is None else float(np.max(_rpm(full["w_m"][kf:]))),
     }
     if sc.upset_s is not None:
         k_up = metrics.settle_index(T_s, sc.upset_s)
@@ -109,7 +136,7 @@ def range_row(tr: dict, sc: scenarios.Scenario, T_s: float) -> dict:
 
 
 def _bands(traces: list[dict], n_p: int) -> list[dict]:
-    """RMS error per speed band over the given traces (samples from LOSS_FROM_S)."""
+    """RMS error per speed band over the given traces (from LOSS_FROM_S up to a trip)."""
     edges = np.array(SPEED_BANDS_RPM) * n_p * 2.0 * math.pi / 60.0
     errs = np.concatenate([_err(tr) for tr in traces])
     w = np.concatenate([tr["w_e"] for tr in traces])
@@ -143,7 +170,11 @@ def evaluate(pars: SimPars, ctrl: CtrlPars, seed: int = 0, progress: bool = True
             rows.append(row)
         out[name] = rows
         if name == "range":
-            ramps = [res.traces[s.name] for s in sset.scenarios if s.name.startswith("ramp_")]
+            ramps = [
+                until_trip(res.traces[s.name])[0]
+                for s in sset.scenarios
+                if s.name.startswith("ramp_")
+            ]
             out["bands"] = _bands(
                 [
                     {k: v[metrics.settle_index(T_s, LOSS_FROM_S) :] for k, v in t.items()}

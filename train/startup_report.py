@@ -78,15 +78,17 @@ def markdown(results: dict[str, dict], meta: dict) -> str:
         lines += [
             "",
             "| scenario | true lock losses | detected | undetected | V_h in EMF mode (max, V) "
-            "| EMF share | top rpm | RMS error (° e) | detection (ms) | recovery (ms) |",
-            "|---|---|---|---|---|---|---|---|---|---|",
+            "| EMF share | top rpm | RMS error (° e) | detection (ms) | recovery (ms) "
+            "| fault trip (s) | top rpm after the trip |",
+            "|---|---|---|---|---|---|---|---|---|---|---|---|",
         ]
         for r in res["range"]:
             lines.append(
                 f"| {r['scenario']} | {r['true_lock_losses']} | {r['detected']} | "
                 f"{r['undetected']} | {_f(r['vh_emf_max_v'], 2)} | {_f(r['emf_share'], 2)} | "
                 f"{_f(r['top_rpm'], 0)} | {_f(r['rms_err_deg'], 2)} | "
-                f"{_f(r.get('detect_ms'))} | {_f(r.get('recovery_ms'))} |"
+                f"{_f(r.get('detect_ms'))} | {_f(r.get('recovery_ms'))} | {_trip(r)} | "
+                f"{_f(r.get('top_rpm_in_fault'), 0)} |"
             )
         lines += ["", "| speed band (rpm) | RMS error (° e) | samples |", "|---|---|---|"]
         for b in res["bands"]:
@@ -95,6 +97,13 @@ def markdown(results: dict[str, dict], meta: dict) -> str:
             )
         lines.append("")
     return "\n".join(lines)
+
+
+def _trip(r: dict) -> str:
+    """The range row's fault trip: its name and time, or —."""
+    if r.get("t_fault_s") is None:
+        return "—"
+    return f"{r['fault_name']} at {r['t_fault_s']:.3f}"
 
 
 def _max(values):

@@ -40,7 +40,7 @@ def _ms(values: list) -> tuple[float | None, float | None]:
 
 def _baselines_row(rec: dict | None) -> dict:
     """Mean J of the preset's baselines: fixed V, heuristic, VESC-style (evaluation) and best
-    constant, tuned schedule, per-scenario oracle (headroom)."""
+    constant, tuned schedule, per-scenario and per-window oracle (headroom)."""
     if not rec or rec.get("status") != "ok":
         return {}
     row = {name: s["mean_cost_J"][0] for name, s in rec["eval"].items()}
@@ -50,6 +50,7 @@ def _baselines_row(rec: dict | None) -> dict:
         row["best constant V"] = hr["best_constant_V"]
         row["tuned schedule"] = hr["laws_J"].get("tuned schedule")
         row["per-scenario oracle"] = hr["oracle_J"]
+        row["per-window oracle"] = hr.get("window_oracle_J")
     return row
 
 

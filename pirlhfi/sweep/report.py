@@ -158,7 +158,7 @@ def _f(ms, digits: int = 3) -> str:
 
 
 BASELINE_COLUMNS = ("fixed 2 V", "vesc", "heuristic", "best constant", "tuned schedule",
-                    "per-scenario oracle")  # fmt: skip
+                    "per-scenario oracle", "per-window oracle")  # fmt: skip
 
 
 def _markdown(s: dict) -> str:
@@ -283,7 +283,8 @@ def _figure(s: dict, path: Path) -> None:
 
     names = list(s["baselines"])
     fig, axes = plt.subplots(1, len(names), figsize=(5.5 * len(names), 4), squeeze=False)
-    styles = (("k", "--"), ("r", ":"), ("m", ":"), ("k", "-"), ("C1", "-."), ("g", "--"))
+    styles = (("k", "--"), ("r", ":"), ("m", ":"), ("k", "-"), ("C1", "-."), ("g", "--"),
+              ("g", ":"))  # fmt: skip
     for ax, preset in zip(axes[0], names, strict=True):
         gs = [g for g in s["groups"] if g["preset"] == preset and g["mean_cost_J"][0] is not None]
         x = np.arange(len(gs))

@@ -34,12 +34,12 @@ def _export_summary(export: Path, cfg, isr: bool) -> dict:
     µs and closed-loop J against its teacher's (a sized export); the proven C-vs-float bound
     (V) against the largest error measured on the box samples; with ``isr`` (a sized export,
     arm-none-eabi-gcc installed), the whole ISR with the actor on the emulated Cortex-M4 at
-    the sizing's build and clock (pipeline.isr_with_deployed, written to isr.json)."""
+    the sizing's build and clock (export/latency.py isr_with_actor, written to isr.json)."""
     import shutil
 
     from pirlhfi.export.export_run import bound_over_measured
+    from pirlhfi.export.latency import isr_with_actor
     from pirlhfi.export.sizing import chosen_and_teacher
-    from pirlhfi.pipeline import isr_with_deployed
 
     man = read_json(export / "manifest.json")
     f = man["fixed_vs_float"]
@@ -63,9 +63,9 @@ def _export_summary(export: Path, cfg, isr: bool) -> dict:
         return out | {"isr": {"skipped": "arm-none-eabi-gcc not installed"}}
     m = read_json(export / "isr.json")
     if m is None:
-        m = isr_with_deployed(
-            cfg, export, sz["variant"], sz["clock_mhz"], sz["band"], export.parent / "build_isr",
-            progress=False,
+        m = isr_with_actor(
+            export, cfg.pars, cfg.ctrl, sz["variant"], sz["clock_mhz"], sz["band"],
+            export.parent / "build_isr", progress=False,
         )  # fmt: skip
         write_result_json(export / "isr.json", m, "latency", indent=1)
     keep = ("worst_cycles", "budget_cycles", "share_of_period", "fits", "bit_exact", "scenario")
@@ -148,6 +148,7 @@ def _baselines_body(spec: SweepSpec, preset: str, out: Path) -> dict:
             headroom.figure(hr, out / "fig_headroom.png", title)
             write_result_json(out / "headroom.json", hr, "training", indent=1)
         keep = ("best_constant_V", "best_constant_J", "oracle_J", "headroom", "laws_J")
+        keep += ("window_oracle_J", "window_headroom")
         body["headroom"] = {k: hr[k] for k in (*keep, "fixed_2V_J")}
     return body
 
