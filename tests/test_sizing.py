@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import shutil
 
 import numpy as np
 import pytest
@@ -207,8 +208,8 @@ def test_the_sizing_never_scores_on_an_evaluations_noise_seeds():
 def test_a_sweep_runs_export_summary_is_its_sizing_and_its_bound(sized, tmp_path):
     """pirlhfi/sweep/tasks.py's export summary of a sized export: the chosen student's cycles
     and J, its teacher's J, the proven bound covering the measured error. (The whole ISR it
-    adds with isr=True is export/latency.py isr_with_actor, tested with the pipeline: this
-    fixture's input formats are not the firmware's.)"""
+    adds with isr=True needs the firmware's input formats, which this fixture's are not: the
+    next test.)"""
     from pirlhfi.sweep.tasks import _export_summary
 
     out, man = sized
@@ -230,3 +231,39 @@ def test_a_sweep_runs_export_summary_is_its_sizing_and_its_bound(sized, tmp_path
     rows = costed["sizing"]["table"]
     assert e["sizing_J"] == next(r for r in rows if r.get("chosen"))["mean_cost_J"]
     assert e["teacher_J"] == next(r for r in rows if r["teacher"])["mean_cost_J"] != e["sizing_J"]
+
+
+@pytest.mark.skipif(shutil.which("arm-none-eabi-gcc") is None, reason="no arm-none-eabi-gcc")
+def test_a_sweep_runs_export_summary_runs_the_whole_isr_with_the_sized_actor(tmp_path):
+    """The summary's whole-ISR branch on a sized export in the firmware's observation formats
+    (formats.OBS_LSB): fw_ctrl_step with the chosen student on the emulated Cortex-M4 at the
+    sizing's build and clock, bit-exact with the golden model, its worst tick above the actor's
+    own cycles and within the period; written to isr.json and read back, not run twice."""
+    from types import SimpleNamespace
+
+    from pirlhfi.sim.ctrl_pars import CtrlPars
+    from pirlhfi.sim.fw_ref.formats import OBS_LSB
+    from pirlhfi.sim.params import SimPars
+    from pirlhfi.sweep.tasks import _export_summary
+
+    torch.manual_seed(5)
+    teacher = Actor(contract(N_OBS, 0.5, (64, 64))).eval()  # 7,000 cycles: does not fit
+    states = np.random.default_rng(1).standard_normal((2000, N_OBS)) * 3000 * np.array(OBS_LSB)
+    save_actor(teacher, tmp_path / "teacher")
+    out = tmp_path / "export"
+    man = sizing.export_sized(
+        tmp_path / "teacher", out, states, 18.0, 150.0, candidates=(8,), steps=200,
+        build_dir=tmp_path / "pil", n_timed=32,
+    )  # fmt: skip
+    sz = man["sizing"]
+    assert sz["chosen_hidden"] == [8, 8]
+    cfg = SimpleNamespace(pars=SimPars(), ctrl=CtrlPars())
+    e = _export_summary(out, cfg, isr=True)["isr"]
+    isr = json.loads((out / "isr.json").read_text(encoding="utf-8"))
+    assert isr["variant"] == sz["variant"] and isr["band"] == sz["band"]
+    assert e["bit_exact"] and e["fits"]
+    chosen = next(r for r in sz["table"] if r.get("chosen"))
+    assert chosen["cycles"][sz["band"]] < e["worst_cycles"] <= e["budget_cycles"]
+    assert e["budget_cycles"] == pytest.approx(SimPars().timing.T_s * 1e6 * 150.0)
+    (out / "isr.json").write_text(json.dumps(isr | {"worst_cycles": 1}), encoding="utf-8")
+    assert _export_summary(out, cfg, isr=True)["isr"]["worst_cycles"] == 1  # read, not rerun
