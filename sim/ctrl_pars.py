@@ -115,6 +115,9 @@ class CtrlPars:
     emf_gain_hz: float = 80.0  # Hz, rate γ ψ_f² / 2π of the flux-magnitude correction (capped
     # in proportion to the speed while motoring: fw_ref/emf.py, the loop-gain cap)
     emf_pll_hz: float = 100.0  # Hz, natural frequency of the EMF observer's PLL (ζ = 0.707)
+    emf_l_err: float = 0.2  # the relative error of the model's L_q the back-EMF observer allows
+    # for: it uses L_q / (1 + emf_l_err), so it never takes a larger L_q than the motor's, where
+    # its angle has no equilibrium under load (fw_ref/emf.py, the L_q it uses; 0: the model's)
     injection: str = "sine"  # "sine" (the paper's V_h sin ω_h t at f_h) or "square" (±V_h on
     # alternate ticks, f_s / 2: fw_ref/sqdemod.py)
     # -- fault reaction (fw_ref/fault.py): trips to the latched safe state (the zero voltage
@@ -250,6 +253,11 @@ class CtrlPars:
             raise ParameterError(
                 f"ctrl.emf_r_err: must be in [0, 1] (the relative R_s error the handover allows"
                 f" for), got {self.emf_r_err}"
+            )
+        if not 0.0 <= self.emf_l_err < 1.0:
+            raise ParameterError(
+                f"ctrl.emf_l_err: must be in [0, 1) (the relative L_q error the back-EMF "
+                f"observer allows for), got {self.emf_l_err}"
             )
         if not self.su_hold_ms >= 0.0:
             raise ParameterError(f"ctrl.su_hold_ms: must be >= 0, got {self.su_hold_ms}")
@@ -534,7 +542,7 @@ def _startup_cfg(c: np.ndarray, cp: CtrlPars, pars: SimPars, bapt: float) -> Non
     e = c["emf"]
     e["k_ts"] = _q(T_s * 2.0**36, "emf k_ts")
     e["k_r"] = _q(m.R_s * 2.0**16, "emf k_r")
-    e["k_lq"] = _q(m.L_q * 2.0**28, "emf k_lq")
+    e["k_lq"] = _q(m.L_q / (1.0 + cp.emf_l_err) * 2.0**28, "emf k_lq")
     e["k_g"] = _q(math.pi * cp.emf_gain_hz * T_s / m.psi_f**2 * 2.0**16, "emf_gain_hz", 0, 1 << 24)
     e["psi_f"] = _q(m.psi_f * 2.0**30, "emf psi_f")
     e["x_max"] = min(_q(8.0 * m.psi_f * 2.0**30, "emf x_max", 0, 1 << 62), (1 << 31) - 1)

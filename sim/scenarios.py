@@ -37,6 +37,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from pirlhfi.sim import profiles
 from pirlhfi.sim.ctrl_pars import CtrlPars
 from pirlhfi.sim.errors import ParameterError
 from pirlhfi.sim.machine import load_limit_table, voltage_margin
@@ -99,8 +100,6 @@ def windows(scenario: Scenario, settle_s: float, duration: float) -> list[tuple[
     """The scored span [settle_s, duration] (s) cut at every breakpoint of the scenario's speed
     and load profiles inside it: the windows in which the references hold or move linearly
     (a steady scenario is one window; a step or a ramp's end starts a new one)."""
-    from pirlhfi.sim import profiles
-
     cuts = {t for spec in (scenario.speed, scenario.load) for t in profiles.parse(spec).times}
     inner = sorted(t for t in cuts if settle_s < t < duration)
     edges = [settle_s, *inner, duration]

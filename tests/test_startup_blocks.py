@@ -265,12 +265,13 @@ def test_lockloss_never_reseeds_from_the_emf_angle_while_the_carrier_is_on(weigh
 def _open_emf_error_deg(k_gw: int | None, rpm: float, i_q: float, seconds: float) -> float:
     """The final angle error (° e) of the EMF observer alone on the ideal hub48 machine turning
     at rpm with i_q (A) along its true q axis (i_d = 0), fed the exact voltage of every period
-    (no dead time), started 5° e off; k_gw None: the cfg's cap, else that k_gw."""
+    (no dead time), started 5° e off, with the exact L_q; k_gw None: the cfg's cap, else that
+    k_gw."""
     from pirlhfi.sim import presets
 
     pars = presets.plant("hub48")
     m, T_s = pars.motor, pars.timing.T_s
-    c = build_cfg(CtrlPars(), pars, 1)[0]["emf"].copy()
+    c = build_cfg(CtrlPars(emf_l_err=0.0), pars, 1)[0]["emf"].copy()  # the exact L_q
     c["v_dt"] = 0
     if k_gw is not None:
         c["k_gw"] = k_gw

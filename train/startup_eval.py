@@ -113,13 +113,14 @@ def range_row(tr: dict, sc: scenarios.Scenario, T_s: float) -> dict:
         acts = np.union1d(events, np.flatnonzero(np.diff(tr["fault"], prepend=0) != 0))
     undetected = sum(not np.any((acts >= e - win) & (acts <= e + win)) for e in entries)
     emf = tr["mode"] == fw_ctrl.EMF
+    k_top = len(full["w_m"]) if kf is None else max(kf, 1)  # a trip on tick 0 keeps tick 0
     row = {
         "true_lock_losses": int(entries.size),
         "detected": int(tr["lock_events"][-1]),
         "undetected": int(undetected),
         "vh_emf_max_v": float(tr["V_h"][emf].max()) if emf.any() else None,
         "emf_share": float(np.mean(emf)),
-        "top_rpm": float(np.max(_rpm(full["w_m"][: max(kf or len(full["w_m"]), 1)]))),
+        "top_rpm": float(np.max(_rpm(full["w_m"][:k_top]))),
         "rms_err_deg": float(np.degrees(np.sqrt(np.mean(err[k0:] ** 2)))),
         "fault_name": fault.NAMES[0 if kf is None else int(full["fault"][kf])],
         "t_fault_s": None if kf is None else kf * T_s,

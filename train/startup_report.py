@@ -100,9 +100,9 @@ def markdown(results: dict[str, dict], meta: dict) -> str:
 
 
 def _trip(r: dict) -> str:
-    """The range row's fault trip: its name and time, or —."""
+    """The range row's fault trip: its name and time, or –."""
     if r.get("t_fault_s") is None:
-        return "—"
+        return "–"
     return f"{r['fault_name']} at {r['t_fault_s']:.3f}"
 
 

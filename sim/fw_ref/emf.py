@@ -31,6 +31,24 @@ the PLL speed and holds while motoring, the torque's sign (that of η × i) the 
 observer that starts from a wrong angle back fastest (the provoked lock loss on ipm48: the
 estimate turned by π at 50 rpm, the speed thrown into the band running backwards).
 
+The L_q it uses. An L_q above the motor's turns η the wrong way under load, and the saliency
+makes that worse until the angle has no equilibrium. In the rotor frame, with ΔL = L̂_q − L_q
+and the current i_q along the estimate, η̂ = η − ΔL i, so to first order the angle error is
+δ = −ΔL i_q / λ. The current of the estimate's frame has i_d = −i_q δ in the rotor's, and
+λ = ψ_f + (L_q − L_d) i_q δ. So δ solves (L_q − L_d) i_q δ² + ψ_f δ + ΔL i_q = 0, which has a
+root only while ΔL ≤ ψ_f² / (4 (L_q − L_d) i_q²): at rated current 9 % of L_q on ipm48, 13 %
+on hub48, 27 % on Table 1. (The magnitude correction, a push along η̂ against the frame's
+rotation, adds to both errors: in tests/test_emf_lq.py, hub48 at 600 rpm and rated current,
+closed through the estimate's frame, loses the angle at +10 % and holds +28° e at −20 %.)
+An L̂_q below the motor's always has a root: the error makes λ larger. The controller
+therefore gives the observer the model's L_q / (1 + CtrlPars.emf_l_err) (ctrl_pars builds
+k_lq): with the model's L_q at most emf_l_err (20 %) above the motor's, L̂_q is never above
+it. Measured on the fault campaign's first 256 cases per preset (seed 0, every error source),
+cases with a true lock loss, emf_l_err 0 -> 0.2: ipm48 37 -> 2, hub48 54 -> 20, table1
+89 -> 78, lowR 80 -> 74, saturated 100 -> 100. The price is angle error where the model is
+right: the median RMS error of the same cases without model errors rises from 1.15 to 1.97° e
+on ipm48 and from 1.05 to 2.63° e on hub48.
+
 Per tick (``step``, with the currents measured at this tick): the voltage applied over the
 last period (commanded ``delay`` + 1 ticks ago, ``command`` keeps two, corrected for the
 inverter's dead time: each phase loses v_dt clip(i_x / i_dead, −1, 1) with the phase current
