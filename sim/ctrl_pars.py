@@ -116,8 +116,8 @@ class CtrlPars:
     # in proportion to the speed while motoring: fw_ref/emf.py, the loop-gain cap)
     emf_pll_hz: float = 100.0  # Hz, natural frequency of the EMF observer's PLL (ζ = 0.707)
     emf_l_err: float = 0.2  # the relative error of the model's L_q the back-EMF observer allows
-    # for: it uses L_q / (1 + emf_l_err), so it never takes a larger L_q than the motor's, where
-    # its angle has no equilibrium under load (fw_ref/emf.py, the L_q it uses; 0: the model's)
+    # for: it uses L_q / (1 + emf_l_err) plus a margin below the L_q error at which its angle has
+    # no equilibrium under load (emf_l_q; fw_ref/emf.py, the L_q it uses; 0: the model's)
     injection: str = "sine"  # "sine" (the paper's V_h sin ω_h t at f_h) or "square" (±V_h on
     # alternate ticks, f_s / 2: fw_ref/sqdemod.py)
     # -- fault reaction (fw_ref/fault.py): trips to the latched safe state (the zero voltage
@@ -520,6 +520,21 @@ LOCK_R_MARGIN = 0.2  # share of R_s the polarity check allows as R_s error (fw_r
 ZETA_EMF_PLL = 1.0 / math.sqrt(2.0)  # damping of the EMF observer's PLL
 EMF_ANGLE_TOL_DEG = 20.0  # the back-EMF angle error from R_s's model error the handover allows
 EMF_LOOP_GAIN = 0.5  # largest loop gain of the EMF observer's magnitude correction (fw_ref/emf.py)
+EMF_L_MARGIN = 0.5  # share of the no-equilibrium L_q error at i_max the EMF observer may be above
+
+
+def emf_l_q(cp: CtrlPars, pars: SimPars) -> float:
+    """The L_q (H) the back-EMF observer uses (fw_ref/emf.py, the L_q it uses): the model's
+    L_q / (1 + emf_l_err), the lowest L_q of a motor the model overestimates by at most
+    emf_l_err, plus EMF_L_MARGIN of the L_q error ψ_f² / (4 (L_q − L_d) i_max²) beyond which
+    the angle has no equilibrium at the speed loop's current limit i_max; at most the model's
+    L_q (a motor without L_q > L_d has no such limit: the model's)."""
+    m = pars.motor
+    if m.L_q <= m.L_d:
+        return m.L_q
+    i_max = cp.i_max_pu * m.i_n
+    bound = m.psi_f**2 / (4.0 * (m.L_q - m.L_d) * i_max**2)
+    return min(m.L_q, m.L_q / (1.0 + cp.emf_l_err) + EMF_L_MARGIN * bound)
 
 
 def _startup_cfg(c: np.ndarray, cp: CtrlPars, pars: SimPars, bapt: float) -> None:
@@ -542,7 +557,7 @@ def _startup_cfg(c: np.ndarray, cp: CtrlPars, pars: SimPars, bapt: float) -> Non
     e = c["emf"]
     e["k_ts"] = _q(T_s * 2.0**36, "emf k_ts")
     e["k_r"] = _q(m.R_s * 2.0**16, "emf k_r")
-    e["k_lq"] = _q(m.L_q / (1.0 + cp.emf_l_err) * 2.0**28, "emf k_lq")
+    e["k_lq"] = _q(emf_l_q(cp, pars) * 2.0**28, "emf k_lq")
     e["k_g"] = _q(math.pi * cp.emf_gain_hz * T_s / m.psi_f**2 * 2.0**16, "emf_gain_hz", 0, 1 << 24)
     e["psi_f"] = _q(m.psi_f * 2.0**30, "emf psi_f")
     e["x_max"] = min(_q(8.0 * m.psi_f * 2.0**30, "emf x_max", 0, 1 << 62), (1 << 31) - 1)

@@ -1,7 +1,7 @@
 """The L_q the back-EMF observer uses (sim/fw_ref/emf.py, "The L_q it uses"): with the current
 along the observer's own angle, an L_q 10-20 % above hub48's loses the angle at rated current,
-one 20 % below it holds it with an offset, and CtrlPars.emf_l_err keeps a model 20 % too high
-at the motor's."""
+one 20 % below it holds it with an offset, and ctrl_pars.emf_l_q keeps a model 20 % too high
+within a margin of the motor's."""
 
 import math
 from dataclasses import replace
@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from pirlhfi.sim import presets
-from pirlhfi.sim.ctrl_pars import CtrlPars, build_cfg
+from pirlhfi.sim.ctrl_pars import EMF_L_MARGIN, CtrlPars, build_cfg, emf_l_q
 from pirlhfi.sim.fw_ref import emf
 
 RPM = 600.0  # hub48 in the back-EMF region (the band's top is 4 V, 455 rpm)
@@ -79,8 +79,21 @@ def test_an_l_q_too_low_holds_the_angle_with_an_offset():
     assert 15.0 < _closed_emf_error_deg(0.8, 0.0) < 45.0
 
 
-def test_emf_l_err_keeps_a_model_20_percent_high_at_the_motor():
-    """The same 20 % high model with the default emf_l_err 0.2: the observer's L_q is the
-    motor's, and the angle holds within 2° e."""
-    assert CtrlPars().emf_l_err == 0.2
-    assert _closed_emf_error_deg(1.2, 0.2) < 2.0
+def test_emf_l_err_keeps_a_model_20_percent_high_below_the_bound():
+    """The same 20 % high model with the default emf_l_err 0.2: the observer's L_q is above
+    the motor's by EMF_L_MARGIN of the no-equilibrium error at i_max only, and the angle
+    holds."""
+    m = presets.plant("hub48").motor
+    cp = CtrlPars()
+    model = presets.plant("hub48").with_changes(motor=replace(m, L_q=1.2 * m.L_q))
+    i_max = cp.i_max_pu * m.i_n
+    bound = m.psi_f**2 / (4 * (1.2 * m.L_q - m.L_d) * i_max**2)  # of the model, as the cfg
+    assert emf_l_q(cp, model) - m.L_q == pytest.approx(EMF_L_MARGIN * bound, rel=1e-9)
+    assert _closed_emf_error_deg(1.2, cp.emf_l_err) < 10.0
+
+
+def test_a_motor_with_l_d_above_l_q_keeps_the_model_l_q():
+    """L_q < L_d: no equilibrium is lost, the observer takes the model's L_q."""
+    pars = presets.plant("hub48")
+    flat = pars.with_changes(motor=replace(pars.motor, L_d=1.1 * pars.motor.L_q))  # L_d > L_q
+    assert emf_l_q(CtrlPars(), flat) == flat.motor.L_q

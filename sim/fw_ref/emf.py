@@ -40,14 +40,19 @@ root only while ΔL ≤ ψ_f² / (4 (L_q − L_d) i_q²): at rated current 9 % o
 on hub48, 27 % on Table 1. (The magnitude correction, a push along η̂ against the frame's
 rotation, adds to both errors: in tests/test_emf_lq.py, hub48 at 600 rpm and rated current,
 closed through the estimate's frame, loses the angle at +10 % and holds +28° e at −20 %.)
-An L̂_q below the motor's always has a root: the error makes λ larger. The controller
-therefore gives the observer the model's L_q / (1 + CtrlPars.emf_l_err) (ctrl_pars builds
-k_lq): with the model's L_q at most emf_l_err (20 %) above the motor's, L̂_q is never above
-it. Measured on the fault campaign's first 256 cases per preset (seed 0, every error source),
-cases with a true lock loss, emf_l_err 0 -> 0.2: ipm48 37 -> 2, hub48 54 -> 20, table1
-89 -> 78, lowR 80 -> 74, saturated 100 -> 100. The price is angle error where the model is
-right: the median RMS error of the same cases without model errors rises from 1.15 to 1.97° e
-on ipm48 and from 1.05 to 2.63° e on hub48.
+An L̂_q below the motor's always has a root: the error makes λ larger. The observer
+therefore takes ctrl_pars.emf_l_q (it builds k_lq): the model's L_q / (1 + CtrlPars.emf_l_err),
+the motor's L_q if the model overestimates it by emf_l_err (20 %), plus EMF_L_MARGIN (half) of
+the bound above at the speed loop's current limit, at most the model's L_q. With the model
+20 % high it is above the motor's by half the bound at i_max; with the model right it is 7 %
+(Table 1), 13 % (ipm48) and 12 % (hub48) below, an angle error of about |ΔL| i_q / λ under
+load (3.5° e on Table 1 at half load). Measured on the fault campaign's first 256 cases per
+preset (seed 0), cases with a true lock loss, the model's L_q -> emf_l_q: with every error
+source, table1 89 -> 84, lowR 80 -> 68, saturated 100 -> 96, ipm48 37 -> 3, hub48 54 -> 17
+(undetected 46 -> 23 over the five); without model errors 18 -> 18, 18 -> 15, 31 -> 23,
+4 -> 0, 5 -> 4, the median RMS error there 1.15 -> 1.79° e on ipm48 and 1.05 -> 2.11° e on
+hub48 (a flat L_q / 1.2 instead lost lock in 20 cases on hub48 and 2.63° e, and 8° e on
+Table 1 at half load).
 
 Per tick (``step``, with the currents measured at this tick): the voltage applied over the
 last period (commanded ``delay`` + 1 ticks ago, ``command`` keeps two, corrected for the
