@@ -115,9 +115,10 @@ class CtrlPars:
     emf_gain_hz: float = 80.0  # Hz, rate γ ψ_f² / 2π of the flux-magnitude correction (capped
     # in proportion to the speed while motoring: fw_ref/emf.py, the loop-gain cap)
     emf_pll_hz: float = 100.0  # Hz, natural frequency of the EMF observer's PLL (ζ = 0.707)
-    emf_l_err: float = 0.2  # the relative error of the model's L_q the back-EMF observer allows
+    emf_l_err: float = 0.1  # the relative error of the model's L_q the back-EMF observer allows
     # for: it uses L_q / (1 + emf_l_err) plus a margin below the L_q error at which its angle has
-    # no equilibrium under load (emf_l_q; fw_ref/emf.py, the L_q it uses; 0: the model's)
+    # no equilibrium under load (emf_l_q; fw_ref/emf.py, the L_q it uses; 0: the model's; 0.2
+    # lost the range set's loaded hub48 ramp)
     injection: str = "sine"  # "sine" (the paper's V_h sin ω_h t at f_h) or "square" (±V_h on
     # alternate ticks, f_s / 2: fw_ref/sqdemod.py)
     # -- fault reaction (fw_ref/fault.py): trips to the latched safe state (the zero voltage

@@ -1,6 +1,6 @@
 """The L_q the back-EMF observer uses (sim/fw_ref/emf.py, "The L_q it uses"): with the current
 along the observer's own angle, an L_q 10-20 % above hub48's loses the angle at rated current,
-one 20 % below it holds it with an offset, and ctrl_pars.emf_l_q keeps a model 20 % too high
+one 20 % below it holds it with an offset, and ctrl_pars.emf_l_q keeps a model 10 % too high
 within a margin of the motor's."""
 
 import math
@@ -79,17 +79,18 @@ def test_an_l_q_too_low_holds_the_angle_with_an_offset():
     assert 15.0 < _closed_emf_error_deg(0.8, 0.0) < 45.0
 
 
-def test_emf_l_err_keeps_a_model_20_percent_high_below_the_bound():
-    """The same 20 % high model with the default emf_l_err 0.2: the observer's L_q is above
-    the motor's by EMF_L_MARGIN of the no-equilibrium error at i_max only, and the angle
-    holds."""
+def test_emf_l_err_keeps_a_model_10_percent_high_below_the_bound():
+    """A model 10 % high with the default emf_l_err 0.1: the observer's L_q is above the
+    motor's by EMF_L_MARGIN of the no-equilibrium error at i_max only, and the angle holds,
+    where the model's own L_q (emf_l_err 0) loses it."""
     m = presets.plant("hub48").motor
     cp = CtrlPars()
-    model = presets.plant("hub48").with_changes(motor=replace(m, L_q=1.2 * m.L_q))
+    assert cp.emf_l_err == 0.1
+    model = presets.plant("hub48").with_changes(motor=replace(m, L_q=1.1 * m.L_q))
     i_max = cp.i_max_pu * m.i_n
-    bound = m.psi_f**2 / (4 * (1.2 * m.L_q - m.L_d) * i_max**2)  # of the model, as the cfg
+    bound = m.psi_f**2 / (4 * (1.1 * m.L_q - m.L_d) * i_max**2)  # of the model, as the cfg
     assert emf_l_q(cp, model) - m.L_q == pytest.approx(EMF_L_MARGIN * bound, rel=1e-9)
-    assert _closed_emf_error_deg(1.2, cp.emf_l_err) < 10.0
+    assert _closed_emf_error_deg(1.1, cp.emf_l_err) < 15.0
 
 
 def test_a_motor_with_l_d_above_l_q_keeps_the_model_l_q():

@@ -42,17 +42,18 @@ rotation, adds to both errors: in tests/test_emf_lq.py, hub48 at 600 rpm and rat
 closed through the estimate's frame, loses the angle at +10 % and holds +28° e at −20 %.)
 An L̂_q below the motor's always has a root: the error makes λ larger. The observer
 therefore takes ctrl_pars.emf_l_q (it builds k_lq): the model's L_q / (1 + CtrlPars.emf_l_err),
-the motor's L_q if the model overestimates it by emf_l_err (20 %), plus EMF_L_MARGIN (half) of
+the motor's L_q if the model overestimates it by emf_l_err (10 %), plus EMF_L_MARGIN (half) of
 the bound above at the speed loop's current limit, at most the model's L_q. With the model
-20 % high it is above the motor's by half the bound at i_max; with the model right it is 7 %
-(Table 1), 13 % (ipm48) and 12 % (hub48) below, an angle error of about |ΔL| i_q / λ under
-load (3.5° e on Table 1 at half load). Measured on the fault campaign's first 256 cases per
-preset (seed 0), cases with a true lock loss, the model's L_q -> emf_l_q: with every error
-source, table1 89 -> 84, lowR 80 -> 68, saturated 100 -> 96, ipm48 37 -> 3, hub48 54 -> 17
-(undetected 46 -> 23 over the five); without model errors 18 -> 18, 18 -> 15, 31 -> 23,
-4 -> 0, 5 -> 4, the median RMS error there 1.15 -> 1.79° e on ipm48 and 1.05 -> 2.11° e on
-hub48 (a flat L_q / 1.2 instead lost lock in 20 cases on hub48 and 2.63° e, and 8° e on
-Table 1 at half load).
+10 % high it is above the motor's by half the bound at i_max; with the model right it is 0 %
+(Table 1: the margin fills it), 6 % (ipm48) and 5 % (hub48) below, an angle error of about
+|ΔL| i_q / λ under load. Measured on the fault campaign's first 256 cases per preset (seed 0,
+every error source: R_s ±30 %, L ±20 %, ψ_f ±10 %), cases with a true lock loss, the model's
+L_q -> emf_l_err 0.1 -> 0.2: table1 89 -> 87 -> 84, lowR 80 -> 70 -> 68, saturated 100 -> 98
+-> 96, ipm48 37 -> 14 -> 3, hub48 54 -> 28 -> 17; without model errors ipm48 4 -> 0 -> 0 and
+hub48 5 -> 0 -> 4. emf_l_err 0.2 costs the range set with an exact model (pirlhfi startup)
+its lock on hub48's loaded ramp to 2,000 rpm (6 true lock losses, RMS 14.6° e, against 0 and
+0.57° e) and 5.4-5.9° e on ipm48 above 400 rpm; with 0.1 they are 0 and 2.44° e, at most
+2.9° e. So 0.1 is the default: the campaign's ±20 % L_q error is only half covered.
 
 Per tick (``step``, with the currents measured at this tick): the voltage applied over the
 last period (commanded ``delay`` + 1 ticks ago, ``command`` keeps two, corrected for the
