@@ -19,8 +19,9 @@ SCORED_S = 0.2  # the last part of the run the error is scored over
 
 
 def _closed_emf_error_deg(model_factor: float, l_err: float) -> float:
-    """The largest angle error (° e) over the last SCORED_S of the EMF observer on the ideal hub48 machine at RPM with
-    its rated current along the *estimated* q axis (the current loop's frame, one tick late),
+    """The largest angle error (° e) over the last SCORED_S of the EMF observer on the ideal
+    hub48 machine at RPM with its rated current along the *estimated* q axis (the current
+    loop's frame, one tick late),
     fed the exact voltage of every period (no dead time, no delay); its model's L_q is
     model_factor times the motor's, with CtrlPars.emf_l_err = l_err."""
     pars = presets.plant("hub48")

@@ -420,3 +420,21 @@ def test_square_wave_injection_tracks_and_is_lockstep(mod):
         err = _err_deg(res.trace)[2500:, 0]
         assert np.sqrt(np.mean(err**2)) < 8.0
         assert np.all(res.trace["V_h"][2500:, 0] == 2.0)
+
+
+def test_range_row_top_speed_on_a_trip_at_the_first_tick():
+    """A trip on tick 0: the top speed in control is that tick's, not the whole trace's (the
+    load's speeds after it are top_rpm_in_fault)."""
+    from pirlhfi.sim.fw_ref import fault
+
+    T_s, K = 1e-4, 4000
+    sc = scenarios.speed_range(DSAT).scenarios[0]
+    w_m = np.full(K, 2 * math.pi * 3000 / 60)
+    w_m[0] = 2 * math.pi * 100 / 60
+    tr = {"theta_e": np.zeros(K), "theta_e_hat": np.zeros(K), "w_e": w_m * 4, "w_m": w_m}
+    tr |= {"mode": np.zeros(K), "lock_events": np.zeros(K), "V_h": np.zeros(K)}
+    tr |= {"fault": np.full(K, fault.OVERSPEED), "blend": np.zeros(K)}
+    with np.errstate(all="ignore"), pytest.warns(RuntimeWarning):  # no scored span: RMS nan
+        row = startup_eval.range_row(tr, sc, T_s)
+    assert row["top_rpm"] == pytest.approx(100.0)
+    assert row["top_rpm_in_fault"] == pytest.approx(3000.0) and row["t_fault_s"] == 0.0
