@@ -94,6 +94,8 @@ class CtrlPars:
     # DSaturationPars default on table1, lowR, saturated, ipm48; a hanging half load moves the
     # rotor during the pulses: ≤ 0.011 without, ≥ 0.003 with, every sign right)
     su_hold_ms: float = 100.0  # ms of load-torque feed-forward after the pulses (load hold)
+    su_gain: bool = True  # scale the demodulator's normalization by the saliency the pulses
+    # measure against the model's (fw_ref/startup.py, HF loop gain); False: the model's alone
     lock_recovery: bool = True  # detect lock losses and re-acquire (fw_ref/lockloss.py)
     lock_v_pol: float = 1.5  # V of back-EMF ŵ ψ_f from which its sign is checked (polarity)
     lock_tl_pu: float = 1.5  # |T_L_hat| beyond this (per unit T_n) means a lock at theta + pi
@@ -538,6 +540,19 @@ def emf_l_q(cp: CtrlPars, pars: SimPars) -> float:
     return min(m.L_q, m.L_q / (1.0 + cp.emf_l_err) + EMF_L_MARGIN * bound)
 
 
+def startup_a2_ref(cp: CtrlPars, pars: SimPars, n_on: int) -> int:
+    """The start-up pulses' |B_2| (fw_ref/startup.py, HF loop gain) the model predicts, Q10 A:
+    1.5 n_sweeps |g_d − g_q| with g_x = (V / R_s)(1 − e^{−n_on T_s R_s / L_x}), the current
+    rise of a pulse of su_pulse_v along axis x at standstill."""
+    m = pars.motor
+    t = n_on * pars.timing.T_s
+
+    def g(L: float) -> float:
+        return cp.su_pulse_v / m.R_s * -math.expm1(-t * m.R_s / L)
+
+    return _q(1.5 * cp.su_sweeps * abs(g(m.L_d) - g(m.L_q)) * 2**Q_I, "su a2_ref", 0)
+
+
 def _startup_cfg(c: np.ndarray, cp: CtrlPars, pars: SimPars, bapt: float) -> None:
     """The cfg of start-up, back-EMF observer, handover and lock-loss detector (ctrl.py)."""
     m, t, inv = pars.motor, pars.timing, pars.inverter
@@ -555,6 +570,7 @@ def _startup_cfg(c: np.ndarray, cp: CtrlPars, pars: SimPars, bapt: float) -> Non
     su["delay"] = inv.delay_periods
     su["thr"] = _q(cp.su_thr * 2**15, "su_thr")
     su["axis_off"] = 0 if m.L_d < m.L_q else 1 << 31
+    su["a2_ref"] = startup_a2_ref(cp, pars, int(su["n_on"][0])) if cp.su_gain else 0
     e = c["emf"]
     e["k_ts"] = _q(T_s * 2.0**36, "emf k_ts")
     e["k_r"] = _q(m.R_s * 2.0**16, "emf k_r")

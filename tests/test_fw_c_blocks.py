@@ -479,3 +479,58 @@ def test_sqdemod_and_injection_status(mod):
         st_c = mod.lib.fw_ctrl_init(mod.ffi.from_buffer("fw_ctrl_state_t *", sc, True),
                                     mod.ffi.from_buffer("fw_ctrl_cfg_t *", cc), mod.ffi.NULL)  # fmt: skip
         assert st_c == ctrl.init(sg[0], cc[0], mlp.EMPTY) == want
+
+
+def test_startup_hfi_gain_and_the_scaled_demodulators(mod):
+    """fw_startup_hfi_gain against its twin and against r = a2_ref 2^16 / floor(|B_2|) with
+    the dead band (8 r / 9 above 9/8, 9 r / 8 below 8/9, else 1) and clamped (the 1, the band
+    and the clamps included: a2_ref 0, B_2 0, tiny and huge |B_2|); both demodulators'
+    set_vh with a random scale in the clamp range: the same gain as the twin, and within one
+    LSB of (k_norm / V_h) scale / 2^16 with the quotient truncated."""
+    rng = np.random.default_rng(9)
+    scfg, _ = _cfg(mod, CFG[0]["su"], "fw_startup_cfg_t")
+    seen = set()
+    for k in range(N):
+        c = scfg.copy()
+        c[0]["a2_ref"] = 0 if k % 50 == 0 else int(rng.integers(1, 1 << 20))
+        pc = mod.ffi.from_buffer("fw_startup_cfg_t *", c)
+        re2, im2 = (
+            int(v) >> int(rng.integers(0, 31)) for v in rng.integers(-(1 << 30), 1 << 30, 2)
+        )
+        if k % 97 == 0:
+            re2 = im2 = 0
+        got = mod.lib.fw_startup_hfi_gain(pc, re2, im2)
+        assert got == startup.hfi_gain(c[0], re2, im2)
+        mag = int(np.floor(np.sqrt(float(re2 * re2 + im2 * im2))))
+        while mag * mag > re2 * re2 + im2 * im2:
+            mag -= 1
+        while (mag + 1) ** 2 <= re2 * re2 + im2 * im2:
+            mag += 1
+        a2 = int(c[0]["a2_ref"])
+        if a2 == 0 or mag == 0:
+            r = want = 1 << 16
+        else:  # the dead band [8/9, 9/8], the ratio moved towards 1 by its width outside
+            r = (a2 << 16) // mag
+            want = r * 8 // 9 if 8 * r > 9 << 16 else r * 9 // 8 if 9 * r < 8 << 16 else 1 << 16
+        want = min(max(want, startup.GAIN_MIN), startup.GAIN_MAX)
+        assert got == want
+        seen.add("band" if got == 1 << 16 and r != 1 << 16 else "one" if got == 1 << 16 else
+                 "min" if got == startup.GAIN_MIN else "max" if got == startup.GAIN_MAX else
+                 "in")  # fmt: skip
+    assert seen == {"one", "band", "min", "max", "in"}
+    sq_cfg = build_cfg(CtrlPars(injection="square"), SimPars(), 1)[0]["sq"]
+    for blk, rec, cname in ((demod, CFG[0]["demod"], "fw_demod"), (sqdemod, sq_cfg, "fw_sqdemod")):
+        cfg, pc = _cfg(mod, rec, f"{cname}_cfg_t")
+        dtype = blk.demod_state_t if blk is demod else blk.sqdemod_state_t
+        g, c, ps = _pair(mod, dtype, f"{cname}_state_t")
+        assert getattr(mod.lib, f"{cname}_init")(ps, pc) == blk.init(g[0], cfg[0]) == status.OK
+        assert g[0]["scale"] == 1 << 16
+        for _ in range(N // 10):
+            scale = int(rng.integers(startup.GAIN_MIN, startup.GAIN_MAX + 1))
+            vh = int(rng.integers(-5, 5000))
+            g[0]["scale"] = c[0]["scale"] = scale
+            getattr(mod.lib, f"{cname}_set_vh")(ps, pc, vh)
+            blk.set_vh(g[0], cfg[0], vh)
+            _same(g, c)
+            q = int(cfg[0]["k_norm"]) // max(vh, 1)
+            assert abs(int(g[0]["gain"]) - min(q * scale / 65536, 2**31 - 1)) <= 0.5

@@ -21,9 +21,10 @@ typedef struct {
 } fw_demod_cfg_t;
 
 typedef struct {
-    int64_t y;    /* low-passed i_qh * sin(ref), Q25 A */
-    int32_t gain; /* k_norm / V_h, Q16 (Q15 rad per Q25 A) */
-    int32_t e;    /* normalized angle error ~ theta - theta_hat, Q15 rad */
+    int64_t y;     /* low-passed i_qh * sin(ref), Q25 A */
+    int32_t scale; /* factor on k_norm, Q16 (2^16 after init; start-up's hfi_gain) */
+    int32_t gain;  /* k_norm scale / V_h, Q16 (Q15 rad per Q25 A) */
+    int32_t e;     /* normalized angle error ~ theta - theta_hat, Q15 rad */
 } fw_demod_state_t;
 
 /** Zero the filter; FW_ERR_DEMOD if lpf_shift is outside 1..15 or k_norm <= 0, else FW_OK. */

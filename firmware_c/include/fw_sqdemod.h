@@ -20,12 +20,13 @@ typedef struct {
 } fw_sqdemod_cfg_t;
 
 typedef struct {
-    int64_t y;    /* low-passed signed second difference, Q20 A */
-    int32_t gain; /* k_norm / V_h, Q16 (Q15 rad per Q20 A, >> 26 total) */
-    int32_t i1;   /* i_q of the last tick, Q10 A */
-    int32_t i2;   /* i_q two ticks ago, Q10 A */
-    int32_t sign; /* +1 or -1: the injection of this tick */
-    int32_t e;    /* normalized angle error ~ theta - theta_hat, Q15 rad */
+    int64_t y;     /* low-passed signed second difference, Q20 A */
+    int32_t scale; /* factor on k_norm, Q16 (2^16 after init; start-up's hfi_gain) */
+    int32_t gain;  /* k_norm scale / V_h, Q16 (Q15 rad per Q20 A, >> 26 total) */
+    int32_t i1;    /* i_q of the last tick, Q10 A */
+    int32_t i2;    /* i_q two ticks ago, Q10 A */
+    int32_t sign;  /* +1 or -1: the injection of this tick */
+    int32_t e;     /* normalized angle error ~ theta - theta_hat, Q15 rad */
 } fw_sqdemod_state_t;
 
 /** Zero the filter, sign +1; FW_ERR_SQDEMOD if the cfg is out of range, else FW_OK. */

@@ -17,9 +17,13 @@
 
 /* cffi-begin */
 #define FW_STARTUP_N_DIR           6
-#define FW_STARTUP_FROM_SATURATION 1  /* result: the polarity was measured */
-#define FW_STARTUP_INCONCLUSIVE    0  /* result: the axis was measured, polarity as the prior */
-#define FW_STARTUP_NO_RESPONSE     -1 /* result: no current answered; theta is the prior */
+#define FW_STARTUP_FROM_SATURATION 1      /* result: the polarity was measured */
+#define FW_STARTUP_INCONCLUSIVE    0      /* result: the axis was measured, polarity as the prior */
+#define FW_STARTUP_NO_RESPONSE     -1     /* result: no current answered; theta is the prior */
+#define FW_STARTUP_GAIN_ONE        65536  /* hfi_gain 1.0 (Q16) */
+#define FW_STARTUP_GAIN_MIN        1024   /* hfi_gain clamp: 1/64 ... */
+#define FW_STARTUP_GAIN_MAX        262144 /* ... 4.0 */
+#define FW_STARTUP_GAIN_TOL_SHIFT  3      /* dead band: ratios within [8/9, 9/8] of 1 are 1 */
 
 typedef struct {
     int32_t v_pulse;   /* pulse voltage, Q10 V (> 0) */
@@ -30,6 +34,7 @@ typedef struct {
     int32_t delay;     /* computation delay in ticks (0 or 1) */
     int32_t thr;       /* polarity threshold |p| / sum a_j, Q15 */
     uint32_t axis_off; /* added to arg B_2: 0 (L_d < L_q) or 2^31 (L_d > L_q) */
+    int32_t a2_ref;    /* |B_2| the model predicts, Q10 A (>= 0; 0: hfi_gain stays 1) */
 } fw_startup_cfg_t;
 
 typedef struct {
@@ -46,6 +51,7 @@ typedef struct {
     int32_t result;              /* FW_STARTUP_FROM_SATURATION, _INCONCLUSIVE, _NO_RESPONSE */
     uint32_t prior;              /* estimate before the sequence (breaks a tie) */
     uint32_t theta;              /* the estimated electrical angle, binary angle */
+    int32_t hfi_gain;            /* a2_ref / |B_2|: the demodulator's normalization factor, Q16 */
 } fw_startup_state_t;
 
 /** fw_startup_start(s, 0); FW_ERR_STARTUP if a cfg field is out of range, else FW_OK. */
@@ -62,8 +68,13 @@ int64_t fw_startup_length(const fw_startup_cfg_t *c);
 int32_t fw_startup_step(fw_startup_state_t *s, const fw_startup_cfg_t *c, int64_t i_al,
                         int64_t i_be);
 
-/** theta and result from the summed responses a[]. */
+/** theta, result and hfi_gain from the summed responses a[]. */
 void fw_startup_estimate(fw_startup_state_t *s, const fw_startup_cfg_t *c);
+
+/** a2_ref / |B_2| in Q16 (B_2 in Q10 A, |re2|, |im2| < 2^30) outside the dead band
+ * 2^-FW_STARTUP_GAIN_TOL_SHIFT, moved towards 1 by it, clamped to [FW_STARTUP_GAIN_MIN,
+ * FW_STARTUP_GAIN_MAX]; FW_STARTUP_GAIN_ONE when a2_ref or |B_2| is 0 (startup.py hfi_gain). */
+int32_t fw_startup_hfi_gain(const fw_startup_cfg_t *c, int64_t re2, int64_t im2);
 /* cffi-end */
 
 #endif /* FW_STARTUP_H */

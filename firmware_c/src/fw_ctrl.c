@@ -324,7 +324,7 @@ void fw_ctrl_vdc_update(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t *restri
     v = v > c->vdc_min ? v : c->vdc_min;
     v = v < c->vdc_max ? v : c->vdc_max;
     s->k_vdc = (int32_t)((v_nom * 65536) / v); /* <= 4 2^16 (fw_ctrl_vdc_cfg_ok) */
-    r_vdc = (v * 65536) / v_nom; /* Q16, <= 2 2^16 */
+    r_vdc = (v * 65536) / v_nom;               /* Q16, <= 2 2^16 */
     s->v_lim_link = (int32_t)fw_rshift_round(c->v_lim * r_vdc, 16);
     s->v_dt_link = (int32_t)fw_rshift_round(c->emf.v_dt * r_vdc, 16);
 }
@@ -481,7 +481,8 @@ static void fw_ctrl_modulate(const fw_ctrl_state_t *restrict s, const fw_ctrl_cf
 }
 
 /** A DETECT tick (ctrl._detect_tick): the start-up pulse straight to the modulator, the
- * observer held; when the sequence completes, the estimate takes its angle, mode HFI. */
+ * observer held; when the sequence completes, the estimate takes its angle, the demodulators'
+ * normalization the measured HF loop gain (hfi_gain), mode HFI. */
 static void fw_ctrl_detect_tick(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t *restrict c,
                                 int32_t al, int32_t be, uint32_t theta, fw_ctrl_out_t *restrict out)
 {
@@ -502,6 +503,13 @@ static void fw_ctrl_detect_tick(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t
         fw_ctrl_realign(s, c, s->su.theta, 0);
         if (use_emf != 0) {
             fw_emf_pin(&s->emf, &c->emf, al, be, s->obs.theta, 0);
+        }
+        s->demod.scale = s->su.hfi_gain; /* the carrier signal the pulses measured */
+        s->sq.scale = s->su.hfi_gain;
+        if (c->injection == FW_CTRL_SQUARE) {
+            fw_sqdemod_set_vh(&s->sq, &c->sq, s->vh.vh);
+        } else {
+            fw_demod_set_vh(&s->demod, &c->demod, s->vh.vh);
         }
         s->blend = 0;
         s->vh_app = s->vh.vh;

@@ -6,6 +6,7 @@
 fw_status_t fw_demod_init(fw_demod_state_t *s, const fw_demod_cfg_t *c)
 {
     s->y = 0;
+    s->scale = 65536;
     s->gain = 0;
     s->e = 0;
     if (c->lpf_shift < 1 || c->lpf_shift > 15 || c->k_norm <= 0) {
@@ -17,12 +18,15 @@ fw_status_t fw_demod_init(fw_demod_state_t *s, const fw_demod_cfg_t *c)
 void fw_demod_set_vh(fw_demod_state_t *s, const fw_demod_cfg_t *c, int64_t v_h)
 {
     int64_t vh = v_h > 1 ? v_h : 1;
+    int32_t q;
     if (c->k_norm <= INT32_MAX && vh <= INT32_MAX) {
         /* both int32 (k_norm > 0, vh >= 1): one SDIV, the quotient of div_trunc exactly */
-        s->gain = (int32_t)c->k_norm / (int32_t)vh;
+        q = (int32_t)c->k_norm / (int32_t)vh;
     } else {
-        s->gain = fw_sat32(fw_div_trunc(c->k_norm, vh));
+        q = fw_sat32(fw_div_trunc(c->k_norm, vh));
     }
+    /* |q| < 2^31, 0 < scale <= 2^18: the product fits int64 */
+    s->gain = fw_sat32(fw_rshift_round((int64_t)q * s->scale, 16));
 }
 
 int32_t fw_demod_step(fw_demod_state_t *s, const fw_demod_cfg_t *c, int32_t i_qh, uint32_t phase)

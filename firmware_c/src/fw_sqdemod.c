@@ -6,6 +6,7 @@
 fw_status_t fw_sqdemod_init(fw_sqdemod_state_t *s, const fw_sqdemod_cfg_t *c)
 {
     s->y = 0;
+    s->scale = 65536;
     s->gain = 0;
     s->i1 = 0;
     s->i2 = 0;
@@ -22,7 +23,8 @@ fw_status_t fw_sqdemod_init(fw_sqdemod_state_t *s, const fw_sqdemod_cfg_t *c)
 
 void fw_sqdemod_set_vh(fw_sqdemod_state_t *s, const fw_sqdemod_cfg_t *c, int64_t v_h)
 {
-    s->gain = fw_sat32(fw_div_trunc(c->k_norm, v_h > 1 ? v_h : 1));
+    int32_t q = fw_sat32(fw_div_trunc(c->k_norm, v_h > 1 ? v_h : 1));
+    s->gain = fw_sat32(fw_rshift_round((int64_t)q * s->scale, 16));
 }
 
 int32_t fw_sqdemod_step(fw_sqdemod_state_t *s, const fw_sqdemod_cfg_t *c, int64_t i_q)

@@ -19,7 +19,7 @@ fw_status_t fw_startup_init(fw_startup_state_t *s, const fw_startup_cfg_t *c)
     if (c->v_pulse <= 0 || c->n_on < 1 || c->n_gap < 1 || c->n_sweeps < 1) {
         return FW_ERR_STARTUP;
     }
-    if (c->delay < 0 || c->delay > 1 || c->thr < 0 || c->k_gap < 0) {
+    if (c->delay < 0 || c->delay > 1 || c->thr < 0 || c->k_gap < 0 || c->a2_ref < 0) {
         return FW_ERR_STARTUP;
     }
     return FW_OK;
@@ -44,6 +44,7 @@ void fw_startup_start(fw_startup_state_t *s, uint32_t prior)
     s->result = 0;
     s->prior = prior;
     s->theta = prior;
+    s->hfi_gain = FW_STARTUP_GAIN_ONE;
 }
 
 int64_t fw_startup_length(const fw_startup_cfg_t *c)
@@ -132,6 +133,7 @@ void fw_startup_estimate(fw_startup_state_t *s, const fw_startup_cfg_t *c)
         s->result = FW_STARTUP_NO_RESPONSE;
         return;
     }
+    s->hfi_gain = fw_startup_hfi_gain(c, fw_rshift_round(re2, 15), fw_rshift_round(im2, 15));
     th2 = fw_cordic_atan2(fw_rshift_round(im2, 15), fw_rshift_round(re2, 15));
     th_a = (th2 + c->axis_off) >> 1;
     p = fw_rshift_round(re1 * fw_cos_q15(th_a) + im1 * fw_sin_q15(th_a), 15);
@@ -146,4 +148,27 @@ void fw_startup_estimate(fw_startup_state_t *s, const fw_startup_cfg_t *c)
                 fw_angle_diff(th_a, s->prior) >= -0x40000000)
                    ? th_a
                    : th_a + 0x80000000u;
+}
+
+int32_t fw_startup_hfi_gain(const fw_startup_cfg_t *c, int64_t re2, int64_t im2)
+{
+    int64_t mag = fw_isqrt(re2 * re2 + im2 * im2);
+    int64_t n = (int64_t)1 << FW_STARTUP_GAIN_TOL_SHIFT;
+    int64_t r;
+    int64_t g;
+    if (c->a2_ref == 0 || mag == 0) {
+        return FW_STARTUP_GAIN_ONE;
+    }
+    r = fw_div_trunc((int64_t)c->a2_ref * 65536, mag);
+    if (r * n > (n + 1) * FW_STARTUP_GAIN_ONE) {
+        g = fw_div_trunc(r * n, n + 1);
+    } else if (r * (n + 1) < n * FW_STARTUP_GAIN_ONE) {
+        g = fw_div_trunc(r * (n + 1), n);
+    } else {
+        g = FW_STARTUP_GAIN_ONE;
+    }
+    if (g < FW_STARTUP_GAIN_MIN) {
+        return FW_STARTUP_GAIN_MIN;
+    }
+    return g > FW_STARTUP_GAIN_MAX ? FW_STARTUP_GAIN_MAX : (int32_t)g;
 }

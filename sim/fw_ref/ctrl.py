@@ -889,7 +889,8 @@ def _modulate(s, c, v_al, v_be, out) -> None:
 def _detect_tick(s, c, al, be, theta, out) -> None:
     """A DETECT tick: the start-up pulse of this tick (alpha, beta voltage straight to the
     modulator, the observer held); when the sequence completes, the estimate is set to its
-    angle at standstill and the mode becomes HFI."""
+    angle at standstill, both demodulators' normalization takes the measured HF loop gain
+    (startup.py hfi_gain) and the mode becomes HFI."""
     done = startup.step(s.su, c.su, al, be)
     v_al = np.int64(s.su.v[0])
     v_be = np.int64(s.su.v[1])
@@ -906,6 +907,12 @@ def _detect_tick(s, c, al, be, theta, out) -> None:
         _realign(s, c, np.int64(s.su.theta), np.int64(0))
         if use_emf:
             emf.pin(s.emf, c.emf, al, be, s.obs.theta, 0)
+        s.demod.scale = s.su.hfi_gain  # the carrier signal the pulses measured (startup.py)
+        s.sq.scale = s.su.hfi_gain
+        if c.injection == SQUARE:
+            sqdemod.set_vh(s.sq, c.sq, s.vh.vh)
+        else:
+            demod.set_vh(s.demod, c.demod, s.vh.vh)
         s.blend = 0
         s.vh_app = s.vh.vh
         s.mode = HFI

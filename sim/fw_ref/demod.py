@@ -7,8 +7,10 @@ hold, the R-L lag and the sensor IIR; ctrl_pars computes it). Then
     y += rshift_round(i_qh * sin_q15(phase + phase_off) - y, lpf_shift)    (Q25 A)
 is the mean of i_qh * sin, which is V_h |H| sin(2 theta_err) / 4 for the carrier transfer |H|
 (A/V), and the normalized error
-    e = sat16(rshift_round(y * gain, 16)),  gain = k_norm / V_h   (set every 1 ms)
-is sin(2 theta_err) / 2 ~ theta_err in Q15 rad, whatever V_h.
+    e = sat16(rshift_round(y * gain, 16)),  gain = k_norm scale / V_h   (set every 1 ms)
+is sin(2 theta_err) / 2 ~ theta_err in Q15 rad, whatever V_h. k_norm is the model's (nominal
+L_d, L_q); scale (Q16, 1 until the start-up pulses end) corrects it by the saliency the pulses
+measured (startup.py, HF loop gain).
 """
 
 from __future__ import annotations
@@ -31,7 +33,8 @@ demod_cfg_t = np.dtype(
 demod_state_t = np.dtype(
     [
         ("y", np.int64),  # low-passed i_qh * sin(ref), Q25 A
-        ("gain", np.int32),  # k_norm / V_h, Q16 (Q15 rad per Q25 A)
+        ("scale", np.int32),  # factor on k_norm, Q16 (2^16 after init; start-up's hfi_gain)
+        ("gain", np.int32),  # k_norm scale / V_h, Q16 (Q15 rad per Q25 A)
         ("e", np.int32),  # normalized angle error ~ theta - theta_hat, Q15 rad
     ],
     align=True,
@@ -45,6 +48,7 @@ def init(s, c) -> np.int64:
     """Zero the filter; return status.ERR_DEMOD if lpf_shift is outside 1..15 or k_norm <= 0,
     else status.OK."""
     s.y = 0
+    s.scale = 1 << 16
     s.gain = 0
     s.e = 0
     if c.lpf_shift < 1 or c.lpf_shift > 15 or c.k_norm <= 0:
@@ -54,8 +58,11 @@ def init(s, c) -> np.int64:
 
 @_jit
 def set_vh(s, c, v_h) -> None:
-    """Update the normalization for the carrier amplitude v_h (Q10 V, > 0)."""
-    s.gain = sat32(div_trunc(c.k_norm, max(np.int64(v_h), np.int64(1))))
+    """Update the normalization for the carrier amplitude v_h (Q10 V, > 0): gain =
+    (k_norm / v_h) scale / 2^16 (the quotient truncated and saturated to int32, the product rounded; scale 2^16: k_norm / v_h
+    exactly)."""
+    q = sat32(div_trunc(c.k_norm, max(np.int64(v_h), np.int64(1))))
+    s.gain = sat32(rshift_round(q * np.int64(s.scale), 16))
 
 
 @_jit

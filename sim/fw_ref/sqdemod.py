@@ -13,7 +13,8 @@ this tick's sign times ``pol`` (+1 for one tick of delay, −1 for none):
 
     x = pol sign (i_q[k] − 2 i_q[k−1] + i_q[k−2])       (the slow slope cancels)
     y += rshift_round(x 2^10 − y, lpf_shift)             (Q20 A, the sine path's low-pass)
-    e = sat16(rshift_round(y gain, 26)),  gain = k_norm / V_h   (set every 1 ms)
+    e = sat16(rshift_round(y gain, 26)),  gain = k_norm scale / V_h   (set every 1 ms;
+    scale as demod.py's: the start-up pulses' correction of the model's saliency)
 
 k_norm makes e = sin(2θ̃)/2 ≈ θ̃ in Q15 rad as the sine demodulator's (ctrl_pars.py computes it
 from the zero-order-hold current response at f_s / 2 and the sensor IIR, nominal motor). The
@@ -41,7 +42,8 @@ sqdemod_cfg_t = np.dtype(
 sqdemod_state_t = np.dtype(
     [
         ("y", np.int64),  # low-passed signed second difference, Q20 A
-        ("gain", np.int32),  # k_norm / V_h, Q16 (Q15 rad per Q20 A, >> 26 total)
+        ("scale", np.int32),  # factor on k_norm, Q16 (2^16 after init; start-up's hfi_gain)
+        ("gain", np.int32),  # k_norm scale / V_h, Q16 (Q15 rad per Q20 A, >> 26 total)
         ("i1", np.int32),  # i_q of the last tick, Q10 A
         ("i2", np.int32),  # i_q two ticks ago, Q10 A
         ("sign", np.int32),  # +1 or −1: the injection of this tick
@@ -57,6 +59,7 @@ _jit = numba.njit(cache=True, nogil=True)
 def init(s, c) -> np.int64:
     """Zero the filter, sign +1; status.ERR_SQDEMOD if the cfg is out of range."""
     s.y = 0
+    s.scale = 1 << 16
     s.gain = 0
     s.i1 = 0
     s.i2 = 0
@@ -71,8 +74,11 @@ def init(s, c) -> np.int64:
 
 @_jit
 def set_vh(s, c, v_h) -> None:
-    """Update the normalization for the injection amplitude v_h (Q10 V, > 0)."""
-    s.gain = sat32(div_trunc(c.k_norm, max(np.int64(v_h), np.int64(1))))
+    """Update the normalization for the injection amplitude v_h (Q10 V, > 0): gain =
+    (k_norm / v_h) scale / 2^16 (the quotient truncated and saturated to int32, the product rounded; scale 2^16: k_norm / v_h
+    exactly)."""
+    q = sat32(div_trunc(c.k_norm, max(np.int64(v_h), np.int64(1))))
+    s.gain = sat32(rshift_round(q * np.int64(s.scale), 16))
 
 
 @_jit

@@ -33,6 +33,23 @@ p = Re(B_1 e^{−i θ_axis}) (Q25 A). If |p| >= thr Σ_j a_j (thr Q15): θ = θ_
 θ_axis + π, and ``result`` = FROM_SATURATION. Otherwise (a machine without measurable
 saturation) the candidate nearer the prior estimate is kept, result = INCONCLUSIVE. No
 current response at all (Σ a_j <= 0): θ = prior, result = NO_RESPONSE.
+
+HF loop gain (``hfi_gain``, Q16): the same |B_2| measures the motor's saliency. At standstill
+a pulse of V for t = n_on T_s along γ raises the current by cos²(γ−θ) g_d + sin²(γ−θ) g_q,
+g_x = (V / R_s)(1 − e^{−t R_s / L_x}) ≈ V t / L_x, so |B_2| = 1.5 n_sweeps |g_d − g_q|: the
+difference of the two inverse inductances, the quantity the carrier's angle signal is
+proportional to (ctrl_pars.carrier_transfer: h(L_d) − h(L_q)). ``a2_ref`` (cfg, Q10 A) is the
+|B_2| the model's L_d, L_q predict; the ratio a2_ref / |B_2| is the factor by which the
+demodulator's model normalization over-states the motor's carrier signal. hfi_gain is that
+ratio outside a dead band of ±2^-GAIN_TOL_SHIFT (1/8), moved towards 1 by the band's width
+(continuous at its edges), clamped to [GAIN_MIN, GAIN_MAX]: the pulses' own uncertainty is of
+that size (a half load hanging on the shaft moves the rotor during them: ratios 0.91-1.14 with
+an exact model on Table 1 with d-axis saturation, 0.98-1.03 at no load), and taking it made
+the half-load starts' angle error worse (2 of 48 above 20° e, none without); ctrl.py multiplies the demodulator's normalization by it after the pulses
+(demod.py, sqdemod.py ``scale``). Without it the HF loop gain is the model's error of
+1/L_d − 1/L_q: on Table 1 (L_q / L_d = 1.5) L_d 20 % high and L_q exact halve the signal the
+model expects and double the observer's loop gain (the campaign's standstill oscillations).
+a2_ref 0, no response, or |B_2| 0: hfi_gain 1 (Q16 2^16).
 """
 
 from __future__ import annotations
@@ -41,7 +58,16 @@ import numba
 import numpy as np
 
 from pirlhfi.sim.fw_ref import cordic
-from pirlhfi.sim.fw_ref.qmath import angle_diff, clamp, cos_q15, rshift_round, sin_q15, wrap_u32
+from pirlhfi.sim.fw_ref.qmath import (
+    angle_diff,
+    clamp,
+    cos_q15,
+    div_trunc,
+    isqrt,
+    rshift_round,
+    sin_q15,
+    wrap_u32,
+)
 from pirlhfi.sim.fw_ref.status import ERR_STARTUP, OK
 
 N_DIR = 6
@@ -63,6 +89,10 @@ DIR_CS = np.array(
 FROM_SATURATION = 1  # result: the polarity was measured
 INCONCLUSIVE = 0  # result: the axis was measured, the polarity is the prior's side
 NO_RESPONSE = -1  # result: no current answered the pulses; theta is the prior
+GAIN_ONE = 1 << 16  # hfi_gain 1.0 (Q16)
+GAIN_MIN = 1 << 10  # hfi_gain clamp: 1/64 (a model of almost no saliency) ...
+GAIN_MAX = 1 << 18  # ... 4.0
+GAIN_TOL_SHIFT = 3  # hfi_gain dead band: ratios within [8/9, 9/8] (2^-3) of 1 are 1
 
 startup_cfg_t = np.dtype(
     [
@@ -74,6 +104,7 @@ startup_cfg_t = np.dtype(
         ("delay", np.int32),  # computation delay in ticks (0 or 1)
         ("thr", np.int32),  # polarity threshold |p| / Σ a_j, Q15
         ("axis_off", np.uint32),  # added to arg B_2: 0 (L_d < L_q) or 2^31 (L_d > L_q)
+        ("a2_ref", np.int32),  # |B_2| the model predicts, Q10 A (>= 0; 0: hfi_gain stays 1)
     ],
     align=True,
 )
@@ -93,6 +124,7 @@ startup_state_t = np.dtype(
         ("result", np.int32),  # FROM_SATURATION, INCONCLUSIVE or NO_RESPONSE
         ("prior", np.uint32),  # estimate before the sequence (breaks an inconclusive tie)
         ("theta", np.uint32),  # the estimated electrical angle, binary angle
+        ("hfi_gain", np.int32),  # a2_ref / |B_2|: the demodulator's normalization factor, Q16
     ],
     align=True,
 )
@@ -106,7 +138,7 @@ def init(s, c) -> np.int64:
     start(s, 0)
     if c.v_pulse <= 0 or c.n_on < 1 or c.n_gap < 1 or c.n_sweeps < 1:
         return np.int64(ERR_STARTUP)
-    if c.delay < 0 or c.delay > 1 or c.thr < 0 or c.k_gap < 0:
+    if c.delay < 0 or c.delay > 1 or c.thr < 0 or c.k_gap < 0 or c.a2_ref < 0:
         return np.int64(ERR_STARTUP)
     return np.int64(OK)
 
@@ -130,6 +162,7 @@ def start(s, prior) -> None:
     s.result = 0
     s.prior = wrap_u32(prior)
     s.theta = wrap_u32(prior)
+    s.hfi_gain = GAIN_ONE
 
 
 @_jit
@@ -194,6 +227,7 @@ def estimate(s, c) -> None:
         s.theta = s.prior
         s.result = NO_RESPONSE
         return
+    s.hfi_gain = hfi_gain(c, rshift_round(re2, 15), rshift_round(im2, 15))
     th2 = cordic.atan2(rshift_round(im2, 15), rshift_round(re2, 15))
     th_a = wrap_u32(th2 + np.int64(c.axis_off)) >> np.int64(1)
     p = rshift_round(re1 * cos_q15(th_a) + im1 * sin_q15(th_a), 15)
@@ -205,3 +239,23 @@ def estimate(s, c) -> None:
     s.result = INCONCLUSIVE
     near = abs(angle_diff(th_a, s.prior)) <= np.int64(1) << np.int64(30)
     s.theta = th_a if near else wrap_u32(th_a + (np.int64(1) << np.int64(31)))
+
+
+@_jit
+def hfi_gain(c, re2, im2) -> np.int64:
+    """r = a2_ref / |B_2| in Q16 from B_2 in Q10 A (|re2|, |im2| < 2^30), moved towards 1 by
+    the dead band t = 2^-GAIN_TOL_SHIFT (r / (1 + t) above 1 + t, r (1 + t) below 1 / (1 + t),
+    else 1) and clamped to [GAIN_MIN, GAIN_MAX]; GAIN_ONE when a2_ref is 0 or |B_2| is 0
+    (module docstring, HF loop gain)."""
+    mag = isqrt(np.int64(re2) * np.int64(re2) + np.int64(im2) * np.int64(im2))
+    if c.a2_ref == 0 or mag == 0:
+        return np.int64(GAIN_ONE)
+    r = div_trunc(np.int64(c.a2_ref) << np.int64(16), mag)
+    n = np.int64(1) << np.int64(GAIN_TOL_SHIFT)
+    if r * n > (n + 1) * GAIN_ONE:
+        g = div_trunc(r * n, n + 1)
+    elif r * (n + 1) < n * GAIN_ONE:
+        g = div_trunc(r * (n + 1), n)
+    else:
+        g = np.int64(GAIN_ONE)
+    return min(max(g, np.int64(GAIN_MIN)), np.int64(GAIN_MAX))
