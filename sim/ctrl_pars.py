@@ -114,6 +114,10 @@ class CtrlPars:
     # EMF angle steers at any current (the carrier needs the voltage there); at or below
     # emf_v_hi the band does not rise
     emf_fade_ms: float = 20.0  # ms the handover weight needs at least from 0 to 1 (and back)
+    emf_fade_hfi: bool = True  # in the blend, weigh e_HFI by (1 - weight) like its signal: the
+    # carrier's fade scales the HF signal but not the demodulator's noise (fw_ref/handover.py).
+    # Measured on the campaign (500 cases per preset, all errors), false -> true: undetected
+    # lock losses 119 -> 51, cases with a true lock loss 375 -> 322, runaways 521 -> 517
     emf_gain_hz: float = 80.0  # Hz, rate γ ψ_f² / 2π of the flux-magnitude correction (capped
     # in proportion to the speed while motoring: fw_ref/emf.py, the loop-gain cap)
     emf_pll_hz: float = 100.0  # Hz, natural frequency of the EMF observer's PLL (ζ = 0.707)
@@ -227,7 +231,7 @@ class CtrlPars:
                 f" back-EMF mode's extra gain), got {self.speed_gain_db_rpm}"
             )
         actor_shift(self.actor_out_lsb)
-        for name in ("startup", "lock_recovery", "handover"):
+        for name in ("startup", "lock_recovery", "handover", "emf_fade_hfi"):
             if not isinstance(getattr(self, name), bool):
                 raise ParameterError(f"ctrl.{name}: must be true or false")
         if not 0.0 < self.su_pulse_v <= 100.0:
@@ -601,6 +605,7 @@ def _startup_cfg(c: np.ndarray, cp: CtrlPars, pars: SimPars, bapt: float) -> Non
     h["k_iw"] = _q(k_iw * bapt / 2**Q_I * 2**16, "emf_r_err")
     h["w_rise_max"] = _q(max(cp.emf_v_max - cp.emf_v_hi, 0.0) / m.psi_f * bapt, "emf_v_max")
     h["slew"] = max(1, _q(handover.ONE * T_slow / (cp.emf_fade_ms * 1e-3), "emf_fade_ms"))
+    h["fade_hfi"] = int(cp.emf_fade_hfi)
     lk = c["lock"]
     lk["enabled"] = int(cp.lock_recovery)
     lk["tl_trip"] = _q(cp.lock_tl_pu * m.T_n * 2**10, "lock_tl_pu")

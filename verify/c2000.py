@@ -111,8 +111,8 @@ BLOCKS: dict[str, tuple[str, dict[str, int]]] = {
                   "ldst": 8, "call": 2}),
     "fw_emf_pin, fw_emf_command": ("drive", {"sin": 2, "mul64": 6, "rshift64": 8, "add64": 4,
                                              "sat32": 3, "ldst": 12, "call": 2}),
-    "EMF angle error and blend": ("drive", {"mul64": 2, "rshift64": 2, "sat16": 1, "add64": 3,
-                                            "alu32": 4}),
+    "EMF angle error and blend": ("drive", {"mul64": 3, "rshift64": 3, "sat16": 1, "add64": 4,
+                                            "alu32": 4, "branch": 1}),  # + the fade of e_HFI
     "V_dc low-pass, EMF v_dt by r_vdc": ("drive", {"mul64": 2, "rshift64": 2, "add64": 2,
                                                     "ldst": 4}),
     "fw_ctrl_vdc_update (2 divisions 64/32)": ("drive_slow", {"div32": 4, "rshift64": 1,

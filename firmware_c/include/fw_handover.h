@@ -3,8 +3,9 @@
  * hysteresis; Python twin: sim/fw_ref/handover.py (the band's rise with the load derived
  * there). r(w) ramps from 0 at w = w_lo to FW_HANDOVER_ONE at w_hi,
  * w = |w_hat| - min(k_iw |i_q|, w_rise_max) (floored at 0); weight = clamp(weight, r(w), r(w +
- * w_hyst)) (a play of w_hyst), moved by at most slew per call. The controller blends e = e_HFI +
- * weight e_EMF / 2^15 and scales the carrier by (1 - weight).
+ * w_hyst)) (a play of w_hyst), moved by at most slew per call. The controller scales the carrier
+ * by (1 - weight) and blends e = e_HFI (1 - weight) + weight e_EMF (Q15 weight; fade_hfi 0:
+ * e = e_HFI + weight e_EMF): the smaller carrier scales the HF signal but not its noise.
  */
 #ifndef FW_HANDOVER_H
 #define FW_HANDOVER_H
@@ -24,6 +25,7 @@ typedef struct {
     int32_t slew;       /* largest change of the weight per call (slow task), Q15 (> 0) */
     int32_t k_iw;       /* the band's rise per |i_q|: BAPT per Q10 A, Q16 (>= 0) */
     int32_t w_rise_max; /* the largest rise, BAPT (>= 0) */
+    int32_t fade_hfi;   /* 1: the blend's HFI term is e_HFI (1 - weight); 0: e_HFI */
 } fw_handover_cfg_t;
 
 /** FW_ERR_HANDOVER if an enabled cfg is out of range, else FW_OK. */

@@ -14,6 +14,9 @@ fw_status_t fw_handover_init(const fw_handover_cfg_t *c)
     if (c->enabled != 0 && c->enabled != 1) {
         return FW_ERR_HANDOVER;
     }
+    if (c->fade_hfi != 0 && c->fade_hfi != 1) {
+        return FW_ERR_HANDOVER;
+    }
     return FW_OK;
 }
 

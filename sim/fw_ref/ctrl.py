@@ -37,7 +37,7 @@ Modes (``mode``, a small state machine in the state): DETECT (the start-up pulse
 ``startup``: the rotor angle with its polarity, open-loop voltage, the observer held) -> HFI
 (the carrier steers the observer) -> BLEND -> EMF (the handover weight ``blend`` of
 ``handover``, from |w_hat| with hysteresis, mixes the back-EMF observer's angle error into
-the observer's, e = e_HFI + blend e_EMF, and scales the carrier by (1 − blend)) and back the
+the observer's, e = (1 − blend) e_HFI + blend e_EMF, and scales the carrier by (1 − blend)) and back the
 same way. ``startup_on`` 0 starts in HFI at theta_hat = 0 (then the rotor must be within ±90° e
 of it, or the HF signal locks at theta + pi). The EMF observer (``emf``) runs every tick when
 the handover or the lock-loss detector is enabled (``emf_used``); while blend is 0 it is pinned
@@ -831,6 +831,8 @@ def step(s, c, actor, inp, out) -> None:
         # s.obs.theta: this tick's theta unless the slow task just re-aligned the estimate
         e_emf = sat16(rshift_round(angle_diff(s.emf.theta, s.obs.theta) * K_RAD_Q15, 30))
         s.e_emf = e_emf
+        if c.ho.fade_hfi != 0:  # the carrier's fade takes (1 - blend) of the HF signal but
+            e -= rshift_round(np.int64(s.blend) * e, 15)  # none of its noise (handover.py)
         e += rshift_round(np.int64(s.blend) * e_emf, 15)
 
     w = np.int64(s.obs.w)

@@ -22,10 +22,17 @@ of w_hyst (a backlash): ``weight = clamp(weight, r(|ŵ|), r(|ŵ| + w_hyst))``, s
 r on the way up and falls with r shifted down by w_hyst on the way down, and a speed that
 dithers by less than w_hyst does not move it; it moves by at most ``slew`` per call (the
 carrier fades over a time, not in one step, and a spike of the speed estimate cannot hand the
-angle to an EMF observer that has only just been released). The controller blends the errors,
-e = e_HFI + weight e_EMF / 32768, and scales the carrier by (1 − weight): V_h is 0 at weight
-one (the EMF region) and the HFI term, normalized by the policy's V_h, fades with the carrier
-(the physics of the smaller carrier does the (1 − weight) of the blend). Disabled: weight 0.
+angle to an EMF observer that has only just been released). The controller scales the carrier
+by (1 − weight), so V_h is 0 at weight one (the EMF region), and blends the errors,
+e = e_HFI (1 − weight) + weight e_EMF (Q15 weight; fade_hfi 0: e = e_HFI + weight e_EMF).
+The demodulator normalizes by the policy's V_h, so the smaller carrier already scales the
+HF signal in e_HFI by (1 − weight), but not the demodulator's noise, which stays that of the
+full carrier: without the second factor that noise steers the estimate with full weight while
+the signal that holds it fades. Measured on the campaign (500 cases per preset: table1, lowR,
+saturated, ipm48, hub48, all error sources; docs/results/campaign/), fade_hfi 0 -> 1:
+undetected lock losses 119 -> 51, cases with a true lock loss 375 -> 322, runaways 521 -> 517.
+The HFI term's loop gain is then (1 − weight)², the whole observer's (1 − weight)² + weight
+(0.75 at weight 1/2). Disabled: weight 0.
 """
 
 from __future__ import annotations
@@ -47,6 +54,7 @@ handover_cfg_t = np.dtype(
         ("slew", np.int32),  # largest change of the weight per call (slow task), Q15 (> 0)
         ("k_iw", np.int32),  # the band's rise per |i_q|: BAPT per Q10 A, Q16 (>= 0)
         ("w_rise_max", np.int32),  # the largest rise, BAPT (>= 0)
+        ("fade_hfi", np.int32),  # 1: the blend's HFI term is e_HFI (1 - weight); 0: e_HFI
     ],
     align=True,
 )
@@ -62,6 +70,8 @@ def init(c) -> np.int64:
     if c.k_iw < 0 or c.w_rise_max < 0:
         return np.int64(ERR_HANDOVER)
     if c.enabled != 0 and c.enabled != 1:
+        return np.int64(ERR_HANDOVER)
+    if c.fade_hfi != 0 and c.fade_hfi != 1:
         return np.int64(ERR_HANDOVER)
     return np.int64(OK)
 

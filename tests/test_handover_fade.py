@@ -1,0 +1,40 @@
+"""The blend's HFI term faded with the carrier (CtrlPars.emf_fade_hfi, handover.py): the
+smaller carrier scales the HF signal in e_HFI by (1 − weight) but not the demodulator's noise,
+so without the second factor that noise steers the estimate while the signal that holds it
+fades. On the campaign's first 128 cases of table1, lowR and saturated (all error sources,
+seed 0; the same cases both ways), the fade cuts the undetected lock losses by at least a
+quarter (measured 21 -> 11), has no more cases with a true lock loss (66 -> 56) and at most
+5 % more runaways (114 -> 115)."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+from pirlhfi.commands import campaign as campaign_cmd
+from pirlhfi.train import campaign
+
+PRESETS = ["table1", "lowR", "saturated"]
+N = 2 * campaign.CHUNK
+
+
+def _totals(fade: bool) -> tuple[int, int, int]:
+    undetected = with_loss = runaways = 0
+    for name, (pars, cp) in campaign_cmd.drives(PRESETS, True, "0.75").items():
+        cp = replace(cp, emf_fade_hfi=fade)
+        for k in range(N // campaign.CHUNK):
+            cases = campaign.chunk_cases(pars, cp, name, N, k)
+            tr = campaign.run_chunk(pars, cp, cases, 0)
+            for j, c in enumerate(cases):
+                r = campaign.case_row({key: v[:, j] for key, v in tr.items()}, c, pars.timing.T_s)
+                undetected += r["undetected"]
+                with_loss += r["true_lock_losses"] > 0
+                runaways += r["runaway"]
+    return undetected, with_loss, runaways
+
+
+def test_fading_the_hfi_term_cuts_undetected_lock_losses():
+    und_on, loss_on, run_on = _totals(True)
+    und_off, loss_off, run_off = _totals(False)
+    assert und_on <= 0.75 * und_off, (und_on, und_off)
+    assert loss_on <= loss_off, (loss_on, loss_off)
+    assert run_on <= 1.05 * run_off, (run_on, run_off)
