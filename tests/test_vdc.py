@@ -45,16 +45,23 @@ def _emf_rms_deg(tr, mode: int) -> float:
     return math.degrees(math.sqrt(np.mean(err[sel] ** 2)))
 
 
+def _lost(tr, mode: int) -> bool:
+    """The estimate is lost: the supervisor tripped (mode FAULT), or the RMS angle error in
+    mode from 0.3 s is above 15 °e."""
+    return bool((tr["mode"][:, 0] == ctrl.FAULT).any()) or _emf_rms_deg(tr, mode) > 15.0
+
+
 @pytest.mark.parametrize(("rpm", "mode"), [(260.0, ctrl.BLEND), (500.0, ctrl.EMF)])
 def test_sagged_link_keeps_the_emf_angle_with_the_sensor_only(rpm, mode):
     """On an 85 % link the back-EMF observer, fed the commanded voltage, integrates 15 % too
-    much without the measurement (measured: 28 °e RMS in the handover band at 260 rpm, 35 °e
-    above it at 500 rpm); with it the command is applied as commanded and the error stays at
-    the nominal link's (measured 2.3 and 2.1 °e; nominal 2.1 and 1.9)."""
-    on, off = _emf_rms_deg(_sag_run(True, rpm), mode), _emf_rms_deg(_sag_run(False, rpm), mode)
+    much without the measurement: at 260 rpm, in the handover band, the angle error reaches
+    43 °e and the supervisor trips LOCK_UNRECOVERED at 0.38 s; at 500 rpm, above the band,
+    35 °e RMS. With the measurement the command is applied as commanded and the error stays
+    at the nominal link's (measured 0.69 and 0.13 °e; nominal 0.55 and 0.12)."""
+    on = _emf_rms_deg(_sag_run(True, rpm), mode)
     nominal = _emf_rms_deg(_sag_run(True, rpm, 1.0), mode)
     assert on < 5.0 and on < 1.5 * nominal
-    assert off > 15.0
+    assert _lost(_sag_run(False, rpm), mode)
 
 
 def _exact_pars() -> SimPars:
