@@ -19,9 +19,16 @@ sim/fused.py) are compiled without FMA contraction, so they round the same for e
 Child processes (the pipeline's training workers) inherit the settings. A process that imported
 numpy before pirlhfi keeps numpy's dispatch; the trainer records torch's kernels, MKL's branch
 and numba's CPU in result.json (``numerics``).
+
+Importing the package also points numba's cache at a folder keyed by the sources that compile
+(``NUMBA_CACHE_DIR``, ``pirlhfi.numba_cache``): numba alone would run a cached kernel's old code
+after a change to a function it inlines from another file.
 """
 
 import os
+import sys
+
+from pirlhfi.numba_cache import cache_dir
 
 __version__ = "0.1.0"
 __all__ = ["DETERMINISTIC_ENV", "cli", "commands", "config", "pipeline", "sweep", "toml_writer"]
@@ -34,3 +41,6 @@ DETERMINISTIC_ENV = {
     "NPY_DISABLE_CPU_FEATURES": "X86_V4 AVX512_ICL AVX512_SPR",
 }
 os.environ.update(DETERMINISTIC_ENV)
+os.environ["NUMBA_CACHE_DIR"] = str(cache_dir())
+if "numba" in sys.modules:  # imported before pirlhfi: numba reads its cache folder per kernel
+    sys.modules["numba"].config.CACHE_DIR = os.environ["NUMBA_CACHE_DIR"]
