@@ -5,8 +5,8 @@ inlines functions of other files (``sim/fused.py`` runs the plant and ``sim/fw_r
 controller; ``verify/lockstep.py`` the controller) is taken from the cache after a change to any
 of them as long as its argument types are the same, and then runs the old code without a word.
 Seen: an edit of ``ctrl.speed_error`` that kept every record type gave the previous edit's
-campaign numbers to every digit; after a ``git pull`` that changed a record type, a training
-worker died with a TypingError. So the package points numba at
+campaign numbers to every digit (and once, after a ``git pull`` that changed a record type, a
+training worker died with a TypingError in that shared folder). So the package points numba at
 ``<base>/<key>``, ``key`` a hash of every ``.py`` file of ``pirlhfi.sim`` and
 ``pirlhfi.verify`` (names and contents): any change of those sources gets a fresh folder, and
 going back to a commit finds its folder again. ``base``: ``PIRLHFI_NUMBA_CACHE`` if set, else
