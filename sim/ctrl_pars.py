@@ -57,6 +57,9 @@ class CtrlPars:
     tl_max_pu: float = 3.0  # |T_L_hat| clamp, per unit of T_n
     iq_filt_shift: int = 4  # i_q* smoothing per tick, 2^-shift (tau ~ 1.5 ms at 4): a step in
     # i_q* would put 1.2 kHz content into i_q that the demodulator takes for an angle error
+    hfi_v_pred: bool = True  # the sine demodulator's input less the q current's step its q
+    # voltage explains (fw_ref/ctrl.py q_step_predicted, the model's R_s and L_q): the rest of a
+    # fast i_q* change no longer reads as angle error. Off in the paper's setup
     tl_ff: bool = False  # add T_L_hat / K_t, low-passed, to i_q* (the speed integrator's gain
     # then TL_FF_KI_SHARE of its own, no start-up load hold): an overhauling load step gets its
     # torque from the load observer (measured on table1 at 500 rpm, 0 -> -0.8 T_n: overshoot
@@ -336,8 +339,8 @@ class CtrlPars:
         return replace(self, **kw)
 
 
-PAPER_OFF = ("startup", "lock_recovery", "handover", "fault", "vdc_sensor")  # what the paper's
-# controller has not
+# what the paper's controller has not
+PAPER_OFF = ("startup", "lock_recovery", "handover", "fault", "vdc_sensor", "hfi_v_pred")
 VDC_SHIFT = 3  # the DC-link low-pass per tick, 2^-3: time constant 8 T_s (0.8 ms at 10 kHz)
 VDC_MIN_PU = 0.5  # measured V_dc below this per unit of nominal: VDC_LOW (a broken sensor)
 VDC_MAX_PU = 1.5  # upper clamp of the measured V_dc, per unit of nominal
@@ -347,8 +350,9 @@ def paper_setup(cp: CtrlPars) -> CtrlPars:
     """cp with the paper's controller setup (3.4): no start-up pulses (a known start angle),
     no lock-loss recovery, no back-EMF handover (the HF carrier steers at every speed), no
     fault reaction, no DC-link measurement (the nominal V_dc: the paper's plant has it, and
-    the paper's numbers stay bit for bit with the link sensor's noise). The pipeline presets
-    (pirlhfi/presets/) pin the same five fields off."""
+    the paper's numbers stay bit for bit with the link sensor's noise), no voltage prediction
+    in the demodulator's input (hfi_v_pred, added after the learned results). The pipeline
+    presets (pirlhfi/presets/) pin the same six fields off."""
     return cp.with_changes(**dict.fromkeys(PAPER_OFF, False))
 
 
@@ -487,6 +491,9 @@ def build_cfg(cp: CtrlPars, pars: SimPars, n: int = 1) -> np.ndarray:
     c["k_w_emf"] = _q(256.0 * cp.speed_gain_emf, "speed_gain_emf")
     c["k_w_db"] = _q(cp.speed_gain_db_rpm * 2 * math.pi / 60 * m.n_p * bapt, "speed_gain_db_rpm")
     c["iq_filt_shift"] = cp.iq_filt_shift
+    vpred = cp.hfi_v_pred and cp.injection == "sine"
+    c["k_vpred"] = _q(T_s / m.L_q * 2.0**16, "k_vpred") if vpred else 0
+    c["vpred_lag"] = inv.delay_periods + 1
     c["k_adv"] = _q((inv.delay_periods + 0.5) * 256.0, "k_adv")
     c["k_obs_w"] = _q(speed_lsb(T_s) * 2.0**6 * 2.0**30, "k_obs_w")
     _startup_cfg(c, cp, pars, bapt)

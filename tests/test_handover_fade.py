@@ -3,8 +3,8 @@ smaller carrier scales the HF signal in e_HFI by (1 − weight) but not the demo
 so without the second factor that noise steers the estimate while the signal that holds it
 fades. On the campaign's first 128 cases of table1, lowR and saturated (all error sources,
 seed 0; the same cases both ways), the fade cuts the undetected lock losses by at least a
-quarter (measured 21 -> 11), has no more cases with a true lock loss (66 -> 56) and at most
-5 % more runaways (114 -> 115)."""
+quarter (measured 19 -> 4; 21 -> 11 before the demodulator's voltage prediction), has no more
+cases with a true lock loss (40 -> 39) and at most 5 % more runaways (114 -> 110)."""
 
 from __future__ import annotations
 

@@ -27,12 +27,12 @@ MODELS = [
 NOISY = [(1.2, 1.0), (1.15, 0.85), (1.0, 0.8)]  # the models whose HF loop gain is 2-4 x
 
 
-def _standstill(pars, models, su_gain, noise, angles_deg):
+def _standstill(pars, models, su_gain, noise, angles_deg, v_pred=True):
     """Controllers tuned for the (L_d, L_q) factors of models on the plant pars at w* = 0 for
-    0.4 s with the sensor noise times noise: (the measured hfi_gain, the largest |angle error|
-    in ° e after 50 ms) per motor."""
+    0.4 s with the sensor noise times noise (CtrlPars.hfi_v_pred v_pred): (the measured
+    hfi_gain, the largest |angle error| in ° e after 50 ms) per motor."""
     m = pars.motor
-    cfgs = [build_cfgs(CtrlPars(su_gain=su_gain),
+    cfgs = [build_cfgs(CtrlPars(su_gain=su_gain, hfi_v_pred=v_pred),
                        pars.with_changes(motor=replace(m, L_d=m.L_d * fd, L_q=m.L_q * fq)), 1)
             for fd, fq in models]  # fmt: skip
     sigma = np.full(len(models), pars.sensors.sigma_i * noise)
@@ -68,14 +68,18 @@ def test_su_gain_off_keeps_the_models_normalization():
     assert np.all(gain == 1.0)
 
 
-def test_a_model_with_the_wrong_saliency_keeps_the_lock_at_standstill_only_with_the_gain():
+@pytest.mark.parametrize("v_pred", [False, True])
+def test_a_model_with_the_wrong_saliency_keeps_the_lock_at_standstill_only_with_the_gain(v_pred):
     """Table 1 with d-axis saturation, noise x 2, the models of NOISY (HF loop gain 2-4 x the
     design's without the correction) from eight start angles each: none goes beyond 45° e with
-    the gain; without it at least two thirds do (measured 20 of 24; the exact model loses none
-    either way at this noise)."""
+    the gain. Without it, and without the demodulator's voltage prediction (CtrlPars.hfi_v_pred,
+    which takes the current loop's answer to the noise out of the HF signal), at least two
+    thirds do (measured 20 of 24); with the prediction fewer do (measured 6 of 24) and the
+    gain still keeps them all (the exact model loses none either way at this noise)."""
     angles = [0.0, 45.0, 90.0, 135.0, 180.0, 225.0, 270.0, 315.0]
     models = [mod for mod in NOISY for _ in angles]
-    _, with_gain = _standstill(DSAT, models, True, 2.0, angles * len(NOISY))
-    _, without = _standstill(DSAT, models, False, 2.0, angles * len(NOISY))
+    _, with_gain = _standstill(DSAT, models, True, 2.0, angles * len(NOISY), v_pred)
     assert np.all(with_gain < 45.0), with_gain
-    assert np.sum(without > 45.0) >= 16, without
+    if not v_pred:
+        _, without = _standstill(DSAT, models, False, 2.0, angles * len(NOISY), v_pred)
+        assert np.sum(without > 45.0) >= 16, without

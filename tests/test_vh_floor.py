@@ -94,19 +94,23 @@ def _floor_lsb(obs_iq: np.ndarray) -> np.ndarray:
 @pytest.mark.parametrize("kind", ("random", "stuck"))
 @pytest.mark.parametrize("case", sorted(CASES))
 def test_floor_holds_on_every_slow_task_under_any_command(case, kind):
-    """Golden controller on fuzzed inputs: after every tick V_h (Q10 V) is within 1 LSB above
-    the SI floor of the last slow task's block-mean |i_q| (the observation's), at most vh_max,
-    and the floor is reached (the commands push V_h onto it)."""
+    """Golden controller on fuzzed inputs (three seeds): after every tick V_h (Q10 V) is within
+    1 LSB above the SI floor of the last slow task's block-mean |i_q| (the observation's), at
+    most vh_max, and the floor is reached in some run (the commands push V_h onto it; in one
+    run of 3,000 ticks the random targets may stay above it)."""
     changes, actor = CASES[case]
     cfg = _cfg(changes)
     model = _down_actor() if actor else mlp.EMPTY
-    st, _, hist, _ = lockstep.golden_run(cfg, _fuzz(kind, N_TICKS, 1), model)
-    assert st == status.OK
-    vh = hist["vh"]["vh"].astype(np.int64)
-    lo = _floor_lsb(hist["obs_vec"][:, 1].astype(np.float64))
-    assert np.all(vh >= lo - 1), case
-    assert np.all(vh <= cfg[0]["vh"]["vh_max"])
-    assert np.any(vh <= lo + 1), "the commands never pushed V_h onto the floor"
+    reached = False
+    for seed in (1, 2, 3):
+        st, _, hist, _ = lockstep.golden_run(cfg, _fuzz(kind, N_TICKS, seed), model)
+        assert st == status.OK
+        vh = hist["vh"]["vh"].astype(np.int64)
+        lo = _floor_lsb(hist["obs_vec"][:, 1].astype(np.float64))
+        assert np.all(vh >= lo - 1), (case, seed)
+        assert np.all(vh <= cfg[0]["vh"]["vh_max"])
+        reached = reached or bool(np.any(vh <= lo + 1))
+    assert reached, "the commands never pushed V_h onto the floor"
 
 
 def test_floor_off_is_vh_min_alone():

@@ -93,6 +93,8 @@ typedef struct {
     int32_t k_adv;            /* inverse-Park angle advance in ticks of w_hat, Q8 */
     int32_t k_obs_w;          /* BAPT -> obs Q6 rad/s, Q30 */
     int32_t iq_filt_shift;    /* per-tick low-pass of i_q* -> i_q_cmd: 2^-shift (0..15) */
+    int32_t k_vpred;          /* T_s / L_q of the model, Q16 A per V (>= 0; 0: no prediction) */
+    int32_t vpred_lag;        /* ticks from a q command to the current step it drives (1, 2) */
     fw_startup_cfg_t su;      /* start-up pulses (polarity detection) */
     fw_emf_cfg_t emf;         /* back-EMF observer */
     fw_handover_cfg_t ho;     /* HFI/EMF handover weight */
@@ -145,6 +147,8 @@ typedef struct {
     int32_t i_d_lf;       /* i_d with the carrier notched out (PI feedback), Q10 A */
     int32_t i_q_lf;       /* i_q with the carrier notched out (PI feedback), Q10 A */
     int32_t i_qh;         /* band-passed q-current difference (demod input), Q10 A */
+    int32_t vq_drive_1;   /* v_q* - ff_q of the last tick (R i_q + L_q di_q/dt), Q10 V */
+    int32_t vq_drive_2;   /* the same, of the tick before */
     int32_t id_ref;       /* i_d*, Q10 A */
     int32_t iq_ref;       /* i_q* from the speed loop (every n_slow ticks), Q10 A */
     int32_t iq_cmd;       /* i_q* low-passed per tick (PI reference), Q10 A */
@@ -227,6 +231,13 @@ int64_t fw_ctrl_speed_feedback(const fw_ctrl_state_t *s, int64_t w_avg);
  * handover weight. */
 int64_t fw_ctrl_speed_error(const fw_ctrl_state_t *s, const fw_ctrl_cfg_t *c, int64_t err,
                             int64_t w_ref);
+
+/** The step of the q current over the last tick that the q voltage explains
+ * (ctrl.q_step_predicted, Q10 A): (vq_drive - R_s i_q_lf) k_vpred >> 16 with vq_drive the
+ * command of vpred_lag ticks ago (Q10 V), R_s i_q_lf = i_q_lf emf.k_r >> 16 (Q16 ohm), k_vpred
+ * = T_s / L_q (Q16 A per V); 0 when k_vpred is 0. The demodulator's band-pass takes the
+ * measured step less it. */
+int64_t fw_ctrl_q_step_predicted(const fw_ctrl_state_t *s, const fw_ctrl_cfg_t *c);
 
 /** The speed loop's load feed-forward (ctrl.tl_feedforward), Q10 A added to i_q*: T_L_hat
  * low-passed per slow task, tl_lp += (T_L_hat 2^16 - tl_lp) 2^-tl_ff_shift (Q26 N·m), times

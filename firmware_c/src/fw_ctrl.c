@@ -72,6 +72,7 @@ fw_status_t fw_ctrl_init(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t *restr
     st = fw_ctrl_first(st, fw_vh_law_init(&s->vh, &c->vh));
     bad = c->n_slow < 1 || c->adc_gain <= 0 || c->k_avg <= 0 || c->v_lim <= 0;
     bad = bad || c->iq_filt_shift < 0 || c->iq_filt_shift > 15;
+    bad = bad || c->k_vpred < 0 || c->vpred_lag < 1 || c->vpred_lag > 2;
     bad = bad || c->tl_ff_shift < 0 || c->tl_ff_shift > 15;
     bad = bad || c->k_w_emf < 256 || c->k_w_emf > FW_CTRL_K_W_EMF_MAX || c->k_w_db < 0;
     bad = bad || c->svpwm.v_dc <= 0 || c->svpwm.k_duty <= 0;
@@ -105,6 +106,8 @@ fw_status_t fw_ctrl_init(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t *restr
     s->i_d_lf = 0;
     s->i_q_lf = 0;
     s->i_qh = 0;
+    s->vq_drive_1 = 0;
+    s->vq_drive_2 = 0;
     s->id_ref = 0;
     s->iq_ref = 0;
     s->iq_cmd = 0;
@@ -200,6 +203,8 @@ static void fw_ctrl_realign(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t *re
     s->sq.e = 0;
     s->sq.i1 = i_q;
     s->sq.i2 = i_q;
+    s->vq_drive_1 = 0;
+    s->vq_drive_2 = 0;
     s->settle = FW_CTRL_SETTLE_TICKS;
     fw_ctrl_snap_clear(&s->snap_new);
     fw_ctrl_snap_clear(&s->snap_ok);
@@ -278,6 +283,17 @@ int64_t fw_ctrl_speed_error(const fw_ctrl_state_t *s, const fw_ctrl_cfg_t *c, in
         return err;
     }
     return err + fw_rshift_round((err - inside) * g, 8);
+}
+
+int64_t fw_ctrl_q_step_predicted(const fw_ctrl_state_t *s, const fw_ctrl_cfg_t *c)
+{
+    int64_t v;
+    if (c->k_vpred == 0) {
+        return 0;
+    }
+    v = c->vpred_lag == 1 ? (int64_t)s->vq_drive_1 : (int64_t)s->vq_drive_2;
+    v -= fw_rshift_round((int64_t)s->i_q_lf * c->emf.k_r, 16);
+    return fw_rshift_round(v * c->k_vpred, 16);
 }
 
 int64_t fw_ctrl_tl_feedforward(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t *restrict c)
@@ -567,7 +583,8 @@ void fw_ctrl_step(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t *restrict c,
     } else { /* the notch takes the carrier out */
         i_d_lf = (int64_t)i_d - fw_bpf_step(&s->bpf_d, &c->bpf, i_d);
         i_q_lf = (int64_t)i_q - fw_bpf_step(&s->bpf_q, &c->bpf, i_q);
-        i_qh = fw_bpf_step(&s->bpf_h, &c->bpf_h, (int64_t)i_q - s->i_q);
+        i_qh = fw_bpf_step(&s->bpf_h, &c->bpf_h,
+                           (int64_t)i_q - s->i_q - fw_ctrl_q_step_predicted(s, c));
     }
     te = fw_ctrl_torque_estimate(c, i_d_lf, i_q_lf);
     s->i_alpha = al;
@@ -670,6 +687,8 @@ void fw_ctrl_step(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t *restrict c,
     }
     s->v_d = (int32_t)v_d;
     s->v_q = (int32_t)v_q;
+    s->vq_drive_2 = s->vq_drive_1;
+    s->vq_drive_1 = fw_sat32(v_q - ff_q);
     if (c->lock.enabled != 0) {
         s->acc_vq += v_q;
     }

@@ -172,6 +172,8 @@ ctrl_cfg_t = np.dtype(
         ("k_adv", np.int32),  # angle advance in ticks of w_hat for the inverse Park, Q8 (1.5)
         ("k_obs_w", np.int32),  # BAPT -> obs Q6 rad/s, Q30
         ("iq_filt_shift", np.int32),  # per-tick low-pass of i_q* -> i_q_cmd: 2^-shift (0..15)
+        ("k_vpred", np.int32),  # T_s / L_q of the model, Q16 A per V (>= 0; 0: no prediction)
+        ("vpred_lag", np.int32),  # ticks from a q command to the current step it drives (1, 2)
         ("su", startup.startup_cfg_t),  # start-up pulses (polarity detection)
         ("emf", emf.emf_cfg_t),  # back-EMF observer
         ("ho", handover.handover_cfg_t),  # HFI/EMF handover weight
@@ -218,6 +220,8 @@ ctrl_state_t = np.dtype(
         ("i_d_lf", np.int32),  # i_d with the carrier notched out (PI feedback), Q10 A
         ("i_q_lf", np.int32),  # i_q with the carrier notched out (PI feedback), Q10 A
         ("i_qh", np.int32),  # band-passed q-current difference (demodulator input), Q10 A
+        ("vq_drive_1", np.int32),  # v_q* - ff_q of the last tick (R i_q + L_q di_q/dt), Q10 V
+        ("vq_drive_2", np.int32),  # the same, of the tick before
         ("id_ref", np.int32),  # i_d*, Q10 A
         ("iq_ref", np.int32),  # i_q* from the speed loop (every n_slow ticks), Q10 A
         ("iq_cmd", np.int32),  # i_q* low-passed per tick (PI reference), Q10 A
@@ -318,6 +322,7 @@ def init(s, c, actor) -> np.int64:
     st = _first(st, vh_law.init(s.vh, c.vh))
     bad = c.n_slow < 1 or c.adc_gain <= 0 or c.k_avg <= 0 or c.v_lim <= 0
     bad = bad or c.iq_filt_shift < 0 or c.iq_filt_shift > 15
+    bad = bad or c.k_vpred < 0 or c.vpred_lag < 1 or c.vpred_lag > 2
     bad = bad or c.tl_ff_shift < 0 or c.tl_ff_shift > 15
     bad = bad or c.k_w_emf < 256 or c.k_w_emf > K_W_EMF_MAX or c.k_w_db < 0
     bad = bad or c.svpwm.v_dc <= 0 or c.svpwm.k_duty <= 0
@@ -349,6 +354,8 @@ def init(s, c, actor) -> np.int64:
     s.i_d_lf = 0
     s.i_q_lf = 0
     s.i_qh = 0
+    s.vq_drive_1 = 0
+    s.vq_drive_2 = 0
     s.id_ref = 0
     s.iq_ref = 0
     s.iq_cmd = 0
@@ -753,6 +760,8 @@ def _realign(s, c, theta, w) -> None:
     s.sq.e = 0
     s.sq.i1 = i_q
     s.sq.i2 = i_q
+    s.vq_drive_1 = 0
+    s.vq_drive_2 = 0
     s.settle = SETTLE_TICKS
     _snap_clear(s.snap_new)
     _snap_clear(s.snap_ok)
@@ -776,7 +785,7 @@ def step(s, c, actor, inp, out) -> None:
     else:  # the notch takes the carrier out
         i_d_lf = i_d - bpf.step(s.bpf_d, c.bpf, i_d)
         i_q_lf = i_q - bpf.step(s.bpf_q, c.bpf, i_q)
-        i_qh = bpf.step(s.bpf_h, c.bpf_h, i_q - np.int64(s.i_q))
+        i_qh = bpf.step(s.bpf_h, c.bpf_h, i_q - np.int64(s.i_q) - q_step_predicted(s, c))
     te = torque_estimate(c, i_d_lf, i_q_lf)
     s.i_alpha = al
     s.i_beta = be
@@ -861,6 +870,8 @@ def step(s, c, actor, inp, out) -> None:
         v_d += rshift_round(np.int64(s.vh_app) * sin_q15(phase), 15)
     s.v_d = v_d
     s.v_q = v_q
+    s.vq_drive_2 = s.vq_drive_1
+    s.vq_drive_1 = sat32(v_q - ff_q)
     if c.lock.enabled != 0:
         s.acc_vq += v_q
 
@@ -875,6 +886,27 @@ def step(s, c, actor, inp, out) -> None:
             emf.pin(s.emf, c.emf, al, be, theta, w)
 
     observer.step(s.obs, c.obs, e, te)
+
+
+@_jit
+def q_step_predicted(s, c) -> np.int64:
+    """The step of the q current over the last tick that the q voltage explains, Q10 A: the
+    voltage equation's (v_q* − ff_q − R̂_s i_q) T_s / L̂_q for the command of vpred_lag ticks
+    ago (vq_drive_1 or _2, Q10 V; R̂_s i_q with the notched i_q of the last tick and c.emf.k_r,
+    Q16 ohm; T_s / L̂_q k_vpred, Q16 A per V; 0 when k_vpred is 0). The demodulator's band-pass
+    takes the measured step less this one. The carrier's own response stays (its voltage is
+    along d̂, not in v_q*); what goes is the q current the current loop drives, above all its
+    PI's answer to the measurement noise, which has a part in the band-pass's band and reads as
+    angle error. Measured (HFI alone, 100 rpm, loads 0 and ±0.5 T_n, current noise x 3; mean
+    RMS angle error): table1 8.56 -> 7.80° e, saturated 8.83 -> 7.83, ipm48 1.78 -> 1.74,
+    hub48 1.62 -> 1.66 (tests/test_hfi_v_pred.py); on the fault campaign cases with a true lock
+    loss 322 -> 250 (docs/results/campaign/README.md). An error of L̂_q or R̂_s leaves that share
+    of the step."""
+    if c.k_vpred == 0:
+        return np.int64(0)
+    v = np.int64(s.vq_drive_1) if c.vpred_lag == 1 else np.int64(s.vq_drive_2)
+    v -= rshift_round(np.int64(s.i_q_lf) * np.int64(c.emf.k_r), 16)
+    return rshift_round(v * np.int64(c.k_vpred), 16)
 
 
 @_jit
