@@ -28,8 +28,6 @@ after a change to a function it inlines from another file.
 import os
 import sys
 
-from pirlhfi.numba_cache import cache_dir
-
 __version__ = "0.1.0"
 __all__ = ["DETERMINISTIC_ENV", "cli", "commands", "config", "pipeline", "sweep", "toml_writer"]
 
@@ -41,6 +39,9 @@ DETERMINISTIC_ENV = {
     "NPY_DISABLE_CPU_FEATURES": "X86_V4 AVX512_ICL AVX512_SPR",
 }
 os.environ.update(DETERMINISTIC_ENV)
+
+from pirlhfi.numba_cache import cache_dir  # noqa: E402 (it imports numpy: after the settings)
+
 os.environ["NUMBA_CACHE_DIR"] = str(cache_dir())
 if "numba" in sys.modules:  # imported before pirlhfi: numba reads its cache folder per kernel
     sys.modules["numba"].config.CACHE_DIR = os.environ["NUMBA_CACHE_DIR"]

@@ -493,7 +493,6 @@ def build_cfg(cp: CtrlPars, pars: SimPars, n: int = 1) -> np.ndarray:
     c["iq_filt_shift"] = cp.iq_filt_shift
     vpred = cp.hfi_v_pred and cp.injection == "sine"
     c["k_vpred"] = _q(T_s / m.L_q * 2.0**16, "k_vpred") if vpred else 0
-    c["vpred_lag"] = inv.delay_periods + 1
     c["k_adv"] = _q((inv.delay_periods + 0.5) * 256.0, "k_adv")
     c["k_obs_w"] = _q(speed_lsb(T_s) * 2.0**6 * 2.0**30, "k_obs_w")
     _startup_cfg(c, cp, pars, bapt)

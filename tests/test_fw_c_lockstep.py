@@ -96,7 +96,6 @@ BAD_CFG = {  # field path, bad value, the status both inits must return
     "k_w_emf": (255, 7),
     "k_w_db": (-1, 7),
     "k_vpred": (-1, 7),
-    "vpred_lag": (3, 7),
     "ho.fade_hfi": (2, 17),
     "vdc_on": (2, 7),
     "vdc_gain": (0, 7),

@@ -32,13 +32,13 @@ def _random_state(rng, s) -> None:
 
 
 def test_step_is_the_models_voltage_equation():
-    """(v - R_s i_q) T_s / L_q in A (the model's R_s, L_q) for the command vpred_lag ticks ago,
+    """(v - R_s i_q) T_s / L_q in A (the model's R_s, L_q) for the command emf.delay + 1 ago,
     within the rounding of R_s i_q to Q10 V and of the result to Q10 A; 0 when off and in the
     paper's setup."""
     pars = presets.plant("table1")
     m, T_s = pars.motor, pars.timing.T_s
     cfg = build_cfg(CtrlPars(), pars, 1)[0]
-    assert cfg["vpred_lag"] == pars.inverter.delay_periods + 1 == 2
+    assert cfg["emf"]["delay"] == pars.inverter.delay_periods == 1
     rng = np.random.default_rng(0)
     s = np.zeros(1, dtype=ctrl.ctrl_state_t)
     for _ in range(500):
@@ -61,8 +61,8 @@ def test_c_step_equals_golden(mod):
     rng = np.random.default_rng(1)
     for preset in ("table1", "hub48"):
         cfg = build_cfg(CtrlPars(), presets.plant(preset), 1)
-        for lag in (1, 2):
-            cfg[0]["vpred_lag"] = lag
+        for delay in (0, 1):
+            cfg[0]["emf"]["delay"] = delay
             pc = mod.ffi.from_buffer("fw_ctrl_cfg_t *", cfg)
             s = np.zeros(1, dtype=ctrl.ctrl_state_t)
             ps = mod.ffi.from_buffer("fw_ctrl_state_t *", s)

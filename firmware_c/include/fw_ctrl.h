@@ -94,7 +94,6 @@ typedef struct {
     int32_t k_obs_w;          /* BAPT -> obs Q6 rad/s, Q30 */
     int32_t iq_filt_shift;    /* per-tick low-pass of i_q* -> i_q_cmd: 2^-shift (0..15) */
     int32_t k_vpred;          /* T_s / L_q of the model, Q16 A per V (>= 0; 0: no prediction) */
-    int32_t vpred_lag;        /* ticks from a q command to the current step it drives (1, 2) */
     fw_startup_cfg_t su;      /* start-up pulses (polarity detection) */
     fw_emf_cfg_t emf;         /* back-EMF observer */
     fw_handover_cfg_t ho;     /* HFI/EMF handover weight */
@@ -234,9 +233,9 @@ int64_t fw_ctrl_speed_error(const fw_ctrl_state_t *s, const fw_ctrl_cfg_t *c, in
 
 /** The step of the q current over the last tick that the q voltage explains
  * (ctrl.q_step_predicted, Q10 A): (vq_drive - R_s i_q_lf) k_vpred >> 16 with vq_drive the
- * command of vpred_lag ticks ago (Q10 V), R_s i_q_lf = i_q_lf emf.k_r >> 16 (Q16 ohm), k_vpred
- * = T_s / L_q (Q16 A per V); 0 when k_vpred is 0. The demodulator's band-pass takes the
- * measured step less it. */
+ * command of emf.delay + 1 ticks ago (vq_drive_1 or _2, Q10 V), R_s i_q_lf = i_q_lf emf.k_r >>
+ * 16 (Q16 ohm), k_vpred = T_s / L_q (Q16 A per V); 0 when k_vpred is 0. The demodulator's
+ * band-pass takes the measured step less it. */
 int64_t fw_ctrl_q_step_predicted(const fw_ctrl_state_t *s, const fw_ctrl_cfg_t *c);
 
 /** The speed loop's load feed-forward (ctrl.tl_feedforward), Q10 A added to i_q*: T_L_hat

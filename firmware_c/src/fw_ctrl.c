@@ -72,7 +72,7 @@ fw_status_t fw_ctrl_init(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t *restr
     st = fw_ctrl_first(st, fw_vh_law_init(&s->vh, &c->vh));
     bad = c->n_slow < 1 || c->adc_gain <= 0 || c->k_avg <= 0 || c->v_lim <= 0;
     bad = bad || c->iq_filt_shift < 0 || c->iq_filt_shift > 15;
-    bad = bad || c->k_vpred < 0 || c->vpred_lag < 1 || c->vpred_lag > 2;
+    bad = bad || c->k_vpred < 0;
     bad = bad || c->tl_ff_shift < 0 || c->tl_ff_shift > 15;
     bad = bad || c->k_w_emf < 256 || c->k_w_emf > FW_CTRL_K_W_EMF_MAX || c->k_w_db < 0;
     bad = bad || c->svpwm.v_dc <= 0 || c->svpwm.k_duty <= 0;
@@ -291,7 +291,7 @@ int64_t fw_ctrl_q_step_predicted(const fw_ctrl_state_t *s, const fw_ctrl_cfg_t *
     if (c->k_vpred == 0) {
         return 0;
     }
-    v = c->vpred_lag == 1 ? (int64_t)s->vq_drive_1 : (int64_t)s->vq_drive_2;
+    v = c->emf.delay == 0 ? (int64_t)s->vq_drive_1 : (int64_t)s->vq_drive_2;
     v -= fw_rshift_round((int64_t)s->i_q_lf * c->emf.k_r, 16);
     return fw_rshift_round(v * c->k_vpred, 16);
 }

@@ -173,7 +173,6 @@ ctrl_cfg_t = np.dtype(
         ("k_obs_w", np.int32),  # BAPT -> obs Q6 rad/s, Q30
         ("iq_filt_shift", np.int32),  # per-tick low-pass of i_q* -> i_q_cmd: 2^-shift (0..15)
         ("k_vpred", np.int32),  # T_s / L_q of the model, Q16 A per V (>= 0; 0: no prediction)
-        ("vpred_lag", np.int32),  # ticks from a q command to the current step it drives (1, 2)
         ("su", startup.startup_cfg_t),  # start-up pulses (polarity detection)
         ("emf", emf.emf_cfg_t),  # back-EMF observer
         ("ho", handover.handover_cfg_t),  # HFI/EMF handover weight
@@ -322,7 +321,7 @@ def init(s, c, actor) -> np.int64:
     st = _first(st, vh_law.init(s.vh, c.vh))
     bad = c.n_slow < 1 or c.adc_gain <= 0 or c.k_avg <= 0 or c.v_lim <= 0
     bad = bad or c.iq_filt_shift < 0 or c.iq_filt_shift > 15
-    bad = bad or c.k_vpred < 0 or c.vpred_lag < 1 or c.vpred_lag > 2
+    bad = bad or c.k_vpred < 0
     bad = bad or c.tl_ff_shift < 0 or c.tl_ff_shift > 15
     bad = bad or c.k_w_emf < 256 or c.k_w_emf > K_W_EMF_MAX or c.k_w_db < 0
     bad = bad or c.svpwm.v_dc <= 0 or c.svpwm.k_duty <= 0
@@ -891,9 +890,10 @@ def step(s, c, actor, inp, out) -> None:
 @_jit
 def q_step_predicted(s, c) -> np.int64:
     """The step of the q current over the last tick that the q voltage explains, Q10 A: the
-    voltage equation's (v_q* − ff_q − R̂_s i_q) T_s / L̂_q for the command of vpred_lag ticks
-    ago (vq_drive_1 or _2, Q10 V; R̂_s i_q with the notched i_q of the last tick and c.emf.k_r,
-    Q16 ohm; T_s / L̂_q k_vpred, Q16 A per V; 0 when k_vpred is 0). The demodulator's band-pass
+    voltage equation's (v_q* − ff_q − R̂_s i_q) T_s / L̂_q for the command that drove it,
+    c.emf.delay + 1 ticks ago (the inverter's computation delay, as the EMF observer takes it:
+    vq_drive_1 or _2, Q10 V; R̂_s i_q with the notched i_q of the last tick and c.emf.k_r, Q16
+    ohm; T_s / L̂_q k_vpred, Q16 A per V; 0 when k_vpred is 0). The demodulator's band-pass
     takes the measured step less this one. The carrier's own response stays (its voltage is
     along d̂, not in v_q*); what goes is the q current the current loop drives, above all its
     PI's answer to the measurement noise, which has a part in the band-pass's band and reads as
@@ -904,7 +904,7 @@ def q_step_predicted(s, c) -> np.int64:
     of the step."""
     if c.k_vpred == 0:
         return np.int64(0)
-    v = np.int64(s.vq_drive_1) if c.vpred_lag == 1 else np.int64(s.vq_drive_2)
+    v = np.int64(s.vq_drive_1) if c.emf.delay == 0 else np.int64(s.vq_drive_2)
     v -= rshift_round(np.int64(s.i_q_lf) * np.int64(c.emf.k_r), 16)
     return rshift_round(v * np.int64(c.k_vpred), 16)
 
