@@ -128,6 +128,11 @@ class CtrlPars:
     # for: it uses L_q / (1 + emf_l_err) plus a margin below the L_q error at which its angle has
     # no equilibrium under load (emf_l_q; fw_ref/emf.py, the L_q it uses; 0: the model's; 0.2
     # lost the range set's loaded hub48 ramp)
+    emf_psi_adapt: bool = True  # the back-EMF observer adapts the ψ_f of its magnitude target
+    # while it runs free at light load (fw_ref/emf.py, the ψ_f it uses; EMF_PSI_SHIFT,
+    # EMF_PSI_I_SHARE); False: the model's ψ_f
+    emf_psi_err: float = 0.2  # the relative ψ_f error that adaptation may take out: the ψ_f it
+    # takes stays in [ψ_f / (1 + err), ψ_f (1 + err)] (0 < err <= 1)
     injection: str = "sine"  # "sine" (the paper's V_h sin ω_h t at f_h) or "square" (±V_h on
     # alternate ticks, f_s / 2: fw_ref/sqdemod.py)
     # -- fault reaction (fw_ref/fault.py): trips to the latched safe state (the zero voltage
@@ -234,7 +239,7 @@ class CtrlPars:
                 f" back-EMF mode's extra gain), got {self.speed_gain_db_rpm}"
             )
         actor_shift(self.actor_out_lsb)
-        for name in ("startup", "lock_recovery", "handover", "emf_fade_hfi"):
+        for name in ("startup", "lock_recovery", "handover", "emf_fade_hfi", "emf_psi_adapt"):
             if not isinstance(getattr(self, name), bool):
                 raise ParameterError(f"ctrl.{name}: must be true or false")
         if not 0.0 < self.su_pulse_v <= 100.0:
@@ -268,6 +273,11 @@ class CtrlPars:
             raise ParameterError(
                 f"ctrl.emf_l_err: must be in [0, 1) (the relative L_q error the back-EMF "
                 f"observer allows for), got {self.emf_l_err}"
+            )
+        if not 0.0 < self.emf_psi_err <= 1.0:
+            raise ParameterError(
+                f"ctrl.emf_psi_err: must be in (0, 1] (the relative ψ_f error the back-EMF "
+                f"observer's adaptation may take out), got {self.emf_psi_err}"
             )
         if not self.su_hold_ms >= 0.0:
             raise ParameterError(f"ctrl.su_hold_ms: must be >= 0, got {self.su_hold_ms}")
@@ -533,6 +543,8 @@ LOCK_R_MARGIN = 0.2  # share of R_s the polarity check allows as R_s error (fw_r
 ZETA_EMF_PLL = 1.0 / math.sqrt(2.0)  # damping of the EMF observer's PLL
 EMF_ANGLE_TOL_DEG = 20.0  # the back-EMF angle error from R_s's model error the handover allows
 EMF_LOOP_GAIN = 0.5  # largest loop gain of the EMF observer's magnitude correction (fw_ref/emf.py)
+EMF_PSI_SHIFT = 4  # the EMF observer's ψ_f adapts at 2^-4 of its correction's rate (fw_ref/emf.py)
+EMF_PSI_I_SHARE = 0.25  # ... while |i| is below this share of the speed loop's current limit
 EMF_L_MARGIN = 0.5  # share of the no-equilibrium L_q error at i_max the EMF observer may be above
 
 
@@ -600,6 +612,11 @@ def _startup_cfg(c: np.ndarray, cp: CtrlPars, pars: SimPars, bapt: float) -> Non
     # Q16 at most ρ / (2 ψ_f²) · |w| 2π / 2^32 · 2^16 = |w| (ρ π / ψ_f²) 2^-16 (ω_e T_s = w 2π / 2^32)
     rho = EMF_LOOP_GAIN * m.psi_f / (abs(m.L_q - m.L_d) * cp.i_max_pu * m.i_n)
     e["k_gw"] = _q(rho * math.pi / m.psi_f**2, "emf k_gw")
+    e["psi_shift"] = EMF_PSI_SHIFT if cp.emf_psi_adapt else 0
+    e["psi_lo"] = _q(m.psi_f / (1.0 + cp.emf_psi_err) * 2.0**30, "emf psi_lo")
+    e["psi_hi"] = min(_q(m.psi_f * (1.0 + cp.emf_psi_err) * 2.0**30, "emf psi_hi", 0, 1 << 62),
+                      2 * int(e["psi_f"][0]))  # fmt: skip
+    e["i_psi"] = _q(EMF_PSI_I_SHARE * cp.i_max_pu * m.i_n * 2**Q_I, "emf i_psi")
     w_lo = cp.emf_v_lo / m.psi_f * bapt  # BAPT of the electrical speed with that back-EMF
     w_hi = cp.emf_v_hi / m.psi_f * bapt
     h = c["ho"]

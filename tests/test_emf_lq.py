@@ -51,7 +51,7 @@ def _closed_emf_error_deg(model_factor: float, l_err: float) -> float:
         psi_new = flux(th_new, cur_new)
         v = (psi_new - psi) / T_s + m.R_s * 0.5 * (cur_new + cur)
         emf.command(s, round(v.real * 1024), round(v.imag * 1024))
-        emf.step(s, c, round(cur_new.real * 1024), round(cur_new.imag * 1024), 0)
+        emf.step(s, c, round(cur_new.real * 1024), round(cur_new.imag * 1024), 0, 1)
         th, cur, psi = th_new, cur_new, psi_new
         err = math.degrees(math.remainder(int(s["theta"]) * 2 * math.pi / 2**32 - th, 2 * math.pi))
         if k >= n - round(SCORED_S / T_s):

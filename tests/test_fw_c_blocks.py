@@ -413,18 +413,24 @@ def test_cordic_startup_emf_lockloss(mod):
     ecfg, pec = _cfg(mod, CFG[0]["emf"], "fw_emf_cfg_t")
     g, c, ps = _pair(mod, emf.emf_state_t, "fw_emf_state_t")
     assert mod.lib.fw_emf_init(ps, pec) == emf.init(g[0], ecfg[0]) == status.OK
+    psis = set()
     for k in range(N):
         i_al, i_be, v_al, v_be = (int(v) for v in rng.integers(-(1 << 16), 1 << 16, 4))
+        if k % 2:  # light currents, where psi adapts (|i| < i_psi)
+            i_al, i_be = i_al >> 3, i_be >> 3
+        free = int(rng.integers(0, 2))
         if k % 97 == 0:
             th, w = int(rng.integers(0, 1 << 32)), int(rng.integers(-(1 << 24), 1 << 24))
             mod.lib.fw_emf_pin(ps, pec, i_al, i_be, th, w)
             emf.pin(g[0], ecfg[0], i_al, i_be, th, w)
         v_dt = int(rng.integers(0, 2 * int(ecfg[0]["v_dt"]) + 1))  # a link of 0..2 x nominal
-        mod.lib.fw_emf_step(ps, pec, i_al, i_be, v_dt)
-        emf.step(g[0], ecfg[0], i_al, i_be, v_dt)
+        mod.lib.fw_emf_step(ps, pec, i_al, i_be, v_dt, free)
+        emf.step(g[0], ecfg[0], i_al, i_be, v_dt, free)
         mod.lib.fw_emf_command(ps, v_al >> 1, v_be >> 1)
         emf.command(g[0], v_al >> 1, v_be >> 1)
         _same(g, c)
+        psis.add(int(g[0]["psi"]))
+    assert len(psis) > 10  # the adaptation ran (and its clamps: psi_lo, psi_hi reached)
     lcfg, plc = _cfg(mod, CFG[0]["lock"], "fw_lockloss_cfg_t")
     g, c, ps = _pair(mod, lockloss.lockloss_state_t, "fw_lockloss_state_t")
     assert mod.lib.fw_lockloss_init(ps, plc) == lockloss.init(g[0], lcfg[0]) == status.OK

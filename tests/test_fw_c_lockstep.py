@@ -97,6 +97,10 @@ BAD_CFG = {  # field path, bad value, the status both inits must return
     "k_w_db": (-1, 7),
     "k_vpred": (-1, 7),
     "ho.fade_hfi": (2, 17),
+    "emf.psi_shift": (16, 16),
+    "emf.psi_lo": (0, 16),
+    "emf.psi_hi": (1 << 27, 16),  # above 2 psi_f (Table 1: psi_f 2^30 0.03 Wb)
+    "emf.i_psi": (-1, 16),
     "vdc_on": (2, 7),
     "vdc_gain": (0, 7),
     "vdc_shift": (0, 7),

@@ -292,7 +292,7 @@ def _open_emf_error_deg(k_gw: int | None, rpm: float, i_q: float, seconds: float
     emf.command(s, int(v10[1].real), int(v10[1].imag))
     emf.command(s, int(v10[2].real), int(v10[2].imag))
     for j in range(1, len(k) - 2):
-        emf.step(s, c, int(iq10[j].real), int(iq10[j].imag), int(c["v_dt"]))
+        emf.step(s, c, int(iq10[j].real), int(iq10[j].imag), int(c["v_dt"]), 1)
         emf.command(s, int(v10[j + 2].real), int(v10[j + 2].imag))
     err = int(s["theta"]) * 2 * math.pi / 2**32 - th[len(k) - 3]
     return math.degrees(math.remainder(err, 2 * math.pi))

@@ -104,15 +104,15 @@ BLOCKS: dict[str, tuple[str, dict[str, int]]] = {
     "slow task frame (sums reset, mode)": ("slow", {"ldst": 16, "alu32": 8, "branch": 4,
                                                     "call": 1}),
     "fw_emf_step (without its atan2)": (
-        "drive", {"mul64": 26, "rshift64": 30, "add64": 26, "cmp64": 16, "sat32": 3,
-                  "ldst": 30, "call": 5}),
+        "drive", {"mul64": 31, "rshift64": 33, "shift64v": 1, "add64": 28, "cmp64": 19,
+                  "sat32": 3, "ldst": 34, "call": 6}),  # + fw_emf_adapt_psi
     "fw_cordic_atan2 x2 (fw_emf_step, fw_emf_pin)": (
         "drive", {"shift64v": 96, "add64": 96, "alu32": 48, "branch": 48, "sat32": 4,
                   "ldst": 8, "call": 2}),
     "fw_emf_pin, fw_emf_command": ("drive", {"sin": 2, "mul64": 6, "rshift64": 8, "add64": 4,
                                              "sat32": 3, "ldst": 12, "call": 2}),
-    "EMF angle error and blend": ("drive", {"mul64": 3, "rshift64": 3, "sat16": 1, "add64": 4,
-                                            "alu32": 4, "branch": 1}),  # + the fade of e_HFI
+    "EMF angle error and blend": ("drive", {"mul64": 2, "rshift64": 2, "sat16": 1, "add64": 4,
+                                            "alu32": 4, "branch": 1}),  # the lerp to e_EMF
     "V_dc low-pass, EMF v_dt by r_vdc": ("drive", {"mul64": 2, "rshift64": 2, "add64": 2,
                                                     "ldst": 4}),
     "fw_ctrl_vdc_update (2 divisions 64/32)": ("drive_slow", {"div32": 4, "rshift64": 1,

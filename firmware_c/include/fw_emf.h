@@ -31,6 +31,10 @@ typedef struct {
     int32_t k_idead; /* rshift_round(i (Q10 A) k_idead, 16) = i / i_dead in Q15 */
     int32_t k_sal; /* (L_d - L_q) / psi_f, Q20 per A: lambda - psi_f = (i.eta >> 10) k_sal >> 20 */
     int32_t k_gw;  /* k_g's speed cap per BAPT of |w|, Q16: k_g <= |w| k_gw >> 16 */
+    int32_t psi_shift; /* psi's rate, 2^-psi_shift of the correction's (1..15; 0: off) */
+    int32_t psi_lo;    /* lower clamp of psi, Q30 Wb (0 < psi_lo <= psi_f) */
+    int32_t psi_hi;    /* upper clamp of psi, Q30 Wb (psi_f <= psi_hi <= 2 psi_f) */
+    int32_t i_psi;     /* psi adapts while |i| < i_psi, Q10 A (>= 0) */
 } fw_emf_cfg_t;
 
 typedef struct {
@@ -46,6 +50,7 @@ typedef struct {
     uint32_t theta;     /* angle of the active flux, binary angle */
     uint32_t pll_theta; /* PLL angle, binary angle */
     int32_t w;          /* PLL speed, BAPT */
+    int32_t psi;        /* the psi_f of lambda, Q30 Wb: c->psi_f, adapted (fw_emf_adapt_psi) */
 } fw_emf_state_t;
 
 /** Zero the state; FW_ERR_EMF if a gain or limit is out of range, else FW_OK. */
@@ -53,9 +58,18 @@ fw_status_t fw_emf_init(fw_emf_state_t *s, const fw_emf_cfg_t *c);
 
 /** Advance over the last period with the currents measured now (Q10 A); v_dt the dead-time
  * voltage of the link now (Q10 V, 0..2^24: c->v_dt at the nominal link, fw_ctrl_step scales
- * it by the measured V_dc). */
-void fw_emf_step(fw_emf_state_t *s, const fw_emf_cfg_t *c, int64_t i_al, int64_t i_be,
-                 int64_t v_dt);
+ * it by the measured V_dc); free: nonzero while the observer runs free of its pin (the
+ * handover weight above 0), when psi may adapt. */
+void fw_emf_step(fw_emf_state_t *s, const fw_emf_cfg_t *c, int64_t i_al, int64_t i_be, int64_t v_dt,
+                 int64_t free);
+
+/** psi's step from the magnitude error err = lambda^2 - |eta|^2 (Q40 Wb^2) and the
+ * correction gain g (Q16), while free (nonzero) and |i| < i_psi (the currents Q10 A):
+ * psi -= rshift_round(rshift_round((psi >> 10) (err >> 10), 20) g, 16 + psi_shift) (the
+ * shifts rounding), clamped to [psi_lo, psi_hi]; nothing if psi_shift is 0 (sim/fw_ref/emf.py,
+ * "The psi_f it uses"). */
+void fw_emf_adapt_psi(fw_emf_state_t *s, const fw_emf_cfg_t *c, int64_t err, int64_t g,
+                      int64_t i_al, int64_t i_be, int64_t free);
 
 /** The correction gain (gamma/2) T_s (Q16) at the PLL speed w (BAPT) and p = eta x i (any
  * positive scale; its sign is the torque's): k_g, motoring (p w > 0) at most |w| k_gw >> 16
@@ -65,8 +79,8 @@ int64_t fw_emf_gain(const fw_emf_cfg_t *c, int64_t w, int64_t p);
 /** Keep this tick's commanded alpha, beta voltage (Q10 V) for the next steps. */
 void fw_emf_command(fw_emf_state_t *s, int64_t v_al, int64_t v_be);
 
-/** Flux = L_q i + psi_f e^{i theta} for the currents measured now (Q10 A) and the angle
- * theta, PLL at (theta, w (BAPT)). */
+/** Flux = L_q i + psi e^{i theta} for the currents measured now (Q10 A) and the angle
+ * theta, PLL at (theta, w (BAPT)); psi the adapted psi_f (c->psi_f if off). */
 void fw_emf_pin(fw_emf_state_t *s, const fw_emf_cfg_t *c, int64_t i_al, int64_t i_be,
                 uint32_t theta, int64_t w);
 /* cffi-end */

@@ -557,7 +557,8 @@ void fw_ctrl_step(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t *restrict c,
     int32_t e_hfi; /* a demodulator's sat16 error or 0, Q15 rad */
     int32_t e_emf;
     int32_t sq_sign;
-    int32_t e; /* e_hfi (less its blend share if ho.fade_hfi) + blend e_emf / 2^15: |e| <= 2^16 */
+    int32_t e; /* e_hfi + blend (e_emf - e_hfi, or e_emf without ho.fade_hfi) / 2^15: |e| <= 2^16 */
+    int64_t d; /* e_emf - e_hfi (ho.fade_hfi) or e_emf, Q15 rad */
     int64_t w;
     int64_t wld;
     int64_t wlq;
@@ -604,7 +605,7 @@ void fw_ctrl_step(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t *restrict c,
         return;
     }
     if (use_emf != 0) {
-        fw_emf_step(&s->emf, &c->emf, al, be, s->v_dt_link);
+        fw_emf_step(&s->emf, &c->emf, al, be, s->v_dt_link, s->blend);
     }
 
     if (s->slow_count == 0) {
@@ -650,10 +651,11 @@ void fw_ctrl_step(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t *restrict c,
         e_emf = fw_sat16(fw_rshift_round(
             (int64_t)fw_angle_diff(s->emf.theta, s->obs.theta) * FW_CTRL_K_RAD_Q15, 30));
         s->e_emf = e_emf;
-        if (c->ho.fade_hfi != 0) { /* the carrier's fade takes (1 - blend) of the HF signal */
-            e -= (int32_t)fw_rshift_round((int64_t)s->blend * e, 15); /* but none of its noise */
-        }
-        e += (int32_t)fw_rshift_round((int64_t)s->blend * e_emf, 15);
+        /* e_hfi + blend (e_emf - e_hfi) with the fade: the carrier's fade takes (1 - blend)
+         * of the HF signal but none of its noise (sim/fw_ref/handover.py); e_hfi + blend e_emf
+         * without */
+        d = (int64_t)e_emf - (c->ho.fade_hfi != 0 ? (int64_t)e : 0);
+        e += (int32_t)fw_rshift_round((int64_t)s->blend * d, 15);
     }
 
     w = s->obs.w;

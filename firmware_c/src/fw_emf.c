@@ -22,6 +22,7 @@ fw_status_t fw_emf_init(fw_emf_state_t *s, const fw_emf_cfg_t *c)
     s->theta = 0;
     s->pll_theta = 0;
     s->w = 0;
+    s->psi = c->psi_f;
     if (c->k_ts <= 0 || c->k_r < 0 || c->k_lq < 0 || c->k_g < 0 || c->k_g > (INT32_C(1) << 24)) {
         return FW_ERR_EMF;
     }
@@ -29,6 +30,13 @@ fw_status_t fw_emf_init(fw_emf_state_t *s, const fw_emf_cfg_t *c)
         return FW_ERR_EMF;
     }
     if (c->delay < 0 || c->delay > 1 || c->v_dt < 0 || c->k_idead < 0 || c->k_gw < 0) {
+        return FW_ERR_EMF;
+    }
+    if (c->psi_shift < 0 || c->psi_shift > 15 || c->i_psi < 0) {
+        return FW_ERR_EMF;
+    }
+    if (c->psi_lo <= 0 || c->psi_lo > c->psi_f || c->psi_hi < c->psi_f ||
+        (int64_t)c->psi_hi > 2 * (int64_t)c->psi_f) {
         return FW_ERR_EMF;
     }
     return FW_OK;
@@ -59,7 +67,26 @@ int64_t fw_emf_gain(const fw_emf_cfg_t *c, int64_t w, int64_t p)
     return c->k_g;
 }
 
-void fw_emf_step(fw_emf_state_t *s, const fw_emf_cfg_t *c, int64_t i_al, int64_t i_be, int64_t v_dt)
+void fw_emf_adapt_psi(fw_emf_state_t *s, const fw_emf_cfg_t *c, int64_t err, int64_t g,
+                      int64_t i_al, int64_t i_be, int64_t free)
+{
+    int64_t i2 = i_al * i_al + i_be * i_be;
+    int64_t p;
+    int64_t d;
+    int64_t psi;
+    if (c->psi_shift == 0 || free == 0 || i2 >= (int64_t)c->i_psi * c->i_psi) {
+        return;
+    }
+    p = fw_rshift_round(s->psi, 10); /* Q20 Wb */
+    d = fw_rshift_round_31(fw_rshift_round(p * fw_rshift_round(err, 10), 20) * g,
+                           (uint32_t)(16 + c->psi_shift));
+    psi = (int64_t)s->psi - d;
+    psi = psi > c->psi_lo ? psi : c->psi_lo;
+    s->psi = (int32_t)(psi < c->psi_hi ? psi : c->psi_hi);
+}
+
+void fw_emf_step(fw_emf_state_t *s, const fw_emf_cfg_t *c, int64_t i_al, int64_t i_be, int64_t v_dt,
+                 int64_t free)
 {
     int32_t d = c->delay;
     int64_t i_b = fw_rshift_round((int64_t)s->i_be * FW_K_SQRT3_2, 15) - ((int64_t)s->i_al >> 1);
@@ -95,13 +122,14 @@ void fw_emf_step(fw_emf_state_t *s, const fw_emf_cfg_t *c, int64_t i_al, int64_t
     e_be = fw_clamp(e_be, (int64_t)1 << 22);
     /* lambda = psi_f + (L_d - L_q) i.eta / psi_f in Q20 Wb (i Q10 A, eta Q20 Wb) */
     dot = i_al * e_al + i_be * e_be;
-    lam = fw_rshift_round(c->psi_f, 10) + fw_rshift_round(fw_rshift_round(dot, 10) * c->k_sal, 20);
+    lam = fw_rshift_round(s->psi, 10) + fw_rshift_round(fw_rshift_round(dot, 10) * c->k_sal, 20);
     lam = lam > 0 ? lam : 0; /* in [0, 4 psi_f]: keeps the products below in int64 */
     lam = lam < fw_rshift_round(c->psi_f, 8) ? lam : fw_rshift_round(c->psi_f, 8);
     err = lam * lam - (e_al * e_al + e_be * e_be); /* Q40 Wb^2 */
     g = fw_emf_gain(c, s->w, e_al * i_be - e_be * i_al);
     x_al += fw_rshift_round(fw_rshift_round(e_al * fw_rshift_round(err, 10), 20) * g, 16);
     x_be += fw_rshift_round(fw_rshift_round(e_be * fw_rshift_round(err, 10), 20) * g, 16);
+    fw_emf_adapt_psi(s, c, err, g, i_al, i_be, free);
     s->x_al = fw_clamp(x_al, lim);
     s->x_be = fw_clamp(x_be, lim);
     s->i_al = (int32_t)i_al;
@@ -125,9 +153,9 @@ void fw_emf_pin(fw_emf_state_t *s, const fw_emf_cfg_t *c, int64_t i_al, int64_t 
                 uint32_t theta, int64_t w)
 {
     s->x_al = fw_rshift_round(i_al * c->k_lq, 8) +
-              fw_rshift_round((int64_t)c->psi_f * fw_cos_q15(theta), 15);
+              fw_rshift_round((int64_t)s->psi * fw_cos_q15(theta), 15);
     s->x_be = fw_rshift_round(i_be * c->k_lq, 8) +
-              fw_rshift_round((int64_t)c->psi_f * fw_sin_q15(theta), 15);
+              fw_rshift_round((int64_t)s->psi * fw_sin_q15(theta), 15);
     fw_emf_angle(s, c, i_al, i_be);
     s->pll_theta = theta;
     s->w_acc = w * 65536;

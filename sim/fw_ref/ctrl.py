@@ -37,23 +37,23 @@ Modes (``mode``, a small state machine in the state): DETECT (the start-up pulse
 ``startup``: the rotor angle with its polarity, open-loop voltage, the observer held) -> HFI
 (the carrier steers the observer) -> BLEND -> EMF (the handover weight ``blend`` of
 ``handover``, from |w_hat| with hysteresis, mixes the back-EMF observer's angle error into
-the observer's, e = (1 − blend) e_HFI + blend e_EMF, and scales the carrier by (1 − blend)) and back the
-same way. ``startup_on`` 0 starts in HFI at theta_hat = 0 (then the rotor must be within ±90° e
-of it, or the HF signal locks at theta + pi). The EMF observer (``emf``) runs every tick when
-the handover or the lock-loss detector is enabled (``emf_used``); while blend is 0 it is pinned
-to theta_hat. With both off (the paper's setup) nothing reads it (blend stays 0, the detector
-never acts), so it does not run: s.emf and s.e_emf hold their init values (the recorded
-theta_emf is 0) and every other state field and the duties are what they would be with it
-running. The block sums acc_e, acc_vq only feed the detector and stay 0 while it is off. The slow task runs the lock-loss detector (``lockloss``, when enabled):
-FLIP (theta_hat += pi), REACQUIRE (DETECT again) or RESEED (theta_hat, w_hat from the EMF
-observer), each a re-alignment of the estimate that resets the current and speed integrators,
-the filters and the load estimate and keeps everything else (``_realign``), ROLLBACK (HFI lost
-track and a trusted state is held: the re-alignment to snap_ok, the observer's angle, speed,
-load estimate, the speed integrator and the handover weight at the start of the last block
-that passed every check, the angle carried forward at that speed; ``_snapshot`` keeps it,
-``_rollback``), or PIN (the EMF observer restarts from theta_hat, w_hat: in the blend its angle
-contradicted the HF axis; the estimate is kept); ``lock.events`` counts them. Each
-re-alignment drops the snapshots (they hold the old frame).
+the observer's, e = (1 − blend) e_HFI + blend e_EMF, and scales the carrier by (1 − blend)) and
+back the same way. ``startup_on`` 0 starts in HFI at theta_hat = 0 (then the rotor must be within
+±90° e of it, or the HF signal locks at theta + pi). The EMF observer (``emf``) runs every tick
+when the handover or the lock-loss detector is enabled (``emf_used``); while blend is 0 it is
+pinned to theta_hat. With both off (the paper's setup) nothing reads it (blend stays 0, the
+detector never acts), so it does not run: s.emf and s.e_emf hold their init values (the recorded
+theta_emf is 0) and every other state field and the duties are what they would be with it running.
+The block sums acc_e, acc_vq only feed the detector and stay 0 while it is off. The slow task runs
+the lock-loss detector (``lockloss``, when enabled): FLIP (theta_hat += pi), REACQUIRE (DETECT
+again) or RESEED (theta_hat, w_hat from the EMF observer), each a re-alignment of the estimate that
+resets the current and speed integrators, the filters and the load estimate and keeps everything
+else (``_realign``), ROLLBACK (HFI lost track and a trusted state is held: the re-alignment to
+snap_ok, the observer's angle, speed, load estimate, the speed integrator and the handover weight
+at the start of the last block that passed every check, the angle carried forward at that speed;
+``_snapshot`` keeps it, ``_rollback``), or PIN (the EMF observer restarts from theta_hat, w_hat: in
+the blend its angle contradicted the HF axis; the estimate is kept); ``lock.events`` counts them.
+Each re-alignment drops the snapshots (they hold the old frame).
 
 DC-link measurement (cfg vdc_on 1, CtrlPars.vdc_sensor): the input adc_vdc (the link's ADC
 code) times vdc_gain is low-passed every tick (``vdc_sample``: vdc_lp, a first-order IIR of gain
@@ -65,11 +65,11 @@ dead-time voltage v_dt_link (two integer divisions and two products per slow tas
 ``vdc_update``). Per tick the commanded alpha, beta voltage is scaled by k_vdc just before the
 modulator (its duties assume V_nom: the scaled command applies the commanded volts on the real
 link), the current loop is limited by v_lim_link (the real limit; the carrier's room is taken
-from it) and the EMF observer takes v_dt_link; the EMF observer keeps being fed the commanded voltage,
-which now is what the link applies. V_meas below vdc_min (a broken sensor, a collapsed link)
-trips VDC_LOW when the supervisor is on (in any mode; fault.latch); V_meas is clamped to
-[vdc_min, vdc_max] either way. vdc_on 0: k_vdc = 2^16, v_lim_link = v_lim and v_dt_link =
-emf.v_dt for ever, every output bit-identical to a controller without the measurement.
+from it) and the EMF observer takes v_dt_link; the EMF observer keeps being fed the commanded
+voltage, which now is what the link applies. V_meas below vdc_min (a broken sensor, a collapsed
+link) trips VDC_LOW when the supervisor is on (in any mode; fault.latch); V_meas is clamped to
+[vdc_min, vdc_max] either way. vdc_on 0: k_vdc = 2^16, v_lim_link = v_lim and v_dt_link = emf.v_dt
+for ever, every output bit-identical to a controller without the measurement.
 
 Fault reaction (``fault``, when enabled): the slow task outside DETECT runs the supervisor
 (fault.py: OVERSPEED, LOCK_UNRECOVERED, DISAGREE, WRONG_WAY; VDC_LOW: vdc_update, in any
@@ -557,8 +557,8 @@ def speed_feedback(s, w_avg) -> np.int64:
 
 @_jit
 def speed_error(s, c, err, w_ref) -> np.int64:
-    """The speed PI's input (BAPT): err (w* - speed_feedback, BAPT); when it brakes an overspeed (err
-    of the sign opposite to w_ref, BAPT), plus its part beyond ±k_w_db times a gain that goes
+    """The speed PI's input (BAPT): err (w* - speed_feedback, BAPT); when it brakes an overspeed
+    (err of the sign opposite to w_ref, BAPT), plus its part beyond ±k_w_db times a gain that goes
     from 0 at blend 0 to k_w_emf / 256 - 1 at blend ONE, linear in the handover weight (the
     last slow task's). Above the handover band w_hat comes from the back-EMF observer, whose
     noise is far below the carrier's, and i_q* may change fast without the demodulator
@@ -802,7 +802,7 @@ def step(s, c, actor, inp, out) -> None:
         return
     use_emf = emf_used(c)
     if use_emf:
-        emf.step(s.emf, c.emf, al, be, np.int64(s.v_dt_link))
+        emf.step(s.emf, c.emf, al, be, np.int64(s.v_dt_link), np.int64(s.blend))
 
     if s.slow_count == 0:
         slow_step(s, c, actor, inp.w_ref, inp.vh_cmd)
@@ -839,9 +839,10 @@ def step(s, c, actor, inp, out) -> None:
         # s.obs.theta: this tick's theta unless the slow task just re-aligned the estimate
         e_emf = sat16(rshift_round(angle_diff(s.emf.theta, s.obs.theta) * K_RAD_Q15, 30))
         s.e_emf = e_emf
-        if c.ho.fade_hfi != 0:  # the carrier's fade takes (1 - blend) of the HF signal but
-            e -= rshift_round(np.int64(s.blend) * e, 15)  # none of its noise (handover.py)
-        e += rshift_round(np.int64(s.blend) * e_emf, 15)
+        # e_hfi + blend (e_emf - e_hfi) with the fade: the carrier's fade takes (1 - blend)
+        # of the HF signal but none of its noise (handover.py); e_hfi + blend e_emf without
+        d = np.int64(e_emf) - (e if c.ho.fade_hfi != 0 else np.int64(0))
+        e += rshift_round(np.int64(s.blend) * d, 15)
 
     w = np.int64(s.obs.w)
     wld = rshift_round(w * np.int64(c.k_ld), 24)

@@ -59,8 +59,8 @@ def init(s, c) -> np.int64:
 @_jit
 def set_vh(s, c, v_h) -> None:
     """Update the normalization for the carrier amplitude v_h (Q10 V, > 0): gain =
-    (k_norm / v_h) scale / 2^16 (the quotient truncated and saturated to int32, the product rounded; scale 2^16: k_norm / v_h
-    exactly)."""
+    (k_norm / v_h) scale / 2^16 (the quotient truncated and saturated to int32, the product
+    rounded; scale 2^16: k_norm / v_h exactly)."""
     q = sat32(div_trunc(c.k_norm, max(np.int64(v_h), np.int64(1))))
     s.gain = sat32(rshift_round(q * np.int64(s.scale), 16))
 

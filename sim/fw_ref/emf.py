@@ -12,8 +12,8 @@ Table 1 at half load that error turns the angle further away (measured: a 65° d
 Astolfi, J. Lee, K. Nam, "Estimation of rotor position and speed of permanent magnet
 synchronous motors with guaranteed stability", IEEE Trans. Control Syst. Technol. 19(3), 2011
 (the VESC "Ortega" observer), applied to η: it pulls |η| to λ at the rate γ ψ_f² = 2π gain_hz
-and so removes the integrator's drift and offset. The angle θ_emf = atan2(η) (cordic), no π ambiguity: the
-back-EMF carries the magnet's sign.
+and so removes the integrator's drift and offset. The angle θ_emf = atan2(η) (cordic), no π
+ambiguity: the back-EMF carries the magnet's sign.
 
 The loop-gain cap. λ is computed with the current along the *estimated* η, so an angle error
 δ of η changes λ by (L_d − L_q) i_q δ, and the correction answers it. Linearized in the rotor
@@ -54,6 +54,23 @@ hub48 5 -> 0 -> 4. emf_l_err 0.2 costs the range set with an exact model (pirlhf
 its lock on hub48's loaded ramp to 2,000 rpm (6 true lock losses, RMS 14.6° e, against 0 and
 0.57° e) and 5.4-5.9° e on ipm48 above 400 rpm; with 0.1 they are 0 and 2.44° e, at most
 2.9° e. So 0.1 is the default: the campaign's ±20 % L_q error is only half covered.
+
+The ψ_f it uses. A model ψ_f off by a few % leaves the correction pulling |η| to a magnitude
+the motor's flux does not have; at the low back-EMF of the handover band its push turns the
+angle, and with a slowly drifting speed estimate the angle can slip (the fault campaign's
+lowR:270, model ψ_f +5.6 %: in the blend at 290 rpm and 5 A the estimate slips a whole turn
+every 0.21 s, unseen by the lock-loss detector, as θ_EMF and θ̂ slip together; with the
+model's ψ_f right it holds). So λ's ψ_f is the state ``psi``, adapted while the observer runs
+free (``free``: the controller's handover weight above 0) and the current is light (|i| <
+``i_psi``): psi −= (γ/2) T_s 2^-psi_shift psi (λ² − |η|²), the correction's own term at
+2^-psi_shift of its rate, clamped to [psi_lo, psi_hi]. (VESC's FOC_OBSERVER_ORTEGA_LAMBDA_COMP,
+motor/foc_math.c, adapts its λ by the same term at 0.2 of the correction's rate, at every
+current, clamped to 0.3-2.5 λ, after P. Bernard and L. Praly, IFAC 2017.) Only at light load: there
+|η| = ψ_f up to the small current terms, while under load the R_s error (the flux error ΔR i / jω,
+along the d axis for i along q), the L_q margin above and the saliency term of λ also change |η|,
+and on hub48 (exact model) an adaptation at every current took psi 5.5 % above ψ_f in a loaded ramp
+and lost the angle at the voltage limit. Measured on the fault campaign (CtrlPars.emf_psi_adapt;
+ctrl_pars EMF_PSI_SHIFT, EMF_PSI_I_SHARE).
 
 Per tick (``step``, with the currents measured at this tick): the voltage applied over the
 last period (commanded ``delay`` + 1 ticks ago, ``command`` keeps two, corrected for the
@@ -100,6 +117,10 @@ emf_cfg_t = np.dtype(
         ("k_idead", np.int32),  # rshift_round(i (Q10 A) k_idead, 16) = i / i_dead in Q15
         ("k_sal", np.int32),  # (L_d − L_q) / ψ_f, Q20 per A: λ − ψ_f = (i·η >> 10) k_sal >> 20
         ("k_gw", np.int32),  # k_g's speed cap per BAPT of |w|, Q16: k_g <= |w| k_gw >> 16
+        ("psi_shift", np.int32),  # psi's rate, 2^-psi_shift of the correction's (1..15; 0: off)
+        ("psi_lo", np.int32),  # lower clamp of psi, Q30 Wb (0 < psi_lo <= psi_f)
+        ("psi_hi", np.int32),  # upper clamp of psi, Q30 Wb (psi_f <= psi_hi <= 2 psi_f)
+        ("i_psi", np.int32),  # psi adapts while |i| < i_psi, Q10 A (>= 0)
     ],
     align=True,
 )
@@ -118,6 +139,7 @@ emf_state_t = np.dtype(
         ("theta", np.uint32),  # angle of the active flux, binary angle
         ("pll_theta", np.uint32),  # PLL angle, binary angle
         ("w", np.int32),  # PLL speed, BAPT
+        ("psi", np.int32),  # the ψ_f of λ, Q30 Wb: c.psi_f, adapted (module docstring)
     ],
     align=True,
 )
@@ -141,11 +163,16 @@ def init(s, c) -> np.int64:
     s.theta = 0
     s.pll_theta = 0
     s.w = 0
+    s.psi = c.psi_f
     if c.k_ts <= 0 or c.k_r < 0 or c.k_lq < 0 or not 0 <= c.k_g <= 1 << 24:
         return np.int64(ERR_EMF)
     if c.psi_f <= 0 or c.x_max <= c.psi_f or c.pll_kp < 0 or c.pll_ki < 0 or c.w_max <= 0:
         return np.int64(ERR_EMF)
     if c.delay < 0 or c.delay > 1 or c.v_dt < 0 or c.k_idead < 0 or c.k_gw < 0:
+        return np.int64(ERR_EMF)
+    if not 0 <= c.psi_shift <= 15 or c.i_psi < 0:
+        return np.int64(ERR_EMF)
+    if not 0 < c.psi_lo <= c.psi_f <= c.psi_hi <= 2 * np.int64(c.psi_f):
         return np.int64(ERR_EMF)
     return np.int64(OK)
 
@@ -176,10 +203,24 @@ def gain(c, w, p) -> np.int64:
 
 
 @_jit
-def step(s, c, i_al, i_be, v_dt) -> None:
+def adapt_psi(s, c, err, g, i_al, i_be, free) -> None:
+    """psi's step (module docstring, the ψ_f it uses) from the magnitude error err = λ² − |η|²
+    (Q40 Wb²) and the correction gain g (Q16), while free (nonzero) and |i| < i_psi (the
+    currents Q10 A); clamped to [psi_lo, psi_hi]."""
+    i2 = np.int64(i_al) * np.int64(i_al) + np.int64(i_be) * np.int64(i_be)
+    if c.psi_shift == 0 or free == 0 or i2 >= np.int64(c.i_psi) * np.int64(c.i_psi):
+        return
+    p = rshift_round(np.int64(s.psi), 10)  # Q20 Wb
+    d = rshift_round(rshift_round(p * rshift_round(err, 10), 20) * g, 16 + np.int64(c.psi_shift))
+    s.psi = min(max(np.int64(s.psi) - d, np.int64(c.psi_lo)), np.int64(c.psi_hi))
+
+
+@_jit
+def step(s, c, i_al, i_be, v_dt, free) -> None:
     """Advance over the last period with the currents measured now (Q10 A); v_dt the dead-time
     voltage of the link now (Q10 V, 0..2^24: c.v_dt at the nominal link, ctrl.step scales it
-    by the measured V_dc)."""
+    by the measured V_dc); free: nonzero while the observer runs free of its pin (the
+    controller's handover weight above 0), when psi may adapt."""
     d = c.delay
     i_b = rshift_round(np.int64(s.i_be) * transforms.K_SQRT3_2, 15) - (np.int64(s.i_al) >> 1)
     i_c = -rshift_round(np.int64(s.i_be) * transforms.K_SQRT3_2, 15) - (np.int64(s.i_al) >> 1)
@@ -198,12 +239,13 @@ def step(s, c, i_al, i_be, v_dt) -> None:
     e_be = clamp(e_be, np.int64(1) << np.int64(22))
     # λ = ψ_f + (L_d − L_q) i·η / ψ_f in Q20 Wb (i Q10 A, η Q20 Wb)
     dot = np.int64(i_al) * e_al + np.int64(i_be) * e_be
-    lam = rshift_round(c.psi_f, 10) + rshift_round(rshift_round(dot, 10) * np.int64(c.k_sal), 20)
+    lam = rshift_round(s.psi, 10) + rshift_round(rshift_round(dot, 10) * np.int64(c.k_sal), 20)
     lam = min(max(lam, np.int64(0)), rshift_round(c.psi_f, 8))  # [0, 4 ψ_f]: int64 below
     err = lam * lam - (e_al * e_al + e_be * e_be)  # Q40 Wb²
     g = gain(c, s.w, e_al * np.int64(i_be) - e_be * np.int64(i_al))
     x_al += rshift_round(rshift_round(e_al * rshift_round(err, 10), 20) * g, 16)
     x_be += rshift_round(rshift_round(e_be * rshift_round(err, 10), 20) * g, 16)
+    adapt_psi(s, c, err, g, i_al, i_be, free)
     lim = np.int64(c.x_max)
     s.x_al = clamp(x_al, lim)
     s.x_be = clamp(x_be, lim)
@@ -229,13 +271,13 @@ def command(s, v_al, v_be) -> None:
 
 @_jit
 def pin(s, c, i_al, i_be, theta, w) -> None:
-    """Flux = L_q i + ψ_f e^{i theta} for the currents i (Q10 A, measured now) and the angle
-    theta (binary angle), PLL at (theta, w (BAPT))."""
+    """Flux = L_q i + psi e^{i theta} for the currents i (Q10 A, measured now) and the angle
+    theta (binary angle), PLL at (theta, w (BAPT)); psi the adapted ψ_f (c.psi_f if off)."""
     s.x_al = rshift_round(np.int64(i_al) * c.k_lq, 8) + rshift_round(
-        np.int64(c.psi_f) * cos_q15(theta), 15
+        np.int64(s.psi) * cos_q15(theta), 15
     )
     s.x_be = rshift_round(np.int64(i_be) * c.k_lq, 8) + rshift_round(
-        np.int64(c.psi_f) * sin_q15(theta), 15
+        np.int64(s.psi) * sin_q15(theta), 15
     )
     _angle(s, c, i_al, i_be)
     s.pll_theta = wrap_u32(theta)

@@ -21,19 +21,18 @@ Trips, each on ``n_*`` consecutive slow tasks (the first to reach its count wins
   ŵ stays on that side of zero: beyond w_wrong +1, between 0 and w_wrong the count holds, on
   the reference's side of zero (or ω* = 0) it restarts. (A count that restarted at w_wrong
   missed a drive wandering about −w_wrong: the campaign's saturated:0, whose ŵ crossed −441 rpm
-  back and forth while it ran backwards.) The drive runs against its reference. OVERSPEED compares magnitudes and misses it: measured on
-  Table 1 with the controller's R_s 20-30 % above the plant's (700-900 rpm, 3-5 N·m), the
-  back-EMF observer's angle ends 34-46° e off, the torque falls to the load's and the rotor
-  turns at −520 to −780 rpm against the reference (|ŵ| below |ω*| + w_excess; 9 of 18 such
-  runs without any trip, the others LOCK_UNRECOVERED), with ŵ, the back-EMF and the
-  load estimate all consistent with that rotation, so the lock-loss detector sees nothing
-  wrong: POLARITY compares the estimate with its own back-EMF (same sign here), TORQUE sees
-  T_L_hat 11.5 N·m < 1.5 T_n. The one signal that contradicts is the reference: the speed PI
-  at its current limit toward ω* while ŵ stays on the other side of zero. (With w_wrong =
-  w_excess, the default, both trips ask the same: ŵ more than w_excess outside the interval
-  between 0 and ω*. Legitimate excursions to the wrong side: a rated load step at 20-100 rpm
-  holds ŵ up to 313 rpm there over 50 ms on Table 1, the range set at most 139 rpm (its
-  provoked lock loss, on the four presets).)
+  back and forth while it ran backwards.) The drive runs against its reference. OVERSPEED compares
+  magnitudes and misses it: measured on Table 1 with the controller's R_s 20-30 % above the plant's
+  (700-900 rpm, 3-5 N·m), the back-EMF observer's angle ends 34-46° e off, the torque falls to the
+  load's and the rotor turns at −520 to −780 rpm against the reference (|ŵ| below |ω*| + w_excess;
+  9 of 18 such runs without any trip, the others LOCK_UNRECOVERED), with ŵ, the back-EMF and the
+  load estimate all consistent with that rotation, so the lock-loss detector sees nothing wrong:
+  POLARITY compares the estimate with its own back-EMF (same sign here), TORQUE sees T_L_hat 11.5
+  N·m < 1.5 T_n. The one signal that contradicts is the reference: the speed PI at its current
+  limit toward ω* while ŵ stays on the other side of zero. (With w_wrong = w_excess, the default,
+  both trips ask the same: ŵ more than w_excess outside the interval between 0 and ω*. Legitimate
+  excursions to the wrong side: a rated load step at 20-100 rpm holds ŵ up to 313 rpm there over 50
+  ms on Table 1, the range set at most 139 rpm (its provoked lock loss, on the four presets).)
 
 Safe state (ctrl.py, mode FAULT): the zero voltage vector, latched (all three duties at 50 %;
 a port may hold the three low-side switches on instead: the same zero vector without
@@ -59,8 +58,8 @@ found wrong:
 Restart (ctrl.restart): only from the safe state and only once the rotor is at rest: the
 short-circuit current grows with the speed (ψ_f ω_e / |R_s + j ω_e L|), so |i| below i_rest on
 n_rest consecutive slow tasks means the rotor turns slower than the speed i_rest stands for
-(ctrl_pars: CtrlPars.fault_rest_pu, short_circuit_current); then a full re-initialization (ctrl.init), which starts
-with the start-up pulses (DETECT) and needs the rotor at rest.
+(ctrl_pars: CtrlPars.fault_rest_pu, short_circuit_current); then a full re-initialization
+(ctrl.init), which starts with the start-up pulses (DETECT) and needs the rotor at rest.
 """
 
 from __future__ import annotations

@@ -45,11 +45,11 @@ ratio outside a dead band of ±2^-GAIN_TOL_SHIFT (1/8), moved towards 1 by the b
 (continuous at its edges), clamped to [GAIN_MIN, GAIN_MAX]: the pulses' own uncertainty is of
 that size (a half load hanging on the shaft moves the rotor during them: ratios 0.91-1.14 with
 an exact model on Table 1 with d-axis saturation, 0.98-1.03 at no load), and taking it made
-the half-load starts' angle error worse (2 of 48 above 20° e, none without); ctrl.py multiplies the demodulator's normalization by it after the pulses
-(demod.py, sqdemod.py ``scale``). Without it the HF loop gain is the model's error of
-1/L_d − 1/L_q: on Table 1 (L_q / L_d = 1.5) L_d 20 % high and L_q exact halve the signal the
-model expects and double the observer's loop gain (the campaign's standstill oscillations).
-a2_ref 0, no response, or |B_2| 0: hfi_gain 1 (Q16 2^16).
+the half-load starts' angle error worse (2 of 48 above 20° e, none without); ctrl.py multiplies the
+demodulator's normalization by it after the pulses (demod.py, sqdemod.py ``scale``). Without it the
+HF loop gain is the model's error of 1/L_d − 1/L_q: on Table 1 (L_q / L_d = 1.5) L_d 20 % high and
+L_q exact halve the signal the model expects and double the observer's loop gain (the campaign's
+standstill oscillations). a2_ref 0, no response, or |B_2| 0: hfi_gain 1 (Q16 2^16).
 """
 
 from __future__ import annotations

@@ -4,11 +4,11 @@ One convention for every init and validate function on both sides: ``OK`` (0), o
 the part that is invalid. A block's ``init`` returns its own code (pi.init ``ERR_PI``, bpf.init
 ``ERR_BPF``, carrier.init ``ERR_CARRIER``, demod.init ``ERR_DEMOD``, observer.init
 ``ERR_OBSERVER``, vh_law.init ``ERR_VH``, startup.init ``ERR_STARTUP``, emf.init ``ERR_EMF``,
-handover.init ``ERR_HANDOVER``, lockloss.init ``ERR_LOCK``, sqdemod.init ``ERR_SQDEMOD``, fault.init ``ERR_FAULT``);
-ctrl.init returns the first invalid part in the order of the codes 1..8, 15..20; mlp.validate returns ``OK`` or one of
-``ERR_MLP_*`` (9..14). The names are
-the C names without the ``FW_`` prefix, the numbers are the same (tests/test_struct_mirror.py).
-Plain ints, so numba compiles them as constants (the jitted inits return ``np.int64`` of them).
+handover.init ``ERR_HANDOVER``, lockloss.init ``ERR_LOCK``, sqdemod.init ``ERR_SQDEMOD``,
+fault.init ``ERR_FAULT``); ctrl.init returns the first invalid part in the order of the codes 1..8,
+15..20; mlp.validate returns ``OK`` or one of ``ERR_MLP_*`` (9..14). The names are the C names
+without the ``FW_`` prefix, the numbers are the same (tests/test_struct_mirror.py). Plain ints, so
+numba compiles them as constants (the jitted inits return ``np.int64`` of them).
 """
 
 from __future__ import annotations

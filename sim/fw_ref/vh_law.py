@@ -131,7 +131,8 @@ _jit = numba.njit(cache=True, nogil=True)
 
 @_jit
 def init(s, c) -> np.int64:
-    """V_h = clip(vh_fixed, floor_vh(c, 0), vh_max), corr = 0; return status.ERR_VH if the policy or the
+    """V_h = clip(vh_fixed, floor_vh(c, 0), vh_max), corr = 0; return status.ERR_VH if the policy
+    or the
     limits are invalid, else status.OK."""
     s.vh = min(max(np.int64(c.vh_fixed), floor_vh(c, 0)), np.int64(c.vh_max))
     s.corr = 0
