@@ -614,7 +614,8 @@ def _startup_cfg(c: np.ndarray, cp: CtrlPars, pars: SimPars, bapt: float) -> Non
     e["k_gw"] = _q(rho * math.pi / m.psi_f**2, "emf k_gw")
     e["psi_shift"] = EMF_PSI_SHIFT if cp.emf_psi_adapt else 0
     e["psi_lo"] = _q(m.psi_f / (1.0 + cp.emf_psi_err) * 2.0**30, "emf psi_lo")
-    e["psi_hi"] = min(_q(m.psi_f * (1.0 + cp.emf_psi_err) * 2.0**30, "emf psi_hi", 0, 1 << 62),
+    # at most 2 psi_f of the cfg (fw_emf_init's check; the rounding could pass it by 1 at err 1)
+    e["psi_hi"] = min(_q(m.psi_f * (1.0 + cp.emf_psi_err) * 2.0**30, "emf psi_hi"),
                       2 * int(e["psi_f"][0]))  # fmt: skip
     e["i_psi"] = _q(EMF_PSI_I_SHARE * cp.i_max_pu * m.i_n * 2**Q_I, "emf i_psi")
     w_lo = cp.emf_v_lo / m.psi_f * bapt  # BAPT of the electrical speed with that back-EMF

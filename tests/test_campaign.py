@@ -127,12 +127,7 @@ def test_planted_runaway_is_counted_and_a_normal_run_is_not(monkeypatch):
     cp = paper_setup(CtrlPars())
     rows = {}
     for upset in (True, False):
-        cases = _cases(upset)
-        tr = campaign.run_chunk(PARS, cp, cases, 0)
-        rows[upset] = [
-            campaign.case_row({k: v[:, j] for k, v in tr.items()}, c, PARS.timing.T_s)
-            for j, c in enumerate(cases)
-        ]
+        rows[upset] = campaign.chunk_rows(PARS, cp, _cases(upset), 0)
     bad = rows[True][2]
     assert bad["runaway"] and bad["outcome"] == "runaway"
     assert bad["top_rpm"] > 1.2 * 50.0 + 100.0 and bad["true_lock_losses"] >= 1

@@ -15,6 +15,7 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+from campaign_rows import count, first_rows, total
 
 from pirlhfi.commands import campaign as campaign_cmd
 from pirlhfi.sim import presets
@@ -86,32 +87,13 @@ def test_the_clamp_holds():
     assert psi == int(c["psi_lo"])
 
 
-def _totals(adapt: bool, presets_: list[str], n: int) -> dict:
-    """{(preset, index): campaign row} of the first n cases with the adaptation on / off."""
-    rows = {}
-    for name, (pars, cp) in campaign_cmd.drives(presets_, True, "0.75").items():
-        cp = replace(cp, emf_psi_adapt=adapt)
-        for k in range(-(-n // campaign.CHUNK)):
-            cases = campaign.chunk_cases(pars, cp, name, n, k)
-            tr = campaign.run_chunk(pars, cp, cases, 0)
-            for j, c in enumerate(cases):
-                r = campaign.case_row({key: v[:, j] for key, v in tr.items()}, c, pars.timing.T_s)
-                rows[(name, c.index)] = r
-    return rows
-
-
 def test_adapting_psi_cuts_lock_losses_on_the_campaign():
-    on = _totals(True, ["table1", "lowR", "saturated"], 2 * campaign.CHUNK)
-    off = _totals(False, ["table1", "lowR", "saturated"], 2 * campaign.CHUNK)
-
-    def count(rows, key):
-        return sum(bool(r[key]) if key == "runaway" else r[key] > 0 for r in rows.values())
-
+    presets_ = ["table1", "lowR", "saturated"]
+    on = first_rows(presets_, 2 * campaign.CHUNK, emf_psi_adapt=True)
+    off = first_rows(presets_, 2 * campaign.CHUNK, emf_psi_adapt=False)
     loss_on, loss_off = count(on, "true_lock_losses"), count(off, "true_lock_losses")
-    und_on = sum(r["undetected"] for r in on.values())
-    und_off = sum(r["undetected"] for r in off.values())
     assert loss_on <= 0.9 * loss_off, (loss_on, loss_off)
-    assert und_on <= und_off, (und_on, und_off)
+    assert total(on, "undetected") <= total(off, "undetected")
     assert count(on, "runaway") <= 1.05 * count(off, "runaway")
 
 

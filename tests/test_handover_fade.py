@@ -11,33 +11,19 @@ on all 2,500 cases of docs/results/campaign 198 -> 204) and at most 5 % more run
 
 from __future__ import annotations
 
-from dataclasses import replace
+from campaign_rows import count, first_rows, total
 
-from pirlhfi.commands import campaign as campaign_cmd
 from pirlhfi.train import campaign
 
 PRESETS = ["table1", "lowR", "saturated"]
 N = 2 * campaign.CHUNK
 
 
-def _totals(fade: bool) -> tuple[int, int, int]:
-    undetected = with_loss = runaways = 0
-    for name, (pars, cp) in campaign_cmd.drives(PRESETS, True, "0.75").items():
-        cp = replace(cp, emf_fade_hfi=fade)
-        for k in range(N // campaign.CHUNK):
-            cases = campaign.chunk_cases(pars, cp, name, N, k)
-            tr = campaign.run_chunk(pars, cp, cases, 0)
-            for j, c in enumerate(cases):
-                r = campaign.case_row({key: v[:, j] for key, v in tr.items()}, c, pars.timing.T_s)
-                undetected += r["undetected"]
-                with_loss += r["true_lock_losses"] > 0
-                runaways += r["runaway"]
-    return undetected, with_loss, runaways
-
-
 def test_fading_the_hfi_term_cuts_undetected_lock_losses():
-    und_on, loss_on, run_on = _totals(True)
-    und_off, loss_off, run_off = _totals(False)
+    on = first_rows(PRESETS, N, emf_fade_hfi=True)
+    off = first_rows(PRESETS, N, emf_fade_hfi=False)
+    und_on, und_off = total(on, "undetected"), total(off, "undetected")
+    loss_on, loss_off = count(on, "true_lock_losses"), count(off, "true_lock_losses")
     assert und_on <= 0.75 * und_off, (und_on, und_off)
     assert loss_on <= 1.5 * loss_off, (loss_on, loss_off)
-    assert run_on <= 1.05 * run_off, (run_on, run_off)
+    assert count(on, "runaway") <= 1.05 * count(off, "runaway")

@@ -9,8 +9,8 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+from campaign_rows import count, first_rows
 
-from pirlhfi.commands import campaign as campaign_cmd
 from pirlhfi.sim import loop, presets
 from pirlhfi.sim.ctrl_pars import CtrlPars, build_cfg, paper_setup
 from pirlhfi.sim.fw_ref import ctrl
@@ -102,21 +102,10 @@ def test_prediction_cuts_the_campaigns_lock_losses():
     """The campaign's first 128 cases of table1, lowR and saturated (all error sources, seed 0,
     the same cases both ways): cases with a true lock loss at most 0.8 x those without the
     prediction (measured 56 -> 39), runaways at most 5 % more (measured 115 -> 110)."""
-    n = 2 * campaign.CHUNK
-    tot = {True: [0, 0], False: [0, 0]}
-    drives = campaign_cmd.drives(["table1", "lowR", "saturated"], True, "0.75").items()
-    for name, (pars, cp0) in drives:
-        for on in (True, False):
-            cp = replace(cp0, hfi_v_pred=on)
-            for k in range(n // campaign.CHUNK):
-                cases = campaign.chunk_cases(pars, cp, name, n, k)
-                tr = campaign.run_chunk(pars, cp, cases, 0)
-                for j, c in enumerate(cases):
-                    r = campaign.case_row(
-                        {key: v[:, j] for key, v in tr.items()}, c, pars.timing.T_s
-                    )
-                    tot[on][0] += r["true_lock_losses"] > 0
-                    tot[on][1] += r["runaway"]
-    (loss_on, run_on), (loss_off, run_off) = tot[True], tot[False]
+    presets_ = ["table1", "lowR", "saturated"]
+    on = first_rows(presets_, 2 * campaign.CHUNK, hfi_v_pred=True)
+    off = first_rows(presets_, 2 * campaign.CHUNK, hfi_v_pred=False)
+    loss_on, loss_off = count(on, "true_lock_losses"), count(off, "true_lock_losses")
+    run_on, run_off = count(on, "runaway"), count(off, "runaway")
     assert loss_on <= 0.8 * loss_off, (loss_on, loss_off)
     assert run_on <= 1.05 * run_off, (run_on, run_off)

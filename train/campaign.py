@@ -93,6 +93,13 @@ def run_chunk(
     return loop.concat(parts)
 
 
+def chunk_rows(pars: SimPars, cp: CtrlPars, cases: list[Case], seed: int) -> list[dict]:
+    """The rows (``case_row``) of the cases run as one chunk (``run_chunk``), in their order."""
+    tr = run_chunk(pars, cp, cases, seed)
+    T_s = pars.timing.T_s
+    return [case_row({key: v[:, j] for key, v in tr.items()}, c, T_s) for j, c in enumerate(cases)]
+
+
 def case_row(tr: dict, c: Case, T_s: float) -> dict:
     """The scores of one case's trace ({key: (K,)}; see the module docstring)."""
     code = tr["fault"]
@@ -198,13 +205,7 @@ def run(
         path = _chunk_file(out, preset, k)
         if not path.is_file():
             pars, cp = drives[preset]
-            cases = chunk_cases(pars, cp, preset, n, k, without)
-            tr = run_chunk(pars, cp, cases, seed)
-            T_s = pars.timing.T_s
-            got = [
-                case_row({key: v[:, j] for key, v in tr.items()}, c, T_s)
-                for j, c in enumerate(cases)
-            ]
+            got = chunk_rows(pars, cp, chunk_cases(pars, cp, preset, n, k, without), seed)
             write_result_json(path, {"rows": got}, "training", indent=0)
         rows[preset] += json.loads(path.read_text(encoding="utf-8"))["rows"]
     return rows

@@ -70,11 +70,13 @@ int64_t fw_emf_gain(const fw_emf_cfg_t *c, int64_t w, int64_t p)
 void fw_emf_adapt_psi(fw_emf_state_t *s, const fw_emf_cfg_t *c, int64_t err, int64_t g,
                       int64_t i_al, int64_t i_be, int64_t free)
 {
-    int64_t i2 = i_al * i_al + i_be * i_be;
     int64_t p;
     int64_t d;
     int64_t psi;
-    if (c->psi_shift == 0 || free == 0 || i2 >= (int64_t)c->i_psi * c->i_psi) {
+    if (c->psi_shift == 0 || free == 0) {
+        return;
+    }
+    if (i_al * i_al + i_be * i_be >= (int64_t)c->i_psi * c->i_psi) {
         return;
     }
     p = fw_rshift_round(s->psi, 10); /* Q20 Wb */

@@ -207,8 +207,10 @@ def adapt_psi(s, c, err, g, i_al, i_be, free) -> None:
     """psi's step (module docstring, the ψ_f it uses) from the magnitude error err = λ² − |η|²
     (Q40 Wb²) and the correction gain g (Q16), while free (nonzero) and |i| < i_psi (the
     currents Q10 A); clamped to [psi_lo, psi_hi]."""
+    if c.psi_shift == 0 or free == 0:
+        return
     i2 = np.int64(i_al) * np.int64(i_al) + np.int64(i_be) * np.int64(i_be)
-    if c.psi_shift == 0 or free == 0 or i2 >= np.int64(c.i_psi) * np.int64(c.i_psi):
+    if i2 >= np.int64(c.i_psi) * np.int64(c.i_psi):
         return
     p = rshift_round(np.int64(s.psi), 10)  # Q20 Wb
     d = rshift_round(rshift_round(p * rshift_round(err, 10), 20) * g, 16 + np.int64(c.psi_shift))
