@@ -99,6 +99,8 @@ class CtrlPars:
     su_hold_ms: float = 100.0  # ms of load-torque feed-forward after the pulses (load hold)
     su_gain: bool = True  # scale the demodulator's normalization by the saliency the pulses
     # measure against the model's (fw_ref/startup.py, HF loop gain); False: the model's alone
+    su_lq: bool = True  # take the L_q the pulses measure (fw_ref/startup.py, L_q) for the
+    # back-EMF observer; False: the model's
     lock_recovery: bool = True  # detect lock losses and re-acquire (fw_ref/lockloss.py)
     lock_v_pol: float = 1.5  # V of back-EMF ŵ ψ_f from which its sign is checked (polarity)
     lock_tl_pu: float = 1.5  # |T_L_hat| beyond this (per unit T_n) means a lock at theta + pi
@@ -239,7 +241,8 @@ class CtrlPars:
                 f" back-EMF mode's extra gain), got {self.speed_gain_db_rpm}"
             )
         actor_shift(self.actor_out_lsb)
-        for name in ("startup", "lock_recovery", "handover", "emf_fade_hfi", "emf_psi_adapt"):
+        flags = ("startup", "lock_recovery", "handover", "emf_fade_hfi", "emf_psi_adapt", "su_lq")
+        for name in flags:
             if not isinstance(getattr(self, name), bool):
                 raise ParameterError(f"ctrl.{name}: must be true or false")
         if not 0.0 < self.su_pulse_v <= 100.0:
@@ -575,6 +578,23 @@ def startup_a2_ref(cp: CtrlPars, pars: SimPars, n_on: int) -> int:
     return _q(1.5 * cp.su_sweeps * abs(g(m.L_d) - g(m.L_q)) * 2**Q_I, "su a2_ref", 0)
 
 
+def startup_aq_ref(cp: CtrlPars, pars: SimPars, n_on: int) -> int:
+    """Σ_j a_j − 2 |B_2| of the start-up pulses (fw_ref/startup.py, L_q) the model predicts,
+    Q10 A: 6 n_sweeps times a pulse's current rise along q as the controller measures it, the
+    RL response (R_s, L_q) to su_pulse_v less the dead time's 4/3 V_dc t_dead / T_s (every leg
+    conducting, as at the six directions beyond i_dead), sampled each period through the
+    sensors' first-order IIR (sim/sensors.py), after n_on periods."""
+    m, T_s, inv = pars.motor, pars.timing.T_s, pars.inverter
+    v = cp.su_pulse_v - 4.0 / 3.0 * inv.V_dc * inv.t_dead / T_s
+    e = math.exp(-T_s * m.R_s / m.L_q)
+    a = sensors.iir_coeff(pars)
+    x = y = 0.0
+    for _ in range(n_on):
+        x = x * e + v / m.R_s * (1.0 - e)  # the current after each period (A)
+        y += a * (x - y)  # as measured
+    return _q(6 * cp.su_sweeps * y * 2**Q_I, "su aq_ref", 0)
+
+
 def _startup_cfg(c: np.ndarray, cp: CtrlPars, pars: SimPars, bapt: float) -> None:
     """The cfg of start-up, back-EMF observer, handover and lock-loss detector (ctrl.py)."""
     m, t, inv = pars.motor, pars.timing, pars.inverter
@@ -593,6 +613,8 @@ def _startup_cfg(c: np.ndarray, cp: CtrlPars, pars: SimPars, bapt: float) -> Non
     su["thr"] = _q(cp.su_thr * 2**15, "su_thr")
     su["axis_off"] = 0 if m.L_d < m.L_q else 1 << 31
     su["a2_ref"] = startup_a2_ref(cp, pars, int(su["n_on"][0])) if cp.su_gain else 0
+    lq_on = cp.su_lq and m.L_d < m.L_q  # (Σ a_j − 2 |B_2| measures the larger inductance)
+    su["aq_ref"] = startup_aq_ref(cp, pars, int(su["n_on"][0])) if lq_on else 0
     e = c["emf"]
     e["k_ts"] = _q(T_s * 2.0**36, "emf k_ts")
     e["k_r"] = _q(m.R_s * 2.0**16, "emf k_r")

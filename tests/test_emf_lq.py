@@ -40,7 +40,7 @@ def _closed_emf_error_deg(model_factor: float, l_err: float) -> float:
         return (m.psi_f + m.L_d * r.real + 1j * m.L_q * r.imag) * np.exp(1j * th)
 
     th, cur = 0.0, 1j * i_q
-    emf.pin(s, c, round(cur.real * 1024), round(cur.imag * 1024), 0,
+    emf.pin(s, round(cur.real * 1024), round(cur.imag * 1024), 0,
             round(w_e * T_s * 2**32 / (2 * math.pi)))  # fmt: skip
     psi = flux(th, cur)
     n = round(SECONDS / T_s)

@@ -6,7 +6,7 @@ holds. In closed loop, on the fault campaign's first 128 cases of table1, lowR a
 error sources, seed 0, the same cases both ways), the adaptation cuts the cases with a true lock
 loss by at least a tenth (measured 39 -> 26), the undetected lock losses do not rise (4 -> 3), at
 most 5 % more runaways (110 -> 112); lowR:270, which slips a whole turn every 0.21 s without it,
-unseen, holds with it."""
+unseen, holds with it. (Those numbers predate the start-up's L_q measurement, CtrlPars.su_lq.)"""
 
 from __future__ import annotations
 
@@ -45,7 +45,7 @@ def _open_loop(psi_model: float, i_share: float, free: int, err: float = 0.2, ad
     i_q = i_share * m.i_n
     th = 0.0
     cur = 1j * i_q
-    emf.pin(s, c, 0, round(i_q * 1024), 0, round(w_e * T_s * 2**32 / (2 * math.pi)))
+    emf.pin(s, 0, round(i_q * 1024), 0, round(w_e * T_s * 2**32 / (2 * math.pi)))
     psi = (m.psi_f + 1j * m.L_q * i_q) * np.exp(1j * th)
     n = round(SECONDS / T_s)
     worst = 0.0
@@ -98,7 +98,9 @@ def test_adapting_psi_cuts_lock_losses_on_the_campaign():
 
 
 def test_lowR_270_holds_with_the_adaptation():
-    """The case of the module docstring (chunk 4 of lowR): undetected slips without, none with."""
+    """The case of the module docstring (chunk 4 of lowR): lock losses without the adaptation
+    (measured: 3, detected, then a fault stop; before the start-up's L_q measurement 6, 5 of
+    them undetected), none with it."""
     pars, cp = campaign_cmd.drives(["lowR"], True, "0.75")["lowR"]
     k, j = divmod(270, campaign.CHUNK)
     rows = []
@@ -107,4 +109,4 @@ def test_lowR_270_holds_with_the_adaptation():
         cases = campaign.chunk_cases(pars, cpa, "lowR", 500, k)
         tr = campaign.run_chunk(pars, cpa, cases, 0, motor=j)
         rows.append(campaign.case_row(tr, cases[j], pars.timing.T_s))
-    assert rows[0]["undetected"] >= 2 and rows[1]["true_lock_losses"] == 0, rows
+    assert rows[0]["true_lock_losses"] >= 2 and rows[1]["true_lock_losses"] == 0, rows

@@ -5,6 +5,7 @@ over-modulation, clamped integrators, V_h clipping)."""
 from __future__ import annotations
 
 import itertools
+import math
 
 import numpy as np
 import pytest
@@ -421,8 +422,8 @@ def test_cordic_startup_emf_lockloss(mod):
         free = int(rng.integers(0, 2))
         if k % 97 == 0:
             th, w = int(rng.integers(0, 1 << 32)), int(rng.integers(-(1 << 24), 1 << 24))
-            mod.lib.fw_emf_pin(ps, pec, i_al, i_be, th, w)
-            emf.pin(g[0], ecfg[0], i_al, i_be, th, w)
+            mod.lib.fw_emf_pin(ps, i_al, i_be, th, w)
+            emf.pin(g[0], i_al, i_be, th, w)
         v_dt = int(rng.integers(0, 2 * int(ecfg[0]["v_dt"]) + 1))  # a link of 0..2 x nominal
         mod.lib.fw_emf_step(ps, pec, i_al, i_be, v_dt, free)
         emf.step(g[0], ecfg[0], i_al, i_be, v_dt, free)
@@ -487,6 +488,43 @@ def test_sqdemod_and_injection_status(mod):
         assert st_c == ctrl.init(sg[0], cc[0], mlp.EMPTY) == want
 
 
+def _startup_b2_cases(mod, rng, field: str, hi: int):
+    """N cases (k, cfg, its C pointer, re2, im2) for a start-up gain: the start-up cfg with
+    field 0 every 50th case, else uniform in [1, hi); B_2's components (Q10 A) uniform in
+    ±2^30 shifted right by 0..30."""
+    scfg, _ = _cfg(mod, CFG[0]["su"], "fw_startup_cfg_t")
+    for k in range(N):
+        c = scfg.copy()
+        c[0][field] = 0 if k % 50 == 0 else int(rng.integers(1, hi))
+        pc = mod.ffi.from_buffer("fw_startup_cfg_t *", c)
+        re2, im2 = (
+            int(v) >> int(rng.integers(0, 31)) for v in rng.integers(-(1 << 30), 1 << 30, 2)
+        )
+        yield k, c, pc, re2, im2
+
+
+def test_startup_lq_gain(mod):
+    """fw_startup_lq_gain against its twin and against aq_ref 2^16 / (m0 - 2 floor(|B_2|))
+    truncated, clamped to [LQ_MIN, LQ_MAX], 1 when aq_ref is 0 or m0 - 2 |B_2| <= 0 (every
+    branch seen)."""
+    rng = np.random.default_rng(11)
+    seen = set()
+    for _, c, pc, re2, im2 in _startup_b2_cases(mod, rng, "aq_ref", 1 << 24):
+        mag = math.isqrt(re2 * re2 + im2 * im2)
+        m0 = 2 * mag + (int(rng.integers(-(1 << 10), 1 << 26)) >> int(rng.integers(0, 20)))
+        got = mod.lib.fw_startup_lq_gain(pc, m0, re2, im2)
+        assert got == startup.lq_gain(c[0], m0, re2, im2)
+        aq, ref = m0 - 2 * mag, int(c[0]["aq_ref"])
+        if ref == 0 or aq <= 0:
+            want = 1 << 16
+        else:
+            want = min(max((ref << 16) // aq, startup.LQ_MIN), startup.LQ_MAX)
+        assert got == want
+        seen.add("one" if got == 1 << 16 and (ref == 0 or aq <= 0) else
+                 "min" if got == startup.LQ_MIN else "max" if got == startup.LQ_MAX else "in")  # fmt: skip
+    assert seen == {"one", "min", "max", "in"}
+
+
 def test_startup_hfi_gain_and_the_scaled_demodulators(mod):
     """fw_startup_hfi_gain against its twin and against r = a2_ref 2^16 / floor(|B_2|) with
     the dead band (8 r / 9 above 9/8, 9 r / 8 below 8/9, else 1) and clamped (the 1, the band
@@ -494,15 +532,8 @@ def test_startup_hfi_gain_and_the_scaled_demodulators(mod):
     set_vh with a random scale in the clamp range: the same gain as the twin, and within one
     LSB of (k_norm / V_h) scale / 2^16 with the quotient truncated."""
     rng = np.random.default_rng(9)
-    scfg, _ = _cfg(mod, CFG[0]["su"], "fw_startup_cfg_t")
     seen = set()
-    for k in range(N):
-        c = scfg.copy()
-        c[0]["a2_ref"] = 0 if k % 50 == 0 else int(rng.integers(1, 1 << 20))
-        pc = mod.ffi.from_buffer("fw_startup_cfg_t *", c)
-        re2, im2 = (
-            int(v) >> int(rng.integers(0, 31)) for v in rng.integers(-(1 << 30), 1 << 30, 2)
-        )
+    for k, c, pc, re2, im2 in _startup_b2_cases(mod, rng, "a2_ref", 1 << 20):
         if k % 97 == 0:
             re2 = im2 = 0
         got = mod.lib.fw_startup_hfi_gain(pc, re2, im2)

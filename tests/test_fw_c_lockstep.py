@@ -97,6 +97,7 @@ BAD_CFG = {  # field path, bad value, the status both inits must return
     "k_w_db": (-1, 7),
     "k_vpred": (-1, 7),
     "ho.fade_hfi": (2, 17),
+    "su.aq_ref": (-1, 15),
     "emf.psi_shift": (16, 16),
     "emf.psi_lo": (0, 16),
     "emf.psi_hi": (1 << 27, 16),  # above 2 psi_f (Table 1: psi_f 2^30 0.03 Wb)

@@ -287,7 +287,7 @@ def _open_emf_error_deg(k_gw: int | None, rpm: float, i_q: float, seconds: float
     iq10 = np.round(cur * 1024)
     v10 = np.round(v * 1024)
     ang = lambda x: round(x / (2 * math.pi) * 2**32) % 2**32  # noqa: E731
-    emf.pin(s, c, int(iq10[0].real), int(iq10[0].imag), ang(math.radians(5.0)),
+    emf.pin(s, int(iq10[0].real), int(iq10[0].imag), ang(math.radians(5.0)),
             round(w_e * T_s * 2**32 / (2 * math.pi)))  # fmt: skip
     emf.command(s, int(v10[1].real), int(v10[1].imag))
     emf.command(s, int(v10[2].real), int(v10[2].imag))

@@ -51,6 +51,8 @@ typedef struct {
     uint32_t pll_theta; /* PLL angle, binary angle */
     int32_t w;          /* PLL speed, BAPT */
     int32_t psi;        /* the psi_f of lambda, Q30 Wb: c->psi_f, adapted (fw_emf_adapt_psi) */
+    int32_t k_lq;       /* the L_q used, c->k_lq's format: c->k_lq, or scaled by the start-up's
+                           measurement (fw_ctrl.c; startup.py, L_q) */
 } fw_emf_state_t;
 
 /** Zero the state; FW_ERR_EMF if a gain or limit is out of range, else FW_OK. */
@@ -80,9 +82,8 @@ int64_t fw_emf_gain(const fw_emf_cfg_t *c, int64_t w, int64_t p);
 void fw_emf_command(fw_emf_state_t *s, int64_t v_al, int64_t v_be);
 
 /** Flux = L_q i + psi e^{i theta} for the currents measured now (Q10 A) and the angle
- * theta, PLL at (theta, w (BAPT)); psi the adapted psi_f (c->psi_f if off). */
-void fw_emf_pin(fw_emf_state_t *s, const fw_emf_cfg_t *c, int64_t i_al, int64_t i_be,
-                uint32_t theta, int64_t w);
+ * theta, PLL at (theta, w (BAPT)); L_q and psi the state's (s->k_lq, the adapted psi_f). */
+void fw_emf_pin(fw_emf_state_t *s, int64_t i_al, int64_t i_be, uint32_t theta, int64_t w);
 /* cffi-end */
 
 #endif /* FW_EMF_H */

@@ -24,6 +24,8 @@
 #define FW_STARTUP_GAIN_MIN        1024   /* hfi_gain clamp: 1/64 ... */
 #define FW_STARTUP_GAIN_MAX        262144 /* ... 4.0 */
 #define FW_STARTUP_GAIN_TOL_SHIFT  3      /* dead band: ratios within [8/9, 9/8] of 1 are 1 */
+#define FW_STARTUP_LQ_MIN          32768  /* lq_gain clamp: 1/2 ... */
+#define FW_STARTUP_LQ_MAX          131072 /* ... 2.0 */
 
 typedef struct {
     int32_t v_pulse;   /* pulse voltage, Q10 V (> 0) */
@@ -35,6 +37,7 @@ typedef struct {
     int32_t thr;       /* polarity threshold |p| / sum a_j, Q15 */
     uint32_t axis_off; /* added to arg B_2: 0 (L_d < L_q) or 2^31 (L_d > L_q) */
     int32_t a2_ref;    /* |B_2| the model predicts, Q10 A (>= 0; 0: hfi_gain stays 1) */
+    int32_t aq_ref;    /* sum a_j - 2 |B_2| the model predicts, Q10 A (>= 0; 0: lq_gain 1) */
 } fw_startup_cfg_t;
 
 typedef struct {
@@ -52,6 +55,7 @@ typedef struct {
     uint32_t prior;              /* estimate before the sequence (breaks a tie) */
     uint32_t theta;              /* the estimated electrical angle, binary angle */
     int32_t hfi_gain;            /* a2_ref / |B_2|: the demodulator's normalization factor, Q16 */
+    int32_t lq_gain;             /* the motor's L_q over the model's, Q16 */
 } fw_startup_state_t;
 
 /** fw_startup_start(s, 0); FW_ERR_STARTUP if a cfg field is out of range, else FW_OK. */
@@ -68,13 +72,18 @@ int64_t fw_startup_length(const fw_startup_cfg_t *c);
 int32_t fw_startup_step(fw_startup_state_t *s, const fw_startup_cfg_t *c, int64_t i_al,
                         int64_t i_be);
 
-/** theta, result and hfi_gain from the summed responses a[]. */
+/** theta, result, hfi_gain and lq_gain from the summed responses a[]. */
 void fw_startup_estimate(fw_startup_state_t *s, const fw_startup_cfg_t *c);
 
 /** a2_ref / |B_2| in Q16 (B_2 in Q10 A, |re2|, |im2| < 2^30) outside the dead band
  * 2^-FW_STARTUP_GAIN_TOL_SHIFT, moved towards 1 by it, clamped to [FW_STARTUP_GAIN_MIN,
  * FW_STARTUP_GAIN_MAX]; FW_STARTUP_GAIN_ONE when a2_ref or |B_2| is 0 (startup.py hfi_gain). */
 int32_t fw_startup_hfi_gain(const fw_startup_cfg_t *c, int64_t re2, int64_t im2);
+
+/** aq_ref / (m0 - 2 |B_2|) in Q16 (m0 = sum a_j, B_2 in Q10 A, |re2|, |im2| < 2^30), clamped to
+ * [FW_STARTUP_LQ_MIN, FW_STARTUP_LQ_MAX]; FW_STARTUP_GAIN_ONE when aq_ref is 0 or
+ * m0 - 2 |B_2| <= 0 (startup.py lq_gain: the motor's L_q over the model's). */
+int32_t fw_startup_lq_gain(const fw_startup_cfg_t *c, int64_t m0, int64_t re2, int64_t im2);
 /* cffi-end */
 
 #endif /* FW_STARTUP_H */

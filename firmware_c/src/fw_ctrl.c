@@ -249,7 +249,7 @@ static void fw_ctrl_rollback(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t *r
     iq = fw_sat32(integ >> c->w_pi.ki_shift);
     s->iq_ref = iq;
     s->iq_cmd = iq;
-    fw_emf_pin(&s->emf, &c->emf, s->i_alpha, s->i_beta, s->obs.theta, s->obs.w);
+    fw_emf_pin(&s->emf, s->i_alpha, s->i_beta, s->obs.theta, s->obs.w);
 }
 
 /** One slow task of the start-up load hold (ctrl._load_hold): T_L_hat / K_t added to i_q*
@@ -368,7 +368,7 @@ static void fw_ctrl_supervise(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t *
     } else if (act == FW_LOCK_RESEED) {
         fw_ctrl_realign(s, c, s->emf.theta, s->emf.w);
     } else if (act == FW_LOCK_PIN) {
-        fw_emf_pin(&s->emf, &c->emf, s->i_alpha, s->i_beta, s->obs.theta, s->obs.w);
+        fw_emf_pin(&s->emf, s->i_alpha, s->i_beta, s->obs.theta, s->obs.w);
     } else if (act == FW_LOCK_REACQUIRE) {
         s->mode = FW_CTRL_DETECT;
         fw_startup_start(&s->su, s->obs.theta);
@@ -496,9 +496,17 @@ static void fw_ctrl_modulate(const fw_ctrl_state_t *restrict s, const fw_ctrl_cf
     fw_svpwm_step(&c->svpwm, a, b, out->duty);
 }
 
+/** After the start-up pulses (ctrl._take_lq): the back-EMF observer's L_q is the cfg's times
+ * the measured su.lq_gain (Q16). */
+static void fw_ctrl_take_lq(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t *restrict c)
+{
+    s->emf.k_lq = fw_sat32(fw_rshift_round((int64_t)c->emf.k_lq * s->su.lq_gain, 16));
+}
+
 /** A DETECT tick (ctrl._detect_tick): the start-up pulse straight to the modulator, the
  * observer held; when the sequence completes, the estimate takes its angle, the demodulators'
- * normalization the measured HF loop gain (hfi_gain), mode HFI. */
+ * normalization the measured HF loop gain (hfi_gain), the back-EMF observer the measured L_q
+ * (fw_ctrl_take_lq), mode HFI. */
 static void fw_ctrl_detect_tick(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t *restrict c,
                                 int32_t al, int32_t be, uint32_t theta, fw_ctrl_out_t *restrict out)
 {
@@ -517,8 +525,9 @@ static void fw_ctrl_detect_tick(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t
     }
     if (done == 1) {
         fw_ctrl_realign(s, c, s->su.theta, 0);
+        fw_ctrl_take_lq(s, c);
         if (use_emf != 0) {
-            fw_emf_pin(&s->emf, &c->emf, al, be, s->obs.theta, 0);
+            fw_emf_pin(&s->emf, al, be, s->obs.theta, 0);
         }
         s->demod.scale = s->su.hfi_gain; /* the carrier signal the pulses measured */
         s->sq.scale = s->su.hfi_gain;
@@ -703,7 +712,7 @@ void fw_ctrl_step(fw_ctrl_state_t *restrict s, const fw_ctrl_cfg_t *restrict c,
     if (use_emf != 0) {
         fw_emf_command(&s->emf, v_al, v_be);
         if (s->blend == 0) {
-            fw_emf_pin(&s->emf, &c->emf, al, be, theta, w);
+            fw_emf_pin(&s->emf, al, be, theta, w);
         }
     }
 

@@ -23,6 +23,7 @@ fw_status_t fw_emf_init(fw_emf_state_t *s, const fw_emf_cfg_t *c)
     s->pll_theta = 0;
     s->w = 0;
     s->psi = c->psi_f;
+    s->k_lq = c->k_lq;
     if (c->k_ts <= 0 || c->k_r < 0 || c->k_lq < 0 || c->k_g < 0 || c->k_g > (INT32_C(1) << 24)) {
         return FW_ERR_EMF;
     }
@@ -43,10 +44,10 @@ fw_status_t fw_emf_init(fw_emf_state_t *s, const fw_emf_cfg_t *c)
 }
 
 /** eta from the flux and the currents, and its angle. */
-static void fw_emf_angle(fw_emf_state_t *s, const fw_emf_cfg_t *c, int64_t i_al, int64_t i_be)
+static void fw_emf_angle(fw_emf_state_t *s, int64_t i_al, int64_t i_be)
 {
-    s->eta_al = fw_sat32(fw_rshift_round(s->x_al - fw_rshift_round(i_al * c->k_lq, 8), 10));
-    s->eta_be = fw_sat32(fw_rshift_round(s->x_be - fw_rshift_round(i_be * c->k_lq, 8), 10));
+    s->eta_al = fw_sat32(fw_rshift_round(s->x_al - fw_rshift_round(i_al * s->k_lq, 8), 10));
+    s->eta_be = fw_sat32(fw_rshift_round(s->x_be - fw_rshift_round(i_be * s->k_lq, 8), 10));
     s->theta = fw_cordic_atan2(s->eta_be, s->eta_al);
 }
 
@@ -118,8 +119,8 @@ void fw_emf_step(fw_emf_state_t *s, const fw_emf_cfg_t *c, int64_t i_al, int64_t
     x_al = s->x_al + fw_rshift_round((v_al - r_al) * c->k_ts, 16);
     x_be = s->x_be + fw_rshift_round((v_be - r_be) * c->k_ts, 16);
     /* correction with the active flux of the new flux: (gamma/2) T_s eta (lambda^2 - |eta|^2) */
-    e_al = fw_rshift_round(x_al - fw_rshift_round(i_al * c->k_lq, 8), 10); /* Q20 Wb */
-    e_be = fw_rshift_round(x_be - fw_rshift_round(i_be * c->k_lq, 8), 10);
+    e_al = fw_rshift_round(x_al - fw_rshift_round(i_al * s->k_lq, 8), 10); /* Q20 Wb */
+    e_be = fw_rshift_round(x_be - fw_rshift_round(i_be * s->k_lq, 8), 10);
     e_al = fw_clamp(e_al, (int64_t)1 << 22);
     e_be = fw_clamp(e_be, (int64_t)1 << 22);
     /* lambda = psi_f + (L_d - L_q) i.eta / psi_f in Q20 Wb (i Q10 A, eta Q20 Wb) */
@@ -136,7 +137,7 @@ void fw_emf_step(fw_emf_state_t *s, const fw_emf_cfg_t *c, int64_t i_al, int64_t
     s->x_be = fw_clamp(x_be, lim);
     s->i_al = (int32_t)i_al;
     s->i_be = (int32_t)i_be;
-    fw_emf_angle(s, c, i_al, i_be);
+    fw_emf_angle(s, i_al, i_be);
     e = fw_angle_diff(s->theta, s->pll_theta);
     s->pll_theta = s->pll_theta + (uint32_t)((int64_t)s->w + fw_rshift_round(c->pll_kp * e, 16));
     s->w_acc = fw_clamp(s->w_acc + c->pll_ki * e, (int64_t)c->w_max * 65536);
@@ -151,14 +152,13 @@ void fw_emf_command(fw_emf_state_t *s, int64_t v_al, int64_t v_be)
     s->v_be[0] = (int32_t)v_be;
 }
 
-void fw_emf_pin(fw_emf_state_t *s, const fw_emf_cfg_t *c, int64_t i_al, int64_t i_be,
-                uint32_t theta, int64_t w)
+void fw_emf_pin(fw_emf_state_t *s, int64_t i_al, int64_t i_be, uint32_t theta, int64_t w)
 {
-    s->x_al = fw_rshift_round(i_al * c->k_lq, 8) +
+    s->x_al = fw_rshift_round(i_al * s->k_lq, 8) +
               fw_rshift_round((int64_t)s->psi * fw_cos_q15(theta), 15);
-    s->x_be = fw_rshift_round(i_be * c->k_lq, 8) +
+    s->x_be = fw_rshift_round(i_be * s->k_lq, 8) +
               fw_rshift_round((int64_t)s->psi * fw_sin_q15(theta), 15);
-    fw_emf_angle(s, c, i_al, i_be);
+    fw_emf_angle(s, i_al, i_be);
     s->pll_theta = theta;
     s->w_acc = w * 65536;
     s->w = fw_sat32(w);

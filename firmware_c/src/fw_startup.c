@@ -19,7 +19,8 @@ fw_status_t fw_startup_init(fw_startup_state_t *s, const fw_startup_cfg_t *c)
     if (c->v_pulse <= 0 || c->n_on < 1 || c->n_gap < 1 || c->n_sweeps < 1) {
         return FW_ERR_STARTUP;
     }
-    if (c->delay < 0 || c->delay > 1 || c->thr < 0 || c->k_gap < 0 || c->a2_ref < 0) {
+    if (c->delay < 0 || c->delay > 1 || c->thr < 0 || c->k_gap < 0 || c->a2_ref < 0 ||
+        c->aq_ref < 0) {
         return FW_ERR_STARTUP;
     }
     return FW_OK;
@@ -45,6 +46,7 @@ void fw_startup_start(fw_startup_state_t *s, uint32_t prior)
     s->prior = prior;
     s->theta = prior;
     s->hfi_gain = FW_STARTUP_GAIN_ONE;
+    s->lq_gain = FW_STARTUP_GAIN_ONE;
 }
 
 int64_t fw_startup_length(const fw_startup_cfg_t *c)
@@ -134,6 +136,7 @@ void fw_startup_estimate(fw_startup_state_t *s, const fw_startup_cfg_t *c)
         return;
     }
     s->hfi_gain = fw_startup_hfi_gain(c, fw_rshift_round(re2, 15), fw_rshift_round(im2, 15));
+    s->lq_gain = fw_startup_lq_gain(c, m0, fw_rshift_round(re2, 15), fw_rshift_round(im2, 15));
     th2 = fw_cordic_atan2(fw_rshift_round(im2, 15), fw_rshift_round(re2, 15));
     th_a = (th2 + c->axis_off) >> 1;
     p = fw_rshift_round(re1 * fw_cos_q15(th_a) + im1 * fw_sin_q15(th_a), 15);
@@ -171,4 +174,18 @@ int32_t fw_startup_hfi_gain(const fw_startup_cfg_t *c, int64_t re2, int64_t im2)
         return FW_STARTUP_GAIN_MIN;
     }
     return g > FW_STARTUP_GAIN_MAX ? FW_STARTUP_GAIN_MAX : (int32_t)g;
+}
+
+int32_t fw_startup_lq_gain(const fw_startup_cfg_t *c, int64_t m0, int64_t re2, int64_t im2)
+{
+    int64_t aq = m0 - 2 * fw_isqrt(re2 * re2 + im2 * im2);
+    int64_t g;
+    if (c->aq_ref == 0 || aq <= 0) {
+        return FW_STARTUP_GAIN_ONE;
+    }
+    g = fw_div_trunc((int64_t)c->aq_ref * 65536, aq);
+    if (g < FW_STARTUP_LQ_MIN) {
+        return FW_STARTUP_LQ_MIN;
+    }
+    return g > FW_STARTUP_LQ_MAX ? FW_STARTUP_LQ_MAX : (int32_t)g;
 }

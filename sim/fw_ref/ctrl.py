@@ -676,7 +676,7 @@ def _supervise(s, c, acc_e, acc_vq, w_avg, iq_avg) -> None:
     elif act == lockloss.RESEED:
         _realign(s, c, np.int64(s.emf.theta), np.int64(s.emf.w))
     elif act == lockloss.PIN:
-        emf.pin(s.emf, c.emf, s.i_alpha, s.i_beta, s.obs.theta, s.obs.w)
+        emf.pin(s.emf, s.i_alpha, s.i_beta, s.obs.theta, s.obs.w)
     elif act == lockloss.REACQUIRE:
         s.mode = DETECT
         startup.start(s.su, s.obs.theta)
@@ -724,7 +724,7 @@ def _rollback(s, c) -> None:
     iq = integ >> np.int64(c.w_pi.ki_shift)
     s.iq_ref = sat32(iq)
     s.iq_cmd = sat32(iq)
-    emf.pin(s.emf, c.emf, s.i_alpha, s.i_beta, s.obs.theta, s.obs.w)
+    emf.pin(s.emf, s.i_alpha, s.i_beta, s.obs.theta, s.obs.w)
 
 
 @_jit
@@ -883,7 +883,7 @@ def step(s, c, actor, inp, out) -> None:
     if use_emf:
         emf.command(s.emf, v_al, v_be)
         if s.blend == 0:
-            emf.pin(s.emf, c.emf, al, be, theta, w)
+            emf.pin(s.emf, al, be, theta, w)
 
     observer.step(s.obs, c.obs, e, te)
 
@@ -925,7 +925,8 @@ def _detect_tick(s, c, al, be, theta, out) -> None:
     """A DETECT tick: the start-up pulse of this tick (alpha, beta voltage straight to the
     modulator, the observer held); when the sequence completes, the estimate is set to its
     angle at standstill, both demodulators' normalization takes the measured HF loop gain
-    (startup.py hfi_gain) and the mode becomes HFI."""
+    (startup.py hfi_gain), the back-EMF observer the L_q the pulses measured (_take_lq), and
+    the mode becomes HFI."""
     done = startup.step(s.su, c.su, al, be)
     v_al = np.int64(s.su.v[0])
     v_be = np.int64(s.su.v[1])
@@ -940,8 +941,9 @@ def _detect_tick(s, c, al, be, theta, out) -> None:
         emf.command(s.emf, v_al, v_be)
     if done == 1:
         _realign(s, c, np.int64(s.su.theta), np.int64(0))
+        _take_lq(s, c)
         if use_emf:
-            emf.pin(s.emf, c.emf, al, be, s.obs.theta, 0)
+            emf.pin(s.emf, al, be, s.obs.theta, 0)
         s.demod.scale = s.su.hfi_gain  # the carrier signal the pulses measured (startup.py)
         s.sq.scale = s.su.hfi_gain
         if c.injection == SQUARE:
@@ -953,6 +955,17 @@ def _detect_tick(s, c, al, be, theta, out) -> None:
         s.mode = HFI
         s.lock.holdoff = c.lock.n_holdoff  # the filters and the observer settle first
         s.hold = c.n_hold
+
+
+@_jit
+def _take_lq(s, c) -> None:
+    """After the start-up pulses: the back-EMF observer's L_q (emf.k_lq) is the cfg's times the
+    motor's L_q over the model's the pulses measured (su.lq_gain, Q16; startup.py, L_q), from
+    the cfg's, so a repeated start-up does not compound it. (The q step prediction keeps the
+    model's L_q: with the measured one, Table 1 with d-axis saturation and a model L_q 20 % low
+    at noise x 2 had the lock-loss detector flip a good estimate at standstill from one of
+    eight start angles, tests/test_hfi_gain.py; with the model's none.)"""
+    s.emf.k_lq = sat32(rshift_round(np.int64(c.emf.k_lq) * np.int64(s.su.lq_gain), 16))
 
 
 @_jit

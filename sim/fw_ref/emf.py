@@ -54,6 +54,10 @@ hub48 5 -> 0 -> 4. emf_l_err 0.2 costs the range set with an exact model (pirlhf
 its lock on hub48's loaded ramp to 2,000 rpm (6 true lock losses, RMS 14.6° e, against 0 and
 0.57° e) and 5.4-5.9° e on ipm48 above 400 rpm; with 0.1 they are 0 and 2.44° e, at most
 2.9° e. So 0.1 is the default: the campaign's ±20 % L_q error is only half covered.
+After the start-up pulses the controller scales that L_q by the motor's L_q over the model's as
+the pulses measure it (s.k_lq = c.k_lq lq_gain: startup.py, L_q; CtrlPars.su_lq), so the
+model's error is left only to the margin (fault campaign, 500 cases per preset: cases with a
+true lock loss on ipm48 30 -> 3, hub48 49 -> 26; docs/results/campaign/README.md).
 
 The ψ_f it uses. A model ψ_f off by a few % leaves the correction pulling |η| to a magnitude
 the motor's flux does not have; at the low back-EMF of the handover band its push turns the
@@ -140,6 +144,8 @@ emf_state_t = np.dtype(
         ("pll_theta", np.uint32),  # PLL angle, binary angle
         ("w", np.int32),  # PLL speed, BAPT
         ("psi", np.int32),  # the ψ_f of λ, Q30 Wb: c.psi_f, adapted (module docstring)
+        ("k_lq", np.int32),  # the L_q used, c.k_lq's format: c.k_lq, or scaled by the start-up
+        # pulses' measurement (ctrl.py; startup.py, L_q)
     ],
     align=True,
 )
@@ -164,6 +170,7 @@ def init(s, c) -> np.int64:
     s.pll_theta = 0
     s.w = 0
     s.psi = c.psi_f
+    s.k_lq = c.k_lq
     if c.k_ts <= 0 or c.k_r < 0 or c.k_lq < 0 or not 0 <= c.k_g <= 1 << 24:
         return np.int64(ERR_EMF)
     if c.psi_f <= 0 or c.x_max <= c.psi_f or c.pll_kp < 0 or c.pll_ki < 0 or c.w_max <= 0:
@@ -178,10 +185,10 @@ def init(s, c) -> np.int64:
 
 
 @_jit
-def _angle(s, c, i_al, i_be) -> None:
+def _angle(s, i_al, i_be) -> None:
     """η from the flux and the currents, its angle, and the PLL update."""
-    s.eta_al = sat32(rshift_round(s.x_al - rshift_round(np.int64(i_al) * c.k_lq, 8), 10))
-    s.eta_be = sat32(rshift_round(s.x_be - rshift_round(np.int64(i_be) * c.k_lq, 8), 10))
+    s.eta_al = sat32(rshift_round(s.x_al - rshift_round(np.int64(i_al) * s.k_lq, 8), 10))
+    s.eta_be = sat32(rshift_round(s.x_be - rshift_round(np.int64(i_be) * s.k_lq, 8), 10))
     s.theta = cordic.atan2(s.eta_be, s.eta_al)
 
 
@@ -235,8 +242,8 @@ def step(s, c, i_al, i_be, v_dt, free) -> None:
     x_al = s.x_al + rshift_round((v_al - r_al) * np.int64(c.k_ts), 16)
     x_be = s.x_be + rshift_round((v_be - r_be) * np.int64(c.k_ts), 16)
     # correction with the active flux of the new flux: (γ/2) T_s η (λ² − |η|²)
-    e_al = rshift_round(x_al - rshift_round(np.int64(i_al) * c.k_lq, 8), 10)  # Q20 Wb
-    e_be = rshift_round(x_be - rshift_round(np.int64(i_be) * c.k_lq, 8), 10)
+    e_al = rshift_round(x_al - rshift_round(np.int64(i_al) * s.k_lq, 8), 10)  # Q20 Wb
+    e_be = rshift_round(x_be - rshift_round(np.int64(i_be) * s.k_lq, 8), 10)
     e_al = clamp(e_al, np.int64(1) << np.int64(22))  # (|x| <= x_max < 2^31 keeps it below)
     e_be = clamp(e_be, np.int64(1) << np.int64(22))
     # λ = ψ_f + (L_d − L_q) i·η / ψ_f in Q20 Wb (i Q10 A, η Q20 Wb)
@@ -253,7 +260,7 @@ def step(s, c, i_al, i_be, v_dt, free) -> None:
     s.x_be = clamp(x_be, lim)
     s.i_al = i_al
     s.i_be = i_be
-    _angle(s, c, i_al, i_be)
+    _angle(s, i_al, i_be)
     e = angle_diff(s.theta, s.pll_theta)
     s.pll_theta = wrap_u32(
         np.int64(s.pll_theta) + np.int64(s.w) + rshift_round(np.int64(c.pll_kp) * e, 16)
@@ -272,16 +279,17 @@ def command(s, v_al, v_be) -> None:
 
 
 @_jit
-def pin(s, c, i_al, i_be, theta, w) -> None:
+def pin(s, i_al, i_be, theta, w) -> None:
     """Flux = L_q i + psi e^{i theta} for the currents i (Q10 A, measured now) and the angle
-    theta (binary angle), PLL at (theta, w (BAPT)); psi the adapted ψ_f (c.psi_f if off)."""
-    s.x_al = rshift_round(np.int64(i_al) * c.k_lq, 8) + rshift_round(
+    theta (binary angle), PLL at (theta, w (BAPT)); L_q and psi the state's (s.k_lq, the
+    adapted ψ_f)."""
+    s.x_al = rshift_round(np.int64(i_al) * s.k_lq, 8) + rshift_round(
         np.int64(s.psi) * cos_q15(theta), 15
     )
-    s.x_be = rshift_round(np.int64(i_be) * c.k_lq, 8) + rshift_round(
+    s.x_be = rshift_round(np.int64(i_be) * s.k_lq, 8) + rshift_round(
         np.int64(s.psi) * sin_q15(theta), 15
     )
-    _angle(s, c, i_al, i_be)
+    _angle(s, i_al, i_be)
     s.pll_theta = wrap_u32(theta)
     s.w_acc = np.int64(w) << np.int64(16)
     s.w = sat32(w)

@@ -50,6 +50,23 @@ demodulator's normalization by it after the pulses (demod.py, sqdemod.py ``scale
 HF loop gain is the model's error of 1/L_d − 1/L_q: on Table 1 (L_q / L_d = 1.5) L_d 20 % high and
 L_q exact halve the signal the model expects and double the observer's loop gain (the campaign's
 standstill oscillations). a2_ref 0, no response, or |B_2| 0: hfi_gain 1 (Q16 2^16).
+
+L_q (``lq_gain``, Q16): the same pulses measure the motor's q inductance. Their responses are
+a_j = n_sweeps (g_d cos²(γ_j − θ) + g_q sin²(γ_j − θ)) (plus the saturation's first
+harmonic), so Σ_j a_j = 3 n_sweeps (g_d + g_q) and |B_2| = 1.5 n_sweeps |g_d − g_q|: for
+L_d < L_q, Σ_j a_j − 2 |B_2| = 6 n_sweeps g_q, whatever the rotor's angle. ``aq_ref`` (cfg,
+Q10 A) is what the model's L_q predicts for it, the current rise as the controller measures
+it (ctrl_pars.startup_aq_ref: the RL response to the pulse voltage less the dead time's,
+through the sensors' first-order IIR); lq_gain = aq_ref / (Σ_j a_j − 2 |B_2|) is the motor's
+L_q over the model's to first order (g ≈ V t / L), clamped to [LQ_MIN, LQ_MAX]. ctrl.py scales
+the back-EMF observer's L_q by it after the pulses. Measured (scratch) on the fault campaign's
+first 64 cases per preset (the model's L_q ±20 %, median error 8-12 %): lq_gain within
+0.4-1.6 % (median) and 4.8 % (largest) of the motor's ratio; with the model exact, from 12
+start angles per preset, within 2.3 % at rest and 7.4 % with a half load hanging on the shaft
+(tests/test_startup_lq.py bounds them at 3 % and 8 %). Without the IIR and the dead time in
+aq_ref the ratio came out 3-6 % high (a one-tick pulse on hub48 loses 4.3 % of its rise to the
+IIR alone). aq_ref 0 (L_d >= L_q, or CtrlPars.su_lq off), no response, or no q
+response left: lq_gain 1.
 """
 
 from __future__ import annotations
@@ -93,6 +110,8 @@ GAIN_ONE = 1 << 16  # hfi_gain 1.0 (Q16)
 GAIN_MIN = 1 << 10  # hfi_gain clamp: 1/64 (a model of almost no saliency) ...
 GAIN_MAX = 1 << 18  # ... 4.0
 GAIN_TOL_SHIFT = 3  # hfi_gain dead band: ratios within [8/9, 9/8] (2^-3) of 1 are 1
+LQ_MIN = 1 << 15  # lq_gain clamp: 1/2 ...
+LQ_MAX = 1 << 17  # ... 2.0
 
 startup_cfg_t = np.dtype(
     [
@@ -105,6 +124,7 @@ startup_cfg_t = np.dtype(
         ("thr", np.int32),  # polarity threshold |p| / Σ a_j, Q15
         ("axis_off", np.uint32),  # added to arg B_2: 0 (L_d < L_q) or 2^31 (L_d > L_q)
         ("a2_ref", np.int32),  # |B_2| the model predicts, Q10 A (>= 0; 0: hfi_gain stays 1)
+        ("aq_ref", np.int32),  # Σ a_j − 2 |B_2| the model predicts, Q10 A (>= 0; 0: lq_gain 1)
     ],
     align=True,
 )
@@ -125,6 +145,7 @@ startup_state_t = np.dtype(
         ("prior", np.uint32),  # estimate before the sequence (breaks an inconclusive tie)
         ("theta", np.uint32),  # the estimated electrical angle, binary angle
         ("hfi_gain", np.int32),  # a2_ref / |B_2|: the demodulator's normalization factor, Q16
+        ("lq_gain", np.int32),  # the motor's L_q over the model's, Q16
     ],
     align=True,
 )
@@ -138,7 +159,7 @@ def init(s, c) -> np.int64:
     start(s, 0)
     if c.v_pulse <= 0 or c.n_on < 1 or c.n_gap < 1 or c.n_sweeps < 1:
         return np.int64(ERR_STARTUP)
-    if c.delay < 0 or c.delay > 1 or c.thr < 0 or c.k_gap < 0 or c.a2_ref < 0:
+    if c.delay < 0 or c.delay > 1 or c.thr < 0 or c.k_gap < 0 or c.a2_ref < 0 or c.aq_ref < 0:
         return np.int64(ERR_STARTUP)
     return np.int64(OK)
 
@@ -163,6 +184,7 @@ def start(s, prior) -> None:
     s.prior = wrap_u32(prior)
     s.theta = wrap_u32(prior)
     s.hfi_gain = GAIN_ONE
+    s.lq_gain = GAIN_ONE
 
 
 @_jit
@@ -228,6 +250,7 @@ def estimate(s, c) -> None:
         s.result = NO_RESPONSE
         return
     s.hfi_gain = hfi_gain(c, rshift_round(re2, 15), rshift_round(im2, 15))
+    s.lq_gain = lq_gain(c, m0, rshift_round(re2, 15), rshift_round(im2, 15))
     th2 = cordic.atan2(rshift_round(im2, 15), rshift_round(re2, 15))
     th_a = wrap_u32(th2 + np.int64(c.axis_off)) >> np.int64(1)
     p = rshift_round(re1 * cos_q15(th_a) + im1 * sin_q15(th_a), 15)
@@ -259,3 +282,15 @@ def hfi_gain(c, re2, im2) -> np.int64:
     else:
         g = np.int64(GAIN_ONE)
     return min(max(g, np.int64(GAIN_MIN)), np.int64(GAIN_MAX))
+
+
+@_jit
+def lq_gain(c, m0, re2, im2) -> np.int64:
+    """aq_ref / (m0 − 2 |B_2|) in Q16 from m0 = Σ_j a_j and B_2 in Q10 A (|re2|, |im2| <
+    2^30), clamped to [LQ_MIN, LQ_MAX]; GAIN_ONE when aq_ref is 0 or m0 − 2 |B_2| <= 0
+    (module docstring, L_q)."""
+    aq = np.int64(m0) - 2 * isqrt(np.int64(re2) * np.int64(re2) + np.int64(im2) * np.int64(im2))
+    if c.aq_ref == 0 or aq <= 0:
+        return np.int64(GAIN_ONE)
+    g = div_trunc(np.int64(c.aq_ref) << np.int64(16), aq)
+    return min(max(g, np.int64(LQ_MIN)), np.int64(LQ_MAX))
