@@ -504,25 +504,37 @@ def _startup_b2_cases(mod, rng, field: str, hi: int):
 
 
 def test_startup_lq_gain(mod):
-    """fw_startup_lq_gain against its twin and against aq_ref 2^16 / (m0 - 2 floor(|B_2|))
-    truncated, clamped to [LQ_MIN, LQ_MAX], 1 when aq_ref is 0 or m0 - 2 |B_2| <= 0 (every
-    branch seen)."""
+    """fw_startup_lq_gain against its twin and against r = aq_ref 2^16 / (m0 - 2 floor(|B_2|))
+    truncated, with the dead band (32 r / 33 above 33/32, 33 r / 32 below 32/33, else 1),
+    clamped to [LQ_MIN, LQ_MAX], 1 when aq_ref is 0 or m0 - 2 |B_2| <= 0 (every branch seen)."""
     rng = np.random.default_rng(11)
     seen = set()
-    for _, c, pc, re2, im2 in _startup_b2_cases(mod, rng, "aq_ref", 1 << 24):
+    for k, c, pc, re2, im2 in _startup_b2_cases(mod, rng, "aq_ref", 1 << 24):
         mag = math.isqrt(re2 * re2 + im2 * im2)
         m0 = 2 * mag + (int(rng.integers(-(1 << 10), 1 << 26)) >> int(rng.integers(0, 20)))
+        ref = int(c[0]["aq_ref"])
+        if k % 7 == 0 and ref > 0:  # a ratio near 1: the band and its edges
+            m0 = 2 * mag + ref + int(rng.integers(-(ref // 20), ref // 20 + 1))
         got = mod.lib.fw_startup_lq_gain(pc, m0, re2, im2)
         assert got == startup.lq_gain(c[0], m0, re2, im2)
-        aq, ref = m0 - 2 * mag, int(c[0]["aq_ref"])
+        aq = m0 - 2 * mag
         if ref == 0 or aq <= 0:
             want = 1 << 16
         else:
-            want = min(max((ref << 16) // aq, startup.LQ_MIN), startup.LQ_MAX)
+            r = (ref << 16) // aq  # the dead band [32/33, 33/32], moved towards 1 outside
+            want = (
+                r * 32 // 33
+                if 32 * r > 33 << 16
+                else r * 33 // 32
+                if 33 * r < 32 << 16
+                else 1 << 16
+            )
+            want = min(max(want, startup.LQ_MIN), startup.LQ_MAX)
         assert got == want
-        seen.add("one" if got == 1 << 16 and (ref == 0 or aq <= 0) else
-                 "min" if got == startup.LQ_MIN else "max" if got == startup.LQ_MAX else "in")  # fmt: skip
-    assert seen == {"one", "min", "max", "in"}
+        seen.add("one" if got == 1 << 16 and (ref == 0 or aq <= 0) else "band" if got == 1 << 16
+                 else "min" if got == startup.LQ_MIN else "max" if got == startup.LQ_MAX else
+                 "in")  # fmt: skip
+    assert seen == {"one", "band", "min", "max", "in"}
 
 
 def test_startup_hfi_gain_and_the_scaled_demodulators(mod):

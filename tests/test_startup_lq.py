@@ -1,7 +1,9 @@
 """The L_q the start-up pulses measure (sim/fw_ref/startup.py "L_q", CtrlPars.su_lq): on every
 drive preset, with the campaign's d-axis saturation, from 6 start angles, with the model's L_q
-20 % low, exact and 20 % high, lq_gain is the motor's L_q over the model's within 3 % at rest
-(measured: 2.3 %) and 8 % with half the rated torque hanging on the shaft (measured: 7.4 %);
+20 % low, exact and 20 % high, lq_gain is the motor's L_q over the model's within 6 % at rest
+and 11 % with half the rated torque hanging on the shaft (the measurement's own error, at most
+2.3 % and 7.4 % measured with the model exact, plus the dead band's 1/32 by which a ratio
+outside it is moved towards 1), and exactly 1 for an exact model at rest;
 after the start-up the back-EMF observer's L_q lies, within the same bounds, in the band
 ctrl_pars.emf_l_q gives an exact model (the motor's L_q / 1.1 .. the motor's; the model's own
 is up to 20 % outside it). In closed loop, on the fault campaign's first 128 cases of ipm48 and hub48 (all error sources, seed 0, the same cases both
@@ -43,13 +45,15 @@ def _start(preset: str, lq_model: float, load_pu: float):
 
 @pytest.mark.parametrize("preset", PRESETS)
 @pytest.mark.parametrize("lq_model", [0.8, 1.0, 1.2])
-@pytest.mark.parametrize("load_pu, tol", [(0.0, 0.03), (0.5, 0.08)])
+@pytest.mark.parametrize("load_pu, tol", [(0.0, 0.06), (0.5, 0.11)])
 def test_the_pulses_measure_the_motors_lq(preset, lq_model, load_pu, tol):
     states = _start(preset, lq_model, load_pu)
     assert (states["mode"] != 0).all()  # every start-up finished
     ratio = states["su"]["lq_gain"] / 2**16
     err = ratio * lq_model - 1.0  # lq_gain should be 1 / lq_model
     assert np.abs(err).max() <= tol, err
+    if lq_model == 1.0 and load_pu == 0.0:
+        assert (ratio == 1.0).all(), ratio  # inside the dead band
     # the observer's L_q in the band ctrl_pars.emf_l_q puts an exact model's in: between the
     # motor's / (1 + emf_l_err) and the motor's (the margin between), within tol
     lq = states["emf"]["k_lq"] / 2**28 / presets.plant(preset).motor.L_q

@@ -26,6 +26,7 @@
 #define FW_STARTUP_GAIN_TOL_SHIFT  3      /* dead band: ratios within [8/9, 9/8] of 1 are 1 */
 #define FW_STARTUP_LQ_MIN          32768  /* lq_gain clamp: 1/2 ... */
 #define FW_STARTUP_LQ_MAX          131072 /* ... 2.0 */
+#define FW_STARTUP_LQ_TOL_SHIFT    5      /* dead band: ratios within [32/33, 33/32] of 1 are 1 */
 
 typedef struct {
     int32_t v_pulse;   /* pulse voltage, Q10 V (> 0) */
@@ -80,7 +81,8 @@ void fw_startup_estimate(fw_startup_state_t *s, const fw_startup_cfg_t *c);
  * FW_STARTUP_GAIN_MAX]; FW_STARTUP_GAIN_ONE when a2_ref or |B_2| is 0 (startup.py hfi_gain). */
 int32_t fw_startup_hfi_gain(const fw_startup_cfg_t *c, int64_t re2, int64_t im2);
 
-/** aq_ref / (m0 - 2 |B_2|) in Q16 (m0 = sum a_j, B_2 in Q10 A, |re2|, |im2| < 2^30), clamped to
+/** aq_ref / (m0 - 2 |B_2|) in Q16 (m0 = sum a_j, B_2 in Q10 A, |re2|, |im2| < 2^30) outside the
+ * dead band 2^-FW_STARTUP_LQ_TOL_SHIFT, moved towards 1 by it, clamped to
  * [FW_STARTUP_LQ_MIN, FW_STARTUP_LQ_MAX]; FW_STARTUP_GAIN_ONE when aq_ref is 0 or
  * m0 - 2 |B_2| <= 0 (startup.py lq_gain: the motor's L_q over the model's). */
 int32_t fw_startup_lq_gain(const fw_startup_cfg_t *c, int64_t m0, int64_t re2, int64_t im2);

@@ -153,23 +153,29 @@ void fw_startup_estimate(fw_startup_state_t *s, const fw_startup_cfg_t *c)
                    : th_a + 0x80000000u;
 }
 
+/* A ratio r (Q16) moved towards 1 by the band 2^-shift: r / (1 + t) above 1 + t, r (1 + t)
+ * below 1 / (1 + t), else exactly 1 (startup._dead_band). */
+static int64_t fw_startup_dead_band(int64_t r, int shift)
+{
+    int64_t n = (int64_t)1 << shift;
+    if (r * n > (n + 1) * FW_STARTUP_GAIN_ONE) {
+        return fw_div_trunc(r * n, n + 1);
+    }
+    if (r * (n + 1) < n * FW_STARTUP_GAIN_ONE) {
+        return fw_div_trunc(r * (n + 1), n);
+    }
+    return FW_STARTUP_GAIN_ONE;
+}
+
 int32_t fw_startup_hfi_gain(const fw_startup_cfg_t *c, int64_t re2, int64_t im2)
 {
     int64_t mag = fw_isqrt(re2 * re2 + im2 * im2);
-    int64_t n = (int64_t)1 << FW_STARTUP_GAIN_TOL_SHIFT;
-    int64_t r;
     int64_t g;
     if (c->a2_ref == 0 || mag == 0) {
         return FW_STARTUP_GAIN_ONE;
     }
-    r = fw_div_trunc((int64_t)c->a2_ref * 65536, mag);
-    if (r * n > (n + 1) * FW_STARTUP_GAIN_ONE) {
-        g = fw_div_trunc(r * n, n + 1);
-    } else if (r * (n + 1) < n * FW_STARTUP_GAIN_ONE) {
-        g = fw_div_trunc(r * (n + 1), n);
-    } else {
-        g = FW_STARTUP_GAIN_ONE;
-    }
+    g = fw_startup_dead_band(fw_div_trunc((int64_t)c->a2_ref * 65536, mag),
+                             FW_STARTUP_GAIN_TOL_SHIFT);
     if (g < FW_STARTUP_GAIN_MIN) {
         return FW_STARTUP_GAIN_MIN;
     }
@@ -183,7 +189,7 @@ int32_t fw_startup_lq_gain(const fw_startup_cfg_t *c, int64_t m0, int64_t re2, i
     if (c->aq_ref == 0 || aq <= 0) {
         return FW_STARTUP_GAIN_ONE;
     }
-    g = fw_div_trunc((int64_t)c->aq_ref * 65536, aq);
+    g = fw_startup_dead_band(fw_div_trunc((int64_t)c->aq_ref * 65536, aq), FW_STARTUP_LQ_TOL_SHIFT);
     if (g < FW_STARTUP_LQ_MIN) {
         return FW_STARTUP_LQ_MIN;
     }

@@ -58,8 +58,15 @@ L_d < L_q, Σ_j a_j − 2 |B_2| = 6 n_sweeps g_q, whatever the rotor's angle. ``
 Q10 A) is what the model's L_q predicts for it, the current rise as the controller measures
 it (ctrl_pars.startup_aq_ref: the RL response to the pulse voltage less the dead time's,
 through the sensors' first-order IIR); lq_gain = aq_ref / (Σ_j a_j − 2 |B_2|) is the motor's
-L_q over the model's to first order (g ≈ V t / L), clamped to [LQ_MIN, LQ_MAX]. ctrl.py scales
-the back-EMF observer's L_q by it after the pulses. Measured (scratch) on the fault campaign's
+L_q over the model's to first order (g ≈ V t / L), outside a dead band of ±2^-LQ_TOL_SHIFT
+(1/32) moved towards 1 by the band's width as hfi_gain, clamped to [LQ_MIN, LQ_MAX]. ctrl.py
+scales the back-EMF observer's L_q by it after the pulses. The band keeps an exact model's L_q:
+without it, the measurement's own error of a few % put the observer's L_q above the motor's
+where ctrl_pars.emf_l_q leaves no margin (table1, lowR, saturated: the model's L_q itself), and
+with the model exact the fault campaign lost lock in 1 case of 2,500 without any error (none
+before) and 19 instead of 20 with noise and sag, but lowR 13 instead of 9 (scratch); with it
+both are as without the measurement, and with every error 143 cases lose lock against 148
+without the band (band 1/16: 151; ipm48 13 against 5 with 1/32). Measured (scratch) on the fault campaign's
 first 64 cases per preset (the model's L_q ±20 %, median error 8-12 %): lq_gain within
 0.4-1.6 % (median) and 4.8 % (largest) of the motor's ratio; with the model exact, from 12
 start angles per preset, within 2.3 % at rest and 7.4 % with a half load hanging on the shaft
@@ -112,6 +119,7 @@ GAIN_MAX = 1 << 18  # ... 4.0
 GAIN_TOL_SHIFT = 3  # hfi_gain dead band: ratios within [8/9, 9/8] (2^-3) of 1 are 1
 LQ_MIN = 1 << 15  # lq_gain clamp: 1/2 ...
 LQ_MAX = 1 << 17  # ... 2.0
+LQ_TOL_SHIFT = 5  # lq_gain dead band: ratios within [32/33, 33/32] (2^-5) of 1 are 1
 
 startup_cfg_t = np.dtype(
     [
@@ -274,23 +282,29 @@ def hfi_gain(c, re2, im2) -> np.int64:
     if c.a2_ref == 0 or mag == 0:
         return np.int64(GAIN_ONE)
     r = div_trunc(np.int64(c.a2_ref) << np.int64(16), mag)
-    n = np.int64(1) << np.int64(GAIN_TOL_SHIFT)
-    if r * n > (n + 1) * GAIN_ONE:
-        g = div_trunc(r * n, n + 1)
-    elif r * (n + 1) < n * GAIN_ONE:
-        g = div_trunc(r * (n + 1), n)
-    else:
-        g = np.int64(GAIN_ONE)
+    g = _dead_band(r, GAIN_TOL_SHIFT)
     return min(max(g, np.int64(GAIN_MIN)), np.int64(GAIN_MAX))
 
 
 @_jit
+def _dead_band(r, shift) -> np.int64:
+    """A ratio r (Q16) moved towards 1 by the band t = 2^-shift: r / (1 + t) above 1 + t,
+    r (1 + t) below 1 / (1 + t), else exactly 1 (GAIN_ONE); continuous at the band's edges."""
+    n = np.int64(1) << np.int64(shift)
+    if r * n > (n + 1) * GAIN_ONE:
+        return div_trunc(r * n, n + 1)
+    if r * (n + 1) < n * GAIN_ONE:
+        return div_trunc(r * (n + 1), n)
+    return np.int64(GAIN_ONE)
+
+
+@_jit
 def lq_gain(c, m0, re2, im2) -> np.int64:
-    """aq_ref / (m0 − 2 |B_2|) in Q16 from m0 = Σ_j a_j and B_2 in Q10 A (|re2|, |im2| <
-    2^30), clamped to [LQ_MIN, LQ_MAX]; GAIN_ONE when aq_ref is 0 or m0 − 2 |B_2| <= 0
-    (module docstring, L_q)."""
+    """r = aq_ref / (m0 − 2 |B_2|) in Q16 from m0 = Σ_j a_j and B_2 in Q10 A (|re2|, |im2| <
+    2^30), moved towards 1 by the dead band 2^-LQ_TOL_SHIFT (_dead_band), clamped to [LQ_MIN,
+    LQ_MAX]; GAIN_ONE when aq_ref is 0 or m0 − 2 |B_2| <= 0 (module docstring, L_q)."""
     aq = np.int64(m0) - 2 * isqrt(np.int64(re2) * np.int64(re2) + np.int64(im2) * np.int64(im2))
     if c.aq_ref == 0 or aq <= 0:
         return np.int64(GAIN_ONE)
-    g = div_trunc(np.int64(c.aq_ref) << np.int64(16), aq)
+    g = _dead_band(div_trunc(np.int64(c.aq_ref) << np.int64(16), aq), LQ_TOL_SHIFT)
     return min(max(g, np.int64(LQ_MIN)), np.int64(LQ_MAX))
