@@ -3,12 +3,13 @@ drive preset, with the campaign's d-axis saturation, from 6 start angles, with t
 20 % low, exact and 20 % high, lq_gain is the motor's L_q over the model's within 6 % at rest
 and 11 % with half the rated torque hanging on the shaft (the measurement's own error, at most
 2.3 % and 7.4 % measured with the model exact, plus the dead band's 1/32 by which a ratio
-outside it is moved towards 1), and exactly 1 for an exact model at rest;
-after the start-up the back-EMF observer's L_q lies, within the same bounds, in the band
-ctrl_pars.emf_l_q gives an exact model (the motor's L_q / 1.1 .. the motor's; the model's own
-is up to 20 % outside it). In closed loop, on the fault campaign's first 128 cases of ipm48 and hub48 (all error sources, seed 0, the same cases both
-ways), the measured L_q cuts the cases with a true lock loss to at most 0.6 times (measured
-22 -> 8), with no more undetected lock losses and at most 5 % more runaways."""
+outside it is moved towards 1), and exactly 1 for an exact model at rest; after the start-up
+the back-EMF observer's L_q lies, within the same bounds, in the band ctrl_pars.emf_l_q gives
+an exact model (the motor's L_q / 1.1 .. the motor's; the model's own is up to 20 % outside
+it). In closed loop, on the fault campaign's first 128 cases of ipm48 and hub48 (all error
+sources, seed 0, the same cases both ways), the measured L_q cuts the cases with a true lock
+loss to at most 0.6 times (measured 22 -> 6), with no more undetected lock losses (0 -> 0) and
+at most 5 % more runaways (21 -> 18)."""
 
 from __future__ import annotations
 
