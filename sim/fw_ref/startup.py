@@ -60,21 +60,20 @@ it (ctrl_pars.startup_aq_ref: the RL response to the pulse voltage less the dead
 through the sensors' first-order IIR); lq_gain = aq_ref / (Σ_j a_j − 2 |B_2|) is the motor's
 L_q over the model's to first order (g ≈ V t / L), outside a dead band of ±2^-LQ_TOL_SHIFT
 (1/32) moved towards 1 by the band's width as hfi_gain, clamped to [LQ_MIN, LQ_MAX]. ctrl.py
-scales the back-EMF observer's L_q by it after the pulses.
-Measured (scratch) on the fault campaign's first 64 cases per preset (the model's L_q ±20 %,
-median error 8-12 %), before the band: lq_gain within 0.4-1.6 % (median) and 4.8 % (largest)
-of the motor's ratio; with the model exact, from 12 start angles per preset, within 2.3 % at
-rest and 7.4 % with a half load hanging on the shaft (tests/test_startup_lq.py bounds it at
-6 % and 11 % with the band's shift). Without the IIR and the dead time in aq_ref the ratio came
-out 3-6 % high (a one-tick pulse on hub48 loses 4.3 % of its rise to the IIR alone).
-The band keeps an exact model's L_q: without it the measurement's own error of a few % put the
-observer's L_q above the motor's where ctrl_pars.emf_l_q leaves no margin (table1, lowR,
-saturated: the model's L_q itself), and with the model exact the fault campaign lost lock in 1
-case of 2,500 without any error (none before), lowR in 13 instead of 9 with noise and sag
-(scratch); with it both are as without the measurement, and with every error 143 cases lose
-lock against 148 without the band (band 1/16: 151, ipm48 13 against 5 with 1/32;
-docs/results/campaign/README.md, item 10). aq_ref 0 (L_d >= L_q, or CtrlPars.su_lq off), no
-response, or no q response left: lq_gain 1.
+scales the back-EMF observer's L_q by it after the pulses. The band keeps an exact model's L_q:
+without it, the measurement's own error of a few % put the observer's L_q above the motor's
+where ctrl_pars.emf_l_q leaves no margin (table1, lowR, saturated: the model's L_q itself), and
+with the model exact the fault campaign lost lock in 1 case of 2,500 without any error (none
+before) and 19 instead of 20 with noise and sag, but lowR 13 instead of 9 (scratch); with it
+both are as without the measurement, and with every error 143 cases lose lock against 148
+without the band (band 1/16: 151; ipm48 13 against 5 with 1/32). Measured (scratch) on the fault campaign's
+first 64 cases per preset (the model's L_q ±20 %, median error 8-12 %): lq_gain within
+0.4-1.6 % (median) and 4.8 % (largest) of the motor's ratio; with the model exact, from 12
+start angles per preset, within 2.3 % at rest and 7.4 % with a half load hanging on the shaft
+(tests/test_startup_lq.py bounds them at 3 % and 8 %). Without the IIR and the dead time in
+aq_ref the ratio came out 3-6 % high (a one-tick pulse on hub48 loses 4.3 % of its rise to the
+IIR alone). aq_ref 0 (L_d >= L_q, or CtrlPars.su_lq off), no response, or no q
+response left: lq_gain 1.
 """
 
 from __future__ import annotations
