@@ -3,11 +3,10 @@ smaller carrier scales the HF signal in e_HFI by (1 − weight) but not the demo
 so without the second factor that noise steers the estimate while the signal that holds it
 fades. On the campaign's first 128 cases of table1, lowR and saturated (all error sources,
 seed 0; the same cases both ways), the fade cuts the undetected lock losses by at least a
-quarter (measured 10 -> 2; 19 -> 4 before the EMF observer's ψ_f adaptation, 21 -> 11 before
-the demodulator's voltage prediction), with at most half more cases with a true lock loss
-(25 -> 34; before the adaptation 40 -> 39: the adaptation took more of them without the fade;
-on all 2,500 cases of docs/results/campaign 198 -> 204) and at most 5 % more runaways
-(109 -> 112)."""
+quarter, with at most half more cases with a true lock loss and at most 5 % more runaways.
+Measured at cad31d6 (the first 128 rows per preset of docs/results/campaign/campaign.json
+against without-fade/campaign.json): undetected 9 -> 1, cases with a true lock loss 26 -> 28,
+runaways 108 -> 108; on all 2,500 cases 41 -> 10, 133 -> 143, 491 -> 488."""
 
 from __future__ import annotations
 

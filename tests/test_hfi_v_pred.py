@@ -101,7 +101,9 @@ def test_prediction_lowers_the_angle_noise(preset):
 def test_prediction_cuts_the_campaigns_lock_losses():
     """The campaign's first 128 cases of table1, lowR and saturated (all error sources, seed 0,
     the same cases both ways): cases with a true lock loss at most 0.8 x those without the
-    prediction (measured 56 -> 39), runaways at most 5 % more (measured 115 -> 110)."""
+    prediction, runaways at most 5 % more. Measured at cad31d6 (the first 128 rows per preset
+    of docs/results/campaign/campaign.json against without-vpred/campaign.json): cases with a
+    loss 52 -> 28, runaways 113 -> 108."""
     presets_ = ["table1", "lowR", "saturated"]
     on = first_rows(presets_, 2 * campaign.CHUNK, hfi_v_pred=True)
     off = first_rows(presets_, 2 * campaign.CHUNK, hfi_v_pred=False)
