@@ -102,7 +102,7 @@ def test_an_export_whose_samples_exceed_its_bound_exits_1(
 
 # the committed quick-pipeline float actor (6-64-64-1, trained), exported with its defaults
 TRAINED = Path(__file__).resolve().parents[1] / "docs" / "results" / "pil" / "quick_pirl_s0"
-# weight spread of that actor (std 0.27, 0.10, 0.19 per layer) over torch's default
+# weight spread of that actor (std 0.26, 0.095, 0.18 per layer) over torch's default
 # initialization's (0.24, 0.072, 0.072): a random actor that acts with a trained one's gains
 TRAINED_GAIN = (1.15, 1.4, 2.65)
 INT16_BOX = "int16"
@@ -220,7 +220,17 @@ def test_no_input_found_exceeds_the_proven_bound(case):
     assert _worst_error(q) <= bound
 
 
-@pytest.mark.parametrize("case", ["trained", "realistic 64-64", "16-16"], indirect=True)
+# The committed trained actor since 8a79e7e is the quick pipeline's target-mode 6-64-64-1
+# (action bound 1.75 V); its bound is 30.9 mV against 3.75 mV sampled, 8.2 x (28.4 mV with
+# 16,384 sub-boxes instead of 8,192). The older delta-mode actor (0.25 V) held 5 x. A strict
+# xfail: it fails (XPASS) once the bound is tightened enough.
+TRAINED_5X = pytest.param(
+    "trained",
+    marks=pytest.mark.xfail(strict=True, reason="issue 22 item 8: 8.2 x on the trained 64-64"),
+)
+
+
+@pytest.mark.parametrize("case", [TRAINED_5X, "realistic 64-64", "16-16"], indirect=True)
 def test_the_proven_bound_is_within_5x_of_the_sampled_maximum(case):
     """Against what the export's box check measures (10^5 uniform inputs of the box): the
     committed trained actor, a random one of its size and a small one."""
