@@ -102,8 +102,10 @@ def test_an_export_whose_samples_exceed_its_bound_exits_1(
 
 # the committed quick-pipeline float actor (6-64-64-1, trained), exported with its defaults
 TRAINED = Path(__file__).resolve().parents[1] / "docs" / "results" / "pil" / "quick_pirl_s0"
-# weight spread of that actor (std 0.26, 0.095, 0.18 per layer) over torch's default
-# initialization's (0.24, 0.072, 0.072): a random actor that acts with a trained one's gains
+# weight spread of a trained actor over torch's default initialization's (std 0.24, 0.072,
+# 0.072 per layer): a random actor that acts with a trained one's gains. The gains are the
+# older delta-mode actor's (std 0.27, 0.10, 0.19); the current one's (0.26, 0.095, 0.18) are
+# within 8 % of them
 TRAINED_GAIN = (1.15, 1.4, 2.65)
 INT16_BOX = "int16"
 DYADIC = "dyadic"  # every weight and bias a multiple of 2^-4: layers 2.. quantize exactly
