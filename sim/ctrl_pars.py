@@ -612,8 +612,10 @@ def _startup_cfg(c: np.ndarray, cp: CtrlPars, pars: SimPars, bapt: float) -> Non
     su["delay"] = inv.delay_periods
     su["thr"] = _q(cp.su_thr * 2**15, "su_thr")
     su["axis_off"] = 0 if m.L_d < m.L_q else 1 << 31
-    su["a2_ref"] = startup_a2_ref(cp, pars, int(su["n_on"][0])) if cp.su_gain else 0
-    lq_on = cp.su_lq and m.L_d < m.L_q  # (Σ a_j − 2 |B_2| measures the larger inductance)
+    # the pulses' predictions, 0 where no pulses run or their measurement is off
+    gain_on = cp.startup and cp.su_gain
+    su["a2_ref"] = startup_a2_ref(cp, pars, int(su["n_on"][0])) if gain_on else 0
+    lq_on = cp.startup and cp.su_lq and m.L_d < m.L_q  # (Σ a_j − 2 |B_2|: the larger L)
     su["aq_ref"] = startup_aq_ref(cp, pars, int(su["n_on"][0])) if lq_on else 0
     e = c["emf"]
     e["k_ts"] = _q(T_s * 2.0**36, "emf k_ts")

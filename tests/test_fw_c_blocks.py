@@ -515,8 +515,8 @@ def test_startup_lq_gain(mod):
         ref = int(c[0]["aq_ref"])
         if k % 7 == 0 and ref > 0:  # a ratio near 1: the band and its edges
             m0 = 2 * mag + ref + int(rng.integers(-(ref // 20), ref // 20 + 1))
-        got = mod.lib.fw_startup_lq_gain(pc, m0, re2, im2)
-        assert got == startup.lq_gain(c[0], m0, re2, im2)
+        got = mod.lib.fw_startup_lq_gain(pc, m0, mag)
+        assert got == startup.lq_gain(c[0], m0, mag)
         aq = m0 - 2 * mag
         if ref == 0 or aq <= 0:
             want = 1 << 16
@@ -548,13 +548,9 @@ def test_startup_hfi_gain_and_the_scaled_demodulators(mod):
     for k, c, pc, re2, im2 in _startup_b2_cases(mod, rng, "a2_ref", 1 << 20):
         if k % 97 == 0:
             re2 = im2 = 0
-        got = mod.lib.fw_startup_hfi_gain(pc, re2, im2)
-        assert got == startup.hfi_gain(c[0], re2, im2)
-        mag = int(np.floor(np.sqrt(float(re2 * re2 + im2 * im2))))
-        while mag * mag > re2 * re2 + im2 * im2:
-            mag -= 1
-        while (mag + 1) ** 2 <= re2 * re2 + im2 * im2:
-            mag += 1
+        mag = math.isqrt(re2 * re2 + im2 * im2)
+        got = mod.lib.fw_startup_hfi_gain(pc, mag)
+        assert got == startup.hfi_gain(c[0], mag)
         a2 = int(c[0]["a2_ref"])
         if a2 == 0 or mag == 0:
             r = want = 1 << 16

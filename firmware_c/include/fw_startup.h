@@ -76,16 +76,16 @@ int32_t fw_startup_step(fw_startup_state_t *s, const fw_startup_cfg_t *c, int64_
 /** theta, result, hfi_gain and lq_gain from the summed responses a[]. */
 void fw_startup_estimate(fw_startup_state_t *s, const fw_startup_cfg_t *c);
 
-/** a2_ref / |B_2| in Q16 (B_2 in Q10 A, |re2|, |im2| < 2^30) outside the dead band
+/** a2_ref / mag in Q16 (mag = |B_2| in Q10 A, < 2^31) outside the dead band
  * 2^-FW_STARTUP_GAIN_TOL_SHIFT, moved towards 1 by it, clamped to [FW_STARTUP_GAIN_MIN,
  * FW_STARTUP_GAIN_MAX]; FW_STARTUP_GAIN_ONE when a2_ref or |B_2| is 0 (startup.py hfi_gain). */
-int32_t fw_startup_hfi_gain(const fw_startup_cfg_t *c, int64_t re2, int64_t im2);
+int32_t fw_startup_hfi_gain(const fw_startup_cfg_t *c, int64_t mag);
 
-/** aq_ref / (m0 - 2 |B_2|) in Q16 (m0 = sum a_j, B_2 in Q10 A, |re2|, |im2| < 2^30) outside the
+/** aq_ref / (m0 - 2 mag) in Q16 (m0 = sum a_j, mag = |B_2|, both Q10 A) outside the
  * dead band 2^-FW_STARTUP_LQ_TOL_SHIFT, moved towards 1 by it, clamped to
  * [FW_STARTUP_LQ_MIN, FW_STARTUP_LQ_MAX]; FW_STARTUP_GAIN_ONE when aq_ref is 0 or
  * m0 - 2 |B_2| <= 0 (startup.py lq_gain: the motor's L_q over the model's). */
-int32_t fw_startup_lq_gain(const fw_startup_cfg_t *c, int64_t m0, int64_t re2, int64_t im2);
+int32_t fw_startup_lq_gain(const fw_startup_cfg_t *c, int64_t m0, int64_t mag);
 /* cffi-end */
 
 #endif /* FW_STARTUP_H */

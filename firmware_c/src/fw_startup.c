@@ -113,6 +113,9 @@ void fw_startup_estimate(fw_startup_state_t *s, const fw_startup_cfg_t *c)
     int64_t re2 = 0;
     int64_t im2 = 0;
     int64_t m0 = 0;
+    int64_t b_re;
+    int64_t b_im;
+    int64_t mag;
     int64_t p;
     uint32_t th2;
     uint32_t th_a;
@@ -135,9 +138,12 @@ void fw_startup_estimate(fw_startup_state_t *s, const fw_startup_cfg_t *c)
         s->result = FW_STARTUP_NO_RESPONSE;
         return;
     }
-    s->hfi_gain = fw_startup_hfi_gain(c, fw_rshift_round(re2, 15), fw_rshift_round(im2, 15));
-    s->lq_gain = fw_startup_lq_gain(c, m0, fw_rshift_round(re2, 15), fw_rshift_round(im2, 15));
-    th2 = fw_cordic_atan2(fw_rshift_round(im2, 15), fw_rshift_round(re2, 15));
+    b_re = fw_rshift_round(re2, 15);
+    b_im = fw_rshift_round(im2, 15);
+    mag = fw_isqrt(b_re * b_re + b_im * b_im);
+    s->hfi_gain = fw_startup_hfi_gain(c, mag);
+    s->lq_gain = fw_startup_lq_gain(c, m0, mag);
+    th2 = fw_cordic_atan2(b_im, b_re);
     th_a = (th2 + c->axis_off) >> 1;
     p = fw_rshift_round(re1 * fw_cos_q15(th_a) + im1 * fw_sin_q15(th_a), 15);
     s->p = p;
@@ -167,9 +173,8 @@ static int64_t fw_startup_dead_band(int64_t r, int shift)
     return FW_STARTUP_GAIN_ONE;
 }
 
-int32_t fw_startup_hfi_gain(const fw_startup_cfg_t *c, int64_t re2, int64_t im2)
+int32_t fw_startup_hfi_gain(const fw_startup_cfg_t *c, int64_t mag)
 {
-    int64_t mag = fw_isqrt(re2 * re2 + im2 * im2);
     int64_t g;
     if (c->a2_ref == 0 || mag == 0) {
         return FW_STARTUP_GAIN_ONE;
@@ -182,9 +187,9 @@ int32_t fw_startup_hfi_gain(const fw_startup_cfg_t *c, int64_t re2, int64_t im2)
     return g > FW_STARTUP_GAIN_MAX ? FW_STARTUP_GAIN_MAX : (int32_t)g;
 }
 
-int32_t fw_startup_lq_gain(const fw_startup_cfg_t *c, int64_t m0, int64_t re2, int64_t im2)
+int32_t fw_startup_lq_gain(const fw_startup_cfg_t *c, int64_t m0, int64_t mag)
 {
-    int64_t aq = m0 - 2 * fw_isqrt(re2 * re2 + im2 * im2);
+    int64_t aq = m0 - 2 * mag;
     int64_t g;
     if (c->aq_ref == 0 || aq <= 0) {
         return FW_STARTUP_GAIN_ONE;

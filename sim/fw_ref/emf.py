@@ -57,7 +57,7 @@ its lock on hub48's loaded ramp to 2,000 rpm (6 true lock losses, RMS 14.6° e, 
 After the start-up pulses the controller scales that L_q by the motor's L_q over the model's as
 the pulses measure it (s.k_lq = c.k_lq lq_gain: startup.py, L_q; CtrlPars.su_lq), so the
 model's error is left only to the margin (fault campaign, 500 cases per preset: cases with a
-true lock loss on ipm48 30 -> 3, hub48 49 -> 26; docs/results/campaign/README.md).
+true lock loss on ipm48 30 -> 5, hub48 49 -> 20; docs/results/campaign/README.md).
 
 The ψ_f it uses. A model ψ_f off by a few % leaves the correction pulling |η| to a magnitude
 the motor's flux does not have; at the low back-EMF of the handover band its push turns the

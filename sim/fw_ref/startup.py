@@ -60,20 +60,22 @@ it (ctrl_pars.startup_aq_ref: the RL response to the pulse voltage less the dead
 through the sensors' first-order IIR); lq_gain = aq_ref / (Σ_j a_j − 2 |B_2|) is the motor's
 L_q over the model's to first order (g ≈ V t / L), outside a dead band of ±2^-LQ_TOL_SHIFT
 (1/32) moved towards 1 by the band's width as hfi_gain, clamped to [LQ_MIN, LQ_MAX]. ctrl.py
-scales the back-EMF observer's L_q by it after the pulses. The band keeps an exact model's L_q:
-without it, the measurement's own error of a few % put the observer's L_q above the motor's
-where ctrl_pars.emf_l_q leaves no margin (table1, lowR, saturated: the model's L_q itself), and
-with the model exact the fault campaign lost lock in 1 case of 2,500 without any error (none
-before) and 19 instead of 20 with noise and sag, but lowR 13 instead of 9 (scratch); with it
-both are as without the measurement, and with every error 143 cases lose lock against 148
-without the band (band 1/16: 151; ipm48 13 against 5 with 1/32). Measured (scratch) on the fault campaign's
-first 64 cases per preset (the model's L_q ±20 %, median error 8-12 %): lq_gain within
-0.4-1.6 % (median) and 4.8 % (largest) of the motor's ratio; with the model exact, from 12
-start angles per preset, within 2.3 % at rest and 7.4 % with a half load hanging on the shaft
-(tests/test_startup_lq.py bounds them at 3 % and 8 %). Without the IIR and the dead time in
-aq_ref the ratio came out 3-6 % high (a one-tick pulse on hub48 loses 4.3 % of its rise to the
-IIR alone). aq_ref 0 (L_d >= L_q, or CtrlPars.su_lq off), no response, or no q
-response left: lq_gain 1.
+scales the back-EMF observer's L_q by it after the pulses.
+Measured (scratch) on the fault campaign's first 64 cases per preset (the model's L_q ±20 %,
+median error 8-12 %), before the band: lq_gain within 0.4-1.6 % (median) and 4.8 % (largest)
+of the motor's ratio; with the model exact, from 12 start angles per preset, within 2.3 % at
+rest and 7.4 % with a half load hanging on the shaft. tests/test_startup_lq.py bounds it against
+the motor's ratio moved by the band: 4 % at rest and 8 % at half load (measured there, 6 start
+angles per preset, at most 3.1 % and 7.0 %). Without the IIR and the dead time in aq_ref the
+ratio came out 3-6 % high (a one-tick pulse on hub48 loses 4.3 % of its rise to the IIR alone).
+The band keeps an exact model's L_q: without it the measurement's own error of a few % put the
+observer's L_q above the motor's where ctrl_pars.emf_l_q leaves no margin (table1, lowR,
+saturated: the model's L_q itself), and with the model exact the fault campaign lost lock in 1
+case of 2,500 without any error (none before), lowR in 13 instead of 9 with noise and sag
+(scratch); with it both are as without the measurement, and with every error 143 cases lose
+lock against 148 without the band (band 1/16: 151, ipm48 13 against 5 with 1/32;
+docs/results/campaign/README.md, item 10). aq_ref 0 (L_d >= L_q, or CtrlPars.su_lq off), no
+response, or no q response left: lq_gain 1.
 """
 
 from __future__ import annotations
@@ -257,9 +259,11 @@ def estimate(s, c) -> None:
         s.theta = s.prior
         s.result = NO_RESPONSE
         return
-    s.hfi_gain = hfi_gain(c, rshift_round(re2, 15), rshift_round(im2, 15))
-    s.lq_gain = lq_gain(c, m0, rshift_round(re2, 15), rshift_round(im2, 15))
-    th2 = cordic.atan2(rshift_round(im2, 15), rshift_round(re2, 15))
+    b_re, b_im = rshift_round(re2, 15), rshift_round(im2, 15)
+    mag = isqrt(b_re * b_re + b_im * b_im)
+    s.hfi_gain = hfi_gain(c, mag)
+    s.lq_gain = lq_gain(c, m0, mag)
+    th2 = cordic.atan2(b_im, b_re)
     th_a = wrap_u32(th2 + np.int64(c.axis_off)) >> np.int64(1)
     p = rshift_round(re1 * cos_q15(th_a) + im1 * sin_q15(th_a), 15)
     s.p = p
@@ -273,15 +277,14 @@ def estimate(s, c) -> None:
 
 
 @_jit
-def hfi_gain(c, re2, im2) -> np.int64:
-    """r = a2_ref / |B_2| in Q16 from B_2 in Q10 A (|re2|, |im2| < 2^30), moved towards 1 by
+def hfi_gain(c, mag) -> np.int64:
+    """r = a2_ref / |B_2| in Q16 from mag = |B_2| in Q10 A (< 2^31), moved towards 1 by
     the dead band t = 2^-GAIN_TOL_SHIFT (r / (1 + t) above 1 + t, r (1 + t) below 1 / (1 + t),
     else 1) and clamped to [GAIN_MIN, GAIN_MAX]; GAIN_ONE when a2_ref is 0 or |B_2| is 0
     (module docstring, HF loop gain)."""
-    mag = isqrt(np.int64(re2) * np.int64(re2) + np.int64(im2) * np.int64(im2))
     if c.a2_ref == 0 or mag == 0:
         return np.int64(GAIN_ONE)
-    r = div_trunc(np.int64(c.a2_ref) << np.int64(16), mag)
+    r = div_trunc(np.int64(c.a2_ref) << np.int64(16), np.int64(mag))
     g = _dead_band(r, GAIN_TOL_SHIFT)
     return min(max(g, np.int64(GAIN_MIN)), np.int64(GAIN_MAX))
 
@@ -299,11 +302,11 @@ def _dead_band(r, shift) -> np.int64:
 
 
 @_jit
-def lq_gain(c, m0, re2, im2) -> np.int64:
-    """r = aq_ref / (m0 − 2 |B_2|) in Q16 from m0 = Σ_j a_j and B_2 in Q10 A (|re2|, |im2| <
-    2^30), moved towards 1 by the dead band 2^-LQ_TOL_SHIFT (_dead_band), clamped to [LQ_MIN,
-    LQ_MAX]; GAIN_ONE when aq_ref is 0 or m0 − 2 |B_2| <= 0 (module docstring, L_q)."""
-    aq = np.int64(m0) - 2 * isqrt(np.int64(re2) * np.int64(re2) + np.int64(im2) * np.int64(im2))
+def lq_gain(c, m0, mag) -> np.int64:
+    """r = aq_ref / (m0 − 2 |B_2|) in Q16 from m0 = Σ_j a_j and mag = |B_2| in Q10 A, moved
+    towards 1 by the dead band 2^-LQ_TOL_SHIFT (_dead_band), clamped to [LQ_MIN, LQ_MAX];
+    GAIN_ONE when aq_ref is 0 or m0 − 2 |B_2| <= 0 (module docstring, L_q)."""
+    aq = np.int64(m0) - 2 * np.int64(mag)
     if c.aq_ref == 0 or aq <= 0:
         return np.int64(GAIN_ONE)
     g = _dead_band(div_trunc(np.int64(c.aq_ref) << np.int64(16), aq), LQ_TOL_SHIFT)
