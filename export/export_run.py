@@ -104,26 +104,38 @@ def box_check(q, onnx_path: Path, x_box: np.ndarray, exact: float, stated: float
     return stats
 
 
+def measured_max(man: dict) -> float:
+    """The largest C-vs-float error (V) an export measured: over its uniform box samples and,
+    where the manifest has it, the worst-case search's end points (export/worst_case.py)."""
+    f = man["fixed_vs_float"]
+    checks = [f["box_samples"], f.get("worst_case_search", f["box_samples"])]
+    return max(c["max_abs_error_V"] for c in checks)
+
+
 def bound_over_measured(man: dict) -> float | None:
     """How far the proven C-vs-float bound (exact arithmetic, V) is above the largest error
-    measured on the box samples against the same float actor (V): their ratio, the one
+    measured against the same float actor (``measured_max``, V): their ratio, the one
     tightness figure of an export (issue 22 item 8 asks <= 5); None when nothing was measured."""
-    f = man["fixed_vs_float"]
-    measured = f["box_samples"]["max_abs_error_V"]
-    return f["bound_exact_V"] / measured if measured > 0 else None
+    measured = measured_max(man)
+    return man["fixed_vs_float"]["bound_exact_V"] / measured if measured > 0 else None
 
 
 def bound_failure(man: dict) -> str | None:
-    """Why an export's box check failed (a sampled input beyond the stated bound), or None."""
+    """Why an export's box check failed (a sampled or searched input beyond the stated bound),
+    or None."""
     f = man["fixed_vs_float"]
-    box = f["box_samples"]
-    if box["pass"]:
-        return None
-    return (
-        f"C vs float {box['max_abs_error_V']:.3g} V (vs onnxruntime "
-        f"{box['max_abs_error_vs_onnx_V']:.3g} V) on {box['n_inputs']} box samples exceeds the "
-        f"proven bound {f['bound_exact_V']:.3g} V (stated vs onnxruntime {f['bound_V']:.3g} V)"
-    )
+    for name, box in (
+        ("box samples", f["box_samples"]),
+        ("searched inputs", f.get("worst_case_search")),
+    ):
+        if box is None or box["pass"]:
+            continue
+        return (
+            f"C vs float {box['max_abs_error_V']:.3g} V (vs onnxruntime "
+            f"{box['max_abs_error_vs_onnx_V']:.3g} V) on {box['n_inputs']} {name} exceeds the "
+            f"proven bound {f['bound_exact_V']:.3g} V (stated vs onnxruntime {f['bound_V']:.3g} V)"
+        )
+    return None
 
 
 def manifest(
@@ -133,7 +145,7 @@ def manifest(
     """The manifest.json content (deterministic for the same inputs: no times, no paths)."""
     from pirlhfi.export.codegen import GENERATOR, format_lines, model_sha256
     from pirlhfi.export.onnx_export import OPSET
-    from pirlhfi.export.quantize import tanh_max_error
+    from pirlhfi.export.quantize import BOUND_OVER_FOUND, tanh_max_error
 
     m = q.model
     n_layers = len(m.sizes) - 1
@@ -210,8 +222,10 @@ def manifest(
             "clamped into it first): |C - onnxruntime| <= bound_V, |C - float actor in exact "
             "arithmetic| <= bound_exact_V (proven; bound_V adds onnx.bound_V for float32)",
             "bound_method": "affine arithmetic (zonotopes) per sub-box, branch and bound over at "
-            f"most {q.opts.bound_boxes} sub-boxes of the input range (export/affine.py)",
+            f"most {q.opts.bound_boxes} sub-boxes of the input range (export/affine.py), stopped "
+            f"within {BOUND_OVER_FOUND:g} x the worst-case search's maximum",
             "box_samples": box["samples"],
+            "worst_case_search": box["search"],
             "calibration": _error_stats(q, x_cal),
         },
         "onnx": {
@@ -283,7 +297,7 @@ def export(
 
 def _write_export(tmp, q, actor, src_name, src_sha, states, calib_name, prefix, seed, bar, algo):
     """Write every export file into tmp; returns the manifest."""
-    from pirlhfi.export import codegen, onnx_export, quantize
+    from pirlhfi.export import codegen, onnx_export, quantize, worst_case
 
     x_cal = quantize.quantize_inputs(states, np.array(q.in_lsb), q.model.in_lo, q.model.in_hi)
     onnx_path = tmp / "actor.onnx"
@@ -297,11 +311,14 @@ def _write_export(tmp, q, actor, src_name, src_sha, states, calib_name, prefix, 
             f"(bound {onnx_check['bound_V']:.3g} V)"
         )
     ops = [n.op_type for n in onnx_export.load_checked(onnx_path, actor.n_obs).graph.node]
-    exact = quantize.error_bound(q)
+    x_worst, e_worst = worst_case.worst_inputs(q, x_box, seed + 2)
+    exact = quantize.error_bound(q, float(e_worst.max()))
     stated = exact + onnx_check["bound_V"]
     samples = box_check(q, onnx_path, x_box, exact, stated)
     samples["seed"] = seed + 1
-    box = {"bound_V": stated, "bound_exact_V": exact, "samples": samples}
+    search = box_check(q, onnx_path, x_worst, exact, stated)
+    search["seed"] = seed + 2
+    box = {"bound_V": stated, "bound_exact_V": exact, "samples": samples, "search": search}
     bar.update()
     made = (
         f"weight scales {q.weight_scale}; calibration {calib_name} (N = {len(states)}); "

@@ -45,6 +45,7 @@ from pirlhfi.sim.fw_ref.formats import ACTOR_OUT_LSB
 INT16_MAX = 32767
 INT16_MIN = -32768
 INT32_MAX = (1 << 31) - 1
+BOUND_OVER_FOUND = 4.0  # error_bound stops splitting once this close to the largest error found
 WEIGHT_SCALES = ("per_layer", "per_channel", "auto")
 
 
@@ -57,7 +58,7 @@ class QuantOptions:
     weight_scale: str = "auto"  # per_layer, per_channel, or auto (the smaller max error)
     box_margin: float = 0.25  # default input box: calibration range ± this fraction of its span
     max_sub_boxes: int = 4096  # interval propagation cuts the box into at most this many parts
-    bound_boxes: int = 8192  # sub-boxes the error bound's branch and bound may evaluate
+    bound_boxes: int = 32768  # sub-boxes the error bound's branch and bound may evaluate
     min_weight_bits: int = 12  # keep at least this many bits of |w| when making int32 provable
     tanh_in_frac: int = 12  # tanh input Q12 int16: |z| < 8
     tanh_step_log2: int = 5  # table step 2^-5 in z: 257 entries
@@ -551,7 +552,7 @@ def bound_layers(q: Quantized) -> list[affine.Layer]:
     return out
 
 
-def error_bound(q: Quantized) -> float:
+def error_bound(q: Quantized, found_V: float = 0.0) -> float:
     """A proven bound (V) on |fixed − float| for every int16 input inside the declared box, the
     float actor evaluated in exact arithmetic on the same int16 input:
 
@@ -563,15 +564,23 @@ def error_bound(q: Quantized) -> float:
     over |y| ≤ 32767, plus 0.5 for its rounding) and C = dv_max/out_lsb − out_max (the clamp
     to ±out_max moves a value by at most its distance from the float action, which lies in
     ±dv_max).
+
+    The branch and bound on G stops at ``q.opts.bound_boxes`` sub-boxes, or once the bound is
+    within 1.5 output LSBs or within BOUND_OVER_FOUND × ``found_V`` (the largest error a search
+    found, V: export/worst_case.py; 0 when none was run).
     """
     m = q.model
     fi = q.opts.tanh_in_frac
     lim = (INT16_MIN * 2.0**-fi, INT16_MAX * 2.0**-fi)
-    target = 1.5 * q.opts.out_lsb / q.dv_max  # 1.5 output LSBs: splitting further buys little
-    gap = affine.tanh_gap_bound(bound_layers(q), m.in_lo, m.in_hi, lim, q.opts.bound_boxes, target)
     tanh_err = tanh_max_error(m.tanh_table, m.tanh_frac_bits, fi)
     tanh_err += 1.0 - math.tanh(INT16_MAX * 2.0**-fi)  # z beyond the tanh input format
     k = q.dv_max / q.opts.out_lsb
     scale_err = INT16_MAX * abs(m.out_mul * 2.0**-m.out_shift - k / 32768.0) + 0.5
     clamp = k - m.out_max
-    return float(q.dv_max * (gap + tanh_err) + q.opts.out_lsb * (scale_err + clamp))
+    rest_V = q.opts.out_lsb * (scale_err + clamp)
+    target = max(
+        1.5 * q.opts.out_lsb / q.dv_max,  # 1.5 output LSBs: splitting further buys little
+        (BOUND_OVER_FOUND * found_V - rest_V) / q.dv_max - tanh_err,
+    )
+    gap = affine.tanh_gap_bound(bound_layers(q), m.in_lo, m.in_hi, lim, q.opts.bound_boxes, target)
+    return float(q.dv_max * (gap + tanh_err) + rest_V)

@@ -403,18 +403,22 @@ def export_section(export: dict) -> list[str]:
         "on its corners plus uniform samples (integer reference = C vs onnxruntime).",
         "",
         "| run | model sha256 | input range | bound vs float (V) | box samples: max vs float "
-        "(V) | bound / max | box samples: max vs ONNX (V) (stated bound) "
-        "| calibration: states, max (V) | ONNX vs torch max (V) | manifest |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "(V) | searched: max vs float (V) | bound / max | box samples: max vs ONNX (V) (stated "
+        "bound) | calibration: states, max (V) | ONNX vs torch max (V) | manifest |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for name, r in export["runs"].items():
         m = r["manifest"]
         f = m["fixed_vs_float"]
-        box, cal = f["box_samples"], f["calibration"]
+        box, cal, found = f["box_samples"], f["calibration"], f.get("worst_case_search")
         ratio = bound_over_measured(m)
+        found_cell = "-"  # manifests written before the worst-case search have none
+        if found is not None:
+            found_cell = f"{found['n_inputs']:,}: {found['max_abs_error_V']:.2e}"
         lines.append(
             f"| {name} | `{m['model_sha256'][:16]}` | {m['input']['range_source']} "
             f"| {f['bound_exact_V']:.2e} | {box['n_inputs']:,}: {box['max_abs_error_V']:.2e} "
+            f"| {found_cell} "
             f"| {'-' if ratio is None else f'{ratio:.1f} ×'} "
             f"| {box['max_abs_error_vs_onnx_V']:.2e} ({f['bound_V']:.2e}) "
             f"| {r['calib_states']:,}: {cal['max_abs_error_V']:.2e} "

@@ -20,7 +20,7 @@ import pytest
 import torch
 from c_actor import c_actor_outputs
 
-from pirlhfi.export import affine, export_run, sizing
+from pirlhfi.export import affine, export_run, sizing, worst_case
 from pirlhfi.export import quantize as Q
 from pirlhfi.export.onnx_export import run_onnx
 from pirlhfi.sim.fw_ref import mlp
@@ -92,7 +92,7 @@ def test_an_export_whose_samples_exceed_its_bound_exits_1(
     from pirlhfi.export import quantize
 
     export_run.save_actor(make_actor(6, (16, 16), seed=2), tmp_path / "run")
-    monkeypatch.setattr(quantize, "error_bound", lambda q: 1e-6)
+    monkeypatch.setattr(quantize, "error_bound", lambda q, found_V: 1e-6)
     assert main(["export", str(tmp_path / "run"), "--out", str(tmp_path / "exp")]) == 1
     assert "error: check failed: C vs float" in capsys.readouterr().err
     man = json.loads((tmp_path / "exp" / "manifest.json").read_text())
@@ -125,13 +125,15 @@ CASES = {
 
 @pytest.fixture(scope="module")
 def case(request, make_actor, in_lsb, rollouts):
-    """(Quantized, its proven bound in V) for CASES[request.param] (calibration: rollouts), or
-    for the committed trained actor as `pirlhfi export` quantizes it ("trained")."""
+    """(Quantized, its proven bound in V, the largest error the export's search finds in V) for
+    CASES[request.param] (calibration: rollouts), or for the committed trained actor as
+    `pirlhfi export` quantizes it ("trained"); the bound as the export computes it, stopped
+    within quantize.BOUND_OVER_FOUND of the search's maximum."""
     if request.param == "trained":
         actor, _ = load_actor(TRAINED)
         states = export_run.synthetic_states(actor, export_run.N_SYNTHETIC, 0)
         q = Q.quantize(actor, export_run.default_in_lsb(actor), states)
-        return q, Q.error_bound(q)
+        return _bound_as_exported(q)
     n_obs, hidden, gains, opts, box = CASES[request.param]
     actor = make_actor(n_obs, hidden, seed=n_obs + len(hidden))
     with torch.no_grad():
@@ -145,7 +147,14 @@ def case(request, make_actor, in_lsb, rollouts):
     full = np.stack([np.full(n_obs, -32768.0), np.full(n_obs, 32767.0)]) * lsb
     in_range = full if box == INT16_BOX else None
     q = Q.quantize(actor, lsb, rollouts(4000, n_obs, seed=5), in_range, Q.QuantOptions(**opts))
-    return q, Q.error_bound(q)
+    return _bound_as_exported(q)
+
+
+def _bound_as_exported(q):
+    """(q, its proven bound, the search's maximum) as export_run._write_export computes them."""
+    _, found = worst_case.worst_inputs(q, _uniform(q, export_run.N_BOX, seed=SEED + 1), SEED)
+    found_v = float(found.max())
+    return q, Q.error_bound(q, found_v), found_v
 
 
 def _uniform(q, n: int, seed: int) -> np.ndarray:
@@ -218,27 +227,27 @@ def _worst_error(q) -> float:
 
 @pytest.mark.parametrize("case", [*CASES, "trained"], indirect=True)
 def test_no_input_found_exceeds_the_proven_bound(case):
-    q, bound = case
-    assert _worst_error(q) <= bound
+    q, bound, found = case
+    assert max(_worst_error(q), found) <= bound
 
 
-# The committed trained actor since 8a79e7e is the quick pipeline's target-mode 6-64-64-1
-# (action bound 1.75 V); its bound is 30.9 mV against 3.75 mV sampled, 8.2 x (28.4 mV with
-# 16,384 sub-boxes instead of 8,192). The older delta-mode actor (0.25 V) held 5 x. A strict
-# xfail: it fails (XPASS) once the bound is tightened enough.
-TRAINED_5X = pytest.param(
-    "trained",
-    marks=pytest.mark.xfail(strict=True, reason="issue 22 item 8: 8.2 x on the trained 64-64"),
-)
+@pytest.mark.parametrize("case", ["trained", "realistic 64-64", "16-16"], indirect=True)
+def test_the_proven_bound_is_within_5x_of_the_measured_maximum(case):
+    """Against what the export measures: the larger of 10^5 uniform inputs of the box and the
+    worst-case search (export/worst_case.py); the committed trained actor (6-64-64-1, target
+    mode, 1.75 V: 8.2 x the uniform maximum at the former 8,192 sub-boxes without the search), a
+    random one of its size and a small one."""
+    q, bound, found = case
+    uniform = float(_error(q, _uniform(q, N, seed=SEED + 3)).max())
+    assert bound <= 5.0 * max(uniform, found)
 
 
-@pytest.mark.parametrize("case", [TRAINED_5X, "realistic 64-64", "16-16"], indirect=True)
-def test_the_proven_bound_is_within_5x_of_the_sampled_maximum(case):
-    """Against what the export's box check measures (10^5 uniform inputs of the box): the
-    committed trained actor, a random one of its size and a small one."""
-    q, bound = case
-    measured = float(_error(q, _uniform(q, N, seed=SEED + 3)).max())
-    assert bound <= 5.0 * measured
+@pytest.mark.parametrize("case", ["trained"], indirect=True)
+def test_the_search_finds_more_than_uniform_samples_on_the_trained_actor(case):
+    """The search is what makes the 5 x hold: on the trained actor its maximum exceeds that of
+    10^5 uniform samples (6.15 vs 3.75 mV when written; the bound is 25.8 mV, 4.2 x)."""
+    q, _, found = case
+    assert found > 1.3 * float(_error(q, _uniform(q, N, seed=SEED + 3)).max())
 
 
 def _tiny_twin(seed: int, frac_w: int, frac_a: int):

@@ -219,7 +219,8 @@ def test_a_sweep_runs_export_summary_is_its_sizing_and_its_bound(sized, tmp_path
     assert e["hidden"] == sz["chosen_hidden"] == chosen["hidden"]
     assert e["cycles"] == chosen["cycles"][sz["band"]] and e["us"] == chosen["us"]
     f = man["fixed_vs_float"]
-    assert e["measured_max_V"] == f["box_samples"]["max_abs_error_V"] <= e["bound_exact_V"]
+    checks = (f["box_samples"], f["worst_case_search"])
+    assert e["measured_max_V"] == max(c["max_abs_error_V"] for c in checks) <= e["bound_exact_V"]
     assert e["bound_over_measured"] == pytest.approx(e["bound_exact_V"] / e["measured_max_V"])
     # with costs in the table (this fixture's sizing ran without them): the chosen row's J and
     # the teacher row's J, whatever their places in the table

@@ -141,7 +141,7 @@ def _summary(args: argparse.Namespace, man: dict) -> int:
     """Print the one-screen export summary; 1 when the box check failed (printed), else 0."""
     import sys
 
-    from pirlhfi.export.export_run import bound_failure
+    from pirlhfi.export.export_run import bound_failure, measured_max
 
     f = man["fixed_vs_float"]
     cal, box = f["calibration"], f["box_samples"]
@@ -151,7 +151,8 @@ def _summary(args: argparse.Namespace, man: dict) -> int:
     print(
         f"  C vs float, bound {f['bound_V']:.3g} V over the input range "
         f"({man['input']['range_source']}): max {box['max_abs_error_V']:.3g} V on "
-        f"{box['n_inputs']} box samples, {cal['max_abs_error_V']:.3g} V on calibration; "
+        f"{box['n_inputs']} box samples, {measured_max(man):.3g} V with the worst-case search, "
+        f"{cal['max_abs_error_V']:.3g} V on calibration; "
         f"ONNX vs torch max {man['onnx']['max_abs_error_V']:.3g} V"
     )
     why = bound_failure(man)

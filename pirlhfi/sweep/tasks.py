@@ -32,12 +32,12 @@ def _train_summary(r: dict) -> dict:
 def _export_summary(export: Path, cfg, isr: bool) -> dict:
     """What a run deploys, from its export's manifest: the hidden sizes; the sizing's cycles,
     µs and closed-loop J against its teacher's (a sized export); the proven C-vs-float bound
-    (V) against the largest error measured on the box samples; with ``isr`` (a sized export,
+    (V) against the largest error measured (box samples and worst-case search); with ``isr`` (a sized export,
     arm-none-eabi-gcc installed), the whole ISR with the actor on the emulated Cortex-M4 at
     the sizing's build and clock (export/latency.py isr_with_actor, written to isr.json)."""
     import shutil
 
-    from pirlhfi.export.export_run import bound_over_measured
+    from pirlhfi.export.export_run import bound_over_measured, measured_max
     from pirlhfi.export.latency import isr_with_actor
     from pirlhfi.export.sizing import chosen_and_teacher
 
@@ -46,7 +46,7 @@ def _export_summary(export: Path, cfg, isr: bool) -> dict:
     out: dict[str, Any] = {
         "hidden": [ly["n_out"] for ly in man["layers"][:-1]],
         "bound_exact_V": f["bound_exact_V"],
-        "measured_max_V": f["box_samples"]["max_abs_error_V"],
+        "measured_max_V": measured_max(man),
         "bound_over_measured": bound_over_measured(man),
     }
     sz = man.get("sizing")
