@@ -58,7 +58,7 @@ class QuantOptions:
     weight_scale: str = "auto"  # per_layer, per_channel, or auto (the smaller max error)
     box_margin: float = 0.25  # default input box: calibration range ± this fraction of its span
     max_sub_boxes: int = 4096  # interval propagation cuts the box into at most this many parts
-    bound_boxes: int = 32768  # sub-boxes the error bound's branch and bound may evaluate
+    bound_boxes: int = 131072  # sub-boxes the error bound's branch and bound may evaluate
     min_weight_bits: int = 12  # keep at least this many bits of |w| when making int32 provable
     tanh_in_frac: int = 12  # tanh input Q12 int16: |z| < 8
     tanh_step_log2: int = 5  # table step 2^-5 in z: 257 entries

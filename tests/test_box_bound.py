@@ -245,7 +245,7 @@ def test_the_proven_bound_is_within_5x_of_the_measured_maximum(case):
 @pytest.mark.parametrize("case", ["trained"], indirect=True)
 def test_the_search_finds_more_than_uniform_samples_on_the_trained_actor(case):
     """The search is what makes the 5 x hold: on the trained actor its maximum exceeds that of
-    10^5 uniform samples (6.15 vs 3.75 mV when written; the bound is 25.8 mV, 4.2 x)."""
+    10^5 uniform samples (6.15 vs 3.75 mV when written; the bound is 24.6 mV, 4.0 x)."""
     q, _, found = case
     assert found > 1.3 * float(_error(q, _uniform(q, N, seed=SEED + 3)).max())
 
