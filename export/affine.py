@@ -127,6 +127,9 @@ def box_bounds(layers: list[Layer], lo: np.ndarray, hi: np.ndarray, tanh_lim) ->
     ca = ((lo + hi) / 2.0).T
     ga = _fresh(((hi - lo) / 2.0).T)
     cd, gda, gdx = np.zeros_like(ca), np.zeros_like(ga), np.zeros((*ga.shape[:2], 0))
+    # the radii _rad(ga), _rad(gda) + _rad(gdx), carried from layer to layer (a ReLU's forms are
+    # its input's times λ or μ >= 0, plus one fresh symbol per neuron)
+    r_a, r_d = ((hi - lo) / 2.0).T, np.zeros_like(ca)
     for layer in layers:
         n_out, n_a = layer.w.shape[0], ga.shape[-1]
         dw, db = layer.wq - layer.w, layer.bq - layer.b
@@ -134,15 +137,15 @@ def box_bounds(layers: list[Layer], lo: np.ndarray, hi: np.ndarray, tanh_lim) ->
         gp, g_err = g_both[:n_out], g_both[n_out:]
         g_prop = _mat(layer.wq, np.concatenate([gda, gdx], axis=-1))
         gpa, gpx = g_err + g_prop[..., :n_a], g_prop[..., n_a:]
-        ra, rd = np.abs(ca) + _rad(ga), np.abs(cd) + _rad(gda) + _rad(gdx)
+        ra, rd = np.abs(ca) + r_a, np.abs(cd) + r_d
         cp = layer.w @ ca + layer.b[:, None]
         sp = WIDEN * (np.abs(layer.w) @ ra + np.abs(layer.b)[:, None]) + layer.slack[:, None]
         cdp = dw @ ca + layer.wq @ cd + db[:, None]
         sdp = WIDEN * (np.abs(dw) @ ra + np.abs(layer.wq) @ rd + np.abs(db)[:, None])
         sdp = sdp + (layer.half_ulp + layer.slack)[:, None]
-        rx = _rad(gpx)
-        p_lo, p_hi = _range(cp, _rad(gp) + sp)
-        d_lo, d_hi = _range(cdp, _rad(gpa) + rx + sdp)
+        rx, rp, rpa = _rad(gpx), _rad(gp), _rad(gpa)
+        p_lo, p_hi = _range(cp, rp + sp)
+        d_lo, d_hi = _range(cdp, rpa + rx + sdp)
         h_lo, h_hi = _range(cp + cdp, _rad(gp + gpa) + rx + sp + sdp)
         if not layer.relu:
             lim_lo, lim_hi = tanh_lim
@@ -166,8 +169,10 @@ def box_bounds(layers: list[Layer], lo: np.ndarray, hi: np.ndarray, tanh_lim) ->
         b_hi = np.where(dead | live, 0.0, b_hi)
         cd, gda_n, gdx_n = mu * cdp + (b_lo + b_hi) / 2.0, mu[..., None] * gpa, mu[..., None] * gpx
         xi = mu * sdp + (b_hi - b_lo) / 2.0
-        eta = eta + WIDEN * (np.abs(ca) + _rad(ga_n) + eta)
-        xi = xi + WIDEN * (np.abs(cd) + _rad(gda_n) + _rad(gdx_n) + xi)
+        r_an, r_dn = lam * rp, mu * (rpa + rx)  # _rad(ga_n), _rad(gda_n) + _rad(gdx_n)
+        eta = eta + WIDEN * (np.abs(ca) + r_an + eta)
+        xi = xi + WIDEN * (np.abs(cd) + r_dn + xi)
+        r_a, r_d = r_an + np.abs(eta), r_dn + np.abs(xi)
         ga = np.concatenate([ga_n, _fresh(eta)], axis=-1)
         gda = np.concatenate([gda_n, np.zeros_like(ga_n[..., :n_out])], axis=-1)
         gdx = np.concatenate([gdx_n, _fresh(xi)], axis=-1)
