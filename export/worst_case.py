@@ -6,8 +6,9 @@ on the quick pipeline's 6-64-64-1 actor 10^5 of them find 3.7-3.9 mV, this searc
 (tests/test_box_bound.py). The search is a seeded random local search on the integer inputs:
 the KEEP worst uniform samples each try MOVES perturbations per round for ROUNDS rounds
 (Gaussian, on a random half of the inputs, std RADIUS of the box's width shrinking by SHRINK
-per round, at least 1 LSB), keeping a move where the error grows. Errors are |fixed − float| (V) as quantize.fixed_minus_float computes
-them: the integer reference (bit-exact with the C) against the float actor in float64.
+per round, at least 1 LSB), keeping a move where the error grows. Errors are |fixed − float|
+(V) as quantize.fixed_minus_float computes them: the integer reference (bit-exact with the C)
+against the float actor in float64.
 """
 
 from __future__ import annotations

@@ -190,7 +190,7 @@ def export_trained(
 
 def stage_export(cfg: config_mod.RunConfig, out: Path, train_dir: Path, progress: bool) -> dict:
     """Every trained actor -> ONNX + C in OUT/export/<run>/ (export_trained); a failure for
-    every export whose box samples exceed its stated bound."""
+    every export whose box samples or searched inputs exceed its stated bound."""
     from pirlhfi.export.export_run import bound_failure
 
     result = {}
@@ -391,16 +391,17 @@ def deployed_section(done: dict, primary: str) -> list[str]:
 
 def export_section(export: dict) -> list[str]:
     """The report's export summary: per run the model hash, the proven C-vs-float bound over
-    the declared input range against what the box samples measured (export_run
-    bound_over_measured), the stated bound against onnxruntime, the calibration states, the
+    the declared input range against what the box samples and the worst-case search measured
+    (export_run bound_over_measured), the stated bound against onnxruntime, the calibration states, the
     per-layer formats and a link to the manifest (never the manifest inlined)."""
     from pirlhfi.export.export_run import bound_over_measured
 
     lines = [
         "C vs float: the bound is proven for every int16 input inside the declared input range "
         "(affine arithmetic with branch and bound, export/affine.py; inputs outside are clamped "
-        "into it by the firmware) and checked "
-        "on its corners plus uniform samples (integer reference = C vs onnxruntime).",
+        "into it by the firmware) and checked on its corners, uniform samples and the end "
+        "points of a worst-case search (export/worst_case.py; integer reference = C vs "
+        "onnxruntime).",
         "",
         "| run | model sha256 | input range | bound vs float (V) | box samples: max vs float "
         "(V) | searched: max vs float (V) | bound / max | box samples: max vs ONNX (V) (stated "

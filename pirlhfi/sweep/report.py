@@ -225,9 +225,9 @@ def _exports_table(exports: list[dict]) -> list[str]:
         "(sizing band) and µs at the sizing's clock; the sizing's closed-loop J of the chosen "
         "student and of its 64-64 teacher (the sizing's cells, export/sizing.py); the proven "
         "|C − float| bound over the declared input box and the largest error measured on its "
-        "box samples and by the worst-case search (manifest.json fixed_vs_float); the worst tick of the whole ISR with the "
-        "actor (export/latency.py isr_with_actor) against the control period, and whether it "
-        "was bit-exact with the golden model on every tick.",
+        "box samples and by the worst-case search (manifest.json fixed_vs_float); the worst "
+        "tick of the whole ISR with the actor (export/latency.py isr_with_actor) against the "
+        "control period, and whether it was bit-exact with the golden model on every tick.",
         "",
         "| preset | run | hidden | cycles | µs | sizing J | teacher J | bound (mV) | measured "
         "max (mV) | bound / max | whole ISR (cycles, % of period) | bit-exact |",

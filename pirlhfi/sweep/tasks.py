@@ -32,9 +32,10 @@ def _train_summary(r: dict) -> dict:
 def _export_summary(export: Path, cfg, isr: bool) -> dict:
     """What a run deploys, from its export's manifest: the hidden sizes; the sizing's cycles,
     µs and closed-loop J against its teacher's (a sized export); the proven C-vs-float bound
-    (V) against the largest error measured (box samples and worst-case search); with ``isr`` (a sized export,
-    arm-none-eabi-gcc installed), the whole ISR with the actor on the emulated Cortex-M4 at
-    the sizing's build and clock (export/latency.py isr_with_actor, written to isr.json)."""
+    (V) against the largest error measured (box samples and worst-case search); with ``isr``
+    (a sized export, arm-none-eabi-gcc installed), the whole ISR with the actor on the emulated
+    Cortex-M4 at the sizing's build and clock (export/latency.py isr_with_actor, written to
+    isr.json)."""
     import shutil
 
     from pirlhfi.export.export_run import bound_over_measured, measured_max
