@@ -112,6 +112,25 @@ def test_rows_carry_paired_intervals_against_the_best_constant(result):
     assert f"[{lo:+.2f}, {hi:+.2f}] %" in md and "selection bias" in md
 
 
+def test_oracles_are_paired_with_the_tuned_schedule(result):
+    """Each oracle against the tuned schedule: the means are the rows' own means, the ratio is
+    their quotient, and the per-cell differences match an independent paired computation."""
+    vs = result["oracles_vs_schedule"]
+    assert set(vs) == {"per-scenario oracle", "per-window oracle"}
+    nom = np.array(result["nominal"])
+    sched = np.array(result["laws_J_cells"]["tuned schedule"])[nom]
+    for name, j in [("per-scenario oracle", result["oracle_J"]),
+                    ("per-window oracle", result["window_oracle_J"])]:  # fmt: skip
+        p = vs[name]
+        assert p["mean_a"] == pytest.approx(j)
+        assert p["mean_b"] == pytest.approx(sched.mean())
+        assert p["ratio"] == pytest.approx(j / sched.mean() - 1)
+        assert p["ci_ratio"][0] <= p["ratio"] <= p["ci_ratio"][1]
+    md = headroom.markdown(result, "tiny")
+    lo, hi = (100 * x for x in vs["per-window oracle"]["ci_ratio"])
+    assert "| vs tuned schedule |" in md and f"[{lo:+.2f}, {hi:+.2f}] %" in md
+
+
 def test_constant_costs_equal_independent_fixed_policy_runs(result):
     """J of the 3 V column (seed 0) against a run of the fixed policy, and against the heuristic law
     with V_i = V_w = 0 and V_a = 3 V (the same amplitude by another controller path)."""

@@ -33,7 +33,8 @@ noise, which is of the order of the headroom). So all three are *selected* on
 ``HeadroomOptions.select_seeds`` and *scored* on ``HeadroomOptions.seeds`` (disjoint; the
 schedule is fitted on the training distribution with ``fit_seed``, also disjoint from the
 scoring seeds). Every row is compared with the best constant by a paired 95 % interval over
-the nominal scenarios × scoring seeds (train/paired.py). The old in-sample numbers (both
+the nominal scenarios × scoring seeds (train/paired.py), and each oracle also with the tuned
+schedule (``oracles_vs_schedule``: does a constant per scenario or window beat it?). The old in-sample numbers (both
 picked on the scoring seeds) stay in the result as ``same_seeds``: their difference from the
 disjoint ones is the selection bias. Few selection seeds pick noisily (an honestly scored but
 worse best constant, a larger headroom): pick on as many seeds as are scored.
@@ -88,6 +89,10 @@ class HeadroomOptions:
             )
         if self.fit_episodes < 1 or self.fit_maxfev < 1:
             raise ParameterError("headroom: fit_episodes and fit_maxfev must be >= 1")
+
+
+ORACLES = ("per-scenario oracle", "per-window oracle")
+"""The rows that are constants picked per scenario or per window on the selection seeds."""
 
 
 def _nominal(sset: scenarios.ScenarioSet) -> np.ndarray:
@@ -248,6 +253,8 @@ def headroom(pars: SimPars, ctrl: CtrlPars, env, o: HeadroomOptions, progress: b
     if g2.size:
         rows["fixed 2 V"] = cells[g2[0]]
     vs_best = {k: paired(v[nom], cells[g_best][nom]) for k, v in rows.items()}
+    sched_cells = law_cells["tuned schedule"][nom]
+    vs_schedule = {k: paired(rows[k][nom], sched_cells) for k in ORACLES}
     g_in, oracle_in = select(J, nom)  # picked on the scoring seeds themselves: biased low
     J_oracle_in = float(np.min(J, axis=0)[nom].mean())
     return {
@@ -284,6 +291,7 @@ def headroom(pars: SimPars, ctrl: CtrlPars, env, o: HeadroomOptions, progress: b
             "headroom": (float(mean_J[g_in]) - J_oracle_in) / float(mean_J[g_in]),
         },
         "vs_best_constant": vs_best,
+        "oracles_vs_schedule": vs_schedule,
         "schedule": fit,
         "laws_J_per_scenario": {k: v.mean(axis=1).tolist() for k, v in law_cells.items()},
         "laws_J_cells": {k: v.tolist() for k, v in law_cells.items()},
@@ -347,6 +355,16 @@ def markdown(r: dict, title: str) -> str:
     if r["fixed_2V_J"] is not None:
         row = f"| {names['fixed 2 V']} | {r['fixed_2V_J']:.4f} | {_interval(vs['fixed 2 V'])}"
         lines.append(row)
+    lines += [
+        "",
+        "Each oracle against the tuned schedule, paired over the same cells (negative: the "
+        "oracle's J is lower):",
+        "",
+        "| oracle | mean J | vs tuned schedule | 95 % interval | half-width | seeds for ±0.5 % |",
+        "|---|---|---|---|---|---|",
+    ]
+    for name, p in r["oracles_vs_schedule"].items():
+        lines.append(f"| {name} | {p['mean_a']:.4f} | {_interval(p)}")
     ss = r["same_seeds"]
     bias = (ss["oracle_J"] - r["oracle_J"]) / jb
     lines += [
